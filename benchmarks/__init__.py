@@ -1,0 +1,1 @@
+"""Scenarios, the runner (in-process, process pool or Ray), metrics, reports and the CLI."""

@@ -1,0 +1,1 @@
+"""MuJoCo worlds, the differential-drive robot, its sensors, ground truth and logs."""

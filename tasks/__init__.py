@@ -1,0 +1,1 @@
+"""Gymnasium environments over task objects, scoring and the baseline agents."""
