@@ -1,0 +1,553 @@
+"""RatChat: learning room and corridor concepts from the experience map.
+
+A teacher names the place the robot is in; the learner associates the names with
+experiences through a fully connected single-layer linear network (RatChat paper,
+section 4). The input pattern of a time step is the current experience and every
+experience within ``zone_radius_m`` of it in the map, each active in proportion to
+its closeness (section 5.3). The input layer grows with the map: experience id ``j``
+is input column ``j``, and new columns get weights drawn uniformly from
+``[-init_range, init_range]`` by the learner's seeded generator.
+
+Training is batch gradient descent with momentum and an adaptive learning rate
+(eq. 7, section 5.3): ``dX = m * dX_prev - eta * (1 - m) * grad``; after an epoch
+that lowers the error ``eta *= 1.05``; after one that raises it by more than the
+tolerance ``max_error_increase`` (1.04, MATLAB ``traingdx``'s ``max_perf_inc``) the
+step is discarded, ``eta *= 0.7`` and the momentum memory is cleared. The worsening is
+measured against the lowest error of the training segment, not only the previous
+epoch: compared epoch to epoch, a momentum oscillation that grows by less than 4 % an
+epoch is never caught and runs away (seen on dense maps: x1.026 an epoch until the
+error was 1e5 times its minimum).
+
+Recall names the most active output, or is *uncertain* when the second most active
+output is more than 2/3 of the most active one.
+
+The module takes experience positions (an ``N x 2`` array indexed by experience id)
+and active experience ids as plain arrays, so it depends on no map internals.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from ratslam.errors import ConfigError, InputError, StateFileError
+
+STATE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ConceptConfig:
+    """Defaults of the RatChat concept learner (paper section 5.3)."""
+
+    zone_radius_m: float = 1.0        # experiences within this map distance are inputs
+    momentum: float = 0.9             # m in eq. 7
+    learning_rate: float = 0.01       # initial eta in eq. 7
+    lr_increase: float = 1.05         # eta multiplier after an epoch that lowers the error
+    lr_decrease: float = 0.7          # eta multiplier after a discarded epoch
+    max_error_increase: float = 1.04  # error ratio above which a step is discarded
+    epochs: int = 2000                # epochs per training segment
+    init_range: float = 0.1           # weights and biases start uniform in [-r, r]
+    uncertainty_ratio: float = 2.0 / 3.0  # uncertain if second > ratio * first
+
+    def __post_init__(self) -> None:
+        positive = ("zone_radius_m", "learning_rate", "lr_increase", "lr_decrease",
+                    "max_error_increase", "init_range", "uncertainty_ratio")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+                raise ConfigError("must be a positive finite number", field=name, value=value)
+        if not 0.0 <= self.momentum < 1.0:
+            raise ConfigError("must be in [0, 1)", field="momentum", value=self.momentum)
+        if not isinstance(self.epochs, (int, np.integer)) or self.epochs < 0:
+            raise ConfigError("must be a non-negative integer", field="epochs", value=self.epochs)
+        if self.lr_decrease >= 1.0:
+            raise ConfigError("must be below 1", field="lr_decrease", value=self.lr_decrease)
+        if self.max_error_increase < 1.0:
+            raise ConfigError("must be at least 1", field="max_error_increase",
+                              value=self.max_error_increase)
+        if self.uncertainty_ratio > 1.0:
+            raise ConfigError("must be at most 1", field="uncertainty_ratio",
+                              value=self.uncertainty_ratio)
+
+    @classmethod
+    def from_dict(cls, data: dict, *, file: str | None = None) -> "ConceptConfig":
+        """Build a config from a preset mapping; unknown keys are errors."""
+        known = {f.name for f in fields(cls)}
+        for key in data:
+            if key not in known:
+                raise ConfigError("unknown concept parameter", file=file, field=key, value=data[key])
+        return cls(**data)
+
+
+# --------------------------------------------------------------------------- inputs
+
+def _check_positions(positions: np.ndarray) -> np.ndarray:
+    pos = np.asarray(positions, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] < 2:
+        raise InputError("experience positions must be an N x 2 array", field="positions",
+                         value=pos.shape)
+    pos = pos[:, :2]
+    if not np.all(np.isfinite(pos)):
+        raise InputError("experience positions must be finite", field="positions",
+                         value="non-finite")
+    return pos
+
+
+def _check_ids(active_ids, n_experiences: int) -> np.ndarray:
+    ids = np.atleast_1d(np.asarray(active_ids))
+    if ids.ndim != 1 or (ids.size and not np.issubdtype(ids.dtype, np.integer)):
+        raise InputError("active experience ids must be a 1-D integer array",
+                         field="active_ids", value=ids.dtype)
+    ids = ids.astype(np.int64)
+    bad = (ids < 0) | (ids >= n_experiences)
+    if np.any(bad):
+        raise InputError(f"experience id out of range [0, {n_experiences})",
+                         field="active_ids", value=int(ids[bad][0]))
+    return ids
+
+
+def activation_zone(positions: np.ndarray, active_ids, radius: float = 1.0) -> sp.csr_matrix:
+    """Input pattern of each time step: one row per active id, one column per experience.
+
+    Experience ``j`` is active in row ``i`` with ``1 - d_ij / radius`` where ``d_ij`` is
+    its map distance to the active experience of that step; experiences at ``radius``
+    or beyond are inactive. The active experience itself has activation 1.
+    """
+    pos = _check_positions(positions)
+    ids = _check_ids(active_ids, len(pos))
+    if radius <= 0:
+        raise ConfigError("must be positive", field="zone_radius_m", value=radius)
+    unique_ids, inverse = np.unique(ids, return_inverse=True)
+    if unique_ids.size == 0:
+        return sp.csr_matrix((0, len(pos)))
+    tree = cKDTree(pos)
+    neighbours = tree.query_ball_point(pos[unique_ids], r=radius, return_sorted=True)
+    lengths = np.fromiter((len(n) for n in neighbours), dtype=np.int64, count=len(neighbours))
+    cols = np.fromiter((j for n in neighbours for j in n), dtype=np.int64, count=int(lengths.sum()))
+    rows = np.repeat(np.arange(unique_ids.size), lengths)
+    dist = np.linalg.norm(pos[cols] - pos[unique_ids[rows]], axis=1)
+    values = 1.0 - dist / radius
+    keep = values > 0.0
+    zone = sp.csr_matrix((values[keep], (rows[keep], cols[keep])),
+                         shape=(unique_ids.size, len(pos)))
+    return zone[inverse]
+
+
+# ------------------------------------------------------------------------ optimiser
+
+@dataclass(frozen=True)
+class TrainingReport:
+    """What one training segment did."""
+
+    epochs: int
+    initial_error: float
+    final_error: float
+    final_learning_rate: float
+    accepted_steps: int
+    discarded_steps: int
+    error_history: np.ndarray      # error after each epoch (of the kept parameters)
+    learning_rate_history: np.ndarray  # eta used in each epoch
+
+
+ErrorAndGradient = Callable[[np.ndarray], tuple[float, np.ndarray]]
+
+
+class MomentumAdaptiveDescent:
+    """Gradient descent with momentum and adaptive learning rate (eq. 7, section 5.3).
+
+    ``error_and_gradient(x)`` returns the error at ``x`` and its gradient. Each
+    :meth:`epoch` proposes ``dx = m * dx_prev - eta * (1 - m) * g`` and evaluates the
+    error there once. The step is kept unless the error exceeds ``max_error_increase``
+    times the lowest error reached so far; a kept step that lowers the error (below
+    the previous epoch's) multiplies eta by ``lr_increase``; a discarded one multiplies
+    it by ``lr_decrease`` and clears the momentum memory.
+    """
+
+    def __init__(self, x0: np.ndarray, error_and_gradient: ErrorAndGradient,
+                 config: ConceptConfig | None = None) -> None:
+        self.config = config or ConceptConfig()
+        self.error_and_gradient = error_and_gradient
+        self.x = np.array(x0, dtype=float)
+        self.error, self.gradient = error_and_gradient(self.x)
+        self.best_error = float(self.error)
+        self.learning_rate = float(self.config.learning_rate)
+        self.delta = np.zeros_like(self.x)
+        self.accepted = 0
+        self.discarded = 0
+
+    def epoch(self) -> bool:
+        """Run one epoch; return True if its step was kept."""
+        cfg = self.config
+        delta = cfg.momentum * self.delta - self.learning_rate * (1.0 - cfg.momentum) * self.gradient
+        x_new = self.x + delta
+        error_new, gradient_new = self.error_and_gradient(x_new)
+        if not np.isfinite(error_new) or error_new > self.best_error * cfg.max_error_increase:
+            self.learning_rate *= cfg.lr_decrease
+            self.delta = np.zeros_like(self.x)
+            self.discarded += 1
+            return False
+        if error_new < self.error:
+            self.learning_rate *= cfg.lr_increase
+        self.x, self.error, self.gradient, self.delta = x_new, error_new, gradient_new, delta
+        self.best_error = min(self.best_error, float(error_new))
+        self.accepted += 1
+        return True
+
+    def run(self, epochs: int) -> TrainingReport:
+        """Run ``epochs`` epochs and report the error and rate after each."""
+        initial = float(self.error)
+        errors = np.empty(epochs)
+        rates = np.empty(epochs)
+        for k in range(epochs):
+            rates[k] = self.learning_rate
+            self.epoch()
+            errors[k] = self.error
+        return TrainingReport(epochs=epochs, initial_error=initial, final_error=float(self.error),
+                              final_learning_rate=float(self.learning_rate),
+                              accepted_steps=self.accepted, discarded_steps=self.discarded,
+                              error_history=errors, learning_rate_history=rates)
+
+
+def linear_mse(inputs: sp.spmatrix | np.ndarray, targets: np.ndarray,
+               n_outputs: int, n_inputs: int) -> ErrorAndGradient:
+    """Mean squared error of ``Y = X W^T + b`` and its gradient, over packed ``[W, b]``.
+
+    The parameter vector is ``W`` (``n_outputs x n_inputs``, row-major) followed by ``b``.
+    The error is the mean over samples and outputs of ``(y - t)^2``.
+    """
+    X = sp.csr_matrix(inputs)
+    XT = X.T.tocsr()
+    T = np.asarray(targets, dtype=float)
+    scale = 2.0 / max(T.size, 1)
+    n_w = n_outputs * n_inputs
+
+    def error_and_gradient(params: np.ndarray) -> tuple[float, np.ndarray]:
+        W = params[:n_w].reshape(n_outputs, n_inputs)
+        b = params[n_w:]
+        residual = np.asarray(X @ W.T) + b - T
+        error = float(np.mean(residual * residual)) if T.size else 0.0
+        grad = np.empty_like(params)
+        grad[:n_w] = (scale * np.asarray(XT @ residual)).T.ravel()
+        grad[n_w:] = scale * residual.sum(axis=0)
+        return error, grad
+
+    return error_and_gradient
+
+
+# ----------------------------------------------------------------------------- recall
+
+def uncertain_mask(outputs: np.ndarray, ratio: float = 2.0 / 3.0) -> np.ndarray:
+    """True where the second most active output is more than ``ratio`` of the most active.
+
+    A row whose most active output is not positive is uncertain too (the ratio test
+    is meaningless there). A single output is uncertain only when it is not positive.
+    """
+    out = np.atleast_2d(np.asarray(outputs, dtype=float))
+    if out.shape[1] == 0:
+        return np.ones(out.shape[0], dtype=bool)
+    if out.shape[1] == 1:
+        return out[:, 0] <= 0.0
+    top_two = -np.partition(-out, 1, axis=1)[:, :2]
+    first, second = top_two[:, 0], top_two[:, 1]
+    return (second > ratio * first) | (first <= 0.0)
+
+
+@dataclass(frozen=True)
+class Recall:
+    """Recall of a batch of time steps: index -1 and label None mean 'uncertain'."""
+
+    indices: np.ndarray        # concept index per step, -1 when uncertain
+    labels: tuple              # concept name per step, None when uncertain
+    uncertain: np.ndarray      # bool per step
+    winner: np.ndarray         # index of the most active output (even when uncertain)
+    outputs: np.ndarray        # network outputs, steps x concepts
+
+
+# ---------------------------------------------------------------------------- learner
+
+class ConceptLearner:
+    """The RatChat language agent: experiences in, one output per concept out."""
+
+    def __init__(self, config: ConceptConfig | None = None, concepts: Sequence[str] = (),
+                 *, seed: int | None = None, rng: np.random.Generator | None = None) -> None:
+        if rng is not None and seed is not None:
+            raise ConfigError("give either seed or rng, not both", field="seed", value=seed)
+        self.config = config or ConceptConfig()
+        self.rng = rng if rng is not None else np.random.default_rng(0 if seed is None else seed)
+        self._concepts: list[str] = []
+        self.weights = np.zeros((0, 0))
+        self.bias = np.zeros(0)
+        self._example_ids = np.zeros(0, dtype=np.int64)
+        self._example_labels = np.zeros(0, dtype=np.int64)
+        self.last_report: TrainingReport | None = None
+        self._init_range = self.config.init_range
+        self.add_concepts(concepts)
+
+    # -- structure -------------------------------------------------------------------
+    @property
+    def concepts(self) -> tuple[str, ...]:
+        return tuple(self._concepts)
+
+    @property
+    def n_inputs(self) -> int:
+        return self.weights.shape[1]
+
+    def add_concepts(self, names: Sequence[str]) -> None:
+        """Add output units for names not yet known (weights and bias from the generator)."""
+        for name in names:
+            if not isinstance(name, str) or not name:
+                raise InputError("concept names must be non-empty strings", field="concepts",
+                                 value=name)
+            if name in self._concepts:
+                continue
+            r = self._init_range
+            self._concepts.append(name)
+            self.weights = np.vstack([self.weights, self.rng.uniform(-r, r, (1, self.n_inputs))])
+            self.bias = np.append(self.bias, self.rng.uniform(-r, r))
+
+    def grow_inputs(self, n_experiences: int) -> None:
+        """Make sure experience ids ``0 .. n_experiences-1`` have input columns."""
+        extra = int(n_experiences) - self.n_inputs
+        if extra > 0:
+            r = self._init_range
+            new = self.rng.uniform(-r, r, (len(self._concepts), extra))
+            self.weights = np.hstack([self.weights, new])
+
+    def concept_index(self, labels: Sequence[str]) -> np.ndarray:
+        """Indices of known concept names; unknown names raise InputError."""
+        lookup = {name: k for k, name in enumerate(self._concepts)}
+        try:
+            return np.fromiter((lookup[label] for label in labels), dtype=np.int64,
+                               count=len(labels))
+        except KeyError as exc:
+            raise InputError("unknown concept", field="labels", value=exc.args[0]) from None
+
+    # -- teaching --------------------------------------------------------------------
+    def add_examples(self, active_ids, labels: Sequence[str]) -> None:
+        """Remember the teacher's labels for these time steps (active experience ids)."""
+        ids = np.atleast_1d(np.asarray(active_ids))
+        labels = list(labels)
+        if ids.ndim != 1 or len(labels) != ids.size:
+            raise InputError("need one label per active experience id", field="labels",
+                             value=(ids.size, len(labels)))
+        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0):
+            raise InputError("active experience ids must be non-negative integers",
+                             field="active_ids", value=ids.dtype if ids.size else None)
+        self.add_concepts([label for label in dict.fromkeys(labels)])
+        self._example_ids = np.concatenate([self._example_ids, ids.astype(np.int64)])
+        self._example_labels = np.concatenate([self._example_labels, self.concept_index(labels)])
+
+    @property
+    def n_examples(self) -> int:
+        return int(self._example_ids.size)
+
+    def train(self, positions: np.ndarray, epochs: int | None = None) -> TrainingReport:
+        """Train on every example taught so far, with inputs from the current map.
+
+        Training continues from the current weights (incremental teaching); each call
+        is one training segment with a fresh learning rate and momentum.
+        """
+        return self.fit(positions, self._example_ids, self._example_labels, epochs=epochs)
+
+    def fit(self, positions: np.ndarray, active_ids, label_indices, epochs: int | None = None
+            ) -> TrainingReport:
+        """One training segment on explicit examples (concept indices as targets)."""
+        pos = _check_positions(positions)
+        ids = _check_ids(active_ids, len(pos))
+        targets_idx = np.asarray(label_indices, dtype=np.int64)
+        if targets_idx.shape != ids.shape:
+            raise InputError("need one label per active experience id", field="labels",
+                             value=(ids.size, targets_idx.size))
+        if targets_idx.size and (targets_idx.min() < 0 or targets_idx.max() >= len(self._concepts)):
+            raise InputError("label index out of range", field="labels",
+                             value=int(targets_idx.max()))
+        epochs = self.config.epochs if epochs is None else int(epochs)
+        self.grow_inputs(len(pos))
+        X = activation_zone(pos, ids, self.config.zone_radius_m)
+        K, D = self.weights.shape
+        T = np.zeros((ids.size, K))
+        T[np.arange(ids.size), targets_idx] = 1.0
+        objective = linear_mse(X, T, K, D)
+        optimiser = MomentumAdaptiveDescent(np.concatenate([self.weights.ravel(), self.bias]),
+                                            objective, self.config)
+        report = optimiser.run(epochs)
+        self.weights = optimiser.x[:K * D].reshape(K, D).copy()
+        self.bias = optimiser.x[K * D:].copy()
+        self.last_report = report
+        return report
+
+    # -- recall ----------------------------------------------------------------------
+    def outputs(self, positions: np.ndarray, active_ids) -> np.ndarray:
+        """Network outputs (steps x concepts); experiences newer than the net count 0."""
+        pos = _check_positions(positions)
+        X = activation_zone(pos, active_ids, self.config.zone_radius_m)
+        D = self.n_inputs
+        if X.shape[1] > D:
+            X = X[:, :D]
+        W = self.weights[:, :X.shape[1]]
+        return np.asarray(X @ W.T) + self.bias
+
+    def recall(self, positions: np.ndarray, active_ids) -> Recall:
+        """Concept of the most active output per step, or uncertain by the 2/3 rule."""
+        out = self.outputs(positions, active_ids)
+        uncertain = uncertain_mask(out, self.config.uncertainty_ratio)
+        winner = out.argmax(axis=1) if out.shape[1] else np.full(out.shape[0], -1)
+        indices = np.where(uncertain, -1, winner)
+        labels = tuple(None if k < 0 else self._concepts[k] for k in indices)
+        return Recall(indices=indices, labels=labels, uncertain=uncertain, winner=winner,
+                      outputs=out)
+
+    # -- persistence -----------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Everything needed to restore the learner (arrays and JSON-able values)."""
+        return {
+            "version": STATE_VERSION,
+            "config": asdict(self.config),
+            "concepts": list(self._concepts),
+            "weights": self.weights.copy(),
+            "bias": self.bias.copy(),
+            "example_ids": self._example_ids.copy(),
+            "example_labels": self._example_labels.copy(),
+            "rng_state": json.dumps(self.rng.bit_generator.state),
+        }
+
+    def load_state_dict(self, state: dict, *, file: str | None = None) -> None:
+        """Restore from :meth:`state_dict`; malformed state raises StateFileError."""
+        try:
+            version = int(np.asarray(state["version"]))
+            if version != STATE_VERSION:
+                raise StateFileError("unsupported concept state version", file=file,
+                                     field="version", value=version)
+            config = ConceptConfig.from_dict(_as_mapping(state["config"]), file=file)
+            concepts = [str(c) for c in np.asarray(state["concepts"]).tolist()]
+            weights = np.asarray(state["weights"], dtype=float)
+            bias = np.asarray(state["bias"], dtype=float).ravel()
+            ids = np.asarray(state["example_ids"], dtype=np.int64).ravel()
+            labels = np.asarray(state["example_labels"], dtype=np.int64).ravel()
+            rng_state = json.loads(str(np.asarray(state["rng_state"])))
+        except KeyError as exc:
+            raise StateFileError("missing entry", file=file, field=str(exc.args[0])) from None
+        except (TypeError, ValueError) as exc:
+            raise StateFileError(f"malformed entry: {exc}", file=file) from None
+        if weights.ndim != 2 or weights.shape[0] != len(concepts):
+            raise StateFileError("weights must be concepts x inputs", file=file, field="weights",
+                                 value=weights.shape)
+        if bias.shape != (len(concepts),):
+            raise StateFileError("one bias per concept", file=file, field="bias", value=bias.shape)
+        if ids.shape != labels.shape or (labels.size and (labels.min() < 0
+                                                          or labels.max() >= len(concepts))):
+            raise StateFileError("examples do not match the concepts", file=file,
+                                 field="example_labels", value=labels.shape)
+        if not (np.all(np.isfinite(weights)) and np.all(np.isfinite(bias))):
+            raise StateFileError("weights must be finite", file=file, field="weights",
+                                 value="non-finite")
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = rng_state
+        except (TypeError, ValueError, KeyError) as exc:
+            raise StateFileError(f"bad generator state: {exc}", file=file, field="rng_state") from None
+        self.config, self._concepts = config, concepts
+        self.weights, self.bias = weights, bias
+        self._example_ids, self._example_labels = ids, labels
+        self._init_range = config.init_range
+        self.rng = rng
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the state to an ``.npz`` file atomically (temporary name, then rename)."""
+        state = self.state_dict()
+        state["config"] = json.dumps(state["config"])
+        state["concepts"] = np.asarray(state["concepts"], dtype=str)
+        _atomic_savez(path, state)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "ConceptLearner":
+        """Read a learner written by :meth:`save`."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                state = {key: data[key] for key in data.files}
+        except (OSError, ValueError) as exc:
+            raise StateFileError(f"cannot read concept state: {exc}", file=str(path)) from None
+        learner = cls()
+        learner.load_state_dict(state, file=str(path))
+        return learner
+
+
+def _as_mapping(value) -> dict:
+    if isinstance(value, dict):
+        return value
+    return json.loads(str(np.asarray(value)))
+
+
+def _atomic_savez(path: str | os.PathLike, arrays: dict) -> None:
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            np.savez(handle, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# --------------------------------------------------------------------------- baseline
+
+class NearestLabelBaseline:
+    """Plain baseline: the label of the nearest labelled experience in the map.
+
+    Each taught experience keeps its most frequent label (ties: the concept taught
+    first). A query takes the label of the labelled experience nearest in map
+    position to its active experience; it is never uncertain.
+    """
+
+    def __init__(self) -> None:
+        self._concepts: list[str] = []
+        self._counts: dict[int, np.ndarray] = {}
+
+    @property
+    def concepts(self) -> tuple[str, ...]:
+        return tuple(self._concepts)
+
+    def add_examples(self, active_ids, labels: Sequence[str]) -> None:
+        ids = np.atleast_1d(np.asarray(active_ids)).astype(np.int64)
+        labels = list(labels)
+        if len(labels) != ids.size:
+            raise InputError("need one label per active experience id", field="labels",
+                             value=(ids.size, len(labels)))
+        for label in labels:
+            if label not in self._concepts:
+                self._concepts.append(label)
+        lookup = {name: k for k, name in enumerate(self._concepts)}
+        for exp_id, label in zip(ids.tolist(), labels):
+            counts = self._counts.setdefault(exp_id, np.zeros(0, dtype=np.int64))
+            if counts.size < len(self._concepts):
+                counts = np.pad(counts, (0, len(self._concepts) - counts.size))
+            counts[lookup[label]] += 1
+            self._counts[exp_id] = counts
+
+    def experience_labels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Labelled experience ids and the concept index each one carries."""
+        ids = np.array(sorted(self._counts), dtype=np.int64)
+        labels = np.array([int(np.argmax(self._counts[i])) for i in ids.tolist()], dtype=np.int64)
+        return ids, labels
+
+    def predict(self, positions: np.ndarray, active_ids) -> tuple:
+        """Label (a concept name) per query; None when nothing has been taught."""
+        pos = _check_positions(positions)
+        ids = _check_ids(active_ids, len(pos))
+        labelled, label_idx = self.experience_labels()
+        labelled_ok = labelled < len(pos)
+        labelled, label_idx = labelled[labelled_ok], label_idx[labelled_ok]
+        if labelled.size == 0:
+            return tuple(None for _ in ids)
+        _, nearest = cKDTree(pos[labelled]).query(pos[ids])
+        return tuple(self._concepts[k] for k in label_idx[np.atleast_1d(nearest)])
