@@ -1,0 +1,20 @@
+"""Registers ratsim's gymnasium environments under the ``ratsim/`` namespace.
+
+Call :func:`register_envs` before ``gymnasium.make("ratsim/...")``; calling it again is
+harmless. Each task adds one line to ``ENVIRONMENTS``.
+"""
+
+from __future__ import annotations
+
+ENVIRONMENTS: dict[str, str] = {
+    "ratsim/RoomLabeling-v0": "tasks.envs.room_labeling_env:RoomLabelingEnv",
+}
+
+
+def register_envs() -> None:
+    """Register every environment in ``ENVIRONMENTS`` that is not registered yet."""
+    from gymnasium.envs.registration import register, registry
+
+    for env_id, entry_point in ENVIRONMENTS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point=entry_point)
