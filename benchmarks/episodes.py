@@ -1,0 +1,171 @@
+"""Episode kinds: the functions that run one episode of a scenario and score it.
+
+Each takes an :class:`EpisodeContext` and returns its metrics (a flat mapping of numbers),
+writing small artifacts (trajectories, the experience map, the floor plan) into
+``ctx.out_dir`` and anything bulky (the recorded log) into ``ctx.work_dir``, which is
+deleted afterwards. Simulator and stack are imported inside the functions, so importing
+this module (and listing scenarios) stays cheap and free of OpenGL.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from benchmarks.fileio import save_figure_atomic, write_json_atomic, write_text_atomic
+from benchmarks.scenario import Scenario
+from benchmarks.trajectory import Trajectory, aligned_errors, read_tum, tum_text
+
+
+@dataclass(frozen=True)
+class EpisodeContext:
+    """Everything one episode gets: the scenario as run, its seed, folders, params, progress."""
+
+    scenario: Scenario
+    seed: int
+    out_dir: Path  # artifacts kept in the run's episode folder
+    work_dir: Path  # scratch, deleted after the episode
+    params: dict[str, Any]
+    progress: Callable[[int, int], None] | None = None  # (frames done, frames total)
+
+    def report(self, done: int, total: int) -> None:
+        if self.progress is not None:
+            self.progress(done, total)
+
+
+# -- shared pieces ------------------------------------------------------------------
+
+def floorplan_for(scenario: Scenario, seed: int):
+    """The episode's floor plan: the built-in one named by ``world`` or one generated from the seed."""
+    if scenario.generated_world:
+        from sim.floorgen import generate_floorplan
+
+        params = scenario.world.get("params", {})
+        return generate_floorplan(seed, **params) if params else generate_floorplan(seed)
+    from sim.floorplan import load_floorplan
+
+    return load_floorplan(scenario.world)
+
+
+def sim_config_for(scenario: Scenario, extra: dict[str, Any] | None = None):
+    """A :class:`sim.config.SimConfig` from the scenario's ``sim``, ``sensors`` and ``odometry_noise``."""
+    from sim.config import OdometryNoise, SimConfig, from_dict, to_dict
+
+    data = dict(scenario.sim or {})
+    if scenario.sensors is not None:
+        data["sensors"] = {name: scenario.sensors.get(name) for name in ("forward", "panorama", "ptz", "laser", "sonar")}
+        unknown = set(scenario.sensors) - set(data["sensors"])
+        if unknown:
+            from benchmarks.errors import ScenarioError
+
+            key = sorted(unknown)[0]
+            raise ScenarioError("unknown sensor; choose from forward, panorama, ptz, laser, sonar", file=scenario.file,
+                                field=f"sensors.{key}", value=scenario.sensors[key])
+    if scenario.odometry_noise == "none":
+        data["odometry"] = to_dict(OdometryNoise.none())
+    elif isinstance(scenario.odometry_noise, dict):
+        data["odometry"] = scenario.odometry_noise
+    data.update(extra or {})
+    return from_dict(SimConfig, data)
+
+
+def count_revisits(t: np.ndarray, xy: np.ndarray, radius_m: float = 1.0, min_gap_s: float = 60.0,
+                   min_duration_s: float = 5.0, sample_s: float = 1.0) -> tuple[int, list[tuple[float, float]]]:
+    """Revisits of a ground-truth path: maximal stretches spent within ``radius_m`` of a point
+    visited at least ``min_gap_s`` earlier, lasting at least ``min_duration_s``.
+
+    Returns their count and (start, end) times. Vectorised on a path resampled every ``sample_s``.
+    """
+    if len(t) < 2:
+        return 0, []
+    grid = np.arange(t[0], t[-1] + 1e-9, sample_s)
+    px = np.interp(grid, t, xy[:, 0])
+    py = np.interp(grid, t, xy[:, 1])
+    d2 = (px[:, None] - px[None, :]) ** 2 + (py[:, None] - py[None, :]) ** 2
+    earlier = (grid[:, None] - grid[None, :]) >= min_gap_s
+    revisiting = np.any((d2 <= radius_m ** 2) & earlier, axis=1)
+    edges = np.diff(np.concatenate([[0], revisiting.astype(int), [0]]))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0] - 1
+    spans = [(float(grid[a]), float(grid[b])) for a, b in zip(starts, ends) if grid[b] - grid[a] >= min_duration_s]
+    return len(spans), spans
+
+
+# -- sim_drive: the small kind -------------------------------------------------------
+
+SIM_DRIVE_PARAMS: dict[str, Any] = {"route": "tour"}
+
+
+def sim_drive(ctx: EpisodeContext) -> dict[str, float]:
+    """Drive the floor's route in MuJoCo for ``duration_s``; score dead reckoning against ground truth.
+
+    Metrics: ``distance_m`` (ground-truth path length), ``final_drift_m`` (dead-reckoning end
+    position error, raw, from the true start pose), ``drift_pct`` (that per distance
+    travelled), ``odom_ate_rmse_m`` (after similarity alignment), ``collisions`` and ``frames``.
+    """
+    raise NotImplementedError("waiting for sim.simulator.Simulator")
+
+
+def plot_sim_drive(records: list[dict[str, Any]], scenario: Scenario, plot_dir: Path) -> list[Path]:
+    """Dead-reckoning drift over time, per seed."""
+    from benchmarks.report import _pyplot
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3))
+    drawn = 0
+    for record in records:
+        folder = Path(record["dir"])
+        truth, odo = folder / "groundtruth.tum", folder / "odometry.tum"
+        if not (truth.is_file() and odo.is_file()):
+            continue
+        gt, est = read_tum(truth), read_tum(odo)
+        n = min(len(gt.t), len(est.t))
+        drift = np.linalg.norm(gt.xy[:n] - est.xy[:n], axis=1)
+        ax.plot(gt.t[:n], drift, lw=1.0, label=f"seed {record['seed']}")
+        drawn += 1
+    if not drawn:
+        plt.close(fig)
+        return []
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("dead-reckoning drift (m)")
+    ax.set_title(f"{scenario.name}: raw odometry drift from the true start pose")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    path = save_figure_atomic(fig, plot_dir / "odometry_drift.png")
+    plt.close(fig)
+    return [path]
+
+
+# -- slam_mapping: record a tour, run RatSLAM, score it ------------------------------
+
+SLAM_MAPPING_PARAMS: dict[str, Any] = {
+    "revisit_radius_m": 1.0,
+    "revisit_gap_s": 60.0,
+    "revisit_min_s": 5.0,
+}
+
+
+def slam_mapping(ctx: EpisodeContext) -> dict[str, float]:
+    """Record the route with the simulator, run the RatSLAM stack on the log, score against ground truth."""
+    from benchmarks.slam_job import run_slam_on_log
+    from sim.floorplan import floorplan_to_dict
+    from sim.recorder import record
+
+    scenario = ctx.scenario
+    plan = floorplan_for(scenario, ctx.seed)
+    extra = {"route": scenario.route} if scenario.route is not None else None
+    config = sim_config_for(scenario)
+    log_dir = Path(record(plan, ctx.work_dir / "log", scenario.duration_s, ctx.seed, config, **({} if extra is None else {})))
+    metrics = dict(run_slam_on_log(log_dir, ctx.out_dir, scenario.preset, scenario.config_overrides or {}))
+    truth = read_tum(log_dir / "groundtruth.tum")
+    write_text_atomic(ctx.out_dir / "groundtruth.tum", (log_dir / "groundtruth.tum").read_text())
+    write_json_atomic(ctx.out_dir / "floorplan.json", floorplan_to_dict(plan))
+    revisits, spans = count_revisits(truth.t, truth.xy, ctx.params["revisit_radius_m"], ctx.params["revisit_gap_s"],
+                                     ctx.params["revisit_min_s"])
+    metrics["revisits"] = revisits
+    write_json_atomic(ctx.out_dir / "revisits.json", {"spans_s": spans})
+    return metrics

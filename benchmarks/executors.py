@@ -1,0 +1,244 @@
+"""Run the same episode code in-process, in a local process pool, or on Ray.
+
+Every executor runs :func:`execute` on an :class:`EpisodeTask`: the episode works in a
+private temporary folder and returns its metrics, wall time and artifact files as bytes,
+so nothing depends on a file system shared with the driver (true on a Ray cluster too).
+Each worker process imports the episode code itself and creates its own renderer lazily;
+nothing holding an OpenGL context is ever pickled. For the same seeds all three give
+identical metrics (timings aside). Ray is imported only when the Ray executor is used.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import queue as queue_module
+import tempfile
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from benchmarks.errors import ScenarioError, UsageError
+from benchmarks.scenario import Scenario
+
+EXECUTORS = ("local", "process", "ray")
+MAX_ARTIFACT_BYTES = 64 * 1024 * 1024  # per episode; logs and images stay in the scratch folder
+
+ProgressFn = Callable[[int, int, int], None]  # (seed, frames done, frames total)
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to run: the scenario as run (quick variant already merged) and a seed."""
+
+    scenario: Scenario
+    seed: int
+
+
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """What an episode hands back: metrics, compute wall time, artifacts (relative path -> bytes)."""
+
+    seed: int
+    metrics: dict[str, float]
+    wall_s: float
+    files: dict[str, bytes]
+
+
+def execute(task: EpisodeTask, progress: Callable[[int, int], None] | None = None) -> EpisodeOutcome:
+    """Run one episode in a private scratch folder and collect its metrics and artifacts."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from benchmarks import registry
+    from benchmarks.episodes import EpisodeContext
+
+    kind = registry.kind(task.scenario.kind, file=task.scenario.file)
+    with tempfile.TemporaryDirectory(prefix=f"ratsim-{task.scenario.name}-{task.seed}-") as scratch:
+        out_dir, work_dir = Path(scratch, "out"), Path(scratch, "work")
+        out_dir.mkdir()
+        work_dir.mkdir()
+        ctx = EpisodeContext(
+            scenario=task.scenario, seed=task.seed, out_dir=out_dir, work_dir=work_dir,
+            params=registry.params_of(task.scenario), progress=progress,
+        )
+        start = time.perf_counter()
+        metrics = kind.run(ctx)
+        wall_s = time.perf_counter() - start
+        return EpisodeOutcome(task.seed, _checked_metrics(task.scenario, metrics), wall_s, _collect(out_dir))
+
+
+def _checked_metrics(scenario: Scenario, metrics: Any) -> dict[str, float]:
+    if not isinstance(metrics, dict):
+        raise ScenarioError(f"episode kind {scenario.kind!r} returned no metrics mapping", field="metrics", value=type(metrics).__name__)
+    out: dict[str, float] = {}
+    for name, value in metrics.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f"episode kind {scenario.kind!r} reported a non-finite or non-numeric metric", field=f"metrics.{name}", value=value)
+        out[name] = int(value) if isinstance(value, int) else float(value)
+    missing = [m for m in scenario.metric_names if m not in out]
+    if missing:
+        raise ScenarioError(
+            f"episode kind {scenario.kind!r} does not report this metric; it reports {', '.join(sorted(out))}",
+            file=scenario.file, field="metrics", value=missing[0],
+        )
+    return out
+
+
+def _collect(out_dir: Path) -> dict[str, bytes]:
+    files, total = {}, 0
+    for path in sorted(p for p in out_dir.rglob("*") if p.is_file()):
+        data = path.read_bytes()
+        total += len(data)
+        if total > MAX_ARTIFACT_BYTES:
+            raise ScenarioError(f"episode artifacts exceed {MAX_ARTIFACT_BYTES} bytes; keep bulky data in ctx.work_dir", field="artifact", value=str(path.relative_to(out_dir)))
+        files[path.relative_to(out_dir).as_posix()] = data
+    return files
+
+
+class LocalExecutor:
+    """Episodes one after another in this process (frame progress reported directly)."""
+
+    name = "local"
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = 1
+
+    def run(self, tasks: list[EpisodeTask], on_progress: ProgressFn | None = None) -> Iterator[EpisodeOutcome]:
+        for task in tasks:
+            callback = None if on_progress is None else (lambda done, total, seed=task.seed: on_progress(seed, done, total))
+            yield execute(task, callback)
+
+    def close(self) -> None:
+        pass
+
+
+class _QueueProgress:
+    """Picklable frame-progress callback that posts (seed, done, total) to a manager queue, throttled."""
+
+    def __init__(self, queue: Any, seed: int, interval_s: float = 0.2) -> None:
+        self.queue, self.seed, self.interval_s, self._last = queue, seed, interval_s, 0.0
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        if done >= total or now - self._last >= self.interval_s:
+            self._last = now
+            self.queue.put((self.seed, done, total))
+
+
+def _execute_reporting(task: EpisodeTask, queue: Any) -> EpisodeOutcome:
+    return execute(task, None if queue is None else _QueueProgress(queue, task.seed))
+
+
+class ProcessExecutor:
+    """A local pool of ``workers`` spawned processes (spawn: no inherited EGL state)."""
+
+    name = "process"
+
+    def __init__(self, workers: int = 2) -> None:
+        import multiprocessing
+
+        self.workers = workers
+        self._context = multiprocessing.get_context("spawn")
+        self._pool: ProcessPoolExecutor | None = None
+        self._manager = None
+
+    def run(self, tasks: list[EpisodeTask], on_progress: ProgressFn | None = None) -> Iterator[EpisodeOutcome]:
+        if not tasks:
+            return
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=self._context)
+        queue = None
+        if on_progress is not None:
+            self._manager = self._manager or self._context.Manager()
+            queue = self._manager.Queue()
+        pending = {self._pool.submit(_execute_reporting, task, queue) for task in tasks}
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            _drain(queue, on_progress)
+            for future in done:
+                yield future.result()
+        _drain(queue, on_progress)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._manager is not None:
+            self._manager.shutdown()
+            self._manager = None
+
+
+def _drain(queue: Any, on_progress: ProgressFn | None) -> None:
+    if queue is None or on_progress is None:
+        return
+    while True:
+        try:
+            seed, done, total = queue.get_nowait()
+        except (queue_module.Empty, EOFError, OSError):
+            return
+        on_progress(seed, done, total)
+
+
+class RayExecutor:
+    """Episodes as Ray tasks: an existing cluster when ``RAY_ADDRESS`` is set, else a local runtime.
+
+    At most ``workers`` episodes are in flight. A runtime this executor started is shut down
+    by :meth:`close`; one that was already running is left alone.
+    """
+
+    name = "ray"
+
+    def __init__(self, workers: int = 2) -> None:
+        try:
+            import ray
+        except ModuleNotFoundError:
+            raise UsageError('the ray executor needs Ray: pip install "ratsim[cluster]"', field="--executor", value="ray") from None
+        self.workers = workers
+        self._ray = ray
+        self._started = False
+
+    def _ensure_runtime(self) -> None:
+        ray = self._ray
+        if ray.is_initialized():
+            return
+        env = {"env_vars": {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
+        if os.environ.get("RAY_ADDRESS"):
+            ray.init(address=os.environ["RAY_ADDRESS"], runtime_env=env, log_to_driver=False)
+        else:
+            ray.init(num_cpus=self.workers, include_dashboard=False, runtime_env=env, log_to_driver=False)
+        self._started = True
+
+    def run(self, tasks: list[EpisodeTask], on_progress: ProgressFn | None = None) -> Iterator[EpisodeOutcome]:
+        if not tasks:
+            return
+        self._ensure_runtime()
+        ray = self._ray
+        remote = ray.remote(num_cpus=1, max_retries=0)(execute)
+        queued = list(tasks)
+        in_flight: list[Any] = []
+        while queued or in_flight:
+            while queued and len(in_flight) < self.workers:
+                in_flight.append(remote.remote(queued.pop(0)))
+            done, in_flight = ray.wait(in_flight, num_returns=1)
+            try:
+                yield ray.get(done[0])
+            except ray.exceptions.RayTaskError as exc:
+                cause = getattr(exc, "cause", None)
+                raise (cause if isinstance(cause, BaseException) else exc) from None
+
+    def close(self) -> None:
+        if self._started and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._started = False
+
+
+def make_executor(name: str, workers: int | None = None) -> LocalExecutor | ProcessExecutor | RayExecutor:
+    """The executor called ``name`` with ``workers`` parallel episodes (default: CPU count)."""
+    if name not in EXECUTORS:
+        raise UsageError(f"choose from {', '.join(EXECUTORS)}", field="--executor", value=name)
+    if workers is None:
+        workers = 1 if name == "local" else max(1, os.cpu_count() or 1)
+    if workers < 1:
+        raise UsageError("must be at least 1", field="--workers", value=workers)
+    return {"local": LocalExecutor, "process": ProcessExecutor, "ray": RayExecutor}[name](workers)

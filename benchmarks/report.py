@@ -1,0 +1,256 @@
+"""``report.md`` and PNG plots for a finished run (matplotlib, headless Agg backend).
+
+Generic plots come from the standard episode artifacts:
+
+* ``floorplan.json`` + ``groundtruth.tum`` (+ ``experience_map.json``, ``trajectory.tum``,
+  ``odometry.tum``): the experience map (or the estimated path) over the ground-truth floor
+  plan, aligned to ground truth by a similarity transform;
+* ``groundtruth.tum`` + ``trajectory.tum`` / ``odometry.tum``: position error over time.
+
+Per-task plots are delegated to the episode kind's ``plot`` function.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.fileio import save_figure_atomic, write_text_atomic
+from benchmarks.runner import episode_dir
+from benchmarks.scenario import Scenario
+from benchmarks.trajectory import Trajectory, aligned_errors, apply, associate, read_tum, similarity_align
+
+MAX_MAP_PLOTS = 2  # experience-map figures per run (the first seeds)
+MAX_ERROR_LINES = 8
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_report(results: dict[str, Any], out_dir: str | Path, scenario: Scenario) -> tuple[Path, list[Path]]:
+    """Draw the plots into ``out_dir/plots`` and write ``out_dir/report.md``; return their paths."""
+    out_dir = Path(out_dir)
+    plot_dir = out_dir / "plots"
+    plots = make_plots(results, out_dir, scenario, plot_dir)
+    text = render_markdown(results, scenario, [p.relative_to(out_dir) for p in plots])
+    return write_text_atomic(out_dir / "report.md", text), plots
+
+
+# -- plots --------------------------------------------------------------------------
+
+def make_plots(results: dict[str, Any], out_dir: Path, scenario: Scenario, plot_dir: Path) -> list[Path]:
+    plots: list[Path] = []
+    seeds = results["seeds"]
+    for seed in seeds[:MAX_MAP_PLOTS]:
+        path = plot_map(episode_dir(out_dir, seed), plot_dir / f"map_seed-{seed:04d}.png", f"{scenario.name} seed {seed}")
+        if path is not None:
+            plots.append(path)
+    path = plot_trajectory_error([episode_dir(out_dir, s) for s in seeds[:MAX_ERROR_LINES]], seeds[:MAX_ERROR_LINES],
+                                 plot_dir / "trajectory_error.png", scenario.name)
+    if path is not None:
+        plots.append(path)
+    from benchmarks import registry
+
+    kind = registry.kind(scenario.kind)
+    if kind.plot is not None:
+        records = [dict(e, dir=episode_dir(out_dir, e["seed"])) for e in results["episodes"]]
+        plots.extend(kind.plot(records, scenario, plot_dir))
+    return plots
+
+
+def _optional_tum(folder: Path, name: str) -> Trajectory | None:
+    path = folder / name
+    return read_tum(path) if path.is_file() else None
+
+
+def plot_map(folder: Path, path: Path, title: str) -> Path | None:
+    """Experience map (or estimated path) over the floor plan, aligned to ground truth."""
+    truth = _optional_tum(folder, "groundtruth.tum")
+    if truth is None or len(truth.t) == 0:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 6))
+    floor = folder / "floorplan.json"
+    if floor.is_file():
+        from sim.floorplan import load_floorplan
+
+        draw_floorplan(ax, load_floorplan(floor, validate=False))
+    ax.plot(truth.xy[:, 0], truth.xy[:, 1], color="0.55", lw=1.0, label="ground truth")
+    estimate = _optional_tum(folder, "trajectory.tum")
+    odometry = _optional_tum(folder, "odometry.tum")
+    if odometry is not None and len(odometry.t):
+        _, xy = _aligned(truth, odometry)
+        ax.plot(xy[:, 0], xy[:, 1], color="tab:orange", lw=0.8, ls="--", label="dead reckoning (aligned)")
+    emap = folder / "experience_map.json"
+    if estimate is not None and len(estimate.t):
+        transform, xy = _aligned(truth, estimate)
+        if emap.is_file():
+            nodes, links = read_experience_map(emap)
+            if len(nodes):
+                placed = apply(*transform, nodes)
+                if len(links):
+                    segs = placed[links]
+                    from matplotlib.collections import LineCollection
+
+                    ax.add_collection(LineCollection(segs, colors="tab:blue", linewidths=0.6, alpha=0.7))
+                ax.scatter(placed[:, 0], placed[:, 1], s=6, color="tab:blue", zorder=3, label=f"experience map ({len(nodes)} experiences)")
+        else:
+            ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.0, label="estimate (aligned)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=7)
+    save_figure_atomic(fig, path)
+    plt.close(fig)
+    return path
+
+
+def _aligned(truth: Trajectory, estimate: Trajectory) -> tuple[tuple, np.ndarray]:
+    i_ref, i_est = associate(truth, estimate)
+    transform = similarity_align(estimate.xy[i_est], truth.xy[i_ref])
+    return transform, apply(*transform, estimate.xy)
+
+
+def read_experience_map(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Node positions (N, 2) and link index pairs (M, 2) from an ``experience_map.json``."""
+    data = json.loads(path.read_text(encoding="utf-8"))
+    nodes = data.get("experiences", data.get("nodes", []))
+    ids = {node.get("id", i): i for i, node in enumerate(nodes)}
+    xy = np.array([[node["x"], node["y"]] for node in nodes], dtype=float).reshape(-1, 2)
+    pairs = []
+    for link in data.get("links", []):
+        a = link.get("from", link.get("source"))
+        b = link.get("to", link.get("target"))
+        if a in ids and b in ids:
+            pairs.append((ids[a], ids[b]))
+    return xy, np.array(pairs, dtype=int).reshape(-1, 2)
+
+
+def draw_floorplan(ax: Any, plan: Any) -> None:
+    """Rooms as light polygons with their names, walls as dark thick lines, open doors as gaps drawn light."""
+    from matplotlib.patches import Polygon
+
+    palette = {"room": "#f1ede4", "corridor": "#e4ecf1", "open_plan": "#eef1e4", "kitchen": "#f1e4e4", "lab": "#ebe4f1"}
+    for room in plan.rooms:
+        ax.add_patch(Polygon(room.vertices, closed=True, facecolor=palette.get(room.kind, "#eeeeee"), edgecolor="none", zorder=0))
+        cx, cy = room.centroid
+        ax.text(cx, cy, room.name, fontsize=6, color="0.4", ha="center", va="center", zorder=1)
+    for wall in plan.walls:
+        ax.plot([wall.start[0], wall.end[0]], [wall.start[1], wall.end[1]], color="0.15",
+                lw=max(1.0, 10 * wall.thickness), solid_capstyle="butt", zorder=2)
+    for place in plan.places:
+        ax.plot(place.x, place.y, marker="*", color="tab:red", ms=6, zorder=4)
+    ax.autoscale_view()
+
+
+def plot_trajectory_error(folders: list[Path], seeds: list[int], path: Path, title: str) -> Path | None:
+    """Position error over time of the map (solid) and dead reckoning (dashed), after alignment."""
+    series = []
+    for folder, seed in zip(folders, seeds):
+        truth = _optional_tum(folder, "groundtruth.tum")
+        if truth is None:
+            continue
+        for name, style in (("trajectory.tum", "-"), ("odometry.tum", "--")):
+            estimate = _optional_tum(folder, name)
+            if estimate is not None and len(estimate.t) > 1:
+                t, err = aligned_errors(truth, estimate)
+                series.append((seed, name, style, t, err))
+    if not series:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    colours = {seed: f"C{i % 10}" for i, seed in enumerate(seeds)}
+    for seed, name, style, t, err in series:
+        label = f"seed {seed} {'map' if name == 'trajectory.tum' else 'odometry'} (RMSE {math.sqrt(float(np.mean(err ** 2))):.2f} m)"
+        ax.plot(t, err, ls=style, color=colours[seed], lw=1.0, label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("position error (m)")
+    ax.set_title(f"{title}: trajectory error after similarity alignment")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    save_figure_atomic(fig, path)
+    plt.close(fig)
+    return path
+
+
+# -- markdown -----------------------------------------------------------------------
+
+def _fmt(x: Any) -> str:
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        return f"{x:.4g}" if math.isfinite(x) else str(x)
+    return str(x)
+
+
+def _table(header: list[str], rows: list[list[Any]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
+    return lines + [""]
+
+
+def render_markdown(results: dict[str, Any], scenario: Scenario, plots: list[Path]) -> str:
+    """The report text: setup, metrics, thresholds, our figures beside the paper's, episodes, plots."""
+    agg = results["aggregate"]
+    verdict = "PASS" if agg["passed"] else "FAIL"
+    title = f"{scenario.name}{' (quick)' if scenario.is_quick else ''}"
+    lines = [f"# {title}: {verdict}", "", scenario.description, ""]
+    setup = [["kind", scenario.kind], ["seeds", ", ".join(map(str, results["seeds"]))]]
+    for key in ("world", "route", "duration_s", "preset", "odometry_noise", "sensors", "task", "params"):
+        value = getattr(scenario, key)
+        if value not in (None, {}, ""):
+            setup.append([key, f"`{json.dumps(value, sort_keys=True)}`" if isinstance(value, (dict, list)) else value])
+    versions = ", ".join(f"{k} {v}" for k, v in results["versions"].items())
+    setup.append(["software", versions])
+    lines += ["## Setup", ""] + _table(["", ""], setup)
+
+    rows = []
+    for name, stats in agg["metrics"].items():
+        spec = scenario.metric(name)
+        rows.append([f"`{name}`", stats["mean"], stats["std"], stats["min"], stats["max"], spec.unit, spec.better])
+    lines += ["## Metrics (over episodes)", ""] + _table(["metric", "mean", "std", "min", "max", "unit", "better"], rows)
+
+    if agg["thresholds"]:
+        rows = []
+        for t in agg["thresholds"]:
+            failed = ", ".join(map(str, t.get("failed_seeds", []))) or "-"
+            worst = f"{_fmt(t['value'])} vs {_fmt(t['bound'])}"
+            if "worst_seed" in t:
+                worst += f" (seed {t['worst_seed']})"
+            rows.append([f"`{t['label']}`", "PASS" if t["passed"] else "**FAIL**", worst, failed])
+        lines += ["## Ground-truth thresholds", ""] + _table(["threshold", "result", "closest (value vs bound)", "failing seeds"], rows)
+
+    if scenario.paper:
+        rows = []
+        for fig in scenario.paper:
+            ours = "-"
+            if fig.metric is not None and fig.metric in agg["metrics"]:
+                stats = agg["metrics"][fig.metric]
+                ours = f"{_fmt(stats['mean'])}" + (f" +- {_fmt(stats['std'])}" if stats["n"] > 1 else "")
+            rows.append([fig.label, fig.paper, ours, fig.note])
+        lines += ["## Beside the paper", ""]
+        if scenario.paper_source:
+            lines += [f"Source: {scenario.paper_source}", ""]
+        lines += _table(["figure", "paper", "ours", "note"], rows)
+
+    names = list(agg["metrics"])
+    rows = [[e["seed"], *[e["metrics"][n] for n in names], e["wall_s"]] for e in results["episodes"]]
+    lines += ["## Episodes", ""] + _table(["seed", *[f"`{n}`" for n in names], "wall s"], rows)
+
+    if plots:
+        lines += ["## Plots", ""]
+        lines += [f"![{p.stem}]({p.as_posix()})" for p in plots] + [""]
+    return "\n".join(lines)
