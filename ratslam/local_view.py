@@ -1,0 +1,461 @@
+"""Local view cells: recognise the current camera view among stored templates.
+
+Three matchers, chosen by :attr:`LocalViewConfig.matcher`:
+
+``"sad"``
+    Low-resolution (24x18 by default), patch-normalised grayscale templates compared by
+    the mean absolute difference over a range of horizontal shifts (RatChat paper,
+    OpenRatSLAM's ``local_view_match``). Activation follows the RatChat inverse-distance
+    rule. All templates are matched at once: a BLAS prefilter ranks every template and
+    shift by squared distance, then the exact SAD decides among the best
+    ``prefilter_candidates`` (``0`` = exhaustive exact search).
+``"fft"``
+    Panoramic row-wise cross-correlation in the Fourier domain (overview paper eqs. 9-11)
+    against the stored spectra of all templates at once; the peak gives the match quality
+    ``m`` and the relative rotation (sub-pixel). Activation ``max(m, 0)`` (eq. 11).
+``"scanline"``
+    Scanline intensity profiles (column means, normalised) compared by mean absolute
+    difference over shifts: the camera-only outdoor matcher of the suburb experiment.
+
+A new template (and cell) is learnt whenever nothing matches within the threshold.
+
+Angle convention: image column ``x`` grows to the right and, for panoramas, column 0 is
+the most counter-clockwise azimuth. If the robot has turned counter-clockwise by ``a``
+since the template was stored, the scene appears shifted right, and
+``relative_angle = +a`` (radians, in (-pi, pi]); so current heading = template heading +
+relative_angle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ratslam import image_ops
+from ratslam.errors import ConfigError, StateFileError
+
+MATCHERS = ("sad", "fft", "scanline")
+STATE_VERSION = 1
+_CHUNK_ELEMENTS = 1 << 21  # bound on temporaries in exhaustive exact matching
+
+
+@dataclass(frozen=True)
+class LocalViewConfig:
+    """Every local-view parameter and its default (presets override these, nothing else does).
+
+    Sizes and shifts are in template pixels (for ``scanline``: profile columns).
+    """
+
+    matcher: str = "sad"
+    #: template size after crop and box-average downsampling (RatChat: 24x18)
+    template_width: int = 24
+    template_height: int = 18  # unused by "scanline" (a profile has one row)
+    #: image region used, as fractions (left, right, top, bottom)
+    crop: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 1.0)
+    #: horizontal field of view of the full (uncropped) image; panoramas are 360
+    fov_deg: float = 60.0
+    #: sad/scanline: compare circularly over the full width (panoramic images); fft always is
+    panoramic: bool = False
+    #: largest horizontal shift tried, and its step (non-panoramic); panoramic tries 0..W-1 by step
+    shift_max: int = 4
+    shift_step: int = 1
+    #: global normalisation target mean (clip(v * N / mean, 0, 1)); 0 turns it off
+    global_normalisation: float = 0.0
+    #: patch normalisation window radius k ((2k+1)^2 window); 0 turns it off (sad, fft)
+    patch_radius: int = 2
+    #: sad: new template when the best mean absolute difference exceeds this
+    sad_threshold: float = 0.10
+    #: scanline: new template when the best mean absolute profile difference exceeds this
+    scanline_threshold: float = 0.05
+    #: fft: new template when the best correlation m (eq. 10) is below this (m_min)
+    fft_threshold: float = 0.6
+    #: sad/scanline inverse-distance activation a = s / (s + error); s is this scale
+    activation_scale: float = 0.05
+    #: sad/scanline: exact SAD on this many best-ranked templates; 0 = exhaustive
+    prefilter_candidates: int = 256
+    #: refine the best shift to sub-pixel (V fit for SAD, parabola for correlation)
+    subpixel: bool = True
+    #: template slots allocated up front (the store doubles when full)
+    initial_capacity: int = 1024
+
+    def __post_init__(self) -> None:
+        if self.matcher not in MATCHERS:
+            raise ConfigError(f"must be one of {MATCHERS}", field="matcher", value=self.matcher)
+        for name, low in (("template_width", 2), ("template_height", 1), ("shift_step", 1),
+                          ("initial_capacity", 1)):
+            _check_int(self, name, low)
+        for name in ("shift_max", "patch_radius", "prefilter_candidates"):
+            _check_int(self, name, 0)
+        object.__setattr__(self, "crop", image_ops.validate_crop(self.crop, "crop"))
+        _check_float(self, "fov_deg", 0.0, 360.0, low_open=True)
+        _check_float(self, "global_normalisation", 0.0, 1.0)
+        _check_float(self, "sad_threshold", 0.0, 1.0, low_open=True)
+        _check_float(self, "scanline_threshold", 0.0, math.inf, low_open=True)
+        _check_float(self, "fft_threshold", -1.0, 1.0)
+        _check_float(self, "activation_scale", 0.0, math.inf, low_open=True)
+        if not isinstance(self.panoramic, bool):
+            raise ConfigError("must be true or false", field="panoramic", value=self.panoramic)
+        if not isinstance(self.subpixel, bool):
+            raise ConfigError("must be true or false", field="subpixel", value=self.subpixel)
+        if self.matcher != "fft" and not self.panoramic and 2 * self.shift_max >= self.template_width:
+            raise ConfigError(f"2 * shift_max must be below template_width={self.template_width}",
+                              field="shift_max", value=self.shift_max)
+        if (self.matcher == "fft" or self.panoramic) and self.crop[:2] != (0.0, 1.0):
+            raise ConfigError("a panorama must keep its full width (left 0, right 1)",
+                              field="crop", value=self.crop)
+
+    @property
+    def is_panoramic(self) -> bool:
+        """Whether views wrap horizontally (fft always, sad/scanline when ``panoramic``)."""
+        return self.matcher == "fft" or self.panoramic
+
+    @property
+    def template_shape(self) -> tuple[int, int]:
+        """(rows, columns) of a stored template."""
+        rows = 1 if self.matcher == "scanline" else self.template_height
+        return rows, self.template_width
+
+    @property
+    def radians_per_column(self) -> float:
+        """Rotation that moves the view by one template column."""
+        if self.is_panoramic:
+            return 2.0 * math.pi / self.template_width
+        span = self.crop[1] - self.crop[0]
+        return math.radians(self.fov_deg) * span / self.template_width
+
+
+def _check_int(cfg: object, name: str, low: int) -> None:
+    value = getattr(cfg, name)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ConfigError(f"must be an integer >= {low}", field=name, value=value)
+    object.__setattr__(cfg, name, int(value))
+
+
+def _check_float(cfg: object, name: str, low: float, high: float, low_open: bool = False) -> None:
+    value = getattr(cfg, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError("must be a number", field=name, value=value)
+    value = float(value)
+    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ConfigError(f"must be in {bracket}{low}, {high}]", field=name, value=value)
+    object.__setattr__(cfg, name, value)
+
+
+@dataclass(frozen=True)
+class ViewMatch:
+    """What the local view cells report for one image.
+
+    ``template_id``: the active template (a new one when ``is_new``).
+    ``relative_angle``: radians the robot has turned counter-clockwise since the
+    template was seen (0 for a new template).
+    ``error``: distance to the best previously stored template, before any learning
+    (mean absolute difference for sad/scanline, ``1 - m`` for fft; ``inf`` when no
+    template existed). ``activation``: the active cell's level in [0, 1] (1 for a new one).
+    ``shift``: the best column shift in template pixels (sub-pixel), ``score``: the
+    matcher's raw quality (m for fft, the error for sad/scanline), ``n_compared``: how
+    many templates were compared exactly.
+    """
+
+    template_id: int
+    is_new: bool
+    relative_angle: float
+    error: float
+    activation: float
+    shift: float = 0.0
+    score: float = math.nan
+    n_compared: int = 0
+
+
+class _GrowingStore:
+    """A preallocated float array whose first axis grows by doubling (amortised O(1) append)."""
+
+    def __init__(self, item_shape: tuple[int, ...], capacity: int, dtype: type = np.float32,
+                 axis: int = 0) -> None:
+        self.axis = axis
+        shape = list(item_shape)
+        shape.insert(axis, capacity)
+        self.buffer = np.zeros(shape, dtype=dtype)
+        self.size = 0
+
+    def append(self, item: np.ndarray) -> None:
+        if self.size == self.buffer.shape[self.axis]:
+            pad = [(0, 0)] * self.buffer.ndim
+            pad[self.axis] = (0, self.buffer.shape[self.axis])
+            self.buffer = np.pad(self.buffer, pad)
+        index = [slice(None)] * self.buffer.ndim
+        index[self.axis] = self.size
+        self.buffer[tuple(index)] = item
+        self.size += 1
+
+    def view(self) -> np.ndarray:
+        index = [slice(None)] * self.buffer.ndim
+        index[self.axis] = slice(0, self.size)
+        return self.buffer[tuple(index)]
+
+
+class _ShiftSADEngine:
+    """Mean absolute difference over horizontal shifts against all templates at once.
+
+    Templates are compared on columns ``[S, W - S)`` (all columns when panoramic) with the
+    view's columns shifted by ``d``: ``template[:, x]`` against ``view[:, x + d]``, so a
+    view that is the template moved right by ``d`` pixels matches at shift ``d``.
+    """
+
+    def __init__(self, config: LocalViewConfig) -> None:
+        rows, width = config.template_shape
+        self.config = config
+        if config.is_panoramic:
+            shifts = np.arange(0, width, config.shift_step)
+            shifts = np.where(shifts > width // 2, shifts - width, shifts)
+            self.shifts = np.sort(shifts)
+            cols = np.arange(width)
+        else:
+            s = config.shift_max
+            self.shifts = np.arange(-s, s + 1, config.shift_step)
+            cols = np.arange(s, width - s)
+        self.region_cols = cols
+        self.view_cols = (cols[None, :] + self.shifts[:, None]) % width  # (D, Wc)
+        self.region_size = rows * cols.size
+        # scanline profiles are compared at mean 1 over the compared columns, so that a pure
+        # shift (content entering and leaving the window) leaves no residual
+        self.normalise = config.matcher == "scanline"
+        self.regions = _GrowingStore((self.region_size,), config.initial_capacity)
+        self.norms = _GrowingStore((), config.initial_capacity, dtype=np.float64)
+
+    def add(self, template: np.ndarray) -> None:
+        region = np.ascontiguousarray(template[:, self.region_cols], dtype=np.float32).reshape(-1)
+        if self.normalise:
+            region = region / np.float32(max(float(region.mean()), 1e-12))
+        self.regions.append(region)
+        self.norms.append(float(np.dot(region.astype(np.float64), region)))
+
+    def match(self, view: np.ndarray) -> tuple[int, float, float, int]:
+        """Return (template index, sub-pixel shift, mean abs error, templates compared)."""
+        variants = view[:, self.view_cols]  # (rows, D, Wc)
+        variants = np.ascontiguousarray(variants.transpose(1, 0, 2)).reshape(len(self.shifts), -1)
+        if self.normalise:
+            variants /= np.maximum(variants.mean(axis=1, keepdims=True), np.float32(1e-12))
+        regions = self.regions.view()
+        n = regions.shape[0]
+        k = self.config.prefilter_candidates
+        if 0 < k < n:
+            cross = regions @ variants.T  # (N, D) on BLAS
+            dist2 = self.norms.view()[:, None] - 2.0 * cross  # + |v|^2, constant per shift
+            dist2 += (variants.astype(np.float64) ** 2).sum(axis=1)[None, :]
+            candidates = np.sort(np.argpartition(dist2.min(axis=1), k - 1)[:k])
+        else:
+            candidates = np.arange(n)
+        errors = self._exact(regions, candidates, variants)  # (C, D)
+        best_per_template = errors.min(axis=1)
+        row = int(np.argmin(best_per_template))  # first minimum: lowest template id
+        curve = errors[row]
+        ties = np.flatnonzero(curve == curve[np.argmin(curve)])
+        j = int(ties[np.argmin(np.abs(self.shifts[ties]))])  # ties favour the smallest turn
+        shift = float(self.shifts[j])
+        if self.config.subpixel:
+            shift += self._v_fit(curve, j)
+        return int(candidates[row]), shift, float(curve[j]), int(candidates.size)
+
+    def _exact(self, regions: np.ndarray, candidates: np.ndarray, variants: np.ndarray) -> np.ndarray:
+        per = max(1, _CHUNK_ELEMENTS // (variants.size or 1))
+        out = np.empty((candidates.size, variants.shape[0]), dtype=np.float64)
+        for start in range(0, candidates.size, per):
+            chunk = regions[candidates[start:start + per]]
+            diff = np.abs(chunk[:, None, :] - variants[None, :, :])
+            out[start:start + per] = diff.sum(axis=2, dtype=np.float64)
+        out /= self.region_size
+        return out
+
+    def _v_fit(self, curve: np.ndarray, j: int) -> float:
+        """Sub-pixel offset of a V-shaped (absolute-difference) minimum from its neighbours."""
+        step = self.config.shift_step
+        d = len(self.shifts)
+        if self.config.is_panoramic and d * step == self.config.template_width:
+            left, right = curve[(j - 1) % d], curve[(j + 1) % d]
+        elif 0 < j < d - 1:
+            left, right = curve[j - 1], curve[j + 1]
+        else:
+            return 0.0
+        centre = curve[j]
+        rise = max(left - centre, right - centre)
+        if rise <= 1e-12 or centre <= 1e-9 * rise:  # an exact match needs no refinement
+            return 0.0
+        return float(np.clip(0.5 * (left - right) / rise, -0.5, 0.5)) * step
+
+
+class _FFTEngine:
+    """Row-wise circular cross-correlation of panoramas via stored spectra (eqs. 9-10).
+
+    Each template is made zero-mean per row and unit-norm overall, so the correlation
+    ``c(s) = sum_y sum_x t_y[x] i_y[x + s]`` is a correlation coefficient in [-1, 1] and
+    peaks at ``s = d`` for a view that is the template rolled right by ``d`` columns.
+    The conjugate spectra are stored as (frequency, template, row) so that one batched
+    matrix-vector product per frequency sums the rows for all templates at once.
+    """
+
+    def __init__(self, config: LocalViewConfig) -> None:
+        rows, width = config.template_shape
+        self.config = config
+        self.width = width
+        self.spectra = _GrowingStore((width // 2 + 1, rows), config.initial_capacity,
+                                     dtype=np.complex64, axis=1)
+
+    def _spectrum(self, image: np.ndarray) -> np.ndarray:
+        centred = image.astype(np.float64) - image.mean(axis=1, keepdims=True)
+        norm = math.sqrt(float((centred * centred).sum()))
+        if norm > 1e-12:
+            centred /= norm
+        return np.fft.rfft(centred, axis=1).T  # (K, rows)
+
+    def add(self, template: np.ndarray) -> None:
+        self.spectra.append(np.conj(self._spectrum(template)).astype(np.complex64))
+
+    def match(self, view: np.ndarray) -> tuple[int, float, float, int]:
+        """Return (template index, sub-pixel shift, match quality m, templates compared)."""
+        spectrum = self._spectrum(view).astype(np.complex64)  # (K, rows)
+        stored = self.spectra.view()  # (K, N, rows)
+        products = np.matmul(stored, spectrum[:, :, None])[:, :, 0]  # (K, N)
+        correlation = np.fft.irfft(products, n=self.width, axis=0)  # (W, N)
+        peaks = correlation.max(axis=0)
+        best = int(np.argmax(peaks))
+        curve = correlation[:, best]
+        j = int(np.argmax(curve))
+        shift = float(j if j <= self.width // 2 else j - self.width)
+        if self.config.subpixel:
+            left, centre, right = curve[(j - 1) % self.width], curve[j], curve[(j + 1) % self.width]
+            denom = left - 2.0 * centre + right
+            if denom < -1e-12:
+                shift += float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+        return best, shift, float(peaks[best]), stored.shape[1]
+
+
+class LocalViewCells:
+    """The growing set of view templates and the cell each one drives.
+
+    Feed every camera image to :meth:`on_image`; it returns the active template (learning
+    a new one when nothing matches). State can be saved with :meth:`state_dict` and
+    restored with :meth:`load_state_dict`; a restored instance gives exactly the outputs
+    the original would have given.
+    """
+
+    def __init__(self, config: LocalViewConfig) -> None:
+        if not isinstance(config, LocalViewConfig):
+            raise ConfigError("must be a LocalViewConfig", field="config", value=type(config).__name__)
+        self.config = config
+        self._reset()
+
+    def _reset(self) -> None:
+        config = self.config
+        self._templates = _GrowingStore(config.template_shape, config.initial_capacity)
+        self._engine = _FFTEngine(config) if config.matcher == "fft" else _ShiftSADEngine(config)
+
+    @property
+    def n_templates(self) -> int:
+        """Number of stored templates (and local view cells)."""
+        return self._templates.size
+
+    @property
+    def templates(self) -> np.ndarray:
+        """Read-only (N, rows, columns) view of the stored templates."""
+        view = self._templates.view()
+        view.flags.writeable = False
+        return view
+
+    def bytes_per_template(self) -> int:
+        """Memory one template occupies in all stores (template, matcher arrays)."""
+        rows, width = self.config.template_shape
+        size = rows * width * 4
+        if self.config.matcher == "fft":
+            size += (width // 2 + 1) * rows * 8
+        else:
+            size += self._engine.region_size * 4 + 8
+        return size
+
+    def preprocess(self, image: np.ndarray) -> np.ndarray:
+        """Turn a camera image into a template-shaped float32 array (see the module doc)."""
+        cfg = self.config
+        gray = image_ops.crop_fraction(image_ops.to_gray(image), cfg.crop)
+        if cfg.matcher == "scanline":
+            return image_ops.column_profile(gray, cfg.template_width, normalise=False)[None, :]
+        small = image_ops.box_downsample(gray, cfg.template_width, cfg.template_height)
+        if cfg.global_normalisation > 0.0:
+            small = image_ops.global_normalise(small, cfg.global_normalisation)
+        if cfg.patch_radius > 0:
+            small = image_ops.patch_normalise(small, cfg.patch_radius, wrap_columns=cfg.is_panoramic)
+        return np.ascontiguousarray(small, dtype=np.float32)
+
+    def on_image(self, image: np.ndarray) -> ViewMatch:
+        """Match one camera image (uint8/uint16/float, gray or RGB) and learn it if novel."""
+        view = self.preprocess(image)
+        if self.n_templates == 0:
+            return self._learn(view, error=math.inf, score=math.nan, n_compared=0)
+        index, shift, score, n_compared = self._engine.match(view)
+        cfg = self.config
+        if cfg.matcher == "fft":
+            error = 1.0 - score
+            matched = score >= cfg.fft_threshold
+            activation = max(score, 0.0)
+        else:
+            error = score
+            threshold = cfg.sad_threshold if cfg.matcher == "sad" else cfg.scanline_threshold
+            matched = error <= threshold
+            activation = cfg.activation_scale / (cfg.activation_scale + error)
+        if not matched:
+            return self._learn(view, error=error, score=score, n_compared=n_compared)
+        angle = _wrap_angle(shift * cfg.radians_per_column)
+        return ViewMatch(template_id=index, is_new=False, relative_angle=angle, error=error,
+                         activation=float(min(activation, 1.0)), shift=shift, score=score,
+                         n_compared=n_compared)
+
+    def _learn(self, view: np.ndarray, error: float, score: float, n_compared: int) -> ViewMatch:
+        self._templates.append(view)
+        self._engine.add(view)
+        return ViewMatch(template_id=self.n_templates - 1, is_new=True, relative_angle=0.0,
+                         error=float(error), activation=1.0, shift=0.0, score=float(score),
+                         n_compared=n_compared)
+
+    def state_dict(self) -> dict:
+        """Everything needed to resume: numpy arrays and scalars only."""
+        rows, width = self.config.template_shape
+        return {
+            "version": np.int64(STATE_VERSION),
+            "matcher": np.array(self.config.matcher),
+            "template_shape": np.array([rows, width], dtype=np.int64),
+            "templates": self._templates.view().copy(),
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        """Restore a :meth:`state_dict`; derived arrays (regions, spectra) are rebuilt exactly."""
+        for key in ("version", "matcher", "template_shape", "templates"):
+            if key not in d:
+                raise StateFileError("missing from the local view state", field=f"local_view.{key}")
+        version = int(np.asarray(d["version"]))
+        if version != STATE_VERSION:
+            raise StateFileError(f"unsupported version (this code reads {STATE_VERSION})",
+                                 field="local_view.version", value=version)
+        matcher = str(np.asarray(d["matcher"]))
+        if matcher != self.config.matcher:
+            raise StateFileError(f"saved with another matcher than the configured {self.config.matcher!r}",
+                                 field="local_view.matcher", value=matcher)
+        shape = tuple(int(v) for v in np.asarray(d["template_shape"]).reshape(-1))
+        templates = np.asarray(d["templates"])
+        if shape != self.config.template_shape or templates.ndim != 3 or templates.shape[1:] != shape:
+            raise StateFileError(f"templates do not have the configured shape {self.config.template_shape}",
+                                 field="local_view.templates.shape", value=tuple(templates.shape))
+        if not np.issubdtype(templates.dtype, np.floating) or not np.isfinite(templates).all():
+            raise StateFileError("templates must be finite floats", field="local_view.templates",
+                                 value=str(templates.dtype))
+        self._reset()
+        for template in templates.astype(np.float32):
+            self._templates.append(template)
+            self._engine.add(template)
+
+
+def _wrap_angle(angle: float) -> float:
+    """Wrap to (-pi, pi]."""
+    wrapped = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped

@@ -1,0 +1,188 @@
+"""Visual odometry from scanline intensity profiles (overview paper, suburb experiment).
+
+Two image regions give two column-mean profiles per frame. Rotation is the shift that
+best aligns the rotation-region profile with the previous frame's
+(``omega = shift * radians_per_column / dt``); translation is the residual mean absolute
+difference of the translation-region profile once its best shift is removed, scaled and
+clipped (``v = min(residual * vtrans_scaling / dt, vtrans_max)``), as OpenRatSLAM does.
+
+Unlike OpenRatSLAM, every shift is scored on the same number of columns (its
+variable-overlap mean favours large shifts), shifts are refined to sub-pixel, and the real
+``dt`` is used instead of a fixed camera rate. Sign convention as in
+:mod:`ratslam.local_view`: a counter-clockwise turn moves the scene right and gives
+positive ``omega``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ratslam import image_ops
+from ratslam.errors import ConfigError, InputError, StateFileError
+
+STATE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class VisualOdometryConfig:
+    """Every visual-odometry parameter and its default (presets override these)."""
+
+    #: horizontal field of view of the full image (OpenRatSLAM St Lucia: 53)
+    fov_deg: float = 60.0
+    #: region (left, right, top, bottom fractions) whose profile gives rotation
+    rotation_region: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.5)
+    #: region whose profile gives translation
+    translation_region: tuple[float, float, float, float] = (0.0, 1.0, 0.5, 1.0)
+    #: profile columns (area-averaged); None keeps one value per image column
+    profile_width: int | None = None
+    #: largest shift tried, in profile columns (OpenRatSLAM: 40 image columns)
+    max_shift: int = 40
+    #: metres per frame per unit of residual profile difference (OpenRatSLAM's
+    #: vtrans_scaling 1000 at 10 Hz is 100 here, since v is divided by dt)
+    vtrans_scaling: float = 100.0
+    #: largest speed reported, m/s
+    vtrans_max: float = 20.0
+    #: refine the best shift to sub-pixel with a V fit of the SAD curve
+    subpixel: bool = True
+
+    def __post_init__(self) -> None:
+        fov = self.fov_deg
+        if isinstance(fov, bool) or not isinstance(fov, (int, float)) or not (0.0 < float(fov) <= 360.0):
+            raise ConfigError("must be in (0, 360]", field="fov_deg", value=fov)
+        object.__setattr__(self, "fov_deg", float(fov))
+        for name in ("rotation_region", "translation_region"):
+            object.__setattr__(self, name, image_ops.validate_crop(getattr(self, name), name))
+        width = self.profile_width
+        if width is not None and (isinstance(width, bool) or not isinstance(width, int) or width < 3):
+            raise ConfigError("must be None or an integer >= 3", field="profile_width", value=width)
+        shift = self.max_shift
+        if isinstance(shift, bool) or not isinstance(shift, int) or shift < 1:
+            raise ConfigError("must be an integer >= 1", field="max_shift", value=shift)
+        if width is not None and 2 * shift >= width:
+            raise ConfigError(f"2 * max_shift must be below profile_width={width}",
+                              field="max_shift", value=shift)
+        for name in ("vtrans_scaling", "vtrans_max"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < 0:
+                raise ConfigError("must be a finite number >= 0", field=name, value=value)
+            object.__setattr__(self, name, float(value))
+        if not isinstance(self.subpixel, bool):
+            raise ConfigError("must be true or false", field="subpixel", value=self.subpixel)
+
+
+class VisualOdometry:
+    """Speed and turn rate from consecutive camera images (no wheel odometry needed)."""
+
+    def __init__(self, config: VisualOdometryConfig) -> None:
+        if not isinstance(config, VisualOdometryConfig):
+            raise ConfigError("must be a VisualOdometryConfig", field="config", value=type(config).__name__)
+        self.config = config
+        self._prev_rotation: np.ndarray | None = None
+        self._prev_translation: np.ndarray | None = None
+        self.last_shift = 0.0  # rotation-profile shift of the latest frame, in profile columns
+        self.last_residual = 0.0  # translation residual of the latest frame
+
+    def profiles(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rotation, translation) column-mean profiles of one image (intensities in [0, 1])."""
+        gray = image_ops.to_gray(image)
+        out = []
+        for region in (self.config.rotation_region, self.config.translation_region):
+            profile = image_ops.column_profile(image_ops.crop_fraction(gray, region),
+                                               self.config.profile_width, normalise=False)
+            if 2 * self.config.max_shift >= profile.size:
+                raise InputError(f"too narrow for max_shift={self.config.max_shift} "
+                                 f"({profile.size} profile columns)", field="image.shape", value=image.shape)
+            out.append(profile)
+        return out[0], out[1]
+
+    def on_image(self, image: np.ndarray, dt: float) -> tuple[float, float]:
+        """Return ``(v, omega)`` (m/s, rad/s) since the previous image; (0, 0) for the first."""
+        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(float(dt)) or float(dt) <= 0.0:
+            raise InputError("must be a finite number > 0", field="dt", value=dt)
+        rotation, translation = self.profiles(image)
+        prev_rotation, prev_translation = self._prev_rotation, self._prev_translation
+        if prev_rotation is not None and (prev_rotation.shape != rotation.shape
+                                          or prev_translation.shape != translation.shape):
+            raise InputError(f"changed size between frames (profiles of {prev_rotation.size} columns before)",
+                             field="image.shape", value=image.shape)
+        self._prev_rotation, self._prev_translation = rotation, translation
+        if prev_rotation is None:
+            self.last_shift, self.last_residual = 0.0, 0.0
+            return 0.0, 0.0
+        shift, _ = best_shift(prev_rotation, rotation, self.config.max_shift, self.config.subpixel)
+        _, residual = best_shift(prev_translation, translation, self.config.max_shift, False)
+        self.last_shift, self.last_residual = shift, residual
+        dt = float(dt)
+        span = self.config.rotation_region[1] - self.config.rotation_region[0]
+        radians_per_column = math.radians(self.config.fov_deg) * span / rotation.size
+        omega = shift * radians_per_column / dt
+        v = min(residual * self.config.vtrans_scaling / dt, self.config.vtrans_max)
+        return float(v), float(omega)
+
+    def state_dict(self) -> dict:
+        """The previous frame's profiles: numpy arrays and scalars only."""
+        has = self._prev_rotation is not None
+        empty = np.zeros(0, dtype=np.float32)
+        return {
+            "version": np.int64(STATE_VERSION),
+            "has_previous": np.bool_(has),
+            "prev_rotation": self._prev_rotation.copy() if has else empty,
+            "prev_translation": self._prev_translation.copy() if has else empty,
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        """Restore a :meth:`state_dict`."""
+        for key in ("version", "has_previous", "prev_rotation", "prev_translation"):
+            if key not in d:
+                raise StateFileError("missing from the visual odometry state", field=f"visual_odometry.{key}")
+        version = int(np.asarray(d["version"]))
+        if version != STATE_VERSION:
+            raise StateFileError(f"unsupported version (this code reads {STATE_VERSION})",
+                                 field="visual_odometry.version", value=version)
+        if not bool(np.asarray(d["has_previous"])):
+            self._prev_rotation = self._prev_translation = None
+            return
+        arrays = []
+        for key in ("prev_rotation", "prev_translation"):
+            a = np.asarray(d[key])
+            if a.ndim != 1 or a.size <= 2 * self.config.max_shift or not np.isfinite(a).all():
+                raise StateFileError("must be a finite 1-D profile wider than 2 * max_shift",
+                                     field=f"visual_odometry.{key}", value=tuple(a.shape))
+            arrays.append(a.astype(np.float32))
+        self._prev_rotation, self._prev_translation = arrays
+
+
+def best_shift(previous: np.ndarray, current: np.ndarray, max_shift: int,
+               subpixel: bool = True, normalise: bool = True) -> tuple[float, float]:
+    """Shift ``d`` minimising mean |previous[x] - current[x + d]| over columns [S, W - S).
+
+    Returns ``(shift, error)``: ``current`` equal to ``previous`` moved right by ``d``
+    columns gives ``shift == d``. Every shift compares the same ``W - 2S`` columns; with
+    ``normalise`` each compared window is scaled to mean 1 first (the paper's profile
+    normalisation, done on the overlap so a pure shift leaves no residual). Ties favour
+    the smallest shift.
+    """
+    width = previous.size
+    shifts = np.arange(-max_shift, max_shift + 1)
+    cols = np.arange(max_shift, width - max_shift)
+    window = current[cols[None, :] + shifts[:, None]].astype(np.float64)  # (D, W - 2S)
+    reference = previous[cols].astype(np.float64)
+    if normalise:
+        window /= np.maximum(window.mean(axis=1, keepdims=True), 1e-12)
+        reference /= max(reference.mean(), 1e-12)
+    errors = np.abs(window - reference[None, :]).mean(axis=1)
+    lowest = errors.min()
+    ties = np.flatnonzero(errors == lowest)
+    j = int(ties[np.argmin(np.abs(shifts[ties]))])
+    shift = float(shifts[j])
+    if subpixel and 0 < j < shifts.size - 1:
+        left, centre, right = errors[j - 1], errors[j], errors[j + 1]
+        rise = max(left - centre, right - centre)
+        if rise > 1e-12 and centre > 1e-9 * rise:  # an exact match needs no refinement
+            shift += float(np.clip(0.5 * (left - right) / rise, -0.5, 0.5))
+    return shift, float(errors[j])

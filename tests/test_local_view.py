@@ -1,0 +1,280 @@
+"""Local view cells: closed-form checks on synthetic images (no simulator needed)."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from ratslam import image_ops
+from ratslam.errors import ConfigError, InputError, StateFileError
+from ratslam.local_view import LocalViewCells, LocalViewConfig
+
+
+def textured(rng: np.random.Generator, shape: tuple[int, int], blur: float = 1.5,
+             wrap: bool = False) -> np.ndarray:
+    """Smooth random texture in [0, 1] (wrapping horizontally for panoramas)."""
+    raw = rng.random(shape)
+    img = ndimage.gaussian_filter(raw, blur, mode=("nearest", "wrap") if wrap else "nearest")
+    return (img - img.min()) / (img.max() - img.min())
+
+
+def noisy(rng: np.random.Generator, img: np.ndarray, sigma: float) -> np.ndarray:
+    return np.clip(img + rng.normal(0.0, sigma, img.shape), 0.0, 1.0)
+
+
+# ---------------------------------------------------------------- image operations
+
+def test_to_gray_converts_dtypes_and_rgb():
+    rgb = np.zeros((4, 5, 3), np.uint8)
+    rgb[..., 1] = 255
+    assert np.allclose(image_ops.to_gray(rgb), 0.587, atol=1e-6)
+    assert np.allclose(image_ops.to_gray(np.full((2, 3), 65535, np.uint16)), 1.0)
+    assert image_ops.to_gray(np.full((2, 3, 1), 0.25)).dtype == np.float32
+
+
+def test_box_downsample_is_exact_area_average():
+    rng = np.random.default_rng(0)
+    img = rng.random((36, 48)).astype(np.float32)
+    small = image_ops.box_downsample(img, 24, 18)
+    assert np.allclose(small, img.reshape(18, 2, 24, 2).mean(axis=(1, 3)), atol=1e-6)
+    # fractional ratio: a constant stays constant and the mean is preserved
+    odd = image_ops.box_downsample(img, 7, 5)
+    assert odd.shape == (5, 7)
+    assert abs(odd.mean() - img.mean()) < 1e-5
+    assert np.allclose(image_ops.box_downsample(np.full((37, 53), 0.3, np.float32), 24, 18), 0.3)
+
+
+def test_patch_normalise_matches_direct_window_zscore():
+    rng = np.random.default_rng(1)
+    img = rng.random((9, 11))
+    out = image_ops.patch_normalise(img, 2)
+    y, x = 4, 5
+    window = img[y - 2:y + 3, x - 2:x + 3]
+    z = (img[y, x] - window.mean()) / window.std()
+    assert out[y, x] == pytest.approx(np.clip((z + 3) / 6, 0, 1), abs=1e-5)
+    corner = img[0:3, 0:3]  # clipped window at the border
+    z0 = (img[0, 0] - corner.mean()) / corner.std()
+    assert out[0, 0] == pytest.approx(np.clip((z0 + 3) / 6, 0, 1), abs=1e-5)
+    assert np.all(image_ops.patch_normalise(np.full((6, 6), 0.7), 2) == 0.5)
+    # wrapped columns: a rolled panorama gives the rolled normalisation
+    wrapped = image_ops.patch_normalise(img, 2, wrap_columns=True)
+    assert np.allclose(image_ops.patch_normalise(np.roll(img, 3, axis=1), 2, wrap_columns=True),
+                       np.roll(wrapped, 3, axis=1), atol=1e-6)
+
+
+def test_global_normalise_and_profile():
+    img = np.full((4, 6), 0.2)
+    assert np.allclose(image_ops.global_normalise(img, 0.4), 0.4)
+    prof = image_ops.column_profile(np.tile(np.arange(1.0, 7.0), (3, 1)))
+    assert prof.mean() == pytest.approx(1.0) and prof[-1] / prof[0] == pytest.approx(6.0)
+
+
+# ---------------------------------------------------------------- SAD matcher
+
+def test_sad_picks_right_template_among_noisy_distractors_and_learns_novel_view():
+    rng = np.random.default_rng(2)
+    scenes = [textured(rng, (54, 72)) for _ in range(300)]
+    lv = LocalViewCells(LocalViewConfig(matcher="sad", prefilter_candidates=64))
+    for i, scene in enumerate(scenes):
+        first = lv.on_image((scene * 255).astype(np.uint8))
+        assert first.is_new and first.template_id == i
+    for i in (0, 17, 150, 299):
+        match = lv.on_image(noisy(rng, scenes[i], 0.05))
+        assert not match.is_new and match.template_id == i
+        assert match.error < 0.5 * lv.config.sad_threshold
+        assert 0.5 < match.activation <= 1.0
+        assert abs(match.relative_angle) < 0.02
+    novel = lv.on_image(textured(rng, (54, 72)))
+    assert novel.is_new and novel.template_id == 300 and novel.error > lv.config.sad_threshold
+    assert lv.n_templates == 301
+
+
+def test_sad_shift_gives_relative_angle_with_sign_convention():
+    rng = np.random.default_rng(3)
+    world = textured(rng, (54, 200))
+    cfg = LocalViewConfig(matcher="sad", fov_deg=60.0, shift_max=5)
+    lv = LocalViewCells(cfg)
+    lv.on_image(world[:, 60:132])  # 72 columns -> 24 template columns, 3 px each
+    for move in (-4, -2, -1, 1, 3, 4):
+        # camera turned left (counter-clockwise): the scene moves right in the image
+        view = world[:, 60 - 3 * move:132 - 3 * move]
+        match = lv.on_image(view)
+        assert match.template_id == 0 and not match.is_new
+        assert match.shift == pytest.approx(move, abs=0.15)
+        expected = move * math.radians(60.0) / 24
+        assert match.relative_angle == pytest.approx(expected, abs=0.15 * math.radians(60.0) / 24)
+
+
+def test_sad_activation_follows_inverse_distance_rule():
+    rng = np.random.default_rng(4)
+    scene = textured(rng, (36, 48))
+    cfg = LocalViewConfig(activation_scale=0.04)
+    lv = LocalViewCells(cfg)
+    lv.on_image(scene)
+    exact = lv.on_image(scene)
+    assert exact.activation == pytest.approx(1.0) and exact.error == pytest.approx(0.0, abs=1e-6)
+    blurred = lv.on_image(noisy(rng, scene, 0.08))
+    assert blurred.activation == pytest.approx(0.04 / (0.04 + blurred.error))
+    assert blurred.activation < exact.activation
+
+
+def route_views(rng: np.random.Generator, world: np.ndarray, positions: np.ndarray,
+                width: int, sigma: float) -> list[np.ndarray]:
+    """Camera windows sliding along a wide textured world, with sensor noise and gain changes."""
+    views = []
+    for x in positions:
+        gain = rng.uniform(0.8, 1.2)
+        views.append(np.clip(noisy(rng, world[:, x:x + width], sigma) * gain, 0, 1))
+    return views
+
+
+def test_prefilter_never_changes_the_decision_on_a_revisited_route():
+    rng = np.random.default_rng(5)
+    world = textured(rng, (54, 8000), blur=2.0)
+    first = np.arange(0, 7900, 13)  # ~600 places on the first lap
+    again = np.clip(first + rng.integers(-4, 5, first.size), 0, 7928)  # second lap, jittered
+    laps = route_views(rng, world, first, 72, 0.03) + route_views(rng, world, again[::2], 72, 0.05)
+    fast = LocalViewCells(LocalViewConfig(prefilter_candidates=32))
+    exact = LocalViewCells(LocalViewConfig(prefilter_candidates=0))
+    pruned = recognised = 0
+    for k, view in enumerate(laps):
+        a, b = fast.on_image(view), exact.on_image(view)
+        assert (a.template_id, a.is_new) == (b.template_id, b.is_new)
+        assert a.error == pytest.approx(b.error, abs=1e-9)
+        pruned += a.n_compared < b.n_compared
+        recognised += k >= first.size and not a.is_new
+    assert pruned > 200  # the prefilter really was in use
+    assert recognised > 0.9 * (len(laps) - first.size)  # the second lap is mostly recognised
+    assert fast.n_templates == exact.n_templates
+
+
+# ---------------------------------------------------------------- FFT panoramic matcher
+
+@pytest.fixture(scope="module")
+def panoramas():
+    rng = np.random.default_rng(6)
+    return [textured(rng, (32, 256), blur=2.0, wrap=True) for _ in range(40)]
+
+
+def test_fft_recovers_known_rotation_for_many_shifts(panoramas):
+    cfg = LocalViewConfig(matcher="fft", template_width=64, template_height=16)
+    lv = LocalViewCells(cfg)
+    for pano in panoramas:
+        lv.on_image(pano)
+    pano = panoramas[11]
+    per_column = 2 * math.pi / 256  # image columns: 4 per template column
+    for roll in (1, 2, 3, 5, 13, 40, 64, 100, 127, 128, -1, -77, 200, 255):
+        match = lv.on_image(np.roll(pano, roll, axis=1))
+        assert match.template_id == 11 and not match.is_new
+        expected = math.remainder(roll * per_column, 2 * math.pi)
+        got_error = math.remainder(match.relative_angle - expected, 2 * math.pi)
+        assert abs(got_error) < 0.3 * 2 * math.pi / 64, (roll, match)  # 0.3 template column
+        assert match.activation == pytest.approx(max(match.score, 0.0))
+        assert match.score > lv.config.fft_threshold  # worst at half-column rolls
+
+
+def test_fft_learns_a_novel_panorama_and_matches_noisy_rotated_ones(panoramas):
+    rng = np.random.default_rng(7)
+    lv = LocalViewCells(LocalViewConfig(matcher="fft", template_width=64, template_height=16))
+    for pano in panoramas[:30]:
+        assert lv.on_image(pano).is_new
+    for i in (3, 29):
+        m = lv.on_image(noisy(rng, np.roll(panoramas[i], 50, axis=1), 0.05))
+        assert m.template_id == i and not m.is_new
+    novel = lv.on_image(panoramas[35])
+    assert novel.is_new and novel.template_id == 30
+    assert novel.score < lv.config.fft_threshold
+
+
+# ---------------------------------------------------------------- scanline matcher
+
+def test_scanline_matches_profiles_with_shift():
+    rng = np.random.default_rng(8)
+    worlds = [textured(rng, (40, 200), blur=(3.0, 1.5)) for _ in range(50)]
+    lv = LocalViewCells(LocalViewConfig(matcher="scanline", template_width=48, shift_max=6))
+    for w in worlds:
+        assert lv.on_image(w[:, 20:164]).is_new  # 144 columns -> 48 profile columns
+    for i, move in ((4, 2), (33, -3)):
+        m = lv.on_image(noisy(rng, worlds[i][:, 20 - 3 * move:164 - 3 * move], 0.02))
+        assert m.template_id == i and not m.is_new
+        assert m.shift == pytest.approx(move, abs=0.25)
+    assert lv.on_image(textured(rng, (40, 144), blur=(3.0, 1.5))).is_new
+
+
+# ---------------------------------------------------------------- state and errors
+
+@pytest.mark.parametrize("matcher", ["sad", "fft", "scanline"])
+def test_state_round_trip_gives_identical_outputs(matcher):
+    rng = np.random.default_rng(9)
+    cfg = LocalViewConfig(matcher=matcher, template_width=32, template_height=12,
+                          prefilter_candidates=8, initial_capacity=4)
+    wrap = matcher == "fft"
+    places = [textured(rng, (36, 96), wrap=wrap) for _ in range(30)]
+    stream = [noisy(rng, places[i % 30], 0.04) for i in rng.integers(0, 30, 80)]
+    whole = LocalViewCells(cfg)
+    expected = [whole.on_image(img) for img in stream]
+    first = LocalViewCells(cfg)
+    for img in stream[:40]:
+        first.on_image(img)
+    buffer = io.BytesIO()
+    np.savez(buffer, **first.state_dict())
+    buffer.seek(0)
+    loaded = dict(np.load(buffer, allow_pickle=False))
+    resumed = LocalViewCells(cfg)
+    resumed.load_state_dict(loaded)
+    assert resumed.n_templates == first.n_templates
+    assert [resumed.on_image(img) for img in stream[40:]] == expected[40:]
+
+
+def test_bad_state_is_a_state_file_error():
+    lv = LocalViewCells(LocalViewConfig())
+    lv.on_image(np.zeros((18, 24)))
+    state = lv.state_dict()
+    with pytest.raises(StateFileError, match="version"):
+        LocalViewCells(LocalViewConfig()).load_state_dict({**state, "version": np.int64(99)})
+    with pytest.raises(StateFileError, match="matcher"):
+        LocalViewCells(LocalViewConfig(matcher="scanline")).load_state_dict(state)
+    with pytest.raises(StateFileError, match="templates"):
+        LocalViewCells(LocalViewConfig(template_width=30)).load_state_dict(state)
+    with pytest.raises(StateFileError, match="missing"):
+        LocalViewCells(LocalViewConfig()).load_state_dict({"version": np.int64(1)})
+
+
+@pytest.mark.parametrize("image, field", [
+    (np.full((18, 24), np.nan), "image"),
+    (np.zeros((18, 24, 2)), "image.shape"),
+    (np.zeros((2, 18, 24, 3)), "image.shape"),
+    (np.zeros((18, 24), np.int64), "image.dtype"),
+    (np.zeros((10, 12), np.uint8), "image.shape"),  # smaller than the 24x18 template
+    ([[0.0, 1.0]], "image.type"),
+])
+def test_bad_images_raise_input_error(image, field):
+    lv = LocalViewCells(LocalViewConfig())
+    with pytest.raises(InputError) as err:
+        lv.on_image(image)
+    assert err.value.field == field
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"matcher": "orb"}, "matcher"),
+    ({"template_width": 0}, "template_width"),
+    ({"template_height": 2.5}, "template_height"),
+    ({"shift_max": 12}, "shift_max"),
+    ({"shift_step": 0}, "shift_step"),
+    ({"crop": (0.5, 0.2, 0.0, 1.0)}, "crop"),
+    ({"crop": (0.0, 1.0)}, "crop"),
+    ({"matcher": "fft", "crop": (0.1, 0.9, 0.0, 1.0)}, "crop"),
+    ({"sad_threshold": -0.1}, "sad_threshold"),
+    ({"fft_threshold": 1.5}, "fft_threshold"),
+    ({"fov_deg": float("nan")}, "fov_deg"),
+    ({"patch_radius": True}, "patch_radius"),
+    ({"panoramic": "yes"}, "panoramic"),
+])
+def test_bad_config_raises_config_error(kwargs, field):
+    with pytest.raises(ConfigError) as err:
+        LocalViewConfig(**kwargs)
+    assert err.value.field == field

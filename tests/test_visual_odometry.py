@@ -1,0 +1,146 @@
+"""Visual odometry from scanline profiles: known shifts, identical frames, state, errors."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from ratslam.errors import ConfigError, InputError, StateFileError
+from ratslam.visual_odometry import VisualOdometry, VisualOdometryConfig, best_shift
+
+
+def world(seed: int, shape: tuple[int, int] = (120, 900)) -> np.ndarray:
+    """A wide scene with mostly vertical structure (like building edges and poles)."""
+    rng = np.random.default_rng(seed)
+    img = ndimage.gaussian_filter(rng.random(shape), (8.0, 2.0))
+    return (img - img.min()) / (img.max() - img.min())
+
+
+def test_best_shift_recovers_integer_and_subpixel_shifts():
+    rng = np.random.default_rng(0)
+    base = ndimage.gaussian_filter1d(rng.random(400), 3.0)
+    for d in (-17, -3, 0, 1, 9, 30):
+        shift, err = best_shift(base[50:250], base[50 - d:250 - d], 40)
+        assert shift == pytest.approx(d, abs=0.05) and err < 1e-9
+    # half-pixel: linear interpolation of a smooth profile
+    x = np.arange(400.0)
+    moved = np.interp(x - 2.5, x, base)
+    shift, _ = best_shift(base[50:250], moved[50:250], 10)
+    assert shift == pytest.approx(2.5, abs=0.2)
+
+
+def test_rotation_from_known_profile_shift():
+    scene = world(1)
+    cfg = VisualOdometryConfig(fov_deg=60.0, max_shift=40)
+    vo = VisualOdometry(cfg)
+    width = 320
+    dt = 0.1
+    scene = (scene * 255).astype(np.uint8)
+    assert vo.on_image(scene[:, 300:300 + width], dt) == (0.0, 0.0)  # first frame
+    x = 300
+    for move in (5, -12, 0, 30, -1):
+        # turning counter-clockwise moves the scene right in the image
+        x -= move
+        v, omega = vo.on_image(scene[:, x:x + width], dt)
+        expected = move * math.radians(60.0) / width / dt
+        assert omega == pytest.approx(expected, abs=0.1 * math.radians(60.0) / width / dt)
+        assert v < 0.05 * cfg.vtrans_max  # a pure turn is almost no translation
+
+
+def test_identical_frames_give_zero_motion():
+    vo = VisualOdometry(VisualOdometryConfig())
+    img = world(2)[:, :320]
+    vo.on_image(img, 0.1)
+    for _ in range(3):
+        assert vo.on_image(img, 0.1) == (0.0, 0.0)
+
+
+def test_translation_grows_with_residual_and_is_clipped():
+    scene = world(3)
+    cfg = VisualOdometryConfig(vtrans_scaling=10.0, vtrans_max=1.5)
+    speeds = []
+    for zoom in (1.0, 1.02, 1.06):
+        vo = VisualOdometry(cfg)
+        vo.on_image(scene[:, 100:420], 0.1)
+        # moving forward expands the lower (near) part of the image about its centre
+        zoomed = ndimage.zoom(scene[:, 100:420], (1.0, zoom), order=1)
+        off = (zoomed.shape[1] - 320) // 2
+        speeds.append(vo.on_image(zoomed[:, off:off + 320], 0.1)[0])
+    assert speeds[0] == 0.0 and 0.0 < speeds[1] <= speeds[2] <= 1.5
+    vo = VisualOdometry(VisualOdometryConfig(vtrans_scaling=1e6, vtrans_max=1.5))
+    vo.on_image(scene[:, :320], 0.1)
+    assert vo.on_image(world(4)[:, :320], 0.1)[0] == 1.5
+
+
+def test_rgb_input_and_dt_scaling():
+    scene = world(5)
+    rgb = np.repeat((scene[..., None] * 255).astype(np.uint8), 3, axis=2)
+    a, b = VisualOdometry(VisualOdometryConfig()), VisualOdometry(VisualOdometryConfig())
+    a.on_image(rgb[:, 200:520], 0.1)
+    b.on_image(rgb[:, 200:520], 0.2)
+    _, wa = a.on_image(rgb[:, 196:516], 0.1)
+    _, wb = b.on_image(rgb[:, 196:516], 0.2)
+    assert wa > 0 and wa == pytest.approx(2 * wb)
+
+
+def test_state_round_trip_gives_identical_outputs():
+    scene = world(6)
+    frames = [scene[:, x:x + 320] for x in (300, 296, 290, 291, 280, 284, 300, 310)]
+    whole = VisualOdometry(VisualOdometryConfig())
+    expected = [whole.on_image(f, 0.1) for f in frames]
+    first = VisualOdometry(VisualOdometryConfig())
+    for f in frames[:4]:
+        first.on_image(f, 0.1)
+    buffer = io.BytesIO()
+    np.savez(buffer, **first.state_dict())
+    buffer.seek(0)
+    resumed = VisualOdometry(VisualOdometryConfig())
+    resumed.load_state_dict(dict(np.load(buffer, allow_pickle=False)))
+    assert [resumed.on_image(f, 0.1) for f in frames[4:]] == expected[4:]
+    fresh = VisualOdometry(VisualOdometryConfig())
+    fresh.load_state_dict(VisualOdometry(VisualOdometryConfig()).state_dict())
+    assert fresh.on_image(frames[0], 0.1) == (0.0, 0.0)
+    with pytest.raises(StateFileError):
+        fresh.load_state_dict({**first.state_dict(), "version": np.int64(7)})
+    with pytest.raises(StateFileError):
+        fresh.load_state_dict({**first.state_dict(), "prev_rotation": np.zeros(5)})
+
+
+@pytest.mark.parametrize("image, dt, field", [
+    (np.full((60, 320), np.nan), 0.1, "image"),
+    (np.zeros((60, 320, 5)), 0.1, "image.shape"),
+    (np.zeros((60, 320), np.int32), 0.1, "image.dtype"),
+    (np.zeros((60, 50)), 0.1, "image.shape"),  # too narrow for 40-column shifts
+    (np.zeros((60, 320)), 0.0, "dt"),
+    (np.zeros((60, 320)), float("nan"), "dt"),
+])
+def test_bad_input_raises_input_error(image, dt, field):
+    with pytest.raises(InputError) as err:
+        VisualOdometry(VisualOdometryConfig()).on_image(image, dt)
+    assert err.value.field == field
+
+
+def test_frame_size_change_is_an_input_error():
+    vo = VisualOdometry(VisualOdometryConfig())
+    vo.on_image(np.zeros((60, 320)), 0.1)
+    with pytest.raises(InputError) as err:
+        vo.on_image(np.zeros((60, 300)), 0.1)
+    assert err.value.field == "image.shape"
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"fov_deg": 0}, "fov_deg"),
+    ({"rotation_region": (0.0, 1.0, 0.6, 0.2)}, "rotation_region"),
+    ({"profile_width": 50, "max_shift": 25}, "max_shift"),
+    ({"max_shift": 0}, "max_shift"),
+    ({"vtrans_scaling": -1.0}, "vtrans_scaling"),
+    ({"vtrans_max": float("inf")}, "vtrans_max"),
+])
+def test_bad_config_raises_config_error(kwargs, field):
+    with pytest.raises(ConfigError) as err:
+        VisualOdometryConfig(**kwargs)
+    assert err.value.field == field
