@@ -97,17 +97,111 @@ def count_revisits(t: np.ndarray, xy: np.ndarray, radius_m: float = 1.0, min_gap
 
 # -- sim_drive: the small kind -------------------------------------------------------
 
-SIM_DRIVE_PARAMS: dict[str, Any] = {"route": "tour"}
+SIM_DRIVE_PARAMS: dict[str, Any] = {
+    "waypoint_radius_m": 0.4,  # a waypoint counts as reached within this distance
+    "heading_gain": 2.0,  # omega = gain * heading error (rad/s per rad)
+}
+
+
+class WaypointDriver:
+    """Drives a route's waypoints in order (looping, or back and forth) from the ground-truth pose.
+
+    A guide that knows where it is, like the person steering a recorded tour: turn toward
+    the next waypoint, slow down while the heading error is large, turn on the spot above 60 deg.
+    """
+
+    def __init__(self, points: np.ndarray, loop: bool, cruise: float, max_omega: float, radius: float, gain: float) -> None:
+        points = np.asarray(points, float)
+        self.points = points[:-1] if loop and len(points) > 1 and np.allclose(points[0], points[-1]) else points
+        self.loop, self.cruise, self.max_omega, self.radius, self.gain = loop, cruise, max_omega, radius, gain
+        self.target, self.direction = min(1, len(self.points) - 1), 1
+
+    def _advance(self) -> None:
+        n = len(self.points)
+        if self.loop:
+            self.target = (self.target + 1) % n
+        else:
+            if not 0 <= self.target + self.direction < n:
+                self.direction = -self.direction
+            self.target += self.direction
+
+    def command(self, x: float, y: float, theta: float) -> tuple[float, float]:
+        tx, ty = self.points[self.target]
+        if math.hypot(tx - x, ty - y) < self.radius and len(self.points) > 1:
+            self._advance()
+            tx, ty = self.points[self.target]
+        error = math.remainder(math.atan2(ty - y, tx - x) - theta, math.tau)
+        omega = max(-self.max_omega, min(self.max_omega, self.gain * error))
+        v = 0.0 if abs(error) > math.pi / 3 else self.cruise * math.cos(error) ** 2
+        return v, omega
+
+
+def integrate_odometry(samples: np.ndarray, start: tuple[float, float, float], t0: float = 0.0) -> np.ndarray:
+    """Dead reckoning: (k, 3) rows ``t, v, omega`` -> (k, 3) poses ``x, y, theta`` (midpoint rule)."""
+    t, v, w = samples[:, 0], samples[:, 1], samples[:, 2]
+    dt = np.diff(np.concatenate([[t0], t]))
+    theta = start[2] + np.cumsum(w * dt)
+    mid = theta - 0.5 * w * dt
+    x = start[0] + np.cumsum(v * dt * np.cos(mid))
+    y = start[1] + np.cumsum(v * dt * np.sin(mid))
+    return np.column_stack([x, y, theta])
 
 
 def sim_drive(ctx: EpisodeContext) -> dict[str, float]:
     """Drive the floor's route in MuJoCo for ``duration_s``; score dead reckoning against ground truth.
 
-    Metrics: ``distance_m`` (ground-truth path length), ``final_drift_m`` (dead-reckoning end
-    position error, raw, from the true start pose), ``drift_pct`` (that per distance
-    travelled), ``odom_ate_rmse_m`` (after similarity alignment), ``collisions`` and ``frames``.
+    Metrics: ``distance_m`` (ground-truth path length), ``final_drift_m`` (dead-reckoning
+    end position error, from the true start pose), ``drift_pct`` (that per distance
+    travelled), ``odom_ate_rmse_m`` (after similarity alignment), ``collisions`` (frames
+    with a contact), ``frames`` and the timing ``sim_ms_per_frame``.
     """
-    raise NotImplementedError("waiting for sim.simulator.Simulator")
+    import time
+
+    from sim.floorplan import floorplan_to_dict
+    from sim.simulator import Simulator
+
+    scenario = ctx.scenario
+    plan = floorplan_for(scenario, ctx.seed)
+    config = sim_config_for(scenario)
+    route = plan.route(scenario.route or "tour")
+    frames = int(round(scenario.duration_s / config.frame_dt))
+    truth = np.zeros((frames + 1, 4))
+    samples, collisions = [], 0
+    with Simulator(plan, config, seed=ctx.seed) as sim:
+        frame = sim.reset()
+        truth[0] = (frame.t, *frame.pose)
+        driver = WaypointDriver(route.points, route.loop, config.robot.cruise_speed, config.robot.max_omega,
+                                ctx.params["waypoint_radius_m"], ctx.params["heading_gain"])
+        started = time.perf_counter()
+        for i in range(frames):
+            frame = sim.step(*driver.command(*frame.pose))
+            truth[i + 1] = (frame.t, *frame.pose)
+            samples.append(frame.odometry)
+            collisions += bool(frame.collision)
+            ctx.report(i + 1, frames)
+        ms_per_frame = 1000.0 * (time.perf_counter() - started) / max(frames, 1)
+    odo = np.concatenate(samples) if samples else np.zeros((0, 3))
+    dead = integrate_odometry(odo, tuple(truth[0, 1:]), truth[0, 0])
+    # dead reckoning at the frame times (odometry may be sampled faster than frames)
+    at_frames = np.column_stack([np.interp(truth[:, 0], np.r_[truth[0, 0], odo[:, 0]], np.r_[truth[0, k + 1], dead[:, k]]) for k in range(3)])
+    gt = Trajectory(truth[:, 0], truth[:, 1:3], truth[:, 3])
+    est = Trajectory(truth[:, 0], at_frames[:, :2], at_frames[:, 2])
+    write_text_atomic(ctx.out_dir / "groundtruth.tum", tum_text(gt.t, gt.xy, gt.theta))
+    write_text_atomic(ctx.out_dir / "odometry.tum", tum_text(est.t, est.xy, est.theta))
+    write_json_atomic(ctx.out_dir / "floorplan.json", floorplan_to_dict(plan))
+    distance = float(np.linalg.norm(np.diff(gt.xy, axis=0), axis=1).sum())
+    final = float(np.linalg.norm(gt.xy[-1] - est.xy[-1]))
+    _, errors = aligned_errors(gt, est)
+    return {
+        "distance_m": distance,
+        "final_drift_m": final,
+        "drift_pct": 100.0 * final / distance if distance > 0 else 0.0,
+        "mean_speed_mps": distance / scenario.duration_s,
+        "odom_ate_rmse_m": float(np.sqrt(np.mean(errors ** 2))) if len(errors) else 0.0,
+        "collisions": collisions,
+        "frames": frames,
+        "sim_ms_per_frame": ms_per_frame,
+    }
 
 
 def plot_sim_drive(records: list[dict[str, Any]], scenario: Scenario, plot_dir: Path) -> list[Path]:

@@ -244,8 +244,7 @@ class _Bars:
             self.frame_bars[seed] = bar
         if total and bar.total != total:
             bar.total = total
-        bar.n = min(done, total) if total else done
-        bar.refresh()
+        bar.update(max(0, (min(done, total) if total else done) - bar.n))  # tqdm throttles redraws
 
     def episode_done(self, seed: int) -> None:
         if not self.enabled:
