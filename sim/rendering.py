@@ -1,0 +1,127 @@
+"""Offscreen rendering of several cameras into viewports of one buffer, read back once.
+
+Software EGL (llvmpipe) pays a fixed cost per render pass and per read-back, so every
+camera of a frame is drawn into its own viewport of one offscreen framebuffer and the
+pixels come back with one ``mjr_readPixels``. The GL context is created lazily on first
+use and belongs to the process that created it (never share it across ``fork``).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim.errors import RenderError
+
+_PACKAGE_HINT = {
+    "egl": "install the system packages libegl1 and libgl1-mesa-dri (Debian/Ubuntu: apt-get install libegl1 libgl1-mesa-dri)",
+    "osmesa": "install libosmesa6 (apt-get install libosmesa6) or use MUJOCO_GL=egl with libegl1 libgl1-mesa-dri",
+    "glfw": "no display: set MUJOCO_GL=egl and install libegl1 libgl1-mesa-dri, or install libglfw3 with an X display",
+}
+
+
+@dataclass(frozen=True)
+class View:
+    """One camera drawn into one viewport: a model camera id and its rectangle in the buffer."""
+
+    camera_id: int
+    left: int
+    bottom: int
+    width: int
+    height: int
+
+
+def backend() -> str:
+    """The OpenGL backend MuJoCo uses in this process."""
+    return os.environ.get("MUJOCO_GL", "glfw").lower() or "glfw"
+
+
+class MultiViewRenderer:
+    """Renders a list of :class:`View` s of a model into one buffer and returns the RGB pixels.
+
+    The model must declare ``<global offwidth offheight>`` at least as large as the
+    union of the viewports. Geom groups in ``hidden_groups`` are not drawn (the robot).
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, hidden_groups: tuple[int, ...] = ()) -> None:
+        if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+            raise RenderError(
+                f"buffer {width}x{height} exceeds the model's offscreen size "
+                f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}",
+                field="offwidth/offheight",
+                value=(width, height),
+            )
+        self.model = model
+        self.width = width
+        self.height = height
+        self._ctx = None
+        self._con = None
+        self._scene = None
+        self._option = mujoco.MjvOption()
+        for g in hidden_groups:
+            self._option.geomgroup[g] = 0
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._buffer = np.zeros((height, width, 3), np.uint8)
+        self._full = mujoco.MjrRect(0, 0, width, height)
+
+    def _ensure_context(self) -> None:
+        if self._con is not None:
+            return
+        try:
+            ctx = mujoco.GLContext(self.width, self.height)
+            ctx.make_current()
+        except Exception as exc:  # the GL libraries raise many different types
+            hint = _PACKAGE_HINT.get(backend(), _PACKAGE_HINT["egl"])
+            raise RenderError(f"no OpenGL for offscreen rendering ({exc}); {hint}", field="MUJOCO_GL", value=backend()) from exc
+        self._ctx = ctx
+        self._con = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        self._scene = mujoco.MjvScene(self.model, maxgeom=max(1000, 2 * self.model.ngeom))
+
+    def render(self, data: mujoco.MjData, views: list[View] | tuple[View, ...]) -> np.ndarray:
+        """Draw every view and return the whole buffer (H, W, 3) uint8, row 0 at the top.
+
+        The returned array is reused by the next call: copy what you keep.
+        """
+        self._ensure_context()
+        self._ctx.make_current()
+        cam = self._camera
+        for i, view in enumerate(views):
+            cam.fixedcamid = view.camera_id
+            if i == 0:  # geometry once per frame; later views only move the camera
+                mujoco.mjv_updateScene(self.model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+            else:
+                mujoco.mjv_updateCamera(self.model, data, cam, self._scene)
+            mujoco.mjr_render(mujoco.MjrRect(view.left, view.bottom, view.width, view.height), self._scene, self._con)
+        mujoco.mjr_readPixels(self._buffer, None, self._full, self._con)
+        return self._buffer[::-1]
+
+    def close(self) -> None:
+        """Free the GL resources (also done at garbage collection)."""
+        if self._con is not None:
+            self._con.free()
+            self._con = None
+        if self._ctx is not None:
+            try:
+                self._ctx.free()
+            except Exception:
+                pass
+            self._ctx = None
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def apply_render_settings(spec: mujoco.MjSpec, offwidth: int, offheight: int) -> None:
+    """Settings that suit software EGL: no shadow maps, no multisampling, a big enough buffer."""
+    spec.visual.quality.shadowsize = 0
+    spec.visual.quality.offsamples = 0
+    spec.visual.global_.offwidth = max(int(offwidth), 64)
+    spec.visual.global_.offheight = max(int(offheight), 64)

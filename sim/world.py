@@ -1,0 +1,377 @@
+"""Build a MuJoCo world (MjSpec -> MjModel) from a :class:`sim.floorplan.FloorPlan`.
+
+Software rendering pays per geom, so static walls, furniture and decorations are merged
+into one render-only mesh per material (geom group :data:`VISUAL_GROUP`), while each
+solid piece also gets an invisible box collider (group :data:`COLLIDER_GROUP`) that the
+robot bumps into and the laser sees (a merged mesh would collide as its convex hull).
+Doors, people and searchable objects are mocap bodies (group :data:`DYNAMIC_GROUP`)
+moved kinematically by :mod:`sim.dynamics`. The floor and ceiling are planes with a
+coarse render grid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+import assets
+from sim.config import SimConfig
+from sim.floorplan import FORMAT, FloorPlan, Furniture, Material, parse_floorplan
+from sim.robot import ROBOT_GROUP, add_robot, yaw_quat
+from sim.sensors import add_sensor_mounts
+
+VISUAL_GROUP = 0  # rendered, never collides
+DYNAMIC_GROUP = 1  # rendered, collides, laser sees (doors, people, objects)
+COLLIDER_GROUP = 3  # hidden, collides, laser sees (static walls and furniture)
+WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 2  # collide with the robot (2, 1), not with each other
+DOOR_THICKNESS = 0.04
+FLOOR_GRID = 5.0  # render grid spacing of floor/ceiling planes (fine grids cost a lot)
+TEXTURE_PIXELS = 64
+
+
+@dataclass(frozen=True)
+class DoorBody:
+    """A door leaf: mocap index, hinge point, closed yaw, width; it swings 90 deg when open."""
+
+    name: str
+    mocap: int
+    hinge: tuple[float, float]
+    yaw: float
+    width: float
+    height: float
+
+
+@dataclass(frozen=True)
+class PersonBody:
+    name: str
+    mocap: int
+    height: float
+
+
+@dataclass(frozen=True)
+class ObjectBody:
+    """A searchable object: its mocap index and ground-truth pose (x, y, z, yaw)."""
+
+    name: str
+    mocap: int
+    pose: tuple[float, float, float, float]
+
+
+@dataclass
+class WorldIndex:
+    """Where the world's moving and static parts are in the compiled model."""
+
+    doors: list[DoorBody] = field(default_factory=list)
+    people: list[PersonBody] = field(default_factory=list)
+    objects: list[ObjectBody] = field(default_factory=list)
+    static_colliders: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    floor_geom: int = -1
+
+
+def start_pose(plan: FloorPlan, place: str | None = None) -> tuple[float, float, float]:
+    """Where the robot starts: a named place, else the tour's (first route's) first waypoint facing the second."""
+    if place is not None:
+        p = plan.place(place)
+        return (p.x, p.y, p.theta)
+    route = tour_route(plan)
+    if route is not None and len(route.points) >= 2:
+        (x0, y0), (x1, y1) = route.points[0], route.points[1]
+        return (float(x0), float(y0), math.atan2(y1 - y0, x1 - x0))
+    if plan.places:
+        p = plan.places[0]
+        return (p.x, p.y, p.theta)
+    cx, cy = plan.rooms[0].centroid
+    return (cx, cy, 0.0)
+
+
+def tour_route(plan: FloorPlan):
+    """The route named ``tour`` if any, else the first route, else None."""
+    for r in plan.routes:
+        if r.name == "tour":
+            return r
+    return plan.routes[0] if plan.routes else None
+
+
+def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, float] | None = None,
+               furniture: tuple[Furniture, ...] | None = None) -> tuple[mujoco.MjSpec, list[tuple[str, Any]]]:
+    """The MjSpec of the plan with the robot at ``pose``; ``furniture`` overrides the plan's (displaced)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = plan.name
+    spec.option.timestep = config.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    spec.compiler.degree = False
+    spec.stat.extent = 10.0
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+    spec.visual.map.znear = 0.01
+    spec.visual.map.zfar = 200.0
+    furniture = plan.furniture if furniture is None else furniture
+    materials = _Materials(spec, plan)
+    tags: list[tuple[str, Any]] = []
+
+    xmin, ymin, xmax, ymax = plan.bounds
+    cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+    hx, hy = (xmax - xmin) / 2 + 1.0, (ymax - ymin) / 2 + 1.0
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, 0], size=[hx, hy, FLOOR_GRID],
+                            material=materials.get(plan.floor_material, "floor"), group=VISUAL_GROUP,
+                            contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY, friction=[1.0, 0.005, 0.0001])
+    spec.worldbody.add_geom(name="ceiling", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[cx, cy, plan.ceiling_height],
+                            quat=[0, 1, 0, 0], size=[hx, hy, FLOOR_GRID], material=materials.get(plan.ceiling_material, "ceiling"),
+                            group=VISUAL_GROUP, contype=0, conaffinity=0)
+
+    solids: list[tuple[tuple[float, float, float], tuple[float, float, float], float, str]] = []
+    for b in plan.wall_segments_with_gaps(which="all"):
+        solids.append((b.center, b.half_size, b.yaw, b.material))
+    for f in furniture:
+        solids.append(((f.x, f.y, f.size[2] / 2), (f.size[0] / 2, f.size[1] / 2, f.size[2] / 2), f.theta,
+                       f.material or f"furniture:{f.type}"))
+    by_material: dict[str, list] = {}
+    for center, half, yaw, mat in solids:
+        by_material.setdefault(mat, []).append((center, half, yaw))
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(center), size=list(half), quat=yaw_quat(yaw),
+                                group=COLLIDER_GROUP, contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY,
+                                rgba=[0.5, 0.5, 0.5, 1])
+    for dec in plan.decoration_placements():
+        # a thin slab facing ``facing``: its x axis is the wall normal
+        by_material.setdefault(f"decoration:{dec.texture_key}", []).append(
+            (dec.center, (0.004, dec.width / 2, dec.height / 2), dec.facing))
+    for light in plan.lights:
+        by_material.setdefault("light_panel", []).append(((light.x, light.y, plan.ceiling_height - 0.01), (0.3, 0.3, 0.01), 0.0))
+    for i, (mat, boxes) in enumerate(sorted(by_material.items())):
+        name = f"static_{i}"
+        scale = materials.scale(mat)
+        verts, faces, uv = merged_box_mesh(boxes, scale)
+        spec.add_mesh(name=name, uservert=verts.ravel().tolist(), userface=faces.ravel().tolist(),
+                      usertexcoord=uv.ravel().tolist(), inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+        spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name,
+                                material=materials.get(mat, mat), group=VISUAL_GROUP, contype=0, conaffinity=0)
+
+    # a soft overhead light; its strength is scaled by the lighting schedule
+    spec.worldbody.add_light(name="sun", pos=[cx, cy, plan.ceiling_height + 5], dir=[0.2, 0.1, -1],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False,
+                             diffuse=[0.6, 0.6, 0.6], specular=[0, 0, 0])
+
+    for d in plan.doors:
+        wall = plan.wall(d.wall)
+        ux, uy = wall.direction
+        hinge = (d.center[0] - ux * d.width / 2, d.center[1] - uy * d.width / 2)
+        body = spec.worldbody.add_body(name=f"door:{d.id}", mocap=True, pos=[hinge[0], hinge[1], 0], quat=yaw_quat(wall.yaw))
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=[d.width / 2, 0, d.height / 2],
+                      size=[d.width / 2 - 0.01, DOOR_THICKNESS / 2, d.height / 2], material=materials.get(None, "door"),
+                      group=DYNAMIC_GROUP, contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
+        tags.append(("door", (d.id, hinge, wall.yaw, d.width, d.height)))
+    for p in plan.people:
+        x, y = p.position_at(0.0)
+        body = spec.worldbody.add_body(name=f"person:{p.id}", mocap=True, pos=[float(x), float(y), 0])
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, p.radius, 0, 0, p.height - p.radius],
+                      size=[p.radius, 0, 0], rgba=[0.25, 0.3, 0.55, 1], group=DYNAMIC_GROUP,
+                      contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[0, 0, p.height - 0.1], size=[0.11, 0, 0],
+                      rgba=[0.85, 0.7, 0.6, 1], group=DYNAMIC_GROUP, contype=0, conaffinity=0)
+        tags.append(("person", (p.id, p.height)))
+    if config.objects:
+        for obj in plan.objects:
+            mesh_file = assets.path("objects", f"{obj.name}.obj")
+            if not Path(mesh_file).is_file():
+                continue  # objects are optional assets; a missing mesh is skipped
+            x, y, z, yaw = _object_pose(plan, furniture, obj)
+            spec.add_mesh(name=f"mesh:{obj.name}", file=str(mesh_file))
+            body = spec.worldbody.add_body(name=f"object:{obj.name}", mocap=True, pos=[x, y, z], quat=yaw_quat(yaw))
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"mesh:{obj.name}", rgba=_object_rgba(obj.name),
+                          group=DYNAMIC_GROUP, contype=0, conaffinity=0)
+            tags.append(("object", (obj.name, (x, y, z, yaw))))
+
+    pose = start_pose(plan, config.start_place) if pose is None else pose
+    robot = add_robot(spec, config.robot, pose)
+    add_sensor_mounts(spec, robot, config.sensors, config.robot.wheel_radius)
+    return spec, tags
+
+
+def compile_world(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, float] | None = None,
+                  furniture: tuple[Furniture, ...] | None = None) -> tuple[mujoco.MjModel, WorldIndex]:
+    """Compile the world of ``plan`` and index its moving parts."""
+    spec, tags = build_spec(plan, config, pose, furniture)
+    model = spec.compile()
+    index = WorldIndex()
+    for kind, info in tags:
+        if kind == "door":
+            name, hinge, yaw, width, height = info
+            index.doors.append(DoorBody(name, int(model.body_mocapid[model.body(f"door:{name}").id]), hinge, yaw, width, height))
+        elif kind == "person":
+            name, height = info
+            index.people.append(PersonBody(name, int(model.body_mocapid[model.body(f"person:{name}").id]), height))
+        elif kind == "object":
+            name, opose = info
+            index.objects.append(ObjectBody(name, int(model.body_mocapid[model.body(f"object:{name}").id]), opose))
+    index.static_colliders = np.flatnonzero((model.geom_group == COLLIDER_GROUP) & (model.geom_bodyid == 0))
+    index.floor_geom = model.geom("floor").id
+    return model, index
+
+
+def _object_pose(plan: FloorPlan, furniture: tuple[Furniture, ...], obj) -> tuple[float, float, float, float]:
+    f = next(fi for fi in furniture if fi.id == obj.furniture)
+    c, s = math.cos(f.theta), math.sin(f.theta)
+    dx, dy = obj.offset
+    return (f.x + c * dx - s * dy, f.y + s * dx + c * dy, f.size[2], f.theta + obj.yaw)
+
+
+def _object_rgba(name: str) -> list[float]:
+    h = sum(ord(ch) * (i + 1) for i, ch in enumerate(name))
+    rng = np.random.default_rng(h)
+    return [*rng.uniform(0.2, 0.95, 3).tolist(), 1.0]
+
+
+_BOX_FACES = (  # (axis, sign): the two in-face axes (u, v)
+    (0, 1, (1, 2)), (0, -1, (1, 2)), (1, 1, (0, 2)), (1, -1, (0, 2)), (2, 1, (0, 1)), (2, -1, (0, 1)),
+)
+
+
+def merged_box_mesh(boxes: list[tuple[tuple[float, float, float], tuple[float, float, float], float]],
+                    tex_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (N, 3), triangles (M, 3) and per-vertex UVs (N, 2) of many yawed boxes.
+
+    Each face has its own four vertices so textures tile in metres (``tex_scale`` metres
+    per repeat) along the face; triangles wind outward.
+    """
+    centers = np.asarray([b[0] for b in boxes], float)
+    halves = np.asarray([b[1] for b in boxes], float)
+    yaws = np.asarray([b[2] for b in boxes], float)
+    n = len(boxes)
+    cos_y, sin_y = np.cos(yaws), np.sin(yaws)
+    center_local = np.column_stack([centers[:, 0] * cos_y + centers[:, 1] * sin_y,
+                                    -centers[:, 0] * sin_y + centers[:, 1] * cos_y, centers[:, 2]])
+    corner_sets, uv_sets = [], []
+    for axis, sign, (ua, va) in _BOX_FACES:
+        local = np.zeros((4, 3))
+        local[:, axis] = sign
+        # counter-clockwise seen from outside
+        quad_u = np.array([-1, 1, 1, -1], float)
+        quad_v = np.array([-1, -1, 1, 1], float)
+        orient = np.cross(np.eye(3)[ua], np.eye(3)[va])[axis] * sign
+        if orient < 0:
+            quad_u = -quad_u
+        local[:, ua] = quad_u
+        local[:, va] = quad_v
+        pts = local[None, :, :] * halves[:, None, :]  # (n, 4, 3)
+        # tile in metres, offset by the box position so neighbouring boxes line up
+        uv_sets.append(np.stack([(pts[:, :, ua] + center_local[:, ua, None]) / tex_scale,
+                                 (pts[:, :, va] + center_local[:, va, None]) / tex_scale], axis=-1))
+        corner_sets.append(pts)
+    local = np.concatenate(corner_sets, axis=1)  # (n, 24, 3)
+    uv = np.concatenate(uv_sets, axis=1)  # (n, 24, 2)
+    c, s = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
+    world = np.empty_like(local)
+    world[..., 0] = c * local[..., 0] - s * local[..., 1] + centers[:, None, 0]
+    world[..., 1] = s * local[..., 0] + c * local[..., 1] + centers[:, None, 1]
+    world[..., 2] = local[..., 2] + centers[:, None, 2]
+    quad = np.array([[0, 1, 2], [0, 2, 3]])
+    per_box = (np.arange(6)[:, None, None] * 4 + quad[None]).reshape(-1, 3)  # (12, 3)
+    faces = (per_box[None] + 24 * np.arange(n)[:, None, None]).reshape(-1, 3)
+    return world.reshape(-1, 3), faces.astype(np.int32), uv.reshape(-1, 2)
+
+
+class _Materials:
+    """MjSpec materials for the plan's named materials, created on first use."""
+
+    _DEFAULT_RGB = {
+        "floor": (150, 140, 125), "ceiling": (235, 235, 230), "door": (140, 95, 60), "light_panel": (255, 255, 245),
+    }
+
+    def __init__(self, spec: mujoco.MjSpec, plan: FloorPlan) -> None:
+        self.spec = spec
+        self.plan = plan
+        self.known = {m.name: m for m in plan.materials}
+        self.made: dict[str, str] = {}
+
+    def scale(self, key: str) -> float:
+        m = self.known.get(key)
+        return m.scale if m is not None and m.scale > 0 else 1.0
+
+    def get(self, key: str | None, fallback: str) -> str:
+        key = key or fallback
+        if key in self.made:
+            return self.made[key]
+        name = f"mat{len(self.made)}"
+        image = _texture_image(self.plan, self.known.get(key), key)
+        tex = self.spec.add_texture(name=f"tex:{name}", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                                    width=image.shape[1], height=image.shape[0], nchannel=3)
+        tex.data = np.ascontiguousarray(image, np.uint8).tobytes()
+        mat = self.spec.add_material(name=name)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex:{name}"
+        mat.specular = 0.05
+        mat.shininess = 0.1
+        if key in ("floor", "ceiling") or key == self.plan.floor_material or key == self.plan.ceiling_material:
+            scale = self.scale(key)
+            mat.texuniform = True
+            mat.texrepeat = [1.0 / scale, 1.0 / scale]
+        if key == "light_panel":
+            mat.emission = 0.8
+        self.made[key] = name
+        return name
+
+
+def _texture_image(plan: FloorPlan, material: Material | None, key: str) -> np.ndarray:
+    """The RGB texture of a material: from :mod:`sim.textures` when it can make it, else a seeded fallback."""
+    try:
+        from sim import textures  # written alongside; optional until it exists
+    except ImportError:  # pragma: no cover - depends on build order
+        textures = None
+    if textures is not None:
+        for fn_name, arg in (("material_texture", material), ("texture_for_key", key)):
+            fn = getattr(textures, fn_name, None)
+            if fn is not None and (arg is not None):
+                try:
+                    img = np.asarray(fn(arg) if fn_name == "material_texture" else fn(plan, key))
+                    if img.ndim == 3 and img.shape[2] >= 3:
+                        return img[..., :3].astype(np.uint8)
+                except Exception:  # fall back to the built-in look
+                    pass
+    return _fallback_texture(material, key, plan.seed)
+
+
+def _fallback_texture(material: Material | None, key: str, seed: int) -> np.ndarray:
+    """A deterministic two-tone noisy texture so surfaces are not featureless."""
+    h = sum(ord(ch) * (i + 7) for i, ch in enumerate(key)) + 7919 * seed
+    rng = np.random.default_rng(h)
+    if material is not None:
+        c1, c2 = np.array(material.color, float), np.array(material.color2, float)
+    else:
+        base = _Materials._DEFAULT_RGB.get(key.split(":")[0] if ":" not in key else key, None)
+        c1 = np.array(base if base is not None else rng.integers(60, 230, 3), float)
+        c2 = c1 * 0.8
+    n = TEXTURE_PIXELS
+    mix = rng.random((n // 8, n // 8))
+    mix = np.kron(mix, np.ones((8, 8)))
+    img = c1[None, None, :] * (1 - mix[..., None]) + c2[None, None, :] * mix[..., None]
+    img += rng.normal(0, 6, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def box_room_plan(width: float = 6.0, depth: float = 4.0, height: float = 2.5, thickness: float = 0.1,
+                  furniture: list[dict] | None = None, seed: int = 0, name: str = "box_room") -> FloorPlan:
+    """A single rectangular room [0, width] x [0, depth] built in code (tests, examples)."""
+    corners = [(0, 0), (width, 0), (width, depth), (0, depth)]
+    walls = [
+        {"id": f"w{i}", "start": list(corners[i]), "end": list(corners[(i + 1) % 4]), "material": "wall"}
+        for i in range(4)
+    ]
+    data = {
+        "format": FORMAT,
+        "name": name,
+        "seed": seed,
+        "defaults": {"wall_thickness": thickness, "wall_height": height, "wall_material": "wall"},
+        "ceiling_height": height,
+        "materials": {"wall": {"pattern": "noise", "color": [200, 190, 170], "color2": [150, 140, 130]}},
+        "rooms": [{"name": "room", "kind": "room", "polygon": [list(c) for c in corners]}],
+        "walls": walls,
+        "furniture": furniture or [],
+        "routes": [{"name": "tour", "waypoints": [[1.0, depth / 2], [width - 1.0, depth / 2]]}],
+    }
+    return parse_floorplan(data, file=f"<{name}>")
