@@ -98,42 +98,32 @@ def count_revisits(t: np.ndarray, xy: np.ndarray, radius_m: float = 1.0, min_gap
 # -- sim_drive: the small kind -------------------------------------------------------
 
 SIM_DRIVE_PARAMS: dict[str, Any] = {
-    "waypoint_radius_m": 0.4,  # a waypoint counts as reached within this distance
-    "heading_gain": 2.0,  # omega = gain * heading error (rad/s per rad)
+    "follower": {},  # overrides of sim.follower.FollowerConfig
 }
 
 
-class WaypointDriver:
-    """Drives a route's waypoints in order (looping, or back and forth) from the ground-truth pose.
+def route_for(scenario: Scenario, plan: Any):
+    """The route the scenario names, else the floor's tour."""
+    from benchmarks.errors import ScenarioError
+    from sim.errors import FloorPlanError
+    from sim.world import tour_route
 
-    A guide that knows where it is, like the person steering a recorded tour: turn toward
-    the next waypoint, slow down while the heading error is large, turn on the spot above 60 deg.
-    """
+    if scenario.route is None:
+        route = tour_route(plan)
+        if route is None:
+            raise ScenarioError("the floor has no route to drive", file=scenario.file, field="world", value=plan.name)
+        return route
+    try:
+        return plan.route(scenario.route)
+    except FloorPlanError as exc:
+        raise ScenarioError(str(exc.message), file=scenario.file, field="route", value=scenario.route) from None
 
-    def __init__(self, points: np.ndarray, loop: bool, cruise: float, max_omega: float, radius: float, gain: float) -> None:
-        points = np.asarray(points, float)
-        self.points = points[:-1] if loop and len(points) > 1 and np.allclose(points[0], points[-1]) else points
-        self.loop, self.cruise, self.max_omega, self.radius, self.gain = loop, cruise, max_omega, radius, gain
-        self.target, self.direction = min(1, len(self.points) - 1), 1
 
-    def _advance(self) -> None:
-        n = len(self.points)
-        if self.loop:
-            self.target = (self.target + 1) % n
-        else:
-            if not 0 <= self.target + self.direction < n:
-                self.direction = -self.direction
-            self.target += self.direction
+def follower_config(params: dict[str, Any]):
+    from sim.config import from_dict
+    from sim.follower import FollowerConfig
 
-    def command(self, x: float, y: float, theta: float) -> tuple[float, float]:
-        tx, ty = self.points[self.target]
-        if math.hypot(tx - x, ty - y) < self.radius and len(self.points) > 1:
-            self._advance()
-            tx, ty = self.points[self.target]
-        error = math.remainder(math.atan2(ty - y, tx - x) - theta, math.tau)
-        omega = max(-self.max_omega, min(self.max_omega, self.gain * error))
-        v = 0.0 if abs(error) > math.pi / 3 else self.cruise * math.cos(error) ** 2
-        return v, omega
+    return from_dict(FollowerConfig, params.get("follower") or {}, "params.follower")
 
 
 def integrate_odometry(samples: np.ndarray, start: tuple[float, float, float], t0: float = 0.0) -> np.ndarray:
@@ -158,23 +148,26 @@ def sim_drive(ctx: EpisodeContext) -> dict[str, float]:
     import time
 
     from sim.floorplan import floorplan_to_dict
+    from sim.follower import RouteFollower
+    from sim.sensors import laser_angles
     from sim.simulator import Simulator
 
     scenario = ctx.scenario
     plan = floorplan_for(scenario, ctx.seed)
     config = sim_config_for(scenario)
-    route = plan.route(scenario.route or "tour")
+    route = route_for(scenario, plan)
     frames = int(round(scenario.duration_s / config.frame_dt))
     truth = np.zeros((frames + 1, 4))
     samples, collisions = [], 0
     with Simulator(plan, config, seed=ctx.seed) as sim:
         frame = sim.reset()
         truth[0] = (frame.t, *frame.pose)
-        driver = WaypointDriver(route.points, route.loop, config.robot.cruise_speed, config.robot.max_omega,
-                                ctx.params["waypoint_radius_m"], ctx.params["heading_gain"])
+        laser = config.sensors.laser
+        angles = laser_angles(laser.beams, laser.fov_deg) if laser is not None else None
+        driver = RouteFollower(route.waypoints, route.loop, config.robot, angles, follower_config(ctx.params))
         started = time.perf_counter()
         for i in range(frames):
-            frame = sim.step(*driver.command(*frame.pose))
+            frame = sim.step(*driver.command(frame.pose, frame.laser, frame.collision, config.frame_dt))
             truth[i + 1] = (frame.t, *frame.pose)
             samples.append(frame.odometry)
             collisions += bool(frame.collision)

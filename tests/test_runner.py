@@ -1,0 +1,199 @@
+"""The runner on a real episode kind (sim_drive in MuJoCo): ground truth, aggregation, resume, executors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import registry
+from benchmarks.executors import ProcessExecutor
+from benchmarks.runner import episode_dir, failing_lines, run_scenario
+from benchmarks.trajectory import read_tum
+
+
+def loop_floor(folder: Path) -> Path:
+    """A 6 x 6 m room with a square loop tour (built by the simulator's own plan builder)."""
+    from sim.floorplan import floorplan_to_dict
+    from sim.world import box_room_plan
+
+    data = floorplan_to_dict(box_room_plan(6.0, 6.0, name="loop_room"))
+    data["routes"] = [{"name": "tour", "waypoints": [[1.5, 1.5], [4.5, 1.5], [4.5, 4.5], [1.5, 4.5]], "loop": True}]
+    path = folder / "loop_room.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def drive_scenario(folder: Path, name: str = "drive", **changes) -> Path:
+    data = {
+        "description": "drive a square loop",
+        "kind": "sim_drive",
+        "tags": ["smoke"],
+        "world": str(loop_floor(folder)),
+        "route": "tour",
+        "duration_s": 8,
+        "sensors": {"forward": None, "laser": {}},
+        "sim": {"people": False},
+        "seeds": [0, 1],
+        "metrics": {
+            "distance_m": {"better": "none", "unit": "m"},
+            "final_drift_m": {"better": "lower", "unit": "m"},
+            "drift_pct": {"better": "lower", "unit": "%"},
+            "odom_ate_rmse_m": {"better": "lower", "unit": "m"},
+            "collisions": "lower",
+            "sim_ms_per_frame": {"better": "lower", "timing": True},
+        },
+        "thresholds": [
+            {"metric": "collisions", "op": "==", "value": 0},
+            {"metric": "drift_pct", "op": "<=", "value": 10},
+        ],
+    }
+    data.update(changes)
+    path = folder / f"{name}.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def deterministic(results: dict) -> dict:
+    """results.json without wall-clock quantities (episode wall times, timing metrics)."""
+    timing = {n for n, spec in results["scenario"]["metrics"].items() if spec["timing"]}
+    out = json.loads(json.dumps(results))
+    for episode in out["episodes"]:
+        episode.pop("wall_s")
+        for name in timing:
+            episode["metrics"].pop(name)
+    for name in timing:
+        out["aggregate"]["metrics"].pop(name)
+    return out
+
+
+def test_noise_free_odometry_reproduces_the_ground_truth_path(tmp_path):
+    scenario = registry.load(str(drive_scenario(tmp_path, odometry_noise="none", duration_s=12)))
+    metrics = run_scenario(scenario, tmp_path / "out", seeds=[0], progress=False, report=False).results["episodes"][0]["metrics"]
+    assert metrics["distance_m"] > 3.0  # it really drove (0.4 m/s cruise, corners included)
+    assert metrics["final_drift_m"] < 0.02
+    assert metrics["odom_ate_rmse_m"] < 0.01
+    assert metrics["collisions"] == 0
+
+
+def test_default_noise_drifts_like_a_pioneer(tmp_path):
+    scenario = registry.load(str(drive_scenario(tmp_path, duration_s=12)))
+    results = run_scenario(scenario, tmp_path / "out", seeds=[0, 1], progress=False, report=False).results
+    for episode in results["episodes"]:
+        # ~2 % distance calibration error plus a few deg/min heading drift
+        assert 0.3 < episode["metrics"]["drift_pct"] < 6.0
+    truth = read_tum(episode_dir(tmp_path / "out", 0) / "groundtruth.tum")
+    assert len(truth.t) == 121 and truth.t[-1] == pytest.approx(12.0)
+
+
+@pytest.fixture(scope="module")
+def three_seed_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("agg")
+    thresholds = [
+        {"metric": "collisions", "op": "==", "value": 0},
+        {"metric": "drift_pct", "op": "<=", "value": 0.001},  # fails: real odometry drifts
+        {"metric": "odom_ate_rmse_m", "op": "<=", "ref": "distance_m", "factor": 0.5},
+        {"metric": "distance_m", "op": ">", "value": 1.0, "over": "mean"},
+    ]
+    scenario = registry.load(str(drive_scenario(folder, thresholds=thresholds, duration_s=6)))
+    return scenario, run_scenario(scenario, folder / "out", seeds=[0, 1, 2], progress=False), folder / "out"
+
+
+def test_aggregate_is_mean_std_min_max_over_episodes(three_seed_run):
+    scenario, outcome, _ = three_seed_run
+    results = outcome.results
+    assert results["seeds"] == [0, 1, 2] and [e["seed"] for e in results["episodes"]] == [0, 1, 2]
+    for name in scenario.metric_names:
+        values = np.array([e["metrics"][name] for e in results["episodes"]], float)
+        stats = results["aggregate"]["metrics"][name]
+        assert stats == pytest.approx({"mean": values.mean(), "std": values.std(), "min": values.min(), "max": values.max(), "n": 3})
+    drifts = [e["metrics"]["drift_pct"] for e in results["episodes"]]
+    assert len(set(drifts)) == 3  # each seed draws its own odometry errors
+
+
+def test_threshold_verdicts_and_failure_lines(three_seed_run):
+    _, outcome, _ = three_seed_run
+    verdicts = {t["label"]: t for t in outcome.results["aggregate"]["thresholds"]}
+    assert verdicts["collisions == 0"]["passed"]
+    drift = verdicts["drift_pct <= 0.001"]
+    assert not drift["passed"] and drift["failed_seeds"] == [0, 1, 2]
+    worst = max(e["metrics"]["drift_pct"] for e in outcome.results["episodes"])
+    assert drift["value"] == pytest.approx(worst)
+    assert verdicts["odom_ate_rmse_m <= 0.5 x distance_m"]["passed"]
+    mean = verdicts["mean distance_m > 1"]
+    assert mean["passed"] and mean["value"] == pytest.approx(outcome.results["aggregate"]["metrics"]["distance_m"]["mean"])
+    assert not outcome.passed
+    lines = failing_lines(outcome.results)
+    assert len(lines) == 1 and lines[0].startswith("FAIL drift_pct <= 0.001") and "seeds 0, 1, 2" in lines[0]
+
+
+def test_report_and_plots_are_written(three_seed_run):
+    _, outcome, out = three_seed_run
+    text = outcome.report_path.read_text()
+    assert text.startswith("# drive: FAIL")
+    assert "| `drift_pct <= 0.001` | **FAIL** |" in text and "## Episodes" in text
+    names = {p.name for p in outcome.plots}
+    assert {"map_seed-0000.png", "trajectory_error.png", "odometry_drift.png"} <= names
+    for plot in outcome.plots:
+        assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"]({plot.relative_to(out).as_posix()})" in text
+    assert not list(out.rglob("*.tmp"))  # atomic writes leave no temporaries
+
+
+def test_finished_episodes_are_reused_and_foreign_ones_rerun(three_seed_run, tmp_path):
+    scenario, outcome, out = three_seed_run
+    again = run_scenario(scenario, out, seeds=[0, 1, 2], progress=False, report=False)
+    assert again.ran == [] and again.reused == [0, 1, 2]
+    assert again.results == outcome.results
+    # a half-written record and a record of another scenario are not 'finished'
+    (episode_dir(out, 1) / "episode.json").write_text('{"format": "ratsim-episode/1", "seed"')
+    record = json.loads((episode_dir(out, 2) / "episode.json").read_text())
+    record["digest"] = "0" * 16
+    (episode_dir(out, 2) / "episode.json").write_text(json.dumps(record))
+    repaired = run_scenario(scenario, out, seeds=[0, 1, 2], progress=False, report=False)
+    assert repaired.ran == [1, 2] and repaired.reused == [0]
+    assert deterministic(repaired.results) == deterministic(outcome.results)
+
+
+def test_local_and_process_pool_give_identical_results(three_seed_run, tmp_path):
+    scenario, outcome, out = three_seed_run
+    executor = ProcessExecutor(2)
+    try:
+        pooled = run_scenario(scenario, tmp_path / "pool", seeds=[0, 1, 2], executor=executor, progress=True, report=False)
+    finally:
+        executor.close()
+    assert deterministic(pooled.results) == deterministic(outcome.results)
+    for seed in (0, 1, 2):
+        for name in ("groundtruth.tum", "odometry.tum"):
+            assert (episode_dir(tmp_path / "pool", seed) / name).read_bytes() == (episode_dir(out, seed) / name).read_bytes()
+
+
+def test_a_killed_run_restarted_with_the_same_dir_gives_the_same_results(tmp_path):
+    spec = drive_scenario(tmp_path, duration_s=120)
+    command = [sys.executable, "-m", "benchmarks", "run", str(spec), "--seeds", "3", "--no-progress"]
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    killed_dir = tmp_path / "killed"
+    proc = subprocess.Popen(command + ["--out", str(killed_dir)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first = episode_dir(killed_dir, 0) / "episode.json"
+    deadline = time.monotonic() + 120
+    while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert first.exists(), "the first episode never finished"
+    assert not (killed_dir / "results.json").exists(), "the run finished before it could be killed"
+
+    resumed = subprocess.run(command + ["--out", str(killed_dir)], env=env, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    reused = int(resumed.stdout.split("reused ")[1].split(",")[0])
+    assert 1 <= reused <= 2
+
+    scenario = registry.load(str(spec))
+    straight = run_scenario(scenario, tmp_path / "straight", seeds=[0, 1, 2], progress=False, report=False)
+    resumed_results = json.loads((killed_dir / "results.json").read_text())
+    assert deterministic(resumed_results) == deterministic(straight.results)
