@@ -1,0 +1,349 @@
+"""Occupancy grid of a floor plan: free space, clearance, connectivity, geodesic paths.
+
+The grid covers the plan's bounds at a few centimetres a cell. A cell is an obstacle if
+it is outside every room polygon, inside a solid wall piece (door openings cut out for
+the doors selected) or inside a furniture footprint. Clearance is the Euclidean distance
+to the nearest obstacle (scipy.ndimage EDT); the robot's free space is clearance >=
+its radius. Row ``i`` is y = origin_y + (i + 0.5) * resolution (y up), column ``j`` is x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Sequence
+
+import cv2
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from sim.errors import FloorPlanError
+from sim.floorplan import FloorPlan, ValidationConfig, _box_corners, _mid
+
+_SHIFT = 4  # cv2.fillPoly sub-pixel bits
+
+
+@dataclass(frozen=True)
+class OccupancyConfig:
+    """How a grid is built: cell size, robot radius, which doors are passable, margin."""
+
+    resolution: float = 0.05
+    robot_radius: float = 0.25
+    doors: str = "ever_open"  # "ever_open", "open" (at time t), "all" (every door passable), "none"
+    t: float = 0.0
+    include_furniture: bool = True
+    margin: float = 0.5  # metres of (obstacle) border around the plan bounds
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    """Obstacle raster plus derived clearance, robot free space and components."""
+
+    origin: tuple[float, float]
+    resolution: float
+    obstacles: np.ndarray  # bool (H, W)
+    robot_radius: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.obstacles.shape  # type: ignore[return-value]
+
+    @cached_property
+    def clearance(self) -> np.ndarray:
+        """Metres from each cell centre to the nearest obstacle boundary (0 in obstacles)."""
+        edt = ndimage.distance_transform_edt(~self.obstacles)
+        return np.clip(edt - 0.5, 0.0, None) * self.resolution
+
+    @cached_property
+    def free(self) -> np.ndarray:
+        """Cells where the robot's centre can be: clearance >= robot radius."""
+        return self.clearance >= self.robot_radius
+
+    @cached_property
+    def labels(self) -> np.ndarray:
+        """8-connected components of ``free`` (0 = not free, 1.. = component id)."""
+        lab, _ = ndimage.label(self.free, structure=np.ones((3, 3), bool))
+        return lab
+
+    @cached_property
+    def n_components(self) -> int:
+        return int(self.labels.max())
+
+    # -- coordinates -----------------------------------------------------------------
+
+    def world_to_cell(self, xs: Any, ys: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of world points, clipped to the grid."""
+        h, w = self.shape
+        cols = np.floor((np.asarray(xs, float) - self.origin[0]) / self.resolution).astype(np.int64)
+        rows = np.floor((np.asarray(ys, float) - self.origin[1]) / self.resolution).astype(np.int64)
+        return np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)
+
+    def cell_to_world(self, rows: Any, cols: Any) -> tuple[np.ndarray, np.ndarray]:
+        """World (x, y) of cell centres."""
+        x = self.origin[0] + (np.asarray(cols, float) + 0.5) * self.resolution
+        y = self.origin[1] + (np.asarray(rows, float) + 0.5) * self.resolution
+        return x, y
+
+    def inside(self, xs: Any, ys: Any) -> np.ndarray:
+        """Which points lie within the grid's extent."""
+        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+        h, w = self.shape
+        return ((xs >= self.origin[0]) & (xs < self.origin[0] + w * self.resolution)
+                & (ys >= self.origin[1]) & (ys < self.origin[1] + h * self.resolution))
+
+    # -- queries ---------------------------------------------------------------------
+
+    def clearance_at(self, xs: Any, ys: Any) -> np.ndarray:
+        r, c = self.world_to_cell(xs, ys)
+        return np.where(self.inside(xs, ys), self.clearance[r, c], 0.0)
+
+    def is_free(self, xs: Any, ys: Any) -> np.ndarray:
+        r, c = self.world_to_cell(xs, ys)
+        return self.inside(xs, ys) & self.free[r, c]
+
+    def component_at(self, xs: Any, ys: Any) -> np.ndarray:
+        """Component id of each point (0 where not free)."""
+        r, c = self.world_to_cell(xs, ys)
+        return np.where(self.inside(xs, ys), self.labels[r, c], 0)
+
+    def connected(self, a: Sequence[float], b: Sequence[float]) -> bool:
+        """True if the robot can drive from a to b (both free, same component)."""
+        ca, cb = self.component_at([a[0], b[0]], [a[1], b[1]])
+        return bool(ca != 0 and ca == cb)
+
+    def segment_samples(self, a: Sequence[float], b: Sequence[float]) -> np.ndarray:
+        """Points along a-b every half cell, (N, 2)."""
+        n = max(2, int(math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / (self.resolution / 2))) + 1)
+        t = np.linspace(0.0, 1.0, n)[:, None]
+        return np.asarray(a, float) * (1 - t) + np.asarray(b, float) * t
+
+    def first_blocked(self, a: Sequence[float], b: Sequence[float]) -> tuple[float, float] | None:
+        """The first point on segment a-b where the robot does not fit, or None if clear."""
+        p = self.segment_samples(a, b)
+        ok = self.is_free(p[:, 0], p[:, 1])
+        if ok.all():
+            return None
+        k = int(np.argmin(ok))
+        return float(p[k, 0]), float(p[k, 1])
+
+    def segment_free(self, a: Sequence[float], b: Sequence[float]) -> bool:
+        return self.first_blocked(a, b) is None
+
+    # -- geodesic distances ------------------------------------------------------------
+
+    @cached_property
+    def _graph(self) -> tuple[Any, np.ndarray]:
+        """Sparse 8-connected graph over free cells (no corner cutting) and the cell index map."""
+        free = self.free
+        h, w = free.shape
+        index = np.full((h, w), -1, dtype=np.int64)
+        cells = np.flatnonzero(free)
+        index.flat[cells] = np.arange(cells.size)
+        rows, cols, wts = [], [], []
+        res = self.resolution
+        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            r0 = slice(0, h - dr)
+            r1 = slice(dr, h)
+            c0 = slice(max(0, -dc), w - max(0, dc))
+            c1 = slice(max(0, dc), w + min(0, dc) if dc < 0 else w)
+            both = free[r0, c0] & free[r1, c1]
+            if dr and dc:  # diagonal: both orthogonal neighbours must be free too
+                both &= free[r1, c0] & free[r0, c1]
+            a = index[r0, c0][both]
+            b = index[r1, c1][both]
+            rows.append(a)
+            cols.append(b)
+            wts.append(np.full(a.size, res * (math.sqrt(2.0) if dr and dc else 1.0)))
+        n = cells.size
+        g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+        return g, index
+
+    def _source_index(self, p: Sequence[float], what: str) -> int:
+        r, c = self.world_to_cell(p[0], p[1])
+        idx = int(self._graph[1][r, c]) if bool(self.inside(p[0], p[1])) else -1
+        if idx < 0:
+            raise FloorPlanError("point is not in the robot's free space", field=what, value=[float(p[0]), float(p[1])])
+        return idx
+
+    def geodesic_distance(self, source: Sequence[float]) -> np.ndarray:
+        """(H, W) metres of the shortest drivable path from ``source`` to every cell (inf if none)."""
+        g, index = self._graph
+        d = dijkstra(g, directed=False, indices=self._source_index(source, "source"))
+        out = np.full(self.shape, np.inf)
+        ok = index >= 0
+        out[ok] = d[index[ok]]
+        return out
+
+    def shortest_path(self, a: Sequence[float], b: Sequence[float], simplify: bool = True) -> tuple[np.ndarray, float]:
+        """Shortest drivable path a->b as (N, 2) world points and its length in metres.
+
+        Raises FloorPlanError if either end is not free or b is unreachable from a. With
+        ``simplify`` the cell chain is reduced to the points where line of sight breaks.
+        """
+        g, index = self._graph
+        ia = self._source_index(a, "start")
+        ib = self._source_index(b, "goal")
+        dist, pred = dijkstra(g, directed=False, indices=ia, return_predecessors=True)
+        if not np.isfinite(dist[ib]):
+            raise FloorPlanError("goal is unreachable from start", field="goal", value=[float(b[0]), float(b[1])])
+        chain = [ib]
+        while chain[-1] != ia:
+            chain.append(int(pred[chain[-1]]))
+        chain.reverse()
+        cells = np.flatnonzero(self.free)[np.asarray(chain)]
+        rr, cc = np.unravel_index(cells, self.shape)
+        x, y = self.cell_to_world(rr, cc)
+        pts = np.column_stack([x, y])
+        pts[0] = a
+        pts[-1] = b
+        if simplify and len(pts) > 2:
+            pts = self._simplify(pts)
+        return pts, float(dist[ib])
+
+    def _simplify(self, pts: np.ndarray) -> np.ndarray:
+        """Greedy line-of-sight shortcutting of a cell chain (keeps the path drivable)."""
+        keep = [0]
+        i = 0
+        n = len(pts)
+        while i < n - 1:
+            lo, hi = i + 1, n - 1
+            # largest j with a clear straight segment i->j (binary search over a monotone-ish test)
+            best = lo
+            while lo <= hi:
+                mid = (lo + hi) // 2
+                if self.segment_free(pts[i], pts[mid]):
+                    best = mid
+                    lo = mid + 1
+                else:
+                    hi = mid - 1
+            keep.append(best)
+            i = best
+        return pts[keep]
+
+
+def _fill(mask: np.ndarray, polys: list[np.ndarray], origin: tuple[float, float], res: float) -> None:
+    """Rasterise world polygons into ``mask`` (cell centres inside are set)."""
+    if not polys:
+        return
+    scale = float(1 << _SHIFT)
+    pix = [np.round(((p - np.asarray(origin)) / res - 0.5) * scale).astype(np.int32).reshape(-1, 1, 2) for p in polys]
+    img = mask.view(np.uint8)
+    cv2.fillPoly(img, pix, 1, lineType=cv2.LINE_8, shift=_SHIFT)
+
+
+def build_occupancy(plan: FloorPlan, config: OccupancyConfig | None = None) -> OccupancyGrid:
+    """Rasterise a plan into an OccupancyGrid."""
+    cfg = config or OccupancyConfig()
+    res = cfg.resolution
+    xmin, ymin, xmax, ymax = plan.bounds
+    ox, oy = xmin - cfg.margin, ymin - cfg.margin
+    w = int(math.ceil((xmax + cfg.margin - ox) / res))
+    h = int(math.ceil((ymax + cfg.margin - oy) / res))
+    inside = np.zeros((h, w), np.uint8)
+    _fill(inside, [r.vertices for r in plan.rooms], (ox, oy), res)
+    blocked = np.zeros((h, w), np.uint8)
+    if cfg.doors == "none":
+        boxes = plan.wall_segments_with_gaps(which="ever_open")
+        boxes = [b for b in boxes if b.center[2] - b.half_size[2] <= 1e-9]
+        boxes += [b for _, b in plan.door_gaps()]
+    else:
+        boxes = plan.wall_segments_with_gaps(which=cfg.doors, t=cfg.t)
+        boxes = [b for b in boxes if b.center[2] - b.half_size[2] <= 1e-9]  # lintels do not block
+    polys = [_box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1]) for b in boxes]
+    if cfg.include_furniture:
+        polys += [f.corners() for f in plan.furniture]
+    _fill(blocked, polys, (ox, oy), res)
+    obstacles = (inside == 0) | (blocked != 0)
+    return OccupancyGrid(origin=(ox, oy), resolution=res, obstacles=obstacles, robot_radius=cfg.robot_radius)
+
+
+def _what_is_at(plan: FloorPlan, x: float, y: float) -> str:
+    """Describe what solid thing (if any) contains the point, for error messages."""
+    from sim.floorplan import _points_in_polygon
+
+    for b in plan.wall_segments_with_gaps(which="all"):
+        if b.center[2] - b.half_size[2] > 1e-9:
+            continue
+        poly = _box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1])
+        if bool(_points_in_polygon(np.array(x), np.array(y), poly)):
+            return f"inside wall {b.wall!r}"
+    for f in plan.furniture:
+        if bool(_points_in_polygon(np.array(x), np.array(y), f.corners())):
+            return f"inside furniture {f.id!r}"
+    if plan.room_at(x, y) is None:
+        return "outside every room"
+    return ""
+
+
+def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> OccupancyGrid:
+    """Raise FloorPlanError unless every place and route waypoint is clear and reachable
+    and every route segment is drivable by the robot; returns the grid it checked with.
+
+    Doors that are ever open count as passable.
+    """
+    cfg = config or ValidationConfig()
+    grid = build_occupancy(plan, OccupancyConfig(resolution=cfg.resolution, robot_radius=cfg.robot_radius))
+    file = plan.file
+    points: list[tuple[str, float, float, float]] = []  # field, x, y, required clearance
+    for i, p in enumerate(plan.places):
+        points.append((f"places[{i}].pose", p.x, p.y, cfg.place_clearance))
+    for i, r in enumerate(plan.routes):
+        for j, (x, y) in enumerate(r.waypoints):
+            points.append((f"routes[{i}].waypoints[{j}]", x, y, cfg.waypoint_clearance))
+    if not points:
+        return grid
+    xs = np.array([p[1] for p in points])
+    ys = np.array([p[2] for p in points])
+    clear = grid.clearance_at(xs, ys)
+    for (fld, x, y, need), c in zip(points, clear):
+        if c <= 0:
+            what = _what_is_at(plan, x, y) or "inside an obstacle"
+            raise FloorPlanError(f"point is {what}", file=file, field=fld, value=[x, y])
+        if c < need - 1e-9:
+            what = _what_is_at(plan, x, y)
+            raise FloorPlanError(f"too close to walls or furniture: clearance {c:.2f} m < {need:.2f} m"
+                                 + (f" ({what})" if what else ""), file=file, field=fld, value=[x, y])
+    comp = grid.component_at(xs, ys)
+    ids, counts = np.unique(comp[comp > 0], return_counts=True)
+    main = int(ids[np.argmax(counts)]) if ids.size else 0
+    for (fld, x, y, _), c in zip(points, comp):
+        if c != main:
+            raise FloorPlanError("unreachable: not connected to the rest of the plan's places and routes",
+                                 file=file, field=fld, value=[x, y])
+    for i, r in enumerate(plan.routes):
+        seg = r.segments
+        for j in range(len(seg)):
+            hit = grid.first_blocked(seg[j, 0], seg[j, 1])
+            if hit is not None:
+                k = (j + 1) % len(r.waypoints)
+                raise FloorPlanError(
+                    f"segment to waypoint {k} is not drivable by a robot of radius {cfg.robot_radius} m: "
+                    f"blocked at ({hit[0]:.2f}, {hit[1]:.2f})"
+                    + (f" ({_what_is_at(plan, *hit)})" if _what_is_at(plan, *hit) else ""),
+                    file=file, field=f"routes[{i}].waypoints[{j}]", value=list(r.waypoints[j]))
+    return grid
+
+
+def room_connectivity(plan: FloorPlan, grid: OccupancyGrid | None = None) -> dict[str, int]:
+    """Component id (0 = none) of the largest free area in each room: equal ids mean the
+    robot can drive between those rooms."""
+    grid = grid or build_occupancy(plan)
+    h, w = grid.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    x, y = grid.cell_to_world(yy, xx)
+    room_idx = plan.room_index_at(x, y)
+    out = {}
+    for i, r in enumerate(plan.rooms):
+        labs = grid.labels[(room_idx == i) & grid.free]
+        if labs.size == 0:
+            out[r.name] = 0
+        else:
+            vals, counts = np.unique(labs, return_counts=True)
+            out[r.name] = int(vals[np.argmax(counts)])
+    return out
+
+
+__all__ = ["OccupancyConfig", "OccupancyGrid", "build_occupancy", "check_drivable", "room_connectivity"]
