@@ -406,16 +406,21 @@ class ConceptLearner:
 
     # -- persistence -----------------------------------------------------------------
     def state_dict(self) -> dict:
-        """Everything needed to restore the learner (arrays and JSON-able values)."""
+        """Everything needed to restore the learner, as a flat dict of numpy arrays.
+
+        Strings (config, generator state) are JSON in 0-d string arrays, so the dict can
+        be stored beside the map's own arrays (e.g. under a ``concepts/`` prefix in one
+        ``.npz``).
+        """
         return {
-            "version": STATE_VERSION,
-            "config": asdict(self.config),
-            "concepts": list(self._concepts),
+            "version": np.array(STATE_VERSION),
+            "config": np.array(json.dumps(asdict(self.config))),
+            "concepts": np.array(self._concepts, dtype=str),
             "weights": self.weights.copy(),
             "bias": self.bias.copy(),
             "example_ids": self._example_ids.copy(),
             "example_labels": self._example_labels.copy(),
-            "rng_state": json.dumps(self.rng.bit_generator.state),
+            "rng_state": np.array(json.dumps(self.rng.bit_generator.state)),
         }
 
     def load_state_dict(self, state: dict, *, file: str | None = None) -> None:
@@ -461,10 +466,7 @@ class ConceptLearner:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the state to an ``.npz`` file atomically (temporary name, then rename)."""
-        state = self.state_dict()
-        state["config"] = json.dumps(state["config"])
-        state["concepts"] = np.asarray(state["concepts"], dtype=str)
-        _atomic_savez(path, state)
+        _atomic_savez(path, self.state_dict())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ConceptLearner":
