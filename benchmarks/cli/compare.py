@@ -26,6 +26,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("b", metavar="B", help="the new results.json (or its folder)")
     parser.add_argument("--tolerance", default="0.05", metavar="REL",
                         help="relative change allowed in the worse direction before it is a regression (default 0.05)")
+    parser.add_argument("--timing-tolerance", default="0.5", metavar="REL",
+                        help="the same for timing metrics such as ms_per_frame, which vary between runs (default 0.5)")
     parser.set_defaults(run=run)
     return parser
 
@@ -51,8 +53,12 @@ def load_results(name: str) -> dict[str, Any]:
     return data
 
 
-def compare(a: dict[str, Any], b: dict[str, Any], tolerance: float) -> tuple[list[dict[str, Any]], list[str]]:
-    """Per-metric rows (a, b, diff, rel, verdict) and the list of regression messages."""
+def compare(a: dict[str, Any], b: dict[str, Any], tolerance: float, timing_tolerance: float | None = None
+            ) -> tuple[list[dict[str, Any]], list[str]]:
+    """Per-metric rows (a, b, diff, rel, verdict) and the list of regression messages.
+
+    Timing metrics (wall-clock, noisy) use ``timing_tolerance`` (default: ``tolerance``).
+    """
     rows, regressions = [], []
     specs = {**a["scenario"]["metrics"], **b["scenario"]["metrics"]}
     names = list(dict.fromkeys([*a["aggregate"]["metrics"], *b["aggregate"]["metrics"]]))
@@ -66,11 +72,12 @@ def compare(a: dict[str, Any], b: dict[str, Any], tolerance: float) -> tuple[lis
         diff = mean_b - mean_a
         rel = diff / abs(mean_a) if mean_a != 0 else (0.0 if diff == 0 else math.copysign(math.inf, diff))
         better = specs.get(name, {}).get("better", "none")
+        allowed = tolerance if timing_tolerance is None or not specs.get(name, {}).get("timing") else timing_tolerance
         worse = (better == "lower" and diff > 0) or (better == "higher" and diff < 0)
         improved = (better == "lower" and diff < 0) or (better == "higher" and diff > 0)
         if diff == 0:
             verdict = "same"
-        elif worse and abs(rel) > tolerance:
+        elif worse and abs(rel) > allowed:
             verdict = "REGRESSION"
             regressions.append(f"{name}: {mean_a:.4g} -> {mean_b:.4g} ({_pct(rel)}, {better} is better)")
         elif worse:
@@ -97,17 +104,23 @@ def _cell(x: float | None) -> str:
     return "-" if x is None else f"{x:.4g}"
 
 
-def run(args: argparse.Namespace) -> int:
+def _tolerance(option: str, text: str) -> float:
     try:
-        tolerance = float(args.tolerance)
+        value = float(text)
     except ValueError:
-        raise UsageError("must be a number", field="--tolerance", value=args.tolerance) from None
-    if not math.isfinite(tolerance) or tolerance < 0:
-        raise UsageError("must be a non-negative number", field="--tolerance", value=args.tolerance)
+        raise UsageError("must be a number", field=option, value=text) from None
+    if not math.isfinite(value) or value < 0:
+        raise UsageError("must be a non-negative number", field=option, value=text)
+    return value
+
+
+def run(args: argparse.Namespace) -> int:
+    tolerance = _tolerance("--tolerance", args.tolerance)
+    timing_tolerance = _tolerance("--timing-tolerance", args.timing_tolerance)
     a, b = load_results(args.a), load_results(args.b)
     if a["scenario"].get("name") != b["scenario"].get("name"):
         print(f"note: comparing different scenarios: {a['scenario'].get('name')} vs {b['scenario'].get('name')}")
-    rows, regressions = compare(a, b, tolerance)
+    rows, regressions = compare(a, b, tolerance, timing_tolerance)
     header = ("METRIC", "A", "B", "DIFF", "REL", "VERDICT")
     table = [header] + [(r["metric"], _cell(r["a"]), _cell(r["b"]), _cell(r["diff"]), _pct(r["rel"]), r["verdict"]) for r in rows]
     widths = [max(len(row[i]) for row in table) for i in range(len(header))]
