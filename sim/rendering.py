@@ -96,6 +96,7 @@ class MultiViewRenderer:
                 mujoco.mjv_updateScene(self.model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
             else:
                 mujoco.mjv_updateCamera(self.model, data, cam, self._scene)
+                mujoco.mjv_makeLights(self.model, data, self._scene)  # the headlight follows this camera
             mujoco.mjr_render(mujoco.MjrRect(view.left, view.bottom, view.width, view.height), self._scene, self._con)
         mujoco.mjr_readPixels(self._buffer, None, self._full, self._con)
         return self._buffer[::-1]

@@ -104,17 +104,28 @@ def add_robot(spec: mujoco.MjSpec, config: RobotConfig, pose: tuple[float, float
             armature=c.wheel_armature,
             damping=c.wheel_damping,
         )
+        # an ellipsoid (circular in the wheel plane) touches the floor in one point under the
+        # axle: a cylinder touches at both rim edges and scrubs ~3 % of every turn away
         wheel.add_geom(
             name=f"{ROBOT_BODY}_{side}_tyre",
-            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=[c.wheel_radius, c.wheel_width / 2, 0],
-            quat=[math.sqrt(0.5), math.sqrt(0.5), 0, 0],  # cylinder axis along y
+            type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+            size=[c.wheel_radius, c.wheel_width / 2, c.wheel_radius],
             mass=c.wheel_mass,
             friction=[c.wheel_friction, 0.005, 0.0001],
             rgba=[0.1, 0.1, 0.1, 1],
             group=ROBOT_GROUP,
             contype=2,
             conaffinity=1,
+        )
+        wheel.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[c.wheel_radius, c.wheel_width / 2, 0],
+            quat=[math.sqrt(0.5), math.sqrt(0.5), 0, 0],  # cylinder axis along y
+            mass=0.0,
+            rgba=[0.1, 0.1, 0.1, 1],
+            group=ROBOT_GROUP,
+            contype=0,
+            conaffinity=0,
         )
         spec.add_actuator(
             name=f"{ROBOT_BODY}_{side}_motor",

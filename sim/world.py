@@ -355,8 +355,13 @@ def _fallback_texture(material: Material | None, key: str, seed: int) -> np.ndar
 
 
 def box_room_plan(width: float = 6.0, depth: float = 4.0, height: float = 2.5, thickness: float = 0.1,
-                  furniture: list[dict] | None = None, seed: int = 0, name: str = "box_room") -> FloorPlan:
-    """A single rectangular room [0, width] x [0, depth] built in code (tests, examples)."""
+                  furniture: list[dict] | None = None, seed: int = 0, name: str = "box_room",
+                  extra: dict[str, Any] | None = None) -> FloorPlan:
+    """A single rectangular room [0, width] x [0, depth] built in code (tests, examples).
+
+    Walls are ``w0`` (y = 0), ``w1`` (x = width), ``w2`` (y = depth), ``w3`` (x = 0).
+    ``extra`` entries (file-format keys: doors, people, materials...) are merged in.
+    """
     corners = [(0, 0), (width, 0), (width, depth), (0, depth)]
     walls = [
         {"id": f"w{i}", "start": list(corners[i]), "end": list(corners[(i + 1) % 4]), "material": "wall"}
@@ -374,4 +379,11 @@ def box_room_plan(width: float = 6.0, depth: float = 4.0, height: float = 2.5, t
         "furniture": furniture or [],
         "routes": [{"name": "tour", "waypoints": [[1.0, depth / 2], [width - 1.0, depth / 2]]}],
     }
+    for key, value in (extra or {}).items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key] = {**data[key], **value}
+        elif isinstance(value, list) and isinstance(data.get(key), list) and key != "routes":
+            data[key] = data[key] + value
+        else:
+            data[key] = value
     return parse_floorplan(data, file=f"<{name}>")
