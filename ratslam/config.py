@@ -1,0 +1,275 @@
+"""Typed configuration of the RatSLAM stack: one frozen dataclass per component, presets as data.
+
+The defaults live here, once (pose cells, experience map, planning, system); the local view
+and visual odometry defaults live in their own modules' dataclasses. Presets in
+``ratslam/presets/*.json`` only override fields. Loading validates every key and value and
+raises :class:`ConfigError` naming the file, the field and the value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from ratslam.errors import ConfigError
+
+PRESET_DIR = Path(__file__).resolve().parent / "presets"
+
+
+def _check(cond: bool, name: str, value: object, message: str) -> None:
+    if not cond:
+        raise ConfigError(message, field=name, value=value)
+
+
+@dataclass(frozen=True)
+class PoseCellConfig:
+    """The 3-D continuous attractor network (paper 001 eq. 1-3; OpenRatSLAM kernel choices)."""
+
+    dim_x: int = 30                      # cells along x'
+    dim_y: int = 30                      # cells along y'
+    dim_th: int = 36                     # cells along theta' (10 degrees each)
+    cell_size_m: float = 0.25            # metres of odometry per x'/y' cell (RatChat: 0.25 m)
+    exc_size: int = 7                    # excitatory kernel width (cells, odd)
+    exc_var: float = 1.0                 # excitatory Gaussian variance (cells^2)
+    inh_size: int = 5                    # inhibitory kernel width (cells, odd)
+    inh_var: float = 2.0                 # inhibitory Gaussian variance (cells^2)
+    global_inhibition: float = 2e-5      # phi in eq. 1
+    inject_energy: float = 0.15          # delta in eq. 3
+    association_rate: float = 1.0        # lambda in eq. 2
+    view_decay_step: float = 1.0         # decay added each time the same template injects again
+    view_decay_restore: float = 0.05     # decay restored per view event, for every template
+    max_associations: int = 1            # pose-cell associations kept per template (eq. 2)
+    association_radius: float = 3.0      # cells: a view seen within this of an association reuses it
+    recent_templates_no_inject: int = 0  # the newest N templates do not inject (0: all inject)
+    decode_radius: int = 3               # best-pose decoding neighbourhood half-width (7^3)
+
+    def __post_init__(self) -> None:
+        for name in ("dim_x", "dim_y", "dim_th"):
+            v = getattr(self, name)
+            _check(isinstance(v, int) and 5 <= v <= 1000, name, v, "must be an integer in [5, 1000]")
+        for name in ("exc_size", "inh_size"):
+            v = getattr(self, name)
+            _check(isinstance(v, int) and v >= 1 and v % 2 == 1, name, v, "must be an odd integer >= 1")
+            _check(v <= min(self.dim_x, self.dim_y, self.dim_th), name, v, "must not exceed the network size")
+        for name in ("cell_size_m", "exc_var", "inh_var"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v, "must be > 0")
+        for name in ("global_inhibition", "inject_energy", "association_rate", "view_decay_step",
+                     "view_decay_restore", "association_radius"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, name, v, "must be >= 0")
+        _check(self.global_inhibition < 0.1, "global_inhibition", self.global_inhibition, "must be < 0.1")
+        _check(isinstance(self.max_associations, int) and self.max_associations >= 1,
+               "max_associations", self.max_associations, "must be an integer >= 1")
+        _check(isinstance(self.recent_templates_no_inject, int) and self.recent_templates_no_inject >= 0,
+               "recent_templates_no_inject", self.recent_templates_no_inject, "must be an integer >= 0")
+        _check(isinstance(self.decode_radius, int) and 1 <= self.decode_radius <= min(self.dim_x, self.dim_y) // 2,
+               "decode_radius", self.decode_radius, "must be an integer in [1, min(dim_x, dim_y) // 2]")
+
+    @property
+    def th_size_rad(self) -> float:
+        """Radians of heading per theta' cell."""
+        return 2.0 * math.pi / self.dim_th
+
+
+@dataclass(frozen=True)
+class ExperienceMapConfig:
+    """Experiences, links, relaxation (eq. 8) and adaptation (papers 001 and 000)."""
+
+    zone_radius_cells: float = 2.0       # r_a: activation zone radius in the (x', y') plane (cells)
+    zone_theta_cells: float = 3.0        # theta_a: activation zone half-width in theta' (cells)
+    correction: float = 0.5              # alpha of eq. 8 (per node, divided by its link count)
+    relax_iterations: int = 20           # relaxation sweeps per update (all links at once)
+    relax_tolerance_m: float = 1e-4      # stop sweeping when every link error is below this
+    link_success_gain: float = 0.2       # confidence += gain * (1 - confidence) on a traversal
+    link_failure_factor: float = 0.5     # confidence *= factor on a failed traversal
+    link_min_confidence: float = 0.1     # links below this are removed from the map
+    time_average: float = 0.3            # weight of a new traversal time in the link's running mean
+
+    def __post_init__(self) -> None:
+        for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v, "must be > 0")
+        for name in ("correction", "link_success_gain", "link_failure_factor", "link_min_confidence",
+                     "time_average"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, float)) and 0 <= v <= 1, name, v, "must be in [0, 1]")
+        _check(isinstance(self.relax_iterations, int) and 0 <= self.relax_iterations <= 10000,
+               "relax_iterations", self.relax_iterations, "must be an integer in [0, 10000]")
+
+
+@dataclass(frozen=True)
+class PlanningConfig:
+    """Temporal-map planning over the experience map."""
+
+    min_confidence: float = 0.1          # links below this confidence are not planned over
+    confidence_weighting: bool = True    # travel cost = time / confidence
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.min_confidence, (int, float)) and 0 <= self.min_confidence <= 1,
+               "min_confidence", self.min_confidence, "must be in [0, 1]")
+        _check(isinstance(self.confidence_weighting, bool), "confidence_weighting",
+               self.confidence_weighting, "must be true or false")
+
+
+@dataclass(frozen=True)
+class SystemConfig:
+    """How the system is fed: which odometry and which camera of a log."""
+
+    odometry: str = "wheel"              # "wheel" (on_odometry) or "visual" (from images)
+    camera: str = "forward"              # camera name read from a log
+    max_odometry_dt: float = 1.0         # seconds: a larger gap in odometry is an input error
+
+    def __post_init__(self) -> None:
+        _check(self.odometry in ("wheel", "visual"), "odometry", self.odometry, "must be 'wheel' or 'visual'")
+        _check(isinstance(self.camera, str) and self.camera != "", "camera", self.camera, "must be a name")
+        _check(isinstance(self.max_odometry_dt, (int, float)) and self.max_odometry_dt > 0,
+               "max_odometry_dt", self.max_odometry_dt, "must be > 0")
+
+
+def _local_view_config():
+    from ratslam.local_view import LocalViewConfig
+
+    return LocalViewConfig()
+
+
+def _visual_odometry_config():
+    from ratslam.visual_odometry import VisualOdometryConfig
+
+    return VisualOdometryConfig()
+
+
+@dataclass(frozen=True)
+class RatSLAMConfig:
+    """The whole stack's configuration: one section per component (the preset file's sections)."""
+
+    local_view: Any = field(default_factory=_local_view_config)
+    pose_cells: PoseCellConfig = field(default_factory=PoseCellConfig)
+    experience_map: ExperienceMapConfig = field(default_factory=ExperienceMapConfig)
+    visual_odometry: Any = field(default_factory=_visual_odometry_config)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
+    system: SystemConfig = field(default_factory=SystemConfig)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain JSON-able dict of every section and field (round-trips through from_dict)."""
+        return {f.name: _section_to_dict(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+def _section_to_dict(section: Any) -> dict[str, Any]:
+    out = {}
+    for f in dataclasses.fields(section):
+        v = getattr(section, f.name)
+        out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def _section_classes() -> dict[str, type]:
+    from ratslam.local_view import LocalViewConfig
+    from ratslam.visual_odometry import VisualOdometryConfig
+
+    return {
+        "local_view": LocalViewConfig,
+        "pose_cells": PoseCellConfig,
+        "experience_map": ExperienceMapConfig,
+        "visual_odometry": VisualOdometryConfig,
+        "planning": PlanningConfig,
+        "system": SystemConfig,
+    }
+
+
+def _build_section(cls: type, base: Any, values: Mapping[str, Any], section: str, file: str | None) -> Any:
+    if not isinstance(values, Mapping):
+        raise ConfigError("must be an object", file=file, field=section, value=values)
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in known:
+            raise ConfigError(f"unknown key (known: {', '.join(sorted(known))})", file=file,
+                              field=f"{section}.{key}", value=values[key])
+    kwargs = {}
+    for key, value in values.items():
+        current = getattr(base, key)
+        if isinstance(current, bool) and not isinstance(value, bool):
+            raise ConfigError("must be true or false", file=file, field=f"{section}.{key}", value=value)
+        if isinstance(current, int) and not isinstance(current, bool):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ConfigError("must be an integer", file=file, field=f"{section}.{key}", value=value)
+        if isinstance(current, float):
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ConfigError("must be a number", file=file, field=f"{section}.{key}", value=value)
+            value = float(value)
+        if isinstance(current, str) and not isinstance(value, str):
+            raise ConfigError("must be a string", file=file, field=f"{section}.{key}", value=value)
+        if isinstance(current, tuple):
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError("must be a list", file=file, field=f"{section}.{key}", value=value)
+            value = tuple(value)
+        kwargs[key] = value
+    try:
+        return dataclasses.replace(base, **kwargs)
+    except ConfigError as exc:
+        fld = f"{section}.{exc.field}" if exc.field else section
+        raise ConfigError(exc.message, file=file, field=fld,
+                          value=exc.value if exc.has_value else None) from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc), file=file, field=section, value=dict(values)) from None
+
+
+def config_from_dict(data: Mapping[str, Any], *, base: RatSLAMConfig | None = None,
+                     file: str | None = None) -> RatSLAMConfig:
+    """Override ``base`` (the defaults when None) with a ``{section: {field: value}}`` mapping."""
+    if not isinstance(data, Mapping):
+        raise ConfigError("must be a JSON object of sections", file=file, value=type(data).__name__)
+    base = RatSLAMConfig() if base is None else base
+    classes = _section_classes()
+    sections = {}
+    for name, values in data.items():
+        if name == "description":
+            continue
+        if name not in classes:
+            raise ConfigError(f"unknown section (known: {', '.join(classes)})", file=file, field=name,
+                              value=values)
+        sections[name] = _build_section(classes[name], getattr(base, name), values, name, file)
+    return dataclasses.replace(base, **sections)
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped presets (files in ``ratslam/presets``)."""
+    return sorted(p.stem for p in PRESET_DIR.glob("*.json"))
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror}", file=str(path)) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
+                          file=str(path)) from None
+
+
+def load_config(preset: str | None = "indoor", config_file: str | Path | None = None,
+                overrides: Mapping[str, Any] | None = None) -> RatSLAMConfig:
+    """Defaults <- preset (a shipped name or a JSON path) <- config file <- overrides dict."""
+    cfg = RatSLAMConfig()
+    if preset is not None:
+        path = Path(preset)
+        if not (path.suffix == ".json" or path.exists()):
+            path = PRESET_DIR / f"{preset}.json"
+            if not path.exists():
+                raise ConfigError(f"unknown preset (known: {', '.join(preset_names())})",
+                                  field="preset", value=preset)
+        cfg = config_from_dict(_read_json(path), base=cfg, file=str(path))
+    if config_file is not None:
+        path = Path(config_file)
+        cfg = config_from_dict(_read_json(path), base=cfg, file=str(path))
+    if overrides:
+        cfg = config_from_dict(overrides, base=cfg, file="<overrides>")
+    return cfg
