@@ -1,0 +1,434 @@
+"""Receptive field co-occurrence histograms (RFCH) for object hypotheses (paper 004, III-B).
+
+Each pixel gets a descriptor (gradient magnitude and Laplacian of the intensity at a few
+scales, optionally normalised colour). The descriptors of an object's training pixels are
+clustered by k-means; a pixel's label is its nearest cluster centre, or ``K`` ("no cluster")
+when it is farther than the codebook's reject radius from every centre. An RFCH is the
+normalised histogram of unordered label pairs ``{a, b}`` over all pixel pairs closer than
+``d_max``; two RFCHs are compared by histogram intersection.
+
+Scanning a scene is vectorised: the image is labelled once per codebook, every pixel pair
+(one pass per neighbour offset) is binned into the vote-matrix cell of its first pixel with
+one ``np.bincount``, and per-window histograms for all windows at once come from an integral
+image over the cell grid. A window's histogram is normalised by *all* its pixel pairs, so
+pairs touching unlabelled (rejected) pixels lower the vote.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ratslam.errors import ConfigError, InputError
+
+
+@dataclass(frozen=True)
+class RFCHConfig:
+    """Defaults of the RFCH hypothesis generator.
+
+    ``scales``: Gaussian sigmas (px) of the gradient-magnitude and Laplacian responses.
+    ``use_colour``: append normalised chromaticity (r, g) to each descriptor.
+    ``n_clusters``: k-means codebook size per object.
+    ``d_max``: pixel pairs strictly closer than this (px) are counted.
+    ``cell_px``: vote-matrix cell size (px); windows move one cell at a time.
+    ``reject_quantile`` / ``reject_factor``: a pixel farther from every centre than
+    ``reject_factor`` times this quantile of the training distances is unlabelled
+    (``reject_factor=0`` labels every pixel).
+    ``threshold_small`` / ``threshold_large``: vote thresholds of the paper (T = 0.2 / 0.25).
+    """
+
+    scales: tuple[float, ...] = (1.0, 2.0, 4.0)
+    use_colour: bool = True
+    colour_weight: float = 2.0
+    n_clusters: int = 24
+    d_max: float = 3.0
+    cell_px: int = 8
+    kmeans_iterations: int = 25
+    max_training_pixels: int = 20000
+    reject_quantile: float = 0.95
+    reject_factor: float = 1.5
+    min_feature_std: float = 0.02
+    threshold_small: float = 0.2
+    threshold_large: float = 0.25
+
+    def __post_init__(self) -> None:
+        checks = {
+            "scales": len(self.scales) > 0 and all(s > 0 for s in self.scales),
+            "n_clusters": 2 <= self.n_clusters <= 255,
+            "d_max": 1.0 < self.d_max <= 16.0,
+            "cell_px": 1 <= self.cell_px <= 128,
+            "kmeans_iterations": self.kmeans_iterations >= 1,
+            "max_training_pixels": self.max_training_pixels >= self.n_clusters,
+            "reject_quantile": 0.0 < self.reject_quantile <= 1.0,
+            "reject_factor": self.reject_factor >= 0.0,
+            "colour_weight": self.colour_weight >= 0.0,
+            "min_feature_std": self.min_feature_std > 0.0,
+            "threshold_small": 0.0 <= self.threshold_small <= 1.0,
+            "threshold_large": 0.0 <= self.threshold_large <= 1.0,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ConfigError("out of range", field=f"RFCHConfig.{name}", value=getattr(self, name))
+
+    def threshold(self, size_class: str) -> float:
+        """The paper's vote threshold for a 'small' (8-10 cm) or 'large' object."""
+        if size_class == "small":
+            return self.threshold_small
+        if size_class == "large":
+            return self.threshold_large
+        raise ConfigError("must be 'small' or 'large'", field="size_class", value=size_class)
+
+
+@dataclass(frozen=True)
+class Codebook:
+    """k-means centres in standardised descriptor space plus the standardisation."""
+
+    centers: np.ndarray  # (K, D) float32, standardised units
+    mean: np.ndarray  # (D,) float32
+    scale: np.ndarray  # (D,) float32
+    reject_radius: float  # standardised distance; inf = never reject
+
+    @property
+    def n_clusters(self) -> int:
+        return int(self.centers.shape[0])
+
+    def label(self, descriptors: np.ndarray) -> np.ndarray:
+        """Nearest-centre label of every descriptor (H, W, D); ``K`` where rejected."""
+        return self.label_prepared(prepare_descriptors(descriptors), descriptors.shape[:-1])
+
+    def _weights(self) -> np.ndarray:
+        """(K + 1, 2D + 1) rows: squared distance minus |x|^2 per centre, then |x|^2.
+
+        With x = (d - mean) / scale: |x - c|^2 = |x|^2 - 2 d.(c/s) + 2 mean.(c/s) + |c|^2,
+        and |x|^2 = d^2.(1/s^2) - 2 d.(mean/s^2) + |mean/s|^2, all linear in [d, d^2, 1].
+        """
+        c, mu, s = self.centers.astype(np.float64), self.mean.astype(np.float64), self.scale.astype(np.float64)
+        k, d = c.shape
+        w = np.zeros((k + 1, 2 * d + 1))
+        w[:k, :d] = -2.0 * c / s
+        w[:k, 2 * d] = 2.0 * (c / s) @ mu + (c * c).sum(1)
+        w[k, :d] = -2.0 * mu / s**2
+        w[k, d : 2 * d] = 1.0 / s**2
+        w[k, 2 * d] = ((mu / s) ** 2).sum()
+        return w.astype(np.float32)
+
+    def label_prepared(self, prepared: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        """Labels from :func:`prepare_descriptors` output (shared by all codebooks)."""
+        k = self.n_clusters
+        scores = self._weights() @ prepared  # (K + 1, N)
+        best = scores[:k].min(axis=0)
+        labels = np.full(best.shape, k, dtype=np.int32)
+        for i in range(k - 1, -1, -1):  # lowest index wins ties, like argmin
+            np.copyto(labels, np.int32(i), where=scores[i] == best)
+        if np.isfinite(self.reject_radius):
+            labels[best + scores[k] > self.reject_radius**2] = k
+        return labels.reshape(shape)
+
+
+def prepare_descriptors(descriptors) -> np.ndarray:
+    """(2D + 1, N) float32 rows [d; d^2; 1] so labelling is one matrix product per codebook.
+
+    ``descriptors``: an (H, W, D) array or a list of D (H, W) channels.
+    """
+    channels = [descriptors[..., j] for j in range(descriptors.shape[-1])] if isinstance(descriptors, np.ndarray) else list(descriptors)
+    d = len(channels)
+    n = channels[0].size
+    out = np.empty((2 * d + 1, n), dtype=np.float32)
+    for j, ch in enumerate(channels):
+        out[j] = ch.ravel()
+        np.multiply(out[j], out[j], out=out[d + j])
+    out[2 * d] = 1.0
+    return out
+
+
+@dataclass(frozen=True)
+class VoteMatrix:
+    """Histogram-intersection votes of one object over the scene's cell grid."""
+
+    name: str
+    votes: np.ndarray  # (rows, cols) float32 in [0, 1]
+    threshold: float
+    cell_px: int
+    image_shape: tuple[int, int]
+    window_cells: tuple[int, int]
+
+    def hypotheses(self) -> np.ndarray:
+        """(n, 2) int (row, col) cells whose vote exceeds the threshold, best first."""
+        rows, cols = np.nonzero(self.votes > self.threshold)
+        order = np.lexsort((cols, rows, -self.votes[rows, cols]))
+        return np.stack([rows[order], cols[order]], axis=1).astype(np.int64)
+
+    def cell_centres_px(self, cells: np.ndarray) -> np.ndarray:
+        """(n, 2) pixel (x, y) centres of (row, col) cells, clipped to the image."""
+        cells = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
+        x = np.minimum((cells[:, 1] + 0.5) * self.cell_px, self.image_shape[1] - 0.5)
+        y = np.minimum((cells[:, 0] + 0.5) * self.cell_px, self.image_shape[0] - 0.5)
+        return np.stack([x, y], axis=1)
+
+
+def _check_image(image: np.ndarray, name: str = "image") -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise InputError("expected uint8 RGB array (H, W, 3)", field=name, value=(image.shape, str(image.dtype)))
+    if image.shape[0] < 4 or image.shape[1] < 4:
+        raise InputError("image too small", field=name, value=image.shape)
+    return image
+
+
+def pixel_descriptors(image: np.ndarray, config: RFCHConfig = RFCHConfig()) -> np.ndarray:
+    """(H, W, D) float32 receptive-field responses of an RGB uint8 image.
+
+    Per scale sigma: sigma * |grad G_sigma * I| and sigma^2 * Laplacian(G_sigma * I) of the
+    intensity in [0, 1] (scale-normalised); then, if enabled, chromaticity r/(r+g+b),
+    g/(r+g+b) times ``colour_weight``.
+    """
+    return np.stack(_descriptor_channels(_check_image(image), config), axis=2)
+
+
+def _descriptor_channels(image: np.ndarray, config: RFCHConfig) -> list[np.ndarray]:
+    rgb = image.astype(np.float32) * np.float32(1.0 / 255.0)
+    gray = rgb.mean(axis=2)
+    channels = []
+    for sigma in config.scales:
+        g = cv2.GaussianBlur(gray, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
+        gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+        gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+        channels.append(sigma * cv2.magnitude(gx, gy))
+        channels.append(sigma * sigma * cv2.Laplacian(g, cv2.CV_32F, ksize=1))
+    if config.use_colour:
+        smooth = cv2.GaussianBlur(rgb, (0, 0), sigmaX=1.0, sigmaY=1.0)
+        total = smooth.sum(axis=2) + 1e-3
+        channels.append(config.colour_weight * smooth[..., 0] / total)
+        channels.append(config.colour_weight * smooth[..., 1] / total)
+    return [c.astype(np.float32, copy=False) for c in channels]
+
+
+def kmeans(
+    points: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 25
+) -> np.ndarray:
+    """Seeded k-means (k-means++ initialisation, Lloyd iterations): (k, D) centres."""
+    points = np.asarray(points, dtype=np.float32)
+    n = points.shape[0]
+    if n < k:
+        raise InputError("fewer training pixels than clusters", field="n_pixels", value=n)
+    centers = np.empty((k, points.shape[1]), dtype=np.float32)
+    centers[0] = points[rng.integers(n)]
+    closest = ((points - centers[0]) ** 2).sum(1)
+    for i in range(1, k):
+        total = float(closest.sum())
+        idx = int(rng.integers(n)) if total <= 0 else int(rng.choice(n, p=closest / total))
+        centers[i] = points[idx]
+        closest = np.minimum(closest, ((points - centers[i]) ** 2).sum(1))
+    sq = (points * points).sum(1, keepdims=True)
+    for _ in range(iterations):
+        d2 = sq - 2.0 * points @ centers.T + (centers * centers).sum(1)[None, :]
+        labels = np.argmin(d2, axis=1)
+        counts = np.bincount(labels, minlength=k).astype(np.float32)
+        sums = np.zeros_like(centers)
+        np.add.at(sums, labels, points)
+        moved = centers.copy()
+        filled = counts > 0
+        moved[filled] = sums[filled] / counts[filled, None]
+        if np.allclose(moved, centers, atol=1e-6):
+            centers = moved
+            break
+        centers = moved
+    return centers
+
+
+def train_codebook(
+    descriptors: np.ndarray, mask: np.ndarray, config: RFCHConfig = RFCHConfig(), seed: int = 0
+) -> Codebook:
+    """Cluster the masked pixels' descriptors into ``config.n_clusters`` centres."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != descriptors.shape[:2]:
+        raise InputError("mask shape differs from the image", field="mask", value=mask.shape)
+    rng = np.random.default_rng(seed)
+    pixels = descriptors[mask]
+    if pixels.shape[0] > config.max_training_pixels:
+        pixels = pixels[np.sort(rng.choice(pixels.shape[0], config.max_training_pixels, replace=False))]
+    mean = pixels.mean(axis=0).astype(np.float32)
+    scale = np.maximum(pixels.std(axis=0), config.min_feature_std).astype(np.float32)
+    standard = (pixels - mean) / scale
+    centers = kmeans(standard, config.n_clusters, rng, config.kmeans_iterations)
+    d2 = ((standard[:, None, :] - centers[None, :, :]) ** 2).sum(-1).min(axis=1)
+    if config.reject_factor > 0:
+        radius = float(config.reject_factor * np.sqrt(np.quantile(d2, config.reject_quantile)))
+        radius = max(radius, 1e-3)
+    else:
+        radius = float("inf")
+    return Codebook(centers=centers, mean=mean, scale=scale, reject_radius=radius)
+
+
+def pair_offsets(d_max: float) -> np.ndarray:
+    """(n, 2) (dy, dx) offsets of a half disk: each unordered pair at distance < d_max once."""
+    r = int(np.ceil(d_max))
+    dy, dx = np.mgrid[0 : r + 1, -r : r + 1]
+    dy, dx = dy.ravel(), dx.ravel()
+    d2 = dy * dy + dx * dx
+    keep = (d2 > 0) & (d2 < d_max * d_max) & ((dy > 0) | (dx > 0))
+    return np.stack([dy[keep], dx[keep]], axis=1)
+
+
+def _pair_slices(shape: tuple[int, int], dy: int, dx: int):
+    """Slices (p, q) of the first and second pixel of every in-image pair at offset (dy, dx)."""
+    h, w = shape
+    x0, x1 = max(0, -dx), w - max(0, dx)
+    return (slice(0, h - dy), slice(x0, x1)), (slice(dy, h), slice(x0 + dx, x1 + dx))
+
+
+def cooccurrence_histogram(
+    labels: np.ndarray, n_labels: int, d_max: float, normalise: bool = True
+) -> np.ndarray:
+    """(K, K) upper-triangular histogram of unordered label pairs {a <= b}.
+
+    Counts every unordered pair of distinct pixels closer than ``d_max`` whose labels are
+    both in ``[0, n_labels)``; other labels (e.g. outside a mask, rejected) are ignored.
+    Normalised to sum 1 unless ``normalise=False`` (then raw counts).
+    """
+    labels = np.asarray(labels)
+    if labels.ndim != 2:
+        raise InputError("label image must be 2-D", field="labels", value=labels.shape)
+    k = int(n_labels)
+    lab = np.where((labels >= 0) & (labels < k), labels, k).astype(np.int64)
+    codes = []
+    for dy, dx in pair_offsets(d_max):
+        p, q = _pair_slices(lab.shape, int(dy), int(dx))
+        a, b = lab[p], lab[q]
+        codes.append((np.minimum(a, b) * (k + 1) + np.maximum(a, b)).ravel())
+    counts = np.bincount(np.concatenate(codes), minlength=(k + 1) ** 2).reshape(k + 1, k + 1)
+    hist = counts[:k, :k].astype(np.float64)
+    if normalise:
+        total = hist.sum()
+        if total > 0:
+            hist /= total
+    return hist
+
+
+def histogram_intersection(h1: np.ndarray, h2: np.ndarray) -> float:
+    """Sum of bin-wise minima (1 for identical normalised histograms)."""
+    return float(np.minimum(np.asarray(h1), np.asarray(h2)).sum())
+
+
+def object_histogram(labels: np.ndarray, mask: np.ndarray, n_labels: int, d_max: float) -> np.ndarray:
+    """Normalised RFCH of the pixels inside ``mask`` (pairs with both ends in the mask)."""
+    return cooccurrence_histogram(np.where(mask, labels, -1), n_labels, d_max)
+
+
+class PairGrid:
+    """Per-image-shape bookkeeping of the scan: every in-image pixel pair at distance below
+    ``d_max`` (one half-disk of offsets) and the vote-matrix cell of its first pixel.
+
+    Built once per image shape and shared by all objects scanned in that image.
+    """
+
+    def __init__(self, shape: tuple[int, int], cell_px: int, d_max: float) -> None:
+        h, w = int(shape[0]), int(shape[1])
+        self.shape = (h, w)
+        self.cell_px = int(cell_px)
+        self.rows, self.cols = -(-h // cell_px), -(-w // cell_px)
+        self.slices = [_pair_slices((h, w), int(dy), int(dx)) for dy, dx in pair_offsets(d_max)]
+        yy, xx = np.mgrid[0:h, 0:w]
+        cell = ((yy // cell_px) * self.cols + xx // cell_px).astype(np.int32)
+        self.bounds = np.cumsum([0] + [cell[p].size for p, _ in self.slices])
+        self.first_cell = np.concatenate([cell[p].ravel() for p, _ in self.slices])
+
+    def pair_codes(self, labels: np.ndarray, n_codes: int) -> np.ndarray:
+        """Ordered pair code ``label(p) * n_codes + label(q)`` of every pair (int32)."""
+        lab = labels.astype(np.int32, copy=False)
+        scaled = lab * np.int32(n_codes)
+        codes = np.empty(int(self.bounds[-1]), dtype=np.int32)
+        for i, (p, q) in enumerate(self.slices):
+            out = codes[self.bounds[i] : self.bounds[i + 1]].reshape(lab[p].shape)
+            np.add(scaled[p], lab[q], out=out)
+        return codes
+
+
+def scan_labels(
+    labels: np.ndarray,
+    model_hist: np.ndarray,
+    window_cells: tuple[int, int],
+    cell_px: int,
+    d_max: float,
+    grid: PairGrid | None = None,
+) -> np.ndarray:
+    """Vote matrix (rows, cols) of a labelled scene against one object's RFCH.
+
+    ``labels`` in ``[0, K]`` (``K`` = unlabelled). The window centred on cell (i, j) spans
+    ``window_cells`` cells (clipped at the border); its vote is the intersection of
+    ``model_hist`` with the histogram of the pixel pairs whose first pixel lies in the
+    window, normalised by all such pairs.
+    """
+    k = model_hist.shape[0]
+    if grid is None or grid.shape != labels.shape or grid.cell_px != cell_px:
+        grid = PairGrid(labels.shape, cell_px, d_max)
+    rows, cols = grid.rows, grid.cols
+    flat_model = model_hist.ravel()
+    nonzero = np.flatnonzero(flat_model)
+    n_bins = nonzero.size + 1  # the last bin gathers pairs the model never has
+    a, b = np.divmod(nonzero, k)
+    lut = np.full((k + 1, k + 1), nonzero.size, dtype=np.int32)
+    lut[a, b] = np.arange(nonzero.size, dtype=np.int32)
+    lut[b, a] = lut[a, b]  # ordered codes of either orientation hit the same bin
+    codes = grid.pair_codes(labels, k + 1)
+    index = np.take(lut.ravel(), codes)
+    index += grid.first_cell * np.int32(n_bins)
+    counts = np.bincount(index, minlength=rows * cols * n_bins).astype(np.int32)
+    integral = np.zeros((rows + 1, cols + 1, n_bins), dtype=np.int32)
+    np.cumsum(counts.reshape(rows, cols, n_bins), axis=0, out=integral[1:, 1:])
+    np.cumsum(integral[1:, 1:], axis=1, out=integral[1:, 1:])
+    sums = _window_sums(integral, window_cells).astype(np.float32)
+    total = sums.sum(axis=2)
+    model = flat_model[nonzero].astype(np.float32)
+    inter = np.minimum(sums[:, :, :-1], model[None, None, :] * total[:, :, None]).sum(axis=2)
+    return np.divide(inter, total, out=np.zeros_like(inter), where=total > 0)
+
+
+def _window_sums(integral: np.ndarray, window_cells: tuple[int, int]) -> np.ndarray:
+    """Sums over the (clipped) window centred on every cell, from an integral image.
+
+    The integral is edge-padded so the clipped window's corners become plain slices.
+    """
+    hc, wc = int(window_cells[0]), int(window_cells[1])
+    rows, cols = integral.shape[0] - 1, integral.shape[1] - 1
+    top, left = hc // 2, wc // 2
+    ext = np.pad(integral, ((top, hc - top), (left, wc - left), (0, 0)), mode="edge")
+    return (
+        ext[hc : hc + rows, wc : wc + cols]
+        - ext[0:rows, wc : wc + cols]
+        - ext[hc : hc + rows, 0:cols]
+        + ext[0:rows, 0:cols]
+    )
+
+
+def window_cells_for(window_px: tuple[int, int], cell_px: int) -> tuple[int, int]:
+    """Window size in cells (at least 1) for a window of ``window_px`` (h, w) pixels."""
+    return (max(1, int(round(window_px[0] / cell_px))), max(1, int(round(window_px[1] / cell_px))))
+
+
+def scan(image: np.ndarray, models, config: RFCHConfig = RFCHConfig(), window_scale: float = 1.0) -> dict:
+    """Vote matrices ``{name: VoteMatrix}`` of one RGB image for several ``ObjectModel``s.
+
+    The descriptors are computed once; each model's codebook labels the image once.
+    ``window_scale`` resizes every object's training window (e.g. for a zoomed view).
+    """
+    image = _check_image(image)
+    prepared = prepare_descriptors(_descriptor_channels(image, config))
+    grid = PairGrid(image.shape[:2], config.cell_px, config.d_max)
+    out = {}
+    for model in models:
+        labels = model.codebook.label_prepared(prepared, image.shape[:2])
+        window_px = (model.window_px[0] * window_scale, model.window_px[1] * window_scale)
+        cells = window_cells_for(window_px, config.cell_px)
+        votes = scan_labels(labels, model.histogram, cells, config.cell_px, model.d_max, grid)
+        out[model.name] = VoteMatrix(
+            name=model.name,
+            votes=votes,
+            threshold=model.rfch_threshold,
+            cell_px=config.cell_px,
+            image_shape=image.shape[:2],
+            window_cells=cells,
+        )
+    return out

@@ -1,0 +1,123 @@
+"""SIFT verification of a zoomed-in hypothesis (paper 004, III-C).
+
+The close-up training view's SIFT descriptors are matched to the scene's with Lowe's ratio
+test; the object is recognised when the number of matches exceeds an object-dependent
+threshold, by default 1/20 of its training features (never fewer than ``min_matches``).
+Optionally the matches must also agree on a RANSAC homography.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ratslam.errors import ConfigError, InputError
+
+
+@dataclass(frozen=True)
+class VerifyConfig:
+    """Defaults of SIFT verification.
+
+    ``ratio``: Lowe's ratio test (best / second best distance).
+    ``match_fraction``: recognised when matches > this fraction of training features.
+    ``min_matches``: floor on that threshold (an object with few features is not
+    recognised from a handful of chance matches).
+    ``use_homography``: additionally count only RANSAC homography inliers.
+    ``max_features``: cap on SIFT features per image (0 = no cap).
+    """
+
+    ratio: float = 0.8
+    match_fraction: float = 1.0 / 20.0
+    min_matches: int = 5
+    use_homography: bool = False
+    ransac_px: float = 5.0
+    max_features: int = 0
+    flann_trees: int = 4
+    flann_checks: int = 64
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.ratio < 1.0):
+            raise ConfigError("must be in (0, 1)", field="VerifyConfig.ratio", value=self.ratio)
+        if not (0.0 < self.match_fraction <= 1.0):
+            raise ConfigError("must be in (0, 1]", field="VerifyConfig.match_fraction", value=self.match_fraction)
+        if self.min_matches < 0 or self.max_features < 0:
+            raise ConfigError("must be >= 0", field="VerifyConfig.min_matches/max_features", value=(self.min_matches, self.max_features))
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Outcome of matching one object against one image."""
+
+    name: str
+    recognised: bool
+    n_matches: int  # ratio-test matches (homography inliers if enabled)
+    threshold: float
+    n_training_features: int
+    scene_points: np.ndarray  # (n, 2) matched (x, y) in the scene
+    homography: np.ndarray | None  # 3x3 model->scene when estimated
+
+    def centre_px(self) -> np.ndarray | None:
+        """Median matched scene position (x, y): where the object is, if recognised."""
+        return None if self.scene_points.size == 0 else np.median(self.scene_points, axis=0)
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim not in (2, 3):
+        raise InputError("expected a uint8 image", field="image", value=(image.shape, str(image.dtype)))
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+
+
+def extract_sift(image: np.ndarray, mask: np.ndarray | None = None, config: VerifyConfig = VerifyConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """SIFT keypoint positions (n, 2) float32 (x, y) and descriptors (n, 128) float32."""
+    gray = _gray(image)
+    sift = cv2.SIFT_create(nfeatures=config.max_features)
+    m = None if mask is None else np.asarray(mask, dtype=np.uint8) * 255
+    keypoints, desc = sift.detectAndCompute(gray, m)
+    if desc is None or len(keypoints) == 0:
+        return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
+    xy = np.array([kp.pt for kp in keypoints], dtype=np.float32)
+    return xy, desc.astype(np.float32)
+
+
+def ratio_matches(model_desc: np.ndarray, scene_desc: np.ndarray, config: VerifyConfig = VerifyConfig()) -> np.ndarray:
+    """(n, 2) index pairs (model, scene) passing the ratio test (FLANN kd-trees)."""
+    if model_desc.shape[0] == 0 or scene_desc.shape[0] < 2:
+        return np.zeros((0, 2), np.int64)
+    matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": config.flann_trees}, {"checks": config.flann_checks})
+    pairs = matcher.knnMatch(model_desc, scene_desc, k=2)
+    good = [(m.queryIdx, m.trainIdx) for m, n in (p for p in pairs if len(p) == 2) if m.distance < config.ratio * n.distance]
+    return np.array(good, dtype=np.int64).reshape(-1, 2)
+
+
+def verify(model, image: np.ndarray, config: VerifyConfig = VerifyConfig(), scene_features=None) -> Verification:
+    """Match ``model`` (an ObjectModel) against ``image``; ``scene_features`` may be reused."""
+    scene_xy, scene_desc = scene_features if scene_features is not None else extract_sift(image, None, config)
+    matches = ratio_matches(model.sift_descriptors, scene_desc, config)
+    n_train = model.n_training_features
+    threshold = max(float(config.min_matches), config.match_fraction * n_train)
+    points = scene_xy[matches[:, 1]] if matches.size else np.zeros((0, 2), np.float32)
+    homography = None
+    count = int(matches.shape[0])
+    if config.use_homography and count >= 4:
+        src = model.sift_keypoints[matches[:, 0]].reshape(-1, 1, 2)
+        dst = points.reshape(-1, 1, 2)
+        homography, inliers = cv2.findHomography(src, dst, cv2.RANSAC, config.ransac_px)
+        if homography is None or inliers is None:
+            count, points = 0, np.zeros((0, 2), np.float32)
+        else:
+            keep = inliers.ravel().astype(bool)
+            count, points = int(keep.sum()), points[keep]
+    elif config.use_homography:
+        count, points = 0, np.zeros((0, 2), np.float32)
+    return Verification(
+        name=model.name,
+        recognised=count > threshold,
+        n_matches=count,
+        threshold=threshold,
+        n_training_features=n_train,
+        scene_points=np.asarray(points, np.float32),
+        homography=homography,
+    )

@@ -1,0 +1,188 @@
+"""Choosing where and how far to zoom (paper 004, III-C, Fig. 5).
+
+The view is quantised into the vote matrix's cells. Zooming by a factor ``z`` on a cell keeps
+in view the cells within ``rows / (2 z)`` by ``cols / (2 z)`` of it; the greedy cover picks
+the location that keeps most of the remaining hypotheses in view, removes them and repeats
+until every hypothesis is covered (a ln(n)+1 approximation of the minimum set cover, which
+:func:`exact_cover` solves with ``scipy.optimize.milp`` for comparison).
+
+The zoom factor comes from the laser range in the hypothesis' direction: the final zoom
+makes the object look as it would from ``reference_range_m`` (clipped to the camera's
+range, snapped down to its ladder of levels). Within ``reference_range_m`` (about 1 m) no
+zoom is needed (the intermediate level is skipped); when the final zoom is no more than the
+intermediate level the far level is skipped; otherwise the intermediate level comes first
+and the far level is planned again from the zoomed view. Hypotheses of several objects
+that need the same next level are covered together.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import Bounds, LinearConstraint, milp
+
+from ratslam.errors import ConfigError, InputError
+
+
+@dataclass(frozen=True)
+class ZoomConfig:
+    """Defaults of zoom planning.
+
+    ``reference_range_m``: range at which the wide view suffices for verification.
+    ``intermediate_zoom``: the intermediate level's absolute zoom factor.
+    ``zoom_ladder``: the absolute zoom factors the camera is driven to (16x Canon VC-C4).
+    ``margin_cells``: a hypothesis must lie this far inside the zoomed view's border.
+    """
+
+    reference_range_m: float = 1.0
+    intermediate_zoom: float = 2.5
+    zoom_ladder: tuple[float, ...] = (1.0, 2.5, 4.0, 6.0, 8.0, 12.0, 16.0)
+    margin_cells: float = 0.5
+
+    def __post_init__(self) -> None:
+        ladder = np.asarray(self.zoom_ladder, dtype=float)
+        if ladder.size == 0 or ladder[0] != 1.0 or np.any(np.diff(ladder) <= 0):
+            raise ConfigError("must start at 1.0 and increase", field="ZoomConfig.zoom_ladder", value=self.zoom_ladder)
+        if self.intermediate_zoom not in self.zoom_ladder:
+            raise ConfigError("must be one of zoom_ladder", field="ZoomConfig.intermediate_zoom", value=self.intermediate_zoom)
+        if self.reference_range_m <= 0 or self.margin_cells < 0:
+            raise ConfigError("must be positive", field="ZoomConfig.reference_range_m/margin_cells", value=(self.reference_range_m, self.margin_cells))
+
+
+@dataclass(frozen=True)
+class ZoomView:
+    """One planned view: absolute ``zoom``, its centre in the current view's cells.
+
+    ``level`` is 'none' (verify in the current view), 'intermediate' or 'far';
+    ``hypotheses`` indexes the input hypotheses it covers, ``objects`` the objects that
+    generated them (only those are looked for in this view).
+    """
+
+    level: str
+    zoom: float
+    relative_zoom: float
+    centre_cell: tuple[float, float]
+    hypotheses: np.ndarray
+    objects: tuple[str, ...]
+
+
+def final_zoom(range_m: float, config: ZoomConfig = ZoomConfig()) -> float:
+    """Absolute zoom that shows an object at ``range_m`` as from ``reference_range_m``."""
+    if not np.isfinite(range_m) or range_m <= 0:
+        return float(config.zoom_ladder[-1])
+    wanted = range_m / config.reference_range_m
+    ladder = np.asarray(config.zoom_ladder)
+    return float(ladder[max(0, int(np.searchsorted(ladder, wanted, side="right")) - 1)])
+
+
+def next_zoom(range_m: float, current_zoom: float = 1.0, config: ZoomConfig = ZoomConfig()) -> tuple[str, float]:
+    """(level, absolute zoom) of the next step for a hypothesis at ``range_m``."""
+    target = final_zoom(range_m, config)
+    if target <= current_zoom:
+        return "none", float(current_zoom)
+    if target > config.intermediate_zoom and current_zoom < config.intermediate_zoom:
+        return "intermediate", float(config.intermediate_zoom)
+    return ("far" if target > config.intermediate_zoom else "intermediate"), target
+
+
+def coverage(cells: np.ndarray, grid_shape: tuple[int, int], relative_zoom: float, margin_cells: float = 0.5) -> np.ndarray:
+    """(n_locations, n_hypotheses) bool: hypothesis j stays in view zooming on cell i.
+
+    Locations are all grid cells in row-major order.
+    """
+    cells = np.asarray(cells, dtype=float).reshape(-1, 2)
+    rows, cols = grid_shape
+    half = np.array([rows, cols], dtype=float) / (2.0 * max(relative_zoom, 1.0))
+    reach = np.maximum(half - margin_cells, 0.5)
+    ly, lx = np.mgrid[0:rows, 0:cols]
+    locs = np.stack([ly.ravel(), lx.ravel()], axis=1).astype(float)
+    diff = np.abs(locs[:, None, :] - cells[None, :, :])
+    return np.all(diff <= reach[None, None, :], axis=2)
+
+
+def greedy_cover(cover: np.ndarray) -> list[int]:
+    """Locations chosen greedily (most remaining hypotheses first, lowest index on ties)."""
+    cover = np.asarray(cover, dtype=bool)
+    remaining = np.ones(cover.shape[1], dtype=bool)
+    if not cover.any(axis=0).all():
+        raise InputError("some hypothesis is covered by no location", field="cover", value=int((~cover.any(axis=0)).sum()))
+    chosen: list[int] = []
+    while remaining.any():
+        gains = cover[:, remaining].sum(axis=1)
+        best = int(np.argmax(gains))
+        chosen.append(best)
+        remaining &= ~cover[best]
+    return chosen
+
+
+def exact_cover(cover: np.ndarray) -> list[int]:
+    """A minimum set of locations covering every hypothesis (integer program, scipy milp)."""
+    cover = np.asarray(cover, dtype=bool)
+    n_loc, n_hyp = cover.shape
+    if n_hyp == 0:
+        return []
+    useful = np.flatnonzero(cover.any(axis=1))
+    a = cover[useful].T.astype(float)
+    result = milp(
+        c=np.ones(useful.size),
+        constraints=LinearConstraint(a, lb=np.ones(n_hyp), ub=np.full(n_hyp, np.inf)),
+        integrality=np.ones(useful.size),
+        bounds=Bounds(0, 1),
+    )
+    if not result.success:
+        raise InputError(f"exact cover failed: {result.message}", field="cover", value=cover.shape)
+    return sorted(int(useful[i]) for i in np.flatnonzero(result.x > 0.5))
+
+
+def plan_zoom_views(
+    cells: np.ndarray,
+    objects: list[str] | tuple[str, ...],
+    ranges_m: np.ndarray,
+    grid_shape: tuple[int, int],
+    current_zoom: float = 1.0,
+    config: ZoomConfig = ZoomConfig(),
+    method: str = "greedy",
+) -> list[ZoomView]:
+    """Views that cover all hypotheses (cells (n, 2), their object names, laser ranges)."""
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    ranges_m = np.asarray(ranges_m, dtype=float).reshape(-1)
+    if len(objects) != cells.shape[0] or ranges_m.size != cells.shape[0]:
+        raise InputError("cells, objects and ranges differ in length", field="hypotheses", value=(cells.shape[0], len(objects), ranges_m.size))
+    if method not in ("greedy", "exact"):
+        raise ConfigError("must be 'greedy' or 'exact'", field="method", value=method)
+    steps = [next_zoom(float(r), current_zoom, config) for r in ranges_m]
+    views: list[ZoomView] = []
+    names = np.asarray(objects, dtype=object)
+    for level, zoom in sorted(set(steps), key=lambda s: (s[1], s[0])):
+        members = np.array([i for i, s in enumerate(steps) if s == (level, zoom)], dtype=np.int64)
+        if level == "none":
+            centre = ((grid_shape[0] - 1) / 2.0, (grid_shape[1] - 1) / 2.0)
+            views.append(ZoomView(level, zoom, 1.0, centre, members, tuple(sorted(set(names[members])))))
+            continue
+        rel = zoom / current_zoom
+        cov = coverage(cells[members], grid_shape, rel, config.margin_cells)
+        chosen = greedy_cover(cov) if method == "greedy" else exact_cover(cov)
+        left = np.ones(members.size, dtype=bool)
+        for loc in chosen:
+            hit = cov[loc] & left  # each hypothesis is assigned to the first view covering it
+            left &= ~cov[loc]
+            covered = members[hit]
+            centre = (float(loc // grid_shape[1]), float(loc % grid_shape[1]))
+            views.append(ZoomView(level, zoom, rel, centre, covered, tuple(sorted(set(names[covered])))))
+    return views
+
+
+def cell_to_angles(
+    centre_cell: tuple[float, float], grid_shape: tuple[int, int], hfov_rad: float, vfov_rad: float
+) -> tuple[float, float]:
+    """(pan, tilt) offsets (rad) that centre a pinhole camera on a cell.
+
+    Pan is positive to the left (counter-clockwise seen from above), tilt positive upwards.
+    """
+    rows, cols = grid_shape
+    u = (centre_cell[1] + 0.5) / cols * 2.0 - 1.0
+    v = (centre_cell[0] + 0.5) / rows * 2.0 - 1.0
+    pan = -np.arctan(u * np.tan(hfov_rad / 2.0))
+    tilt = -np.arctan(v * np.tan(vfov_rad / 2.0))
+    return float(pan), float(tilt)
