@@ -133,7 +133,6 @@ class Simulator:
         cfg = self.config
         m, d = self.model, self.data
         clipped = self.drive.command(v, omega)
-        self.dynamics.apply(m, d, self.t)
         ids = self.ids
         dt = cfg.timestep
         samples: list[tuple[float, float, float]] = []
@@ -157,6 +156,10 @@ class Simulator:
         self._steps += cfg.substeps
         self.t = self._steps * dt  # integer step count: no drift from summing floats
         self._frame_index += 1
+        # the world as it is at the end of the step: doors, people, light
+        self.dynamics.apply(m, d, self.t)
+        if self.index.doors or self.index.people:
+            mujoco.mj_kinematics(m, d)
         if self.sensors.ptz is not None:
             self.sensors.ptz.advance(cfg.substeps * dt)
         return self._frame(cfg.substeps * dt, samples, collision, clipped)

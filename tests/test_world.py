@@ -1,0 +1,147 @@
+"""Worlds built from floor plans: compile cleanly, merged static geometry, doors, people, furniture."""
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import assets
+from sim.config import LaserConfig, OdometryNoise, SensorsConfig, SimConfig, sensors_from_names
+from sim.floorplan import builtin_floorplans, load_floorplan
+from sim.simulator import Simulator
+from sim.world import COLLIDER_GROUP, VISUAL_GROUP, box_room_plan, merged_box_mesh
+
+EXACT_LASER = SensorsConfig(forward=None, laser=LaserConfig(noise_sigma=0.0))
+
+
+def door_room(schedule=(1.0,), open_=False):
+    return box_room_plan(width=8.0, depth=4.0, extra={
+        "doors": [{"id": "d1", "wall": "w1", "position": 2.0, "width": 1.0, "open": open_, "schedule": list(schedule)}],
+        "people": [{"id": "p1", "path": [[2.0, 3.0], [6.0, 3.0]], "speed": 1.0, "loop": False}],
+        "furniture": [{"id": "t1", "type": "table", "pose": [4.0, 1.0, 0.0], "movable": True},
+                      {"id": "s1", "type": "shelf", "pose": [1.0, 3.7, 0.0]}],
+    })
+
+
+PLANS = sorted(builtin_floorplans())
+
+
+@pytest.mark.parametrize("name", PLANS + ["<door_room>"])
+def test_floor_compiles_and_simulates_one_second_without_warnings(name):
+    plan = door_room() if name == "<door_room>" else load_floorplan(name)
+    cfg = SimConfig(sensors=sensors_from_names(["forward", "panorama", "laser"]))
+    sim = Simulator(plan, cfg, seed=0)
+    frame = sim.reset()
+    for _ in range(10):
+        frame = sim.step(0.3, 0.1)
+    assert frame.t == pytest.approx(1.0)
+    assert int(sim.data.warning.number.sum()) == 0
+    assert np.isfinite(sim.data.qpos).all()
+    assert math.hypot(frame.x - sim.plan.routes[0].waypoints[0][0], frame.y - sim.plan.routes[0].waypoints[0][1]) > 0.1
+    assert sim.room() is not None
+    sim.close()
+
+
+def test_builtin_floors_exist():
+    assert "office_small" in PLANS
+
+
+@pytest.mark.parametrize("name", PLANS)
+def test_static_geometry_is_merged_for_rendering(name):
+    sim = Simulator(name, SimConfig(sensors=SensorsConfig(forward=None, laser=None)), seed=0)
+    m = sim.model
+    static = m.geom_bodyid == 0
+    colliders = int(np.sum(static & (m.geom_group == COLLIDER_GROUP)))
+    drawn = int(np.sum(static & (m.geom_group == VISUAL_GROUP)))
+    solids = len(sim.plan.wall_segments_with_gaps()) + len(sim.plan.furniture)
+    assert colliders == solids
+    materials = len({b.material for b in sim.plan.wall_segments_with_gaps()} | {f.material or f.type for f in sim.plan.furniture})
+    keys = len({d.texture_key for d in sim.plan.decoration_placements()})
+    assert drawn <= materials + keys + 3  # floor, ceiling, light panels
+    assert drawn < solids
+
+
+def test_merged_box_mesh_matches_boxes():
+    verts, faces, uv = merged_box_mesh([((1.0, 2.0, 0.5), (0.5, 0.1, 0.5), 0.0), ((0.0, 0.0, 1.0), (1.0, 0.5, 1.0), math.pi / 2)])
+    assert verts.shape == (48, 3) and faces.shape == (24, 3) and uv.shape == (48, 2)
+    a = verts[:24]
+    assert np.allclose(a.min(0), [0.5, 1.9, 0.0]) and np.allclose(a.max(0), [1.5, 2.1, 1.0])
+    b = verts[24:]  # rotated 90 deg: x and y extents swap
+    assert np.allclose(b.min(0), [-0.5, -1.0, 0.0]) and np.allclose(b.max(0), [0.5, 1.0, 2.0])
+    # triangles wind outward: normals point away from the box centre
+    tri = verts[faces[:12]]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    out = tri.mean(1) - np.array([1.0, 2.0, 0.5])
+    assert (np.einsum("ij,ij->i", n, out) > 0).all()
+
+
+def test_door_opens_on_schedule_and_laser_sees_through():
+    sim = Simulator(door_room(schedule=(1.0,), open_=False), SimConfig(sensors=EXACT_LASER, people=False), seed=0)
+    frame = sim.reset(pose=(6.0, 2.0, 0.0))
+    mid = len(frame.laser) // 2
+    closed = frame.laser[mid]
+    assert closed == pytest.approx(8.0 - 6.0 - 0.16 - 0.02, abs=0.03)  # door leaf on the wall's centre line
+    assert sim.door_states() == {"d1": 0.0}
+    for _ in range(30):
+        frame = sim.step(0.0, 0.0)
+    assert sim.door_states()["d1"] == 1.0
+    assert frame.laser[mid] > closed + 1.0  # the opening is clear
+
+
+def test_people_walk_their_paths_as_obstacles():
+    plan = door_room()
+    sim = Simulator(plan, SimConfig(sensors=EXACT_LASER), seed=0)
+    sim.reset(pose=(4.0, 1.8, math.pi / 2))  # facing the person's path at y = 3
+    seen = []
+    for _ in range(40):
+        frame = sim.step(0.0, 0.0)
+        body = sim.model.body("person:p1").id
+        assert np.allclose(sim.data.xpos[body][:2], plan.people[0].position_at(sim.t), atol=1e-9)
+        seen.append(frame.laser[len(frame.laser) // 2])
+    seen = np.array(seen)
+    wall = 4.0 - 0.05 - 1.8 - 0.16
+    assert seen.max() == pytest.approx(wall, abs=0.03)  # nobody in front
+    assert seen.min() < wall - 0.5  # the person passed in front
+
+
+def test_furniture_displaced_by_seed_only_if_movable():
+    plan = door_room()
+    a = Simulator(plan, SimConfig(sensors=SensorsConfig(forward=None, laser=None)), seed=1).furniture
+    b = Simulator(plan, SimConfig(sensors=SensorsConfig(forward=None, laser=None)), seed=1).furniture
+    c = Simulator(plan, SimConfig(sensors=SensorsConfig(forward=None, laser=None)), seed=2).furniture
+    assert a == b
+    moved = {f.id: (f.x, f.y) for f in a}
+    other = {f.id: (f.x, f.y) for f in c}
+    assert moved["s1"] == (1.0, 3.7)  # fixed furniture stays
+    assert moved["t1"] != (4.0, 1.0) and moved["t1"] != other["t1"]
+    assert math.hypot(moved["t1"][0] - 4.0, moved["t1"][1] - 1.0) <= 0.1 * math.sqrt(2) + 1e-9
+
+
+def test_room_ground_truth_follows_robot():
+    plan = load_floorplan("office_small")
+    sim = Simulator(plan, SimConfig(sensors=SensorsConfig(forward=None, laser=None)), seed=0)
+    for room in plan.rooms[:3]:
+        cx, cy = room.centroid
+        if plan.room_at(cx, cy) != room.name:
+            continue
+        sim.set_pose(cx, cy, 0.0)
+        assert sim.room() == room.name
+
+
+def test_objects_have_ground_truth_poses():
+    meshes = {p.stem for p in Path(assets.path("objects")).glob("*.obj")} if Path(assets.path("objects")).is_dir() else set()
+    plans = [load_floorplan(n) for n in PLANS]
+    with_objects = [(p, [o for o in p.objects if o.name in meshes]) for p in plans]
+    with_objects = [(p, objs) for p, objs in with_objects if objs]
+    if not with_objects:
+        pytest.skip("no floor places an object whose mesh is in assets/objects yet")
+    plan, objs = with_objects[0]
+    sim = Simulator(plan, SimConfig(sensors=SensorsConfig(forward=None, laser=None), displace_furniture=False), seed=0)
+    poses = sim.object_poses()
+    for o in objs:
+        x, y, z, yaw = plan.object_pose(o)
+        assert poses[o.name] == pytest.approx((x, y, z, yaw))
+        body = sim.model.body(f"object:{o.name}").id
+        assert np.allclose(sim.data.xpos[body], (x, y, z))
