@@ -9,8 +9,7 @@ this module (and listing scenarios) stays cheap and free of OpenGL.
 
 from __future__ import annotations
 
-import json
-import math
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -74,25 +73,36 @@ def sim_config_for(scenario: Scenario, extra: dict[str, Any] | None = None):
     return from_dict(SimConfig, data)
 
 
-def count_revisits(t: np.ndarray, xy: np.ndarray, radius_m: float = 1.0, min_gap_s: float = 60.0,
-                   min_duration_s: float = 5.0, sample_s: float = 1.0) -> tuple[int, list[tuple[float, float]]]:
-    """Revisits of a ground-truth path: maximal stretches spent within ``radius_m`` of a point
-    visited at least ``min_gap_s`` earlier, lasting at least ``min_duration_s``.
+def place_visits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius_m: float = 1.0,
+                 min_gap_s: float = 60.0) -> list[list[tuple[float, float]]]:
+    """For each place (K, 2): the (start, end) times of the path's visits within ``radius_m``.
 
-    Returns their count and (start, end) times. Vectorised on a path resampled every ``sample_s``.
+    Stretches nearer than ``min_gap_s`` apart count as one visit (the robot lingering or
+    weaving near the place), so a revisit means coming back after having been away.
     """
-    if len(t) < 2:
-        return 0, []
-    grid = np.arange(t[0], t[-1] + 1e-9, sample_s)
-    px = np.interp(grid, t, xy[:, 0])
-    py = np.interp(grid, t, xy[:, 1])
-    d2 = (px[:, None] - px[None, :]) ** 2 + (py[:, None] - py[None, :]) ** 2
-    earlier = (grid[:, None] - grid[None, :]) >= min_gap_s
-    revisiting = np.any((d2 <= radius_m ** 2) & earlier, axis=1)
-    edges = np.diff(np.concatenate([[0], revisiting.astype(int), [0]]))
-    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0] - 1
-    spans = [(float(grid[a]), float(grid[b])) for a, b in zip(starts, ends) if grid[b] - grid[a] >= min_duration_s]
-    return len(spans), spans
+    places = np.asarray(places, float).reshape(-1, 2)
+    near = np.hypot(xy[:, None, 0] - places[None, :, 0], xy[:, None, 1] - places[None, :, 1]) <= radius_m
+    visits = []
+    for k in range(len(places)):
+        times = t[near[:, k]]
+        if len(times) == 0:
+            visits.append([])
+            continue
+        breaks = np.nonzero(np.diff(times) > min_gap_s)[0]
+        starts = np.r_[times[0], times[breaks + 1]]
+        ends = np.r_[times[breaks], times[-1]]
+        visits.append([(float(a), float(b)) for a, b in zip(starts, ends)])
+    return visits
+
+
+def count_revisits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius_m: float = 1.0,
+                   min_gap_s: float = 60.0) -> tuple[int, list[dict[str, Any]]]:
+    """Revisits: arrivals at a place (a route waypoint) already visited before; with their times."""
+    events = []
+    for k, visits in enumerate(place_visits(t, xy, places, radius_m, min_gap_s)):
+        events += [{"place": k, "start_s": a, "end_s": b} for a, b in visits[1:]]
+    events.sort(key=lambda e: (e["start_s"], e["place"]))
+    return len(events), events
 
 
 # -- sim_drive: the small kind -------------------------------------------------------
@@ -230,29 +240,43 @@ def plot_sim_drive(records: list[dict[str, Any]], scenario: Scenario, plot_dir: 
 # -- slam_mapping: record a tour, run RatSLAM, score it ------------------------------
 
 SLAM_MAPPING_PARAMS: dict[str, Any] = {
-    "revisit_radius_m": 1.0,
-    "revisit_gap_s": 60.0,
-    "revisit_min_s": 5.0,
+    "follower": {},  # overrides of sim.follower.FollowerConfig
+    "revisit_radius_m": 1.0,  # a tour waypoint is visited when the robot passes within this
+    "revisit_gap_s": 60.0,  # ... and revisited when it comes back after at least this long away
 }
 
 
 def slam_mapping(ctx: EpisodeContext) -> dict[str, float]:
-    """Record the route with the simulator, run the RatSLAM stack on the log, score against ground truth."""
+    """Record the floor's tour with the simulator, run the RatSLAM stack on the log, score against ground truth.
+
+    Metrics are the stack's (``ate_rmse_m``, ``odom_ate_rmse_m``, ``loop_closures``,
+    ``false_loop_closures``, ``experiences``, ``templates``, ``ms_per_frame``, ...) plus
+    ``revisits``: how often the ground-truth path returns to a place it left at least
+    ``revisit_gap_s`` earlier (each should bring at least one loop closure).
+    """
     from benchmarks.slam_job import run_slam_on_log
     from sim.floorplan import floorplan_to_dict
     from sim.recorder import record
+    from sim.world import tour_route
 
     scenario = ctx.scenario
     plan = floorplan_for(scenario, ctx.seed)
-    extra = {"route": scenario.route} if scenario.route is not None else None
+    route = route_for(scenario, plan)
+    if route is not tour_route(plan):  # the recorder drives the plan's tour: make the chosen route the only one
+        plan = dataclasses.replace(plan, routes=(route,))
     config = sim_config_for(scenario)
-    log_dir = Path(record(plan, ctx.work_dir / "log", scenario.duration_s, ctx.seed, config, **({} if extra is None else {})))
+    frames = int(round(scenario.duration_s / config.frame_dt))
+    log_dir = record(plan, ctx.work_dir, scenario.duration_s, ctx.seed, config, name="log",
+                     progress=lambda done, total: ctx.report(done, 2 * total), follower=follower_config(ctx.params))
+    ctx.report(frames, 2 * frames)
     metrics = dict(run_slam_on_log(log_dir, ctx.out_dir, scenario.preset, scenario.config_overrides or {}))
-    truth = read_tum(log_dir / "groundtruth.tum")
-    write_text_atomic(ctx.out_dir / "groundtruth.tum", (log_dir / "groundtruth.tum").read_text())
+    ctx.report(2 * frames, 2 * frames)
+    truth_text = (Path(log_dir) / "groundtruth.tum").read_text()
+    write_text_atomic(ctx.out_dir / "groundtruth.tum", truth_text)
     write_json_atomic(ctx.out_dir / "floorplan.json", floorplan_to_dict(plan))
-    revisits, spans = count_revisits(truth.t, truth.xy, ctx.params["revisit_radius_m"], ctx.params["revisit_gap_s"],
-                                     ctx.params["revisit_min_s"])
+    truth = read_tum(ctx.out_dir / "groundtruth.tum")
+    revisits, events = count_revisits(truth.t, truth.xy, np.asarray(route.waypoints), ctx.params["revisit_radius_m"],
+                                      ctx.params["revisit_gap_s"])
     metrics["revisits"] = revisits
-    write_json_atomic(ctx.out_dir / "revisits.json", {"spans_s": spans})
+    write_json_atomic(ctx.out_dir / "revisits.json", {"places": [list(p) for p in route.waypoints], "revisits": events})
     return metrics

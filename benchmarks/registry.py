@@ -94,6 +94,7 @@ def load(name: str, *, quick: bool = False) -> Scenario:
 def check_kind(scenario: Scenario) -> None:
     """The scenario (and its quick variant) gives every field its kind needs; params are known."""
     episode_kind = kind(scenario.kind, file=scenario.file)
+    check_world(scenario)
     variants = [scenario] + ([scenario.variant(True)] if scenario.has_quick and not scenario.is_quick else [])
     for variant in variants:
         prefix = "quick." if variant.is_quick else ""
@@ -111,6 +112,22 @@ def check_kind(scenario: Scenario) -> None:
                 raise ScenarioError(
                     f"must be of type {type(default).__name__}", file=scenario.file, field=f"{prefix}params.{key}", value=value
                 )
+
+
+def check_world(scenario: Scenario) -> None:
+    """A world named by string is a built-in floor plan or an existing floor-plan file."""
+    world = scenario.world
+    if not isinstance(world, str):
+        return
+    if world.endswith(".json") or "/" in world:
+        if not Path(world).is_file():
+            raise ScenarioError("floor-plan file not found", file=scenario.file, field="world", value=world)
+        return
+    from sim.floorplan import builtin_floorplans
+
+    floors = builtin_floorplans()
+    if world not in floors:
+        raise ScenarioError(f"unknown built-in floor; available: {', '.join(floors)}", file=scenario.file, field="world", value=world)
 
 
 def params_of(scenario: Scenario) -> dict[str, Any]:

@@ -29,7 +29,7 @@ import numpy as np
 from benchmarks.errors import UsageError
 from benchmarks.executors import EpisodeOutcome, EpisodeTask, LocalExecutor
 from benchmarks.fileio import write_bytes_atomic, write_json_atomic
-from benchmarks.scenario import OPERATORS, Scenario, Threshold
+from benchmarks.scenario import Scenario, Threshold
 
 RESULTS_FORMAT = "ratsim-results/1"
 EPISODE_FORMAT = "ratsim-episode/1"
@@ -278,4 +278,4 @@ def _num(x: float) -> str:
     return f"{x:.4g}" if isinstance(x, float) and math.isfinite(x) else str(x)
 
 
-__all__ = ["OPERATORS", "RunOutcome", "run_scenario", "build_results", "failing_lines", "episode_dir"]
+__all__ = ["RunOutcome", "run_scenario", "build_results", "failing_lines", "episode_dir"]

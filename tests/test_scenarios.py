@@ -135,6 +135,8 @@ BAD = [
     (("description",), "two\nlines", "description", "one line"),
     (("world",), {"generated": False}, "world.generated", "must be true"),
     (("world",), 7, "world", "built-in floor name"),
+    (("world",), "office_huge", "world", "unknown built-in floor; available: office_large, office_small"),
+    (("world",), "floors/nothere.json", "world", "floor-plan file not found"),
     (("odometry_noise",), "loud", "odometry_noise", '"default" or "none"'),
     (("metrics", "drift_pct"), "smaller", "metrics.drift_pct.better", "choose from"),
     (("thresholds", 0, "metric"), "speed", "thresholds[0].metric", "not one of the scenario's metrics"),
