@@ -1,0 +1,350 @@
+"""The experience map: experiences {P, V, p}, links, relaxation and adaptation (paper 001 eqs. 4-8).
+
+An experience joins a pose-cell location P (x', y', theta' in cells), a view template V and a
+map pose p = (x, y, theta) in the map's own metric-ish frame. An experience is active when
+the pose-cell peak lies in its activation zone (RatChat eqs. 3-5) and its template is the
+current view (eq. 6). A link stores the odometric transition from its source (distance,
+heading and facing relative to the source's map pose), the time taken, the behaviour used and
+a traversability confidence. Relaxation (eq. 8) moves all experiences at once, vectorised over
+links; a link that fails to be traversed loses confidence and is removed below a minimum.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ratslam.config import ExperienceMapConfig
+from ratslam.errors import InputError
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi if isinstance(a, np.ndarray) else \
+        (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class LoopClosure:
+    """A link made to an experience that already existed (the robot recognised a place)."""
+
+    time: float
+    source: int
+    target: int
+
+
+class _Growable:
+    """Column arrays with amortised O(1) append (capacity doubling)."""
+
+    def __init__(self, columns: dict[str, tuple[np.dtype, tuple[int, ...]]]):
+        self._cols = {name: np.zeros((16,) + shape, dtype=dt) for name, (dt, shape) in columns.items()}
+        self.n = 0
+
+    def append(self, **values) -> int:
+        if self.n == next(iter(self._cols.values())).shape[0]:
+            for name, arr in self._cols.items():
+                grown = np.zeros((arr.shape[0] * 2,) + arr.shape[1:], dtype=arr.dtype)
+                grown[: self.n] = arr[: self.n]
+                self._cols[name] = grown
+        for name, v in values.items():
+            self._cols[name][self.n] = v
+        self.n += 1
+        return self.n - 1
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._cols[name][: self.n]
+
+    def state(self, prefix: str) -> dict[str, np.ndarray]:
+        return {f"{prefix}{name}": arr[: self.n].copy() for name, arr in self._cols.items()}
+
+    def load(self, prefix: str, d: dict[str, np.ndarray]) -> None:
+        n = None
+        for name, arr in self._cols.items():
+            v = np.asarray(d[f"{prefix}{name}"], dtype=arr.dtype)
+            if v.shape[1:] != arr.shape[1:] or (n is not None and v.shape[0] != n):
+                raise ValueError(f"{prefix}{name} has shape {v.shape}")
+            n = v.shape[0]
+        cap = max(16, 1 << max(0, (n - 1)).bit_length())
+        for name, arr in self._cols.items():
+            grown = np.zeros((cap,) + arr.shape[1:], dtype=arr.dtype)
+            grown[:n] = d[f"{prefix}{name}"]
+            self._cols[name] = grown
+        self.n = n
+
+
+class ExperienceMap:
+    """Experiences and links, updated every frame from the pose-cell peak and the current view."""
+
+    def __init__(self, config: ExperienceMapConfig | None = None,
+                 pose_shape: tuple[int, int, int] = (30, 30, 36)):
+        self.config = config or ExperienceMapConfig()
+        self.pose_shape = tuple(int(n) for n in pose_shape)
+        self._exp = _Growable({
+            "pose": (np.float64, (3,)),      # map x, y (m), theta (rad)
+            "cell": (np.float64, (3,)),      # pose-cell x', y', theta' (cells)
+            "template": (np.int64, ()),
+            "time": (np.float64, ()),
+        })
+        self._link = _Growable({
+            "src": (np.int64, ()),
+            "dst": (np.int64, ()),
+            "d": (np.float64, ()),           # distance (m)
+            "heading": (np.float64, ()),     # direction of travel relative to the source's theta
+            "facing": (np.float64, ()),      # change of theta from source to destination
+            "dt": (np.float64, ()),          # travel time (s), running mean over traversals
+            "behaviour": (np.int64, ()),
+            "confidence": (np.float64, ()),
+            "active": (np.bool_, ()),
+            "time": (np.float64, ()),        # when the link was made
+        })
+        self._by_template: dict[int, list[int]] = {}
+        self._link_index: dict[tuple[int, int], int] = {}
+        self.current = -1
+        self.rel = np.zeros(3)               # odometry since the current experience, in its frame
+        self.rel_time = 0.0
+        self.loop_closures: list[LoopClosure] = []
+        self.version = 0                     # bumps when the link graph changes (planning cache)
+        self.last_relax_iterations = 0
+
+    # ------------------------------------------------------------------ views of the state
+    @property
+    def n_experiences(self) -> int:
+        return self._exp.n
+
+    @property
+    def n_links(self) -> int:
+        return int(np.count_nonzero(self._link["active"]))
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(N, 3) map poses x, y (m), theta (rad); a view, do not modify."""
+        return self._exp["pose"]
+
+    @property
+    def cells(self) -> np.ndarray:
+        return self._exp["cell"]
+
+    @property
+    def templates(self) -> np.ndarray:
+        return self._exp["template"]
+
+    @property
+    def experience_times(self) -> np.ndarray:
+        return self._exp["time"]
+
+    def links(self) -> dict[str, np.ndarray]:
+        """Active links as column arrays (src, dst, d, heading, facing, dt, behaviour, confidence, time)."""
+        act = self._link["active"]
+        return {k: self._link[k][act] for k in ("src", "dst", "d", "heading", "facing", "dt",
+                                                 "behaviour", "confidence", "time")}
+
+    def robot_pose(self) -> np.ndarray:
+        """The robot's map pose: the active experience composed with the odometry since it."""
+        if self.current < 0:
+            return self.rel.copy()
+        x, y, th = self._exp["pose"][self.current]
+        c, s = math.cos(th), math.sin(th)
+        return np.array([x + c * self.rel[0] - s * self.rel[1], y + s * self.rel[0] + c * self.rel[1],
+                         float(wrap_angle(th + self.rel[2]))])
+
+    # ------------------------------------------------------------------ odometry
+    def integrate(self, v: float, omega: float, dt: float) -> None:
+        """Accumulate odometry relative to the current experience (midpoint rule)."""
+        mid = self.rel[2] + 0.5 * omega * dt
+        self.rel[0] += v * dt * math.cos(mid)
+        self.rel[1] += v * dt * math.sin(mid)
+        self.rel[2] += omega * dt
+        self.rel_time += dt
+
+    # ------------------------------------------------------------------ matching
+    def activation(self, cell: tuple[float, float, float], template_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """RatChat eqs. 3-6: (experience ids of this template, their activation E; 0 outside the zone)."""
+        ids = np.asarray(self._by_template.get(int(template_id), ()), dtype=np.int64)
+        if ids.size == 0:
+            return ids, np.zeros(0)
+        c = self.config
+        nx, ny, nt = self.pose_shape
+        cells = self._exp["cell"][ids]
+        dx = np.abs(cells[:, 0] - cell[0])
+        dy = np.abs(cells[:, 1] - cell[1])
+        dth = np.abs(cells[:, 2] - cell[2])
+        dx, dy, dth = np.minimum(dx, nx - dx), np.minimum(dy, ny - dy), np.minimum(dth, nt - dth)
+        rr = np.hypot(dx, dy) / c.zone_radius_cells
+        tr = dth / c.zone_theta_cells
+        e = np.where((rr <= 1.0) & (tr <= 1.0), 2.0 - rr - tr, 0.0)
+        return ids, e
+
+    def best_match(self, cell: tuple[float, float, float], template_id: int) -> int:
+        """The most active experience for this pose-cell peak and view, or -1 if none is active."""
+        ids, e = self.activation(cell, template_id)
+        if ids.size == 0:
+            return -1
+        inzone = e > 0.0
+        if not inzone.any():
+            return -1
+        return int(ids[np.flatnonzero(inzone)[np.argmax(e[inzone])]])
+
+    # ------------------------------------------------------------------ growth
+    def _add_experience(self, pose: np.ndarray, cell: tuple[float, float, float], template_id: int,
+                        time: float) -> int:
+        i = self._exp.append(pose=pose, cell=np.asarray(cell, dtype=float), template=int(template_id), time=time)
+        self._by_template.setdefault(int(template_id), []).append(i)
+        return i
+
+    def _add_link(self, src: int, dst: int, time: float, behaviour: int) -> int:
+        d = float(math.hypot(self.rel[0], self.rel[1]))
+        heading = float(math.atan2(self.rel[1], self.rel[0])) if d > 0 else 0.0
+        k = self._link.append(src=src, dst=dst, d=d, heading=heading, facing=float(wrap_angle(self.rel[2])),
+                              dt=self.rel_time, behaviour=int(behaviour), confidence=1.0, active=True, time=time)
+        self._link_index[(src, dst)] = k
+        self.version += 1
+        return k
+
+    def find_link(self, a: int, b: int) -> int:
+        """Index of an active link a->b or b->a, or -1."""
+        for key in ((a, b), (b, a)):
+            k = self._link_index.get(key, -1)
+            if k >= 0 and self._link["active"][k]:
+                return k
+        return -1
+
+    def update(self, cell: tuple[float, float, float], template_id: int, time: float,
+               behaviour: int = 0) -> int:
+        """One map step for the current pose-cell peak ``cell`` and view ``template_id``.
+
+        Creates an experience when none is active (eq. 7), links the previous one to it, closes
+        a loop when an existing unlinked experience becomes active, then relaxes (eq. 8).
+        Returns the active experience.
+        """
+        if template_id < 0:
+            raise InputError("template id must be >= 0", field="template_id", value=template_id)
+        ids, e = self.activation(cell, template_id)
+        if self.current >= 0 and np.any((ids == self.current) & (e > 0.0)):
+            self.relax()  # the active experience stays active while the peak is in its zone
+            return self.current
+        inzone = e > 0.0
+        match = int(ids[np.flatnonzero(inzone)[np.argmax(e[inzone])]]) if inzone.any() else -1
+        if match < 0:
+            pose = self.robot_pose() if self.current >= 0 else np.zeros(3)
+            new = self._add_experience(pose, cell, template_id, time)
+            if self.current >= 0:
+                self._add_link(self.current, new, time, behaviour)
+            self._move_to(new)
+        elif match != self.current:
+            if self.current >= 0:
+                k = self.find_link(self.current, match)
+                if k >= 0:
+                    self._traversed(k, self.rel_time)
+                else:
+                    self._add_link(self.current, match, time, behaviour)
+                    self.loop_closures.append(LoopClosure(float(time), self.current, match))
+            self._move_to(match)
+        self.relax()
+        return self.current
+
+    def _move_to(self, i: int) -> None:
+        self.current = i
+        self.rel[:] = 0.0
+        self.rel_time = 0.0
+
+    def _traversed(self, k: int, dt: float) -> None:
+        c = self.config
+        self._link["dt"][k] = (1.0 - c.time_average) * self._link["dt"][k] + c.time_average * dt
+        conf = self._link["confidence"][k]
+        self._link["confidence"][k] = conf + c.link_success_gain * (1.0 - conf)
+
+    # ------------------------------------------------------------------ adaptation
+    def report_traversal(self, src: int, dst: int, success: bool) -> float:
+        """Feedback from navigation on trying link src<->dst; returns its new confidence.
+
+        A failure multiplies the confidence by ``link_failure_factor``; below
+        ``link_min_confidence`` the link is removed from the map. A success restores it.
+        """
+        k = self.find_link(src, dst)
+        if k < 0:
+            raise InputError("no such link", field="link", value=(src, dst))
+        c = self.config
+        conf = self._link["confidence"][k]
+        conf = conf + c.link_success_gain * (1.0 - conf) if success else conf * c.link_failure_factor
+        self._link["confidence"][k] = conf
+        if conf < c.link_min_confidence:
+            self._link["active"][k] = False
+            self.version += 1
+        return float(conf)
+
+    # ------------------------------------------------------------------ relaxation (eq. 8)
+    def link_errors(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position error (m), heading error (rad)) of every active link under the current poses."""
+        ex, ey, eth, _, _ = self._errors()
+        return np.hypot(ex, ey), np.abs(eth)
+
+    def _errors(self):
+        act = self._link["active"]
+        a, b = self._link["src"][act], self._link["dst"][act]
+        pose = self._exp["pose"]
+        tha = pose[a, 2]
+        ang = tha + self._link["heading"][act]
+        d = self._link["d"][act]
+        ex = pose[b, 0] - (pose[a, 0] + d * np.cos(ang))
+        ey = pose[b, 1] - (pose[a, 1] + d * np.sin(ang))
+        eth = wrap_angle(pose[b, 2] - (tha + self._link["facing"][act]))
+        return ex, ey, eth, a, b
+
+    def relax(self, iterations: int | None = None) -> int:
+        """Eq. 8 applied ``iterations`` times to all links at once; returns sweeps done.
+
+        Each link pulls its ends together by its error; a node moves by ``correction`` times
+        the mean pull of its links (dividing by the link count keeps the all-at-once update
+        stable at busy nodes). Stops early once every link error is below the tolerance.
+        """
+        c = self.config
+        iterations = c.relax_iterations if iterations is None else iterations
+        n = self._exp.n
+        done = 0
+        if n < 2 or not self._link["active"].any():
+            self.last_relax_iterations = 0
+            return 0
+        pose = self._exp["pose"]
+        for _ in range(iterations):
+            ex, ey, eth, a, b = self._errors()
+            if max(np.max(np.abs(ex)), np.max(np.abs(ey))) < c.relax_tolerance_m and \
+                    np.max(np.abs(eth)) < c.relax_tolerance_m:
+                break
+            deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+            gain = c.correction / np.maximum(deg, 1)
+            pose[:, 0] += gain * (np.bincount(a, ex, n) - np.bincount(b, ex, n))
+            pose[:, 1] += gain * (np.bincount(a, ey, n) - np.bincount(b, ey, n))
+            pose[:, 2] = wrap_angle(pose[:, 2] + gain * (np.bincount(a, eth, n) - np.bincount(b, eth, n)))
+            done += 1
+        self.last_relax_iterations = done
+        return done
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, np.ndarray]:
+        d = self._exp.state("exp_")
+        d.update(self._link.state("link_"))
+        d["current"] = np.array(self.current)
+        d["rel"] = self.rel.copy()
+        d["rel_time"] = np.array(self.rel_time)
+        d["version"] = np.array(self.version)
+        lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
+        d["loop_closures"] = lc
+        return d
+
+    def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
+        self._exp.load("exp_", d)
+        self._link.load("link_", d)
+        self._by_template = {}
+        for i, t in enumerate(self._exp["template"].tolist()):
+            self._by_template.setdefault(int(t), []).append(i)
+        self._link_index = {(int(s), int(t)): k for k, (s, t) in
+                            enumerate(zip(self._link["src"].tolist(), self._link["dst"].tolist()))}
+        self.current = int(d["current"])
+        self.rel = np.asarray(d["rel"], dtype=float).copy()
+        self.rel_time = float(d["rel_time"])
+        self.version = int(d["version"])
+        self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
+        if self.current >= self._exp.n or self.rel.shape != (3,):
+            raise ValueError("experience map state is inconsistent")

@@ -1,0 +1,116 @@
+"""Temporal-map planning over the experience map (paper 001, "Experience Mapping for Path Planning").
+
+The temporal map holds the travel time from the robot's experience to every other one, from
+the link times (Dijkstra, ``scipy.sparse.csgraph``); the route to a goal follows the steepest
+descent of that map from the goal back to the start and is returned as map-coordinate
+waypoints. Links are traversable both ways; a link's cost is its time divided by its
+confidence, so links that failed to be traversed are avoided before they are removed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ratslam.config import PlanningConfig
+from ratslam.errors import InputError
+from ratslam.experience_map import ExperienceMap
+
+_MIN_COST = 1e-6  # a zero-time link still counts as an edge
+
+
+@dataclass(frozen=True)
+class Route:
+    """A planned route: experiences from start to goal, their map poses, the predicted time."""
+
+    experiences: np.ndarray     # (K,) experience ids, start first
+    waypoints: np.ndarray       # (K, 2) map x, y (m)
+    headings: np.ndarray        # (K,) map theta (rad)
+    travel_time: float          # seconds predicted by the temporal map
+
+
+def link_graph(src: np.ndarray, dst: np.ndarray, cost: np.ndarray, n: int) -> csr_matrix:
+    """Symmetric sparse graph with the cheapest cost per node pair (duplicates and both
+    directions collapse to one edge)."""
+    a = np.minimum(src, dst)
+    b = np.maximum(src, dst)
+    keep = a != b
+    a, b, w = a[keep], b[keep], np.maximum(cost[keep], _MIN_COST)
+    key = a * n + b
+    order = np.lexsort((w, key))
+    key, a, b, w = key[order], a[order], b[order], w[order]
+    first = np.ones(key.size, dtype=bool)
+    first[1:] = key[1:] != key[:-1]
+    a, b, w = a[first], b[first], w[first]
+    return csr_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n, n))
+
+
+class Planner:
+    """Temporal map and routes over an :class:`ExperienceMap`; the graph is cached per map version."""
+
+    def __init__(self, experience_map: ExperienceMap, config: PlanningConfig | None = None):
+        self.map = experience_map
+        self.config = config or PlanningConfig()
+        self._graph: csr_matrix | None = None
+        self._graph_key: tuple | None = None
+        self._cache_key: tuple | None = None
+        self._times: np.ndarray | None = None
+        self._pred: np.ndarray | None = None
+
+    def graph(self) -> csr_matrix:
+        """The traversable link graph (links below ``min_confidence`` are left out)."""
+        key = (self.map.version, self.map.n_experiences)
+        if self._graph is None or self._graph_key != key:
+            links = self.map.links()
+            ok = links["confidence"] >= self.config.min_confidence
+            cost = links["dt"][ok]
+            if self.config.confidence_weighting:
+                cost = cost / np.maximum(links["confidence"][ok], 1e-9)
+            self._graph = link_graph(links["src"][ok], links["dst"][ok], cost, self.map.n_experiences)
+            self._graph_key = key
+        return self._graph
+
+    def temporal_map(self, start: int | None = None) -> np.ndarray:
+        """Travel time (s) from ``start`` (default: the active experience) to every experience;
+        ``inf`` where unreachable."""
+        return self._solve(self._start(start))[0].copy()
+
+    def _start(self, start: int | None) -> int:
+        s = self.map.current if start is None else int(start)
+        if not 0 <= s < self.map.n_experiences:
+            raise InputError("no such experience", field="start", value=s)
+        return s
+
+    def _solve(self, start: int) -> tuple[np.ndarray, np.ndarray]:
+        key = (self.map.version, self.map.n_experiences, start, self.map.n_links)
+        if self._cache_key != key:
+            times, pred = dijkstra(self.graph(), directed=False, indices=start, return_predecessors=True)
+            self._times, self._pred, self._cache_key = times, pred, key
+        return self._times, self._pred
+
+    def route(self, goal: int, start: int | None = None) -> Route | None:
+        """Route from ``start`` to ``goal`` by steepest descent of the temporal map from the goal
+        (each step goes to the neighbour the goal's travel time came through); None if unreachable."""
+        s = self._start(start)
+        if not 0 <= int(goal) < self.map.n_experiences:
+            raise InputError("no such experience", field="goal", value=goal)
+        times, pred = self._solve(s)
+        if not np.isfinite(times[goal]):
+            return None
+        path = [int(goal)]
+        while path[-1] != s:
+            path.append(int(pred[path[-1]]))
+        ids = np.array(path[::-1], dtype=np.int64)
+        poses = self.map.poses[ids]
+        return Route(experiences=ids, waypoints=poses[:, :2].copy(), headings=poses[:, 2].copy(),
+                     travel_time=float(times[goal]))
+
+    def nearest_experience(self, xy: tuple[float, float]) -> int:
+        """The experience closest to a map position (to turn a map goal into a goal experience)."""
+        if self.map.n_experiences == 0:
+            raise InputError("the map has no experiences", field="experiences", value=0)
+        d = np.hypot(self.map.poses[:, 0] - xy[0], self.map.poses[:, 1] - xy[1])
+        return int(np.argmin(d))

@@ -1,0 +1,148 @@
+"""Experience map: creation and activation zones, links with the odometric transition, loop
+closure, relaxation of a consistent loop to ~zero error, adaptation of failing links."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ratslam.config import ExperienceMapConfig
+from ratslam.errors import InputError
+from ratslam.experience_map import ExperienceMap
+
+
+def _drive(em: ExperienceMap, v: float, omega: float, dt: float, steps: int) -> None:
+    for _ in range(steps):
+        em.integrate(v, omega, dt)
+
+
+def test_new_experience_per_view_with_odometric_links():
+    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    assert em.update((5.0, 5.0, 0.0), 0, 0.0) == 0
+    _drive(em, 0.5, 0.0, 0.1, 20)                # 1 m straight ahead
+    assert em.update((9.0, 5.0, 0.0), 1, 2.0) == 1
+    _drive(em, 0.5, math.pi / 4, 0.1, 20)        # 1 m while turning 90 deg left
+    assert em.update((11.0, 8.0, 9.0), 2, 4.0) == 2
+    links = em.links()
+    assert list(links["src"]) == [0, 1] and list(links["dst"]) == [1, 2]
+    assert links["d"][0] == pytest.approx(1.0) and links["dt"][0] == pytest.approx(2.0)
+    assert links["facing"][1] == pytest.approx(math.pi / 2)
+    chord = 2 * (2 / math.pi) * math.sin(math.pi / 4)          # arc of length 1, 90 degrees
+    assert links["d"][1] == pytest.approx(chord, rel=1e-3)
+    assert links["heading"][1] == pytest.approx(math.pi / 4, abs=1e-3)
+    assert np.allclose(em.poses[1], [1.0, 0.0, 0.0])
+    assert em.poses[2, 2] == pytest.approx(math.pi / 2)
+    assert em.loop_closures == []
+
+
+def test_activation_zone_keeps_the_experience_until_the_peak_leaves_it():
+    cfg = ExperienceMapConfig(zone_radius_cells=2.0, zone_theta_cells=3.0)
+    em = ExperienceMap(cfg, (30, 30, 36))
+    em.update((29.5, 5.0, 35.0), 7, 0.0)
+    # inside the zone across the wrap in x and theta: same experience
+    assert em.update((0.8, 5.5, 1.0), 7, 0.1) == 0
+    ids, e = em.activation((0.8, 5.5, 1.0), 7)
+    r = math.hypot(1.3, 0.5) / 2.0
+    assert e[0] == pytest.approx(2 - r - 2.0 / 3.0)
+    # outside it: a new experience of the same view
+    assert em.update((2.0, 5.0, 1.0), 7, 0.2) == 1
+    # another view at the same cells is another experience
+    assert em.update((2.0, 5.0, 1.0), 8, 0.3) == 2
+
+
+def test_revisit_closes_a_loop_to_the_old_experience():
+    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    em.update((5.0, 5.0, 0.0), 0, 0.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((9.0, 5.0, 0.0), 1, 1.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    _drive(em, -1.0, 0.0, 0.1, 20)
+    assert em.update((5.2, 5.1, 0.0), 0, 4.0) == 0             # back at the first place
+    assert len(em.loop_closures) == 1
+    lc = em.loop_closures[0]
+    assert (lc.source, lc.target) == (2, 0)
+    assert em.n_links == 3
+    # traversing an existing link again is no new closure and no new link
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((9.0, 5.0, 0.0), 1, 5.0)
+    assert len(em.loop_closures) == 1 and em.n_links == 3
+
+
+def _square_loop(em: ExperienceMap, side_steps: int, noise_rad: float = 0.0):
+    """Drive a square with a heading error per corner; return when back at the start."""
+    tid = 0
+    em.update((0.0, 0.0, 0.0), tid, 0.0)
+    t = 0.0
+    for side in range(4):
+        for k in range(side_steps):
+            _drive(em, 1.0, 0.0, 0.1, 10)
+            t += 1.0
+            if side == 3 and k == side_steps - 1:
+                break
+            tid += 1
+            em.update((10.0 + 3 * tid, 0.0, 0.0), tid, t)
+        _drive(em, 0.0, (math.pi / 2 + noise_rad) / 1.0, 0.1, 10)
+        t += 1.0
+    return em.update((0.0, 0.0, 0.0), 0, t)
+
+
+def test_relaxation_drives_a_consistent_loops_error_to_near_zero():
+    cfg = ExperienceMapConfig(relax_iterations=0)
+    em = ExperienceMap(cfg, (200, 100, 36))
+    assert _square_loop(em, 5) == 0
+    assert len(em.loop_closures) == 1
+    # odometry was exact: perturb every pose, then relax back to a consistent map
+    rng = np.random.default_rng(3)
+    em.poses[:, :2] += rng.normal(0, 0.5, em.poses[:, :2].shape)
+    em.poses[:, 2] += rng.normal(0, 0.2, em.poses.shape[0])
+    before = em.link_errors()[0].max()
+    em.relax(2000)
+    pos_err, th_err = em.link_errors()
+    assert before > 0.3
+    assert pos_err.max() < 1e-3 and th_err.max() < 1e-3
+    # the relaxed map is the square, up to a rigid motion
+    side = np.hypot(*(em.poses[5, :2] - em.poses[0, :2]))
+    assert side == pytest.approx(5.0, abs=1e-2)
+
+
+def test_relaxation_spreads_the_odometric_error_of_a_loop():
+    cfg = ExperienceMapConfig(relax_iterations=0)
+    em = ExperienceMap(cfg, (200, 100, 36))
+    _square_loop(em, 5, noise_rad=0.1)             # heading error at each corner
+    closing_before = em.link_errors()[0].max()
+    em.relax(3000)
+    after = em.link_errors()[0]
+    assert after.max() < 0.5 * closing_before
+    assert np.all(np.isfinite(em.poses))
+
+
+def test_failed_traversals_lower_confidence_until_the_link_is_removed():
+    cfg = ExperienceMapConfig(link_failure_factor=0.5, link_min_confidence=0.1)
+    em = ExperienceMap(cfg, (30, 30, 36))
+    em.update((0.0, 0.0, 0.0), 0, 0.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((4.0, 0.0, 0.0), 1, 1.0)
+    assert em.report_traversal(0, 1, False) == pytest.approx(0.5)
+    assert em.report_traversal(1, 0, True) > 0.5       # either direction names the link
+    confidences = []
+    while em.find_link(0, 1) >= 0:
+        confidences.append(em.report_traversal(0, 1, False))
+    assert len(confidences) == 3 and confidences == sorted(confidences, reverse=True)
+    assert confidences[-1] < 0.1
+    assert em.n_links == 0 and em.find_link(0, 1) == -1
+    with pytest.raises(InputError):
+        em.report_traversal(0, 1, False)
+
+
+def test_state_round_trip_is_exact():
+    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    _square_loop(em, 3, noise_rad=0.05)
+    other = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    other.load_state_dict(em.state_dict())
+    for a, b in ((em, other),):
+        _drive(a, 1.0, 0.1, 0.1, 10)
+        _drive(b, 1.0, 0.1, 0.1, 10)
+        assert a.update((3.0, 3.0, 3.0), 1, 99.0) == b.update((3.0, 3.0, 3.0), 1, 99.0)
+    assert np.array_equal(em.poses, other.poses)
+    assert em.loop_closures == other.loop_closures

@@ -1,0 +1,92 @@
+"""Temporal-map planning agrees with networkx shortest paths; routes follow the gradient."""
+
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from ratslam.config import ExperienceMapConfig, PlanningConfig
+from ratslam.experience_map import ExperienceMap
+from ratslam.planning import Planner
+
+
+def _random_map(rng: np.random.Generator, n: int, extra: int) -> ExperienceMap:
+    """A chain of n experiences (random travel times) plus ``extra`` random shortcut links."""
+    em = ExperienceMap(ExperienceMapConfig(relax_iterations=0), (500, 500, 36))
+    cells = rng.uniform(0, 500, size=(n, 2))
+    em.update((cells[0, 0], cells[0, 1], 0.0), 0, 0.0)
+    for i in range(1, n):
+        em.integrate(rng.uniform(0.1, 1.0), 0.0, rng.uniform(0.5, 5.0))
+        em.update((cells[i, 0], cells[i, 1], 0.0), i, float(i))
+    for _ in range(extra):
+        a, b = rng.choice(n, size=2, replace=False)
+        em._move_to(int(a))
+        em.integrate(0.5, 0.0, rng.uniform(0.5, 20.0))
+        em.update((cells[b, 0], cells[b, 1], 0.0), int(b), 0.0)
+    return em
+
+
+def _networkx(em: ExperienceMap) -> nx.Graph:
+    g = nx.Graph()
+    g.add_nodes_from(range(em.n_experiences))
+    links = em.links()
+    for s, d, t in zip(links["src"], links["dst"], links["dt"]):
+        if not g.has_edge(s, d) or g[s][d]["weight"] > t:
+            g.add_edge(int(s), int(d), weight=float(t))
+    return g
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_temporal_map_equals_networkx_shortest_paths(seed):
+    rng = np.random.default_rng(seed)
+    em = _random_map(rng, 60, 40)
+    planner = Planner(em, PlanningConfig())
+    start = int(rng.integers(60))
+    times = planner.temporal_map(start)
+    ref = nx.single_source_dijkstra_path_length(_networkx(em), start)
+    assert set(np.flatnonzero(np.isfinite(times))) == set(ref)
+    for node, t in ref.items():
+        assert times[node] == pytest.approx(t)
+    goal = int(rng.integers(60))
+    route = planner.route(goal, start)
+    assert route.experiences[0] == start and route.experiences[-1] == goal
+    assert route.travel_time == pytest.approx(ref[goal])
+    # the route is a path of links whose times add up, descending the temporal map
+    g = _networkx(em)
+    total = sum(g[a][b]["weight"] for a, b in zip(route.experiences[:-1], route.experiences[1:]))
+    assert total == pytest.approx(ref[goal])
+    assert np.all(np.diff(times[route.experiences]) > 0)
+    assert np.allclose(route.waypoints, em.poses[route.experiences, :2])
+
+
+def test_unreachable_goal_and_removed_links():
+    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    em.update((0.0, 0.0, 0.0), 0, 0.0)
+    em.integrate(1.0, 0.0, 2.0)
+    em.update((8.0, 0.0, 0.0), 1, 2.0)
+    em.integrate(1.0, 0.0, 3.0)
+    em.update((16.0, 0.0, 0.0), 2, 5.0)
+    planner = Planner(em, PlanningConfig())
+    assert planner.temporal_map(0)[2] == pytest.approx(5.0)
+    while em.find_link(1, 2) >= 0:
+        em.report_traversal(1, 2, False)
+    assert math.isinf(planner.temporal_map(0)[2])
+    assert planner.route(2, 0) is None
+    assert planner.route(1, 0).travel_time == pytest.approx(2.0)
+
+
+def test_low_confidence_links_cost_more():
+    em = ExperienceMap(ExperienceMapConfig(link_failure_factor=0.5, link_min_confidence=0.05), (30, 30, 36))
+    # experiences 0, 1, 2 (view 3) in a row, then 3 from 0 to 2: routes 0-1-2 (4 s), 0-3-2 (5 s)
+    em.update((0.0, 0.0, 0.0), 0, 0.0)
+    em.integrate(1.0, 0.0, 2.0); em.update((8.0, 0.0, 0.0), 1, 0.0)
+    em.integrate(1.0, 0.0, 2.0); em.update((16.0, 0.0, 0.0), 3, 0.0)
+    em._move_to(0)
+    em.integrate(1.0, 0.0, 2.5); em.update((8.0, 8.0, 0.0), 2, 0.0)
+    em.integrate(1.0, 0.0, 2.5); em.update((16.0, 0.0, 0.0), 3, 0.0)
+    planner = Planner(em, PlanningConfig())
+    assert em.n_experiences == 4 and len(em.loop_closures) == 1
+    assert list(planner.route(2, 0).experiences) == [0, 1, 2]
+    em.report_traversal(0, 1, False)                  # confidence 0.5: 2 s now costs 4 s
+    assert list(planner.route(2, 0).experiences) == [0, 3, 2]
