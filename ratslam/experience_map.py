@@ -254,6 +254,7 @@ class ExperienceMap:
         self._link["dt"][k] = (1.0 - c.time_average) * self._link["dt"][k] + c.time_average * dt
         conf = self._link["confidence"][k]
         self._link["confidence"][k] = conf + c.link_success_gain * (1.0 - conf)
+        self.version += 1
 
     # ------------------------------------------------------------------ adaptation
     def report_traversal(self, src: int, dst: int, success: bool) -> float:
@@ -271,7 +272,7 @@ class ExperienceMap:
         self._link["confidence"][k] = conf
         if conf < c.link_min_confidence:
             self._link["active"][k] = False
-            self.version += 1
+        self.version += 1
         return float(conf)
 
     # ------------------------------------------------------------------ relaxation (eq. 8)
