@@ -83,14 +83,15 @@ def plot_map(folder: Path, path: Path, title: str) -> Path | None:
     floor = folder / "floorplan.json"
     if floor.is_file():
         from sim.floorplan import load_floorplan
+        from sim.floorplot import plot_floorplan
 
-        draw_floorplan(ax, load_floorplan(floor, validate=False))
-    ax.plot(truth.xy[:, 0], truth.xy[:, 1], color="0.55", lw=1.0, label="ground truth")
+        plot_floorplan(load_floorplan(floor, validate=False), ax, routes=False, show_furniture=True)
+    ax.plot(truth.xy[:, 0], truth.xy[:, 1], color="black", lw=1.2, alpha=0.6, zorder=6, label="ground truth")
     estimate = _optional_tum(folder, "trajectory.tum")
     odometry = _optional_tum(folder, "odometry.tum")
     if odometry is not None and len(odometry.t):
         _, xy = _aligned(truth, odometry)
-        ax.plot(xy[:, 0], xy[:, 1], color="tab:orange", lw=0.8, ls="--", label="dead reckoning (aligned)")
+        ax.plot(xy[:, 0], xy[:, 1], color="tab:orange", lw=0.9, ls="--", zorder=7, label="dead reckoning (aligned)")
     emap = folder / "experience_map.json"
     if estimate is not None and len(estimate.t):
         transform, xy = _aligned(truth, estimate)
@@ -102,15 +103,15 @@ def plot_map(folder: Path, path: Path, title: str) -> Path | None:
                     segs = placed[links]
                     from matplotlib.collections import LineCollection
 
-                    ax.add_collection(LineCollection(segs, colors="tab:blue", linewidths=0.6, alpha=0.7))
-                ax.scatter(placed[:, 0], placed[:, 1], s=6, color="tab:blue", zorder=3, label=f"experience map ({len(nodes)} experiences)")
+                    ax.add_collection(LineCollection(segs, colors="tab:blue", linewidths=0.6, alpha=0.7, zorder=8))
+                ax.scatter(placed[:, 0], placed[:, 1], s=6, color="tab:blue", zorder=9, label=f"experience map ({len(nodes)} experiences)")
         else:
-            ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.0, label="estimate (aligned)")
+            ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.0, zorder=8, label="estimate (aligned)")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=7)
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
     save_figure_atomic(fig, path)
     plt.close(fig)
     return path
@@ -135,23 +136,6 @@ def read_experience_map(path: Path) -> tuple[np.ndarray, np.ndarray]:
         if a in ids and b in ids:
             pairs.append((ids[a], ids[b]))
     return xy, np.array(pairs, dtype=int).reshape(-1, 2)
-
-
-def draw_floorplan(ax: Any, plan: Any) -> None:
-    """Rooms as light polygons with their names, walls as dark thick lines, open doors as gaps drawn light."""
-    from matplotlib.patches import Polygon
-
-    palette = {"room": "#f1ede4", "corridor": "#e4ecf1", "open_plan": "#eef1e4", "kitchen": "#f1e4e4", "lab": "#ebe4f1"}
-    for room in plan.rooms:
-        ax.add_patch(Polygon(room.vertices, closed=True, facecolor=palette.get(room.kind, "#eeeeee"), edgecolor="none", zorder=0))
-        cx, cy = room.centroid
-        ax.text(cx, cy, room.name, fontsize=6, color="0.4", ha="center", va="center", zorder=1)
-    for wall in plan.walls:
-        ax.plot([wall.start[0], wall.end[0]], [wall.start[1], wall.end[1]], color="0.15",
-                lw=max(1.0, 10 * wall.thickness), solid_capstyle="butt", zorder=2)
-    for place in plan.places:
-        ax.plot(place.x, place.y, marker="*", color="tab:red", ms=6, zorder=4)
-    ax.autoscale_view()
 
 
 def plot_trajectory_error(folders: list[Path], seeds: list[int], path: Path, title: str) -> Path | None:
