@@ -105,7 +105,8 @@ class ExperienceMap:
         self.rel = np.zeros(3)               # odometry since the current experience, in its frame
         self.rel_time = 0.0
         self.loop_closures: list[LoopClosure] = []
-        self.version = 0                     # bumps when the link graph changes (planning cache)
+        self.version = 0                     # bumps when experiences or links change
+        self._converged_version = -1         # the version at which relaxation last converged
         self.last_relax_iterations = 0
 
     # ------------------------------------------------------------------ views of the state
@@ -191,6 +192,7 @@ class ExperienceMap:
                         time: float) -> int:
         i = self._exp.append(pose=pose, cell=np.asarray(cell, dtype=float), template=int(template_id), time=time)
         self._by_template.setdefault(int(template_id), []).append(i)
+        self.version += 1
         return i
 
     def _add_link(self, src: int, dst: int, time: float, behaviour: int) -> int:
@@ -222,7 +224,7 @@ class ExperienceMap:
             raise InputError("template id must be >= 0", field="template_id", value=template_id)
         ids, e = self.activation(cell, template_id)
         if self.current >= 0 and np.any((ids == self.current) & (e > 0.0)):
-            self.relax()  # the active experience stays active while the peak is in its zone
+            self._relax_if_needed()  # the active experience stays active while the peak is in its zone
             return self.current
         inzone = e > 0.0
         match = int(ids[np.flatnonzero(inzone)[np.argmax(e[inzone])]]) if inzone.any() else -1
@@ -241,7 +243,7 @@ class ExperienceMap:
                     self._add_link(self.current, match, time, behaviour)
                     self.loop_closures.append(LoopClosure(float(time), self.current, match))
             self._move_to(match)
-        self.relax()
+        self._relax_if_needed()
         return self.current
 
     def _move_to(self, i: int) -> None:
@@ -293,12 +295,17 @@ class ExperienceMap:
         eth = wrap_angle(pose[b, 2] - (tha + self._link["facing"][act]))
         return ex, ey, eth, a, b
 
+    def _relax_if_needed(self) -> None:
+        """Per-frame relaxation; a converged map is not swept again until it changes."""
+        if self._converged_version != self.version:
+            self.relax()
+
     def relax(self, iterations: int | None = None) -> int:
         """Eq. 8 applied ``iterations`` times to all links at once; returns sweeps done.
 
         Each link pulls its ends together by its error; a node moves by ``correction`` times
         the mean pull of its links (dividing by the link count keeps the all-at-once update
-        stable at busy nodes). Stops early once every link error is below the tolerance.
+        stable at busy nodes). Stops once no experience moves by more than the tolerance.
         """
         c = self.config
         iterations = c.relax_iterations if iterations is None else iterations
@@ -310,14 +317,18 @@ class ExperienceMap:
         pose = self._exp["pose"]
         for _ in range(iterations):
             ex, ey, eth, a, b = self._errors()
-            if max(np.max(np.abs(ex)), np.max(np.abs(ey))) < c.relax_tolerance_m and \
-                    np.max(np.abs(eth)) < c.relax_tolerance_m:
-                break
             deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
             gain = c.correction / np.maximum(deg, 1)
-            pose[:, 0] += gain * (np.bincount(a, ex, n) - np.bincount(b, ex, n))
-            pose[:, 1] += gain * (np.bincount(a, ey, n) - np.bincount(b, ey, n))
-            pose[:, 2] = wrap_angle(pose[:, 2] + gain * (np.bincount(a, eth, n) - np.bincount(b, eth, n)))
+            cx = gain * (np.bincount(a, ex, n) - np.bincount(b, ex, n))
+            cy = gain * (np.bincount(a, ey, n) - np.bincount(b, ey, n))
+            cth = gain * (np.bincount(a, eth, n) - np.bincount(b, eth, n))
+            if max(np.max(np.abs(cx)), np.max(np.abs(cy))) < c.relax_tolerance_m and \
+                    np.max(np.abs(cth)) < c.relax_tolerance_m:
+                self._converged_version = self.version
+                break
+            pose[:, 0] += cx
+            pose[:, 1] += cy
+            pose[:, 2] = wrap_angle(pose[:, 2] + cth)
             done += 1
         self.last_relax_iterations = done
         return done
@@ -330,6 +341,7 @@ class ExperienceMap:
         d["rel"] = self.rel.copy()
         d["rel_time"] = np.array(self.rel_time)
         d["version"] = np.array(self.version)
+        d["converged_version"] = np.array(self._converged_version)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
         return d
@@ -346,6 +358,7 @@ class ExperienceMap:
         self.rel = np.asarray(d["rel"], dtype=float).copy()
         self.rel_time = float(d["rel_time"])
         self.version = int(d["version"])
+        self._converged_version = int(d["converged_version"])
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
         if self.current >= self._exp.n or self.rel.shape != (3,):
             raise ValueError("experience map state is inconsistent")

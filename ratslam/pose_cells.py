@@ -25,11 +25,6 @@ _DECAY_CUTOFF = 30.0  # injection = energy * (30 - exp(1.2 * decay)) / 30 (OpenR
 _DECAY_GAIN = 1.2
 _RING_MARGIN = 2      # extra cells around a shifted packet for the spectral shift's tails
 _RINGING_FLOOR = 1.0   # a shift alone zeroes values below floor * global inhibition
-_LANCZOS_A = 3        # Lanczos window: 2 * 3 taps for sub-cell shifts in theta
-
-
-def _lanczos(x: np.ndarray) -> np.ndarray:
-    return np.where(np.abs(x) < _LANCZOS_A, np.sinc(x) * np.sinc(x / _LANCZOS_A), 0.0)
 
 
 def gaussian_kernel(size: int, var: float) -> np.ndarray:
@@ -144,28 +139,11 @@ class PoseCellNetwork:
             self._spectra[key] = spec
         return spec
 
-    def _theta_matrix(self, ts: np.ndarray, kernel: np.ndarray | None, shift: float) -> np.ndarray:
-        """Matrix M (len(ts) x len(ts)) with out[ts_i] = sum_j M[i, j] in[ts_j] along theta:
-        a circular correlation with ``kernel`` or a Lanczos shift by ``shift`` cells."""
-        n = self.shape[2]
-        dist = (ts[:, None] - ts[None, :] + n // 2) % n - n // 2       # signed circular offset
-        if kernel is not None:
-            half = kernel.size // 2
-            m = np.where(np.abs(dist) <= half, kernel[np.clip(dist + half, 0, kernel.size - 1)], 0.0)
-            if kernel.size > n:  # kernel longer than the ring: fold the wrapped taps too
-                m = np.zeros_like(dist, dtype=float)
-                for j in range(-half, half + 1):
-                    m += kernel[j + half] * (dist == ((j + n // 2) % n - n // 2))
-            return m
-        m = _lanczos(dist - shift)
-        col = m.sum(axis=0, keepdims=True)
-        return np.divide(m, col, out=np.zeros_like(m), where=col > 0)
-
     def _update(self, attract: bool, v: float, omega: float, dt: float) -> None:
         """Fused step on the active block: eq. 1 and path integration.
 
-        Works in the (x', y') Fourier domain of the block and with small matrices along theta':
-        the layers are rotated by omega*dt (a Lanczos-3 shift along theta'), excited and
+        Works in the Fourier domain of the block (no BLAS, so no thread contention): the
+        layers are rotated by omega*dt (a band-limited shift along theta'), excited and
         inhibited by separable Gaussians (eq. 1), each theta layer is translated by v*dt along
         its own heading as an exact band-limited sub-cell shift (any number of cells, per
         layer, all layers at once), and only then global inhibition, clamping and
@@ -193,19 +171,23 @@ class PoseCellNetwork:
         total_in = block.sum()
         a = sp_fft.rfft2(block, axes=(1, 0))          # real FFT along x', full along y'
         kx_n = a.shape[0]
+        if attract or r != 0.0:                        # theta' operations in its Fourier domain
+            a = sp_fft.fft(a, axis=2)
+            theta = np.ones(nt, dtype=complex)
+            if r != 0.0:
+                theta = np.exp(-2j * np.pi * sp_fft.fftfreq(nt) * r)
+            if attract:
+                exy = np.outer(self._spectrum(nx, self._exc)[:kx_n], self._spectrum(ny, self._exc))
+                ixy = np.outer(self._spectrum(nx, self._inh)[:kx_n], self._spectrum(ny, self._inh))
+                et = self._spectrum(nt, self._exc)
+                it = self._spectrum(nt, self._inh)
+                # rotate, then P*E - (P*E)*I, as one transfer function
+                a *= exy[:, :, None] * (theta * et)[None, None, :] \
+                    - (exy * ixy)[:, :, None] * (theta * et * it)[None, None, :]
+            else:
+                a *= theta[None, None, :]
+            a = sp_fft.ifft(a, axis=2)
         a = a.reshape(kx_n * ny, nt)
-        rot = self._theta_matrix(ts, None, r) if r != 0.0 else None
-        if attract:
-            exy = np.outer(self._spectrum(nx, self._exc)[:kx_n], self._spectrum(ny, self._exc)).reshape(-1, 1)
-            ixy = np.outer(self._spectrum(nx, self._inh)[:kx_n], self._spectrum(ny, self._inh)).reshape(-1, 1)
-            et = self._theta_matrix(ts, self._exc, 0.0)
-            it = self._theta_matrix(ts, self._inh, 0.0)
-            if rot is not None:
-                et = et @ rot
-            both = a @ np.hstack([et.T, (it @ et).T])
-            a = exy * both[:, :nt] - (exy * ixy) * both[:, nt:]    # rotate, then P*E - (P*E)*I
-        elif rot is not None:
-            a = a @ rot.T
         if d != 0.0:
             heading = ts * c.th_size_rad
             px = np.exp(-2j * np.pi * np.outer(sp_fft.rfftfreq(nx), d * np.cos(heading)))  # (kx, nt)

@@ -88,7 +88,7 @@ def _square_loop(em: ExperienceMap, side_steps: int, noise_rad: float = 0.0):
 
 
 def test_relaxation_drives_a_consistent_loops_error_to_near_zero():
-    cfg = ExperienceMapConfig(relax_iterations=0)
+    cfg = ExperienceMapConfig(relax_iterations=0, relax_tolerance_m=1e-9)
     em = ExperienceMap(cfg, (200, 100, 36))
     assert _square_loop(em, 5) == 0
     assert len(em.loop_closures) == 1
