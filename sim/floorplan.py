@@ -13,7 +13,7 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -1034,6 +1034,15 @@ def validate_floorplan(plan: FloorPlan, config: ValidationConfig | None = None) 
             if b0 < a1 - 1e-9:
                 raise FloorPlanError(f"door overlaps another door in wall {w.id!r}", file=file,
                                      field=f"doors[{k}].position", value=plan.doors[k].position)
+
+    # decorations must not cover a door opening
+    for wi, w in enumerate(walls):
+        for di, dec in enumerate(w.decorations):
+            for d in plan.doors:
+                if (d.wall == w.id and dec.position - dec.width / 2 < d.position + d.width / 2
+                        and dec.position + dec.width / 2 > d.position - d.width / 2 and dec.z - dec.height / 2 < d.height):
+                    raise FloorPlanError(f"decoration covers door {d.id!r}", file=file,
+                                         field=f"walls[{wi}].decorations[{di}].position", value=dec.position)
 
     # objects must stand on their furniture's top
     for i, o in enumerate(plan.objects):

@@ -260,6 +260,59 @@ def build_occupancy(plan: FloorPlan, config: OccupancyConfig | None = None) -> O
     return OccupancyGrid(origin=(ox, oy), resolution=res, obstacles=obstacles, robot_radius=cfg.robot_radius)
 
 
+def room_raster(plan: FloorPlan, grid: OccupancyGrid) -> np.ndarray:
+    """(H, W) int16: index into ``plan.rooms`` of each cell's room (-1 outside), earlier rooms
+    winning where polygons share an edge, like ``FloorPlan.room_index_at``."""
+    out = np.full(grid.shape, -1, np.int16)
+    layer = np.zeros(grid.shape, np.uint8)
+    for i in range(len(plan.rooms) - 1, -1, -1):
+        layer[:] = 0
+        _fill(layer, [plan.rooms[i].vertices], grid.origin, grid.resolution)
+        out[layer != 0] = i
+    return out
+
+
+def rooms_overlap(plan: FloorPlan, grid: OccupancyGrid) -> tuple[int, int] | None:
+    """The first pair of rooms whose polygons overlap by more than a shared edge, or None."""
+    count = np.zeros(grid.shape, np.uint8)
+    masks = []
+    for r in plan.rooms:
+        layer = np.zeros(grid.shape, np.uint8)
+        _fill(layer, [r.vertices], grid.origin, grid.resolution)
+        masks.append(layer.astype(bool))
+        count += layer
+    both = ndimage.binary_erosion(count > 1, structure=np.ones((3, 3), bool))
+    if not both.any():
+        return None
+    for i in range(len(masks)):
+        for j in range(i + 1, len(masks)):
+            if (ndimage.binary_erosion(masks[i] & masks[j], structure=np.ones((3, 3), bool))).any():
+                return i, j
+    return None
+
+
+def nearest_obstacle(plan: FloorPlan, x: float, y: float) -> tuple[str, float]:
+    """The wall piece or furniture item nearest to (x, y) and its exact distance (0 inside)."""
+    names, rects = [], []
+    for bx in plan.wall_segments_with_gaps(which="all"):
+        if bx.center[2] - bx.half_size[2] <= 1e-9:
+            names.append(f"wall {bx.wall!r}")
+            rects.append((bx.center[0], bx.center[1], bx.yaw, bx.half_size[0], bx.half_size[1]))
+    for f in plan.furniture:
+        names.append(f"furniture {f.id!r}")
+        rects.append((f.x, f.y, f.theta, f.size[0] / 2, f.size[1] / 2))
+    if not rects:
+        return "", math.inf
+    r = np.asarray(rects, float)
+    dx, dy = x - r[:, 0], y - r[:, 1]
+    c, s = np.cos(r[:, 2]), np.sin(r[:, 2])
+    lx = np.abs(c * dx + s * dy) - r[:, 3]
+    ly = np.abs(-s * dx + c * dy) - r[:, 4]
+    d = np.hypot(np.clip(lx, 0, None), np.clip(ly, 0, None))
+    k = int(np.argmin(d))
+    return names[k], float(d[k])
+
+
 def _what_is_at(plan: FloorPlan, x: float, y: float) -> str:
     """Describe what solid thing (if any) contains the point, for error messages."""
     from sim.floorplan import _points_in_polygon
@@ -287,6 +340,11 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
     cfg = config or ValidationConfig()
     grid = build_occupancy(plan, OccupancyConfig(resolution=cfg.resolution, robot_radius=cfg.robot_radius))
     file = plan.file
+    pair = rooms_overlap(plan, grid)
+    if pair is not None:
+        i, j = pair
+        raise FloorPlanError(f"room polygon overlaps room {plan.rooms[i].name!r}", file=file,
+                             field=f"rooms[{j}].polygon", value=[list(p) for p in plan.rooms[j].polygon])
     points: list[tuple[str, float, float, float]] = []  # field, x, y, required clearance
     for i, p in enumerate(plan.places):
         points.append((f"places[{i}].pose", p.x, p.y, cfg.place_clearance))
@@ -303,9 +361,9 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
             what = _what_is_at(plan, x, y) or "inside an obstacle"
             raise FloorPlanError(f"point is {what}", file=file, field=fld, value=[x, y])
         if c < need - 1e-9:
-            what = _what_is_at(plan, x, y)
+            name, _ = nearest_obstacle(plan, x, y)
             raise FloorPlanError(f"too close to walls or furniture: clearance {c:.2f} m < {need:.2f} m"
-                                 + (f" ({what})" if what else ""), file=file, field=fld, value=[x, y])
+                                 + (f" (nearest: {name})" if name else ""), file=file, field=fld, value=[x, y])
     comp = grid.component_at(xs, ys)
     ids, counts = np.unique(comp[comp > 0], return_counts=True)
     main = int(ids[np.argmax(counts)]) if ids.size else 0
@@ -319,10 +377,13 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
             hit = grid.first_blocked(seg[j, 0], seg[j, 1])
             if hit is not None:
                 k = (j + 1) % len(r.waypoints)
+                what = _what_is_at(plan, *hit)
+                if not what:
+                    name, dist = nearest_obstacle(plan, *hit)
+                    what = f"{dist:.2f} m from {name}" if name else "outside the rooms"
                 raise FloorPlanError(
                     f"segment to waypoint {k} is not drivable by a robot of radius {cfg.robot_radius} m: "
-                    f"blocked at ({hit[0]:.2f}, {hit[1]:.2f})"
-                    + (f" ({_what_is_at(plan, *hit)})" if _what_is_at(plan, *hit) else ""),
+                    f"blocked at ({hit[0]:.2f}, {hit[1]:.2f}), {what}",
                     file=file, field=f"routes[{i}].waypoints[{j}]", value=list(r.waypoints[j]))
     return grid
 
@@ -331,10 +392,7 @@ def room_connectivity(plan: FloorPlan, grid: OccupancyGrid | None = None) -> dic
     """Component id (0 = none) of the largest free area in each room: equal ids mean the
     robot can drive between those rooms."""
     grid = grid or build_occupancy(plan)
-    h, w = grid.shape
-    yy, xx = np.mgrid[0:h, 0:w]
-    x, y = grid.cell_to_world(yy, xx)
-    room_idx = plan.room_index_at(x, y)
+    room_idx = room_raster(plan, grid)
     out = {}
     for i, r in enumerate(plan.rooms):
         labs = grid.labels[(room_idx == i) & grid.free]
@@ -346,4 +404,5 @@ def room_connectivity(plan: FloorPlan, grid: OccupancyGrid | None = None) -> dic
     return out
 
 
-__all__ = ["OccupancyConfig", "OccupancyGrid", "build_occupancy", "check_drivable", "room_connectivity"]
+__all__ = ["OccupancyConfig", "OccupancyGrid", "build_occupancy", "check_drivable", "room_connectivity", "room_raster",
+           "rooms_overlap"]
