@@ -66,7 +66,7 @@ class LocalViewConfig:
     #: patch normalisation window radius k ((2k+1)^2 window); 0 turns it off (sad, fft)
     patch_radius: int = 2
     #: sad: new template when the best mean absolute difference exceeds this
-    sad_threshold: float = 0.10
+    sad_threshold: float = 0.06
     #: scanline: new template when the best mean absolute profile difference exceeds this
     scanline_threshold: float = 0.05
     #: fft: new template when the best correlation m (eq. 10) is below this (m_min)

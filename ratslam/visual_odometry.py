@@ -36,10 +36,12 @@ class VisualOdometryConfig:
     rotation_region: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.5)
     #: region whose profile gives translation
     translation_region: tuple[float, float, float, float] = (0.0, 1.0, 0.5, 1.0)
-    #: profile columns (area-averaged); None keeps one value per image column
-    profile_width: int | None = None
-    #: largest shift tried, in profile columns (OpenRatSLAM: 40 image columns)
-    max_shift: int = 40
+    #: profile columns (area-averaged, so any camera of at least this width gives the same
+    #: resolution); None keeps one value per image column
+    profile_width: int | None = 64
+    #: largest shift tried per frame, in profile columns (16 of 64 is a quarter of the view;
+    #: OpenRatSLAM: 40 of 640 image columns)
+    max_shift: int = 16
     #: metres per frame per unit of residual profile difference (OpenRatSLAM's
     #: vtrans_scaling 1000 at 10 Hz is 100 here, since v is divided by dt)
     vtrans_scaling: float = 100.0
@@ -47,6 +49,10 @@ class VisualOdometryConfig:
     vtrans_max: float = 20.0
     #: refine the best shift to sub-pixel with a V fit of the SAD curve
     subpixel: bool = True
+    #: resample pinhole-camera profiles (columns equally spaced on the image plane) to equal
+    #: angles before matching; off by default: OpenRatSLAM's linear shift * fov / width
+    #: measured as well on the simulator's 58-degree camera
+    pinhole: bool = False
 
     def __post_init__(self) -> None:
         fov = self.fov_deg
@@ -70,8 +76,19 @@ class VisualOdometryConfig:
                     or not math.isfinite(value) or value < 0:
                 raise ConfigError("must be a finite number >= 0", field=name, value=value)
             object.__setattr__(self, name, float(value))
-        if not isinstance(self.subpixel, bool):
-            raise ConfigError("must be true or false", field="subpixel", value=self.subpixel)
+        for name in ("subpixel", "pinhole"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError("must be true or false", field=name, value=getattr(self, name))
+        if self.pinhole and self.fov_deg >= 180.0:
+            raise ConfigError("a pinhole camera needs fov_deg < 180", field="fov_deg", value=self.fov_deg)
+
+    def view_angles(self, region: tuple[float, float, float, float]) -> tuple[float, float]:
+        """Angles (radians, positive to the right of the optical axis) of ``region``'s left and right edges."""
+        half = math.radians(self.fov_deg) / 2.0
+        left, right = 2.0 * region[0] - 1.0, 2.0 * region[1] - 1.0
+        if self.pinhole:
+            return math.atan(left * math.tan(half)), math.atan(right * math.tan(half))
+        return left * half, right * half
 
 
 class VisualOdometry:
@@ -83,6 +100,7 @@ class VisualOdometry:
         self.config = config
         self._prev_rotation: np.ndarray | None = None
         self._prev_translation: np.ndarray | None = None
+        self._prev_shape: tuple[int, int] = (0, 0)
         self.last_shift = 0.0  # rotation-profile shift of the latest frame, in profile columns
         self.last_residual = 0.0  # translation residual of the latest frame
 
@@ -93,11 +111,23 @@ class VisualOdometry:
         for region in (self.config.rotation_region, self.config.translation_region):
             profile = image_ops.column_profile(image_ops.crop_fraction(gray, region),
                                                self.config.profile_width, normalise=False)
+            if self.config.pinhole:
+                profile = self._equiangular(profile, region)
             if 2 * self.config.max_shift >= profile.size:
                 raise InputError(f"too narrow for max_shift={self.config.max_shift} "
                                  f"({profile.size} profile columns)", field="image.shape", value=image.shape)
             out.append(profile)
         return out[0], out[1]
+
+    def _equiangular(self, profile: np.ndarray, region: tuple[float, float, float, float]) -> np.ndarray:
+        """Resample a pinhole profile (equal image-plane steps) to equal angle steps."""
+        n = profile.size
+        half_tan = math.tan(math.radians(self.config.fov_deg) / 2.0)
+        u = region[0] + (np.arange(n) + 0.5) / n * (region[1] - region[0])
+        source = np.arctan((2.0 * u - 1.0) * half_tan)
+        left, right = self.config.view_angles(region)
+        target = left + (np.arange(n) + 0.5) / n * (right - left)
+        return np.interp(target, source, profile).astype(np.float32)
 
     def on_image(self, image: np.ndarray, dt: float) -> tuple[float, float]:
         """Return ``(v, omega)`` (m/s, rad/s) since the previous image; (0, 0) for the first."""
@@ -106,20 +136,21 @@ class VisualOdometry:
             raise InputError("must be a finite number > 0", field="dt", value=dt)
         rotation, translation = self.profiles(image)
         prev_rotation, prev_translation = self._prev_rotation, self._prev_translation
-        if prev_rotation is not None and (prev_rotation.shape != rotation.shape
-                                          or prev_translation.shape != translation.shape):
-            raise InputError(f"changed size between frames (profiles of {prev_rotation.size} columns before)",
-                             field="image.shape", value=image.shape)
+        shape = (int(image.shape[0]), int(image.shape[1]))
+        if prev_rotation is not None and shape != self._prev_shape:
+            raise InputError(f"changed size between frames (was {self._prev_shape})",
+                             field="image.shape", value=tuple(image.shape))
         self._prev_rotation, self._prev_translation = rotation, translation
+        self._prev_shape = shape
         if prev_rotation is None:
             self.last_shift, self.last_residual = 0.0, 0.0
             return 0.0, 0.0
         shift, _ = best_shift(prev_rotation, rotation, self.config.max_shift, self.config.subpixel)
-        _, residual = best_shift(prev_translation, translation, self.config.max_shift, False)
+        _, residual = best_shift(prev_translation, translation, self.config.max_shift, self.config.subpixel)
         self.last_shift, self.last_residual = shift, residual
         dt = float(dt)
-        span = self.config.rotation_region[1] - self.config.rotation_region[0]
-        radians_per_column = math.radians(self.config.fov_deg) * span / rotation.size
+        left, right = self.config.view_angles(self.config.rotation_region)
+        radians_per_column = (right - left) / rotation.size
         omega = shift * radians_per_column / dt
         v = min(residual * self.config.vtrans_scaling / dt, self.config.vtrans_max)
         return float(v), float(omega)
@@ -133,11 +164,12 @@ class VisualOdometry:
             "has_previous": np.bool_(has),
             "prev_rotation": self._prev_rotation.copy() if has else empty,
             "prev_translation": self._prev_translation.copy() if has else empty,
+            "prev_shape": np.array(self._prev_shape, dtype=np.int64),
         }
 
     def load_state_dict(self, d: dict) -> None:
         """Restore a :meth:`state_dict`."""
-        for key in ("version", "has_previous", "prev_rotation", "prev_translation"):
+        for key in ("version", "has_previous", "prev_rotation", "prev_translation", "prev_shape"):
             if key not in d:
                 raise StateFileError("missing from the visual odometry state", field=f"visual_odometry.{key}")
         version = int(np.asarray(d["version"]))
@@ -146,6 +178,7 @@ class VisualOdometry:
                                  field="visual_odometry.version", value=version)
         if not bool(np.asarray(d["has_previous"])):
             self._prev_rotation = self._prev_translation = None
+            self._prev_shape = (0, 0)
             return
         arrays = []
         for key in ("prev_rotation", "prev_translation"):
@@ -154,7 +187,12 @@ class VisualOdometry:
                 raise StateFileError("must be a finite 1-D profile wider than 2 * max_shift",
                                      field=f"visual_odometry.{key}", value=tuple(a.shape))
             arrays.append(a.astype(np.float32))
+        shape = np.asarray(d["prev_shape"]).reshape(-1)
+        if shape.size != 2 or (shape < 1).any():
+            raise StateFileError("must be the previous image's (rows, columns)",
+                                 field="visual_odometry.prev_shape", value=shape.tolist())
         self._prev_rotation, self._prev_translation = arrays
+        self._prev_shape = (int(shape[0]), int(shape[1]))
 
 
 def best_shift(previous: np.ndarray, current: np.ndarray, max_shift: int,
@@ -180,9 +218,16 @@ def best_shift(previous: np.ndarray, current: np.ndarray, max_shift: int,
     ties = np.flatnonzero(errors == lowest)
     j = int(ties[np.argmin(np.abs(shifts[ties]))])
     shift = float(shifts[j])
+    error = float(errors[j])
     if subpixel and 0 < j < shifts.size - 1:
         left, centre, right = errors[j - 1], errors[j], errors[j + 1]
         rise = max(left - centre, right - centre)
         if rise > 1e-12 and centre > 1e-9 * rise:  # an exact match needs no refinement
             shift += float(np.clip(0.5 * (left - right) / rise, -0.5, 0.5))
-    return shift, float(errors[j])
+            # the residual at the refined shift (linear interpolation), so that a
+            # sub-pixel turn is not mistaken for translation
+            moved = np.interp(cols + shift, np.arange(width), current.astype(np.float64))
+            if normalise:
+                moved /= max(moved.mean(), 1e-12)
+            error = min(error, float(np.abs(moved - reference).mean()))
+    return shift, error

@@ -138,8 +138,8 @@ def test_prefilter_never_changes_the_decision_on_a_revisited_route():
     first = np.arange(0, 7900, 13)  # ~600 places on the first lap
     again = np.clip(first + rng.integers(-4, 5, first.size), 0, 7928)  # second lap, jittered
     laps = route_views(rng, world, first, 72, 0.03) + route_views(rng, world, again[::2], 72, 0.05)
-    fast = LocalViewCells(LocalViewConfig(prefilter_candidates=32))
-    exact = LocalViewCells(LocalViewConfig(prefilter_candidates=0))
+    fast = LocalViewCells(LocalViewConfig(prefilter_candidates=32, sad_threshold=0.1))
+    exact = LocalViewCells(LocalViewConfig(prefilter_candidates=0, sad_threshold=0.1))
     pruned = recognised = 0
     for k, view in enumerate(laps):
         a, b = fast.on_image(view), exact.on_image(view)

@@ -35,7 +35,7 @@ def test_best_shift_recovers_integer_and_subpixel_shifts():
 
 def test_rotation_from_known_profile_shift():
     scene = world(1)
-    cfg = VisualOdometryConfig(fov_deg=60.0, max_shift=40)
+    cfg = VisualOdometryConfig(fov_deg=60.0, max_shift=40, profile_width=None)
     vo = VisualOdometry(cfg)
     width = 320
     dt = 0.1
@@ -49,6 +49,37 @@ def test_rotation_from_known_profile_shift():
         expected = move * math.radians(60.0) / width / dt
         assert omega == pytest.approx(expected, abs=0.1 * math.radians(60.0) / width / dt)
         assert v < 0.05 * cfg.vtrans_max  # a pure turn is almost no translation
+
+
+def pinhole_view(texture: np.ndarray, heading: float, fov: float, width: int) -> np.ndarray:
+    """A pinhole camera image of a cylinder textured by ``texture`` (columns = equal azimuth steps).
+
+    ``heading`` is counter-clockwise; texture column angles grow clockwise (to the right).
+    """
+    u = (np.arange(width) + 0.5) / width
+    right_angle = np.arctan((2 * u - 1) * math.tan(fov / 2))
+    alpha = (-heading + right_angle) % (2 * math.pi)
+    cols = alpha / (2 * math.pi) * texture.shape[1]
+    x = np.arange(texture.shape[1] + 1)
+    wrapped = np.concatenate([texture, texture[:, :1]], axis=1)
+    return np.stack([np.interp(cols, x, row) for row in wrapped])
+
+
+def test_pinhole_resampling_recovers_large_turns_of_a_wide_camera():
+    rng = np.random.default_rng(11)
+    texture = ndimage.gaussian_filter(rng.random((40, 3600)), (6.0, 3.0), mode="wrap")
+    fov = math.radians(90.0)
+    exact = VisualOdometry(VisualOdometryConfig(fov_deg=90.0, profile_width=128, max_shift=30, pinhole=True))
+    linear = VisualOdometry(VisualOdometryConfig(fov_deg=90.0, profile_width=128, max_shift=30))
+    heading = 0.3
+    for vo in (exact, linear):
+        vo.on_image(pinhole_view(texture, heading, fov, 512), 0.1)
+    turn = math.radians(12.0)
+    frame = pinhole_view(texture, heading + turn, fov, 512)
+    _, w_exact = exact.on_image(frame, 0.1)
+    _, w_linear = linear.on_image(frame, 0.1)
+    assert w_exact * 0.1 == pytest.approx(turn, rel=0.03)
+    assert abs(w_linear * 0.1 - turn) > abs(w_exact * 0.1 - turn)  # the linear mapping is biased
 
 
 def test_identical_frames_give_zero_motion():
