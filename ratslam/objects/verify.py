@@ -3,7 +3,8 @@
 The close-up training view's SIFT descriptors are matched to the scene's with Lowe's ratio
 test; the object is recognised when the number of matches exceeds an object-dependent
 threshold, by default 1/20 of its training features (never fewer than ``min_matches``).
-Optionally the matches must also agree on a RANSAC homography.
+Matches are cross-checked, counted once per location, and (by default, switchable) must
+agree on a RANSAC homography.
 """
 
 from __future__ import annotations
@@ -21,17 +22,24 @@ class VerifyConfig:
     """Defaults of SIFT verification.
 
     ``ratio``: Lowe's ratio test (best / second best distance).
+    ``mutual``: keep a match only if the model feature is also the scene feature's nearest
+    model feature (cross-check; removes many-to-one matches on generic corners).
+    ``dedupe_px``: count one match per location (grid of this size) in scene and model.
     ``match_fraction``: recognised when matches > this fraction of training features.
     ``min_matches``: floor on that threshold (an object with few features is not
     recognised from a handful of chance matches).
-    ``use_homography``: additionally count only RANSAC homography inliers.
+    ``use_homography``: count only RANSAC homography inliers (on by default: in synthetic
+    clutter made of the labels' own primitives, ratio-test matches alone reached 10-23
+    on scenes without the object, above 1/20 of 182 training features; inliers stayed <= 6).
     ``max_features``: cap on SIFT features per image (0 = no cap).
     """
 
     ratio: float = 0.8
+    mutual: bool = True
+    dedupe_px: float = 3.0
     match_fraction: float = 1.0 / 20.0
-    min_matches: int = 5
-    use_homography: bool = False
+    min_matches: int = 8
+    use_homography: bool = True
     ransac_px: float = 5.0
     max_features: int = 0
     flann_trees: int = 4
@@ -89,13 +97,34 @@ def ratio_matches(model_desc: np.ndarray, scene_desc: np.ndarray, config: Verify
     matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": config.flann_trees}, {"checks": config.flann_checks})
     pairs = matcher.knnMatch(model_desc, scene_desc, k=2)
     good = [(m.queryIdx, m.trainIdx) for m, n in (p for p in pairs if len(p) == 2) if m.distance < config.ratio * n.distance]
-    return np.array(good, dtype=np.int64).reshape(-1, 2)
+    good = np.array(good, dtype=np.int64).reshape(-1, 2)
+    if config.mutual and good.size:
+        back = cv2.FlannBasedMatcher({"algorithm": 1, "trees": config.flann_trees}, {"checks": config.flann_checks})
+        reverse = back.knnMatch(scene_desc[good[:, 1]], model_desc, k=1)
+        nearest = np.array([r[0].trainIdx if r else -1 for r in reverse], dtype=np.int64)
+        good = good[nearest == good[:, 0]]
+    return good
+
+
+def _distinct(matches: np.ndarray, scene_xy: np.ndarray, model_xy: np.ndarray, px: float) -> np.ndarray:
+    """One match per scene location and per model location (SIFT puts several keypoints,
+    one per orientation, on one blob; a cluster of those is not independent evidence)."""
+    keep = np.ones(matches.shape[0], dtype=bool)
+    for points in (scene_xy[matches[:, 1]], model_xy[matches[:, 0]]):
+        cells = np.floor(points / px).astype(np.int64)
+        _, first = np.unique(cells[:, 0] * 1_000_003 + cells[:, 1], return_index=True)
+        unique = np.zeros_like(keep)
+        unique[first] = True
+        keep &= unique
+    return matches[keep]
 
 
 def verify(model, image: np.ndarray, config: VerifyConfig = VerifyConfig(), scene_features=None) -> Verification:
     """Match ``model`` (an ObjectModel) against ``image``; ``scene_features`` may be reused."""
     scene_xy, scene_desc = scene_features if scene_features is not None else extract_sift(image, None, config)
     matches = ratio_matches(model.sift_descriptors, scene_desc, config)
+    if matches.size and config.dedupe_px > 0:
+        matches = _distinct(matches, scene_xy, model.sift_keypoints, config.dedupe_px)
     n_train = model.n_training_features
     threshold = max(float(config.min_matches), config.match_fraction * n_train)
     points = scene_xy[matches[:, 1]] if matches.size else np.zeros((0, 2), np.float32)

@@ -8,7 +8,8 @@ until every hypothesis is covered (a ln(n)+1 approximation of the minimum set co
 
 The zoom factor comes from the laser range in the hypothesis' direction: the final zoom
 makes the object look as it would from ``reference_range_m`` (clipped to the camera's
-range, snapped down to its ladder of levels). Within ``reference_range_m`` (about 1 m) no
+range, snapped up to its ladder of levels: the paper found objects that look larger than
+in training still recognised). Within ``reference_range_m`` (about 1 m) no
 zoom is needed (the intermediate level is skipped); when the final zoom is no more than the
 intermediate level the far level is skipped; otherwise the intermediate level comes first
 and the far level is planned again from the zoomed view. Hypotheses of several objects
@@ -73,7 +74,7 @@ def final_zoom(range_m: float, config: ZoomConfig = ZoomConfig()) -> float:
         return float(config.zoom_ladder[-1])
     wanted = range_m / config.reference_range_m
     ladder = np.asarray(config.zoom_ladder)
-    return float(ladder[max(0, int(np.searchsorted(ladder, wanted, side="right")) - 1)])
+    return float(ladder[min(int(np.searchsorted(ladder, wanted - 1e-9, side="left")), ladder.size - 1)])
 
 
 def next_zoom(range_m: float, current_zoom: float = 1.0, config: ZoomConfig = ZoomConfig()) -> tuple[str, float]:
