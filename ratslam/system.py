@@ -1,0 +1,252 @@
+"""The event-driven RatSLAM system: feed odometry and images as they arrive, read the state.
+
+``on_odometry(v, omega, dt)`` runs one pose-cell step (attractor + path integration) and one
+experience-map step; ``on_image(image, t)`` runs the local view cells (and, in the camera-only
+setting, visual odometry, which then calls ``on_odometry`` itself); ``on_view(...)`` feeds a
+view match computed elsewhere. The state is exposed: the active experience and its map pose,
+the pose-cell packet, templates, experiences, links, counters and per-stage timings.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from ratslam.config import RatSLAMConfig
+from ratslam.errors import InputError
+from ratslam.experience_map import ExperienceMap
+from ratslam.planning import Planner, Route
+from ratslam.pose_cells import PoseCellNetwork
+
+STAGES = ("local_view", "visual_odometry", "pose_cells", "experience_map")
+
+
+def _finite(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(float(value)):
+        raise InputError("must be a finite number", field=name, value=value)
+    return float(value)
+
+
+class RatSLAM:
+    """Pose cells + local view cells + experience map (+ visual odometry), event driven."""
+
+    def __init__(self, config: RatSLAMConfig | None = None):
+        self.config = config or RatSLAMConfig()
+        self.pose_cells = PoseCellNetwork(self.config.pose_cells)
+        self.experience_map = ExperienceMap(self.config.experience_map, self.pose_cells.shape)
+        self.planner = Planner(self.experience_map, self.config.planning)
+        self._local_view = None
+        self._visual_odometry = None
+        self.time = 0.0                       # seconds of odometry integrated
+        self.frames = 0                       # images (or views) processed
+        self.odometry_events = 0
+        self.view_template = -1               # the current view's template (-1 before any view)
+        self.view_activation = 0.0
+        self.view_angle = 0.0
+        self.last_image_time: float | None = None
+        self.frame_times: list[float] = []    # per frame: time stamp
+        self.frame_experiences: list[int] = []  # per frame: active experience after the frame
+        self._stage_ms = {s: [] for s in STAGES}   # per frame, per stage (ms)
+        self._pending_ms = dict.fromkeys(STAGES, 0.0)
+
+    # ------------------------------------------------------------------ components (lazy)
+    @property
+    def local_view(self):
+        if self._local_view is None:
+            from ratslam.local_view import LocalViewCells
+
+            self._local_view = LocalViewCells(self.config.local_view)
+        return self._local_view
+
+    @property
+    def visual_odometry(self):
+        if self._visual_odometry is None:
+            from ratslam.visual_odometry import VisualOdometry
+
+            self._visual_odometry = VisualOdometry(self.config.visual_odometry)
+        return self._visual_odometry
+
+    # ------------------------------------------------------------------ events
+    def on_odometry(self, v: float, omega: float, dt: float) -> None:
+        """Wheel (or visual) odometry: forward speed (m/s), turn rate (rad/s), over dt (s)."""
+        v, omega, dt = _finite("v", v), _finite("omega", omega), _finite("dt", dt)
+        if dt < 0 or dt > self.config.system.max_odometry_dt:
+            raise InputError(f"must be in [0, {self.config.system.max_odometry_dt}] s", field="dt", value=dt)
+        t0 = _time.perf_counter()
+        self.pose_cells.step(v, omega, dt)
+        t1 = _time.perf_counter()
+        self.experience_map.integrate(v, omega, dt)
+        self.time += dt
+        self.odometry_events += 1
+        self._map_step()
+        t2 = _time.perf_counter()
+        self._pending_ms["pose_cells"] += (t1 - t0) * 1e3
+        self._pending_ms["experience_map"] += (t2 - t1) * 1e3
+
+    def on_view(self, template_id: int, relative_angle: float = 0.0, activation: float = 1.0,
+                t: float | None = None) -> int:
+        """A view match (from :class:`LocalViewCells` or elsewhere): inject and learn (eqs. 2-3).
+
+        Counts as one frame; returns the active experience after it.
+        """
+        if isinstance(template_id, bool) or not isinstance(template_id, (int, np.integer)) or template_id < 0:
+            raise InputError("must be an integer >= 0", field="template_id", value=template_id)
+        relative_angle = _finite("relative_angle", relative_angle)
+        activation = _finite("activation", activation)
+        t0 = _time.perf_counter()
+        self.pose_cells.on_view(int(template_id), activation, relative_angle)
+        t1 = _time.perf_counter()
+        self.view_template, self.view_activation, self.view_angle = int(template_id), activation, relative_angle
+        self._map_step()
+        t2 = _time.perf_counter()
+        self._pending_ms["pose_cells"] += (t1 - t0) * 1e3
+        self._pending_ms["experience_map"] += (t2 - t1) * 1e3
+        self._end_frame(self.time if t is None else _finite("t", t))
+        return self.experience_map.current
+
+    def on_image(self, image: np.ndarray, t: float):
+        """A camera image at time ``t`` (s). With ``system.odometry == "visual"`` the image also
+        drives path integration. Returns the local view's match."""
+        t = _finite("t", t)
+        if not isinstance(image, np.ndarray) or image.ndim not in (2, 3) or image.size == 0:
+            raise InputError("must be a 2-D or 3-D numpy array", field="image",
+                             value=getattr(image, "shape", type(image).__name__))
+        t0 = _time.perf_counter()
+        match = self.local_view.on_image(image)
+        t1 = _time.perf_counter()
+        self._pending_ms["local_view"] += (t1 - t0) * 1e3
+        if self.config.system.odometry == "visual":
+            dt = 0.0 if self.last_image_time is None else t - self.last_image_time
+            if dt < 0:
+                raise InputError("image times must not go backwards", field="t", value=t)
+            if dt > 0:
+                t2 = _time.perf_counter()
+                v, omega = self.visual_odometry.on_image(image, dt)
+                self._pending_ms["visual_odometry"] += (_time.perf_counter() - t2) * 1e3
+                self.on_odometry(v, omega, min(dt, self.config.system.max_odometry_dt))
+            else:
+                t2 = _time.perf_counter()
+                self.visual_odometry.on_image(image, 1.0)   # first frame: sets the reference
+                self._pending_ms["visual_odometry"] += (_time.perf_counter() - t2) * 1e3
+        self.last_image_time = t
+        self.on_view(match.template_id, match.relative_angle, match.activation, t)
+        return match
+
+    def _map_step(self) -> None:
+        if self.view_template >= 0:
+            self.experience_map.update(self.pose_cells.best, self.view_template, self.time)
+
+    def _end_frame(self, t: float) -> None:
+        self.frames += 1
+        self.frame_times.append(t)
+        self.frame_experiences.append(self.experience_map.current)
+        for s in STAGES:
+            self._stage_ms[s].append(self._pending_ms[s])
+            self._pending_ms[s] = 0.0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def active_experience(self) -> int:
+        return self.experience_map.current
+
+    @property
+    def map_pose(self) -> np.ndarray:
+        """Map pose (x m, y m, theta rad) of the active experience (zeros before the first)."""
+        em = self.experience_map
+        return em.poses[em.current].copy() if em.current >= 0 else np.zeros(3)
+
+    @property
+    def robot_map_pose(self) -> np.ndarray:
+        """The active experience's pose composed with the odometry since it was entered."""
+        return self.experience_map.robot_pose()
+
+    @property
+    def packet(self) -> tuple[float, float, float]:
+        """Pose-cell peak (x' cells, y' cells, theta' cells)."""
+        return self.pose_cells.best
+
+    @property
+    def n_templates(self) -> int:
+        return self.local_view.n_templates if self._local_view is not None else self.pose_cells.n_templates
+
+    @property
+    def n_experiences(self) -> int:
+        return self.experience_map.n_experiences
+
+    @property
+    def n_links(self) -> int:
+        return self.experience_map.n_links
+
+    @property
+    def n_loop_closures(self) -> int:
+        return len(self.experience_map.loop_closures)
+
+    def counters(self) -> dict[str, int]:
+        return {"frames": self.frames, "odometry_events": self.odometry_events, "templates": self.n_templates,
+                "experiences": self.n_experiences, "links": self.n_links, "loop_closures": self.n_loop_closures}
+
+    def stage_ms(self) -> dict[str, np.ndarray]:
+        """Per-frame milliseconds by stage (odometry between frames counts toward the next frame)."""
+        return {s: np.asarray(v, dtype=float) for s, v in self._stage_ms.items()}
+
+    def frame_ms(self) -> np.ndarray:
+        return np.sum([np.asarray(v, dtype=float) for v in self._stage_ms.values()], axis=0) \
+            if self.frames else np.zeros(0)
+
+    # ------------------------------------------------------------------ planning
+    def temporal_map(self) -> np.ndarray:
+        return self.planner.temporal_map()
+
+    def plan_to(self, goal_experience: int) -> Route | None:
+        return self.planner.route(goal_experience)
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, object]:
+        """Everything that determines future outputs (see :mod:`ratslam.state_io`)."""
+        d: dict[str, object] = {}
+        for k, v in self.pose_cells.state_dict().items():
+            d[f"pose_cells/{k}"] = v
+        for k, v in self.experience_map.state_dict().items():
+            d[f"experience_map/{k}"] = v
+        if self._local_view is not None:
+            for k, v in self._local_view.state_dict().items():
+                d[f"local_view/{k}"] = v
+        if self._visual_odometry is not None:
+            for k, v in self._visual_odometry.state_dict().items():
+                d[f"visual_odometry/{k}"] = v
+        d["system/time"] = np.array(self.time)
+        d["system/frames"] = np.array(self.frames)
+        d["system/odometry_events"] = np.array(self.odometry_events)
+        d["system/view"] = np.array([self.view_template, self.view_activation, self.view_angle], dtype=float)
+        d["system/last_image_time"] = np.array(np.nan if self.last_image_time is None else self.last_image_time)
+        d["system/frame_times"] = np.asarray(self.frame_times, dtype=float)
+        d["system/frame_experiences"] = np.asarray(self.frame_experiences, dtype=np.int64)
+        return d
+
+    def load_state_dict(self, d: dict[str, object]) -> None:
+        def section(prefix: str) -> dict[str, object]:
+            return {k[len(prefix):]: v for k, v in d.items() if k.startswith(prefix)}
+
+        self.pose_cells.load_state_dict(section("pose_cells/"))
+        self.experience_map.load_state_dict(section("experience_map/"))
+        lv = section("local_view/")
+        if lv:
+            self.local_view.load_state_dict(lv)
+        vo = section("visual_odometry/")
+        if vo:
+            self.visual_odometry.load_state_dict(vo)
+        self.time = float(np.asarray(d["system/time"]))
+        self.frames = int(np.asarray(d["system/frames"]))
+        self.odometry_events = int(np.asarray(d["system/odometry_events"]))
+        view = np.asarray(d["system/view"], dtype=float)
+        self.view_template, self.view_activation, self.view_angle = int(view[0]), float(view[1]), float(view[2])
+        lit = float(np.asarray(d["system/last_image_time"]))
+        self.last_image_time = None if math.isnan(lit) else lit
+        self.frame_times = [float(x) for x in np.asarray(d["system/frame_times"])]
+        self.frame_experiences = [int(x) for x in np.asarray(d["system/frame_experiences"])]
+        if len(self.frame_times) != self.frames or len(self.frame_experiences) != self.frames:
+            raise ValueError("frame records do not match the frame count")
+        self._stage_ms = {s: [0.0] * self.frames for s in STAGES}
