@@ -126,32 +126,42 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
                             quat=[0, 1, 0, 0], size=[hx, hy, FLOOR_GRID], material=materials.get(plan.ceiling_material, "ceiling"),
                             group=VISUAL_GROUP, contype=0, conaffinity=0)
 
-    solids: list[tuple[tuple[float, float, float], tuple[float, float, float], float, str]] = []
+    # walls: one mesh per material, textures repeating in metres
+    walls_by_material: dict[str, list] = {}
     for b in plan.wall_segments_with_gaps(which="all"):
-        solids.append((b.center, b.half_size, b.yaw, b.material))
+        walls_by_material.setdefault(b.material, []).append((b.center, b.half_size, b.yaw))
+        _add_collider(spec, b.center, b.half_size, b.yaw)
+    for i, (mat, boxes) in enumerate(sorted(walls_by_material.items())):
+        verts, faces, uv = merged_box_mesh(boxes, materials.scale(mat))
+        _add_static_mesh(spec, f"walls_{i}", verts, faces, uv, materials.get(mat, mat))
+    # furniture, decorations and ceiling lights: ONE mesh over a texture atlas (fewer draw calls)
+    atlas = TextureAtlas()
+    items: list[tuple[tuple, tuple, float, list[int]]] = []
     for f in furniture:
-        solids.append(((f.x, f.y, f.size[2] / 2), (f.size[0] / 2, f.size[1] / 2, f.size[2] / 2), f.theta,
-                       f.material or f"furniture:{f.type}"))
-    by_material: dict[str, list] = {}
-    for center, half, yaw, mat in solids:
-        by_material.setdefault(mat, []).append((center, half, yaw))
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(center), size=list(half), quat=yaw_quat(yaw),
-                                group=COLLIDER_GROUP, contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY,
-                                rgba=[0.5, 0.5, 0.5, 1])
+        center, half = (f.x, f.y, f.size[2] / 2), (f.size[0] / 2, f.size[1] / 2, f.size[2] / 2)
+        _add_collider(spec, center, half, f.theta)
+        tex = materials.image(f.material or f"furniture:{f.type}")
+        scale = materials.scale(f.material) if f.material else 1.0
+        tiles = [atlas.add(bake_face(tex, scale, 2 * half[ua], 2 * half[va])) for _, _, (ua, va) in _BOX_FACES]
+        items.append((center, half, f.theta, tiles))
+    edge = atlas.add(np.full((2, 2, 3), 200, np.uint8))
     for dec in plan.decoration_placements():
-        # a thin slab facing ``facing``: its x axis is the wall normal
-        by_material.setdefault(f"decoration:{dec.texture_key}", []).append(
-            (dec.center, (0.004, dec.width / 2, dec.height / 2), dec.facing))
+        # a thin slab facing ``facing``: its x axis is the wall normal, its +x face the picture
+        front = atlas.add(materials.image(f"decoration:{dec.texture_key}"))
+        items.append((dec.center, (0.004, dec.width / 2, dec.height / 2), dec.facing, [front] + [edge] * 5))
+    lamp = atlas.add(np.full((2, 2, 3), 255, np.uint8))
     for light in plan.lights:
-        by_material.setdefault("light_panel", []).append(((light.x, light.y, plan.ceiling_height - 0.01), (0.3, 0.3, 0.01), 0.0))
-    for i, (mat, boxes) in enumerate(sorted(by_material.items())):
-        name = f"static_{i}"
-        scale = materials.scale(mat)
-        verts, faces, uv = merged_box_mesh(boxes, scale)
-        spec.add_mesh(name=name, uservert=verts.ravel().tolist(), userface=faces.ravel().tolist(),
-                      usertexcoord=uv.ravel().tolist(), inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
-        spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name,
-                                material=materials.get(mat, mat), group=VISUAL_GROUP, contype=0, conaffinity=0)
+        items.append(((light.x, light.y, plan.ceiling_height - 0.01), (0.3, 0.3, 0.01), 0.0, [lamp] * 6))
+    if items:
+        image, rects = atlas.pack()
+        verts, faces, uv = merged_box_mesh([(c, h, y) for c, h, y, _ in items], 1.0,
+                                           face_rects=np.array([[rects[t] for t in tiles] for *_, tiles in items]))
+        tex = spec.add_texture(name="tex:atlas", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1],
+                               height=image.shape[0], nchannel=3)
+        tex.data = image.tobytes()
+        mat = spec.add_material(name="atlas", specular=0.05, shininess=0.1)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "tex:atlas"
+        _add_static_mesh(spec, "furnishings", verts, faces, uv, "atlas")
 
     # a soft overhead light; its strength is scaled by the lighting schedule
     spec.worldbody.add_light(name="sun", pos=[cx, cy, plan.ceiling_height + 5], dir=[0.2, 0.1, -1],
@@ -215,6 +225,72 @@ def compile_world(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, 
     return model, index
 
 
+def _add_collider(spec: mujoco.MjSpec, center, half, yaw: float) -> None:
+    """An invisible box the robot bumps into and the laser sees."""
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(center), size=list(half), quat=yaw_quat(yaw),
+                            group=COLLIDER_GROUP, contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY,
+                            rgba=[0.5, 0.5, 0.5, 1])
+
+
+def _add_static_mesh(spec: mujoco.MjSpec, name: str, verts, faces, uv, material: str) -> None:
+    """A render-only mesh in world coordinates."""
+    spec.add_mesh(name=name, uservert=verts.ravel().tolist(), userface=faces.ravel().tolist(),
+                  usertexcoord=uv.ravel().tolist(), inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+    spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, material=material,
+                            group=VISUAL_GROUP, contype=0, conaffinity=0)
+
+
+ATLAS_PPM = 20.0  # atlas pixels per metre of furniture surface
+
+
+def bake_face(texture: np.ndarray, scale: float, width_m: float, height_m: float, ppm: float = ATLAS_PPM) -> np.ndarray:
+    """The repeating ``texture`` (one repeat = ``scale`` m) laid over a face of the given size."""
+    w = max(2, int(round(width_m * ppm)))
+    h = max(2, int(round(height_m * ppm)))
+    th, tw = texture.shape[:2]
+    cols = (np.arange(w) * (width_m / w) / scale * tw).astype(int) % tw
+    rows = (np.arange(h) * (height_m / h) / scale * th).astype(int) % th
+    return texture[rows[:, None], cols[None, :]]
+
+
+class TextureAtlas:
+    """Packs many small images into one texture (shelf packing, 1-pixel replicated borders)."""
+
+    def __init__(self, width: int = 1024) -> None:
+        self.width = width
+        self.images: list[np.ndarray] = []
+
+    def add(self, image: np.ndarray) -> int:
+        img = np.ascontiguousarray(image[..., :3], np.uint8)
+        if img.shape[1] > self.width - 2:
+            img = img[:, : self.width - 2]
+        self.images.append(img)
+        return len(self.images) - 1
+
+    def pack(self) -> tuple[np.ndarray, list[tuple[float, float, float, float]]]:
+        """The atlas image and each image's UV rectangle (u0, v0, u1, v1), v = 0 at the first row."""
+        order = sorted(range(len(self.images)), key=lambda i: -self.images[i].shape[0])
+        places = [None] * len(self.images)
+        x = y = shelf = 0
+        for i in order:
+            h, w = self.images[i].shape[:2]
+            if x + w + 2 > self.width:
+                x, y, shelf = 0, y + shelf, 0
+            places[i] = (x + 1, y + 1)
+            x += w + 2
+            shelf = max(shelf, h + 2)
+        height = max(8, int(np.ceil((y + shelf) / 8) * 8))
+        atlas = np.zeros((height, self.width, 3), np.uint8)
+        rects = []
+        for i, img in enumerate(self.images):
+            h, w = img.shape[:2]
+            px, py = places[i]
+            atlas[py - 1 : py + h + 1, px - 1 : px + w + 1] = np.pad(img, ((1, 1), (1, 1), (0, 0)), mode="edge")
+            # texel centres of the first and last pixels: no bleeding from neighbours
+            rects.append(((px + 0.5) / self.width, (py + 0.5) / height, (px + w - 0.5) / self.width, (py + h - 0.5) / height))
+        return atlas, rects
+
+
 def _object_pose(plan: FloorPlan, furniture: tuple[Furniture, ...], obj) -> tuple[float, float, float, float]:
     f = next(fi for fi in furniture if fi.id == obj.furniture)
     c, s = math.cos(f.theta), math.sin(f.theta)
@@ -234,11 +310,13 @@ _BOX_FACES = (  # (axis, sign): the two in-face axes (u, v)
 
 
 def merged_box_mesh(boxes: list[tuple[tuple[float, float, float], tuple[float, float, float], float]],
-                    tex_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    tex_scale: float = 1.0, face_rects: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vertices (N, 3), triangles (M, 3) and per-vertex UVs (N, 2) of many yawed boxes.
 
     Each face has its own four vertices so textures tile in metres (``tex_scale`` metres
-    per repeat) along the face; triangles wind outward.
+    per repeat) along the face; triangles wind outward. With ``face_rects`` (n, 6, 4) each
+    face instead spans its own atlas rectangle (u0, v0, u1, v1), picture upright as seen
+    from outside (faces in the order of ``_BOX_FACES``).
     """
     centers = np.asarray([b[0] for b in boxes], float)
     halves = np.asarray([b[1] for b in boxes], float)
@@ -260,9 +338,18 @@ def merged_box_mesh(boxes: list[tuple[tuple[float, float, float], tuple[float, f
         local[:, ua] = quad_u
         local[:, va] = quad_v
         pts = local[None, :, :] * halves[:, None, :]  # (n, 4, 3)
-        # tile in metres, offset by the box position so neighbouring boxes line up
-        uv_sets.append(np.stack([(pts[:, :, ua] + center_local[:, ua, None]) / tex_scale,
-                                 (pts[:, :, va] + center_local[:, va, None]) / tex_scale], axis=-1))
+        if face_rects is not None:
+            k = len(uv_sets)
+            r = face_rects[:, k, :]  # (n, 4)
+            # horizontal picture axis: the in-face axis that runs to the viewer's right
+            s_ = (quad_u * orient + 1) / 2 if ua != 2 else (quad_u + 1) / 2
+            t_ = (1 - quad_v) / 2  # v = 0 at the picture's top row
+            uv_sets.append(np.stack([r[:, None, 0] + s_[None] * (r[:, None, 2] - r[:, None, 0]),
+                                     r[:, None, 1] + t_[None] * (r[:, None, 3] - r[:, None, 1])], axis=-1))
+        else:
+            # tile in metres, offset by the box position so neighbouring boxes line up
+            uv_sets.append(np.stack([(pts[:, :, ua] + center_local[:, ua, None]) / tex_scale,
+                                     (pts[:, :, va] + center_local[:, va, None]) / tex_scale], axis=-1))
         corner_sets.append(pts)
     local = np.concatenate(corner_sets, axis=1)  # (n, 24, 3)
     uv = np.concatenate(uv_sets, axis=1)  # (n, 24, 2)
@@ -293,6 +380,11 @@ class _Materials:
     def scale(self, key: str) -> float:
         m = self.known.get(key)
         return m.scale if m is not None and m.scale > 0 else 1.0
+
+    def image(self, key: str) -> np.ndarray:
+        """The RGB texture of a material name or ``decoration:<texture_key>``."""
+        lookup = key.split(":", 1)[1] if key.startswith("decoration:") else key
+        return _texture_image(self.plan, self.known.get(lookup), lookup)
 
     def get(self, key: str | None, fallback: str) -> str:
         key = key or fallback
