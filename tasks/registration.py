@@ -8,6 +8,7 @@ from __future__ import annotations
 
 ENVIRONMENTS: dict[str, str] = {
     "ratsim/RoomLabeling-v0": "tasks.envs.room_labeling_env:RoomLabelingEnv",
+    "ratsim/Delivery-v0": "tasks.envs.delivery_env:DeliveryEnv",
 }
 
 

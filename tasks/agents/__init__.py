@@ -1,0 +1,1 @@
+"""Baseline agents: they act only through the public env API."""

@@ -1,0 +1,596 @@
+"""The Delivery task: drive to a named place of an office floor, scored by geodesic distance.
+
+The task composes the simulator: its observation is the robot's own sensors (cameras,
+wheel odometry, laser) and the goal place; its reward is progress along the ground-truth
+geodesic distance to the goal, minus a time cost and collision penalty, plus a bonus on
+arrival. An episode terminates on arrival (within ``success_radius_m`` of the goal and
+stopped) and is truncated at ``time_limit_s``. Geodesic distances come from the floor's
+occupancy grid (Dijkstra over free cells, ``scipy.sparse.csgraph``) and give SPL.
+
+Episodes may *continue* from where the last one ended (the lifelong delivery setting of
+the paper: the world's clock keeps running, so doors, people and lighting move on), and a
+*tour* episode lets a guide drive the robot past every place: ``info["guide_action"]``
+is the guide's command and ``info["tour_place"]`` names the place the robot stands at.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from scipy import ndimage
+
+from tasks.driving import DriverConfig, PathDriver
+from tasks.errors import TaskError
+from tasks.metrics import EpisodeOutcome, episode_metrics
+from tasks.task import Task
+
+CAMERAS = ("forward", "panorama", "ptz")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward: progress along the geodesic distance, a time cost, a collision penalty, a bonus."""
+
+    progress_per_m: float = 1.0
+    time_cost_per_s: float = 0.05
+    collision_penalty: float = 0.1
+    success_bonus: float = 10.0
+
+
+@dataclass(frozen=True)
+class DeliveryConfig:
+    """Everything a Delivery episode needs; ``gymnasium.make`` kwargs and reset options override it.
+
+    * ``floor``: a built-in floor name or a JSON path; ``floor_seed`` (not None) generates a
+      floor from that seed with :func:`sim.floorgen.generate_floorplan` instead.
+    * ``places``: goal places by name (empty: the floor's delivery places and its charger).
+    * ``sensors``: sensor names (``forward``, ``panorama``, ``ptz``, ``laser``, ``sonar``) at
+      their defaults, or a mapping of sensor configs as in :class:`sim.config.SensorsConfig`.
+    * ``doors``, ``people``: the floor's door schedules and walking people on or off;
+      ``day_night_period_s`` > 0 runs a lighting cycle; ``door_schedules`` replaces
+      door schedules: ``((door_id, (t0, t1, ...), open_at_start), ...)``.
+    """
+
+    floor: str = "office_large"
+    floor_seed: int | None = None
+    places: tuple[str, ...] = ()
+    sensors: Any = ("panorama", "laser")
+    doors: bool = True
+    people: bool = True
+    day_night_period_s: float = 0.0
+    door_schedules: tuple = ()
+    odometry_noise: str = "default"  # or "none"
+    frame_dt: float = 0.1
+    time_limit_s: float = 300.0
+    success_radius_m: float = 1.0
+    stop_speed_mps: float = 0.05
+    geodesic_resolution_m: float = 0.05
+    geodesic_robot_radius_m: float = 0.25
+    guide_robot_radius_m: float = 0.4   # the guide plans with this clearance (falls back to the above)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    guide: DriverConfig = field(default_factory=DriverConfig)
+    sim: Mapping[str, Any] | None = None  # further SimConfig overrides
+
+    def __post_init__(self) -> None:
+        for name in ("frame_dt", "time_limit_s", "success_radius_m", "geodesic_resolution_m", "geodesic_robot_radius_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise TaskError("must be a positive number", field=name, value=v)
+        if self.odometry_noise not in ("default", "none"):
+            raise TaskError("must be 'default' or 'none'", field="odometry_noise", value=self.odometry_noise)
+
+
+# Option keys that rebuild the world (they may change at reset); the others pick the episode.
+WORLD_OPTIONS = ("floor", "floor_seed", "places", "doors", "people", "day_night_period_s", "door_schedules")
+EPISODE_OPTIONS = ("goal", "start", "continue", "tour", "time_limit_s")
+
+
+def config_with(config: DeliveryConfig, overrides: Mapping[str, Any], where: str = "options") -> DeliveryConfig:
+    """``config`` with fields replaced from ``overrides`` (unknown keys raise TaskError)."""
+    known = {f for f in DeliveryConfig.__dataclass_fields__}
+    changes = {}
+    for key, value in overrides.items():
+        if key not in known:
+            raise TaskError(f"unknown option (known: {', '.join(sorted(known))})", field=f"{where}.{key}", value=value)
+        if key == "places" and value is not None:
+            value = tuple(value)
+        if key == "reward" and isinstance(value, Mapping):
+            value = replace(config.reward, **dict(value))
+        if key == "guide" and isinstance(value, Mapping):
+            value = replace(config.guide, **dict(value))
+        if key == "door_schedules":
+            value = tuple((str(d), tuple(float(t) for t in ts), bool(o)) for d, ts, o in value)
+        changes[key] = value
+    return replace(config, **changes)
+
+
+def _sim_config(cfg: DeliveryConfig):
+    from sim.config import LightingConfig, OdometryNoise, SensorsConfig, SimConfig, from_dict, sensors_from_names
+
+    if isinstance(cfg.sensors, SensorsConfig):
+        sensors = cfg.sensors
+    elif isinstance(cfg.sensors, Mapping):
+        sensors = from_dict(SensorsConfig, {k: cfg.sensors.get(k) for k in ("forward", "panorama", "ptz", "laser", "sonar")},
+                            "sensors")
+    else:
+        sensors = sensors_from_names(list(cfg.sensors))
+    data: dict[str, Any] = dict(cfg.sim or {})
+    sim = from_dict(SimConfig, data, "sim")
+    sim = replace(sim, sensors=sensors, frame_dt=cfg.frame_dt, people=cfg.people, door_schedule=cfg.doors,
+                  lighting=replace(sim.lighting, day_night_period_s=float(cfg.day_night_period_s)))
+    if cfg.odometry_noise == "none":
+        sim = replace(sim, odometry=OdometryNoise.none())
+    return sim
+
+
+def _load_plan(cfg: DeliveryConfig):
+    if cfg.floor_seed is not None:
+        from sim.floorgen import generate_floorplan
+
+        plan = generate_floorplan(int(cfg.floor_seed))
+    else:
+        from sim.floorplan import load_floorplan
+
+        plan = load_floorplan(cfg.floor)
+    if cfg.door_schedules:
+        doors = {d.id: d for d in plan.doors}
+        for door_id, times, open_at_start in cfg.door_schedules:
+            if door_id not in doors:
+                raise TaskError(f"no door of that name on floor {plan.name!r}", field="door_schedules", value=door_id)
+            doors[door_id] = replace(doors[door_id], schedule=tuple(sorted(times)), open=bool(open_at_start))
+        plan = plan.with_changes(doors=tuple(doors[d.id] for d in plan.doors))
+    return plan
+
+
+def _free_point(grid, p) -> tuple[float, float]:
+    """``p`` or, if the robot cannot stand there, the nearest free cell centre of ``grid``."""
+    if bool(grid.is_free(p[0], p[1])):
+        return (float(p[0]), float(p[1]))
+    rows, cols = np.nonzero(grid.free)
+    x, y = grid.cell_to_world(rows, cols)
+    k = int(np.argmin((x - p[0]) ** 2 + (y - p[1]) ** 2))
+    return (float(x[k]), float(y[k]))
+
+
+def augment_grid(grid, plan, doors, thickness: float = 0.06):
+    """``grid`` with every door leaf drawn swung fully open and thin furniture outlined.
+
+    Works around two gaps of the floor plan's grid: it leaves a door's leaf (standing out
+    into the room when open) free, and polygons thinner than a cell (cubicle partitions)
+    can fall between cell centres and vanish. Outlines are drawn as well as fills.
+    """
+    import cv2
+
+    from sim.dynamics import DOOR_OPEN_ANGLE
+    from sim.occupancy import OccupancyGrid
+
+    obstacles = grid.obstacles.astype(np.uint8)
+    res, (ox, oy) = grid.resolution, grid.origin
+    polys = []
+    for d in doors:
+        yaw = d.yaw + DOOR_OPEN_ANGLE
+        c, s = math.cos(yaw), math.sin(yaw)
+        u = np.array([c, s]) * d.width
+        n = np.array([-s, c]) * thickness / 2
+        h = np.asarray(d.hinge, float)
+        polys.append(np.array([h - n, h + u - n, h + u + n, h + n]))
+    polys += [f.corners() for f in plan.furniture]
+    pix = [np.round(((p - (ox, oy)) / res - 0.5) * 16).astype(np.int32).reshape(-1, 1, 2) for p in polys]
+    if pix:
+        cv2.fillPoly(obstacles, pix, 1, lineType=cv2.LINE_8, shift=4)
+        cv2.polylines(obstacles, pix, True, 1, lineType=cv2.LINE_8, shift=4)
+    return OccupancyGrid(origin=grid.origin, resolution=res, obstacles=obstacles.astype(bool), robot_radius=grid.robot_radius)
+
+
+class GeodesicField:
+    """Geodesic distance (m) to one goal over the floor, defined everywhere.
+
+    Cells the robot's centre cannot occupy (too near a wall) take the value of the nearest
+    free cell plus the straight distance to it, so a robot brushing a wall still has a
+    finite, continuous distance.
+    """
+
+    def __init__(self, grid, goal_xy: tuple[float, float]) -> None:
+        self.grid = grid
+        field_ = grid.geodesic_distance(goal_xy)
+        finite = np.isfinite(field_)
+        dist, (ri, ci) = ndimage.distance_transform_edt(~finite, return_indices=True)
+        self.values = np.where(finite, field_, field_[ri, ci] + dist * grid.resolution)
+
+    def __call__(self, x: float, y: float) -> float:
+        r, c = self.grid.world_to_cell(x, y)
+        return float(self.values[int(r), int(c)])
+
+
+class DeliveryTask(Task):
+    """Drive to a goal place; see the module docstring. Build with a :class:`DeliveryConfig`."""
+
+    def __init__(self, config: DeliveryConfig | None = None) -> None:
+        self.config = config or DeliveryConfig()
+        self.sim = None
+        self._world_key = None
+        self._sim_seed = 0
+        self._build_world(self.config)
+        self._fresh = True
+
+    # -- world -----------------------------------------------------------------------
+
+    def _build_world(self, cfg: DeliveryConfig) -> None:
+        from sim.occupancy import OccupancyConfig, build_occupancy
+        from sim.sensors import laser_angles
+        from sim.simulator import Simulator
+
+        plan = _load_plan(cfg)
+        names = tuple(cfg.places) or tuple(p.name for p in plan.places if p.kind in ("delivery", "charger"))
+        if not names:
+            raise TaskError("the floor has no delivery places or charger; give places", field="places", value=plan.name)
+        for n in names:
+            plan.place(n)  # raises FloorPlanError naming the unknown place
+        self.plan = plan
+        self.place_names = names
+        self.sim_config = _sim_config(cfg)
+        if self.sim is not None:
+            self.sim.close()
+        self.sim = Simulator(plan, self.sim_config, seed=self._sim_seed)
+        self.grid = augment_grid(build_occupancy(plan, OccupancyConfig(
+            resolution=cfg.geodesic_resolution_m, robot_radius=cfg.geodesic_robot_radius_m)), plan, self.sim.index.doors)
+        self._guide_grid = None
+        self._fields: dict[str, GeodesicField] = {}
+        laser = self.sim_config.sensors.laser
+        self.laser_angles = laser_angles(laser.beams, laser.fov_deg) if laser is not None else None
+        self._world_key = tuple(getattr(cfg, k) for k in WORLD_OPTIONS)
+        self._spaces()
+        self._base_image = None
+
+    def _spaces(self) -> None:
+        s = self.sim_config.sensors
+        r = self.sim_config.robot
+        obs: dict[str, gym.spaces.Space] = {}
+        for name in self.sim.camera_names:
+            shape = self.sim.sensors.image_shape(name)
+            shape = tuple(shape) if len(shape) == 3 else (*shape, 1)
+            obs[name] = gym.spaces.Box(0, 255, shape, np.uint8)
+        self._odo_limit = np.array([2.0 * r.max_speed, 2.0 * r.max_omega], np.float32)
+        obs["odometry"] = gym.spaces.Box(-self._odo_limit, self._odo_limit, (2,), np.float32)
+        if s.laser is not None:
+            obs["laser"] = gym.spaces.Box(0.0, float(s.laser.max_range), (s.laser.beams,), np.float32)
+        if s.sonar is not None:
+            obs["sonar"] = gym.spaces.Box(0.0, float(s.sonar.max_range), (len(s.sonar.angles_deg),), np.float32)
+        obs["goal"] = gym.spaces.Box(0.0, 1.0, (len(self.place_names),), np.float32)
+        self.observation_space = gym.spaces.Dict(obs)
+        self.action_space = gym.spaces.Box(np.array([-r.max_speed, -r.max_omega], np.float32),
+                                           np.array([r.max_speed, r.max_omega], np.float32), (2,), np.float32)
+
+    def geodesic(self, place: str) -> GeodesicField:
+        """The (cached) geodesic distance field to a place."""
+        f = self._fields.get(place)
+        if f is None:
+            p = self.plan.place(place)
+            f = self._fields[place] = GeodesicField(self.grid, (p.x, p.y))
+        return f
+
+    def shortest_path(self, a, b) -> tuple[np.ndarray, float]:
+        """Shortest drivable path (N, 2) and its length between two points of the floor."""
+        return self.grid.shortest_path(self._free_point(a), self._free_point(b))
+
+    def _free_point(self, p) -> tuple[float, float]:
+        return _free_point(self.grid, p)
+
+    # -- episode ---------------------------------------------------------------------
+
+    def initialize_episode(self, rng: np.random.Generator, options: Mapping[str, Any], seeded: bool) -> None:
+        opts = dict(options)
+        episode = {k: opts.pop(k) for k in list(opts) if k in EPISODE_OPTIONS}
+        cfg = config_with(self.config, opts) if opts else self.config
+        if "time_limit_s" in episode:
+            cfg = replace(cfg, time_limit_s=float(episode["time_limit_s"]))
+        self.episode_config = cfg
+        rebuild = tuple(getattr(cfg, k) for k in WORLD_OPTIONS) != self._world_key
+        if seeded:
+            self._sim_seed = int(rng.integers(0, 2**31 - 1))
+        if rebuild:
+            old_n = len(self.place_names)
+            self._build_world(cfg)
+            if len(self.place_names) != old_n:
+                raise TaskError("options may not change the number of places (the goal space)", field="options.places",
+                                value=self.place_names)
+        cont = bool(episode.get("continue", False)) and not self._fresh and not rebuild and not seeded
+        tour = bool(episode.get("tour", False))
+        goal = episode.get("goal")
+        if goal is not None and goal not in self.place_names:
+            raise TaskError(f"unknown goal place (known: {', '.join(self.place_names)})", field="options.goal", value=goal)
+        if cont:
+            frame = self._frame
+        else:
+            start = episode.get("start")
+            if start is None:
+                choices = [n for n in self.place_names if n != goal]
+                start = choices[int(rng.integers(len(choices)))]
+            pose = self._start_pose(start)
+            frame = self.sim.reset(seed=self._sim_seed, pose=pose)
+        self._fresh = False
+        self._frame = frame
+        self.t0 = frame.t
+        self.tour_plan = None
+        if tour:
+            self._init_tour(frame, goal)
+            goal = self.tour_plan.stops[-1]
+        if goal is None:
+            here = self._nearest_place(frame.x, frame.y)
+            choices = [n for n in self.place_names if n != here]
+            goal = choices[int(rng.integers(len(choices)))]
+        self.goal = goal
+        self.goal_index = self.place_names.index(goal)
+        self._goal_field = self.geodesic(goal)
+        self.start_pose = frame.pose
+        self.start_distance = self._goal_field(frame.x, frame.y)
+        self.distance = self.start_distance
+        self.path_length = 0.0
+        self.collisions = 0
+        self.collision_frames = 0
+        self._was_colliding = False
+        self.steps = 0
+        self.trajectory = [frame.pose[:2]]
+        self._reward = 0.0
+        self._arrived = False
+        self._speed = 0.0
+        self._route = None
+
+    def _start_pose(self, start) -> tuple[float, float, float]:
+        if isinstance(start, str):
+            if start not in self.place_names and start not in {p.name for p in self.plan.places}:
+                raise TaskError("unknown start place", field="options.start", value=start)
+            p = self.plan.place(start)
+            return (p.x, p.y, p.theta)
+        try:
+            x, y, th = (float(v) for v in start)
+        except (TypeError, ValueError):
+            raise TaskError("start must be a place name or (x, y, theta)", field="options.start", value=start) from None
+        if not bool(self.grid.is_free(x, y)):
+            raise TaskError("start pose is not in the robot's free space", field="options.start", value=[x, y, th])
+        return (x, y, th)
+
+    def _nearest_place(self, x: float, y: float) -> str:
+        d = [math.hypot(self.plan.place(n).x - x, self.plan.place(n).y - y) for n in self.place_names]
+        return self.place_names[int(np.argmin(d))]
+
+    def before_step(self, action: Any) -> None:
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (2,) or not np.isfinite(a).all():
+            raise TaskError("action must be two finite numbers (v m/s, omega rad/s)", field="action",
+                            value=np.asarray(action).tolist())
+        lo, hi = self.action_space.low, self.action_space.high
+        v, w = np.clip(a, lo, hi)
+        prev = self._frame
+        frame = self.sim.step(float(v), float(w))
+        self._frame = frame
+        self.steps += 1
+        step_len = math.hypot(frame.x - prev.x, frame.y - prev.y)
+        self.path_length += step_len
+        self._speed = step_len / max(frame.dt, 1e-9)
+        self.trajectory.append(frame.pose[:2])
+        if frame.collision:
+            self.collision_frames += 1
+            if not self._was_colliding:
+                self.collisions += 1
+        self._was_colliding = frame.collision
+        d = self._goal_field(frame.x, frame.y)
+        rc = self.episode_config.reward
+        reward = rc.progress_per_m * (self.distance - d) - rc.time_cost_per_s * frame.dt
+        if frame.collision:
+            reward -= rc.collision_penalty
+        self.distance = d
+        self._arrived = self._at_goal()
+        if self._arrived:
+            reward += rc.success_bonus
+        self._reward = float(reward)
+        if self.tour_plan is not None:
+            self.tour_plan.advance(frame)
+
+    def _at_goal(self) -> bool:
+        f = self._frame
+        g = self.plan.place(self.goal)
+        near = math.hypot(f.x - g.x, f.y - g.y) <= self.episode_config.success_radius_m
+        stopped = self._speed <= self.episode_config.stop_speed_mps and abs(f.v_cmd) <= self.episode_config.stop_speed_mps
+        if self.tour_plan is not None:
+            return near and stopped and self.tour_plan.done
+        return near and stopped
+
+    def get_observation(self) -> dict[str, np.ndarray]:
+        f = self._frame
+        obs: dict[str, np.ndarray] = {}
+        for name in self.sim.camera_names:
+            img = f.images[name]
+            obs[name] = img[..., None] if img.ndim == 2 else img
+        obs["odometry"] = np.clip(np.array([f.v, f.omega], np.float32), -self._odo_limit, self._odo_limit)
+        s = self.sim_config.sensors
+        if s.laser is not None:
+            obs["laser"] = np.clip(f.laser, 0.0, s.laser.max_range).astype(np.float32)
+        if s.sonar is not None:
+            obs["sonar"] = np.clip(f.sonar, 0.0, s.sonar.max_range).astype(np.float32)
+        goal = np.zeros(len(self.place_names), np.float32)
+        goal[self.goal_index] = 1.0
+        obs["goal"] = goal
+        return obs
+
+    def get_reward(self) -> float:
+        return self._reward
+
+    @property
+    def elapsed_s(self) -> float:
+        return self._frame.t - self.t0
+
+    def get_termination(self) -> tuple[bool, bool]:
+        terminated = self._arrived
+        truncated = (not terminated) and self.elapsed_s >= self.episode_config.time_limit_s - 1e-9
+        return terminated, truncated
+
+    def get_info(self) -> dict[str, Any]:
+        f = self._frame
+        g = self.plan.place(self.goal)
+        info: dict[str, Any] = {
+            "goal": self.goal,
+            "goal_index": self.goal_index,
+            "pose": np.array(f.pose),
+            "t": f.t,
+            "elapsed_s": self.elapsed_s,
+            "geodesic_distance": self.distance,
+            "euclidean_distance": math.hypot(f.x - g.x, f.y - g.y),
+            "shortest_path": self.start_distance,
+            "path_length": self.path_length,
+            "collision": bool(f.collision),
+            "collisions": self.collisions,
+            "success": self._arrived,
+        }
+        if self.tour_plan is not None:
+            info["guide_action"] = np.array(self.tour_plan.command(f), np.float32)
+            info["tour_place"] = self.tour_plan.place_here
+            info["tour_done"] = self.tour_plan.done
+        return info
+
+    def get_metrics(self) -> dict[str, float]:
+        out = episode_metrics(EpisodeOutcome(bool(self._arrived), float(self.start_distance), float(self.path_length),
+                                             float(self.distance)))
+        out.update({"time_s": self.elapsed_s, "collisions": float(self.collisions),
+                    "collision_frames": float(self.collision_frames), "steps": float(self.steps)})
+        return out
+
+    # -- the guided tour ---------------------------------------------------------------
+
+    def guide_grid(self):
+        """A grid with extra clearance for the guide's paths (keeps it mid-corridor)."""
+        if self._guide_grid is None:
+            from sim.occupancy import OccupancyConfig, build_occupancy
+
+            self._guide_grid = augment_grid(build_occupancy(self.plan, OccupancyConfig(
+                resolution=self.episode_config.geodesic_resolution_m,
+                robot_radius=self.episode_config.guide_robot_radius_m)), self.plan, self.sim.index.doors)
+        return self._guide_grid
+
+    def guide_path(self, a, b) -> np.ndarray:
+        """The guide's path between two points: with extra clearance when possible."""
+        from sim.errors import FloorPlanError
+
+        g = self.guide_grid()
+        try:
+            pts = g.shortest_path(_free_point(g, a), _free_point(g, b))[0]
+            return np.vstack([np.asarray(a, float)[None, :2], pts, np.asarray(b, float)[None, :2]])
+        except FloorPlanError:
+            pts, _ = self.shortest_path(a, b)
+            return pts
+
+    def _init_tour(self, frame, goal: str | None) -> None:
+        here = self._nearest_place(frame.x, frame.y)
+        stops = tour_order(self, here)
+        self.tour_plan = TourPlan(self, stops, frame)
+
+    # -- rendering -----------------------------------------------------------------------
+
+    def render(self, scale: int = 2) -> np.ndarray:
+        """Top-down RGB map: free space, walls, doors now, places, goal, planned route, robot."""
+        import cv2
+
+        g = self.grid
+        if self._base_image is None:
+            img = np.full((*g.shape, 3), 255, np.uint8)
+            img[~g.free] = (225, 225, 225)
+            img[g.obstacles] = (60, 60, 60)
+            self._base_image = img
+            sp = self.shortest_path(self.start_pose[:2], (self.plan.place(self.goal).x, self.plan.place(self.goal).y))[0]
+            self._route = (self.goal, self.start_pose, sp)
+        if self._route is None or self._route[0] != self.goal or self._route[1] != self.start_pose:
+            g_xy = (self.plan.place(self.goal).x, self.plan.place(self.goal).y)
+            self._route = (self.goal, self.start_pose, self.shortest_path(self.start_pose[:2], g_xy)[0])
+        img = self._base_image.copy()
+
+        def px(xy):
+            xy = np.asarray(xy, float).reshape(-1, 2)
+            r, c = g.world_to_cell(xy[:, 0], xy[:, 1])
+            return np.stack([c, r], axis=1).astype(np.int32)
+
+        cv2.polylines(img, [px(self._route[2]).reshape(-1, 1, 2)], False, (40, 160, 40), 2)
+        traj = np.asarray(self.trajectory, float)
+        if len(traj) > 1:
+            cv2.polylines(img, [px(traj).reshape(-1, 1, 2)], False, (40, 40, 220), 1)
+        for n in self.place_names:
+            p = self.plan.place(n)
+            colour = (230, 120, 0) if p.kind == "charger" else (160, 0, 160)
+            cv2.circle(img, tuple(int(v) for v in px((p.x, p.y))[0]), 4, colour, -1)
+        gp = self.plan.place(self.goal)
+        rad = max(2, int(round(self.episode_config.success_radius_m / g.resolution)))
+        cv2.circle(img, tuple(int(v) for v in px((gp.x, gp.y))[0]), rad, (220, 0, 0), 1)
+        x, y, th = self._frame.pose
+        c0 = tuple(int(v) for v in px((x, y))[0])
+        tip = tuple(int(v) for v in px((x + 0.5 * math.cos(th), y + 0.5 * math.sin(th)))[0])
+        cv2.circle(img, c0, max(2, int(0.25 / g.resolution)), (0, 90, 255), -1)
+        cv2.line(img, c0, tip, (0, 0, 0), 1)
+        img = img[::-1]  # y up
+        if scale != 1:
+            img = cv2.resize(img, None, fx=1.0 / max(1, int(0.1 / g.resolution)) * scale / 2,
+                             fy=1.0 / max(1, int(0.1 / g.resolution)) * scale / 2, interpolation=cv2.INTER_AREA)
+        return np.ascontiguousarray(img)
+
+    def close(self) -> None:
+        if self.sim is not None:
+            self.sim.close()
+
+
+def tour_order(task: DeliveryTask, start: str) -> tuple[str, ...]:
+    """Greedy nearest-neighbour order over the places (geodesic), from ``start`` and back to it."""
+    left = [n for n in task.place_names if n != start]
+    order = [start]
+    while left:
+        p = task.plan.place(order[-1])
+        d = [task.geodesic(n)(p.x, p.y) for n in left]
+        order.append(left.pop(int(np.argmin(d))))
+    order.append(start)
+    return tuple(order)
+
+
+class TourPlan:
+    """The guide of a tour: drives to each stop in turn, pauses there and names the place."""
+
+    PAUSE_S = 1.0
+
+    def __init__(self, task: DeliveryTask, stops: tuple[str, ...], frame) -> None:
+        self.task = task
+        self.stops = stops
+        self.index = 1  # the stop being driven to (stop 0 is where the tour starts)
+        self.driver = PathDriver(task.laser_angles, task.episode_config.guide)
+        self.place_here = stops[0]
+        self._pause = self.PAUSE_S
+        self.done = False
+        self._set_leg(frame)
+
+    def _set_leg(self, frame) -> None:
+        p = self.task.plan.place(self.stops[self.index])
+        path = self.task.guide_path((frame.x, frame.y), (p.x, p.y))
+        path[-1] = (p.x, p.y)
+        self.driver.set_path(path)
+
+    def advance(self, frame) -> None:
+        """Update after a step: arrive at a stop, pause, name it, then head for the next."""
+        self.place_here = ""
+        if self.done:
+            return
+        p = self.task.plan.place(self.stops[self.index])
+        if math.hypot(frame.x - p.x, frame.y - p.y) < max(0.3, self.driver.cfg.goal_tolerance * 2):
+            self._pause -= frame.dt
+            if self._pause <= 0:
+                self.place_here = self.stops[self.index]
+                self._pause = self.PAUSE_S
+                if self.index + 1 >= len(self.stops):
+                    self.done = True
+                else:
+                    self.index += 1
+                    self._set_leg(frame)
+
+    def command(self, frame) -> tuple[float, float]:
+        if self.done or self._pause < self.PAUSE_S:
+            return (0.0, 0.0)
+        return self.driver.command(frame.pose, frame.laser, frame.collision, frame.dt)

@@ -1,0 +1,1 @@
+"""Gymnasium adapters over the tasks (one thin module per env)."""
