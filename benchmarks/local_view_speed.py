@@ -7,7 +7,8 @@ For each matcher (SAD 24x18 with +-4 column shifts and the BLAS prefilter, the s
 searched exhaustively, the FFT panoramic matcher at 64x16, scanline profiles of 64
 columns) it fills the store with templates from a synthetic route, then times
 ``on_image`` on noisy revisits at several store sizes: median milliseconds per frame,
-split into preprocessing (crop, downsample, normalise) and matching. It prints memory
+with the fastest frame beside it (the cost without other processes' interference) and the
+preprocessing (crop, downsample, normalise) share. It prints memory
 per template and checks, on revisits of the largest store, that the prefilter picks the
 same template (and the same new/known decision) as exhaustive search.
 
@@ -79,8 +80,12 @@ def filled(config: LocalViewConfig, frames: list[np.ndarray], n: int) -> LocalVi
     return cells
 
 
-def time_frames(cells: LocalViewCells, queries: list[np.ndarray]) -> tuple[float, float]:
-    """Median (total, preprocessing) ms per frame; the store is restored after each frame."""
+def time_frames(cells: LocalViewCells, queries: list[np.ndarray]) -> tuple[float, float, float]:
+    """Median and fastest total ms per frame, and median preprocessing ms.
+
+    The store is restored after a frame that learnt a template, so its size stays fixed.
+    The fastest frame shows the cost without interference from other processes.
+    """
     state = cells.state_dict()
     total, prep = [], []
     for q in queries:
@@ -93,7 +98,7 @@ def time_frames(cells: LocalViewCells, queries: list[np.ndarray]) -> tuple[float
         prep.append(t1 - t0)
         if match.is_new:  # keep the store size fixed for the next timing
             cells.load_state_dict(state)
-    return 1e3 * float(np.median(total)), 1e3 * float(np.median(prep))
+    return 1e3 * float(np.median(total)), 1e3 * float(np.min(total)), 1e3 * float(np.median(prep))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -133,10 +138,11 @@ def main(argv: list[str] | None = None) -> int:
                                                 fov_deg=360.0), pano_places),
         "scanline 64 +-6": (LocalViewConfig(matcher="scanline", template_width=64, shift_max=6), first_lap),
     }
-    results: dict[str, list[tuple[int, float, float]]] = {}
-    print(f"\nms per frame (median of {args.queries}; matching + preprocessing) vs stored templates, "
-          f"BLAS threads={args.threads}")
-    print(f"{'matcher':28s} " + " ".join(f"{s:>9d}" for s in sizes) + "   bytes/template")
+    results: dict[str, list[tuple[int, float, float, float]]] = {}
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nms per frame, median / fastest of {args.queries} (matching + preprocessing) vs stored "
+          f"templates; BLAS threads={args.threads}, load average {load:.1f} on {os.cpu_count()} CPUs")
+    print(f"{'matcher':28s} " + " ".join(f"{s:>13d}" for s in sizes) + "   bytes/template")
     for name, (config, frames) in setups.items():
         row = []
         if name.startswith("fft"):
@@ -146,15 +152,17 @@ def main(argv: list[str] | None = None) -> int:
         cells = None
         for size in sizes:
             if "exhaustive" in name and size > 2000 and size != n_max:
-                row.append((size, float("nan"), float("nan")))
+                row.append((size, float("nan"), float("nan"), float("nan")))
                 continue
             cells = filled(config, frames, size)
             qs = queries if "exhaustive" not in name else queries[:max(5, args.queries // 6)]
             row.append((size,) + time_frames(cells, qs))
         results[name] = row
         memory = cells.bytes_per_template() if cells is not None else 0
-        print(f"{name:28s} " + " ".join(f"{t:9.2f}" for _, t, _ in row) + f"   {memory}", flush=True)
-    print(f"{'(preprocessing share)':28s} " + " ".join(f"{p:9.2f}" for _, _, p in results["sad 24x18 +-4 prefilter"]))
+        print(f"{name:28s} " + " ".join(f"{t:6.2f} /{f:5.2f}" for _, t, f, _ in row) + f"   {memory}",
+              flush=True)
+    print(f"{'(sad preprocessing, median)':28s} "
+          + " ".join(f"{p:13.2f}" for _, _, _, p in results["sad 24x18 +-4 prefilter"]))
     print("peers: OpenRatSLAM C++ linear scan ~3.5 us/template (~35 ms at 10,000); target <= 5 ms at 10,000")
 
     # prefilter agreement with exhaustive search on revisits of the full store
@@ -187,8 +195,8 @@ def main(argv: list[str] | None = None) -> int:
 
         fig, ax = plt.subplots(figsize=(6, 4))
         for name, row in results.items():
-            xs = [s for s, t, _ in row if np.isfinite(t)]
-            ax.plot(xs, [t for _, t, _ in row if np.isfinite(t)], marker="o", label=name)
+            xs = [s for s, t, _, _ in row if np.isfinite(t)]
+            ax.plot(xs, [t for _, t, _, _ in row if np.isfinite(t)], marker="o", label=name)
         ax.plot(sizes, [3.5e-3 * s for s in sizes], "k--", label="OpenRatSLAM C++ (3.5 us/template)")
         ax.set_xlabel("stored templates")
         ax.set_ylabel("ms per frame")

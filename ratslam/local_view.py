@@ -68,7 +68,7 @@ class LocalViewConfig:
     #: sad: new template when the best mean absolute difference exceeds this
     sad_threshold: float = 0.06
     #: scanline: new template when the best mean absolute profile difference exceeds this
-    scanline_threshold: float = 0.05
+    scanline_threshold: float = 0.02
     #: fft: new template when the best correlation m (eq. 10) is below this (m_min)
     fft_threshold: float = 0.6
     #: sad/scanline inverse-distance activation a = s / (s + error); s is this scale
@@ -79,12 +79,14 @@ class LocalViewConfig:
     subpixel: bool = True
     #: template slots allocated up front (the store doubles when full)
     initial_capacity: int = 1024
+    #: most matching cells reported in ViewMatch.active_ids (strongest first)
+    max_active: int = 8
 
     def __post_init__(self) -> None:
         if self.matcher not in MATCHERS:
             raise ConfigError(f"must be one of {MATCHERS}", field="matcher", value=self.matcher)
         for name, low in (("template_width", 2), ("template_height", 1), ("shift_step", 1),
-                          ("initial_capacity", 1)):
+                          ("initial_capacity", 1), ("max_active", 1)):
             _check_int(self, name, low)
         for name in ("shift_max", "patch_radius", "prefilter_candidates"):
             _check_int(self, name, 0)
@@ -157,7 +159,9 @@ class ViewMatch:
     template existed). ``activation``: the active cell's level in [0, 1] (1 for a new one).
     ``shift``: the best column shift in template pixels (sub-pixel), ``score``: the
     matcher's raw quality (m for fft, the error for sad/scanline), ``n_compared``: how
-    many templates were compared exactly.
+    many templates were compared exactly. ``active_ids`` / ``active_levels``: every
+    matching cell (at most ``max_active``, strongest first, ``template_id`` among them),
+    as the papers activate all templates within the threshold.
     """
 
     template_id: int
@@ -168,6 +172,19 @@ class ViewMatch:
     shift: float = 0.0
     score: float = math.nan
     n_compared: int = 0
+    active_ids: tuple[int, ...] = ()
+    active_levels: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class _EngineResult:
+    """A matcher's answer: best template, its shift and score, and the scores of all compared."""
+
+    index: int
+    shift: float
+    score: float
+    compared_ids: np.ndarray
+    compared_scores: np.ndarray
 
 
 class _GrowingStore:
@@ -233,8 +250,8 @@ class _ShiftSADEngine:
         self.regions.append(region)
         self.norms.append(float(np.dot(region.astype(np.float64), region)))
 
-    def match(self, view: np.ndarray) -> tuple[int, float, float, int]:
-        """Return (template index, sub-pixel shift, mean abs error, templates compared)."""
+    def match(self, view: np.ndarray) -> "_EngineResult":
+        """The best template, its sub-pixel shift and mean abs error, and every compared template's."""
         variants = view[:, self.view_cols]  # (rows, D, Wc)
         variants = np.ascontiguousarray(variants.transpose(1, 0, 2)).reshape(len(self.shifts), -1)
         if self.normalise:
@@ -258,7 +275,7 @@ class _ShiftSADEngine:
         shift = float(self.shifts[j])
         if self.config.subpixel:
             shift += self._v_fit(curve, j)
-        return int(candidates[row]), shift, float(curve[j]), int(candidates.size)
+        return _EngineResult(int(candidates[row]), shift, float(curve[j]), candidates, best_per_template)
 
     def _exact(self, regions: np.ndarray, candidates: np.ndarray, variants: np.ndarray) -> np.ndarray:
         per = max(1, _CHUNK_ELEMENTS // (variants.size or 1))
@@ -314,8 +331,8 @@ class _FFTEngine:
     def add(self, template: np.ndarray) -> None:
         self.spectra.append(np.conj(self._spectrum(template)).astype(np.complex64))
 
-    def match(self, view: np.ndarray) -> tuple[int, float, float, int]:
-        """Return (template index, sub-pixel shift, match quality m, templates compared)."""
+    def match(self, view: np.ndarray) -> "_EngineResult":
+        """The best template, its sub-pixel shift and match quality m, and every template's m."""
         spectrum = self._spectrum(view).astype(np.complex64)  # (K, rows)
         stored = self.spectra.view()  # (K, N, rows)
         products = np.matmul(stored, spectrum[:, :, None])[:, :, 0]  # (K, N)
@@ -330,7 +347,7 @@ class _FFTEngine:
             denom = left - 2.0 * centre + right
             if denom < -1e-12:
                 shift += float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
-        return best, shift, float(peaks[best]), stored.shape[1]
+        return _EngineResult(best, shift, float(peaks[best]), np.arange(peaks.size), peaks)
 
 
 class LocalViewCells:
@@ -393,30 +410,43 @@ class LocalViewCells:
         view = self.preprocess(image)
         if self.n_templates == 0:
             return self._learn(view, error=math.inf, score=math.nan, n_compared=0)
-        index, shift, score, n_compared = self._engine.match(view)
+        result = self._engine.match(view)
+        cfg = self.config
+        score = result.score
+        n_compared = int(result.compared_ids.size)
+        error = 1.0 - score if cfg.matcher == "fft" else score
+        levels = self._activations(result.compared_scores)
+        chosen = levels[int(np.flatnonzero(result.compared_ids == result.index)[0])]
+        if chosen <= 0.0:
+            return self._learn(view, error=error, score=score, n_compared=n_compared)
+        matching = np.flatnonzero(levels > 0.0)  # few, even among 10,000 fft templates
+        order = matching[np.lexsort((result.compared_ids[matching], -levels[matching]))][:cfg.max_active]
+        angle = _wrap_angle(result.shift * cfg.radians_per_column)
+        return ViewMatch(template_id=result.index, is_new=False, relative_angle=angle, error=error,
+                         activation=float(chosen), shift=result.shift, score=score,
+                         n_compared=n_compared,
+                         active_ids=tuple(int(i) for i in result.compared_ids[order]),
+                         active_levels=tuple(float(a) for a in levels[order]))
+
+    def _activations(self, scores: np.ndarray) -> np.ndarray:
+        """Cell activations from matcher scores; 0 where the template does not match.
+
+        fft: eq. 11, ``max(m, 0)`` for m at or above the threshold. sad/scanline: the RatChat
+        rule, inverse to the distance, ``s / (s + error)`` within the threshold.
+        """
         cfg = self.config
         if cfg.matcher == "fft":
-            error = 1.0 - score
-            matched = score >= cfg.fft_threshold
-            activation = max(score, 0.0)
-        else:
-            error = score
-            threshold = cfg.sad_threshold if cfg.matcher == "sad" else cfg.scanline_threshold
-            matched = error <= threshold
-            activation = cfg.activation_scale / (cfg.activation_scale + error)
-        if not matched:
-            return self._learn(view, error=error, score=score, n_compared=n_compared)
-        angle = _wrap_angle(shift * cfg.radians_per_column)
-        return ViewMatch(template_id=index, is_new=False, relative_angle=angle, error=error,
-                         activation=float(min(activation, 1.0)), shift=shift, score=score,
-                         n_compared=n_compared)
+            return np.where(scores >= cfg.fft_threshold, np.clip(scores, 0.0, 1.0), 0.0)
+        threshold = cfg.sad_threshold if cfg.matcher == "sad" else cfg.scanline_threshold
+        return np.where(scores <= threshold, cfg.activation_scale / (cfg.activation_scale + scores), 0.0)
 
     def _learn(self, view: np.ndarray, error: float, score: float, n_compared: int) -> ViewMatch:
         self._templates.append(view)
         self._engine.add(view)
-        return ViewMatch(template_id=self.n_templates - 1, is_new=True, relative_angle=0.0,
+        new_id = self.n_templates - 1
+        return ViewMatch(template_id=new_id, is_new=True, relative_angle=0.0,
                          error=float(error), activation=1.0, shift=0.0, score=float(score),
-                         n_compared=n_compared)
+                         n_compared=n_compared, active_ids=(new_id,), active_levels=(1.0,))
 
     def state_dict(self) -> dict:
         """Everything needed to resume: numpy arrays and scalars only."""

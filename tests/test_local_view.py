@@ -122,6 +122,29 @@ def test_sad_activation_follows_inverse_distance_rule():
     assert blurred.activation < exact.activation
 
 
+def test_every_template_within_threshold_is_active_strongest_first():
+    rng = np.random.default_rng(12)
+    scene = textured(rng, (36, 48))
+    strict = LocalViewCells(LocalViewConfig(sad_threshold=0.02))
+    for img in (scene, textured(rng, (36, 48)), noisy(rng, scene, 0.08)):
+        assert strict.on_image(img).is_new  # the noisy copy is too far for the strict threshold
+    cfg = LocalViewConfig(sad_threshold=0.2, max_active=8)
+    loose = LocalViewCells(cfg)
+    loose.load_state_dict(strict.state_dict())
+    match = loose.on_image(scene)
+    assert match.template_id == 0 and match.active_ids[0] == 0
+    assert 2 in match.active_ids  # the noisy copy is within the loose threshold
+    assert list(match.active_levels) == sorted(match.active_levels, reverse=True)
+    assert match.active_levels[0] == pytest.approx(match.activation) == pytest.approx(1.0)
+    view = loose.preprocess(scene)
+    for tid, level in zip(match.active_ids, match.active_levels):
+        zero_shift_error = float(np.abs(loose.templates[tid] - view)[:, 4:-4].mean())
+        assert level >= cfg.activation_scale / (cfg.activation_scale + zero_shift_error) - 1e-6
+    capped = LocalViewCells(LocalViewConfig(sad_threshold=0.2, max_active=1))
+    capped.load_state_dict(strict.state_dict())
+    assert capped.on_image(scene).active_ids == (0,)
+
+
 def route_views(rng: np.random.Generator, world: np.ndarray, positions: np.ndarray,
                 width: int, sigma: float) -> list[np.ndarray]:
     """Camera windows sliding along a wide textured world, with sensor noise and gain changes."""
