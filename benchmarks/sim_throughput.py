@@ -26,7 +26,8 @@ import time
 def _parse(argv):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--floor", default="office_small")
-    p.add_argument("--frames", type=int, default=200, help="frames per measurement")
+    p.add_argument("--frames", type=int, default=50, help="frames per timed repeat")
+    p.add_argument("--repeats", type=int, default=5, help="timed repeats; the fastest counts (machines are shared)")
     p.add_argument("--record-minutes", type=float, default=10.0)
     p.add_argument("--threads", type=int, default=1, help="llvmpipe rendering threads (LP_NUM_THREADS)")
     return p.parse_args(argv)
@@ -47,30 +48,38 @@ def main(argv: list[str] | None = None) -> int:
 
     plan = load_floorplan(args.floor)
     n = args.frames
-    print(f"floor {args.floor}; MUJOCO_GL={os.environ.get('MUJOCO_GL')}; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS')}")
+    print(f"floor {args.floor}; fastest of {args.repeats} x {n} frames; MUJOCO_GL={os.environ.get('MUJOCO_GL')}; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS')}")
+
+    def best(fn) -> float:
+        """Fastest of ``--repeats`` timings of ``n`` calls, seconds per call."""
+        fn()
+        times = []
+        for _ in range(args.repeats):
+            t = time.perf_counter()
+            for _ in range(n):
+                fn()
+            times.append((time.perf_counter() - t) / n)
+        return min(times)
 
     def stepping(sensors: SensorsConfig) -> float:
         s = Simulator(plan, SimConfig(sensors=sensors), seed=0)
         s.reset()
-        for _ in range(5):
-            s.step(0.3, 0.2)
-        t = time.perf_counter()
-        for i in range(n):
-            s.step(0.3, 0.2 if (i // 40) % 2 else -0.2)
-        dt = time.perf_counter() - t
+        turn = [0.2]
+
+        def one():
+            turn[0] = -turn[0] if s.t % 4 < 0.1 else turn[0]
+            s.step(0.3, turn[0])
+
+        fps = 1.0 / best(one)
         s.close()
-        return n / dt
+        return fps
 
     def capture_ms(sensors: SensorsConfig) -> float:
         s = Simulator(plan, SimConfig(sensors=sensors), seed=0)
         s.reset()
-        s.sensors.render_images(s.data)
-        t = time.perf_counter()
-        for _ in range(n):
-            s.sensors.render_images(s.data)
-        dt = time.perf_counter() - t
+        ms = 1000 * best(lambda: s.sensors.render_images(s.data))
         s.close()
-        return 1000 * dt / n
+        return ms
 
     none = SensorsConfig(forward=None, laser=None)
     print(f"physics only (10 Hz frames, {SimConfig().substeps} substeps):  {stepping(none):8.1f} frames/s")

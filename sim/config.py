@@ -90,11 +90,13 @@ class PanoramaConfig:
 
     width: int = 128
     height: int = 32
-    elevation_min_deg: float = -20.0
-    elevation_max_deg: float = 20.0
+    elevation_min_deg: float = -35.0
+    elevation_max_deg: float = 35.0
     grayscale: bool = True
     height_m: float = 0.55
-    oversample: float = 1.0  # source render resolution relative to the strip
+    # source-view pixel density at each view's centre relative to the strip (view edges get
+    # twice as many): < 1 keeps the four renders near the strip's pixel count
+    oversample: float = 0.8
 
 
 @dataclass(frozen=True)

@@ -137,6 +137,7 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
     # furniture, decorations and ceiling lights: ONE mesh over a texture atlas (fewer draw calls)
     atlas = TextureAtlas()
     items: list[tuple[tuple, tuple, float, list[int]]] = []
+    visible: list[tuple[bool, ...]] = []  # faces in _BOX_FACES order: +x -x +y -y +z -z
     for f in furniture:
         center, half = (f.x, f.y, f.size[2] / 2), (f.size[0] / 2, f.size[1] / 2, f.size[2] / 2)
         _add_collider(spec, center, half, f.theta)
@@ -144,18 +145,22 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
         scale = materials.scale(f.material) if f.material else 1.0
         tiles = [atlas.add(bake_face(tex, scale, 2 * half[ua], 2 * half[va])) for _, _, (ua, va) in _BOX_FACES]
         items.append((center, half, f.theta, tiles))
+        visible.append((True, True, True, True, True, False))  # the bottom stands on the floor
     edge = atlas.add(np.full((2, 2, 3), 200, np.uint8))
     for dec in plan.decoration_placements():
         # a thin slab facing ``facing``: its x axis is the wall normal, its +x face the picture
         front = atlas.add(materials.image(f"decoration:{dec.texture_key}"))
         items.append((dec.center, (0.004, dec.width / 2, dec.height / 2), dec.facing, [front] + [edge] * 5))
+        visible.append((True, False, False, False, False, False))  # only the picture: edges are 8 mm
     lamp = atlas.add(np.full((2, 2, 3), 255, np.uint8))
     for light in plan.lights:
         items.append(((light.x, light.y, plan.ceiling_height - 0.01), (0.3, 0.3, 0.01), 0.0, [lamp] * 6))
+        visible.append((False, False, False, False, False, True))  # seen from below only
     if items:
         image, rects = atlas.pack()
         verts, faces, uv = merged_box_mesh([(c, h, y) for c, h, y, _ in items], 1.0,
-                                           face_rects=np.array([[rects[t] for t in tiles] for *_, tiles in items]))
+                                           face_rects=np.array([[rects[t] for t in tiles] for *_, tiles in items]),
+                                           keep=np.array(visible))
         tex = spec.add_texture(name="tex:atlas", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1],
                                height=image.shape[0], nchannel=3)
         tex.data = image.tobytes()
@@ -310,13 +315,15 @@ _BOX_FACES = (  # (axis, sign): the two in-face axes (u, v)
 
 
 def merged_box_mesh(boxes: list[tuple[tuple[float, float, float], tuple[float, float, float], float]],
-                    tex_scale: float = 1.0, face_rects: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    tex_scale: float = 1.0, face_rects: np.ndarray | None = None,
+                    keep: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vertices (N, 3), triangles (M, 3) and per-vertex UVs (N, 2) of many yawed boxes.
 
     Each face has its own four vertices so textures tile in metres (``tex_scale`` metres
     per repeat) along the face; triangles wind outward. With ``face_rects`` (n, 6, 4) each
     face instead spans its own atlas rectangle (u0, v0, u1, v1), picture upright as seen
-    from outside (faces in the order of ``_BOX_FACES``).
+    from outside (faces in the order of ``_BOX_FACES``). ``keep`` (n, 6) bool drops
+    faces nobody can see (a box's bottom on the floor, the back of a poster).
     """
     centers = np.asarray([b[0] for b in boxes], float)
     halves = np.asarray([b[1] for b in boxes], float)
@@ -358,10 +365,14 @@ def merged_box_mesh(boxes: list[tuple[tuple[float, float, float], tuple[float, f
     world[..., 0] = c * local[..., 0] - s * local[..., 1] + centers[:, None, 0]
     world[..., 1] = s * local[..., 0] + c * local[..., 1] + centers[:, None, 1]
     world[..., 2] = local[..., 2] + centers[:, None, 2]
+    quads_xyz = world.reshape(n * 6, 4, 3)
+    quads_uv = uv.reshape(n * 6, 4, 2)
+    if keep is not None:
+        mask = np.asarray(keep, bool).reshape(n * 6)
+        quads_xyz, quads_uv = quads_xyz[mask], quads_uv[mask]
     quad = np.array([[0, 1, 2], [0, 2, 3]])
-    per_box = (np.arange(6)[:, None, None] * 4 + quad[None]).reshape(-1, 3)  # (12, 3)
-    faces = (per_box[None] + 24 * np.arange(n)[:, None, None]).reshape(-1, 3)
-    return world.reshape(-1, 3), faces.astype(np.int32), uv.reshape(-1, 2)
+    faces = (quad[None] + 4 * np.arange(len(quads_xyz))[:, None, None]).reshape(-1, 3)
+    return quads_xyz.reshape(-1, 3), faces.astype(np.int32), quads_uv.reshape(-1, 2)
 
 
 class _Materials:
