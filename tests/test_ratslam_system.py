@@ -108,3 +108,39 @@ def test_bad_input_is_an_input_error():
         system.on_image(np.zeros(5), t=0.0)
     with pytest.raises(InputError):
         system.on_image(np.zeros((10, 10)), t=float("nan"))
+
+
+def test_presets_load_and_bad_config_names_file_field_value(tmp_path):
+    import json
+
+    from ratslam.config import config_from_dict, preset_names
+    from ratslam.errors import ConfigError
+
+    assert {"indoor", "panoramic", "camera_only"} <= set(preset_names())
+    assert load_config("indoor").local_view.matcher == "sad"
+    assert load_config("panoramic").local_view.matcher == "fft"
+    cam = load_config("camera_only")
+    assert cam.local_view.matcher == "scanline" and cam.system.odometry == "visual"
+    # defaults live once: a preset only overrides
+    assert load_config("indoor").pose_cells.exc_size == PoseCellConfig().exc_size
+    cfg = load_config("indoor")
+    assert config_from_dict(cfg.to_dict()) == cfg
+    cases = [
+        ({"pose_cells": {"dim_xy": 30}}, "pose_cells.dim_xy", 30),
+        ({"pose_cells": {"dim_x": 2}}, "pose_cells.dim_x", 2),
+        ({"experience_map": {"correction": 1.5}}, "experience_map.correction", 1.5),
+        ({"local_view": {"matcher": "orb"}}, "local_view.matcher", "orb"),
+        ({"posecells": {}}, "posecells", {}),
+        ({"pose_cells": {"dim_x": "big"}}, "pose_cells.dim_x", "big"),
+    ]
+    for data, field, value in cases:
+        path = tmp_path / "c.json"
+        path.write_text(json.dumps(data))
+        with pytest.raises(ConfigError) as info:
+            load_config("indoor", path)
+        assert info.value.file == str(path) and info.value.field == field and info.value.value == value
+    with pytest.raises(ConfigError, match="unknown preset"):
+        load_config("nowhere")
+    (tmp_path / "broken.json").write_text("{")
+    with pytest.raises(ConfigError, match="broken.json"):
+        load_config(str(tmp_path / "broken.json"))
