@@ -9,8 +9,8 @@ normalised histogram of unordered label pairs ``{a, b}`` over all pixel pairs cl
 
 Scanning a scene is vectorised: the image is labelled once per codebook, every pixel pair
 (one pass per neighbour offset) is binned into the vote-matrix cell of its first pixel with
-one ``np.bincount``, and per-window histograms for all windows at once come from an integral
-image over the cell grid. A window's histogram is normalised by *all* its pixel pairs, so
+one ``np.bincount``, and per-window histograms for all windows at once come from an
+un-normalised separable box filter over the cell grid. A window's histogram is normalised by *all* its pixel pairs, so
 pairs touching unlabelled (rejected) pixels lower the vote.
 """
 
@@ -117,7 +117,7 @@ class Codebook:
     def label_prepared(self, prepared: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
         """Labels from :func:`prepare_descriptors` output (shared by all codebooks)."""
         k = self.n_clusters
-        scores = self._weights() @ prepared  # (K + 1, N)
+        scores = _small_matmul(self._weights(), prepared)  # (K + 1, N)
         best = scores[:k].min(axis=0)
         labels = np.full(best.shape, k, dtype=np.int32)
         for i in range(k - 1, -1, -1):  # lowest index wins ties, like argmin
@@ -125,6 +125,18 @@ class Codebook:
         if np.isfinite(self.reject_radius):
             labels[best + scores[k] > self.reject_radius**2] = k
         return labels.reshape(shape)
+
+
+def _small_matmul(a: np.ndarray, b: np.ndarray, step: int = 512) -> np.ndarray:
+    """``a @ b`` in column blocks small enough that OpenBLAS stays single-threaded.
+
+    On a loaded 2-core machine one threaded product of this size took 20+ ms (median)
+    against 1 ms for the blocked one.
+    """
+    out = np.empty((a.shape[0], b.shape[1]), dtype=np.float32)
+    for start in range(0, b.shape[1], step):
+        np.matmul(a, b[:, start : start + step], out=out[:, start : start + step])
+    return out
 
 
 def prepare_descriptors(descriptors) -> np.ndarray:
@@ -375,32 +387,31 @@ def scan_labels(
     codes = grid.pair_codes(labels, k + 1)
     index = np.take(lut.ravel(), codes)
     index += grid.first_cell * np.int32(n_bins)
-    counts = np.bincount(index, minlength=rows * cols * n_bins).astype(np.int32)
-    integral = np.zeros((rows + 1, cols + 1, n_bins), dtype=np.int32)
-    np.cumsum(counts.reshape(rows, cols, n_bins), axis=0, out=integral[1:, 1:])
-    np.cumsum(integral[1:, 1:], axis=1, out=integral[1:, 1:])
-    sums = _window_sums(integral, window_cells).astype(np.float32)
+    counts = np.bincount(index, minlength=rows * cols * n_bins).astype(np.float32).reshape(rows, cols, n_bins)
+    sums = window_sums(counts, window_cells)
     total = sums.sum(axis=2)
     model = flat_model[nonzero].astype(np.float32)
     inter = np.minimum(sums[:, :, :-1], model[None, None, :] * total[:, :, None]).sum(axis=2)
     return np.divide(inter, total, out=np.zeros_like(inter), where=total > 0)
 
 
-def _window_sums(integral: np.ndarray, window_cells: tuple[int, int]) -> np.ndarray:
-    """Sums over the (clipped) window centred on every cell, from an integral image.
+def window_sums(counts: np.ndarray, window_cells: tuple[int, int]) -> np.ndarray:
+    """Per-channel sums of ``counts`` (rows, cols, C) float32 over the window centred on each
+    cell, clipped at the border: an un-normalised box filter with zero padding.
 
-    The integral is edge-padded so the clipped window's corners become plain slices.
+    The window centred on cell i spans cells [i - h // 2, i - h // 2 + h). Exact in float32
+    while counts stay below 2^24.
     """
     hc, wc = int(window_cells[0]), int(window_cells[1])
-    rows, cols = integral.shape[0] - 1, integral.shape[1] - 1
-    top, left = hc // 2, wc // 2
-    ext = np.pad(integral, ((top, hc - top), (left, wc - left), (0, 0)), mode="edge")
-    return (
-        ext[hc : hc + rows, wc : wc + cols]
-        - ext[0:rows, wc : wc + cols]
-        - ext[hc : hc + rows, 0:cols]
-        + ext[0:rows, 0:cols]
-    )
+    rows, cols, channels = counts.shape
+
+    def along_rows(a: np.ndarray, size: int) -> np.ndarray:  # box sum over axis 0 of (n, m, C)
+        flat = np.ascontiguousarray(a).reshape(a.shape[0], -1)
+        out = cv2.boxFilter(flat, -1, (1, size), anchor=(0, size // 2), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        return out.reshape(a.shape)
+
+    vertical = along_rows(counts.astype(np.float32, copy=False), hc)
+    return along_rows(vertical.transpose(1, 0, 2), wc).transpose(1, 0, 2)
 
 
 def window_cells_for(window_px: tuple[int, int], cell_px: int) -> tuple[int, int]:
