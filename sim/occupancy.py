@@ -109,6 +109,23 @@ class OccupancyGrid:
         r, c = self.world_to_cell(xs, ys)
         return np.where(self.inside(xs, ys), self.labels[r, c], 0)
 
+    def component_near(self, xs: Any, ys: Any, radius: float = 0.1) -> np.ndarray:
+        """Component id of the free cell nearest each point within ``radius`` (0 if none)."""
+        xs = np.atleast_1d(np.asarray(xs, float))
+        ys = np.atleast_1d(np.asarray(ys, float))
+        k = max(1, int(math.ceil(radius / self.resolution)))
+        off = np.arange(-k, k + 1)
+        dr, dc = np.meshgrid(off, off, indexing="ij")
+        order = np.argsort((dr * dr + dc * dc).ravel(), kind="stable")
+        dr, dc = dr.ravel()[order], dc.ravel()[order]
+        r, c = self.world_to_cell(xs, ys)
+        h, w = self.shape
+        rr = np.clip(r[:, None] + dr[None, :], 0, h - 1)
+        cc = np.clip(c[:, None] + dc[None, :], 0, w - 1)
+        labs = np.where(self.inside(xs, ys)[:, None], self.labels[rr, cc], 0)
+        first = np.argmax(labs > 0, axis=1)
+        return labs[np.arange(len(xs)), first]
+
     def connected(self, a: Sequence[float], b: Sequence[float]) -> bool:
         """True if the robot can drive from a to b (both free, same component)."""
         ca, cb = self.component_at([a[0], b[0]], [a[1], b[1]])
@@ -234,6 +251,25 @@ def _fill(mask: np.ndarray, polys: list[np.ndarray], origin: tuple[float, float]
     cv2.fillPoly(img, pix, 1, lineType=cv2.LINE_8, shift=_SHIFT)
 
 
+def _fill_rects(mask: np.ndarray, rects: np.ndarray, origin: tuple[float, float], res: float) -> None:
+    """Set the cells whose centres lie inside rotated rectangles (x, y, yaw, half_x, half_y)."""
+    h, w = mask.shape
+    for x, y, yaw, hx, hy in rects:
+        c, s = math.cos(yaw), math.sin(yaw)
+        ex, ey = abs(c) * hx + abs(s) * hy, abs(s) * hx + abs(c) * hy  # bounding half extents
+        c0 = max(0, int(math.floor((x - ex - origin[0]) / res - 0.5)))
+        c1 = min(w - 1, int(math.ceil((x + ex - origin[0]) / res - 0.5)))
+        r0 = max(0, int(math.floor((y - ey - origin[1]) / res - 0.5)))
+        r1 = min(h - 1, int(math.ceil((y + ey - origin[1]) / res - 0.5)))
+        if c1 < c0 or r1 < r0:
+            continue
+        cx = origin[0] + (np.arange(c0, c1 + 1) + 0.5) * res - x
+        cy = origin[1] + (np.arange(r0, r1 + 1) + 0.5) * res - y
+        lx = np.abs(c * cx[None, :] + s * cy[:, None])
+        ly = np.abs(-s * cx[None, :] + c * cy[:, None])
+        mask[r0:r1 + 1, c0:c1 + 1] |= (lx <= hx + 1e-9) & (ly <= hy + 1e-9)
+
+
 def build_occupancy(plan: FloorPlan, config: OccupancyConfig | None = None) -> OccupancyGrid:
     """Rasterise a plan into an OccupancyGrid."""
     cfg = config or OccupancyConfig()
@@ -244,7 +280,7 @@ def build_occupancy(plan: FloorPlan, config: OccupancyConfig | None = None) -> O
     h = int(math.ceil((ymax + cfg.margin - oy) / res))
     inside = np.zeros((h, w), np.uint8)
     _fill(inside, [r.vertices for r in plan.rooms], (ox, oy), res)
-    blocked = np.zeros((h, w), np.uint8)
+    blocked = np.zeros((h, w), bool)
     if cfg.doors == "none":
         boxes = plan.wall_segments_with_gaps(which="ever_open")
         boxes = [b for b in boxes if b.center[2] - b.half_size[2] <= 1e-9]
@@ -252,11 +288,11 @@ def build_occupancy(plan: FloorPlan, config: OccupancyConfig | None = None) -> O
     else:
         boxes = plan.wall_segments_with_gaps(which=cfg.doors, t=cfg.t)
         boxes = [b for b in boxes if b.center[2] - b.half_size[2] <= 1e-9]  # lintels do not block
-    polys = [_box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1]) for b in boxes]
+    rects = [(b.center[0], b.center[1], b.yaw, b.half_size[0], b.half_size[1]) for b in boxes]
     if cfg.include_furniture:
-        polys += [f.corners() for f in plan.furniture]
-    _fill(blocked, polys, (ox, oy), res)
-    obstacles = (inside == 0) | (blocked != 0)
+        rects += [(f.x, f.y, f.theta, f.size[0] / 2, f.size[1] / 2) for f in plan.furniture]
+    _fill_rects(blocked, np.asarray(rects, float).reshape(-1, 5), (ox, oy), res)
+    obstacles = (inside == 0) | blocked
     return OccupancyGrid(origin=(ox, oy), resolution=res, obstacles=obstacles, robot_radius=cfg.robot_radius)
 
 
@@ -291,24 +327,52 @@ def rooms_overlap(plan: FloorPlan, grid: OccupancyGrid) -> tuple[int, int] | Non
     return None
 
 
-def nearest_obstacle(plan: FloorPlan, x: float, y: float) -> tuple[str, float]:
-    """The wall piece or furniture item nearest to (x, y) and its exact distance (0 inside)."""
+def _obstacle_rects(plan: FloorPlan, doors: str = "ever_open") -> tuple[list[str], np.ndarray]:
+    """Names and (x, y, yaw, half_x, half_y) of every solid wall piece and furniture box."""
     names, rects = [], []
-    for bx in plan.wall_segments_with_gaps(which="all"):
+    for bx in plan.wall_segments_with_gaps(which=doors):
         if bx.center[2] - bx.half_size[2] <= 1e-9:
             names.append(f"wall {bx.wall!r}")
             rects.append((bx.center[0], bx.center[1], bx.yaw, bx.half_size[0], bx.half_size[1]))
     for f in plan.furniture:
         names.append(f"furniture {f.id!r}")
         rects.append((f.x, f.y, f.theta, f.size[0] / 2, f.size[1] / 2))
-    if not rects:
-        return "", math.inf
-    r = np.asarray(rects, float)
-    dx, dy = x - r[:, 0], y - r[:, 1]
+    return names, np.asarray(rects, float).reshape(-1, 5)
+
+
+def _rect_distances(xs: np.ndarray, ys: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """(N, M) exact distances from N points to M rotated rectangles (0 inside)."""
+    dx = xs[:, None] - r[None, :, 0]
+    dy = ys[:, None] - r[None, :, 1]
     c, s = np.cos(r[:, 2]), np.sin(r[:, 2])
     lx = np.abs(c * dx + s * dy) - r[:, 3]
     ly = np.abs(-s * dx + c * dy) - r[:, 4]
-    d = np.hypot(np.clip(lx, 0, None), np.clip(ly, 0, None))
+    return np.hypot(np.clip(lx, 0, None), np.clip(ly, 0, None))
+
+
+def obstacle_distance(plan: FloorPlan, xs: Any, ys: Any, doors: str = "ever_open") -> np.ndarray:
+    """Exact distance (no grid) from each point to the nearest solid wall piece or furniture box.
+
+    ``doors`` selects which door openings are cut from the walls, as in
+    ``FloorPlan.wall_segments_with_gaps``. The outside of the rooms is not an obstacle here.
+    """
+    xs = np.atleast_1d(np.asarray(xs, float)).ravel()
+    ys = np.atleast_1d(np.asarray(ys, float)).ravel()
+    _, r = _obstacle_rects(plan, doors)
+    if r.shape[0] == 0:
+        return np.full(xs.shape, np.inf)
+    out = np.empty(xs.shape)
+    for k in range(0, xs.size, 4096):  # bounded memory for long point lists
+        out[k:k + 4096] = _rect_distances(xs[k:k + 4096], ys[k:k + 4096], r).min(axis=1)
+    return out
+
+
+def nearest_obstacle(plan: FloorPlan, x: float, y: float) -> tuple[str, float]:
+    """The wall piece or furniture item nearest to (x, y) and its exact distance (0 inside)."""
+    names, r = _obstacle_rects(plan, "all")
+    if r.shape[0] == 0:
+        return "", math.inf
+    d = _rect_distances(np.array([x], float), np.array([y], float), r)[0]
     k = int(np.argmin(d))
     return names[k], float(d[k])
 
@@ -355,36 +419,52 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
         return grid
     xs = np.array([p[1] for p in points])
     ys = np.array([p[2] for p in points])
-    clear = grid.clearance_at(xs, ys)
-    for (fld, x, y, need), c in zip(points, clear):
-        if c <= 0:
+    clear = obstacle_distance(plan, xs, ys)  # exact, not rounded to the grid
+    outside = plan.room_index_at(xs, ys) < 0
+    for (fld, x, y, need), c, out in zip(points, clear, outside):
+        if c <= 0 or out:
             what = _what_is_at(plan, x, y) or "inside an obstacle"
             raise FloorPlanError(f"point is {what}", file=file, field=fld, value=[x, y])
         if c < need - 1e-9:
             name, _ = nearest_obstacle(plan, x, y)
             raise FloorPlanError(f"too close to walls or furniture: clearance {c:.2f} m < {need:.2f} m"
                                  + (f" (nearest: {name})" if name else ""), file=file, field=fld, value=[x, y])
-    comp = grid.component_at(xs, ys)
+    comp = grid.component_near(xs, ys, radius=2 * grid.resolution)
     ids, counts = np.unique(comp[comp > 0], return_counts=True)
     main = int(ids[np.argmax(counts)]) if ids.size else 0
     for (fld, x, y, _), c in zip(points, comp):
         if c != main:
             raise FloorPlanError("unreachable: not connected to the rest of the plan's places and routes",
                                  file=file, field=fld, value=[x, y])
+    # segments: dense samples; the grid clears most of them, the rest get the exact test
+    step = grid.resolution / 4
+    margin = 2 * grid.resolution  # grid clearance error bound (half a cell + point offset, doubled)
     for i, r in enumerate(plan.routes):
         seg = r.segments
-        for j in range(len(seg)):
-            hit = grid.first_blocked(seg[j, 0], seg[j, 1])
-            if hit is not None:
-                k = (j + 1) % len(r.waypoints)
-                what = _what_is_at(plan, *hit)
-                if not what:
-                    name, dist = nearest_obstacle(plan, *hit)
-                    what = f"{dist:.2f} m from {name}" if name else "outside the rooms"
-                raise FloorPlanError(
-                    f"segment to waypoint {k} is not drivable by a robot of radius {cfg.robot_radius} m: "
-                    f"blocked at ({hit[0]:.2f}, {hit[1]:.2f}), {what}",
-                    file=file, field=f"routes[{i}].waypoints[{j}]", value=list(r.waypoints[j]))
+        lens = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+        counts = np.maximum(2, np.ceil(lens / step).astype(int) + 1)
+        seg_id = np.repeat(np.arange(len(seg)), counts)
+        t = np.concatenate([np.linspace(0.0, 1.0, n) for n in counts])[:, None]
+        pts = seg[seg_id, 0] * (1 - t) + seg[seg_id, 1] * t
+        bad = np.zeros(len(pts), bool)
+        cand = np.flatnonzero(grid.clearance_at(pts[:, 0], pts[:, 1]) < cfg.robot_radius + margin)
+        if cand.size:
+            d = obstacle_distance(plan, pts[cand, 0], pts[cand, 1])
+            out = plan.room_index_at(pts[cand, 0], pts[cand, 1]) < 0
+            bad[cand] = (d < cfg.robot_radius) | out
+        if bad.any():
+            first = int(np.argmax(bad))
+            j = int(seg_id[first])
+            hx, hy = (float(v) for v in pts[first])
+            k = (j + 1) % len(r.waypoints)
+            what = _what_is_at(plan, hx, hy)
+            if not what:
+                name, dist = nearest_obstacle(plan, hx, hy)
+                what = f"{dist:.2f} m from {name}" if name else "outside the rooms"
+            raise FloorPlanError(
+                f"segment to waypoint {k} is not drivable by a robot of radius {cfg.robot_radius} m: "
+                f"blocked at ({hx:.2f}, {hy:.2f}), {what}",
+                file=file, field=f"routes[{i}].waypoints[{j}]", value=list(r.waypoints[j]))
     return grid
 
 
@@ -405,4 +485,4 @@ def room_connectivity(plan: FloorPlan, grid: OccupancyGrid | None = None) -> dic
 
 
 __all__ = ["OccupancyConfig", "OccupancyGrid", "build_occupancy", "check_drivable", "room_connectivity", "room_raster",
-           "rooms_overlap"]
+           "rooms_overlap", "obstacle_distance", "nearest_obstacle"]
