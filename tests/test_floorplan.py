@@ -521,3 +521,50 @@ def test_textures_deterministic_tileable_and_written(tmp_path):
     a = textures.generate_texture("noise", (10, 20, 30), (200, 210, 220), 1)
     b = textures.generate_texture("noise", (10, 20, 30), (200, 210, 220), 2)
     assert not np.array_equal(a, b)
+
+
+# ----------------------------------------------------------------------------- routes
+
+
+def test_vary_revisit_changes_only_the_second_pass_and_stays_drivable():
+    from sim.floorplan import validate_floorplan
+    from sim.routes import RevisitVariation, vary_revisit
+
+    plan = load_floorplan("office_small")
+    base = plan.route("section_1")
+    a = vary_revisit(plan, "section_1", seed=1)
+    b = vary_revisit(plan, "section_1", seed=1)
+    c = vary_revisit(plan, "section_1", seed=2)
+    assert a == b and a.waypoints != c.waypoints
+    k = base.revisit_from
+    assert a.waypoints[:k] == base.waypoints[:k]  # the learning pass is untouched
+    moved = [i for i in range(k, len(base.waypoints)) if a.waypoints[i] != base.waypoints[i]]
+    assert moved
+    for i in moved:  # each moved point stays in its room, within the offset
+        assert plan.room_at(*a.waypoints[i]) == plan.room_at(*base.waypoints[i])
+        assert math.dist(a.waypoints[i], base.waypoints[i]) <= 1.2 + 1e-9
+    # only room_1's waypoints move when asked (the paper's room 1)
+    only = vary_revisit(plan, "section_1", seed=3, config=RevisitVariation(rooms=("room_1",)))
+    for i in range(k, len(base.waypoints)):
+        if only.waypoints[i] != base.waypoints[i]:
+            assert plan.room_at(*base.waypoints[i]) == "room_1"
+    # the varied plan passes full validation (clearance, reachability, drivable segments)
+    routes = tuple(a if r.name == "section_1" else r for r in plan.routes)
+    validate_floorplan(plan.with_changes(routes=routes))
+    with pytest.raises(FloorPlanError, match="revisit"):
+        vary_revisit(plan, "tour", seed=0)
+
+
+def test_room_sequence_of_the_tour():
+    from sim.routes import densify, room_sequence
+
+    plan = load_floorplan("office_small")
+    seq = room_sequence(plan, plan.route("tour"))
+    names = [s[0] for s in seq]
+    assert names[0] == "corridor_1" and set(names) == set(plan.room_names)
+    assert seq[-1][2] == pytest.approx(plan.route("tour").length, abs=0.06)
+    for (_, s0, e0), (_, s1, _) in zip(seq, seq[1:]):
+        assert s0 <= e0 <= s1
+    d = densify(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.3)
+    assert np.allclose(d[0], [0, 0]) and np.allclose(d[-1], [1, 1])
+    assert np.linalg.norm(np.diff(d, axis=0), axis=1).max() <= 0.3 + 1e-12
