@@ -75,17 +75,21 @@ def test_coverage_keeps_hypotheses_in_the_zoomed_view():
 
 
 def test_zoom_levels_follow_the_laser_range():
-    cfg = ZoomConfig()
+    cfg = ZoomConfig()  # near 1 m, far level skipped within 2.5 m, close-up equivalent 0.4 m
     assert next_zoom(0.8, 1.0, cfg) == ("none", 1.0)  # within ~1 m: no zoom at all
     assert next_zoom(1.0, 1.0, cfg) == ("none", 1.0)
-    assert next_zoom(2.0, 1.0, cfg) == ("intermediate", 2.5)  # close: the far level is skipped
-    assert next_zoom(2.5, 2.5, cfg) == ("none", 2.5)
+    assert next_zoom(2.0, 1.0, cfg) == ("intermediate", 2.5)
+    assert next_zoom(2.0, 2.5, cfg) == ("none", 2.5)  # close: the far level is skipped
     assert next_zoom(5.0, 1.0, cfg) == ("intermediate", 2.5)  # far: the intermediate level first
-    assert next_zoom(5.0, 2.5, cfg) == ("far", 6.0)  # then zoom from the range (snapped up)
-    assert next_zoom(5.0, 6.0, cfg) == ("none", 6.0)
+    assert next_zoom(3.0, 2.5, cfg) == ("far", 8.0)  # 3 / 0.4 = 7.5, snapped up the ladder
+    assert next_zoom(5.0, 2.5, cfg) == ("far", 16.0)
+    assert next_zoom(5.0, 16.0, cfg) == ("none", 16.0)
     assert final_zoom(100.0, cfg) == 16.0 and final_zoom(float("inf"), cfg) == 16.0
+    assert next_zoom(float("inf"), 1.0, cfg) == ("intermediate", 2.5)  # no laser return: search on
     with pytest.raises(ConfigError):
         ZoomConfig(intermediate_zoom=3.0)
+    with pytest.raises(ConfigError):
+        ZoomConfig(near_m=3.0, far_skip_m=2.0)
 
 
 def test_plan_combines_objects_and_covers_everything():
@@ -107,8 +111,8 @@ def test_plan_combines_objects_and_covers_everything():
     assert len(exact) <= len(greedy)
     assert any(len(v.objects) > 1 for v in greedy)  # hypotheses of several objects share a view
     assert {v.level for v in greedy} == {"none", "intermediate"}
-    far = plan_zoom_views(cells, objects, np.full(n, 5.0), grid, current_zoom=2.5)
-    assert {v.level for v in far} == {"far"} and all(v.relative_zoom == pytest.approx(6.0 / 2.5) for v in far)
+    far = plan_zoom_views(cells, objects, np.full(n, 3.0), grid, current_zoom=2.5)
+    assert {v.level for v in far} == {"far"} and all(v.relative_zoom == pytest.approx(8.0 / 2.5) for v in far)
 
 
 def test_cell_to_angles_centre_and_sign():

@@ -6,14 +6,14 @@ the location that keeps most of the remaining hypotheses in view, removes them a
 until every hypothesis is covered (a ln(n)+1 approximation of the minimum set cover, which
 :func:`exact_cover` solves with ``scipy.optimize.milp`` for comparison).
 
-The zoom factor comes from the laser range in the hypothesis' direction: the final zoom
-makes the object look as it would from ``reference_range_m`` (clipped to the camera's
-range, snapped up to its ladder of levels: the paper found objects that look larger than
-in training still recognised). Within ``reference_range_m`` (about 1 m) no
-zoom is needed (the intermediate level is skipped); when the final zoom is no more than the
-intermediate level the far level is skipped; otherwise the intermediate level comes first
-and the far level is planned again from the zoomed view. Hypotheses of several objects
-that need the same next level are covered together.
+The zoom comes from the laser range in the hypothesis' direction (paper: "if the distance is
+small, the far zoom level is skipped ... about 1 m or less, the intermediate level is also
+skipped"): within ``near_m`` no zoom; within ``far_skip_m`` only the intermediate level;
+beyond, the intermediate level first and then the far level, whose zoom makes the object
+look as from ``reference_range_m`` at 1x (the close-up the SIFT features were taught from),
+snapped up the camera's ladder of levels (the paper found objects that look larger than in
+training still recognised). Hypotheses of several objects that need the same next level
+are covered together.
 """
 
 from __future__ import annotations
@@ -30,13 +30,17 @@ from ratslam.errors import ConfigError, InputError
 class ZoomConfig:
     """Defaults of zoom planning.
 
-    ``reference_range_m``: range at which the wide view suffices for verification.
+    ``reference_range_m``: 1x-equivalent range of the SIFT close-up (taught at 1 m with
+    2.5x zoom: 0.4 m); the far level's zoom is ``range / reference_range_m``.
+    ``near_m``: within this range no zoom; ``far_skip_m``: within it, no far level.
     ``intermediate_zoom``: the intermediate level's absolute zoom factor.
     ``zoom_ladder``: the absolute zoom factors the camera is driven to (16x Canon VC-C4).
     ``margin_cells``: a hypothesis must lie this far inside the zoomed view's border.
     """
 
-    reference_range_m: float = 1.0
+    reference_range_m: float = 0.4
+    near_m: float = 1.0
+    far_skip_m: float = 2.5
     intermediate_zoom: float = 2.5
     zoom_ladder: tuple[float, ...] = (1.0, 2.5, 4.0, 6.0, 8.0, 12.0, 16.0)
     margin_cells: float = 0.5
@@ -49,6 +53,8 @@ class ZoomConfig:
             raise ConfigError("must be one of zoom_ladder", field="ZoomConfig.intermediate_zoom", value=self.intermediate_zoom)
         if self.reference_range_m <= 0 or self.margin_cells < 0:
             raise ConfigError("must be positive", field="ZoomConfig.reference_range_m/margin_cells", value=(self.reference_range_m, self.margin_cells))
+        if not (0 <= self.near_m <= self.far_skip_m):
+            raise ConfigError("need 0 <= near_m <= far_skip_m", field="ZoomConfig.near_m/far_skip_m", value=(self.near_m, self.far_skip_m))
 
 
 @dataclass(frozen=True)
@@ -69,22 +75,27 @@ class ZoomView:
 
 
 def final_zoom(range_m: float, config: ZoomConfig = ZoomConfig()) -> float:
-    """Absolute zoom that shows an object at ``range_m`` as from ``reference_range_m``."""
+    """Absolute zoom that shows an object at ``range_m`` as in the SIFT close-up (snapped up)."""
     if not np.isfinite(range_m) or range_m <= 0:
         return float(config.zoom_ladder[-1])
-    wanted = range_m / config.reference_range_m
+    wanted = max(range_m / config.reference_range_m, config.intermediate_zoom)
     ladder = np.asarray(config.zoom_ladder)
     return float(ladder[min(int(np.searchsorted(ladder, wanted - 1e-9, side="left")), ladder.size - 1)])
 
 
 def next_zoom(range_m: float, current_zoom: float = 1.0, config: ZoomConfig = ZoomConfig()) -> tuple[str, float]:
-    """(level, absolute zoom) of the next step for a hypothesis at ``range_m``."""
-    target = final_zoom(range_m, config)
-    if target <= current_zoom:
+    """(level, absolute zoom) of the next step for a hypothesis at ``range_m``.
+
+    'none' means: verify in the current view.
+    """
+    if np.isfinite(range_m) and range_m <= config.near_m:
         return "none", float(current_zoom)
-    if target > config.intermediate_zoom and current_zoom < config.intermediate_zoom:
+    if current_zoom < config.intermediate_zoom:
         return "intermediate", float(config.intermediate_zoom)
-    return ("far" if target > config.intermediate_zoom else "intermediate"), target
+    if np.isfinite(range_m) and range_m <= config.far_skip_m:
+        return "none", float(current_zoom)
+    target = final_zoom(range_m, config)
+    return ("far", target) if target > current_zoom * (1 + 1e-9) else ("none", float(current_zoom))
 
 
 def coverage(cells: np.ndarray, grid_shape: tuple[int, int], relative_zoom: float, margin_cells: float = 0.5) -> np.ndarray:
