@@ -10,6 +10,7 @@ this module (and listing scenarios) stays cheap and free of OpenGL.
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -71,38 +72,6 @@ def sim_config_for(scenario: Scenario, extra: dict[str, Any] | None = None):
         data["odometry"] = scenario.odometry_noise
     data.update(extra or {})
     return from_dict(SimConfig, data)
-
-
-def place_visits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius_m: float = 1.0,
-                 min_gap_s: float = 60.0) -> list[list[tuple[float, float]]]:
-    """For each place (K, 2): the (start, end) times of the path's visits within ``radius_m``.
-
-    Stretches nearer than ``min_gap_s`` apart count as one visit (the robot lingering or
-    weaving near the place), so a revisit means coming back after having been away.
-    """
-    places = np.asarray(places, float).reshape(-1, 2)
-    near = np.hypot(xy[:, None, 0] - places[None, :, 0], xy[:, None, 1] - places[None, :, 1]) <= radius_m
-    visits = []
-    for k in range(len(places)):
-        times = t[near[:, k]]
-        if len(times) == 0:
-            visits.append([])
-            continue
-        breaks = np.nonzero(np.diff(times) > min_gap_s)[0]
-        starts = np.r_[times[0], times[breaks + 1]]
-        ends = np.r_[times[breaks], times[-1]]
-        visits.append([(float(a), float(b)) for a, b in zip(starts, ends)])
-    return visits
-
-
-def count_revisits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius_m: float = 1.0,
-                   min_gap_s: float = 60.0) -> tuple[int, list[dict[str, Any]]]:
-    """Revisits: arrivals at a place (a route waypoint) already visited before; with their times."""
-    events = []
-    for k, visits in enumerate(place_visits(t, xy, places, radius_m, min_gap_s)):
-        events += [{"place": k, "start_s": a, "end_s": b} for a, b in visits[1:]]
-    events.sort(key=lambda e: (e["start_s"], e["place"]))
-    return len(events), events
 
 
 # -- sim_drive: the small kind -------------------------------------------------------
@@ -241,8 +210,6 @@ def plot_sim_drive(records: list[dict[str, Any]], scenario: Scenario, plot_dir: 
 
 SLAM_MAPPING_PARAMS: dict[str, Any] = {
     "follower": {},  # overrides of sim.follower.FollowerConfig
-    "revisit_radius_m": 1.0,  # a tour waypoint is visited when the robot passes within this
-    "revisit_gap_s": 60.0,  # ... and revisited when it comes back after at least this long away
 }
 
 
@@ -250,9 +217,10 @@ def slam_mapping(ctx: EpisodeContext) -> dict[str, float]:
     """Record the floor's tour with the simulator, run the RatSLAM stack on the log, score against ground truth.
 
     Metrics are the stack's (``ate_rmse_m``, ``odom_ate_rmse_m``, ``loop_closures``,
-    ``false_loop_closures``, ``experiences``, ``templates``, ``ms_per_frame``, ...) plus
-    ``revisits``: how often the ground-truth path returns to a place it left at least
-    ``revisit_gap_s`` earlier (each should bring at least one loop closure).
+    ``false_loop_closures``, ``experiences``, ``templates``, ``ms_per_frame``, ``revisits``:
+    returns to a tour waypoint after a minute away, ``revisits_recognised``: those on which
+    the map closed onto its older experiences of the place, ...). Artifacts: the stack's
+    outputs plus ``groundtruth.tum`` and ``floorplan.json`` for the report's plots.
     """
     from benchmarks.slam_job import run_slam_on_log
     from sim.floorplan import floorplan_to_dict
@@ -274,9 +242,43 @@ def slam_mapping(ctx: EpisodeContext) -> dict[str, float]:
     truth_text = (Path(log_dir) / "groundtruth.tum").read_text()
     write_text_atomic(ctx.out_dir / "groundtruth.tum", truth_text)
     write_json_atomic(ctx.out_dir / "floorplan.json", floorplan_to_dict(plan))
-    truth = read_tum(ctx.out_dir / "groundtruth.tum")
-    revisits, events = count_revisits(truth.t, truth.xy, np.asarray(route.waypoints), ctx.params["revisit_radius_m"],
-                                      ctx.params["revisit_gap_s"])
-    metrics["revisits"] = revisits
-    write_json_atomic(ctx.out_dir / "revisits.json", {"places": [list(p) for p in route.waypoints], "revisits": events})
+    if "revisits" not in metrics:  # the stack scores revisits only on floors it can look up by name
+        metrics.update(revisit_recognition(ctx.out_dir, np.asarray(route.waypoints, float)))
     return metrics
+
+
+def revisit_recognition(episode_dir: Path, places: np.ndarray) -> dict[str, int]:
+    """``revisits`` and ``revisits_recognised`` from an episode's artifacts, as the stack's scoring counts them.
+
+    A revisit is a return within ``REVISIT_RADIUS_M`` of a tour waypoint after at least
+    ``REVISIT_GAP_S`` away (:func:`benchmarks.slam_job.place_revisits`); it is recognised when
+    an experience made at least that long before, within ``FALSE_CLOSURE_M`` in ground truth,
+    becomes active during it. The active experience of each frame is the node whose map pose
+    ``trajectory.tum`` records.
+    """
+    from scipy.spatial import cKDTree
+
+    from benchmarks.slam_job import FALSE_CLOSURE_M, REVISIT_GAP_S, REVISIT_RADIUS_M, place_revisits
+    from benchmarks.trajectory import associate
+
+    truth = read_tum(episode_dir / "groundtruth.tum")
+    trajectory = read_tum(episode_dir / "trajectory.tum")
+    nodes = json.loads((episode_dir / "experience_map.json").read_text())["nodes"]
+    if not nodes or len(trajectory.t) == 0:
+        return {"revisits": 0, "revisits_recognised": 0}
+    node_xy = np.array([[n["x"], n["y"]] for n in nodes], float)
+    made_t = np.array([n["time"] for n in nodes], float)
+    distance, active = cKDTree(node_xy).query(trajectory.xy)
+    ok = distance < 1e-4
+    t, active = trajectory.t[ok], active[ok]
+    i_gt, i_est = associate(truth, Trajectory(t, trajectory.xy[ok], trajectory.theta[ok]))
+    t, active, gt_xy = t[i_est], active[i_est], truth.xy[i_gt]
+    made_xy = truth.xy[np.clip(np.searchsorted(truth.t, made_t), 0, len(truth.t) - 1)]
+    events = place_revisits(t, gt_xy, places, REVISIT_RADIUS_M, REVISIT_GAP_S)
+    recognised = 0
+    for _, a, b in events:
+        exps = active[a: b + 1]
+        old = made_t[exps] <= t[a] - REVISIT_GAP_S
+        near = np.hypot(*(made_xy[exps] - gt_xy[a: b + 1]).T) <= FALSE_CLOSURE_M
+        recognised += bool(np.any(old & near))
+    return {"revisits": len(events), "revisits_recognised": recognised}

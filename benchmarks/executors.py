@@ -72,7 +72,10 @@ def _checked_metrics(scenario: Scenario, metrics: Any) -> dict[str, float]:
     if not isinstance(metrics, dict):
         raise ScenarioError(f"episode kind {scenario.kind!r} returned no metrics mapping", field="metrics", value=type(metrics).__name__)
     out: dict[str, float] = {}
+    declared = set(scenario.metric_names)
     for name, value in metrics.items():
+        if name not in declared and isinstance(value, float) and not math.isfinite(value):
+            continue  # an undefined extra (e.g. a ratio over zero): nothing to store or aggregate
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ScenarioError(f"episode kind {scenario.kind!r} reported a non-finite or non-numeric metric", field=f"metrics.{name}", value=value)
         out[name] = int(value) if isinstance(value, int) else float(value)
