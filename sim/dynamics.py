@@ -18,8 +18,7 @@ from sim.floorplan import FloorPlan, Furniture
 from sim.sensors import apply_lighting, light_level
 from sim.world import WorldIndex
 
-DOOR_SWING_S = 1.5  # seconds for a door to swing fully open or shut
-DOOR_OPEN_ANGLE = math.radians(90.0)
+DOOR_SWING_S = 1.5  # seconds for a door to slide fully open or shut
 
 
 def displace_furniture(plan: FloorPlan, rng: np.random.Generator, jitter_m: float) -> tuple[Furniture, ...]:
@@ -35,7 +34,7 @@ def displace_furniture(plan: FloorPlan, rng: np.random.Generator, jitter_m: floa
 
 
 def door_opening(schedule: tuple[float, ...], open_at_start: bool, t: float) -> float:
-    """Fraction open (0 shut .. 1 open) at ``t``, swinging over DOOR_SWING_S after each toggle."""
+    """Fraction open (0 shut .. 1 open) at ``t``, moving over DOOR_SWING_S after each toggle."""
     times = np.asarray(schedule, float)
     k = int(np.searchsorted(times, t, side="right"))
     is_open = open_at_start ^ (k % 2 == 1)
@@ -69,8 +68,8 @@ class WorldDynamics:
     def apply(self, model: mujoco.MjModel, data: mujoco.MjData, t: float) -> None:
         """Move every mocap body and set the light level for time ``t``."""
         for body, frac in zip(self.index.doors, self.door_states(t).values()):
-            yaw = body.yaw + frac * DOOR_OPEN_ANGLE
-            data.mocap_quat[body.mocap] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+            shift = frac * body.width
+            data.mocap_pos[body.mocap, :2] = (body.closed[0] + shift * body.slide[0], body.closed[1] + shift * body.slide[1])
         for body in self.index.people:
             p = self._people[body.name]
             tt = t if self.people_move else 0.0

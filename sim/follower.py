@@ -18,18 +18,26 @@ from sim.errors import ConfigError
 
 @dataclass(frozen=True)
 class FollowerConfig:
-    """Pure-pursuit and avoidance parameters."""
+    """Pure-pursuit and avoidance parameters.
+
+    Routes are validated to keep clear of walls and furniture, so the laser mainly
+    guards against what moves (people, doors): the robot stops for anything inside the
+    strip it is about to sweep, steers gently away from near side obstacles, and may
+    always turn on the spot (its footprint is nearly round).
+    """
 
     lookahead: float = 0.7  # m, carrot distance along the path
     waypoint_radius: float = 0.35  # m, a waypoint counts as reached within this
-    turn_in_place_deg: float = 60.0  # heading error above which the robot turns on the spot
+    turn_in_place_deg: float = 50.0  # heading error above which the robot turns on the spot
     max_omega: float = 1.2  # rad/s
-    avoid_distance: float = 0.7  # m, obstacles nearer than this push the heading away
-    avoid_gain: float = 0.8
-    stop_distance: float = 0.32  # m, front range (from the laser) below which it stops
-    slow_distance: float = 0.9  # m, front range below which it slows down
-    front_half_angle_deg: float = 25.0
-    backoff_s: float = 1.0  # after a collision, reverse this long
+    side_margin: float = 0.06  # m added to the half width for the swept strip
+    stop_gap: float = 0.12  # m between the bumper and an obstacle in the strip: stop
+    slow_gap: float = 0.8  # m: slow down below this gap
+    avoid_distance: float = 0.35  # m from the body side: steer away from nearer points
+    avoid_gain: float = 0.6
+    laser_x: float = 0.16  # laser position ahead of the axle
+    backoff_s: float = 1.0  # after a collision (or blocked this long), reverse this long
+    blocked_s: float = 6.0
 
 
 class RouteFollower:
@@ -51,6 +59,7 @@ class RouteFollower:
         self.laps = 0
         self.collisions = 0
         self._backoff = 0.0
+        self._blocked = 0.0
 
     @property
     def path(self) -> np.ndarray:
@@ -96,7 +105,7 @@ class RouteFollower:
 
     def command(self, pose: tuple[float, float, float], laser: np.ndarray | None = None, collision: bool = False,
                 dt: float = 0.1) -> tuple[float, float]:
-        """(v, omega) toward the route, away from obstacles; reverses briefly after a collision."""
+        """(v, omega) toward the route, stopping for obstacles in the way; reverses briefly after a collision."""
         c = self.cfg
         x, y, th = pose
         if collision and self._backoff <= 0:
@@ -106,30 +115,34 @@ class RouteFollower:
         err = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
         if self._backoff > 0:
             self._backoff -= dt
-            return -0.15, float(np.clip(-1.5 * err, -c.max_omega, c.max_omega))
+            return -0.15, 0.0
         dist = math.hypot(carrot[0] - x, carrot[1] - y)
         omega = 2.0 * self.speed * math.sin(err) / max(dist, 0.2)  # pure-pursuit curvature times speed
         v = self.speed * max(0.0, math.cos(err))
         if abs(err) > math.radians(c.turn_in_place_deg):
-            v = 0.0
-            omega = math.copysign(c.max_omega * min(1.0, abs(err)), err)
+            return 0.0, math.copysign(c.max_omega * min(1.0, abs(err)), err)
         if laser is not None and self.angles is not None:
             r = np.asarray(laser, float)
-            near = np.clip((c.avoid_distance - r) / c.avoid_distance, 0.0, 1.0)
-            # obstacles on the left (positive angle) turn the robot right and vice versa
-            omega -= c.avoid_gain * float(np.sum(near**2 * np.sin(self.angles) * np.cos(self.angles).clip(0.2))) / max(1.0, len(r) / 60)
-            front = np.abs(self.angles) < math.radians(c.front_half_angle_deg)
-            front_min = float(r[front].min()) if front.any() else np.inf
-            body_half = self.robot.body_length / 2 - 0.16  # laser sits near the front
-            clearance = front_min - max(body_half, 0.0)
-            if clearance < c.stop_distance:
+            px = r * np.cos(self.angles) + c.laser_x
+            py = r * np.sin(self.angles)
+            half = self.robot.body_width / 2 + c.side_margin
+            front = self.robot.body_length / 2
+            in_strip = (px > 0) & (np.abs(py) < half)
+            gap = float(px[in_strip].min() - front) if in_strip.any() else np.inf
+            if gap < c.stop_gap:
                 v = 0.0
-                if abs(omega) < 0.3:  # blocked straight ahead: turn toward the freer side
-                    left = float(np.mean(r[self.angles > 0])) if (self.angles > 0).any() else 0.0
-                    right = float(np.mean(r[self.angles < 0])) if (self.angles < 0).any() else 0.0
-                    omega = 0.6 if left >= right else -0.6
-            elif clearance < c.slow_distance:
-                v *= (clearance - c.stop_distance) / (c.slow_distance - c.stop_distance)
+                self._blocked += dt
+                if self._blocked > c.blocked_s:  # something will not move: back off and try again
+                    self._blocked = 0.0
+                    self._backoff = c.backoff_s
+            else:
+                self._blocked = 0.0
+                if gap < c.slow_gap:
+                    v *= max(0.25, (gap - c.stop_gap) / (c.slow_gap - c.stop_gap))
+            side = (px > -front) & (px < front + 0.3) & (np.abs(py) >= half - c.side_margin)
+            near = np.clip((c.avoid_distance - (np.abs(py) - half + c.side_margin)) / c.avoid_distance, 0.0, 1.0) * side
+            if near.any():
+                omega -= c.avoid_gain * float(np.sum(near**2 * np.sign(py))) / max(1.0, float(np.count_nonzero(near)))
         return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))
 
 

@@ -36,12 +36,16 @@ TEXTURE_PIXELS = 64
 
 @dataclass(frozen=True)
 class DoorBody:
-    """A door leaf: mocap index, hinge point, closed yaw, width; it swings 90 deg when open."""
+    """A sliding door leaf: mocap index, closed centre, unit slide direction along its wall, width.
+
+    Opening slides the leaf by its width into the longer neighbouring wall piece (the
+    leaf is thinner than the wall), so an open door never blocks a corridor or a route.
+    """
 
     name: str
     mocap: int
-    hinge: tuple[float, float]
-    yaw: float
+    closed: tuple[float, float]
+    slide: tuple[float, float]
     width: float
     height: float
 
@@ -176,12 +180,15 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
     for d in plan.doors:
         wall = plan.wall(d.wall)
         ux, uy = wall.direction
-        hinge = (d.center[0] - ux * d.width / 2, d.center[1] - uy * d.width / 2)
-        body = spec.worldbody.add_body(name=f"door:{d.id}", mocap=True, pos=[hinge[0], hinge[1], 0], quat=yaw_quat(wall.yaw))
-        body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=[d.width / 2, 0, d.height / 2],
-                      size=[d.width / 2 - 0.01, DOOR_THICKNESS / 2, d.height / 2], material=materials.get(None, "door"),
-                      group=DYNAMIC_GROUP, contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
-        tags.append(("door", (d.id, hinge, wall.yaw, d.width, d.height)))
+        room_after = wall.length - (d.position + d.width / 2)
+        sign = 1.0 if room_after >= d.position - d.width / 2 else -1.0
+        body = spec.worldbody.add_body(name=f"door:{d.id}", mocap=True, pos=[d.center[0], d.center[1], 0],
+                                       quat=yaw_quat(wall.yaw))
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, d.height / 2],
+                      size=[d.width / 2 - 0.01, min(DOOR_THICKNESS, wall.thickness * 0.6) / 2, d.height / 2 - 0.005],
+                      material=materials.get(None, "door"), group=DYNAMIC_GROUP,
+                      contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
+        tags.append(("door", (d.id, tuple(d.center), (sign * ux, sign * uy), d.width, d.height)))
     for p in plan.people:
         x, y = p.position_at(0.0)
         body = spec.worldbody.add_body(name=f"person:{p.id}", mocap=True, pos=[float(x), float(y), 0])
@@ -217,8 +224,8 @@ def compile_world(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, 
     index = WorldIndex()
     for kind, info in tags:
         if kind == "door":
-            name, hinge, yaw, width, height = info
-            index.doors.append(DoorBody(name, int(model.body_mocapid[model.body(f"door:{name}").id]), hinge, yaw, width, height))
+            name, closed, slide, width, height = info
+            index.doors.append(DoorBody(name, int(model.body_mocapid[model.body(f"door:{name}").id]), closed, slide, width, height))
         elif kind == "person":
             name, height = info
             index.people.append(PersonBody(name, int(model.body_mocapid[model.body(f"person:{name}").id]), height))
