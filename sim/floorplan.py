@@ -63,6 +63,7 @@ class ValidationConfig:
     waypoint_clearance: float = 0.45  # route waypoints at least this far from walls/furniture
     place_clearance: float = 0.30  # places (delivery spots, charger) at least this far
     min_door_width: float = 0.9
+    movable_margin: float = 0.15  # movable furniture keeps robot_radius + this from routes (it may be displaced)
     resolution: float = 0.05  # occupancy grid cell, metres
     check_reachability: bool = True
 

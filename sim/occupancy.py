@@ -395,6 +395,16 @@ def _what_is_at(plan: FloorPlan, x: float, y: float) -> str:
     return ""
 
 
+def _route_samples(route: Any, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points along every segment of a route at most ``step`` apart, and their segment index."""
+    seg = route.segments
+    lens = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    counts = np.maximum(2, np.ceil(lens / step).astype(int) + 1)
+    seg_id = np.repeat(np.arange(len(seg)), counts)
+    t = np.concatenate([np.linspace(0.0, 1.0, n) for n in counts])[:, None]
+    return seg[seg_id, 0] * (1 - t) + seg[seg_id, 1] * t, seg_id
+
+
 def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> OccupancyGrid:
     """Raise FloorPlanError unless every place and route waypoint is clear and reachable
     and every route segment is drivable by the robot; returns the grid it checked with.
@@ -436,16 +446,28 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
         if c != main:
             raise FloorPlanError("unreachable: not connected to the rest of the plan's places and routes",
                                  file=file, field=fld, value=[x, y])
+    # movable furniture may be displaced between episodes: keep it clear of every route
+    movable = [(k, f) for k, f in enumerate(plan.furniture) if f.movable]
+    if movable and plan.routes:
+        mr = np.array([(f.x, f.y, f.theta, f.size[0] / 2, f.size[1] / 2) for _, f in movable], float)
+        need = cfg.robot_radius + cfg.movable_margin
+        for i, r in enumerate(plan.routes):
+            samples = _route_samples(r, grid.resolution)[0]
+            near = np.full(len(movable), np.inf)
+            for k in range(0, len(samples), 4096):
+                near = np.minimum(near, _rect_distances(samples[k:k + 4096, 0], samples[k:k + 4096, 1], mr).min(axis=0))
+            bad = np.flatnonzero(near < need - 1e-9)
+            if bad.size:
+                k, f = movable[int(bad[0])]
+                raise FloorPlanError(f"movable furniture is {near[bad[0]]:.2f} m from route {r.name!r}; it may be "
+                                     f"displaced, so keep >= {need:.2f} m (or make it not movable)", file=file,
+                                     field=f"furniture[{k}].pose", value=[f.x, f.y, f.theta])
+
     # segments: dense samples; the grid clears most of them, the rest get the exact test
     step = grid.resolution / 4
     margin = 2 * grid.resolution  # grid clearance error bound (half a cell + point offset, doubled)
     for i, r in enumerate(plan.routes):
-        seg = r.segments
-        lens = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
-        counts = np.maximum(2, np.ceil(lens / step).astype(int) + 1)
-        seg_id = np.repeat(np.arange(len(seg)), counts)
-        t = np.concatenate([np.linspace(0.0, 1.0, n) for n in counts])[:, None]
-        pts = seg[seg_id, 0] * (1 - t) + seg[seg_id, 1] * t
+        pts, seg_id = _route_samples(r, step)
         bad = np.zeros(len(pts), bool)
         cand = np.flatnonzero(grid.clearance_at(pts[:, 0], pts[:, 1]) < cfg.robot_radius + margin)
         if cand.size:

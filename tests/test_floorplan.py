@@ -296,6 +296,16 @@ def test_error_route_segment_blocked(tmp_path):
     assert e.field == "routes[0].waypoints[1]" and "not drivable" in str(e) and "shelf" in str(e)
 
 
+def test_error_movable_furniture_near_a_route(tmp_path):
+    data = base_plan()
+    # a chair 0.35 m below the route's first leg (y = 3): clear for the robot, but it may be displaced
+    data["furniture"].append({"id": "c1", "type": "chair", "pose": [3.5, 2.4, 0.0], "movable": True})
+    e = load_bad(tmp_path, data)
+    assert e.field == "furniture[1].pose" and "movable" in str(e) and "'tour'" in str(e)
+    data["furniture"][1]["movable"] = False
+    load_floorplan(write(tmp_path, data))
+
+
 def test_error_decoration_and_object_placement(tmp_path):
     data = base_plan()
     data["walls"][1]["decorations"][0]["position"] = 9.9
