@@ -84,14 +84,18 @@ class ExperienceMapConfig:
     zone_theta_cells: float = 3.0        # theta_a: activation zone half-width in theta' (cells)
     correction: float = 0.5              # alpha of eq. 8 (per node, divided by its link count)
     relax_iterations: int = 20           # relaxation sweeps per update (all links at once)
-    relax_tolerance_m: float = 1e-4      # stop sweeping when every link error is below this
+    relax_tolerance_m: float = 1e-4      # stop sweeping when no experience moves more than this
+    solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
+    solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
     link_success_gain: float = 0.2       # confidence += gain * (1 - confidence) on a traversal
     link_failure_factor: float = 0.5     # confidence *= factor on a failed traversal
     link_min_confidence: float = 0.1     # links below this are removed from the map
     time_average: float = 0.3            # weight of a new traversal time in the link's running mean
 
     def __post_init__(self) -> None:
-        for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m"):
+        _check(isinstance(self.solve_on_closure, bool), "solve_on_closure", self.solve_on_closure,
+               "must be true or false")
+        for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m", "solve_min_error_m"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v, "must be > 0")
         for name in ("correction", "link_success_gain", "link_failure_factor", "link_min_confidence",

@@ -108,6 +108,7 @@ class ExperienceMap:
         self.version = 0                     # bumps when experiences or links change
         self._converged_version = -1         # the version at which relaxation last converged
         self.last_relax_iterations = 0
+        self.solves = 0                      # sparse least-squares solves done on loop closures
 
     # ------------------------------------------------------------------ views of the state
     @property
@@ -240,8 +241,10 @@ class ExperienceMap:
                 if k >= 0:
                     self._traversed(k, self.rel_time)
                 else:
-                    self._add_link(self.current, match, time, behaviour)
+                    k = self._add_link(self.current, match, time, behaviour)
                     self.loop_closures.append(LoopClosure(float(time), self.current, match))
+                    if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
+                        self.solve()
             self._move_to(match)
         self._relax_if_needed()
         return self.current
@@ -295,6 +298,41 @@ class ExperienceMap:
         eth = wrap_angle(pose[b, 2] - (tha + self._link["facing"][act]))
         return ex, ey, eth, a, b
 
+    def _link_error(self, k: int) -> float:
+        pose = self._exp["pose"]
+        a, b = self._link["src"][k], self._link["dst"][k]
+        ang = pose[a, 2] + self._link["heading"][k]
+        d = self._link["d"][k]
+        return float(math.hypot(pose[b, 0] - pose[a, 0] - d * math.cos(ang), pose[b, 1] - pose[a, 1] - d * math.sin(ang)))
+
+    def solve(self, heading_iterations: int = 3) -> None:
+        """Jump to the fixed point of eq. 8 by sparse least squares, instead of waiting for the
+        sweeps to diffuse a loop-closure correction around a long loop (which takes of the order
+        of (loop length)^2 sweeps). Headings first (Gauss-Newton on wrapped residuals), then
+        positions for those headings; a tiny pull to the current poses fixes the free gauge."""
+        from scipy.sparse import coo_matrix, identity
+        from scipy.sparse.linalg import splu
+
+        act = self._link["active"]
+        a, b = self._link["src"][act], self._link["dst"][act]
+        n, m = self._exp.n, a.size
+        if m == 0:
+            return
+        rows = np.r_[np.arange(m), np.arange(m)]
+        inc = coo_matrix((np.r_[-np.ones(m), np.ones(m)], (rows, np.r_[a, b])), shape=(m, n)).tocsr()
+        normal = (inc.T @ inc + 1e-6 * identity(n)).tocsc()
+        lu = splu(normal)
+        pose = self._exp["pose"]
+        facing = self._link["facing"][act]
+        for _ in range(heading_iterations):
+            r = wrap_angle(pose[b, 2] - pose[a, 2] - facing)
+            pose[:, 2] = wrap_angle(pose[:, 2] + lu.solve(-(inc.T @ r)))
+        ang = pose[a, 2] + self._link["heading"][act]
+        d = self._link["d"][act]
+        rhs = np.column_stack([inc.T @ (d * np.cos(ang)), inc.T @ (d * np.sin(ang))]) + 1e-6 * pose[:, :2]
+        pose[:, :2] = lu.solve(rhs)
+        self.solves += 1
+
     def _relax_if_needed(self) -> None:
         """Per-frame relaxation; a converged map is not swept again until it changes."""
         if self._converged_version != self.version:
@@ -342,6 +380,7 @@ class ExperienceMap:
         d["rel_time"] = np.array(self.rel_time)
         d["version"] = np.array(self.version)
         d["converged_version"] = np.array(self._converged_version)
+        d["solves"] = np.array(self.solves)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
         return d
@@ -359,6 +398,7 @@ class ExperienceMap:
         self.rel_time = float(d["rel_time"])
         self.version = int(d["version"])
         self._converged_version = int(d["converged_version"])
+        self.solves = int(d["solves"])
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
         if self.current >= self._exp.n or self.rel.shape != (3,):
             raise ValueError("experience map state is inconsistent")

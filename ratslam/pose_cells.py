@@ -278,7 +278,9 @@ class PoseCellNetwork:
         injected = 0.0
         recent_cut = self._decay.size - c.recent_templates_no_inject
         if known and template_id < recent_cut and activation > 0.0:
-            self._decay[template_id] += c.view_decay_step
+            # past the cutoff a template injects nothing; capping there keeps its recovery bounded
+            self._decay[template_id] = min(self._decay[template_id] + c.view_decay_step,
+                                           math.log(_DECAY_CUTOFF) / _DECAY_GAIN + c.view_decay_step)
             gain = (_DECAY_CUTOFF - math.exp(_DECAY_GAIN * self._decay[template_id])) / _DECAY_CUTOFF
             strength = self._assoc_strength[template_id]
             if gain > 0.0 and strength.max() > 0.0:

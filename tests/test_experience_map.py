@@ -88,7 +88,7 @@ def _square_loop(em: ExperienceMap, side_steps: int, noise_rad: float = 0.0):
 
 
 def test_relaxation_drives_a_consistent_loops_error_to_near_zero():
-    cfg = ExperienceMapConfig(relax_iterations=0, relax_tolerance_m=1e-9)
+    cfg = ExperienceMapConfig(relax_iterations=0, relax_tolerance_m=1e-9, solve_on_closure=False)
     em = ExperienceMap(cfg, (200, 100, 36))
     assert _square_loop(em, 5) == 0
     assert len(em.loop_closures) == 1
@@ -107,7 +107,7 @@ def test_relaxation_drives_a_consistent_loops_error_to_near_zero():
 
 
 def test_relaxation_spreads_the_odometric_error_of_a_loop():
-    cfg = ExperienceMapConfig(relax_iterations=0)
+    cfg = ExperienceMapConfig(relax_iterations=0, solve_on_closure=False)
     em = ExperienceMap(cfg, (200, 100, 36))
     _square_loop(em, 5, noise_rad=0.1)             # heading error at each corner
     closing_before = em.link_errors()[0].max()
@@ -146,3 +146,22 @@ def test_state_round_trip_is_exact():
         assert a.update((3.0, 3.0, 3.0), 1, 99.0) == b.update((3.0, 3.0, 3.0), 1, 99.0)
     assert np.array_equal(em.poses, other.poses)
     assert em.loop_closures == other.loop_closures
+
+
+def test_closure_solve_reaches_the_fixed_point_of_the_sweeps():
+    swept = ExperienceMap(ExperienceMapConfig(relax_iterations=0, solve_on_closure=False, relax_tolerance_m=1e-9),
+                          (200, 100, 36))
+    solved = ExperienceMap(ExperienceMapConfig(relax_iterations=0, solve_min_error_m=0.01), (200, 100, 36))
+    _square_loop(swept, 6, noise_rad=0.08)
+    _square_loop(solved, 6, noise_rad=0.08)
+    assert solved.solves == 1
+    swept.relax(20000)
+    # the same map up to the free gauge: compare link errors and shape
+    assert np.allclose(np.sort(swept.link_errors()[0]), np.sort(solved.link_errors()[0]), atol=2e-3)
+    d_swept = np.hypot(*(swept.poses[:, None, :2] - swept.poses[None, :, :2]).T)
+    d_solved = np.hypot(*(solved.poses[:, None, :2] - solved.poses[None, :, :2]).T)
+    assert np.max(np.abs(d_swept - d_solved)) < 5e-3
+    # and it is a fixed point of eq. 8: further sweeps hardly move it
+    before = solved.poses.copy()
+    solved.relax(50)
+    assert np.max(np.abs(solved.poses[:, :2] - before[:, :2])) < 5e-3
