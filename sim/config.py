@@ -116,7 +116,7 @@ class PTZConfig:
     pan_rate_deg: float = 90.0  # deg/s
     tilt_rate_deg: float = 70.0
     zoom_time_s: float = 2.0  # 1x to 16x
-    height_m: float = 0.5
+    height_m: float = 1.0  # on a mast: it must see onto tables
     forward_m: float = 0.1
 
 

@@ -206,8 +206,15 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
             x, y, z, yaw = _object_pose(plan, furniture, obj)
             spec.add_mesh(name=f"mesh:{obj.name}", file=str(mesh_file))
             body = spec.worldbody.add_body(name=f"object:{obj.name}", mocap=True, pos=[x, y, z], quat=yaw_quat(yaw))
-            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"mesh:{obj.name}", rgba=_object_rgba(obj.name),
-                          group=DYNAMIC_GROUP, contype=0, conaffinity=0)
+            label = assets.path("objects", f"{obj.name}.png")
+            look: dict[str, Any] = {"rgba": _object_rgba(obj.name)}
+            if Path(label).is_file():  # the printed label, from sim.object_assets
+                spec.add_texture(name=f"tex:object:{obj.name}", type=mujoco.mjtTexture.mjTEXTURE_2D, file=str(label))
+                mat = spec.add_material(name=f"object:{obj.name}", specular=0.1, shininess=0.2)
+                mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex:object:{obj.name}"
+                look = {"material": f"object:{obj.name}"}
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"mesh:{obj.name}", group=DYNAMIC_GROUP,
+                          contype=0, conaffinity=0, **look)
             tags.append(("object", (obj.name, (x, y, z, yaw))))
 
     pose = start_pose(plan, config.start_place) if pose is None else pose
