@@ -28,9 +28,18 @@ def door_room(schedule=(1.0,), open_=False):
 PLANS = sorted(builtin_floorplans())
 
 
-@pytest.mark.parametrize("name", PLANS + ["<door_room>"])
+def _plan(name):
+    if name == "<door_room>":
+        return door_room()
+    if name.startswith("<generated"):
+        floorgen = pytest.importorskip("sim.floorgen")
+        return floorgen.generate_floorplan(int(name.strip("<>").split(":")[1]))
+    return load_floorplan(name)
+
+
+@pytest.mark.parametrize("name", PLANS + ["<door_room>", "<generated:3>"])
 def test_floor_compiles_and_simulates_one_second_without_warnings(name):
-    plan = door_room() if name == "<door_room>" else load_floorplan(name)
+    plan = _plan(name)
     cfg = SimConfig(sensors=sensors_from_names(["forward", "panorama", "laser"]))
     sim = Simulator(plan, cfg, seed=0)
     frame = sim.reset()
