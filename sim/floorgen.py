@@ -20,7 +20,7 @@ import numpy as np
 from sim.floorplan import FORMAT, FloorPlan, ValidationConfig, parse_floorplan, validate_floorplan
 
 ROOM_KIND_WEIGHTS = {"office": 3, "open_plan": 3, "cubicles": 2, "lab": 2, "room": 1, "kitchen": 1}
-OBJECT_NAMES = ("cup", "book", "rice", "soda_can", "zip_disks", "stapler", "mug", "box")
+OBJECT_NAMES = ("cup", "book", "rice", "soda_can", "zip_disks", "mug", "tin", "cereal_box")  # meshes in assets/objects
 
 
 @dataclass(frozen=True)

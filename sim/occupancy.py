@@ -446,6 +446,23 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
         if c != main:
             raise FloorPlanError("unreachable: not connected to the rest of the plan's places and routes",
                                  file=file, field=fld, value=[x, y])
+    # people walk their paths without passing through walls or furniture
+    for i, person in enumerate(plan.people):
+        class _Path:  # the route-sampling helper wants .segments
+            segments = np.stack([np.asarray(person.path[:-1] if not person.loop else person.path, float),
+                                 np.asarray(person.path[1:] if not person.loop else person.path[1:] + person.path[:1],
+                                            float)], axis=1)
+        pts, seg_id = _route_samples(_Path, grid.resolution / 2)
+        d = obstacle_distance(plan, pts[:, 0], pts[:, 1])
+        bad = (d < person.radius) | (plan.room_index_at(pts[:, 0], pts[:, 1]) < 0)
+        if bad.any():
+            k = int(np.argmax(bad))
+            j = int(seg_id[k])
+            name, dist = nearest_obstacle(plan, float(pts[k, 0]), float(pts[k, 1]))
+            what = _what_is_at(plan, *pts[k]) or f"{dist:.2f} m from {name}, less than the person's radius"
+            raise FloorPlanError(f"person's path runs into an obstacle at ({pts[k, 0]:.2f}, {pts[k, 1]:.2f}): {what}",
+                                 file=file, field=f"people[{i}].path[{j}]", value=list(person.path[j]))
+
     # movable furniture may be displaced between episodes: keep it clear of every route
     movable = [(k, f) for k, f in enumerate(plan.furniture) if f.movable]
     if movable and plan.routes:

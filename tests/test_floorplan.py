@@ -296,6 +296,15 @@ def test_error_route_segment_blocked(tmp_path):
     assert e.field == "routes[0].waypoints[1]" and "not drivable" in str(e) and "shelf" in str(e)
 
 
+def test_error_person_walks_through_a_wall(tmp_path):
+    data = base_plan()
+    data["people"][0]["path"] = [[1.0, 5.0], [8.0, 5.0]]  # crosses the middle wall away from the door
+    e = load_bad(tmp_path, data)
+    assert e.field == "people[0].path[0]" and "wall 'mid'" in str(e)
+    data["people"][0]["path"] = [[1.0, 3.0], [8.0, 3.0]]  # through the door
+    load_floorplan(write(tmp_path, data))
+
+
 def test_error_movable_furniture_near_a_route(tmp_path):
     data = base_plan()
     # a chair 0.35 m below the route's first leg (y = 3): clear for the robot, but it may be displaced
