@@ -43,10 +43,10 @@ class EpisodeContext:
 def floorplan_for(scenario: Scenario, seed: int):
     """The episode's floor plan: the built-in one named by ``world`` or one generated from the seed."""
     if scenario.generated_world:
-        from sim.floorgen import generate_floorplan
+        from sim.config import from_dict
+        from sim.floorgen import FloorGenConfig, generate_floorplan
 
-        params = scenario.world.get("params", {})
-        return generate_floorplan(seed, **params) if params else generate_floorplan(seed)
+        return generate_floorplan(seed, from_dict(FloorGenConfig, scenario.world.get("params") or {}, "world.params"))
     from sim.floorplan import load_floorplan
 
     return load_floorplan(scenario.world)

@@ -197,3 +197,14 @@ def test_a_killed_run_restarted_with_the_same_dir_gives_the_same_results(tmp_pat
     straight = run_scenario(scenario, tmp_path / "straight", seeds=[0, 1, 2], progress=False, report=False)
     resumed_results = json.loads((killed_dir / "results.json").read_text())
     assert deterministic(resumed_results) == deterministic(straight.results)
+
+
+def test_generated_worlds_differ_per_seed_and_are_driven(tmp_path):
+    spec = drive_scenario(tmp_path, world={"generated": True}, duration_s=4)
+    scenario = registry.load(str(spec))
+    assert scenario.generated_world
+    outcome = run_scenario(scenario, tmp_path / "gen", seeds=[0, 1], progress=False, report=False)
+    plans = [json.loads((episode_dir(tmp_path / "gen", s) / "floorplan.json").read_text()) for s in (0, 1)]
+    assert plans[0]["walls"] != plans[1]["walls"]
+    for episode in outcome.results["episodes"]:
+        assert episode["metrics"]["distance_m"] > 0.5 and episode["metrics"]["collisions"] == 0
