@@ -109,9 +109,28 @@ class Room:
         cy = ((y + np.roll(y, -1)) * cross).sum() / (6 * a)
         return float(cx), float(cy)
 
+    @cached_property
+    def is_rectangle(self) -> bool:
+        """True for an axis-aligned rectangle (the common case, tested by bounds alone)."""
+        v = self.vertices
+        if len(v) != 4:
+            return False
+        xs, ys = np.unique(v[:, 0]), np.unique(v[:, 1])
+        return len(xs) == 2 and len(ys) == 2 and all(
+            abs(v[i, 0] - v[(i + 1) % 4, 0]) < 1e-12 or abs(v[i, 1] - v[(i + 1) % 4, 1]) < 1e-12 for i in range(4))
+
     def contains(self, xs: Any, ys: Any) -> np.ndarray:
         """Boolean mask: which points lie inside (or on the edge of) the polygon."""
-        return _points_in_polygon(np.asarray(xs, float), np.asarray(ys, float), self.vertices)
+        xs, ys = np.broadcast_arrays(np.asarray(xs, float), np.asarray(ys, float))
+        v = self.vertices
+        eps = 1e-9
+        box = ((xs >= v[:, 0].min() - eps) & (xs <= v[:, 0].max() + eps)
+               & (ys >= v[:, 1].min() - eps) & (ys <= v[:, 1].max() + eps))
+        if self.is_rectangle or not box.any():
+            return box
+        out = np.zeros(xs.shape, bool)
+        out[box] = _points_in_polygon(xs[box], ys[box], v)
+        return out
 
 
 @dataclass(frozen=True)

@@ -587,3 +587,22 @@ def test_room_sequence_of_the_tour():
     d = densify(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.3)
     assert np.allclose(d[0], [0, 0]) and np.allclose(d[-1], [1, 1])
     assert np.linalg.norm(np.diff(d, axis=0), axis=1).max() <= 0.3 + 1e-12
+
+
+def test_room_contains_rectangles_and_l_shapes():
+    from sim.floorplan import Room
+
+    rect = Room("r", "room", ((0.0, 0.0), (4.0, 0.0), (4.0, 2.0), (0.0, 2.0)))
+    ell = Room("l", "room", ((0.0, 0.0), (4.0, 0.0), (4.0, 2.0), (2.0, 2.0), (2.0, 4.0), (0.0, 4.0)))
+    assert rect.is_rectangle and not ell.is_rectangle
+    xs = np.array([1.0, 3.0, 3.0, 4.0, 2.0, -0.1])
+    ys = np.array([3.0, 1.0, 3.0, 1.0, 3.0, 1.0])
+    assert ell.contains(xs, ys).tolist() == [True, True, False, True, True, False]  # edges count as inside
+    assert rect.contains(xs, ys).tolist() == [False, True, False, True, False, False]
+    assert ell.area == pytest.approx(12.0)
+    assert ell.centroid == pytest.approx((1.6667, 1.6667), abs=1e-3)
+    rng = np.random.default_rng(0)
+    px, py = rng.uniform(-1, 5, 20000), rng.uniform(-1, 5, 20000)
+    inside = ell.contains(px, py)
+    expect = ((px >= 0) & (px <= 4) & (py >= 0) & (py <= 2)) | ((px >= 0) & (px <= 2) & (py >= 0) & (py <= 4))
+    assert np.array_equal(inside, expect)
