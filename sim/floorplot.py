@@ -29,6 +29,7 @@ DOOR_OPEN = (60, 170, 60)
 DOOR_CLOSED = (200, 50, 40)
 PLACE = {"delivery": (30, 90, 200), "charger": (230, 150, 0), "other": (120, 120, 120)}
 ROUTE = (200, 30, 160)
+PERSON = (40, 40, 200)
 
 
 @dataclass(frozen=True)
@@ -69,11 +70,12 @@ def _wall_polys(plan: FloorPlan, which: str, t: float) -> list[np.ndarray]:
 
 def render_topdown(plan: FloorPlan, px_per_m: float = 20.0, *, t: float = 0.0, margin: float = 0.5,
                    routes: Iterable[str] = (), show_places: bool = True,
-                   show_furniture: bool = True) -> tuple[np.ndarray, WorldToPixel]:
+                   show_furniture: bool = True, show_people: bool = True) -> tuple[np.ndarray, WorldToPixel]:
     """A (H, W, 3) uint8 top-down picture of the plan at time ``t`` and its WorldToPixel.
 
     Rooms are filled by kind, walls black, furniture brown, door openings green when open
-    and red when closed at ``t``, places as dots, the named ``routes`` as polylines.
+    and red when closed at ``t``, places as dots, people where they are at ``t``, the
+    named ``routes`` as polylines.
     """
     xmin, ymin, xmax, ymax = plan.bounds
     x0, y_top = xmin - margin, ymax + margin
@@ -103,6 +105,11 @@ def render_topdown(plan: FloorPlan, px_per_m: float = 20.0, *, t: float = 0.0, m
         for p in plan.places:
             c = tf.points(np.array([[p.x, p.y]]))[0]
             cv2.circle(img, (int(c[0]), int(c[1])), rad, PLACE[p.kind], -1, cv2.LINE_8)
+    if show_people:
+        for person in plan.people:
+            c = tf.points(person.position_at(t)[None])[0]
+            cv2.circle(img, (int(c[0]), int(c[1])), max(2, int(round(person.radius * px_per_m))), PERSON, -1,
+                       cv2.LINE_8)
     return img, tf
 
 
@@ -174,6 +181,11 @@ def plot_floorplan(plan: FloorPlan, ax: Any = None, *, t: float = 0.0, routes: I
         d = 0.6 * d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
         ax.quiver(mid[:, 0] - d[:, 0] / 2, mid[:, 1] - d[:, 1] / 2, d[:, 0], d[:, 1], color=color, angles="xy",
                   scale_units="xy", scale=1.0, width=0.003, zorder=3)
+    for person in plan.people:
+        path = np.asarray(person.path + ((person.path[0],) if person.loop else ()), float)
+        ax.plot(path[:, 0], path[:, 1], ":", color=rgb(PERSON), lw=1.0, zorder=3)
+        px, py = person.position_at(t)
+        ax.plot(px, py, "o", color=rgb(PERSON), ms=6, zorder=4)
     if show_places:
         for p in plan.places:
             ax.plot(p.x, p.y, "*" if p.kind == "charger" else "o", color=rgb(PLACE[p.kind]), ms=7, zorder=4)

@@ -487,6 +487,15 @@ def test_render_topdown_pixels_and_transform():
     assert (img != before).any()
     again, _ = render_topdown(plan, 10.0, routes=["tour"], show_places=False)
     assert np.array_equal(before, again)
+    # people are drawn where they are at time t
+    from sim.floorplot import PERSON
+
+    big = load_floorplan("office_large")
+    person = big.people[0]
+    for t in (0.0, 60.0):
+        img, tf = render_topdown(big, 10.0, t=t)
+        u, v = tf(*person.position_at(t))
+        assert tuple(int(c) for c in img[int(v), int(u)]) == PERSON
 
 
 def test_plot_floorplan_draws_everything():
@@ -502,7 +511,7 @@ def test_plot_floorplan_draws_everything():
     plot_floorplan(plan, ax, routes=True)
     texts = {t.get_text() for t in ax.texts}
     assert set(plan.room_names) <= texts and {p.name for p in plan.places} <= texts
-    assert len(ax.collections) >= 4 and len(ax.lines) >= 1 + len(plan.places)
+    assert len(ax.collections) >= 4 and len(ax.lines) >= 1 + len(plan.places) + 2 * len(plan.people)
     plt.close(fig)
 
 
