@@ -210,6 +210,7 @@ def plot_sim_drive(records: list[dict[str, Any]], scenario: Scenario, plot_dir: 
 
 SLAM_MAPPING_PARAMS: dict[str, Any] = {
     "follower": {},  # overrides of sim.follower.FollowerConfig
+    "video": False,  # also keep an mp4 of the camera streams (camera_<name>.mp4)
 }
 
 
@@ -237,6 +238,8 @@ def slam_mapping(ctx: EpisodeContext) -> dict[str, float]:
     log_dir = record(plan, ctx.work_dir, scenario.duration_s, ctx.seed, config, name="log",
                      progress=lambda done, total: ctx.report(done, 2 * total), follower=follower_config(ctx.params))
     ctx.report(frames, 2 * frames)
+    if ctx.params["video"]:
+        write_camera_videos(Path(log_dir), ctx.out_dir, ctx.work_dir, 1.0 / config.frame_dt)
     metrics = dict(run_slam_on_log(log_dir, ctx.out_dir, scenario.preset, scenario.config_overrides or {}))
     ctx.report(2 * frames, 2 * frames)
     truth_text = (Path(log_dir) / "groundtruth.tum").read_text()
@@ -245,6 +248,33 @@ def slam_mapping(ctx: EpisodeContext) -> dict[str, float]:
     if "revisits" not in metrics:  # the stack scores revisits only on floors it can look up by name
         metrics.update(revisit_recognition(ctx.out_dir, np.asarray(route.waypoints, float)))
     return metrics
+
+
+def write_camera_videos(log_dir: Path, out_dir: Path, work_dir: Path, fps: float, scale: int = 4) -> list[Path]:
+    """One mp4 per camera of a log (frames enlarged ``scale`` times, nearest neighbour)."""
+    import os
+
+    import cv2
+
+    from sim.logs import LogReader
+
+    reader = LogReader(log_dir, verify=False)
+    written = []
+    for camera in sorted(reader.cameras):
+        images = reader.images(camera)
+        height, width = images.shape[1] * scale, images.shape[2] * scale
+        tmp = work_dir / f"camera_{camera}.mp4"
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height), True)
+        try:
+            for image in images:
+                big = cv2.resize(np.asarray(image), (width, height), interpolation=cv2.INTER_NEAREST)
+                writer.write(cv2.cvtColor(big, cv2.COLOR_GRAY2BGR) if big.ndim == 2 else cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
+        finally:
+            writer.release()
+        target = out_dir / tmp.name
+        os.replace(tmp, target)
+        written.append(target)
+    return written
 
 
 def revisit_recognition(episode_dir: Path, places: np.ndarray) -> dict[str, int]:

@@ -237,4 +237,8 @@ def render_markdown(results: dict[str, Any], scenario: Scenario, plots: list[Pat
     if plots:
         lines += ["## Plots", ""]
         lines += [f"![{p.stem}]({p.as_posix()})" for p in plots] + [""]
+    videos = [(e["seed"], f) for e in results["episodes"] for f in e["files"] if f.endswith(".mp4")]
+    if videos:
+        lines += ["## Camera videos", ""]
+        lines += [f"- seed {seed}: [{name}](episodes/seed-{seed:04d}/{name})" for seed, name in videos] + [""]
     return "\n".join(lines)
