@@ -214,6 +214,24 @@ class _GrowingStore:
         return self.buffer[tuple(index)]
 
 
+#: Products are computed in blocks of templates that stay in cache and are small enough for
+#: OpenBLAS to run them on the calling thread: its worker threads, on a machine whose cores
+#: are all busy (simulator, other workers), made the single large product 5-8x slower.
+_BLOCK_MACS = 200_000
+_GEMV_ELEMENTS = 8192  # per-frequency matrix-vector products of the fft matcher
+
+
+def _blocked_cross(regions: np.ndarray, variants: np.ndarray) -> np.ndarray:
+    """``regions @ variants.T`` computed in row blocks (float32, same result every call)."""
+    n = regions.shape[0]
+    block = max(16, _BLOCK_MACS // max(1, variants.size))
+    out = np.empty((n, variants.shape[0]), dtype=np.float32)
+    vt = variants.T
+    for start in range(0, n, block):
+        np.matmul(regions[start:start + block], vt, out=out[start:start + block])
+    return out
+
+
 class _ShiftSADEngine:
     """Mean absolute difference over horizontal shifts against all templates at once.
 
@@ -260,7 +278,7 @@ class _ShiftSADEngine:
         n = regions.shape[0]
         k = self.config.prefilter_candidates
         if 0 < k < n:
-            cross = regions @ variants.T  # (N, D) on BLAS
+            cross = _blocked_cross(regions, variants)  # (N, D)
             dist2 = self.norms.view()[:, None] - 2.0 * cross  # + |v|^2, constant per shift
             dist2 += (variants.astype(np.float64) ** 2).sum(axis=1)[None, :]
             candidates = np.sort(np.argpartition(dist2.min(axis=1), k - 1)[:k])
@@ -282,8 +300,9 @@ class _ShiftSADEngine:
         out = np.empty((candidates.size, variants.shape[0]), dtype=np.float64)
         for start in range(0, candidates.size, per):
             chunk = regions[candidates[start:start + per]]
-            diff = np.abs(chunk[:, None, :] - variants[None, :, :])
-            out[start:start + per] = diff.sum(axis=2, dtype=np.float64)
+            diff = chunk[:, None, :] - variants[None, :, :]
+            np.abs(diff, out=diff)  # in place: one temporary instead of two
+            out[start:start + per] = diff.sum(axis=2)  # float32 pairwise sums
         out /= self.region_size
         return out
 
@@ -333,13 +352,17 @@ class _FFTEngine:
 
     def match(self, view: np.ndarray) -> "_EngineResult":
         """The best template, its sub-pixel shift and match quality m, and every template's m."""
-        spectrum = self._spectrum(view).astype(np.complex64)  # (K, rows)
+        spectrum = self._spectrum(view).astype(np.complex64)[:, :, None]  # (K, rows, 1)
         stored = self.spectra.view()  # (K, N, rows)
-        products = np.matmul(stored, spectrum[:, :, None])[:, :, 0]  # (K, N)
-        correlation = np.fft.irfft(products, n=self.width, axis=0)  # (W, N)
-        peaks = correlation.max(axis=0)
+        n = stored.shape[1]
+        peaks = np.empty(n)
+        block = max(64, _GEMV_ELEMENTS // stored.shape[2])
+        for start in range(0, n, block):
+            products = np.matmul(stored[:, start:start + block], spectrum)[:, :, 0]  # (K, b)
+            peaks[start:start + block] = np.fft.irfft(products, n=self.width, axis=0).max(axis=0)
         best = int(np.argmax(peaks))
-        curve = correlation[:, best]
+        products = np.matmul(stored[:, best:best + 1], spectrum)[:, :, 0]
+        curve = np.fft.irfft(products, n=self.width, axis=0)[:, 0]
         j = int(np.argmax(curve))
         shift = float(j if j <= self.width // 2 else j - self.width)
         if self.config.subpixel:

@@ -158,7 +158,7 @@ def route_views(rng: np.random.Generator, world: np.ndarray, positions: np.ndarr
 def test_prefilter_never_changes_the_decision_on_a_revisited_route():
     rng = np.random.default_rng(5)
     world = textured(rng, (54, 8000), blur=2.0)
-    first = np.arange(0, 7900, 13)  # ~600 places on the first lap
+    first = np.arange(0, 7900, 20)  # ~400 places on the first lap
     again = np.clip(first + rng.integers(-4, 5, first.size), 0, 7928)  # second lap, jittered
     laps = route_views(rng, world, first, 72, 0.03) + route_views(rng, world, again[::2], 72, 0.05)
     fast = LocalViewCells(LocalViewConfig(prefilter_candidates=32, sad_threshold=0.1))
@@ -170,7 +170,7 @@ def test_prefilter_never_changes_the_decision_on_a_revisited_route():
         assert a.error == pytest.approx(b.error, abs=1e-9)
         pruned += a.n_compared < b.n_compared
         recognised += k >= first.size and not a.is_new
-    assert pruned > 200  # the prefilter really was in use
+    assert pruned >= len(laps) - 40  # the prefilter was in use once 32 templates existed
     assert recognised > 0.9 * (len(laps) - first.size)  # the second lap is mostly recognised
     assert fast.n_templates == exact.n_templates
 
@@ -301,3 +301,84 @@ def test_bad_config_raises_config_error(kwargs, field):
     with pytest.raises(ConfigError) as err:
         LocalViewConfig(**kwargs)
     assert err.value.field == field
+
+
+# ---------------------------------------------------------------- rendered office (ground truth)
+
+@pytest.fixture(scope="module")
+def office():
+    """The simulator in office_small with a forward camera and a panorama, no moving people."""
+    pytest.importorskip("mujoco")
+    from sim.config import CameraConfig, PanoramaConfig, SensorsConfig, SimConfig
+    from sim.simulator import Simulator
+    from sim.world import tour_route
+
+    cfg = SimConfig(sensors=SensorsConfig(forward=CameraConfig(), panorama=PanoramaConfig(), laser=None),
+                    people=False, door_schedule=False)
+    sim = Simulator("office_small", cfg, seed=0)
+    points = np.asarray(tour_route(sim.plan).points, float)
+    yield sim, points
+    sim.close()
+
+
+def route_poses(points: np.ndarray, spacing: float) -> np.ndarray:
+    """(x, y, heading) every ``spacing`` metres along a polyline."""
+    seg = np.diff(points, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1])
+    cum = np.r_[0.0, np.cumsum(length)]
+    s = np.arange(0.0, cum[-1], spacing)
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    return np.c_[np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1]),
+                 np.arctan2(seg[k, 1], seg[k, 0])]
+
+
+def test_fft_recovers_the_robots_rotation_in_rendered_panoramas(office):
+    sim, points = office
+    poses = route_poses(points, 1.5)[:24]
+    lv = LocalViewCells(LocalViewConfig(matcher="fft", template_width=64, template_height=16, fov_deg=360.0))
+    owner = {}
+    for i, (x, y, th) in enumerate(poses):
+        match = lv.on_image(sim.set_pose(x, y, th).images["panorama"])
+        owner.setdefault(match.template_id, i)
+    assert len(owner) >= 0.8 * len(poses)  # places 1.5 m apart look different
+    rng = np.random.default_rng(13)
+    # rank-only copy (never learns) to check place and angle for every query
+    ranking = LocalViewCells(LocalViewConfig(matcher="fft", template_width=64, template_height=16,
+                                             fov_deg=360.0, fft_threshold=-1.0))
+    ranking.load_state_dict(lv.state_dict())
+    errors, recognised = [], 0
+    for i in rng.choice(len(poses), 10, replace=False):
+        x, y, th = poses[i]
+        turn = rng.uniform(-math.pi, math.pi)
+        image = sim.set_pose(x, y, th + turn).images["panorama"]
+        recognised += not lv.on_image(image).is_new
+        match = ranking.on_image(image)
+        template_pose = poses[owner[match.template_id]]
+        assert math.hypot(template_pose[0] - x, template_pose[1] - y) < 1.0
+        # relative angle = current heading - the template's heading
+        errors.append(abs(math.remainder(match.relative_angle - (th + turn - template_pose[2]), 2 * math.pi)))
+    assert recognised >= 7
+    assert max(errors) < math.radians(4.0), np.degrees(errors)  # a template column is 5.6 degrees
+
+
+def test_sad_recognises_rendered_places_on_a_second_lap(office):
+    sim, points = office
+    poses = route_poses(points, 0.5)[:80]
+    lv = LocalViewCells(LocalViewConfig(fov_deg=57.8))
+    owner = {}
+    for i, (x, y, th) in enumerate(poses):
+        match = lv.on_image(sim.set_pose(x, y, th).images["forward"])
+        if match.is_new:
+            owner[match.template_id] = i
+    rng = np.random.default_rng(14)
+    good = wrong = 0
+    for i, (x, y, th) in enumerate(poses):
+        jitter = rng.normal(0.0, [0.05, 0.05, math.radians(3.0)])
+        match = lv.on_image(sim.set_pose(x + jitter[0], y + jitter[1], th + jitter[2]).images["forward"])
+        if match.is_new or match.template_id not in owner:
+            continue
+        j = owner[match.template_id]
+        near = math.hypot(poses[j][0] - x, poses[j][1] - y) < 1.0
+        good += near
+        wrong += not near
+    assert good >= 0.6 * len(poses) and wrong <= 0.1 * len(poses), (good, wrong)

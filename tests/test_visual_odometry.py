@@ -175,3 +175,31 @@ def test_bad_config_raises_config_error(kwargs, field):
     with pytest.raises(ConfigError) as err:
         VisualOdometryConfig(**kwargs)
     assert err.value.field == field
+
+
+def test_rotation_of_the_rendered_robot_turning_in_place():
+    """Ground truth from the simulator: known turns of the forward camera in office_small."""
+    pytest.importorskip("mujoco")
+    from sim.config import CameraConfig, SensorsConfig, SimConfig
+    from sim.simulator import Simulator
+    from sim.world import start_pose
+
+    cfg = SimConfig(sensors=SensorsConfig(forward=CameraConfig(), laser=None), people=False, door_schedule=False)
+    sim = Simulator("office_small", cfg, seed=0)
+    try:
+        x, y, th = start_pose(sim.plan)
+        hfov = 2 * math.degrees(math.atan(math.tan(math.radians(CameraConfig().fovy_deg / 2))
+                                          * CameraConfig().width / CameraConfig().height))
+        vo = VisualOdometry(VisualOdometryConfig(fov_deg=hfov))
+        turns = np.random.default_rng(15).uniform(-math.radians(8), math.radians(8), 30)
+        vo.on_image(sim.set_pose(x, y, th).images["forward"], 0.1)
+        estimated = []
+        for turn in turns:
+            th += turn
+            estimated.append(vo.on_image(sim.set_pose(x, y, th).images["forward"], 0.1)[1] * 0.1)
+        err = np.degrees(np.abs(np.array(estimated) - turns))
+        assert np.median(err) < 0.5 and err.max() < 2.0, err
+        assert abs(np.degrees(np.sum(estimated) - np.sum(turns))) < 3.0  # little heading drift
+        assert vo.on_image(sim.set_pose(x, y, th).images["forward"], 0.1) == (0.0, 0.0)
+    finally:
+        sim.close()
