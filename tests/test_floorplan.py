@@ -416,7 +416,7 @@ def test_office_small_is_like_the_ratchat_floor():
         second = _dense(p[r.revisit_from:])
         seen1 = set(plan.rooms_at(first[:, 0], first[:, 1]))
         seen2 = set(plan.rooms_at(second[:, 0], second[:, 1]))
-        assert rooms <= seen1 and rooms <= seen2, name
+        assert seen1 == rooms and seen2 == rooms, name  # each section stays in its half
         # every place of the first pass is visited again: each first-pass point lies within 0.3 m of the second pass
         d = np.linalg.norm(first[::10, None, :] - second[None, :, :], axis=2).min(axis=1)
         assert d.max() < 0.3, name
