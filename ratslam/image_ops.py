@@ -17,6 +17,7 @@ from ratslam.errors import ConfigError, InputError
 
 #: ITU-R BT.601 luma weights (what OpenCV's RGB2GRAY uses).
 _LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+_FLOAT_SLACK = 0.01  # float images may overshoot [0, 1] this much (filtering); then clipped
 _INT_SCALE = {np.dtype(np.uint8): 1.0 / 255.0, np.dtype(np.uint16): 1.0 / 65535.0}
 
 
@@ -24,8 +25,9 @@ def to_gray(image: np.ndarray, field: str = "image") -> np.ndarray:
     """Return ``image`` as a float32 (H, W) array in [0, 1].
 
     Accepts (H, W), (H, W, 1), (H, W, 3) RGB or (H, W, 4) RGBA arrays of dtype uint8,
-    uint16 or float (floats are taken to be in [0, 1] and clipped). Raises
-    :class:`InputError` for other shapes or dtypes and for NaN/inf values.
+    uint16 or float (floats must be intensities in [0, 1]; a slight overshoot is clipped).
+    Raises :class:`InputError` for other shapes or dtypes, NaN/inf values, or floats far
+    outside [0, 1] (such as 8-bit values stored as float).
     """
     if not isinstance(image, np.ndarray):
         raise InputError("must be a numpy array", field=f"{field}.type", value=type(image).__name__)
@@ -42,6 +44,10 @@ def to_gray(image: np.ndarray, field: str = "image") -> np.ndarray:
         scale = None
         if not np.isfinite(image).all():
             raise InputError("contains NaN or inf", field=field, value="non-finite")
+        low, high = float(image.min()), float(image.max())
+        if low < -_FLOAT_SLACK or high > 1.0 + _FLOAT_SLACK:
+            raise InputError("float images must hold intensities in [0, 1] (divide 8-bit data by 255)",
+                             field=f"{field}.range", value=(low, high))
         data = image
     else:
         raise InputError("dtype must be uint8, uint16 or float", field=f"{field}.dtype", value=str(dtype))

@@ -272,6 +272,7 @@ def test_bad_state_is_a_state_file_error():
     (np.zeros((18, 24, 2)), "image.shape"),
     (np.zeros((2, 18, 24, 3)), "image.shape"),
     (np.zeros((18, 24), np.int64), "image.dtype"),
+    (np.full((18, 24), 200.0), "image.range"),  # 8-bit values as float
     (np.zeros((10, 12), np.uint8), "image.shape"),  # smaller than the 24x18 template
     ([[0.0, 1.0]], "image.type"),
 ])
