@@ -41,7 +41,8 @@ def iou(a, b):
 
 
 @pytest.mark.parametrize("seed,size,noise,shape", [(0, 30, 3, "ellipse"), (1, 15, 2, "ellipse"), (2, 60, 5, "ellipse"),
-                                                   (3, 25, 3, "box"), (4, 45, 4, "box"), (5, 70, 6, "box")])
+                                                   (3, 25, 3, "box"), (4, 45, 4, "box"), (5, 70, 6, "box"),
+                                                   (6, 30, 0, "box"), (7, 90, 0, "box"), (8, 60, 1, "box")])
 def test_automatic_threshold_recovers_planted_mask(seed, size, noise, shape):
     empty, with_object, truth = planted(seed, size, noise, shape)
     seg = segment_object(empty, with_object)

@@ -43,6 +43,7 @@ class ObjectModel:
     sift_keypoints: np.ndarray
     sift_descriptors: np.ndarray
     sift_fraction: float = 1.0 / 20.0
+    sift_reference_range_m: float = float("nan")  # range at 1x that looks like the close-up
 
     @property
     def n_training_features(self) -> int:
@@ -66,7 +67,7 @@ _ARRAYS = {
     "sift_keypoints": (np.float32, 2),
     "sift_descriptors": (np.float32, 2),
 }
-_SCALARS = ("version", "name", "size_class", "rfch_threshold", "reject_radius", "window_px", "d_max", "sift_fraction")
+_SCALARS = ("version", "name", "size_class", "rfch_threshold", "reject_radius", "window_px", "d_max", "sift_fraction", "sift_reference_range_m")
 
 
 def save_model(model: ObjectModel, path: str | os.PathLike) -> Path:
@@ -82,6 +83,7 @@ def save_model(model: ObjectModel, path: str | os.PathLike) -> Path:
         "window_px": np.asarray(model.window_px, dtype=np.int64),
         "d_max": np.float64(model.d_max),
         "sift_fraction": np.float64(model.sift_fraction),
+        "sift_reference_range_m": np.float64(model.sift_reference_range_m),
         "rfch_image": model.rfch_image,
         "rfch_mask": model.rfch_mask,
         "sift_image": model.sift_image,
@@ -159,4 +161,5 @@ def load_model(path: str | os.PathLike) -> ObjectModel:
         sift_keypoints=fields["sift_keypoints"],
         sift_descriptors=fields["sift_descriptors"],
         sift_fraction=float(fields["sift_fraction"]),
+        sift_reference_range_m=float(fields["sift_reference_range_m"]),
     )

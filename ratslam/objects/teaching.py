@@ -6,11 +6,15 @@ candidate is scored by the spatial variance of the remaining pixels plus a penal
 proportional to their number, and the lowest score wins. The variance is divided by that of
 a disk of as many pixels (``n / 2 pi``), so it measures scatter, not size: about 1 for one
 compact blob, large when pixels are scattered over the image (noise, a too-low threshold)
-or thinly spread over the object (a too-high threshold leaving a few pixels, the case the
-paper's penalty guards against). The penalty ``penalty_weight * n / n_image`` rules out the
-threshold that keeps nearly everything (whose scatter also looks like one image-sized blob).
-(Measured on planted objects: an un-normalised variance with a linear penalty cannot tell
-a whole-image noise blob from the object for any weight; see tests/test_objects_teaching.py.) All 150 candidates are scored at once from
+or thinly spread over the object. The penalty ``penalty_weight * n / n_image`` rules out the
+threshold that keeps nearly everything (whose scatter also looks like one image-sized
+blob). For the paper's other case, "very few remaining pixels that have a low variance",
+a term ``- few_pixel_weight * ln(n / n_image)`` makes a compact sub-blob (a bright label)
+lose against the whole object. (Measured on planted objects, noisy and noise-free: a plain
+variance with a linear penalty cannot separate a whole-image blob, the object and a
+compact part of it for any weight; without the log term a 190-pixel label won over a
+54,000-pixel rendered box.)
+All 150 candidates are scored at once from
 per-difference-level moment sums. Then erode-dilate-erode cleans the mask; the appearance
 is taken from the original image under the grown mask, so growing restores object pixels
 rather than adding black ones.
@@ -40,6 +44,7 @@ class TeachingConfig:
 
     ``thresholds``: inclusive range of candidate thresholds (grey levels).
     ``penalty_weight``: weight of the remaining-pixel fraction against the normalised variance.
+    ``few_pixel_weight``: weight of ``-ln(remaining fraction)`` (too few pixels).
     ``blur_sigma``: Gaussian smoothing of both images before differencing (0 = none).
     ``erode1`` / ``dilate`` / ``erode2``: iterations of 3x3 morphology, in that order.
     ``min_pixels``: thresholds leaving fewer pixels score infinity.
@@ -49,6 +54,7 @@ class TeachingConfig:
 
     thresholds: tuple[int, int] = (1, 150)
     penalty_weight: float = 1.0
+    few_pixel_weight: float = 0.1
     blur_sigma: float = 1.0
     erode1: int = 1
     dilate: int = 3
@@ -64,7 +70,7 @@ class TeachingConfig:
         for name in ("erode1", "dilate", "erode2", "min_pixels", "crop_margin_px"):
             if getattr(self, name) < 0:
                 raise ConfigError("must be >= 0", field=f"TeachingConfig.{name}", value=getattr(self, name))
-        if self.penalty_weight < 0 or self.blur_sigma < 0:
+        if self.penalty_weight < 0 or self.blur_sigma < 0 or self.few_pixel_weight < 0:
             raise ConfigError("must be >= 0", field="TeachingConfig.penalty_weight/blur_sigma", value=(self.penalty_weight, self.blur_sigma))
 
 
@@ -112,7 +118,8 @@ def threshold_scores(diff: np.ndarray, config: TeachingConfig = TeachingConfig()
     safe = np.maximum(n, 1.0)
     variance = (sxx / safe - (sx / safe) ** 2) + (syy / safe - (sy / safe) ** 2)
     disk = safe / (2.0 * np.pi)  # variance of a disk of n pixels: r^2 / 2 with pi r^2 = n
-    scores = variance / disk + config.penalty_weight * n / float(h * w)
+    fraction = np.maximum(n, 1.0) / float(h * w)
+    scores = variance / disk + config.penalty_weight * fraction - config.few_pixel_weight * np.log(fraction)
     scores = np.where(n >= max(config.min_pixels, 1), scores, np.inf)
     return thetas, scores
 
@@ -167,6 +174,7 @@ def build_model(
     verify_config: VerifyConfig = VerifyConfig(),
     seed: int = 0,
     crop_margin_px: int = 4,
+    sift_reference_range_m: float = float("nan"),
 ) -> ObjectModel:
     """An :class:`ObjectModel` from two segmented views (full images plus masks)."""
     rfch_mask = np.asarray(rfch_mask, dtype=bool)
@@ -198,6 +206,7 @@ def build_model(
         sift_keypoints=keypoints,
         sift_descriptors=sift_desc,
         sift_fraction=verify_config.match_fraction,
+        sift_reference_range_m=sift_reference_range_m,
     )
 
 

@@ -74,16 +74,21 @@ class ZoomView:
     objects: tuple[str, ...]
 
 
-def final_zoom(range_m: float, config: ZoomConfig = ZoomConfig()) -> float:
-    """Absolute zoom that shows an object at ``range_m`` as in the SIFT close-up (snapped up)."""
+def final_zoom(range_m: float, config: ZoomConfig = ZoomConfig(), reference_range_m: float | None = None) -> float:
+    """Absolute zoom that shows an object at ``range_m`` as in the SIFT close-up (snapped up).
+
+    ``reference_range_m`` overrides the config's for one object (its close-up's 1x range).
+    """
     if not np.isfinite(range_m) or range_m <= 0:
         return float(config.zoom_ladder[-1])
-    wanted = max(range_m / config.reference_range_m, config.intermediate_zoom)
+    ref = config.reference_range_m if reference_range_m is None or not np.isfinite(reference_range_m) else reference_range_m
+    wanted = max(range_m / ref, config.intermediate_zoom)
     ladder = np.asarray(config.zoom_ladder)
     return float(ladder[min(int(np.searchsorted(ladder, wanted - 1e-9, side="left")), ladder.size - 1)])
 
 
-def next_zoom(range_m: float, current_zoom: float = 1.0, config: ZoomConfig = ZoomConfig()) -> tuple[str, float]:
+def next_zoom(range_m: float, current_zoom: float = 1.0, config: ZoomConfig = ZoomConfig(),
+              reference_range_m: float | None = None) -> tuple[str, float]:
     """(level, absolute zoom) of the next step for a hypothesis at ``range_m``.
 
     'none' means: verify in the current view.
@@ -94,7 +99,7 @@ def next_zoom(range_m: float, current_zoom: float = 1.0, config: ZoomConfig = Zo
         return "intermediate", float(config.intermediate_zoom)
     if np.isfinite(range_m) and range_m <= config.far_skip_m:
         return "none", float(current_zoom)
-    target = final_zoom(range_m, config)
+    target = final_zoom(range_m, config, reference_range_m)
     return ("far", target) if target > current_zoom * (1 + 1e-9) else ("none", float(current_zoom))
 
 
@@ -155,15 +160,20 @@ def plan_zoom_views(
     current_zoom: float = 1.0,
     config: ZoomConfig = ZoomConfig(),
     method: str = "greedy",
+    reference_ranges_m: np.ndarray | None = None,
 ) -> list[ZoomView]:
-    """Views that cover all hypotheses (cells (n, 2), their object names, laser ranges)."""
+    """Views that cover all hypotheses (cells (n, 2), their object names, laser ranges).
+
+    ``reference_ranges_m`` (per hypothesis, optional): its object's close-up 1x range.
+    """
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     ranges_m = np.asarray(ranges_m, dtype=float).reshape(-1)
     if len(objects) != cells.shape[0] or ranges_m.size != cells.shape[0]:
         raise InputError("cells, objects and ranges differ in length", field="hypotheses", value=(cells.shape[0], len(objects), ranges_m.size))
     if method not in ("greedy", "exact"):
         raise ConfigError("must be 'greedy' or 'exact'", field="method", value=method)
-    steps = [next_zoom(float(r), current_zoom, config) for r in ranges_m]
+    refs = np.full(cells.shape[0], np.nan) if reference_ranges_m is None else np.asarray(reference_ranges_m, float).reshape(-1)
+    steps = [next_zoom(float(r), current_zoom, config, float(ref)) for r, ref in zip(ranges_m, refs)]
     views: list[ZoomView] = []
     names = np.asarray(objects, dtype=object)
     for level, zoom in sorted(set(steps), key=lambda s: (s[1], s[0])):
