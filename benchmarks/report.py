@@ -223,7 +223,8 @@ def render_markdown(results: dict[str, Any], scenario: Scenario, plots: list[Pat
             ours = "-"
             if fig.metric is not None and fig.metric in agg["metrics"]:
                 stats = agg["metrics"][fig.metric]
-                ours = f"{_fmt(stats['mean'])}" + (f" +- {_fmt(stats['std'])}" if stats["n"] > 1 else "")
+                unit = scenario.metric(fig.metric).unit
+                ours = f"{_fmt(stats['mean'])}" + (f" +- {_fmt(stats['std'])}" if stats["n"] > 1 else "") + (f" {unit}" if unit else "")
             rows.append([fig.label, fig.paper, ours, fig.note])
         lines += ["## Beside the paper", ""]
         if scenario.paper_source:
