@@ -21,6 +21,14 @@ error was 1e5 times its minimum).
 Recall names the most active output, or is *uncertain* when the second most active
 output is more than 2/3 of the most active one.
 
+Two choices for running online, where the paper trained offline on the finished map:
+each step's zone activations are scaled to sum to 1 (``normalise_zone``: activation
+*relative* to closeness, so a place seen only through one neighbour still votes with its
+full weight), and recall ignores input columns that no training step ever activated
+(``ignore_untrained_inputs``): experiences created after training carry only their
+random initial weights, which are noise. A step with no trained experience in its zone
+is uncertain (the network has no input there, only its biases).
+
 The module takes experience positions (an ``N x 2`` array indexed by experience id)
 and active experience ids as plain arrays, so it depends on no map internals.
 """
@@ -55,6 +63,8 @@ class ConceptConfig:
     epochs: int = 2000                # epochs per training segment
     init_range: float = 0.1           # weights and biases start uniform in [-r, r]
     uncertainty_ratio: float = 2.0 / 3.0  # uncertain if second > ratio * first
+    normalise_zone: bool = True       # scale each step's zone activations to sum to 1
+    ignore_untrained_inputs: bool = True  # recall ignores experiences no training step saw
 
     def __post_init__(self) -> None:
         positive = ("zone_radius_m", "learning_rate", "lr_increase", "lr_decrease",
@@ -72,6 +82,9 @@ class ConceptConfig:
         if self.max_error_increase < 1.0:
             raise ConfigError("must be at least 1", field="max_error_increase",
                               value=self.max_error_increase)
+        for name in ("normalise_zone", "ignore_untrained_inputs"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError("must be true or false", field=name, value=getattr(self, name))
         if self.uncertainty_ratio > 1.0:
             raise ConfigError("must be at most 1", field="uncertainty_ratio",
                               value=self.uncertainty_ratio)
@@ -127,11 +140,15 @@ def activation_zone(positions: np.ndarray, active_ids, radius: float = 1.0) -> s
     unique_ids, inverse = np.unique(ids, return_inverse=True)
     if unique_ids.size == 0:
         return sp.csr_matrix((0, len(pos)))
-    tree = cKDTree(pos)
-    neighbours = tree.query_ball_point(pos[unique_ids], r=radius, return_sorted=True)
-    lengths = np.fromiter((len(n) for n in neighbours), dtype=np.int64, count=len(neighbours))
-    cols = np.fromiter((j for n in neighbours for j in n), dtype=np.int64, count=int(lengths.sum()))
-    rows = np.repeat(np.arange(unique_ids.size), lengths)
+    if unique_ids.size <= 16:        # a few queries (one recall per step): brute force
+        d2 = ((pos[None, :, :] - pos[unique_ids][:, None, :]) ** 2).sum(axis=2)
+        rows, cols = np.nonzero(d2 < radius * radius)
+    else:
+        neighbours = cKDTree(pos).query_ball_point(pos[unique_ids], r=radius, return_sorted=True)
+        lengths = np.fromiter((len(n) for n in neighbours), dtype=np.int64, count=len(neighbours))
+        cols = np.fromiter((j for n in neighbours for j in n), dtype=np.int64,
+                           count=int(lengths.sum()))
+        rows = np.repeat(np.arange(unique_ids.size), lengths)
     dist = np.linalg.norm(pos[cols] - pos[unique_ids[rows]], axis=1)
     values = 1.0 - dist / radius
     keep = values > 0.0
@@ -286,6 +303,7 @@ class ConceptLearner:
         self.bias = np.zeros(0)
         self._example_ids = np.zeros(0, dtype=np.int64)
         self._example_labels = np.zeros(0, dtype=np.int64)
+        self.trained_inputs = np.zeros(0, dtype=bool)
         self.last_report: TrainingReport | None = None
         self._init_range = self.config.init_range
         self.add_concepts(concepts)
@@ -319,6 +337,7 @@ class ConceptLearner:
             r = self._init_range
             new = self.rng.uniform(-r, r, (len(self._concepts), extra))
             self.weights = np.hstack([self.weights, new])
+            self.trained_inputs = np.concatenate([self.trained_inputs, np.zeros(extra, dtype=bool)])
 
     def concept_index(self, labels: Sequence[str]) -> np.ndarray:
         """Indices of known concept names; unknown names raise InputError."""
@@ -371,6 +390,9 @@ class ConceptLearner:
         epochs = self.config.epochs if epochs is None else int(epochs)
         self.grow_inputs(len(pos))
         X = activation_zone(pos, ids, self.config.zone_radius_m)
+        if self.config.normalise_zone:
+            X = _normalise_rows(X)
+        self.trained_inputs[:X.shape[1]] |= X.getnnz(axis=0) > 0
         K, D = self.weights.shape
         T = np.zeros((ids.size, K))
         T[np.arange(ids.size), targets_idx] = 1.0
@@ -384,20 +406,32 @@ class ConceptLearner:
         return report
 
     # -- recall ----------------------------------------------------------------------
-    def outputs(self, positions: np.ndarray, active_ids) -> np.ndarray:
-        """Network outputs (steps x concepts); experiences newer than the net count 0."""
+    def inputs(self, positions: np.ndarray, active_ids) -> sp.csr_matrix:
+        """The input pattern of each step as the network sees it (steps x n_inputs).
+
+        Experiences the network has no column for yet count 0; with
+        ``ignore_untrained_inputs`` so do columns no training step activated.
+        """
         pos = _check_positions(positions)
         X = activation_zone(pos, active_ids, self.config.zone_radius_m)
         D = self.n_inputs
-        if X.shape[1] > D:
-            X = X[:, :D]
-        W = self.weights[:, :X.shape[1]]
-        return np.asarray(X @ W.T) + self.bias
+        X = X[:, :D] if X.shape[1] >= D else sp.hstack([X, sp.csr_matrix((X.shape[0], D - X.shape[1]))]).tocsr()
+        if self.config.ignore_untrained_inputs:
+            X = (X @ sp.diags(self.trained_inputs.astype(float))).tocsr()
+            X.eliminate_zeros()
+        return _normalise_rows(X) if self.config.normalise_zone else X
+
+    def outputs(self, positions: np.ndarray, active_ids) -> np.ndarray:
+        """Network outputs (steps x concepts)."""
+        return np.asarray(self.inputs(positions, active_ids) @ self.weights.T) + self.bias
 
     def recall(self, positions: np.ndarray, active_ids) -> Recall:
         """Concept of the most active output per step, or uncertain by the 2/3 rule."""
-        out = self.outputs(positions, active_ids)
+        X = self.inputs(positions, active_ids)
+        out = np.asarray(X @ self.weights.T) + self.bias
         uncertain = uncertain_mask(out, self.config.uncertainty_ratio)
+        if self.config.ignore_untrained_inputs:
+            uncertain |= X.getnnz(axis=1) == 0
         winner = out.argmax(axis=1) if out.shape[1] else np.full(out.shape[0], -1)
         indices = np.where(uncertain, -1, winner)
         labels = tuple(None if k < 0 else self._concepts[k] for k in indices)
@@ -420,6 +454,7 @@ class ConceptLearner:
             "bias": self.bias.copy(),
             "example_ids": self._example_ids.copy(),
             "example_labels": self._example_labels.copy(),
+            "trained_inputs": self.trained_inputs.copy(),
             "rng_state": np.array(json.dumps(self.rng.bit_generator.state)),
         }
 
@@ -436,6 +471,7 @@ class ConceptLearner:
             bias = np.asarray(state["bias"], dtype=float).ravel()
             ids = np.asarray(state["example_ids"], dtype=np.int64).ravel()
             labels = np.asarray(state["example_labels"], dtype=np.int64).ravel()
+            trained = np.asarray(state["trained_inputs"], dtype=bool).ravel()
             rng_state = json.loads(str(np.asarray(state["rng_state"])))
         except KeyError as exc:
             raise StateFileError("missing entry", file=file, field=str(exc.args[0])) from None
@@ -444,6 +480,9 @@ class ConceptLearner:
         if weights.ndim != 2 or weights.shape[0] != len(concepts):
             raise StateFileError("weights must be concepts x inputs", file=file, field="weights",
                                  value=weights.shape)
+        if trained.shape != (weights.shape[1],):
+            raise StateFileError("one trained flag per input", file=file, field="trained_inputs",
+                                 value=trained.shape)
         if bias.shape != (len(concepts),):
             raise StateFileError("one bias per concept", file=file, field="bias", value=bias.shape)
         if ids.shape != labels.shape or (labels.size and (labels.min() < 0
@@ -461,6 +500,7 @@ class ConceptLearner:
         self.config, self._concepts = config, concepts
         self.weights, self.bias = weights, bias
         self._example_ids, self._example_labels = ids, labels
+        self.trained_inputs = trained
         self._init_range = config.init_range
         self.rng = rng
 
@@ -479,6 +519,13 @@ class ConceptLearner:
         learner = cls()
         learner.load_state_dict(state, file=str(path))
         return learner
+
+
+def _normalise_rows(X: sp.csr_matrix) -> sp.csr_matrix:
+    """Rows scaled to sum to 1 (rows that sum to 0 stay 0)."""
+    sums = np.asarray(X.sum(axis=1)).ravel()
+    scale = np.divide(1.0, sums, out=np.zeros_like(sums), where=sums > 0)
+    return sp.csr_matrix(sp.diags(scale) @ X)
 
 
 def _as_mapping(value) -> dict:
@@ -513,43 +560,48 @@ class NearestLabelBaseline:
 
     def __init__(self) -> None:
         self._concepts: list[str] = []
-        self._counts: dict[int, np.ndarray] = {}
+        self._counts = np.zeros((0, 0), dtype=np.int64)   # experience id x concept
 
     @property
     def concepts(self) -> tuple[str, ...]:
         return tuple(self._concepts)
 
     def add_examples(self, active_ids, labels: Sequence[str]) -> None:
-        ids = np.atleast_1d(np.asarray(active_ids)).astype(np.int64)
+        ids = np.atleast_1d(np.asarray(active_ids))
         labels = list(labels)
-        if len(labels) != ids.size:
+        if ids.ndim != 1 or len(labels) != ids.size:
             raise InputError("need one label per active experience id", field="labels",
                              value=(ids.size, len(labels)))
+        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0):
+            raise InputError("active experience ids must be non-negative integers",
+                             field="active_ids", value=ids.dtype)
         for label in labels:
             if label not in self._concepts:
                 self._concepts.append(label)
         lookup = {name: k for k, name in enumerate(self._concepts)}
-        for exp_id, label in zip(ids.tolist(), labels):
-            counts = self._counts.setdefault(exp_id, np.zeros(0, dtype=np.int64))
-            if counts.size < len(self._concepts):
-                counts = np.pad(counts, (0, len(self._concepts) - counts.size))
-            counts[lookup[label]] += 1
-            self._counts[exp_id] = counts
+        rows = max(self._counts.shape[0], int(ids.max()) + 1 if ids.size else 0)
+        grown = np.zeros((rows, len(self._concepts)), dtype=np.int64)
+        grown[:self._counts.shape[0], :self._counts.shape[1]] = self._counts
+        np.add.at(grown, (ids.astype(np.int64), [lookup[label] for label in labels]), 1)
+        self._counts = grown
 
     def experience_labels(self) -> tuple[np.ndarray, np.ndarray]:
         """Labelled experience ids and the concept index each one carries."""
-        ids = np.array(sorted(self._counts), dtype=np.int64)
-        labels = np.array([int(np.argmax(self._counts[i])) for i in ids.tolist()], dtype=np.int64)
-        return ids, labels
+        ids = np.flatnonzero(self._counts.sum(axis=1) > 0)
+        return ids, self._counts[ids].argmax(axis=1) if ids.size else np.zeros(0, dtype=np.int64)
 
     def predict(self, positions: np.ndarray, active_ids) -> tuple:
         """Label (a concept name) per query; None when nothing has been taught."""
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
         labelled, label_idx = self.experience_labels()
-        labelled_ok = labelled < len(pos)
-        labelled, label_idx = labelled[labelled_ok], label_idx[labelled_ok]
+        inside = labelled < len(pos)
+        labelled, label_idx = labelled[inside], label_idx[inside]
         if labelled.size == 0:
             return tuple(None for _ in ids)
-        _, nearest = cKDTree(pos[labelled]).query(pos[ids])
+        if ids.size <= 16:
+            d2 = ((pos[labelled][None, :, :] - pos[ids][:, None, :]) ** 2).sum(axis=2)
+            nearest = d2.argmin(axis=1)
+        else:
+            _, nearest = cKDTree(pos[labelled]).query(pos[ids])
         return tuple(self._concepts[k] for k in label_idx[np.atleast_1d(nearest)])

@@ -133,6 +133,7 @@ def test_recall_applies_the_rule_to_network_outputs():
     learner.grow_inputs(1)
     learner.weights[:] = [[3.0], [0.0]]
     learner.bias[:] = 0.0
+    learner.trained_inputs[:] = True          # as if a training step had seen experience 0
     positions = np.zeros((1, 2))
     for second, uncertain in ((2.0, False), (np.nextafter(2.0, 3.0), True), (1.0, False)):
         learner.weights[1, 0] = second
@@ -154,6 +155,15 @@ def test_activation_zone_follows_the_closeness_rule():
     # a wider zone reaches further, linearly
     wide = activation_zone(positions, [1], radius=2.0).toarray()[0]
     np.testing.assert_allclose(wide[5], 1.0 - 1.25 / 2.0)
+
+
+def test_activation_zone_is_the_same_for_few_and_many_queries():
+    rng = np.random.default_rng(4)
+    positions = rng.uniform(0, 6, (400, 2))
+    ids = rng.integers(0, 400, 60)
+    many = activation_zone(positions, ids).toarray()
+    few = np.vstack([activation_zone(positions, [i]).toarray() for i in ids])
+    np.testing.assert_allclose(many, few, atol=1e-12)
 
 
 def test_activation_zone_rejects_bad_input():
@@ -193,19 +203,56 @@ def _floor_route(n=900, seed=0, offset=0.0):
     return np.c_[x, y], np.array([f"room{int(v // 6)}" for v in x])
 
 
-def test_separable_concepts_are_learned_to_nearly_100_percent():
-    positions, labels = _floor_route()
+def test_separable_concepts_are_learned_to_100_percent():
+    # six clusters of experiences 3 m apart: no zone spans two concepts
+    rng = np.random.default_rng(8)
+    centres = np.array([[3.0 * k, (k % 2) * 3.0] for k in range(6)])
+    which = np.repeat(np.arange(6), 80)
+    positions = centres[which] + rng.uniform(-0.8, 0.8, (len(which), 2))
+    labels = np.array([f"c{k}" for k in which])
     learner = ConceptLearner(seed=1)
-    ids = np.arange(len(positions))
-    learner.add_examples(ids, labels)
+    ids = rng.permutation(len(positions))
+    learner.add_examples(ids, labels[ids])
     report = learner.train(positions)
     assert report.epochs == 2000 and report.final_error < report.initial_error / 10
     recall = learner.recall(positions, ids)
-    correct = np.array(recall.labels, dtype=object) == labels
-    assert correct.mean() >= 0.98
-    # the few misses sit within a zone radius of a room boundary
-    boundary_distance = np.abs(((positions[:, 0] + 3.0) % 6.0) - 3.0)
-    assert np.all(boundary_distance[~correct] < 1.0)
+    assert np.all(np.array(recall.labels, dtype=object) == labels[ids])
+
+
+def test_adjacent_rooms_are_learned_except_right_at_their_boundaries():
+    positions, labels = _floor_route()
+    for config in (ConceptConfig(), ConceptConfig(normalise_zone=False)):
+        learner = ConceptLearner(config, seed=1)
+        ids = np.arange(len(positions))
+        learner.add_examples(ids, labels)
+        learner.train(positions)
+        recall = learner.recall(positions, ids)
+        correct = np.array(recall.labels, dtype=object) == labels
+        assert correct.mean() >= 0.97
+        # the few misses sit within a zone radius of a room boundary and are 'uncertain'
+        boundary_distance = np.abs(((positions[:, 0] + 3.0) % 6.0) - 3.0)
+        assert np.all(boundary_distance[~correct] < 1.0)
+        assert np.all(recall.uncertain[~correct])
+
+
+def test_recall_ignores_experiences_created_after_training():
+    positions, labels = _floor_route(n=300)
+    learner = ConceptLearner(seed=3)
+    learner.add_examples(np.arange(300), labels)
+    learner.train(positions, epochs=500)
+    # new experiences: one 0.5 m from the trained path, one 5 m away from everything
+    grown = np.vstack([positions, positions[100] + [0.0, 0.5], [[18.0, 30.0]]])
+    learner.grow_inputs(len(grown))          # their columns hold random initial weights
+    assert not learner.trained_inputs[300:].any()
+    recall = learner.recall(grown, [300, 301])
+    assert recall.labels[0] == labels[100]
+    assert recall.uncertain[1] and recall.labels[1] is None
+    with_noise = ConceptLearner(ConceptConfig(ignore_untrained_inputs=False), seed=3)
+    with_noise.load_state_dict({**learner.state_dict(), "config": ConceptConfig(
+        ignore_untrained_inputs=False).__dict__})
+    # with the rule off the lone new experience answers with its random initial weights
+    np.testing.assert_allclose(with_noise.outputs(grown, [301])[0],
+                               learner.weights[:, 301] + learner.bias)
 
 
 def test_revisits_are_recognised_through_nearby_experiences():
