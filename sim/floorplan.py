@@ -1137,8 +1137,9 @@ def floorplan_to_dict(plan: FloorPlan) -> dict[str, Any]:
         out["defaults"] = {"wall_material": plan.walls[0].material if plan.walls else plan.materials[0].name}
     out["rooms"] = [{"name": r.name, "kind": r.kind, "polygon": lst(r.polygon),
                      **({"floor_material": r.floor_material} if r.floor_material else {})} for r in plan.rooms]
+    known = {m.name for m in plan.materials}
     out["walls"] = [{"id": w.id, "start": list(w.start), "end": list(w.end), "thickness": w.thickness,
-                     "height": w.height, "material": w.material,
+                     "height": w.height, **({"material": w.material} if w.material in known else {}),
                      "decorations": [{"kind": d.kind, "position": d.position, "side": d.side, "width": d.width,
                                       "height": d.height, "z": d.z, "seed": d.seed,
                                       **({"material": d.material} if d.material else {})} for d in w.decorations]}

@@ -126,6 +126,15 @@ def test_save_and_reload_round_trip(tmp_path):
     assert not list((tmp_path / "sub").glob("*.tmp"))
 
 
+def test_round_trip_without_materials(tmp_path):
+    data = base_plan()
+    del data["materials"]
+    plan = load_floorplan(write(tmp_path, data))
+    assert plan.walls[0].material == "paint_white"  # the default name, no texture defined
+    again = load_floorplan(save_floorplan(plan, tmp_path / "copy.json"))
+    assert again.walls == plan.walls and again.rooms == plan.rooms
+
+
 def test_furniture_default_size_and_yaw_corners(tmp_path):
     data = base_plan()
     data["furniture"] = [{"id": "d1", "type": "desk", "pose": [7.5, 1.0, math.pi / 2]}]
