@@ -151,7 +151,8 @@ def _check_float(cfg: object, name: str, low: float, high: float, low_open: bool
 class ViewMatch:
     """What the local view cells report for one image.
 
-    ``template_id``: the active template (a new one when ``is_new``).
+    ``template_id``: the active template (a new one when ``is_new``; -1 when nothing
+    matched and learning was off).
     ``relative_angle``: radians the robot has turned counter-clockwise since the
     template was seen (0 for a new template).
     ``error``: distance to the best previously stored template, before any learning
@@ -428,10 +429,16 @@ class LocalViewCells:
             small = image_ops.patch_normalise(small, cfg.patch_radius, wrap_columns=cfg.is_panoramic)
         return np.ascontiguousarray(small, dtype=np.float32)
 
-    def on_image(self, image: np.ndarray) -> ViewMatch:
-        """Match one camera image (uint8/uint16/float, gray or RGB) and learn it if novel."""
+    def on_image(self, image: np.ndarray, learn: bool = True) -> ViewMatch:
+        """Match one camera image (uint8/uint16/float, gray or RGB) and learn it if novel.
+
+        With ``learn=False`` (localising in a saved map) nothing is stored: a view that
+        matches nothing gives ``template_id == -1`` and activation 0.
+        """
         view = self.preprocess(image)
         if self.n_templates == 0:
+            if not learn:
+                return _no_match(math.inf, math.nan, 0)
             return self._learn(view, error=math.inf, score=math.nan, n_compared=0)
         result = self._engine.match(view)
         cfg = self.config
@@ -441,6 +448,8 @@ class LocalViewCells:
         levels = self._activations(result.compared_scores)
         chosen = levels[int(np.flatnonzero(result.compared_ids == result.index)[0])]
         if chosen <= 0.0:
+            if not learn:
+                return _no_match(error, score, n_compared)
             return self._learn(view, error=error, score=score, n_compared=n_compared)
         matching = np.flatnonzero(levels > 0.0)  # few, even among 10,000 fft templates
         order = matching[np.lexsort((result.compared_ids[matching], -levels[matching]))][:cfg.max_active]
@@ -506,6 +515,12 @@ class LocalViewCells:
         for template in templates.astype(np.float32):
             self._templates.append(template)
             self._engine.add(template)
+
+
+def _no_match(error: float, score: float, n_compared: int) -> ViewMatch:
+    """What a non-learning matcher reports when no template matches."""
+    return ViewMatch(template_id=-1, is_new=False, relative_angle=0.0, error=float(error),
+                     activation=0.0, score=float(score), n_compared=n_compared)
 
 
 def _wrap_angle(angle: float) -> float:

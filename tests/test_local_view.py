@@ -93,6 +93,20 @@ def test_sad_picks_right_template_among_noisy_distractors_and_learns_novel_view(
     assert lv.n_templates == 301
 
 
+def test_localising_without_learning_never_grows_the_store():
+    rng = np.random.default_rng(16)
+    scenes = [textured(rng, (36, 48)) for _ in range(5)]
+    lv = LocalViewCells(LocalViewConfig())
+    assert lv.on_image(scenes[0], learn=False).template_id == -1  # empty store
+    for scene in scenes:
+        lv.on_image(scene)
+    known = lv.on_image(noisy(rng, scenes[3], 0.03), learn=False)
+    assert known.template_id == 3 and not known.is_new and known.activation > 0
+    unknown = lv.on_image(textured(rng, (36, 48)), learn=False)
+    assert unknown.template_id == -1 and unknown.activation == 0.0 and not unknown.is_new
+    assert lv.n_templates == 5
+
+
 def test_sad_shift_gives_relative_angle_with_sign_convention():
     rng = np.random.default_rng(3)
     world = textured(rng, (54, 200))
