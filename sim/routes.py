@@ -47,6 +47,20 @@ def room_sequence(plan: FloorPlan, route: Route, step: float = 0.05) -> list[tup
     return [(names[idx[s]] if idx[s] >= 0 else None, float(dist[s]), float(dist[e - 1])) for s, e in zip(starts, ends)]
 
 
+def split_revisit(route: Route) -> tuple[Route, Route]:
+    """The first pass (learning phase) and the revisit (recognition phase) of a route as two
+    routes; they share the waypoint at ``revisit_from``."""
+    k = route.revisit_from
+    if k is None:
+        raise FloorPlanError("route has no revisit part (revisit_from is not set)",
+                             field=f"routes.{route.name}.revisit_from", value=None)
+    first = replace(route, name=f"{route.name}:learning", waypoints=route.waypoints[: k + 1], loop=False,
+                    revisit_from=None)
+    second = replace(route, name=f"{route.name}:recognition", waypoints=route.waypoints[k:], loop=False,
+                     revisit_from=None)
+    return first, second
+
+
 def vary_revisit(plan: FloorPlan, route: Route | str, seed: int, config: RevisitVariation | None = None,
                  grid: OccupancyGrid | None = None, validation: ValidationConfig | None = None) -> Route:
     """A copy of ``route`` whose waypoints from ``revisit_from`` on are moved by up to
@@ -97,4 +111,4 @@ def vary_revisit(plan: FloorPlan, route: Route | str, seed: int, config: Revisit
                    description=(route.description + f" [revisit varied with seed {seed}: {moved} waypoints moved]").strip())
 
 
-__all__ = ["RevisitVariation", "densify", "room_sequence", "vary_revisit"]
+__all__ = ["RevisitVariation", "densify", "room_sequence", "split_revisit", "vary_revisit"]

@@ -592,6 +592,20 @@ def test_vary_revisit_changes_only_the_second_pass_and_stays_drivable():
         vary_revisit(plan, "tour", seed=0)
 
 
+def test_split_revisit_into_learning_and_recognition():
+    from sim.routes import split_revisit
+
+    plan = load_floorplan("office_small")
+    r = plan.route("section_2")
+    learn, recog = split_revisit(r)
+    assert learn.waypoints[-1] == recog.waypoints[0] == r.waypoints[r.revisit_from]
+    assert len(learn.waypoints) + len(recog.waypoints) == len(r.waypoints) + 1
+    assert learn.length + recog.length == pytest.approx(r.length)
+    assert learn.length == pytest.approx(recog.length, rel=0.05)  # the same cycle twice
+    with pytest.raises(FloorPlanError):
+        split_revisit(plan.route("tour"))
+
+
 def test_room_sequence_of_the_tour():
     from sim.routes import densify, room_sequence
 
