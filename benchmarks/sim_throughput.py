@@ -48,17 +48,21 @@ def main(argv: list[str] | None = None) -> int:
 
     plan = load_floorplan(args.floor)
     n = args.frames
-    print(f"floor {args.floor}; fastest of {args.repeats} x {n} frames; MUJOCO_GL={os.environ.get('MUJOCO_GL')}; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS')}")
+    print(f"floor {args.floor}; CPU time, fastest of {args.repeats} x {n} frames; load {os.getloadavg()[0]:.1f}; MUJOCO_GL={os.environ.get('MUJOCO_GL')}; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS')}")
 
     def best(fn) -> float:
-        """Fastest of ``--repeats`` timings of ``n`` calls, seconds per call."""
+        """Fastest of ``--repeats`` timings of ``n`` calls, CPU seconds per call.
+
+        CPU time of this process (all its threads): what one core delivers, even on a
+        machine shared with other jobs (wall time then only says how busy it is).
+        """
         fn()
         times = []
         for _ in range(args.repeats):
-            t = time.perf_counter()
+            t = time.process_time()
             for _ in range(n):
                 fn()
-            times.append((time.perf_counter() - t) / n)
+            times.append((time.process_time() - t) / n)
         return min(times)
 
     def stepping(sensors: SensorsConfig) -> float:
@@ -101,12 +105,13 @@ def main(argv: list[str] | None = None) -> int:
     cfg = replace(SimConfig(), sensors=SensorsConfig(forward=CameraConfig(), panorama=PanoramaConfig()))
     duration = args.record_minutes * 60
     with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         path = record(plan, tmp, duration, seed=0, config=cfg)
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
         size = sum(p.stat().st_size for p in path.iterdir())
-    print(f"\nrecord {args.record_minutes:g} simulated min at 10 Hz, forward 64x48 + panorama 128x32 + laser: "
-          f"{wall:.1f} s wall = {duration / wall:.1f}x real time ({size / 1e6:.1f} MB)")
+    print(f"\nrecord {args.record_minutes:g} simulated min at 10 Hz, forward 64x48 + panorama 128x32 + laser "
+          f"({size / 1e6:.1f} MB): {cpu:.1f} CPU s = {duration / cpu:.1f}x real time per core "
+          f"({wall:.1f} s wall = {duration / wall:.1f}x on this machine now; load {os.getloadavg()[0]:.1f})")
     return 0
 
 

@@ -46,7 +46,8 @@ class MultiViewRenderer:
     union of the viewports. Geom groups in ``hidden_groups`` are not drawn (the robot).
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, hidden_groups: tuple[int, ...] = ()) -> None:
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, hidden_groups: tuple[int, ...] = (),
+                 cull_groups: tuple[int, ...] = ()) -> None:
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise RenderError(
                 f"buffer {width}x{height} exceeds the model's offscreen size "
@@ -61,12 +62,19 @@ class MultiViewRenderer:
         self._con = None
         self._scene = None
         self._option = mujoco.MjvOption()
-        for g in hidden_groups:
-            self._option.geomgroup[g] = 0
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._buffer = np.zeros((height, width, 3), np.uint8)
         self._full = mujoco.MjrRect(0, 0, width, height)
+        # geoms (of these groups) outside a view's frustum are left out of that view's pass:
+        # llvmpipe pays ~10 us per drawn geom per pass
+        cullable = np.isin(model.geom_group, cull_groups) & (model.geom_type != mujoco.mjtGeom.mjGEOM_PLANE)  # planes: rbound 0
+        self._cull = np.flatnonzero(cullable)
+        self._cull_group = model.geom_group[self._cull].copy()
+        self._cull_radius = model.geom_rbound[self._cull].copy()
+        self._hidden = hidden_groups[0] if hidden_groups else 5
+        for g in hidden_groups:
+            self._option.geomgroup[g] = 0
 
     def _ensure_context(self) -> None:
         if self._con is not None:
@@ -90,16 +98,32 @@ class MultiViewRenderer:
         self._ensure_context()
         self._ctx.make_current()
         cam = self._camera
-        for i, view in enumerate(views):
-            cam.fixedcamid = view.camera_id
-            if i == 0:  # geometry once per frame; later views only move the camera
-                mujoco.mjv_updateScene(self.model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
-            else:
-                mujoco.mjv_updateCamera(self.model, data, cam, self._scene)
-                mujoco.mjv_makeLights(self.model, data, self._scene)  # the headlight follows this camera
-            mujoco.mjr_render(mujoco.MjrRect(view.left, view.bottom, view.width, view.height), self._scene, self._con)
+        m = self.model
+        try:
+            for view in views:
+                cam.fixedcamid = view.camera_id
+                if len(self._cull):
+                    m.geom_group[self._cull] = np.where(self._in_view(data, view), self._cull_group, self._hidden)
+                # the scene per view (a few us): culled geoms drop out, the headlight follows the camera
+                mujoco.mjv_updateScene(m, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+                mujoco.mjr_render(mujoco.MjrRect(view.left, view.bottom, view.width, view.height), self._scene, self._con)
+        finally:
+            if len(self._cull):
+                m.geom_group[self._cull] = self._cull_group
         mujoco.mjr_readPixels(self._buffer, None, self._full, self._con)
         return self._buffer[::-1]
+
+    def _in_view(self, data: mujoco.MjData, view: View) -> np.ndarray:
+        """Which cullable geoms' bounding spheres touch the view frustum (conservative)."""
+        cid = view.camera_id
+        rot = data.cam_xmat[cid].reshape(3, 3)
+        rel = (data.geom_xpos[self._cull] - data.cam_xpos[cid]) @ rot  # camera frame: x right, y up, -z ahead
+        depth = -rel[:, 2]
+        ty = np.tan(np.radians(self.model.cam_fovy[cid]) / 2)
+        tx = ty * view.width / view.height
+        r = self._cull_radius
+        return ((depth > -r) & (np.abs(rel[:, 0]) <= depth * tx + r * np.sqrt(1 + tx * tx))
+                & (np.abs(rel[:, 1]) <= depth * ty + r * np.sqrt(1 + ty * ty)))
 
     def close(self) -> None:
         """Free the GL resources (also done at garbage collection)."""

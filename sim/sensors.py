@@ -250,7 +250,7 @@ class SensorSuite:
         self._layout = {name: (x, w, h) for name, x, w, h in layout}
         self._views = [View(model.camera(name).id, x, height - h, w, h) for name, x, w, h in layout]
         self._height = height
-        self._renderer = MultiViewRenderer(model, width, height, hidden_groups=(ROBOT_GROUP,)) if layout else None
+        self._renderer = MultiViewRenderer(model, width, height, hidden_groups=(ROBOT_GROUP,), cull_groups=(0, 1)) if layout else None
         self.ptz = PTZHead(sensors.ptz) if sensors.ptz is not None else None
         self._ptz_cam = model.camera(PTZ).id if sensors.ptz is not None else -1
         self._pano_maps = None
