@@ -186,6 +186,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nprefilter (best {config.prefilter_candidates} of {n_max}) vs exhaustive on {len(checks)} noisy "
           f"revisits: same decision {same}/{len(checks)}; recognised with the right place and "
           f"shift (within half a template column) {recognised}/{len(checks)}")
+    unseen = textured_world(rng, CAMERA_SHAPE[0], 60 * width)
+    novel = [camera_view(rng, unseen, x, width, 0.04) for x in np.arange(0, 58 * width, width)]
+    same_novel = new_novel = 0
+    for q in novel:
+        a, b = fast.on_image(q), exact.on_image(q)
+        same_novel += (a.template_id, a.is_new) == (b.template_id, b.is_new)
+        new_novel += b.is_new
+        if a.is_new:
+            fast.load_state_dict(state_fast)
+        if b.is_new:
+            exact.load_state_dict(state_exact)
+    print(f"on {len(novel)} views of an unseen place: same decision {same_novel}/{len(novel)}; "
+          f"learnt as new {new_novel}/{len(novel)}")
 
     if args.plot:
         import matplotlib
