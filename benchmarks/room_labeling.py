@@ -1,0 +1,313 @@
+"""The RatChat paper's experiment (scenario ``office-rooms``): learn room names, recognise them.
+
+One episode drives ``ratsim/RoomLabeling-v0`` with the RatChat agent (RatSLAM + concept
+learner) on ``office_small``: section 1 (learning phase, recognition phase), then
+section 2. The network is trained on learning phase 1 and tested on recognition phase 1,
+then trained on learning phases 1 and 2 and tested on recognition phase 2. Learning
+accuracy is the trained network's labelling of the learning phase it was trained on
+(the paper's Fig. 8 a, c). The plain baseline (label of the nearest labelled experience)
+is scored on the same steps. Paper: 98.26 / 90.45 / 98.43 / 89.84 % correct.
+
+``python -m benchmarks.room_labeling --seeds 5 [--quick] [--random] --out DIR`` prints the
+table; :func:`run_office_rooms_episode` is what the harness calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PAPER = {"learning_accuracy_1": 0.9826, "recognition_accuracy_1": 0.9045,
+         "learning_accuracy_2": 0.9843, "recognition_accuracy_2": 0.8984}
+THRESHOLDS = {"learning_accuracy_1": 0.98, "recognition_accuracy_1": 0.90,
+              "learning_accuracy_2": 0.98, "recognition_accuracy_2": 0.90}
+PHASE_NAMES = ("learning_1", "recognition_1", "learning_2", "recognition_2")
+
+
+def env_options(quick: bool) -> dict[str, Any]:
+    """RoomLabeling settings of the full and the quick (CI) variant."""
+    if quick:
+        return {"route": {"points_per_room": 1}, "speed_mps": 0.5, "frame_dt": 0.25}
+    return {}
+
+
+def play_episode(env_kwargs: dict[str, Any], seed: int, agent_config=None) -> dict[str, Any]:
+    """Run the RatChat agent through one RoomLabeling episode; return the step records."""
+    import gymnasium as gym
+
+    from tasks.agents.ratchat_agent import RatChatAgent
+    from tasks.registration import register_envs
+
+    register_envs()
+    env = gym.make("ratsim/RoomLabeling-v0", **env_kwargs)
+    try:
+        t0 = time.perf_counter()
+        obs, info = env.reset(seed=seed)
+        concepts = tuple(info["concepts"])
+        agent = RatChatAgent(concepts, agent_config)
+        infos, rewards = [info], []
+        final_info = info
+        while True:
+            action = agent.act(obs)
+            obs, reward, terminated, truncated, final_info = env.step(action)
+            rewards.append(reward)
+            if terminated or truncated:
+                break
+            infos.append(final_info)
+        wall = time.perf_counter() - t0
+        task = env.unwrapped.task
+        return {"concepts": concepts, "infos": infos, "rewards": rewards, "agent": agent,
+                "env_metrics": final_info.get("metrics", {}), "truncated": bool(truncated),
+                "wall_s": wall, "plan": task.plan, "route": task.route}
+    finally:
+        env.close()
+
+
+def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
+    """Metrics of one played episode and the confusion matrices (per phase, agent and baseline)."""
+    from tasks.room_scoring import confusion_matrix, outcome_rates
+
+    agent = record["agent"]
+    infos = record["infos"]
+    n = len(agent.labels)
+    truth = [i["room"] for i in infos[:n]]
+    phase = [i["phase"] for i in infos[:n]]
+    concepts = record["concepts"]
+    metrics: dict[str, float] = {}
+    confusions: dict[str, Any] = {"concepts": list(concepts)}
+    for k, name in enumerate(PHASE_NAMES):
+        steps = [s for s in range(n) if phase[s] == name]
+        kind, section = name.split("_")
+        gt = [truth[s] for s in steps]
+        if kind == "learning":
+            labels = agent.learning_labels.get(k, [None] * len(steps))
+            base = agent.learning_baseline_labels.get(k, [None] * len(steps))
+        else:
+            labels = [agent.labels[s] for s in steps]
+            base = [agent.baseline_labels[s] for s in steps]
+        ours, theirs = outcome_rates(gt, labels), outcome_rates(gt, base)
+        metrics[f"{kind}_accuracy_{section}"] = ours["accuracy"]
+        metrics[f"{kind}_uncertain_{section}"] = ours["uncertain_rate"]
+        metrics[f"{kind}_wrong_{section}"] = ours["wrong_rate"]
+        metrics[f"{kind}_steps_{section}"] = float(ours["steps"])
+        metrics[f"baseline_{kind}_accuracy_{section}"] = theirs["accuracy"]
+        metrics[f"baseline_{kind}_wrong_{section}"] = theirs["wrong_rate"]
+        confusions[name] = confusion_matrix(gt, labels, concepts).tolist()
+        confusions[f"baseline_{name}"] = confusion_matrix(gt, base, concepts).tolist()
+    counters = agent.slam.counters()
+    metrics.update({
+        "experiences": float(counters["experiences"]),
+        "templates": float(counters["templates"]),
+        "loop_closures": float(counters["loop_closures"]),
+        "steps": float(n),
+        "route_length_m": float(record["route"].length),
+        "collisions": float(record["env_metrics"].get("collisions", np.nan)),
+        "episode_wall_s": float(record["wall_s"]),
+    })
+    env_m = record["env_metrics"]
+    for section in ("1", "2"):      # the env scores the same recognition answers itself
+        metrics[f"env_recognition_accuracy_{section}"] = float(env_m.get(f"recognition_accuracy_{section}",
+                                                                       np.nan))
+    return metrics, confusions
+
+
+# --------------------------------------------------------------------------------- plots
+
+def map_to_world(record: dict[str, Any]) -> tuple[float, np.ndarray, np.ndarray]:
+    """Similarity transform from the experience map to the floor (active experience <-> pose)."""
+    from benchmarks.trajectory import similarity_align
+
+    agent = record["agent"]
+    n = len(agent.experiences)
+    positions = agent.positions()
+    source = positions[np.asarray(agent.experiences)]
+    target = np.asarray([i["pose"][:2] for i in record["infos"][:n]], float)
+    return similarity_align(source, target)
+
+
+def plot_fig8(record: dict[str, Any], path: Path, title: str) -> Path:
+    """Four panels like the paper's Fig. 8: the experience map (aligned to the floor),
+    each step's experience coloured by the label given there, uncertain places as black
+    crosses, room boundaries from the floor plan's polygons."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from benchmarks.trajectory import apply
+    from sim.floorplot import plot_floorplan
+    from tasks.room_labeling import label_colours
+
+    agent = record["agent"]
+    concepts = record["concepts"]
+    scale, rot, trans = map_to_world(record)
+    world = apply(scale, rot, trans, agent.positions())
+    phase = [i["phase"] for i in record["infos"][:len(agent.labels)]]
+    colours = [tuple(c / 255 for c in rgb) for rgb in label_colours(len(concepts))]
+    plan = record["plan"]
+    xmin, ymin, xmax, ymax = plan.bounds
+    fig, axes = plt.subplots(4, 1, figsize=(11, 4 * (ymax - ymin + 2) / (xmax - xmin + 2) * 4 + 1))
+    for k, (ax, name) in enumerate(zip(axes, PHASE_NAMES)):
+        plot_floorplan(plan, ax, routes=False, show_places=False, show_furniture=False)
+        steps = [s for s in range(len(phase)) if phase[s] == name]
+        ids = np.asarray([agent.experiences[s] for s in steps], dtype=np.int64)
+        labels = agent.learning_labels.get(k, []) if name.startswith("learning") else \
+            [agent.labels[s] for s in steps]
+        if len(ids) and len(labels) == len(ids):
+            idx = np.asarray([len(concepts) if lab is None else concepts.index(lab) for lab in labels])
+            pts = world[ids]
+            sure = idx < len(concepts)
+            ax.scatter(pts[sure, 0], pts[sure, 1], s=7, c=[colours[i] for i in idx[sure]], zorder=6)
+            ax.scatter(pts[~sure, 0], pts[~sure, 1], s=18, c="k", marker="x", zorder=7,
+                       label="uncertain")
+        ax.set_title(f"{title}: {name.replace('_', ' phase ')}", fontsize=9)
+    handles = [plt.Line2D([], [], ls="", marker="o", color=colours[i], label=c) for i, c in enumerate(concepts)]
+    handles.append(plt.Line2D([], [], ls="", marker="x", color="k", label="uncertain"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    _atomic_savefig(fig, path)
+    plt.close(fig)
+    return path
+
+
+def plot_confusion(confusions: dict[str, Any], path: Path, title: str) -> Path:
+    """Confusion matrices of the four phases (rows: ground truth; columns: label given)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    concepts = confusions["concepts"]
+    fig, axes = plt.subplots(1, 4, figsize=(18, 4.8))
+    for ax, name in zip(axes, PHASE_NAMES):
+        m = np.asarray(confusions[name], float)
+        rows = m.sum(axis=1, keepdims=True)
+        frac = np.divide(m, rows, out=np.zeros_like(m), where=rows > 0)
+        ax.imshow(frac, cmap="Blues", vmin=0, vmax=1)
+        for i in range(m.shape[0]):
+            for j in range(m.shape[1]):
+                if m[i, j]:
+                    ax.text(j, i, f"{int(m[i, j])}", ha="center", va="center", fontsize=7,
+                            color="white" if frac[i, j] > 0.6 else "black")
+        ax.set_xticks(range(len(concepts) + 1), list(concepts) + ["uncertain"], rotation=60, fontsize=7)
+        ax.set_yticks(range(len(concepts)), concepts, fontsize=7)
+        ax.set_title(name.replace("_", " "), fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    _atomic_savefig(fig, path)
+    plt.close(fig)
+    return path
+
+
+def _atomic_savefig(fig, path: Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _atomic_json(data: Any, path: Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            json.dump(data, handle, indent=1)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+# ----------------------------------------------------------------------------- episodes
+
+def run_episode(seed: int, quick: bool, out_dir: str | os.PathLike | None, *,
+                floor_seed: int | None = None, plots: bool = True) -> dict[str, float]:
+    """One protocol episode; metrics as floats. Writes confusion.json and plots to out_dir."""
+    kwargs = env_options(quick)
+    if floor_seed is not None:
+        kwargs["floor_seed"] = int(floor_seed)
+    record = play_episode(kwargs, seed)
+    metrics, confusions = score_episode(record)
+    reports = record["agent"].training_reports
+    metrics["final_training_error"] = float(reports[-1].final_error) if reports else float("nan")
+    if out_dir is not None:
+        out = Path(out_dir)
+        name = record["plan"].name
+        _atomic_json({"seed": seed, "quick": quick, "floor": name, "metrics": metrics,
+                      "confusion": confusions}, out / "room_labeling.json")
+        if plots:
+            plot_fig8(record, out / "room_labels_map.png", f"{name} seed {seed}")
+            plot_confusion(confusions, out / "room_labels_confusion.png", f"{name} seed {seed}")
+    return metrics
+
+
+def run_office_rooms_episode(seed: int, quick: bool, out_dir: str | os.PathLike | None) -> dict[str, float]:
+    """Scenario ``office-rooms``: the protocol on ``office_small`` with the route drawn by ``seed``."""
+    return run_episode(seed, quick, out_dir)
+
+
+def run_office_rooms_random_episode(seed: int, quick: bool, out_dir: str | os.PathLike | None) -> dict[str, float]:
+    """Scenario ``office-rooms-random``: the same protocol on a floor generated from ``seed``."""
+    return run_episode(seed, quick, out_dir, floor_seed=seed)
+
+
+# ---------------------------------------------------------------------------------- CLI
+
+def summarise(per_seed: list[dict[str, float]]) -> str:
+    """A Markdown table: mean, min and max over seeds beside the paper and the threshold."""
+    keys = [k for k in ("learning_accuracy_1", "recognition_accuracy_1", "learning_accuracy_2",
+                        "recognition_accuracy_2")]
+    lines = ["| metric | mean | min | max | paper | threshold | baseline mean |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for k in keys:
+        v = np.array([m[k] for m in per_seed])
+        b = np.array([m[f"baseline_{k}"] for m in per_seed])
+        lines.append(f"| {k} | {v.mean():.4f} | {v.min():.4f} | {v.max():.4f} | {PAPER[k]:.4f} | "
+                     f">= {THRESHOLDS[k]:.2f} | {b.mean():.4f} |")
+    for k in ("learning_uncertain_1", "learning_wrong_1", "recognition_uncertain_1", "recognition_wrong_1",
+              "learning_uncertain_2", "learning_wrong_2", "recognition_uncertain_2", "recognition_wrong_2",
+              "experiences", "steps", "episode_wall_s"):
+        v = np.array([m[k] for m in per_seed])
+        lines.append(f"| {k} | {v.mean():.4g} | {v.min():.4g} | {v.max():.4g} | | | |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.room_labeling", description=__doc__.split("\n")[0])
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0..N-1)")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true", help="the CI variant (shorter route)")
+    parser.add_argument("--random", action="store_true", help="generated floors (office-rooms-random)")
+    parser.add_argument("--out", default=None, help="folder for per-seed results and plots")
+    args = parser.parse_args(argv)
+    per_seed = []
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        out = None if args.out is None else Path(args.out) / f"seed_{seed}"
+        run = run_office_rooms_random_episode if args.random else run_office_rooms_episode
+        metrics = run(seed, args.quick, out)
+        per_seed.append(metrics)
+        print(f"seed {seed}: " + ", ".join(f"{k}={metrics[k]:.4f}" for k in THRESHOLDS)
+              + f", steps={metrics['steps']:.0f}, wall={metrics['episode_wall_s']:.0f}s", flush=True)
+    print(summarise(per_seed))
+    passed = all(min(m[k] for m in per_seed) >= t for k, t in THRESHOLDS.items())
+    print("thresholds (every seed):", "pass" if passed else "FAIL")
+    return 0 if passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
