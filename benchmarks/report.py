@@ -89,8 +89,10 @@ def plot_map(folder: Path, path: Path, title: str) -> Path | None:
     ax.plot(truth.xy[:, 0], truth.xy[:, 1], color="black", lw=1.2, alpha=0.6, zorder=6, label="ground truth")
     estimate = _optional_tum(folder, "trajectory.tum")
     odometry = _optional_tum(folder, "odometry.tum")
+    extent = [truth.xy]
     if odometry is not None and len(odometry.t):
         _, xy = _aligned(truth, odometry)
+        extent.append(xy)
         ax.plot(xy[:, 0], xy[:, 1], color="tab:orange", lw=0.9, ls="--", zorder=7, label="dead reckoning (aligned)")
     emap = folder / "experience_map.json"
     if estimate is not None and len(estimate.t):
@@ -99,6 +101,7 @@ def plot_map(folder: Path, path: Path, title: str) -> Path | None:
             nodes, links = read_experience_map(emap)
             if len(nodes):
                 placed = apply(*transform, nodes)
+                extent.append(placed)
                 if len(links):
                     segs = placed[links]
                     from matplotlib.collections import LineCollection
@@ -106,12 +109,19 @@ def plot_map(folder: Path, path: Path, title: str) -> Path | None:
                     ax.add_collection(LineCollection(segs, colors="tab:blue", linewidths=0.6, alpha=0.7, zorder=8))
                 ax.scatter(placed[:, 0], placed[:, 1], s=6, color="tab:blue", zorder=9, label=f"experience map ({len(nodes)} experiences)")
         else:
+            extent.append(xy)
             ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.0, zorder=8, label="estimate (aligned)")
+    points = np.concatenate(extent)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()  # the floor plan's, when drawn
+    if not floor.is_file():
+        x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    ax.set_xlim(min(x0, points[:, 0].min() - 0.5), max(x1, points[:, 0].max() + 0.5))
+    ax.set_ylim(min(y0, points[:, 1].min() - 0.5), max(y1, points[:, 1].max() + 0.5))
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     save_figure_atomic(fig, path)
     plt.close(fig)
     return path
