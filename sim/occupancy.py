@@ -377,6 +377,13 @@ def nearest_obstacle(plan: FloorPlan, x: float, y: float) -> tuple[str, float]:
     return names[k], float(d[k])
 
 
+def nearest_wall(plan: FloorPlan, wall_rects: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> str:
+    """Name of the wall piece nearest to any of the points (for messages)."""
+    names = [f"wall {b.wall!r}" for b in plan.wall_segments_with_gaps(which="all") if b.center[2] - b.half_size[2] <= 1e-9]
+    d = _rect_distances(np.asarray(xs, float), np.asarray(ys, float), wall_rects).min(axis=0)
+    return names[int(np.argmin(d))]
+
+
 def _what_is_at(plan: FloorPlan, x: float, y: float) -> str:
     """Describe what solid thing (if any) contains the point, for error messages."""
     from sim.floorplan import _points_in_polygon
@@ -446,6 +453,29 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
         if c != main:
             raise FloorPlanError("unreachable: not connected to the rest of the plan's places and routes",
                                  file=file, field=fld, value=[x, y])
+    # furniture stands inside the rooms and clear of the walls; lights hang inside the rooms
+    _, wall_rects = _obstacle_rects(plan.with_changes(furniture=()), "all")
+    if plan.furniture and wall_rects.shape[0]:
+        min_t = min(w.thickness for w in plan.walls)
+        for k, f in enumerate(plan.furniture):
+            # footprint samples closer together than the thinnest wall, so none slips between them
+            nu = int(math.ceil(f.size[0] / min_t)) + 1
+            nv = int(math.ceil(f.size[1] / min_t)) + 1
+            gu, gv = (a.ravel() for a in np.meshgrid(np.linspace(-0.5, 0.5, nu) * (1 - 1e-3),
+                                                     np.linspace(-0.5, 0.5, nv) * (1 - 1e-3)))
+            c, s_ = math.cos(f.theta), math.sin(f.theta)
+            px = f.x + gu * f.size[0] * c - gv * f.size[1] * s_
+            py = f.y + gu * f.size[0] * s_ + gv * f.size[1] * c
+            if (plan.room_index_at(f.x, f.y) < 0) or (_rect_distances(px, py, wall_rects).min() <= 0):
+                what = "outside every room" if plan.room_index_at(f.x, f.y) < 0 else \
+                    f"overlapping {nearest_wall(plan, wall_rects, px, py)}"
+                raise FloorPlanError(f"furniture stands {what}", file=file, field=f"furniture[{k}].pose",
+                                     value=[f.x, f.y, f.theta])
+    for k, light in enumerate(plan.lights):
+        if plan.room_index_at(light.x, light.y) < 0 or not 0 < light.z <= plan.ceiling_height:
+            raise FloorPlanError(f"light must hang inside a room below the ceiling ({plan.ceiling_height} m)",
+                                 file=file, field=f"lights[{k}].position", value=[light.x, light.y, light.z])
+
     # people walk their paths without passing through walls or furniture
     for i, person in enumerate(plan.people):
         class _Path:  # the route-sampling helper wants .segments

@@ -305,6 +305,23 @@ def test_error_route_segment_blocked(tmp_path):
     assert e.field == "routes[0].waypoints[1]" and "not drivable" in str(e) and "shelf" in str(e)
 
 
+def test_error_furniture_in_a_wall_or_outside_and_bad_lights(tmp_path):
+    data = base_plan()
+    data["furniture"].append({"id": "sh", "type": "shelf", "pose": [5.0, 5.0, 0.0]})  # straddles the middle wall
+    e = load_bad(tmp_path, data)
+    assert e.field == "furniture[1].pose" and "overlapping wall 'mid'" in str(e)
+    data = base_plan()
+    data["furniture"].append({"id": "out", "type": "plant", "pose": [12.0, 3.0, 0.0]})
+    e = load_bad(tmp_path, data)
+    assert e.field == "furniture[1].pose" and "outside every room" in str(e)
+    data = base_plan()
+    data["lights"][0]["position"] = [2.5, 3.0, 3.5]  # above the 2.7 m ceiling
+    assert load_bad(tmp_path, data).field == "lights[0].position"
+    data = base_plan()
+    data["lights"][0]["position"] = [-2.0, 3.0]
+    assert load_bad(tmp_path, data).field == "lights[0].position"
+
+
 def test_error_person_walks_through_a_wall(tmp_path):
     data = base_plan()
     data["people"][0]["path"] = [[1.0, 5.0], [8.0, 5.0]]  # crosses the middle wall away from the door
