@@ -208,3 +208,54 @@ def test_generated_worlds_differ_per_seed_and_are_driven(tmp_path):
     assert plans[0]["walls"] != plans[1]["walls"]
     for episode in outcome.results["episodes"]:
         assert episode["metrics"]["distance_m"] > 0.5 and episode["metrics"]["collisions"] == 0
+
+
+def _write_artifacts(folder: Path, recognise: bool) -> None:
+    """A there-and-back drive along y = 0 (0 -> 20 m in 100 s, back by 200 s) and its 'map'.
+
+    Experiences every 2 m on the way out; on the way back the map either re-activates the
+    outgoing experience of each place (recognised) or makes new ones (not recognised).
+    """
+    from benchmarks.trajectory import tum_text
+
+    t = np.arange(0.0, 200.01, 0.5)
+    x = np.where(t <= 100, 0.2 * t, 0.2 * (200 - t))
+    truth = np.column_stack([x, np.zeros_like(x)])
+    (folder / "groundtruth.tum").write_text(tum_text(t, truth, np.zeros_like(t)))
+    out_nodes = [{"id": i, "x": 2.0 * i, "y": 0.0, "time": 10.0 * i} for i in range(11)]
+    back_nodes = [] if recognise else [{"id": 11 + i, "x": 2.0 * i, "y": 0.001, "time": 200 - 10.0 * i} for i in range(11)]
+    nodes = out_nodes + back_nodes
+    active = np.rint(x / 2.0).astype(int)
+    if not recognise:
+        active = np.where(t > 100, 11 + active, active)
+    node_xy = np.array([[n["x"], n["y"]] for n in nodes])
+    (folder / "trajectory.tum").write_text(tum_text(t, node_xy[active], np.zeros_like(t)))
+    (folder / "experience_map.json").write_text(json.dumps({"nodes": nodes, "links": []}))
+
+
+@pytest.mark.parametrize("recognise,expected", [(True, 1), (False, 0)])
+def test_revisit_recognition_from_artifacts(tmp_path, recognise, expected):
+    from benchmarks.episodes import revisit_recognition
+
+    _write_artifacts(tmp_path, recognise)
+    places = np.array([[4.0, 0.0], [19.0, 0.0]])  # the far end is never left for a minute: no revisit
+    result = revisit_recognition(tmp_path, places)
+    assert result == {"revisits": 1, "revisits_recognised": expected}
+
+
+def test_camera_video_has_every_frame_of_the_log(tmp_path):
+    import cv2
+
+    from benchmarks.episodes import write_camera_videos
+    from sim.config import SimConfig
+    from sim.recorder import record
+
+    log = record(str(loop_floor(tmp_path)), tmp_path / "logs", 2.0, 0, SimConfig(people=False))
+    (tmp_path / "out").mkdir()
+    (video,) = write_camera_videos(log, tmp_path / "out", tmp_path, fps=10.0, scale=2)
+    capture = cv2.VideoCapture(str(video))
+    try:
+        assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 21  # t = 0 plus 20 frames
+        assert int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)) == 128
+    finally:
+        capture.release()
