@@ -401,22 +401,25 @@ class _Materials:
         self.plan = plan
         self.known = {m.name: m for m in plan.materials}
         self.made: dict[str, str] = {}
+        self._images: dict[str, np.ndarray] = {}
 
     def scale(self, key: str) -> float:
         m = self.known.get(key)
         return m.scale if m is not None and m.scale > 0 else 1.0
 
     def image(self, key: str) -> np.ndarray:
-        """The RGB texture of a material name or ``decoration:<texture_key>``."""
-        lookup = key.split(":", 1)[1] if key.startswith("decoration:") else key
-        return _texture_image(self.plan, self.known.get(lookup), lookup)
+        """The RGB texture of a material name or ``decoration:<texture_key>`` (generated once)."""
+        if key not in self._images:
+            lookup = key.split(":", 1)[1] if key.startswith("decoration:") else key
+            self._images[key] = _texture_image(self.plan, self.known.get(lookup), lookup)
+        return self._images[key]
 
     def get(self, key: str | None, fallback: str) -> str:
         key = key or fallback
         if key in self.made:
             return self.made[key]
         name = f"mat{len(self.made)}"
-        image = _texture_image(self.plan, self.known.get(key), key)
+        image = self.image(key)
         tex = self.spec.add_texture(name=f"tex:{name}", type=mujoco.mjtTexture.mjTEXTURE_2D,
                                     width=image.shape[1], height=image.shape[0], nchannel=3)
         tex.data = np.ascontiguousarray(image, np.uint8).tobytes()

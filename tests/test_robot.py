@@ -133,3 +133,24 @@ def test_robot_stays_upright_turning_hard(hall):
     z = sim.data.qpos[2]
     assert abs(z - sim.config.robot.wheel_radius) < 0.01
     assert np.isfinite(sim.data.qpos).all()
+
+
+def test_odometry_rate_independent_of_frame_rate(hall):
+    cfg = SimConfig(odometry=OdometryNoise.none(), sensors=BLIND, odometry_dt=0.05)
+    sim = Simulator(hall, cfg, seed=0)
+    sim.reset(pose=(2.0, 5.0, 0.0))
+    for _ in range(20):
+        frame = sim.step(0.4, 0.0)
+    assert frame.odometry.shape == (2, 3)
+    assert np.allclose(np.diff(frame.odometry[:, 0]), 0.05) and frame.odometry[-1, 0] == pytest.approx(frame.t)
+    assert frame.v == pytest.approx(frame.odometry[:, 1].mean())
+
+
+def test_config_from_dict_overrides_and_rejects_unknown_fields():
+    from sim.config import ConfigError, from_dict
+
+    cfg = from_dict(SimConfig, {"frame_dt": 0.2, "robot": {"cruise_speed": 0.3}, "sensors": {"panorama": {"width": 64}, "forward": None}})
+    assert cfg.frame_dt == 0.2 and cfg.substeps == 40 and cfg.robot.cruise_speed == 0.3
+    assert cfg.sensors.panorama.width == 64 and cfg.sensors.forward is None and cfg.sensors.laser is not None
+    with pytest.raises(ConfigError, match="robot.wheels"):
+        from_dict(SimConfig, {"robot": {"wheels": 3}})
