@@ -19,6 +19,9 @@ from sim.sensors import apply_lighting, light_level
 from sim.world import WorldIndex
 
 DOOR_SWING_S = 1.5  # seconds for a door to slide fully open or shut
+# Doors slide along their wall: an open leaf lies at angle 0 from DoorBody.yaw, starting at
+# DoorBody.hinge (kept so code written for swinging doors still finds the open leaf).
+DOOR_OPEN_ANGLE = 0.0
 
 
 def displace_furniture(plan: FloorPlan, rng: np.random.Generator, jitter_m: float) -> tuple[Furniture, ...]:

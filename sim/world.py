@@ -49,6 +49,16 @@ class DoorBody:
     width: float
     height: float
 
+    @property
+    def yaw(self) -> float:
+        """Direction the leaf slides in (its long axis)."""
+        return math.atan2(self.slide[1], self.slide[0])
+
+    @property
+    def hinge(self) -> tuple[float, float]:
+        """Near end of the fully open leaf: the open leaf spans ``hinge + [0, width] * (cos yaw, sin yaw)``."""
+        return (self.closed[0] + self.slide[0] * self.width / 2, self.closed[1] + self.slide[1] * self.width / 2)
+
 
 @dataclass(frozen=True)
 class PersonBody:
