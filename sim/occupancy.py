@@ -457,20 +457,40 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
     _, wall_rects = _obstacle_rects(plan.with_changes(furniture=()), "all")
     if plan.furniture and wall_rects.shape[0]:
         min_t = min(w.thickness for w in plan.walls)
-        for k, f in enumerate(plan.furniture):
-            # footprint samples closer together than the thinnest wall, so none slips between them
+        # footprint samples closer together than the thinnest wall, so none slips between them
+        def aabb(r: np.ndarray) -> np.ndarray:
+            ex = np.abs(np.cos(r[:, 2])) * r[:, 3] + np.abs(np.sin(r[:, 2])) * r[:, 4]
+            ey = np.abs(np.sin(r[:, 2])) * r[:, 3] + np.abs(np.cos(r[:, 2])) * r[:, 4]
+            return np.column_stack([r[:, 0] - ex, r[:, 1] - ey, r[:, 0] + ex, r[:, 1] + ey])
+
+        fr = np.array([(f.x, f.y, f.theta, f.size[0] / 2, f.size[1] / 2) for f in plan.furniture], float)
+        fa, wa = aabb(fr), aabb(wall_rects)
+        touching = ((fa[:, None, 0] < wa[None, :, 2]) & (fa[:, None, 2] > wa[None, :, 0])
+                    & (fa[:, None, 1] < wa[None, :, 3]) & (fa[:, None, 3] > wa[None, :, 1])).any(axis=1)
+        sx, sy, owner = [np.zeros(0)], [np.zeros(0)], [np.zeros(0, int)]
+        for k in np.flatnonzero(touching):  # only pieces whose bounding box meets a wall's
+            f = plan.furniture[int(k)]
             nu = int(math.ceil(f.size[0] / min_t)) + 1
             nv = int(math.ceil(f.size[1] / min_t)) + 1
             gu, gv = (a.ravel() for a in np.meshgrid(np.linspace(-0.5, 0.5, nu) * (1 - 1e-3),
                                                      np.linspace(-0.5, 0.5, nv) * (1 - 1e-3)))
             c, s_ = math.cos(f.theta), math.sin(f.theta)
-            px = f.x + gu * f.size[0] * c - gv * f.size[1] * s_
-            py = f.y + gu * f.size[0] * s_ + gv * f.size[1] * c
-            if (plan.room_index_at(f.x, f.y) < 0) or (_rect_distances(px, py, wall_rects).min() <= 0):
-                what = "outside every room" if plan.room_index_at(f.x, f.y) < 0 else \
-                    f"overlapping {nearest_wall(plan, wall_rects, px, py)}"
-                raise FloorPlanError(f"furniture stands {what}", file=file, field=f"furniture[{k}].pose",
-                                     value=[f.x, f.y, f.theta])
+            sx.append(f.x + gu * f.size[0] * c - gv * f.size[1] * s_)
+            sy.append(f.y + gu * f.size[0] * s_ + gv * f.size[1] * c)
+            owner.append(np.full(gu.size, k))
+        px, py, own = np.concatenate(sx), np.concatenate(sy), np.concatenate(owner)
+        hit = np.zeros(px.size, bool)
+        for k0 in range(0, px.size, 4096):
+            hit[k0:k0 + 4096] = _rect_distances(px[k0:k0 + 4096], py[k0:k0 + 4096], wall_rects).min(axis=1) <= 0
+        outside = plan.room_index_at(np.array([f.x for f in plan.furniture]), np.array([f.y for f in plan.furniture])) < 0
+        bad = sorted(set(np.flatnonzero(outside).tolist()) | set(own[hit].tolist()))
+        if bad:
+            k = bad[0]
+            f = plan.furniture[k]
+            mine = own == k
+            what = "outside every room" if outside[k] else f"overlapping {nearest_wall(plan, wall_rects, px[mine], py[mine])}"
+            raise FloorPlanError(f"furniture stands {what}", file=file, field=f"furniture[{k}].pose",
+                                 value=[f.x, f.y, f.theta])
     for k, light in enumerate(plan.lights):
         if plan.room_index_at(light.x, light.y) < 0 or not 0 < light.z <= plan.ceiling_height:
             raise FloorPlanError(f"light must hang inside a room below the ceiling ({plan.ceiling_height} m)",
@@ -500,6 +520,8 @@ def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> O
         need = cfg.robot_radius + cfg.movable_margin
         for i, r in enumerate(plan.routes):
             samples = _route_samples(r, grid.resolution)[0]
+            # only samples the grid puts near some obstacle can be near a movable piece
+            samples = samples[grid.clearance_at(samples[:, 0], samples[:, 1]) < need + 2 * grid.resolution]
             near = np.full(len(movable), np.inf)
             for k in range(0, len(samples), 4096):
                 near = np.minimum(near, _rect_distances(samples[k:k + 4096, 0], samples[k:k + 4096, 1], mr).min(axis=0))
