@@ -47,6 +47,29 @@ def room_sequence(plan: FloorPlan, route: Route, step: float = 0.05) -> list[tup
     return [(names[idx[s]] if idx[s] >= 0 else None, float(dist[s]), float(dist[e - 1])) for s, e in zip(starts, ends)]
 
 
+def doors_crossed(plan: FloorPlan, route: Route | str) -> tuple[str, ...]:
+    """Ids of the doors the route passes through, in the order first crossed."""
+    if isinstance(route, str):
+        route = plan.route(route)
+    seg = route.segments  # (M, 2, 2)
+    p, r = seg[:, 0], seg[:, 1] - seg[:, 0]
+    hits: list[tuple[float, str]] = []
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(r, axis=1))])
+    for d in plan.doors:
+        u = np.array([math.cos(d.yaw), math.sin(d.yaw)])
+        q = np.asarray(d.center) - u * d.width / 2
+        s = u * d.width
+        denom = r[:, 0] * s[1] - r[:, 1] * s[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ((q[0] - p[:, 0]) * s[1] - (q[1] - p[:, 1]) * s[0]) / denom
+            v = ((q[0] - p[:, 0]) * r[:, 1] - (q[1] - p[:, 1]) * r[:, 0]) / denom
+        ok = (np.abs(denom) > 1e-12) & (t >= 0) & (t <= 1) & (v >= 0) & (v <= 1)
+        if ok.any():
+            k = int(np.flatnonzero(ok)[0])
+            hits.append((float(cum[k] + t[k] * np.linalg.norm(r[k])), d.id))
+    return tuple(name for _, name in sorted(hits))
+
+
 def split_revisit(route: Route) -> tuple[Route, Route]:
     """The first pass (learning phase) and the revisit (recognition phase) of a route as two
     routes; they share the waypoint at ``revisit_from``."""
@@ -111,4 +134,4 @@ def vary_revisit(plan: FloorPlan, route: Route | str, seed: int, config: Revisit
                    description=(route.description + f" [revisit varied with seed {seed}: {moved} waypoints moved]").strip())
 
 
-__all__ = ["RevisitVariation", "densify", "room_sequence", "split_revisit", "vary_revisit"]
+__all__ = ["RevisitVariation", "densify", "doors_crossed", "room_sequence", "split_revisit", "vary_revisit"]

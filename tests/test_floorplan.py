@@ -655,3 +655,16 @@ def test_room_contains_rectangles_and_l_shapes():
     inside = ell.contains(px, py)
     expect = ((px >= 0) & (px <= 4) & (py >= 0) & (py <= 2)) | ((px >= 0) & (px <= 2) & (py >= 0) & (py <= 4))
     assert np.array_equal(inside, expect)
+
+
+def test_doors_crossed_by_routes():
+    from sim.routes import doors_crossed
+
+    plan = load_floorplan("office_small")
+    crossed = doors_crossed(plan, "tour")
+    assert crossed[:2] == ("door_r1_west", "door_r1_east")
+    assert "door_r1_r2" not in crossed  # the scheduled door is off the tour
+    assert set(crossed) == {d.id for d in plan.doors} - {"door_r1_r2"}
+    assert set(doors_crossed(plan, "section_1")) == {"door_r1_west", "door_r1_east", "door_r2_west", "door_r2_east"}
+    big = load_floorplan("office_large")
+    assert not {d.id for d in big.doors if d.schedule or not d.open} & set(doors_crossed(big, "tour"))
