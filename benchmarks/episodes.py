@@ -312,3 +312,34 @@ def revisit_recognition(episode_dir: Path, places: np.ndarray) -> dict[str, int]
         near = np.hypot(*(made_xy[exps] - gt_xy[a: b + 1]).T) <= FALSE_CLOSURE_M
         recognised += bool(np.any(old & near))
     return {"revisits": len(events), "revisits_recognised": recognised}
+
+
+# -- room_labeling: the RatChat protocol (delegated to benchmarks.room_labeling) -----
+
+ROOM_LABELING_PARAMS: dict[str, Any] = {}
+
+
+def room_labeling(ctx: EpisodeContext) -> dict[str, float]:
+    """The RatChat paper's room-labelling protocol on ``office_small`` or on a floor generated from the seed.
+
+    Runs ``ratsim/RoomLabeling-v0`` with the RatChat agent; the quick variant of the scenario
+    runs the protocol's quick (CI) settings. Metrics: learning and recognition accuracy per
+    section, uncertain and wrong rates, the nearest-label baseline, map size.
+    """
+    from benchmarks.room_labeling import run_office_rooms_episode, run_office_rooms_random_episode
+
+    run = run_office_rooms_random_episode if ctx.scenario.generated_world else run_office_rooms_episode
+    return dict(run(ctx.seed, ctx.scenario.is_quick, ctx.out_dir))
+
+
+def plot_room_labeling(records: list[dict[str, Any]], scenario: Scenario, plot_dir: Path) -> list[Path]:
+    """The first episode's Fig. 8-like label map and confusion matrices, copied beside the other plots."""
+    from benchmarks.fileio import write_bytes_atomic
+
+    out = []
+    for record in records[:1]:
+        for name in ("room_labels_map.png", "room_labels_confusion.png"):
+            source = Path(record["dir"]) / name
+            if source.is_file():
+                out.append(write_bytes_atomic(plot_dir / f"{source.stem}_seed-{record['seed']:04d}.png", source.read_bytes()))
+    return out

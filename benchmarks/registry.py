@@ -54,6 +54,13 @@ KINDS: dict[str, EpisodeKind] = {
             requires=("world", "duration_s", "preset"),
             params=dict(episodes.SLAM_MAPPING_PARAMS),
         ),
+        EpisodeKind(
+            name="room_labeling",
+            run=episodes.room_labeling,
+            description="the RatChat protocol: learn room and corridor names on a tour, recognise them on the revisit",
+            params=dict(episodes.ROOM_LABELING_PARAMS),
+            plot=episodes.plot_room_labeling,
+        ),
     )
 }
 
