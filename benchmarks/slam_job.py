@@ -211,6 +211,7 @@ def score(rec: RunRecord, gt: np.ndarray | None, odometry: np.ndarray | None,
     gt_xy = gt[:, :2]
     est = em.poses[rec.frame_experience[valid], :2]
     m["ate_rmse_m"] = ate_rmse(est, gt_xy[valid])
+    m["robot_pose_ate_rmse_m"] = ate_rmse(s.frame_map_poses()[valid, :2], gt_xy[valid])
     scale, rot, trans = umeyama(est, gt_xy[valid])
     m["map_scale"] = float(scale)
     if odometry is not None and len(odometry):

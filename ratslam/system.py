@@ -49,6 +49,7 @@ class RatSLAM:
         self.last_image_time: float | None = None
         self.frame_times: list[float] = []    # per frame: time stamp
         self.frame_experiences: list[int] = []  # per frame: active experience after the frame
+        self.frame_offsets: list[tuple[float, float, float]] = []  # per frame: odometry since it
         self._stage_ms = {s: [] for s in STAGES}   # per frame, per stage (ms)
         self._pending_ms = dict.fromkeys(STAGES, 0.0)
 
@@ -143,6 +144,7 @@ class RatSLAM:
         self.frames += 1
         self.frame_times.append(t)
         self.frame_experiences.append(self.experience_map.current)
+        self.frame_offsets.append(tuple(float(v) for v in self.experience_map.rel))
         for s in STAGES:
             self._stage_ms[s].append(self._pending_ms[s])
             self._pending_ms[s] = 0.0
@@ -157,6 +159,21 @@ class RatSLAM:
         """Map pose (x m, y m, theta rad) of the active experience (zeros before the first)."""
         em = self.experience_map
         return em.poses[em.current].copy() if em.current >= 0 else np.zeros(3)
+
+    def frame_map_poses(self) -> np.ndarray:
+        """(frames, 3) the robot's pose in the current (relaxed) map at every frame: the active
+        experience's pose now, composed with the odometry the robot had made since entering it."""
+        em = self.experience_map
+        exps = np.asarray(self.frame_experiences, dtype=np.int64)
+        off = np.asarray(self.frame_offsets, dtype=float).reshape(-1, 3)
+        out = np.full((exps.size, 3), np.nan)
+        ok = exps >= 0
+        base = em.poses[exps[ok]]
+        c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
+        out[ok, 0] = base[:, 0] + c * off[ok, 0] - s * off[ok, 1]
+        out[ok, 1] = base[:, 1] + s * off[ok, 0] + c * off[ok, 1]
+        out[ok, 2] = np.angle(np.exp(1j * (base[:, 2] + off[ok, 2])))
+        return out
 
     @property
     def robot_map_pose(self) -> np.ndarray:
@@ -224,6 +241,7 @@ class RatSLAM:
         d["system/last_image_time"] = np.array(np.nan if self.last_image_time is None else self.last_image_time)
         d["system/frame_times"] = np.asarray(self.frame_times, dtype=float)
         d["system/frame_experiences"] = np.asarray(self.frame_experiences, dtype=np.int64)
+        d["system/frame_offsets"] = np.asarray(self.frame_offsets, dtype=float).reshape(-1, 3)
         return d
 
     def load_state_dict(self, d: dict[str, object]) -> None:
@@ -247,6 +265,8 @@ class RatSLAM:
         self.last_image_time = None if math.isnan(lit) else lit
         self.frame_times = [float(x) for x in np.asarray(d["system/frame_times"])]
         self.frame_experiences = [int(x) for x in np.asarray(d["system/frame_experiences"])]
-        if len(self.frame_times) != self.frames or len(self.frame_experiences) != self.frames:
+        self.frame_offsets = [tuple(float(v) for v in row) for row in np.asarray(d["system/frame_offsets"])]
+        if len(self.frame_times) != self.frames or len(self.frame_experiences) != self.frames \
+                or len(self.frame_offsets) != self.frames:
             raise ValueError("frame records do not match the frame count")
         self._stage_ms = {s: [0.0] * self.frames for s in STAGES}
