@@ -69,6 +69,11 @@ def test_random_floor_is_valid_and_connected(seed):
     assert set(plan.rooms_at(dense[:, 0], dense[:, 1])) == set(plan.room_names)
     for p in plan.delivery_places:
         assert np.hypot(dense[:, 0] - p.x, dense[:, 1] - p.y).min() < 0.06, p.name
+    # the tour only uses doors that never close
+    from sim.routes import doors_crossed
+
+    crossed = set(doors_crossed(plan, tour))
+    assert crossed and all(plan.door(d).open and not plan.door(d).schedule for d in crossed)
     # exact geometry: waypoints >= 0.45 m from everything, segments >= robot radius + 5 cm
     wp = np.asarray(tour.waypoints)
     assert obstacle_distance(plan, wp[:, 0], wp[:, 1]).min() >= 0.45
