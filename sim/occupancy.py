@@ -21,7 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from sim.errors import FloorPlanError
-from sim.floorplan import FloorPlan, ValidationConfig, _box_corners, _mid
+from sim.floorplan import FloorPlan, ValidationConfig, _box_corners
 
 _SHIFT = 4  # cv2.fillPoly sub-pixel bits
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 
@@ -376,8 +375,6 @@ def test_error_unknown_references_and_duplicates(tmp_path):
 
 def _exact_clearance(plan: FloorPlan, pts: np.ndarray) -> np.ndarray:
     """Exact distance from points to the nearest solid wall piece or furniture box (no grid)."""
-    from sim.floorplan import _box_corners
-
     boxes = [b for b in plan.wall_segments_with_gaps(which="ever_open") if b.center[2] - b.half_size[2] <= 0]
     rects = [(b.center[0], b.center[1], b.yaw, b.half_size[0], b.half_size[1]) for b in boxes]
     rects += [(f.x, f.y, f.theta, f.size[0] / 2, f.size[1] / 2) for f in plan.furniture]
