@@ -179,7 +179,7 @@ class SimConfig:
     timestep: float = 0.005  # physics step (s)
     frame_dt: float = 0.1  # one Simulator.step (control and sensor rate, s)
     odometry_dt: float = 0.0  # 0: one odometry sample per frame
-    people: bool = True  # people walking the floor's people paths
+    people: bool = True  # people walking the floor's people paths (False: no people at all)
     door_schedule: bool = True  # doors opening/closing on the floor's schedule
     displace_furniture: bool = True  # movable furniture jittered per seed
     furniture_jitter_m: float = 0.1

@@ -199,7 +199,7 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
                       material=materials.get(None, "door"), group=DYNAMIC_GROUP,
                       contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
         tags.append(("door", (d.id, tuple(d.center), (sign * ux, sign * uy), d.width, d.height)))
-    for p in plan.people:
+    for p in plan.people if config.people else ():
         x, y = p.position_at(0.0)
         body = spec.worldbody.add_body(name=f"person:{p.id}", mocap=True, pos=[float(x), float(y), 0])
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, p.radius, 0, 0, p.height - p.radius],
