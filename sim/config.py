@@ -176,7 +176,7 @@ class SimConfig:
     odometry: OdometryNoise = field(default_factory=OdometryNoise)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     lighting: LightingConfig = field(default_factory=LightingConfig)
-    timestep: float = 0.005  # physics step (s)
+    timestep: float = 0.005  # physics step (s): 20 per 0.1 s frame (0.01 lets wheel contacts wind up ~2 deg in hard turns)
     frame_dt: float = 0.1  # one Simulator.step (control and sensor rate, s)
     odometry_dt: float = 0.0  # 0: one odometry sample per frame
     people: bool = True  # people walking the floor's people paths (False: no people at all)
