@@ -223,7 +223,6 @@ class DeliveryTask(Task):
     def _build_world(self, cfg: DeliveryConfig) -> None:
         from sim.occupancy import OccupancyConfig, build_occupancy
         from sim.sensors import laser_angles
-        from sim.simulator import Simulator
 
         plan = _load_plan(cfg)
         names = tuple(cfg.places) or tuple(p.name for p in plan.places if p.kind in ("delivery", "charger"))
@@ -234,9 +233,7 @@ class DeliveryTask(Task):
         self.plan = plan
         self.place_names = names
         self.sim_config = _sim_config(cfg)
-        if self.sim is not None:
-            self.sim.close()
-        self.sim = Simulator(plan, self.sim_config, seed=self._sim_seed)
+        self._new_simulator()
         self.grid = augment_grid(build_occupancy(plan, OccupancyConfig(
             resolution=cfg.geodesic_resolution_m, robot_radius=cfg.geodesic_robot_radius_m)), plan, self.sim.index.doors)
         self._guide_grid = None
@@ -246,6 +243,15 @@ class DeliveryTask(Task):
         self._world_key = tuple(getattr(cfg, k) for k in WORLD_OPTIONS)
         self._spaces()
         self._base_image = None
+
+    def _new_simulator(self) -> None:
+        """A fresh simulator for the current seed: a seeded reset must give the same episode
+        every time, and ``Simulator.reset`` draws new noise streams on each call."""
+        from sim.simulator import Simulator
+
+        if self.sim is not None:
+            self.sim.close()
+        self.sim = Simulator(self.plan, self.sim_config, seed=self._sim_seed)
 
     def _spaces(self) -> None:
         s = self.sim_config.sensors
@@ -304,6 +310,8 @@ class DeliveryTask(Task):
         goal = episode.get("goal")
         if goal is not None and goal not in self.place_names:
             raise TaskError(f"unknown goal place (known: {', '.join(self.place_names)})", field="options.goal", value=goal)
+        if seeded and not rebuild:
+            self._new_simulator()
         if cont:
             frame = self._frame
         else:
@@ -312,7 +320,7 @@ class DeliveryTask(Task):
                 choices = [n for n in self.place_names if n != goal]
                 start = choices[int(rng.integers(len(choices)))]
             pose = self._start_pose(start)
-            frame = self.sim.reset(seed=self._sim_seed, pose=pose)
+            frame = self.sim.reset(pose=pose)
         self._fresh = False
         self._frame = frame
         self.t0 = frame.t

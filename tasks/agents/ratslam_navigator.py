@@ -1,0 +1,253 @@
+"""The RatSLAM navigator: the paper's delivery robot as an agent of ``ratsim/Delivery-v0``.
+
+It builds its map on a guided tour (the guide names the place it stands at, and the
+navigator labels its active experience with it, as the paper's robot was taught), then for
+each delivery plans on the temporal map to the goal's experience, follows the route's
+waypoints in its own map frame with the laser path driver (obstacle avoidance, corridor
+centring), keeps mapping and relaxing as it drives, replans as the map changes, lowers a
+link's confidence when it cannot get through (a closed door, a blocked passage) and plans
+around it, and gives up after a time-out and reports why. Everything it uses comes from
+its observation (camera, odometry, laser) and the goal; ground truth in ``info`` is only
+read by the scorer, never here (the tour's place names are the teacher's words).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from tasks.driving import DriverConfig, PathDriver
+from tasks.errors import TaskError
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """The navigator's behaviour: RatSLAM preset, planning rate, arrival, failure handling."""
+
+    preset: str = "panoramic"         # ratslam preset (panoramic FFT matching, as in the paper)
+    camera: str = "panorama"          # observation key of the camera fed to RatSLAM
+    replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
+    arrive_m: float = 0.25            # stop when the map pose is this near the taught place
+    stall_s: float = 10.0             # no progress for this long: the link ahead failed
+    stall_progress_m: float = 0.3     # progress that counts (path length to the goal)
+    failure_reach_m: float = 2.5      # links starting this near ahead take the blame for a stall
+    timeout_s: float = 290.0          # give up on a delivery after this long
+    recover_s: float = 3.0            # after a stall: back off and turn for this long
+    driver: DriverConfig = field(default_factory=DriverConfig)
+
+
+@dataclass
+class DeliveryReport:
+    """What the navigator says about one delivery."""
+
+    goal: str
+    success: bool
+    reason: str                       # "arrived", "timeout", "no route", "unknown place", "episode ended"
+    time_s: float
+    replans: int
+    link_failures: int
+
+
+class RatSLAMNavigator:
+    """The baseline agent. ``laser_angles``: bearings of the laser beams (rad, right to left)."""
+
+    def __init__(self, place_names: tuple[str, ...], laser_angles: np.ndarray, frame_dt: float,
+                 config: NavigatorConfig | None = None, overrides: Mapping[str, Any] | None = None) -> None:
+        from ratslam.config import load_config
+        from ratslam.system import RatSLAM
+
+        self.config = config or NavigatorConfig()
+        self.place_names = tuple(place_names)
+        self.frame_dt = float(frame_dt)
+        self.slam = RatSLAM(load_config(self.config.preset, overrides=overrides))
+        self.driver = PathDriver(laser_angles, self.config.driver)
+        self.places: dict[str, tuple[int, np.ndarray]] = {}  # name -> (experience, offset x, y in its frame)
+        self.time = 0.0
+        self.reports: list[DeliveryReport] = []
+        self.goal: str | None = None
+        self._recover = 0.0
+
+    # -- perception ------------------------------------------------------------------
+
+    def observe(self, obs: Mapping[str, np.ndarray]) -> None:
+        """Feed one observation to RatSLAM: odometry over the frame, then the camera image."""
+        v, w = (float(x) for x in obs["odometry"])
+        self.slam.on_odometry(v, w, self.frame_dt)
+        self.time += self.frame_dt
+        img = obs[self.config.camera]
+        self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
+
+    def _first_view(self, obs: Mapping[str, np.ndarray]) -> None:
+        img = obs[self.config.camera]
+        self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """The robot's pose in its own map frame."""
+        return self.slam.robot_map_pose
+
+    def place_position(self, name: str) -> np.ndarray:
+        """Where a taught place is now in the (relaxing) map: its experience composed with the offset."""
+        exp, off = self.places[name]
+        x, y, th = self.slam.experience_map.poses[exp]
+        c, s = math.cos(th), math.sin(th)
+        return np.array([x + c * off[0] - s * off[1], y + s * off[0] + c * off[1]])
+
+    def teach(self, name: str) -> None:
+        """The guide says the robot stands at ``name``: remember the active experience and the offset."""
+        em = self.slam.experience_map
+        if em.current < 0:
+            return
+        self.places[name] = (int(em.current), em.rel[:2].copy())
+
+    # -- the guided tour ---------------------------------------------------------------
+
+    def run_tour(self, env, start: str | None = None, time_limit_s: float = 3600.0, seed: int | None = None) -> dict:
+        """Drive the guided tour through ``env`` (the guide's command is the teacher's joystick)."""
+        opts: dict[str, Any] = {"tour": True, "time_limit_s": time_limit_s}
+        if start is not None:
+            opts["start"] = start
+        obs, info = env.reset(seed=seed, options=opts)
+        self._first_view(obs)
+        if info.get("tour_place"):
+            self.teach(info["tour_place"])
+        steps = 0
+        while True:
+            obs, _, terminated, truncated, info = env.step(info["guide_action"])
+            self.observe(obs)
+            steps += 1
+            if info.get("tour_place"):
+                self.teach(info["tour_place"])
+            if terminated or truncated:
+                break
+        missing = [n for n in self.place_names if n not in self.places]
+        return {"steps": steps, "taught": sorted(self.places), "missing": missing,
+                "experiences": self.slam.n_experiences, "templates": self.slam.n_templates,
+                "completed": bool(terminated)}
+
+    # -- delivering ----------------------------------------------------------------------
+
+    def begin(self, goal: str) -> None:
+        """Start a delivery to ``goal``."""
+        self.goal = goal
+        self.started = self.time
+        self._next_plan = self.time
+        self._best_remaining = math.inf
+        self._best_time = self.time
+        self._route_exps = np.zeros(0, np.int64)
+        self.replans = 0
+        self.link_failures = 0
+        self.reason = ""
+        self._stopped_at_goal = 0.0
+
+    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """One control step of the current delivery; the observation is that of the last step."""
+        if self.goal is None:
+            raise TaskError("no delivery started: call begin(goal)", field="goal", value=None)
+        if self.goal not in self.places:
+            self.reason = "unknown place"
+            return np.zeros(2, np.float32)
+        if self.time - self.started >= self.config.timeout_s:
+            self.reason = "timeout"
+            return np.zeros(2, np.float32)
+        x, y, th = self.pose
+        target = self.place_position(self.goal)
+        if math.hypot(target[0] - x, target[1] - y) < self.config.arrive_m:
+            self._stopped_at_goal += self.frame_dt
+            return np.zeros(2, np.float32)
+        if self.time >= self._next_plan:
+            self._plan(target)
+        laser = obs.get("laser")
+        if self._recover > 0:
+            self._recover -= self.frame_dt
+            turn = 0.8 if self._recover > 0.5 * self.config.recover_s else 0.0
+            return np.array([-0.1 if turn else 0.0, turn], np.float32)
+        remaining = self.driver.remaining(x, y)
+        if remaining < self._best_remaining - self.config.stall_progress_m:
+            self._best_remaining, self._best_time = remaining, self.time
+        elif self.time - self._best_time > self.config.stall_s:
+            self._stalled()
+        v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
+        return np.array([v, w], np.float32)
+
+    def _plan(self, target: np.ndarray) -> None:
+        """Plan on the temporal map to the goal's experience; the route's map poses become the path."""
+        self._next_plan = self.time + self.config.replan_s
+        exp, _ = self.places[self.goal]
+        route = self.slam.plan_to(exp)
+        x, y, _ = self.pose
+        if route is None:
+            path = np.array([[x, y], target])
+            self._route_exps = np.zeros(0, np.int64)
+            self.reason = "no route"
+        else:
+            wp = route.waypoints
+            # skip route experiences behind the robot (the first is the active one)
+            d = np.hypot(wp[:, 0] - x, wp[:, 1] - y)
+            k = int(np.argmin(d[: max(1, min(len(d), 6))]))
+            path = np.vstack([[x, y], wp[k:], target[None]])
+            self._route_exps = route.experiences[k:]
+            if self.reason == "no route":
+                self.reason = ""
+        old = self.driver.remaining(x, y) if len(self.driver.path) else math.inf
+        self.driver.set_path(path)
+        new = self.driver.remaining(x, y)
+        if new > old + 2.0:  # the route changed: progress is measured afresh
+            self._best_remaining, self._best_time = new, self.time
+        self.replans += 1
+
+    def _stalled(self) -> None:
+        """No progress: the links just ahead on the route are reported as failed, then replan."""
+        em = self.slam.experience_map
+        x, y, _ = self.pose
+        exps = self._route_exps
+        if len(exps) >= 2:
+            p = em.poses[exps]
+            reach = np.hypot(p[:, 0] - x, p[:, 1] - y) < self.config.failure_reach_m
+            for a, b in zip(exps[:-1], exps[1:]):
+                if reach[list(exps).index(a)] and em.find_link(int(a), int(b)) >= 0:
+                    em.report_traversal(int(a), int(b), False)
+                    self.link_failures += 1
+        self._recover = self.config.recover_s
+        self._best_remaining, self._best_time = math.inf, self.time
+        self._next_plan = self.time  # replan now
+
+    def gave_up(self) -> bool:
+        return self.reason in ("timeout", "unknown place")
+
+    def end(self, success: bool) -> DeliveryReport:
+        """Close the current delivery with the env's verdict and report it."""
+        reason = "arrived" if success else (self.reason or "episode ended")
+        r = DeliveryReport(self.goal or "", bool(success), reason, self.time - self.started, self.replans,
+                           self.link_failures)
+        self.reports.append(r)
+        self.goal = None
+        return r
+
+
+def deliver(env, navigator: RatSLAMNavigator, goal: str, obs, *, continue_episode: bool = True,
+            time_limit_s: float | None = None) -> tuple[Any, dict, DeliveryReport]:
+    """One delivery through the public env API: reset (continuing), drive until done or given up.
+
+    Returns the last observation, the last info (ground truth, for the scorer) and the
+    navigator's report.
+    """
+    opts: dict[str, Any] = {"goal": goal, "continue": continue_episode}
+    if time_limit_s is not None:
+        opts["time_limit_s"] = time_limit_s
+    obs, info = env.reset(options=opts)
+    navigator.begin(goal)
+    terminated = truncated = False
+    while True:
+        action = navigator.act(obs)
+        if navigator.gave_up():
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        navigator.observe(obs)
+        if terminated or truncated:
+            break
+    report = navigator.end(bool(terminated))
+    return obs, info, report

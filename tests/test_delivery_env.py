@@ -1,0 +1,132 @@
+"""ratsim/ gymnasium envs: check_env over the registry, AsyncVectorEnv (spawn), and the Delivery
+task's reward and termination against the simulator's ground truth on a scripted episode."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from tasks.errors import TaskError
+from tasks.registration import register_envs
+
+register_envs()
+
+RATSIM_IDS = sorted(i for i in gym.envs.registry if i.startswith("ratsim/"))
+
+
+@pytest.mark.parametrize("env_id", RATSIM_IDS)
+def test_check_env_over_registry(env_id):
+    env = gym.make(env_id)
+    try:
+        check_env(env.unwrapped, skip_render_check=False)
+    finally:
+        env.close()
+
+
+def _box_floor(tmp_path):
+    from sim.floorplan import save_floorplan
+    from sim.world import box_room_plan
+
+    plan = box_room_plan(width=8.0, depth=4.0, name="delivery_box", extra={"places": [
+        {"name": "a", "pose": [1.5, 2.0, 0.0], "kind": "delivery"},
+        {"name": "b", "pose": [6.5, 2.0, 0.0], "kind": "delivery"},
+        {"name": "dock", "pose": [1.5, 3.2, 0.0], "kind": "charger"},
+    ]})
+    return str(save_floorplan(plan, tmp_path / "delivery_box.json"))
+
+
+def _make(floor, **kw):
+    kw.setdefault("sensors", {"forward": {"width": 32, "height": 24}, "laser": {"beams": 61}})
+    kw.setdefault("odometry_noise", "none")
+    return gym.make("ratsim/Delivery-v0", floor=floor, people=False, doors=False, **kw)
+
+
+def test_scripted_episode_reward_and_termination_match_ground_truth(tmp_path):
+    env = _make(_box_floor(tmp_path), success_radius_m=0.5, time_limit_s=60.0)
+    obs, info = env.reset(seed=3, options={"start": "a", "goal": "b"})
+    assert env.observation_space.contains(obs)
+    assert obs["goal"].argmax() == env.unwrapped.place_names.index("b")
+    # geodesic distance in an empty room is the straight-line distance (grid error only)
+    assert info["geodesic_distance"] == pytest.approx(5.0, abs=0.1)
+    rc = env.unwrapped.task.config.reward
+    total, prev_d = 0.0, info["geodesic_distance"]
+    terminated = truncated = False
+    steps = 0
+    while not (terminated or truncated):
+        x, y, th = info["pose"]
+        err = math.atan2(2.0 - y, 6.5 - x + 1e-9) - th
+        dist = 6.5 - x
+        v = float(np.clip(0.8 * dist, 0.0, 0.5)) if dist > 0.1 else 0.0
+        obs, r, terminated, truncated, info = env.step(np.array([v, 2.0 * err], np.float32))
+        steps += 1
+        # each reward is the geodesic progress minus the time cost (plus the bonus at the end)
+        expected = rc.progress_per_m * (prev_d - info["geodesic_distance"]) - rc.time_cost_per_s * 0.1
+        if terminated:
+            expected += rc.success_bonus
+        assert r == pytest.approx(expected, abs=1e-9)
+        assert info["geodesic_distance"] == pytest.approx(info["euclidean_distance"], abs=0.12)
+        prev_d = info["geodesic_distance"]
+        total += r
+    assert terminated and not truncated and info["success"]
+    assert info["euclidean_distance"] <= 0.5
+    m = info["metrics"]
+    assert m["success"] == 1.0
+    assert m["path_length_m"] == pytest.approx(info["path_length"])
+    assert m["spl"] == pytest.approx(m["shortest_path_m"] / max(m["path_length_m"], m["shortest_path_m"]))
+    assert 0.85 < m["spl"] <= 1.0
+    assert m["collisions"] == 0
+    assert m["time_s"] == pytest.approx(steps * 0.1)
+    env.close()
+
+
+def test_truncation_continue_and_bad_input(tmp_path):
+    env = _make(_box_floor(tmp_path), time_limit_s=1.0)
+    obs, info = env.reset(seed=0, options={"start": "a", "goal": "b"})
+    for _ in range(10):
+        obs, r, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+    assert truncated and not terminated and info["metrics"]["success"] == 0.0
+    t_end, pose = info["t"], info["pose"]
+    # a continued episode starts where the last ended, the world's clock running on
+    obs, info = env.reset(options={"goal": "dock", "continue": True})
+    assert info["t"] == pytest.approx(t_end) and np.allclose(info["pose"], pose)
+    assert info["elapsed_s"] == 0.0 and info["goal"] == "dock"
+    with pytest.raises(TaskError) as e:
+        env.step(np.array([np.nan, 0.0]))
+    assert e.value.field == "action"
+    with pytest.raises(TaskError) as e:
+        env.reset(options={"goal": "nowhere"})
+    assert e.value.field == "options.goal"
+    with pytest.raises(TaskError) as e:
+        env.reset(options={"colour": "red"})
+    assert e.value.field == "options.colour"
+    env.close()
+
+
+def test_render_shows_robot_goal_and_route(tmp_path):
+    env = _make(_box_floor(tmp_path), render_mode="rgb_array")
+    env.reset(seed=0, options={"start": "a", "goal": "b"})
+    img = env.render()
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+    assert ((img[..., 0] < 60) & (img[..., 1] > 120)).any()      # the green planned route
+    assert ((img[..., 2] > 200) & (img[..., 0] < 60)).any()      # the robot (blue-ish)
+    env.close()
+
+
+def _make_box_env(floor):
+    return lambda: _make(floor)
+
+
+def test_async_vector_env_spawn(tmp_path):
+    floor = _box_floor(tmp_path)
+    envs = gym.vector.AsyncVectorEnv([_make_box_env(floor) for _ in range(2)], context="spawn")
+    try:
+        obs, infos = envs.reset(seed=[0, 1])
+        assert obs["laser"].shape == (2, 61)
+        for _ in range(3):
+            obs, rew, term, trunc, infos = envs.step(np.tile(np.array([0.2, 0.0], np.float32), (2, 1)))
+        assert rew.shape == (2,) and np.all(np.isfinite(rew))
+        assert obs["forward"].shape == (2, 24, 32, 1)
+    finally:
+        envs.close()
