@@ -370,7 +370,11 @@ class _FFTEngine:
             left, centre, right = curve[(j - 1) % self.width], curve[j], curve[(j + 1) % self.width]
             denom = left - 2.0 * centre + right
             if denom < -1e-12:
-                shift += float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+                offset = float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+                shift += offset
+                # the parabola's vertex: a rotation between two columns keeps its quality
+                peaks = peaks.copy()
+                peaks[best] = min(1.0, centre - 0.25 * (left - right) * offset)
         return _EngineResult(best, shift, float(peaks[best]), np.arange(peaks.size), peaks)
 
 
