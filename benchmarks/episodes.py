@@ -332,14 +332,34 @@ def room_labeling(ctx: EpisodeContext) -> dict[str, float]:
     return dict(run(ctx.seed, ctx.scenario.is_quick, ctx.out_dir))
 
 
-def plot_room_labeling(records: list[dict[str, Any]], scenario: Scenario, plot_dir: Path) -> list[Path]:
-    """The first episode's Fig. 8-like label map and confusion matrices, copied beside the other plots."""
+def copy_episode_plots(records: list[dict[str, Any]], plot_dir: Path, names: tuple[str, ...]) -> list[Path]:
+    """The first episode's own PNG figures (``names``), copied beside the run's other plots."""
     from benchmarks.fileio import write_bytes_atomic
 
     out = []
     for record in records[:1]:
-        for name in ("room_labels_map.png", "room_labels_confusion.png"):
+        for name in names:
             source = Path(record["dir"]) / name
             if source.is_file():
                 out.append(write_bytes_atomic(plot_dir / f"{source.stem}_seed-{record['seed']:04d}.png", source.read_bytes()))
     return out
+
+
+def plot_room_labeling(records: list[dict[str, Any]], scenario: Scenario, plot_dir: Path) -> list[Path]:
+    """The Fig. 8-like label map and the confusion matrices."""
+    return copy_episode_plots(records, plot_dir, ("room_labels_map.png", "room_labels_confusion.png"))
+
+
+# -- object_recognition: the active recognition stack (delegated) --------------------
+
+def object_recognition(ctx: EpisodeContext) -> dict[str, float]:
+    """RFCH hypotheses, zoom cover, SIFT verification and triangulation on rendered PTZ views
+    (:mod:`benchmarks.object_recognition`); ``params`` are that module's."""
+    from benchmarks.object_recognition import object_recognition as run
+
+    return dict(run(ctx))
+
+
+def plot_object_recognition(records: list[dict[str, Any]], scenario: Scenario, plot_dir: Path) -> list[Path]:
+    """The vote matrices and the zoom locations of the first episode."""
+    return copy_episode_plots(records, plot_dir, ("vote_matrices.png", "zoom_locations.png"))

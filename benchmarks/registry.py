@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from benchmarks import episodes
+from benchmarks.object_recognition import OBJECT_RECOGNITION_PARAMS
 from benchmarks.errors import ScenarioError
 from benchmarks.scenario import TAGS, Scenario, load_scenario
 
@@ -60,6 +61,14 @@ KINDS: dict[str, EpisodeKind] = {
             description="the RatChat protocol: learn room and corridor names on a tour, recognise them on the revisit",
             params=dict(episodes.ROOM_LABELING_PARAMS),
             plot=episodes.plot_room_labeling,
+        ),
+        EpisodeKind(
+            name="object_recognition",
+            run=episodes.object_recognition,
+            description="active object recognition on rendered pan-tilt-zoom views: hypotheses, zoom cover, SIFT, triangulation",
+            requires=("world",),
+            params=dict(OBJECT_RECOGNITION_PARAMS),
+            plot=episodes.plot_object_recognition,
         ),
     )
 }
