@@ -80,6 +80,8 @@ class Simulator:
         robot_geoms[self.ids.geoms] = True
         self._robot_geom = robot_geoms
         self._floor = self.index.floor_geom
+        r = cfg.robot
+        self._robot_radius = 0.5 * float(np.hypot(r.body_length, r.track + r.wheel_width))
         self._built_seed = seed
 
     def reset(self, seed: int | None = None, pose: tuple[float, float, float] | None = None) -> SensorFrame:
@@ -160,6 +162,7 @@ class Simulator:
         self.dynamics.apply(m, d, self.t)
         if self.index.doors or self.index.people:
             mujoco.mj_kinematics(m, d)
+        collision = collision or self._near_person()
         if self.sensors.ptz is not None:
             self.sensors.ptz.advance(cfg.substeps * dt)
         return self._frame(cfg.substeps * dt, samples, collision, clipped)
@@ -171,13 +174,23 @@ class Simulator:
         return self.sensors.ptz.command(pan, tilt, zoom)
 
     def _touching(self) -> bool:
-        """Any contact between the robot and something other than the floor."""
+        """Any contact between the robot and something other than the floor (the chassis on the floor: tipped)."""
         d = self.data
         g = d.contact.geom[: d.ncon]
         robot = self._robot_geom[g]
         other = np.where(robot[:, 0], g[:, 1], g[:, 0])
-        mask = (robot[:, 0] ^ robot[:, 1]) & (other != self._floor)
+        mine = np.where(robot[:, 0], g[:, 0], g[:, 1])
+        mask = (robot[:, 0] ^ robot[:, 1]) & ((other != self._floor) | (mine == self.ids.chassis_geom))
         return bool(mask.any())
+
+    def _near_person(self) -> bool:
+        """The robot's footprint overlaps a walking person (people do not push it physically)."""
+        if not self.index.people:
+            return False
+        x, y, _ = self.pose
+        centres = self.data.mocap_pos[[p.mocap for p in self.index.people], :2]
+        reach = np.array([p.radius for p in self.index.people]) + self._robot_radius
+        return bool(np.any(np.hypot(centres[:, 0] - x, centres[:, 1] - y) < reach))
 
     def _wheel_angles(self) -> tuple[float, float]:
         return float(self.data.qpos[self.ids.left_qpos]), float(self.data.qpos[self.ids.right_qpos])

@@ -62,9 +62,12 @@ class DoorBody:
 
 @dataclass(frozen=True)
 class PersonBody:
+    """A walking person: mocap index, height and radius of the capsule."""
+
     name: str
     mocap: int
     height: float
+    radius: float
 
 
 @dataclass(frozen=True)
@@ -202,12 +205,13 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
     for p in plan.people if config.people else ():
         x, y = p.position_at(0.0)
         body = spec.worldbody.add_body(name=f"person:{p.id}", mocap=True, pos=[float(x), float(y), 0])
+        # seen by cameras and the laser but no contact: a mocap body has infinite mass and
+        # would bowl the robot over; the simulator flags overlaps with people as collisions
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, p.radius, 0, 0, p.height - p.radius],
-                      size=[p.radius, 0, 0], rgba=[0.25, 0.3, 0.55, 1], group=DYNAMIC_GROUP,
-                      contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
+                      size=[p.radius, 0, 0], rgba=[0.25, 0.3, 0.55, 1], group=DYNAMIC_GROUP, contype=0, conaffinity=0)
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[0, 0, p.height - 0.1], size=[0.11, 0, 0],
                       rgba=[0.85, 0.7, 0.6, 1], group=DYNAMIC_GROUP, contype=0, conaffinity=0)
-        tags.append(("person", (p.id, p.height)))
+        tags.append(("person", (p.id, p.height, p.radius)))
     if config.objects:
         for obj in plan.objects:
             mesh_file = assets.path("objects", f"{obj.name}.obj")
@@ -244,8 +248,8 @@ def compile_world(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, 
             name, closed, slide, width, height = info
             index.doors.append(DoorBody(name, int(model.body_mocapid[model.body(f"door:{name}").id]), closed, slide, width, height))
         elif kind == "person":
-            name, height = info
-            index.people.append(PersonBody(name, int(model.body_mocapid[model.body(f"person:{name}").id]), height))
+            name, height, radius = info
+            index.people.append(PersonBody(name, int(model.body_mocapid[model.body(f"person:{name}").id]), height, radius))
         elif kind == "object":
             name, opose = info
             index.objects.append(ObjectBody(name, int(model.body_mocapid[model.body(f"object:{name}").id]), opose))

@@ -154,3 +154,13 @@ def test_objects_have_ground_truth_poses():
         assert poses[o.name] == pytest.approx((x, y, z, yaw))
         body = sim.model.body(f"object:{o.name}").id
         assert np.allclose(sim.data.xpos[body], (x, y, z))
+
+
+def test_person_walking_into_robot_is_a_collision_but_does_not_push_it():
+    sim = Simulator(door_room(), SimConfig(sensors=SensorsConfig(forward=None, laser=None)), seed=0)
+    sim.reset(pose=(4.0, 3.0, 0.0))  # standing on the person's path
+    hits = [sim.step(0.0, 0.0).collision for _ in range(60)]
+    assert any(hits) and not all(hits)
+    x, y, th = sim.pose
+    assert math.hypot(x - 4.0, y - 3.0) < 0.01 and abs(th) < 0.01
+    assert abs(sim.data.qpos[2] - sim.config.robot.wheel_radius) < 0.005  # still on its wheels
