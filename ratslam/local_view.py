@@ -66,7 +66,7 @@ class LocalViewConfig:
     #: patch normalisation window radius k ((2k+1)^2 window); 0 turns it off (sad, fft)
     patch_radius: int = 2
     #: sad: new template when the best mean absolute difference exceeds this
-    sad_threshold: float = 0.06
+    sad_threshold: float = 0.05
     #: scanline: new template when the best mean absolute profile difference exceeds this
     scanline_threshold: float = 0.02
     #: fft: new template when the best correlation m (eq. 10) is below this (m_min)
@@ -156,8 +156,9 @@ class ViewMatch:
     ``relative_angle``: radians the robot has turned counter-clockwise since the
     template was seen (0 for a new template).
     ``error``: distance to the best previously stored template, before any learning
-    (mean absolute difference for sad/scanline, ``1 - m`` for fft; ``inf`` when no
-    template existed). ``activation``: the active cell's level in [0, 1] (1 for a new one).
+    (sad/scanline: mean absolute difference at the sub-pixel shift, i.e. the floor of the
+    V fitted to the integer shifts; fft: ``1 - m`` at the interpolated peak; ``inf`` when
+    no template existed). ``activation``: the active cell's level in [0, 1] (1 for a new one).
     ``shift``: the best column shift in template pixels (sub-pixel), ``score``: the
     matcher's raw quality (m for fft, the error for sad/scanline), ``n_compared``: how
     many templates were compared exactly. ``active_ids`` / ``active_levels``: every
@@ -292,9 +293,14 @@ class _ShiftSADEngine:
         ties = np.flatnonzero(curve == curve[np.argmin(curve)])
         j = int(ties[np.argmin(np.abs(self.shifts[ties]))])  # ties favour the smallest turn
         shift = float(self.shifts[j])
+        error = float(curve[j])
         if self.config.subpixel:
-            shift += self._v_fit(curve, j)
-        return _EngineResult(int(candidates[row]), shift, float(curve[j]), candidates, best_per_template)
+            offset, slope = self._v_fit(curve, j)
+            shift += offset
+            # the V's floor: a turn between two columns is not mistaken for a new place
+            error = max(0.0, error - slope * abs(offset))
+            best_per_template[row] = error
+        return _EngineResult(int(candidates[row]), shift, error, candidates, best_per_template)
 
     def _exact(self, regions: np.ndarray, candidates: np.ndarray, variants: np.ndarray) -> np.ndarray:
         per = max(1, _CHUNK_ELEMENTS // (variants.size or 1))
@@ -316,12 +322,12 @@ class _ShiftSADEngine:
         elif 0 < j < d - 1:
             left, right = curve[j - 1], curve[j + 1]
         else:
-            return 0.0
+            return 0.0, 0.0
         centre = curve[j]
         rise = max(left - centre, right - centre)
         if rise <= 1e-12 or centre <= 1e-9 * rise:  # an exact match needs no refinement
-            return 0.0
-        return float(np.clip(0.5 * (left - right) / rise, -0.5, 0.5)) * step
+            return 0.0, 0.0
+        return float(np.clip(0.5 * (left - right) / rise, -0.5, 0.5)) * step, rise / step
 
 
 class _FFTEngine:
