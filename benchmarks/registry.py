@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from benchmarks import episodes
+from benchmarks import delivery, episodes
 from benchmarks.object_recognition import OBJECT_RECOGNITION_PARAMS
 from benchmarks.errors import ScenarioError
 from benchmarks.scenario import TAGS, Scenario, load_scenario
@@ -61,6 +61,14 @@ KINDS: dict[str, EpisodeKind] = {
             description="the RatChat protocol: learn room and corridor names on a tour, recognise them on the revisit",
             params=dict(episodes.ROOM_LABELING_PARAMS),
             plot=episodes.plot_room_labeling,
+        ),
+        EpisodeKind(
+            name="delivery",
+            run=delivery.delivery_episode,
+            description="the paper's delivery experiment: guided tour, then deliveries and dockings by the RatSLAM navigator in a changing office",
+            requires=("world",),
+            params=dict(delivery.DELIVERY_PARAMS),
+            plot=delivery.plot_delivery,
         ),
         EpisodeKind(
             name="object_recognition",

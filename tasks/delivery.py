@@ -64,6 +64,8 @@ class DeliveryConfig:
     people: bool = True
     day_night_period_s: float = 0.0
     door_schedules: tuple = ()
+    extra_people: int = 0               # more people, walking between random places
+    dynamics_seed: int = 0              # draws the extra people's paths
     odometry_noise: str = "default"  # or "none"
     frame_dt: float = 0.1
     time_limit_s: float = 300.0
@@ -86,7 +88,8 @@ class DeliveryConfig:
 
 
 # Option keys that rebuild the world (they may change at reset); the others pick the episode.
-WORLD_OPTIONS = ("floor", "floor_seed", "places", "doors", "people", "day_night_period_s", "door_schedules")
+WORLD_OPTIONS = ("floor", "floor_seed", "places", "doors", "people", "day_night_period_s", "door_schedules",
+                 "extra_people", "dynamics_seed")
 EPISODE_OPTIONS = ("goal", "start", "continue", "tour", "time_limit_s")
 
 
@@ -157,7 +160,17 @@ def _free_point(grid, p) -> tuple[float, float]:
     return (float(x[k]), float(y[k]))
 
 
-def augment_grid(grid, plan, doors, thickness: float = 0.06):
+def door_leaves(plan) -> list[tuple[tuple[float, float], float, float]]:
+    """(hinge, closed yaw, width) of every door leaf, as :mod:`sim.world` builds them."""
+    out = []
+    for d in plan.doors:
+        wall = plan.wall(d.wall)
+        ux, uy = wall.direction
+        out.append(((d.center[0] - ux * d.width / 2, d.center[1] - uy * d.width / 2), wall.yaw, d.width))
+    return out
+
+
+def augment_grid(grid, plan, thickness: float = 0.06):
     """``grid`` with every door leaf drawn swung fully open and thin furniture outlined.
 
     Works around two gaps of the floor plan's grid: it leaves a door's leaf (standing out
@@ -172,12 +185,12 @@ def augment_grid(grid, plan, doors, thickness: float = 0.06):
     obstacles = grid.obstacles.astype(np.uint8)
     res, (ox, oy) = grid.resolution, grid.origin
     polys = []
-    for d in doors:
-        yaw = d.yaw + DOOR_OPEN_ANGLE
+    for hinge, yaw0, width in door_leaves(plan):
+        yaw = yaw0 + DOOR_OPEN_ANGLE
         c, s = math.cos(yaw), math.sin(yaw)
-        u = np.array([c, s]) * d.width
+        u = np.array([c, s]) * width
         n = np.array([-s, c]) * thickness / 2
-        h = np.asarray(d.hinge, float)
+        h = np.asarray(hinge, float)
         polys.append(np.array([h - n, h + u - n, h + u + n, h + n]))
     polys += [f.corners() for f in plan.furniture]
     pix = [np.round(((p - (ox, oy)) / res - 0.5) * 16).astype(np.int32).reshape(-1, 1, 2) for p in polys]
@@ -185,6 +198,22 @@ def augment_grid(grid, plan, doors, thickness: float = 0.06):
         cv2.fillPoly(obstacles, pix, 1, lineType=cv2.LINE_8, shift=4)
         cv2.polylines(obstacles, pix, True, 1, lineType=cv2.LINE_8, shift=4)
     return OccupancyGrid(origin=grid.origin, resolution=res, obstacles=obstacles.astype(bool), robot_radius=grid.robot_radius)
+
+
+def walkers(plan, grid, n: int, seed: int, speed: tuple[float, float] = (0.6, 1.0)) -> tuple:
+    """``n`` extra people walking back and forth between random pairs of the plan's places."""
+    from sim.floorplan import Person
+
+    rng = np.random.default_rng([seed, 7])
+    names = [p.name for p in plan.places]
+    out = []
+    for i in range(n):
+        a, b = rng.choice(len(names), 2, replace=False)
+        pa, pb = plan.place(names[a]), plan.place(names[b])
+        path, _ = grid.shortest_path(_free_point(grid, (pa.x, pa.y)), _free_point(grid, (pb.x, pb.y)))
+        out.append(Person(id=f"walker_{i}", path=tuple((float(x), float(y)) for x, y in path), loop=False,
+                          speed=float(rng.uniform(*speed)), start_time=float(rng.uniform(0, 60))))
+    return tuple(out)
 
 
 class GeodesicField:
@@ -232,11 +261,15 @@ class DeliveryTask(Task):
             plan.place(n)  # raises FloorPlanError naming the unknown place
         self.plan = plan
         self.place_names = names
+        self.grid = augment_grid(build_occupancy(plan, OccupancyConfig(
+            resolution=cfg.geodesic_resolution_m, robot_radius=cfg.geodesic_robot_radius_m)), plan)
+        self._guide_grid = None
+        self.episode_config = cfg
+        if cfg.extra_people > 0 and cfg.people:
+            self.plan = plan = plan.with_changes(people=plan.people + walkers(plan, self.guide_grid(), cfg.extra_people,
+                                                                             cfg.dynamics_seed))
         self.sim_config = _sim_config(cfg)
         self._new_simulator()
-        self.grid = augment_grid(build_occupancy(plan, OccupancyConfig(
-            resolution=cfg.geodesic_resolution_m, robot_radius=cfg.geodesic_robot_radius_m)), plan, self.sim.index.doors)
-        self._guide_grid = None
         self._fields: dict[str, GeodesicField] = {}
         laser = self.sim_config.sensors.laser
         self.laser_angles = laser_angles(laser.beams, laser.fov_deg) if laser is not None else None
@@ -477,7 +510,7 @@ class DeliveryTask(Task):
 
             self._guide_grid = augment_grid(build_occupancy(self.plan, OccupancyConfig(
                 resolution=self.episode_config.geodesic_resolution_m,
-                robot_radius=self.episode_config.guide_robot_radius_m)), self.plan, self.sim.index.doors)
+                robot_radius=self.episode_config.guide_robot_radius_m)), self.plan)
         return self._guide_grid
 
     def guide_path(self, a, b) -> np.ndarray:

@@ -69,6 +69,8 @@ class RatSLAMNavigator:
         self.reports: list[DeliveryReport] = []
         self.goal: str | None = None
         self._recover = 0.0
+        self._taught_experiences = 0
+        self._history: list[tuple[float, float, float]] = []
 
     # -- perception ------------------------------------------------------------------
 
@@ -123,6 +125,7 @@ class RatSLAMNavigator:
                 self.teach(info["tour_place"])
             if terminated or truncated:
                 break
+        self._taught_experiences = self.slam.n_experiences
         missing = [n for n in self.place_names if n not in self.places]
         return {"steps": steps, "taught": sorted(self.places), "missing": missing,
                 "experiences": self.slam.n_experiences, "templates": self.slam.n_templates,
@@ -142,6 +145,7 @@ class RatSLAMNavigator:
         self.link_failures = 0
         self.reason = ""
         self._stopped_at_goal = 0.0
+        self._history.clear()
 
     def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
         """One control step of the current delivery; the observation is that of the last step."""
@@ -166,9 +170,15 @@ class RatSLAMNavigator:
             turn = 0.8 if self._recover > 0.5 * self.config.recover_s else 0.0
             return np.array([-0.1 if turn else 0.0, turn], np.float32)
         remaining = self.driver.remaining(x, y)
+        self._history.append((self.time, x, y))
+        while self._history and self._history[0][0] < self.time - self.config.stall_s:
+            self._history.pop(0)
+        t_old, x_old, y_old = self._history[0]
+        not_moving = self.time - t_old >= self.config.stall_s - 1.5 * self.frame_dt and \
+            math.hypot(x - x_old, y - y_old) < self.config.stall_progress_m
         if remaining < self._best_remaining - self.config.stall_progress_m:
             self._best_remaining, self._best_time = remaining, self.time
-        elif self.time - self._best_time > self.config.stall_s:
+        if not_moving or self.time - self._best_time > 4 * self.config.stall_s:
             self._stalled()
         v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
         return np.array([v, w], np.float32)
@@ -177,8 +187,8 @@ class RatSLAMNavigator:
         """Plan on the temporal map to the goal's experience; the route's map poses become the path."""
         self._next_plan = self.time + self.config.replan_s
         exp, _ = self.places[self.goal]
-        route = self.slam.plan_to(exp)
         x, y, _ = self.pose
+        route = self.slam.planner.route(exp, start=self._start_experience(x, y))
         if route is None:
             path = np.array([[x, y], target])
             self._route_exps = np.zeros(0, np.int64)
@@ -195,9 +205,25 @@ class RatSLAMNavigator:
         old = self.driver.remaining(x, y) if len(self.driver.path) else math.inf
         self.driver.set_path(path)
         new = self.driver.remaining(x, y)
-        if new > old + 2.0:  # the route changed: progress is measured afresh
+        if new > old + 1.0:  # the route changed: progress is measured afresh
             self._best_remaining, self._best_time = new, self.time
         self.replans += 1
+
+    def _start_experience(self, x: float, y: float) -> int:
+        """Where to plan from: the active experience if the robot is at it, else the nearest
+        experience of the taught map (so a stretch driven without recognising a place does
+        not make the route retrace it)."""
+        em = self.slam.experience_map
+        cur = em.current
+        if cur >= 0 and cur < self._taught_experiences and float(np.hypot(*em.rel[:2])) < 1.0:
+            return cur
+        n = self._taught_experiences if self._taught_experiences > 0 else em.n_experiences
+        p = em.poses[:n]
+        d = np.hypot(p[:, 0] - x, p[:, 1] - y)
+        k = int(np.argmin(d))
+        if d[k] > 2.0 and cur >= 0:
+            return cur
+        return k
 
     def _stalled(self) -> None:
         """No progress: the links just ahead on the route are reported as failed, then replan."""
@@ -212,6 +238,7 @@ class RatSLAMNavigator:
                     em.report_traversal(int(a), int(b), False)
                     self.link_failures += 1
         self._recover = self.config.recover_s
+        self._history.clear()
         self._best_remaining, self._best_time = math.inf, self.time
         self._next_plan = self.time  # replan now
 

@@ -1,0 +1,273 @@
+"""The paper's delivery experiment (``office-delivery``): a RatSLAM robot delivering in a changing office.
+
+On ``office_large`` with six delivery places and a charger: a guided tour teaches the
+places, then a random sequence of deliveries with a docking at the charger every
+``dock_every`` deliveries, while doors close and reopen (one door at a time, never one
+that would cut a place off), people walk, and the light falls from day to night over the
+run. Each delivery is one continued episode of ``ratsim/Delivery-v0`` driven by
+:class:`tasks.agents.ratslam_navigator.RatSLAMNavigator`; the env's ground truth scores it.
+
+Metrics: ``success_rate``, ``spl``, ``soft_spl``, ``mean_delivery_time_s``, ``collisions``,
+``dockings``, ``failures`` (reasons in ``failures.json``), map size and timing.
+:func:`run_office_delivery_episode` is the entry point; :func:`delivery_episode` is the
+harness's episode kind.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.fileio import save_figure_atomic, write_json_atomic
+
+DELIVERY_PLACES = ("cubicles_1_desk", "lab_1_bench", "kitchen", "office_1", "meeting_room", "lab_2_bench")
+
+DELIVERY_PARAMS: dict[str, Any] = {
+    "n_deliveries": 200,
+    "quick_deliveries": 10,
+    "places": list(DELIVERY_PLACES),
+    "charger": "charger",
+    "dock_every": 10,
+    "door_changes": True,          # close interior doors one at a time (never cutting a place off)
+    "door_closed_s": [60.0, 240.0],
+    "door_open_s": [60.0, 180.0],
+    "extra_people": 2,
+    "day_night": True,             # light falls from day to night over the expected run length
+    "frame_dt": 0.2,
+    "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
+    "success_radius_m": 1.0,
+}
+
+
+def redundant_doors(plan, grid_resolution: float = 0.1, robot_radius: float = 0.25) -> list[str]:
+    """Doors open at the start whose closing leaves every place reachable from every other."""
+    from dataclasses import replace
+
+    from sim.occupancy import OccupancyConfig, build_occupancy
+
+    base = tuple(replace(d, schedule=()) for d in plan.doors)
+    out = []
+    for i, d in enumerate(base):
+        if not d.open:
+            continue
+        doors = base[:i] + (replace(d, open=False),) + base[i + 1:]
+        grid = build_occupancy(plan.with_changes(doors=doors),
+                               OccupancyConfig(resolution=grid_resolution, robot_radius=robot_radius, doors="open"))
+        comp = grid.component_at([p.x for p in plan.places], [p.y for p in plan.places])
+        if comp.min() > 0 and len(set(comp.tolist())) == 1:
+            out.append(d.id)
+    return out
+
+
+def door_schedules(plan, horizon_s: float, rng: np.random.Generator, closed_s, open_s) -> tuple:
+    """Schedules closing one redundant door at a time over ``horizon_s``; other doors keep their
+    start state (their own schedules are dropped, so two closures never coincide)."""
+    doors = redundant_doors(plan)
+    times: dict[str, list[float]] = {d.id: [] for d in plan.doors}
+    t = float(rng.uniform(*open_s))
+    while doors and t < horizon_s:
+        door = doors[int(rng.integers(len(doors)))]
+        shut = float(rng.uniform(*closed_s))
+        times[door] += [t, t + shut]
+        t += shut + float(rng.uniform(*open_s))
+    return tuple((d.id, tuple(times[d.id]), bool(d.open)) for d in plan.doors)
+
+
+def delivery_sequence(places: list[str], charger: str, n: int, dock_every: int, rng: np.random.Generator,
+                      start: str) -> list[str]:
+    """Random goals, never the place the robot is at; every ``dock_every``-th goal is the charger."""
+    out, here = [], start
+    for i in range(n):
+        if dock_every > 0 and (i + 1) % dock_every == 0:
+            goal = charger
+        else:
+            choices = [p for p in places if p != here]
+            goal = choices[int(rng.integers(len(choices)))]
+        out.append(goal)
+        here = goal
+    return out
+
+
+def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_deliveries: int | None = None,
+                                floor: str = "office_large", floor_seed: int | None = None,
+                                params: dict[str, Any] | None = None, progress=None) -> dict[str, float]:
+    """Run the delivery experiment once; write its records and plots into ``out_dir``; return its metrics."""
+    import gymnasium as gym
+
+    from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
+    from tasks.delivery import DeliveryTask, config_with, DeliveryConfig
+    from tasks.registration import register_envs
+    from sim.floorplan import load_floorplan
+
+    p = {**DELIVERY_PARAMS, **(params or {})}
+    n = int(n_deliveries if n_deliveries is not None else (p["quick_deliveries"] if quick else p["n_deliveries"]))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng([seed, 11])
+    if floor_seed is not None:
+        from sim.floorgen import generate_floorplan
+
+        plan = generate_floorplan(int(floor_seed))
+        delivery = [q.name for q in plan.delivery_places][:6]
+        charger = plan.charger.name if plan.charger is not None else delivery.pop()
+    else:
+        plan = load_floorplan(floor)
+        delivery, charger = list(p["places"]), p["charger"]
+    places = tuple([charger] + delivery)
+    horizon = 450.0 + n * 90.0  # tour plus deliveries of 1-2 minutes
+    schedules = door_schedules(plan, horizon, rng, p["door_closed_s"], p["door_open_s"]) if p["door_changes"] else ()
+    env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=("panorama", "laser"),
+                      frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
+                      dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
+                      success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]))
+    register_envs()
+    env = gym.make("ratsim/Delivery-v0", **env_kwargs)
+    task: DeliveryTask = env.unwrapped.task
+    nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]))
+    started = time.perf_counter()
+    tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0)
+    tour_wall = time.perf_counter() - started
+    goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
+    records, routes = [], []
+    obs = None
+    steps = 0
+    for i, goal in enumerate(goals):
+        t_wall = time.perf_counter()
+        start_xy = tuple(float(v) for v in task._frame.pose[:2])
+        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
+        m = info.get("metrics") or task.get_metrics()
+        steps += int(m["steps"])
+        records.append({
+            "index": i, "goal": goal, "docking": goal == charger, "success": bool(m["success"]),
+            "reason": report.reason, "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
+            "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
+            "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
+            "replans": report.replans, "link_failures": report.link_failures, "start": start_xy,
+            "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
+        })
+        routes.append(np.asarray(task.trajectory, float))
+        if progress is not None:
+            progress(i + 1, n)
+    wall = time.perf_counter() - started
+    env.close()
+    ok = [r for r in records if r["success"]]
+    failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"]}
+                for r in records if not r["success"]]
+    write_json_atomic(out_dir / "deliveries.json", {"tour": tour, "deliveries": records, "doors": [list(s[:1]) + [list(s[1]), s[2]] for s in schedules]})
+    write_json_atomic(out_dir / "failures.json", failures)
+    np.savez_compressed(out_dir / "routes.npz", **{f"d{i:04d}": r for i, r in enumerate(routes)})
+    plot_routes(task, records, routes, out_dir / "delivery_routes.png")
+    plot_per_delivery(records, out_dir / "delivery_success_time.png")
+    return {
+        "deliveries": float(len(records)),
+        "success_rate": float(np.mean([r["success"] for r in records])) if records else 0.0,
+        "spl": float(np.mean([r["spl"] for r in records])) if records else 0.0,
+        "soft_spl": float(np.mean([r["soft_spl"] for r in records])) if records else 0.0,
+        "mean_delivery_time_s": float(np.mean([r["time_s"] for r in ok])) if ok else 0.0,
+        "collisions": float(sum(r["collisions"] for r in records)),
+        "dockings": float(sum(1 for r in ok if r["docking"])),
+        "failures": float(len(failures)),
+        "link_failures": float(sum(r["link_failures"] for r in records)),
+        "experiences": float(nav.slam.n_experiences),
+        "templates": float(nav.slam.n_templates),
+        "tour_places_taught": float(len(tour["taught"])),
+        "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
+        "tour_wall_s": tour_wall,
+    }
+
+
+def plot_routes(task, records: list[dict], routes: list[np.ndarray], path: Path) -> Path:
+    """Every delivery's driven route over the floor plan (failures in red)."""
+    from benchmarks.report import _pyplot
+
+    plt = _pyplot()
+    g = task.grid
+    h, w = g.shape
+    extent = (g.origin[0], g.origin[0] + w * g.resolution, g.origin[1], g.origin[1] + h * g.resolution)
+    fig, ax = plt.subplots(figsize=(12, 6.5))
+    ax.imshow(np.where(g.obstacles, 0.25, 1.0), cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
+    cmap = plt.get_cmap("viridis")
+    for i, (rec, xy) in enumerate(zip(records, routes)):
+        colour = "red" if not rec["success"] else cmap(i / max(1, len(routes) - 1))
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=0.8 if rec["success"] else 1.6, alpha=0.7)
+    for name in task.place_names:
+        pl = task.plan.place(name)
+        ax.plot(pl.x, pl.y, "s" if pl.kind == "charger" else "o", color="tab:orange", ms=8)
+        ax.annotate(name, (pl.x, pl.y), fontsize=7, xytext=(4, 4), textcoords="offset points")
+    ax.set_aspect("equal")
+    ax.set_title(f"{len(records)} delivery routes (ground truth), failures in red")
+    out = save_figure_atomic(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_per_delivery(records: list[dict], path: Path) -> Path:
+    """Success and time of each delivery, in order."""
+    from benchmarks.report import _pyplot
+
+    plt = _pyplot()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    idx = np.arange(len(records))
+    a1.bar(idx, [1 if r["success"] else 0 for r in records], color=["tab:green" if r["success"] else "tab:red" for r in records])
+    a1.set_ylabel("success")
+    a2.plot(idx, [r["time_s"] for r in records], "o-", ms=3)
+    a2.set_ylabel("time (s)")
+    a2.set_xlabel("delivery")
+    a2.grid(alpha=0.3)
+    out = save_figure_atomic(fig, path)
+    plt.close(fig)
+    return out
+
+
+def delivery_episode(ctx) -> dict[str, float]:
+    """Episode kind ``delivery``: the scenario's world (built-in or generated from the seed)."""
+    params = dict(ctx.params)
+    quick = bool(ctx.scenario.is_quick)
+    n = params.pop("n_deliveries")
+    nq = params.pop("quick_deliveries")
+    scenario = ctx.scenario
+    floor_seed = ctx.seed if scenario.generated_world else None
+    floor = scenario.world if isinstance(scenario.world, str) else "office_large"
+    return run_office_delivery_episode(ctx.seed, quick, ctx.out_dir, n_deliveries=nq if quick else n, floor=floor,
+                                       floor_seed=floor_seed, params=params, progress=ctx.report)
+
+
+def plot_delivery(records: list[dict[str, Any]], scenario, plot_dir: Path) -> list[Path]:
+    """The per-episode plots are drawn by the episode itself; collect them into the report folder."""
+    import shutil
+
+    out = []
+    for record in records:
+        folder = Path(record["dir"])
+        for name in ("delivery_routes.png", "delivery_success_time.png"):
+            src = folder / name
+            if src.is_file():
+                dst = Path(plot_dir) / f"seed{record['seed']}_{name}"
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src, dst)
+                out.append(dst)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:  # pragma: no cover - a script entry for manual runs
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--deliveries", type=int, default=None)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default="runs/office-delivery")
+    args = ap.parse_args(argv)
+    metrics = run_office_delivery_episode(args.seed, args.quick, args.out, args.deliveries,
+                                          progress=lambda i, n: print(f"delivery {i}/{n}", flush=True))
+    for k, v in metrics.items():
+        print(f"{k}: {v:.4g}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
