@@ -8,6 +8,11 @@ accuracy is the trained network's labelling of the learning phase it was trained
 (the paper's Fig. 8 a, c). The plain baseline (label of the nearest labelled experience)
 is scored on the same steps. Paper: 98.26 / 90.45 / 98.43 / 89.84 % correct.
 
+Two readings are reported. The unprefixed metrics follow the paper exactly: it trained
+and tested offline on the finished experience map (section 5.3). The ``online_`` metrics
+are what the agent answered while playing the env, with the map as it stood at each
+step and trained when each recognition phase began (the env's rewards score these).
+
 ``python -m benchmarks.room_labeling --seeds 5 [--quick] [--random] --out DIR`` prints the
 table; :func:`run_office_rooms_episode` is what the harness calls.
 """
@@ -71,6 +76,37 @@ def play_episode(env_kwargs: dict[str, Any], seed: int, agent_config=None) -> di
         env.close()
 
 
+def paper_protocol(record: dict[str, Any]) -> dict[str, Any]:
+    """The paper's offline protocol on the finished map (its section 5.3).
+
+    The paper trained and tested after the whole run, on the final experience map: a
+    fresh learner (same config and seed as the agent's) is trained on learning phase 1
+    and tested on recognition phase 1, then trained on learning phases 1 and 2 and tested
+    on recognition phase 2; the nearest-label baseline gets the same labels. Returns, per
+    phase, the labels of the network and of the baseline for that phase's steps.
+    """
+    from ratslam.concepts import ConceptLearner, NearestLabelBaseline
+
+    agent = record["agent"]
+    positions = agent.positions()
+    phases = np.asarray(agent.phases)
+    ids = np.asarray(agent.experiences, dtype=np.int64)
+    teacher = np.asarray(agent.teacher_labels, dtype=object)
+    learner = ConceptLearner(agent.config.concepts, concepts=agent.concepts, seed=agent.config.seed)
+    baseline = NearestLabelBaseline()
+    out: dict[str, Any] = {"network": {}, "baseline": {}, "reports": []}
+    for learn_phase, test_phase in ((0, 1), (2, 3)):
+        taught = np.flatnonzero((phases == learn_phase) & (teacher != None))  # noqa: E711
+        learner.add_examples(ids[taught], list(teacher[taught]))
+        baseline.add_examples(ids[taught], list(teacher[taught]))
+        out["reports"].append(learner.train(positions))
+        for phase in (learn_phase, test_phase):
+            steps = np.flatnonzero(phases == phase)
+            out["network"][phase] = list(learner.recall(positions, ids[steps]).labels) if steps.size else []
+            out["baseline"][phase] = list(baseline.predict(positions, ids[steps])) if steps.size else []
+    return out
+
+
 def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
     """Metrics of one played episode and the confusion matrices (per phase, agent and baseline)."""
     from tasks.room_scoring import confusion_matrix, outcome_rates
@@ -81,18 +117,16 @@ def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, A
     truth = [i["room"] for i in infos[:n]]
     phase = [i["phase"] for i in infos[:n]]
     concepts = record["concepts"]
+    offline = paper_protocol(record)
+    record["offline"] = offline
     metrics: dict[str, float] = {}
     confusions: dict[str, Any] = {"concepts": list(concepts)}
     for k, name in enumerate(PHASE_NAMES):
         steps = [s for s in range(n) if phase[s] == name]
         kind, section = name.split("_")
         gt = [truth[s] for s in steps]
-        if kind == "learning":
-            labels = agent.learning_labels.get(k, [None] * len(steps))
-            base = agent.learning_baseline_labels.get(k, [None] * len(steps))
-        else:
-            labels = [agent.labels[s] for s in steps]
-            base = [agent.baseline_labels[s] for s in steps]
+        # the paper's protocol: offline, on the finished map
+        labels, base = offline["network"][k], offline["baseline"][k]
         ours, theirs = outcome_rates(gt, labels), outcome_rates(gt, base)
         metrics[f"{kind}_accuracy_{section}"] = ours["accuracy"]
         metrics[f"{kind}_uncertain_{section}"] = ours["uncertain_rate"]
@@ -102,6 +136,19 @@ def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, A
         metrics[f"baseline_{kind}_wrong_{section}"] = theirs["wrong_rate"]
         confusions[name] = confusion_matrix(gt, labels, concepts).tolist()
         confusions[f"baseline_{name}"] = confusion_matrix(gt, base, concepts).tolist()
+        # online: what the agent answered in the env, with the map as it was then
+        if kind == "learning":
+            online = agent.learning_labels.get(k, [None] * len(steps))
+            online_base = agent.learning_baseline_labels.get(k, [None] * len(steps))
+        else:
+            online = [agent.labels[s] for s in steps]
+            online_base = [agent.baseline_labels[s] for s in steps]
+        live, live_base = outcome_rates(gt, online), outcome_rates(gt, online_base)
+        metrics[f"online_{kind}_accuracy_{section}"] = live["accuracy"]
+        metrics[f"online_{kind}_uncertain_{section}"] = live["uncertain_rate"]
+        metrics[f"online_{kind}_wrong_{section}"] = live["wrong_rate"]
+        metrics[f"online_baseline_{kind}_accuracy_{section}"] = live_base["accuracy"]
+        confusions[f"online_{name}"] = confusion_matrix(gt, online, concepts).tolist()
     counters = agent.slam.counters()
     metrics.update({
         "experiences": float(counters["experiences"]),
@@ -159,8 +206,7 @@ def plot_fig8(record: dict[str, Any], path: Path, title: str) -> Path:
         plot_floorplan(plan, ax, routes=False, show_places=False, show_furniture=False)
         steps = [s for s in range(len(phase)) if phase[s] == name]
         ids = np.asarray([agent.experiences[s] for s in steps], dtype=np.int64)
-        labels = agent.learning_labels.get(k, []) if name.startswith("learning") else \
-            [agent.labels[s] for s in steps]
+        labels = record["offline"]["network"][k]
         if len(ids) and len(labels) == len(ids):
             idx = np.asarray([len(concepts) if lab is None else concepts.index(lab) for lab in labels])
             pts = world[ids]
@@ -243,7 +289,7 @@ def run_episode(seed: int, quick: bool, out_dir: str | os.PathLike | None, *,
         kwargs["floor_seed"] = int(floor_seed)
     record = play_episode(kwargs, seed)
     metrics, confusions = score_episode(record)
-    reports = record["agent"].training_reports
+    reports = record["offline"]["reports"]
     metrics["final_training_error"] = float(reports[-1].final_error) if reports else float("nan")
     if out_dir is not None:
         out = Path(out_dir)
@@ -281,7 +327,10 @@ def summarise(per_seed: list[dict[str, float]]) -> str:
                      f">= {THRESHOLDS[k]:.2f} | {b.mean():.4f} |")
     for k in ("learning_uncertain_1", "learning_wrong_1", "recognition_uncertain_1", "recognition_wrong_1",
               "learning_uncertain_2", "learning_wrong_2", "recognition_uncertain_2", "recognition_wrong_2",
-              "experiences", "steps", "episode_wall_s"):
+              "online_learning_accuracy_1", "online_recognition_accuracy_1", "online_learning_accuracy_2",
+              "online_recognition_accuracy_2", "online_recognition_uncertain_1", "online_recognition_uncertain_2",
+              "online_baseline_recognition_accuracy_1", "online_baseline_recognition_accuracy_2",
+              "experiences", "loop_closures", "steps", "episode_wall_s"):
         v = np.array([m[k] for m in per_seed])
         lines.append(f"| {k} | {v.mean():.4g} | {v.min():.4g} | {v.max():.4g} | | | |")
     return "\n".join(lines)

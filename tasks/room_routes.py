@@ -3,9 +3,10 @@
 The floor is split into two halves: the rooms the floor's own ``section_1`` route passes
 through and the rest when the plan has such a route (``office_small``: north and south),
 otherwise the rooms west and east of the middle of its longer side. Section ``s`` drives
-to points in every room of its half in turn (the learning phase, labelled by the
-teacher), then repeats the tour in the same order (the recognition phase; the paper's
-robot was driven along a repeated path) through points jittered by the seed (0.3 m),
+to points in every room of its half in turn and back to its first point (the learning
+phase, labelled by the teacher), then repeats the tour in the same order (the
+recognition phase; the paper's robot was driven along a repeated path) through points
+jittered by the seed (0.3 m),
 except in one room per section, drawn by the seed, where the second pass strays up to
 1.5 m from the first: a different path, as in the paper's room 1. Legs are
 clearance-weighted shortest paths on the floor's occupancy grid (doors open at t = 0
@@ -268,7 +269,9 @@ def plan_protocol_route(plan: FloorPlan, rng: np.random.Generator, config: Route
     for section, half in enumerate(halves, start=1):
         order = _order_from(here, half, centroids)
         visits = {n: _spread_points(cells[n], counts[n], rng) for n in order}
-        learn = _chain(planner, [here] + [p for n in order for p in visits[n]])
+        first_pass = [p for n in order for p in visits[n]]
+        # the first visit closes its loop, so the revisit's way back is not new ground
+        learn = _chain(planner, [here] + first_pass + [first_pass[0]])
         here = learn[-1]
         detours = set(rng.permutation(order)[:cfg.detour_rooms].tolist())
         revisits = [p for n in order for p in

@@ -61,6 +61,7 @@ class RatChatAgent:
         self.experiences: list[int] = []      # active experience per step
         self.phases: list[int] = []           # phase index per step
         self.labels: list[str | None] = []    # the agent's answer per step (None = uncertain)
+        self.teacher_labels: list[str | None] = []  # the teacher's label per step (None: none)
         self.baseline_labels: list[str | None] = []
         self.learning_labels: dict[int, list[str | None]] = {}        # phase -> network relabel
         self.learning_baseline_labels: dict[int, list[str | None]] = {}
@@ -108,7 +109,9 @@ class RatChatAgent:
         self.experiences.append(experience)
         self.phases.append(phase)
         self.step += 1
-        if PHASE_KINDS[phase] == "learning" and 0 <= label_index < len(self.concepts):
+        taught = PHASE_KINDS[phase] == "learning" and 0 <= label_index < len(self.concepts)
+        self.teacher_labels.append(self.concepts[label_index] if taught else None)
+        if taught:
             name = self.concepts[label_index]
             self.learner.add_examples([experience], [name])
             self.baseline.add_examples([experience], [name])
