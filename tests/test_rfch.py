@@ -132,3 +132,16 @@ def test_bad_inputs_raise_project_errors():
         rfch.pixel_descriptors(np.zeros((10, 10), np.uint8))
     with pytest.raises(ConfigError):
         rfch.RFCHConfig().threshold("medium")
+
+
+def test_background_threshold_rises_above_background_votes():
+    scene, obj = _object_scene(0)
+    train = scene.copy()
+    train[100:140, 200:230] = obj
+    mask = np.zeros((240, 320), bool)
+    mask[100:140, 200:230] = True
+    model = build_model("red", "small", train, mask, train, mask)
+    empty, _ = _object_scene(3)
+    t = rfch.background_threshold(model, [empty], quantile=1.0, margin=0.01)
+    assert t >= 0.2
+    assert rfch.scan(empty, [model])["red"].votes.max() < t

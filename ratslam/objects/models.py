@@ -63,11 +63,12 @@ _ARRAYS = {
     "centers": (np.float32, 2),
     "mean": (np.float32, 1),
     "scale": (np.float32, 1),
+    "reject_radius": (np.float32, 1),
     "histogram": (np.float64, 2),
     "sift_keypoints": (np.float32, 2),
     "sift_descriptors": (np.float32, 2),
 }
-_SCALARS = ("version", "name", "size_class", "rfch_threshold", "reject_radius", "window_px", "d_max", "sift_fraction", "sift_reference_range_m")
+_SCALARS = ("version", "name", "size_class", "rfch_threshold", "window_px", "d_max", "sift_fraction", "sift_reference_range_m")
 
 
 def save_model(model: ObjectModel, path: str | os.PathLike) -> Path:
@@ -79,7 +80,7 @@ def save_model(model: ObjectModel, path: str | os.PathLike) -> Path:
         "name": np.str_(model.name),
         "size_class": np.str_(model.size_class),
         "rfch_threshold": np.float64(model.rfch_threshold),
-        "reject_radius": np.float64(model.codebook.reject_radius),
+        "reject_radius": np.asarray(model.codebook.reject_radius, np.float32),
         "window_px": np.asarray(model.window_px, dtype=np.int64),
         "d_max": np.float64(model.d_max),
         "sift_fraction": np.float64(model.sift_fraction),
@@ -129,6 +130,7 @@ def load_model(path: str | os.PathLike) -> ObjectModel:
     k, d = fields["centers"].shape
     checks = {
         "mean": fields["mean"].shape == (d,),
+        "reject_radius": fields["reject_radius"].shape == (k,),
         "scale": fields["scale"].shape == (d,) and bool(np.all(fields["scale"] > 0)),
         "histogram": fields["histogram"].shape == (k, k) and bool(np.all(np.isfinite(fields["histogram"]))),
         "rfch_mask": fields["rfch_mask"].shape == fields["rfch_image"].shape[:2],
@@ -144,7 +146,7 @@ def load_model(path: str | os.PathLike) -> ObjectModel:
         centers=fields["centers"],
         mean=fields["mean"],
         scale=fields["scale"],
-        reject_radius=float(fields["reject_radius"]),
+        reject_radius=fields["reject_radius"],
     )
     return ObjectModel(
         name=str(fields["name"]),

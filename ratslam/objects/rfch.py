@@ -29,19 +29,26 @@ class RFCHConfig:
     """Defaults of the RFCH hypothesis generator.
 
     ``scales``: Gaussian sigmas (px) of the gradient-magnitude and Laplacian responses.
-    ``use_colour``: append normalised chromaticity (r, g) to each descriptor.
+    ``use_colour``: append normalised chromaticity (r, g) to each descriptor (on: measured on
+    rendered office views, the best window on the object beat the best one elsewhere in
+    76 % of views with colour, 45 % without, with 124 against 217 false hypotheses per image
+    at equal rejection; see benchmarks/object_recognition.py ``rfch_study``).
     ``n_clusters``: k-means codebook size per object.
     ``d_max``: pixel pairs strictly closer than this (px) are counted.
     ``cell_px``: vote-matrix cell size (px); windows move one cell at a time.
     ``reject_quantile`` / ``reject_factor``: a pixel farther from every centre than
     ``reject_factor`` times this quantile of the training distances is unlabelled
-    (``reject_factor=0`` labels every pixel).
+    (``reject_factor=0`` labels every pixel); the quantile is taken per centre over the
+    training pixels nearest to it, floored at ``min_reject_radius`` (standardised units).
+    Measured on 33 rendered 1x office views (2-5 m), hypothesis recall / false hypotheses
+    per 320x240 image: per-centre radius x1.5: 0.91 / 16.5 (x1.3: 0.76 / 8.2, x2: 0.97 /
+    124); one global radius x1.3: 0.94 / 72 (x1.2: 0.85 / 32); no rejection: 0.97 / 167. 1.3: recall 0.94 at 72 false hypotheses per
+    320x240 image on rendered offices (1.0: 0.67 / 2.6; 1.5: 0.94 / 112; none: 0.97 / 167).
     ``threshold_small`` / ``threshold_large``: vote thresholds of the paper (T = 0.2 / 0.25).
     """
 
     scales: tuple[float, ...] = (1.0, 2.0, 4.0)
     use_colour: bool = True
-    colour_weight: float = 2.0
     n_clusters: int = 24
     d_max: float = 3.0
     cell_px: int = 8
@@ -50,6 +57,7 @@ class RFCHConfig:
     reject_quantile: float = 0.95
     reject_factor: float = 1.5
     min_feature_std: float = 0.02
+    min_reject_radius: float = 0.5
     threshold_small: float = 0.2
     threshold_large: float = 0.25
 
@@ -63,8 +71,8 @@ class RFCHConfig:
             "max_training_pixels": self.max_training_pixels >= self.n_clusters,
             "reject_quantile": 0.0 < self.reject_quantile <= 1.0,
             "reject_factor": self.reject_factor >= 0.0,
-            "colour_weight": self.colour_weight >= 0.0,
             "min_feature_std": self.min_feature_std > 0.0,
+            "min_reject_radius": self.min_reject_radius > 0.0,
             "threshold_small": 0.0 <= self.threshold_small <= 1.0,
             "threshold_large": 0.0 <= self.threshold_large <= 1.0,
         }
@@ -88,7 +96,7 @@ class Codebook:
     centers: np.ndarray  # (K, D) float32, standardised units
     mean: np.ndarray  # (D,) float32
     scale: np.ndarray  # (D,) float32
-    reject_radius: float  # standardised distance; inf = never reject
+    reject_radius: np.ndarray  # (K,) standardised distance per centre; inf = never reject
 
     @property
     def n_clusters(self) -> int:
@@ -122,8 +130,10 @@ class Codebook:
         labels = np.full(best.shape, k, dtype=np.int32)
         for i in range(k - 1, -1, -1):  # lowest index wins ties, like argmin
             np.copyto(labels, np.int32(i), where=scores[i] == best)
-        if np.isfinite(self.reject_radius):
-            labels[best + scores[k] > self.reject_radius**2] = k
+        radius = np.asarray(self.reject_radius, dtype=np.float32).reshape(-1)
+        if np.isfinite(radius).any():
+            limit = (radius * radius)[labels] if radius.size == k else np.full(labels.shape, radius[0] ** 2, np.float32)
+            labels[best + scores[k] > limit] = k
         return labels.reshape(shape)
 
 
@@ -194,7 +204,7 @@ def pixel_descriptors(image: np.ndarray, config: RFCHConfig = RFCHConfig()) -> n
 
     Per scale sigma: sigma * |grad G_sigma * I| and sigma^2 * Laplacian(G_sigma * I) of the
     intensity in [0, 1] (scale-normalised); then, if enabled, chromaticity r/(r+g+b),
-    g/(r+g+b) times ``colour_weight``.
+    g/(r+g+b). (Codebooks standardise every channel, so no channel weights are needed.)
     """
     return np.stack(_descriptor_channels(_check_image(image), config), axis=2)
 
@@ -212,8 +222,8 @@ def _descriptor_channels(image: np.ndarray, config: RFCHConfig) -> list[np.ndarr
     if config.use_colour:
         smooth = cv2.GaussianBlur(rgb, (0, 0), sigmaX=1.0, sigmaY=1.0)
         total = smooth.sum(axis=2) + 1e-3
-        channels.append(config.colour_weight * smooth[..., 0] / total)
-        channels.append(config.colour_weight * smooth[..., 1] / total)
+        channels.append(smooth[..., 0] / total)
+        channels.append(smooth[..., 1] / total)
     return [c.astype(np.float32, copy=False) for c in channels]
 
 
@@ -265,12 +275,16 @@ def train_codebook(
     scale = np.maximum(pixels.std(axis=0), config.min_feature_std).astype(np.float32)
     standard = (pixels - mean) / scale
     centers = kmeans(standard, config.n_clusters, rng, config.kmeans_iterations)
-    d2 = ((standard[:, None, :] - centers[None, :, :]) ** 2).sum(-1).min(axis=1)
+    d2all = ((standard[:, None, :] - centers[None, :, :]) ** 2).sum(-1)
+    nearest, d2 = d2all.argmin(axis=1), d2all.min(axis=1)
+    k = config.n_clusters
     if config.reject_factor > 0:
-        radius = float(config.reject_factor * np.sqrt(np.quantile(d2, config.reject_quantile)))
-        radius = max(radius, 1e-3)
+        # each centre's own spread: a tight cluster (a flat label colour) rejects look-alikes
+        spread = np.array([np.quantile(d2[nearest == i], config.reject_quantile) if np.any(nearest == i) else 0.0 for i in range(k)])
+        radius = config.reject_factor * np.sqrt(np.maximum(spread, config.min_reject_radius**2))
     else:
-        radius = float("inf")
+        radius = np.full(k, np.inf)
+    radius = radius.astype(np.float32)
     return Codebook(centers=centers, mean=mean, scale=scale, reject_radius=radius)
 
 
@@ -443,3 +457,13 @@ def scan(image: np.ndarray, models, config: RFCHConfig = RFCHConfig(), window_sc
             window_cells=cells,
         )
     return out
+
+
+def background_threshold(model, images, config: RFCHConfig = RFCHConfig(), quantile: float = 0.999,
+                         margin: float = 0.02, window_scale: float = 1.0) -> float:
+    """An object-dependent vote threshold: the paper's T for its size class, raised above
+    the ``quantile`` of the votes the object gets on images without it (e.g. the empty
+    teaching view) plus ``margin``. Fewer false hypotheses, at some cost in recall."""
+    votes = [scan(img, [model], config, window_scale)[model.name].votes.ravel() for img in images]
+    background = float(np.quantile(np.concatenate(votes), quantile)) if votes else 0.0
+    return max(config.threshold(model.size_class), background + margin)
