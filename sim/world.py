@@ -143,18 +143,31 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
                             quat=[0, 1, 0, 0], size=[hx, hy, FLOOR_GRID], material=materials.get(plan.ceiling_material, "ceiling"),
                             group=VISUAL_GROUP, contype=0, conaffinity=0)
 
-    # walls: one mesh per material, textures repeating in metres
-    walls_by_material: dict[str, list] = {}
-    for b in plan.wall_segments_with_gaps(which="all"):
-        walls_by_material.setdefault(b.material, []).append((b.center, b.half_size, b.yaw))
-        _add_collider(spec, b.center, b.half_size, b.yaw)
-    for i, (mat, boxes) in enumerate(sorted(walls_by_material.items())):
-        verts, faces, uv = merged_box_mesh(boxes, materials.scale(mat))
-        _add_static_mesh(spec, f"walls_{i}", verts, faces, uv, materials.get(mat, mat))
-    # furniture, decorations and ceiling lights: ONE mesh over a texture atlas (fewer draw calls)
+    # walls, furniture, decorations and ceiling lights: a few meshes over ONE texture atlas,
+    # each face with its own patch of its material's repeating texture. Meshes are cut into
+    # CHUNK_M squares so each camera view draws (and llvmpipe sets up triangles for) only
+    # the chunks in its frustum.
     atlas = TextureAtlas()
     items: list[tuple[tuple, tuple, float, list[int]]] = []
     visible: list[tuple[bool, ...]] = []  # faces in _BOX_FACES order: +x -x +y -y +z -z
+    for b in plan.wall_segments_with_gaps(which="all"):
+        _add_collider(spec, b.center, b.half_size, b.yaw)
+        tex, scale = materials.image(b.material), materials.scale(b.material)
+        length, (_, hy, hz) = 2 * b.half_size[0], b.half_size
+        n = max(1, int(math.ceil(length / CHUNK_M)))
+        c, sn = math.cos(b.yaw), math.sin(b.yaw)
+        along = b.center[0] * c + b.center[1] * sn  # texture phase runs along the wall in world metres
+        for k in range(n):
+            a0 = -length / 2 + k * length / n
+            hx = length / (2 * n)
+            mid = a0 + hx
+            center = (b.center[0] + c * mid, b.center[1] + sn * mid, b.center[2])
+            u_left = {2: -(along + a0 + 2 * hx), 3: along + a0}  # +y face looks along -x, -y face along +x
+            tiles = [atlas.add(bake_face(tex, scale, 2 * (hx, hy, hz)[ua], 2 * (hx, hy, hz)[va], offset_u=u_left.get(i, 0.0),
+                                         max_px=atlas.width - 2))
+                     for i, (_, _, (ua, va)) in enumerate(_BOX_FACES)]
+            items.append((center, (hx, hy, hz), b.yaw, tiles))
+            visible.append((k == n - 1, k == 0, True, True, True, b.center[2] - hz > 0.01))  # inner cuts, bottom: hidden
     for f in furniture:
         center, half = (f.x, f.y, f.size[2] / 2), (f.size[0] / 2, f.size[1] / 2, f.size[2] / 2)
         _add_collider(spec, center, half, f.theta)
@@ -175,15 +188,20 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
         visible.append((False, False, False, False, False, True))  # seen from below only
     if items:
         image, rects = atlas.pack()
-        verts, faces, uv = merged_box_mesh([(c, h, y) for c, h, y, _ in items], 1.0,
-                                           face_rects=np.array([[rects[t] for t in tiles] for *_, tiles in items]),
-                                           keep=np.array(visible))
         tex = spec.add_texture(name="tex:atlas", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1],
                                height=image.shape[0], nchannel=3)
         tex.data = image.tobytes()
         mat = spec.add_material(name="atlas", specular=0.05, shininess=0.1)
         mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "tex:atlas"
-        _add_static_mesh(spec, "furnishings", verts, faces, uv, "atlas")
+        cells: dict[tuple[int, int], list[int]] = {}
+        for i, (center, *_rest) in enumerate(items):
+            cells.setdefault((int(math.floor(center[0] / CHUNK_M)), int(math.floor(center[1] / CHUNK_M))), []).append(i)
+        for k, (_, members) in enumerate(sorted(cells.items())):
+            verts, faces, uv = merged_box_mesh([items[i][:3] for i in members], 1.0,
+                                               face_rects=np.array([[rects[t] for t in items[i][3]] for i in members]),
+                                               keep=np.array([visible[i] for i in members]))
+            if len(faces):
+                _add_static_mesh(spec, f"static_{k}", verts, faces, uv, "atlas")
 
     # a soft overhead light; its strength is scaled by the lighting schedule
     spec.worldbody.add_light(name="sun", pos=[cx, cy, plan.ceiling_height + 5], dir=[0.2, 0.1, -1],
@@ -273,15 +291,21 @@ def _add_static_mesh(spec: mujoco.MjSpec, name: str, verts, faces, uv, material:
                             group=VISUAL_GROUP, contype=0, conaffinity=0)
 
 
-ATLAS_PPM = 20.0  # atlas pixels per metre of furniture surface
+ATLAS_PPM = 20.0  # atlas pixels per metre of wall and furniture surface
+CHUNK_M = 6.0  # static meshes are cut into squares this wide for per-view culling
 
 
-def bake_face(texture: np.ndarray, scale: float, width_m: float, height_m: float, ppm: float = ATLAS_PPM) -> np.ndarray:
-    """The repeating ``texture`` (one repeat = ``scale`` m) laid over a face of the given size."""
-    w = max(2, int(round(width_m * ppm)))
-    h = max(2, int(round(height_m * ppm)))
+def bake_face(texture: np.ndarray, scale: float, width_m: float, height_m: float, ppm: float = ATLAS_PPM,
+              max_px: int = 4096, offset_u: float = 0.0) -> np.ndarray:
+    """The repeating ``texture`` (one repeat = ``scale`` m) laid over a face of the given size.
+
+    ``offset_u`` (m) is where the face's left edge falls in the texture's repeat, so the
+    pieces of a cut wall continue one pattern.
+    """
+    w = max(2, min(max_px, int(round(width_m * ppm))))
+    h = max(2, min(max_px, int(round(height_m * ppm))))
     th, tw = texture.shape[:2]
-    cols = (np.arange(w) * (width_m / w) / scale * tw).astype(int) % tw
+    cols = np.floor((offset_u + np.arange(w) * (width_m / w)) / scale * tw).astype(int) % tw
     rows = (np.arange(h) * (height_m / h) / scale * th).astype(int) % th
     return texture[rows[:, None], cols[None, :]]
 
