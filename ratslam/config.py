@@ -85,6 +85,7 @@ class ExperienceMapConfig:
     correction: float = 0.5              # alpha of eq. 8 (per node, divided by its link count)
     relax_iterations: int = 20           # relaxation sweeps per update (all links at once)
     relax_tolerance_m: float = 1e-4      # stop sweeping when no experience moves more than this
+    zone_offset_correction: bool = True  # place the robot within a re-entered zone, not at its centre
     solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
     solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
     link_success_gain: float = 0.2       # confidence += gain * (1 - confidence) on a traversal
@@ -93,8 +94,8 @@ class ExperienceMapConfig:
     time_average: float = 0.3            # weight of a new traversal time in the link's running mean
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.solve_on_closure, bool), "solve_on_closure", self.solve_on_closure,
-               "must be true or false")
+        for name in ("solve_on_closure", "zone_offset_correction"):
+            _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
         for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m", "solve_min_error_m"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v, "must be > 0")

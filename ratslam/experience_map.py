@@ -78,9 +78,10 @@ class ExperienceMap:
     """Experiences and links, updated every frame from the pose-cell peak and the current view."""
 
     def __init__(self, config: ExperienceMapConfig | None = None,
-                 pose_shape: tuple[int, int, int] = (30, 30, 36)):
+                 pose_shape: tuple[int, int, int] = (30, 30, 36), cell_size_m: float = 0.25):
         self.config = config or ExperienceMapConfig()
         self.pose_shape = tuple(int(n) for n in pose_shape)
+        self.cell_size_m = float(cell_size_m)
         self._exp = _Growable({
             "pose": (np.float64, (3,)),      # map x, y (m), theta (rad)
             "cell": (np.float64, (3,)),      # pose-cell x', y', theta' (cells)
@@ -196,10 +197,33 @@ class ExperienceMap:
         self.version += 1
         return i
 
-    def _add_link(self, src: int, dst: int, time: float, behaviour: int) -> int:
-        d = float(math.hypot(self.rel[0], self.rel[1]))
-        heading = float(math.atan2(self.rel[1], self.rel[0])) if d > 0 else 0.0
-        k = self._link.append(src=src, dst=dst, d=d, heading=heading, facing=float(wrap_angle(self.rel[2])),
+    def _zone_offset(self, cell: tuple[float, float, float], target: int) -> np.ndarray:
+        """Where the robot is relative to experience ``target`` when its zone becomes active:
+        the pose-cell peak's offset from the target's cells, in metres and radians in the
+        target's own frame (zero when the correction is off)."""
+        if not self.config.zone_offset_correction:
+            return np.zeros(3)
+        n = np.array(self.pose_shape, dtype=float)
+        d = (np.asarray(cell, dtype=float) - self._exp["cell"][target] + n / 2) % n - n / 2
+        th_cell = 2.0 * math.pi / self.pose_shape[2]
+        th_t = self._exp["cell"][target][2] * th_cell
+        c, s = math.cos(th_t), math.sin(th_t)
+        dx, dy = d[0] * self.cell_size_m, d[1] * self.cell_size_m
+        return np.array([c * dx + s * dy, -s * dx + c * dy, d[2] * th_cell])
+
+    @staticmethod
+    def _compose_inverse(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """a (+) inverse(b) for planar poses (x, y, theta)."""
+        th = a[2] - b[2]
+        c, s = math.cos(th), math.sin(th)
+        return np.array([a[0] - (c * b[0] - s * b[1]), a[1] - (s * b[0] + c * b[1]), th])
+
+    def _add_link(self, src: int, dst: int, time: float, behaviour: int,
+                  transition: np.ndarray | None = None) -> int:
+        t = self.rel if transition is None else transition
+        d = float(math.hypot(t[0], t[1]))
+        heading = float(math.atan2(t[1], t[0])) if d > 0 else 0.0
+        k = self._link.append(src=src, dst=dst, d=d, heading=heading, facing=float(wrap_angle(t[2])),
                               dt=self.rel_time, behaviour=int(behaviour), confidence=1.0, active=True, time=time)
         self._link_index[(src, dst)] = k
         self.version += 1
@@ -236,16 +260,19 @@ class ExperienceMap:
                 self._add_link(self.current, new, time, behaviour)
             self._move_to(new)
         elif match != self.current:
+            offset = self._zone_offset(cell, match)
             if self.current >= 0:
                 k = self.find_link(self.current, match)
                 if k >= 0:
                     self._traversed(k, self.rel_time)
                 else:
-                    k = self._add_link(self.current, match, time, behaviour)
+                    transition = self._compose_inverse(self.rel, offset)
+                    k = self._add_link(self.current, match, time, behaviour, transition)
                     self.loop_closures.append(LoopClosure(float(time), self.current, match))
                     if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
                         self.solve()
             self._move_to(match)
+            self.rel[:] = offset
         self._relax_if_needed()
         return self.current
 
@@ -378,6 +405,7 @@ class ExperienceMap:
         d["current"] = np.array(self.current)
         d["rel"] = self.rel.copy()
         d["rel_time"] = np.array(self.rel_time)
+        d["cell_size_m"] = np.array(self.cell_size_m)
         d["version"] = np.array(self.version)
         d["converged_version"] = np.array(self._converged_version)
         d["solves"] = np.array(self.solves)
@@ -396,6 +424,7 @@ class ExperienceMap:
         self.current = int(d["current"])
         self.rel = np.asarray(d["rel"], dtype=float).copy()
         self.rel_time = float(d["rel_time"])
+        self.cell_size_m = float(d["cell_size_m"])
         self.version = int(d["version"])
         self._converged_version = int(d["converged_version"])
         self.solves = int(d["solves"])

@@ -36,7 +36,8 @@ class RatSLAM:
     def __init__(self, config: RatSLAMConfig | None = None):
         self.config = config or RatSLAMConfig()
         self.pose_cells = PoseCellNetwork(self.config.pose_cells)
-        self.experience_map = ExperienceMap(self.config.experience_map, self.pose_cells.shape)
+        self.experience_map = ExperienceMap(self.config.experience_map, self.pose_cells.shape,
+                                            self.config.pose_cells.cell_size_m)
         self.planner = Planner(self.experience_map, self.config.planning)
         self._local_view = None
         self._visual_odometry = None
