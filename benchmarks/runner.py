@@ -80,7 +80,7 @@ def run_scenario(
         raise UsageError("seeds must be distinct non-negative integers", field="--seed", value=seeds)
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = scenario.digest()
-    records = {seed: _finished_record(out_dir, seed, digest) for seed in seeds}
+    records = {seed: _finished_record(out_dir, seed, digest, scenario.metric_names) for seed in seeds}
     pending = [seed for seed in seeds if records[seed] is None]
     reused = [seed for seed in seeds if records[seed] is not None]
 
@@ -104,8 +104,8 @@ def run_scenario(
     return RunOutcome(results, results_path, report_path, plots, ran=pending, reused=reused)
 
 
-def _finished_record(out_dir: Path, seed: int, digest: str) -> dict[str, Any] | None:
-    """The stored record of a finished episode of this scenario, or None."""
+def _finished_record(out_dir: Path, seed: int, digest: str, metrics: tuple[str, ...] = ()) -> dict[str, Any] | None:
+    """The stored record of a finished episode of this scenario (reporting ``metrics``), or None."""
     path = episode_dir(out_dir, seed) / "episode.json"
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
@@ -114,6 +114,8 @@ def _finished_record(out_dir: Path, seed: int, digest: str) -> dict[str, Any] | 
     if not isinstance(record, dict) or record.get("format") != EPISODE_FORMAT or record.get("digest") != digest:
         return None
     if record.get("seed") != seed or not isinstance(record.get("metrics"), dict):
+        return None
+    if any(name not in record["metrics"] for name in metrics):
         return None
     return record
 
@@ -132,7 +134,6 @@ def _store_episode(out_dir: Path, outcome: EpisodeOutcome, scenario: Scenario, d
         "metrics": outcome.metrics,
         "wall_s": round(outcome.wall_s, 4),
         "files": sorted(outcome.files),
-        "thresholds": [_episode_threshold(t, outcome.metrics) for t in scenario.thresholds if t.over == "every"],
     }
     write_json_atomic(folder / "episode.json", record)
     return record
@@ -195,13 +196,16 @@ def build_results(scenario: Scenario, records: list[dict[str, Any]]) -> dict[str
     stats = aggregate_metrics(scenario, records)
     means = {name: s["mean"] for name, s in stats.items()}
     thresholds = evaluate_thresholds(scenario, records, means)
+    every = [t for t in scenario.thresholds if t.over == "every"]
     return {
         "format": RESULTS_FORMAT,
         "scenario": scenario.to_dict(),
         "seeds": [r["seed"] for r in records],
         "versions": software_versions(),
         "episodes": [
-            {key: r[key] for key in ("seed", "metrics", "wall_s", "files", "thresholds")} for r in records
+            {**{key: r[key] for key in ("seed", "metrics", "wall_s", "files")},
+             "thresholds": [_episode_threshold(t, r["metrics"]) for t in every]}
+            for r in records
         ],
         "aggregate": {
             "metrics": stats,

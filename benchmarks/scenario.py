@@ -178,12 +178,14 @@ class Scenario:
         return out
 
     def digest(self) -> str:
-        """Hash of everything that determines an episode's result except the seed list."""
+        """Hash of everything that determines an episode's result.
+
+        Seeds, wording, tags, the paper's figures, metric specs and thresholds are left out:
+        changing how results are judged re-scores finished episodes without re-running them.
+        """
         data = self.to_dict()
-        data.pop("seeds")
-        data.pop("description")
-        data.pop("tags")
-        data.pop("paper", None)
+        for key in ("seeds", "description", "tags", "paper", "metrics", "thresholds"):
+            data.pop(key, None)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

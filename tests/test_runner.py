@@ -173,6 +173,20 @@ def test_local_and_process_pool_give_identical_results(three_seed_run, tmp_path)
             assert (episode_dir(tmp_path / "pool", seed) / name).read_bytes() == (episode_dir(out, seed) / name).read_bytes()
 
 
+def test_new_thresholds_rescore_finished_episodes_without_rerunning(three_seed_run):
+    import dataclasses
+
+    from benchmarks.scenario import Threshold
+
+    scenario, outcome, out = three_seed_run
+    stricter = dataclasses.replace(scenario, thresholds=(Threshold("collisions", "<", 0.0),))
+    rescored = run_scenario(stricter, out, seeds=[0, 1, 2], progress=False, report=False)
+    assert rescored.ran == [] and rescored.reused == [0, 1, 2]
+    assert [t["label"] for t in rescored.results["aggregate"]["thresholds"]] == ["collisions < 0"]
+    assert not rescored.passed and rescored.results["episodes"][0]["thresholds"][0]["passed"] is False
+    assert [e["metrics"] for e in rescored.results["episodes"]] == [e["metrics"] for e in outcome.results["episodes"]]
+
+
 def test_a_killed_run_restarted_with_the_same_dir_gives_the_same_results(tmp_path):
     spec = drive_scenario(tmp_path, duration_s=120)
     command = [sys.executable, "-m", "benchmarks", "run", str(spec), "--seeds", "3", "--no-progress"]

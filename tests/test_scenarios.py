@@ -94,7 +94,8 @@ def test_digest_ignores_seeds_but_not_what_determines_an_episode(tmp_path):
     a = load_scenario(write(tmp_path, BASE))
     other_seeds = load_scenario(write(tmp_path, {**BASE, "seeds": [5, 6, 7]}))
     longer = load_scenario(write(tmp_path, {**BASE, "duration_s": 11}))
-    assert a.digest() == other_seeds.digest()
+    rejudged = load_scenario(write(tmp_path, {**BASE, "thresholds": [], "description": "other words"}))
+    assert a.digest() == other_seeds.digest() == rejudged.digest()
     assert a.digest() != longer.digest()
 
 

@@ -1,0 +1,34 @@
+"""CI's ground-truth accuracy check: ``ratsim run office-loop --quick`` must pass its thresholds.
+
+It records a guided tour with the simulator, runs the RatSLAM stack over the log and
+scores the map against the simulator's ground truth, exactly as a user's run does.
+"""
+
+import json
+
+from benchmarks.cli import main
+
+
+def test_office_loop_quick_passes_its_ground_truth_thresholds(tmp_path, capsys):
+    out = tmp_path / "results"
+    code = main(["run", "office-loop", "--quick", "--out", str(out), "--no-progress"])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+
+    results = json.loads((out / "results.json").read_text())
+    assert results["scenario"]["quick_variant"] and results["aggregate"]["passed"]
+    labels = {t["label"]: t for t in results["aggregate"]["thresholds"]}
+    assert labels["ate_rmse_m <= 0.3 x odom_ate_rmse_m"]["passed"]
+    assert labels["false_loop_closures == 0"]["passed"]
+    assert labels["loop_closures >= revisits"]["passed"]
+    assert labels["revisits_recognised >= 0.9 x revisits"]["passed"]
+    for episode in results["episodes"]:
+        metrics = episode["metrics"]
+        assert metrics["revisits"] >= 10, "the quick tour must come back to the places it has seen"
+        assert metrics["odom_ate_rmse_m"] > 0.0 and metrics["experiences"] > 0 and metrics["templates"] > 0
+
+    assert f"report:  {out / 'report.md'}" in printed
+    assert (out / "plots" / "map_seed-0000.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "plots" / "trajectory_error.png").is_file()
+    report = (out / "report.md").read_text()
+    assert "## Beside the paper" in report and "## Ground-truth thresholds" in report
