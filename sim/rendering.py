@@ -82,11 +82,12 @@ class MultiViewRenderer:
         try:
             ctx = mujoco.GLContext(self.width, self.height)
             ctx.make_current()
+            con = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
         except Exception as exc:  # the GL libraries raise many different types
             hint = _PACKAGE_HINT.get(backend(), _PACKAGE_HINT["egl"])
             raise RenderError(f"no OpenGL for offscreen rendering ({exc}); {hint}", field="MUJOCO_GL", value=backend()) from exc
         self._ctx = ctx
-        self._con = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        self._con = con
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
         self._scene = mujoco.MjvScene(self.model, maxgeom=max(1000, 2 * self.model.ngeom))
 

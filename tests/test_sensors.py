@@ -175,3 +175,17 @@ def test_buffer_larger_than_model_raises_render_error(room):
     sim = sim_with(room, forward=CameraConfig())
     with pytest.raises(RenderError):
         MultiViewRenderer(sim.model, 10_000, 10_000)
+
+
+def test_missing_opengl_names_the_system_packages():
+    """Without a usable GL backend the error says what to install (checked in a fresh process)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from sim.world import box_room_plan\nfrom sim.simulator import Simulator\nfrom sim.errors import RenderError\n"
+            "try:\n    Simulator(box_room_plan(), seed=0)\nexcept RenderError as e:\n    print('RENDER-ERROR', e)\n")
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["MUJOCO_GL"] = "glfw"  # no display: glfw cannot make a context
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert "RENDER-ERROR" in out.stdout and "libegl1" in out.stdout and "MUJOCO_GL" in out.stdout
