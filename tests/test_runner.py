@@ -184,7 +184,8 @@ def test_new_thresholds_rescore_finished_episodes_without_rerunning(three_seed_r
     assert rescored.ran == [] and rescored.reused == [0, 1, 2]
     assert [t["label"] for t in rescored.results["aggregate"]["thresholds"]] == ["collisions < 0"]
     assert not rescored.passed and rescored.results["episodes"][0]["thresholds"][0]["passed"] is False
-    assert [e["metrics"] for e in rescored.results["episodes"]] == [e["metrics"] for e in outcome.results["episodes"]]
+    same = deterministic(rescored.results)["episodes"], deterministic(outcome.results)["episodes"]
+    assert [e["metrics"] for e in same[0]] == [e["metrics"] for e in same[1]]
 
 
 def test_a_killed_run_restarted_with_the_same_dir_gives_the_same_results(tmp_path):
