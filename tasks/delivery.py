@@ -160,40 +160,16 @@ def _free_point(grid, p) -> tuple[float, float]:
     return (float(x[k]), float(y[k]))
 
 
-def door_leaves(plan) -> list[tuple[tuple[float, float], float, float]]:
-    """(hinge, closed yaw, width) of every door leaf, as :mod:`sim.world` builds them."""
-    out = []
-    for d in plan.doors:
-        wall = plan.wall(d.wall)
-        ux, uy = wall.direction
-        out.append(((d.center[0] - ux * d.width / 2, d.center[1] - uy * d.width / 2), wall.yaw, d.width))
-    return out
-
-
-def augment_grid(grid, plan, thickness: float = 0.06):
-    """``grid`` with every door leaf drawn swung fully open and thin furniture outlined.
-
-    Works around two gaps of the floor plan's grid: it leaves a door's leaf (standing out
-    into the room when open) free, and polygons thinner than a cell (cubicle partitions)
-    can fall between cell centres and vanish. Outlines are drawn as well as fills.
-    """
+def augment_grid(grid, plan):
+    """``grid`` with the furniture outlined as well as filled: polygons thinner than a cell
+    (cubicle partitions) can fall between cell centres and vanish from the plan's grid."""
     import cv2
 
-    from sim.dynamics import DOOR_OPEN_ANGLE
     from sim.occupancy import OccupancyGrid
 
     obstacles = grid.obstacles.astype(np.uint8)
     res, (ox, oy) = grid.resolution, grid.origin
-    polys = []
-    for hinge, yaw0, width in door_leaves(plan):
-        yaw = yaw0 + DOOR_OPEN_ANGLE
-        c, s = math.cos(yaw), math.sin(yaw)
-        u = np.array([c, s]) * width
-        n = np.array([-s, c]) * thickness / 2
-        h = np.asarray(hinge, float)
-        polys.append(np.array([h - n, h + u - n, h + u + n, h + n]))
-    polys += [f.corners() for f in plan.furniture]
-    pix = [np.round(((p - (ox, oy)) / res - 0.5) * 16).astype(np.int32).reshape(-1, 1, 2) for p in polys]
+    pix = [np.round(((f.corners() - (ox, oy)) / res - 0.5) * 16).astype(np.int32).reshape(-1, 1, 2) for f in plan.furniture]
     if pix:
         cv2.fillPoly(obstacles, pix, 1, lineType=cv2.LINE_8, shift=4)
         cv2.polylines(obstacles, pix, True, 1, lineType=cv2.LINE_8, shift=4)

@@ -36,6 +36,7 @@ class NavigatorConfig:
     failure_reach_m: float = 2.5      # links starting this near ahead take the blame for a stall
     timeout_s: float = 290.0          # give up on a delivery after this long
     recover_s: float = 3.0            # after a stall: back off and turn for this long
+    links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
     driver: DriverConfig = field(default_factory=DriverConfig)
 
 
@@ -210,20 +211,21 @@ class RatSLAMNavigator:
         self.replans += 1
 
     def _start_experience(self, x: float, y: float) -> int:
-        """Where to plan from: the active experience if the robot is at it, else the nearest
-        experience of the taught map (so a stretch driven without recognising a place does
-        not make the route retrace it)."""
+        """Where to plan from: RatSLAM's active experience (its own localisation)."""
+        return self.slam.experience_map.current
+
+    def anchor(self, name: str) -> None:
+        """The delivery at ``name`` was accepted (the env ended the episode as a success): the robot
+        is at that taught place, so the map continues from the place's experience."""
         em = self.slam.experience_map
-        cur = em.current
-        if cur >= 0 and cur < self._taught_experiences and float(np.hypot(*em.rel[:2])) < 1.0:
-            return cur
-        n = self._taught_experiences if self._taught_experiences > 0 else em.n_experiences
-        p = em.poses[:n]
-        d = np.hypot(p[:, 0] - x, p[:, 1] - y)
-        k = int(np.argmin(d))
-        if d[k] > 2.0 and cur >= 0:
-            return cur
-        return k
+        if name not in self.places or em.current < 0:
+            return
+        exp, off = self.places[name]
+        # keep the map heading the robot believes it has; only its position snaps to the place
+        dth = (float(self.pose[2]) - float(em.poses[exp, 2]) + math.pi) % (2 * math.pi) - math.pi
+        em.current = int(exp)
+        em.rel[:] = (off[0], off[1], dth)
+        em.rel_time = 0.0
 
     def _stalled(self) -> None:
         """No progress: the links just ahead on the route are reported as failed, then replan."""
@@ -232,10 +234,11 @@ class RatSLAMNavigator:
         exps = self._route_exps
         if len(exps) >= 2:
             p = em.poses[exps]
-            reach = np.hypot(p[:, 0] - x, p[:, 1] - y) < self.config.failure_reach_m
-            for a, b in zip(exps[:-1], exps[1:]):
-                if reach[list(exps).index(a)] and em.find_link(int(a), int(b)) >= 0:
-                    em.report_traversal(int(a), int(b), False)
+            ahead = np.flatnonzero(np.hypot(p[:, 0] - x, p[:, 1] - y) < self.config.failure_reach_m)
+            for i in ahead[:-1][: self.config.links_blamed]:
+                a, b = int(exps[i]), int(exps[i + 1])
+                if em.find_link(a, b) >= 0:
+                    em.report_traversal(a, b, False)
                     self.link_failures += 1
         self._recover = self.config.recover_s
         self._history.clear()
@@ -277,4 +280,6 @@ def deliver(env, navigator: RatSLAMNavigator, goal: str, obs, *, continue_episod
         if terminated or truncated:
             break
     report = navigator.end(bool(terminated))
+    if terminated:
+        navigator.anchor(goal)
     return obs, info, report
