@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from ratslam.errors import ConfigError, InputError
@@ -123,31 +124,42 @@ def global_normalise(image: np.ndarray, target_mean: float) -> np.ndarray:
     return np.clip(image * np.float32(target_mean / mean), 0.0, 1.0).astype(np.float32)
 
 
-def _window_sums(values: np.ndarray, radius: int, wrap_columns: bool) -> np.ndarray:
-    """Sum of ``values`` over the (2r+1)^2 window around each pixel, via integral images.
+@lru_cache(maxsize=64)
+def _window_geometry(h: int, w: int, radius: int, wrap_columns: bool) -> tuple[np.ndarray, ...]:
+    """Integral-image corner indices of each pixel's (2r+1)^2 window, and its pixel count.
 
-    Rows are clipped at the border; columns either clipped or wrapped (panoramas).
+    Rows are clipped at the border; columns either clipped or wrapped (panoramas, whose
+    padded copy has ``radius`` extra columns on each side).
     """
-    h, w = values.shape
-    v = values.astype(np.float64)
-    if wrap_columns:
-        v = np.pad(v, ((0, 0), (radius, radius)), mode="wrap")
-        x_off = radius
-    else:
-        x_off = 0
-    ii = np.zeros((v.shape[0] + 1, v.shape[1] + 1))
-    np.cumsum(np.cumsum(v, axis=0), axis=1, out=ii[1:, 1:])
     ys = np.arange(h)
-    xs = np.arange(w) + x_off
     y0 = np.clip(ys - radius, 0, h)[:, None]
     y1 = np.clip(ys + radius + 1, 0, h)[:, None]
     if wrap_columns:
-        x0 = (xs - radius)[None, :]
-        x1 = (xs + radius + 1)[None, :]
+        xs = np.arange(w) + radius
+        x0, x1 = (xs - radius)[None, :], (xs + radius + 1)[None, :]
     else:
-        x0 = np.clip(xs - radius, 0, w)[None, :]
-        x1 = np.clip(xs + radius + 1, 0, w)[None, :]
-    return ii[y1, x1] - ii[y0, x1] - ii[y1, x0] + ii[y0, x0]
+        xs = np.arange(w)
+        x0, x1 = np.clip(xs - radius, 0, w)[None, :], np.clip(xs + radius + 1, 0, w)[None, :]
+    count = ((y1 - y0) * (x1 - x0)).astype(np.float64)
+    for a in (y0, y1, x0, x1, count):
+        a.setflags(write=False)
+    return y0, y1, x0, x1, count
+
+
+def _window_stats(image: np.ndarray, radius: int, wrap_columns: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and mean square of ``image`` over each pixel's window (one integral-image pass)."""
+    h, w = image.shape
+    v = np.asarray(image, dtype=np.float64)
+    if wrap_columns:
+        v = np.pad(v, ((0, 0), (radius, radius)), mode="wrap") if radius > w else \
+            np.concatenate([v[:, w - radius:], v, v[:, :radius]], axis=1)
+    total, squares = cv2.integral2(v, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F)
+    y0, y1, x0, x1, count = _window_geometry(h, w, radius, wrap_columns)
+
+    def window(ii: np.ndarray) -> np.ndarray:
+        return ii[y1, x1] - ii[y0, x1] - ii[y1, x0] + ii[y0, x0]
+
+    return window(total) / count, window(squares) / count
 
 
 def patch_normalise(image: np.ndarray, radius: int, wrap_columns: bool = False,
@@ -161,10 +173,7 @@ def patch_normalise(image: np.ndarray, radius: int, wrap_columns: bool = False,
     """
     if radius <= 0:
         return image.astype(np.float32, copy=True)
-    ones = np.ones(image.shape)
-    count = _window_sums(ones, radius, wrap_columns)
-    mean = _window_sums(image, radius, wrap_columns) / count
-    mean_sq = _window_sums(np.square(image, dtype=np.float64), radius, wrap_columns) / count
+    mean, mean_sq = _window_stats(image, radius, wrap_columns)
     std = np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
     flat = std < min_std
     z = (image - mean) / np.where(flat, 1.0, std)
