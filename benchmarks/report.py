@@ -52,7 +52,8 @@ def make_plots(results: dict[str, Any], out_dir: Path, scenario: Scenario, plot_
     plots: list[Path] = []
     seeds = results["seeds"]
     for seed in seeds[:MAX_MAP_PLOTS]:
-        path = plot_map(episode_dir(out_dir, seed), plot_dir / f"map_seed-{seed:04d}.png", f"{scenario.name} seed {seed}")
+        label = f"{scenario.name}{' (quick)' if scenario.is_quick else ''} seed {seed}"
+        path = plot_map(episode_dir(out_dir, seed), plot_dir / f"map_seed-{seed:04d}.png", label)
         if path is not None:
             plots.append(path)
     path = plot_trajectory_error([episode_dir(out_dir, s) for s in seeds[:MAX_ERROR_LINES]], seeds[:MAX_ERROR_LINES],
@@ -85,7 +86,9 @@ def plot_map(folder: Path, path: Path, title: str) -> Path | None:
         from sim.floorplan import load_floorplan
         from sim.floorplot import plot_floorplan
 
-        plot_floorplan(load_floorplan(floor, validate=False), ax, routes=False, show_furniture=True)
+        plan = load_floorplan(floor, validate=False)
+        plot_floorplan(plan, ax, routes=False, show_furniture=True)
+        title = f"{title} on {plan.name}"
     ax.plot(truth.xy[:, 0], truth.xy[:, 1], color="black", lw=1.2, alpha=0.6, zorder=6, label="ground truth")
     estimate = _optional_tum(folder, "trajectory.tum")
     odometry = _optional_tum(folder, "odometry.tum")
