@@ -164,3 +164,39 @@ def test_person_walking_into_robot_is_a_collision_but_does_not_push_it():
     x, y, th = sim.pose
     assert math.hypot(x - 4.0, y - 3.0) < 0.01 and abs(th) < 0.01
     assert abs(sim.data.qpos[2] - sim.config.robot.wheel_radius) < 0.005  # still on its wheels
+
+
+def test_follower_drives_the_tour_back_and_forth_without_collisions():
+    from sim.follower import RouteFollower
+    from sim.sensors import laser_angles
+    from sim.world import tour_route
+
+    plan = box_room_plan(width=8.0, depth=4.0, furniture=[{"id": "b", "type": "bin", "pose": [4.0, 3.4, 0.0]}])
+    sim = Simulator(plan, SimConfig(sensors=SensorsConfig(forward=None)), seed=0)
+    route = tour_route(plan)
+    driver = RouteFollower(route.waypoints, route.loop, sim.config.robot, laser_angles(181, 180.0))
+    frame = sim.reset()
+    xs, hits = [], 0
+    for _ in range(500):  # 50 s: 6 m each way at 0.4 m/s, turning at the ends
+        v, w = driver.command(frame.pose, frame.laser, frame.collision)
+        frame = sim.step(v, w)
+        xs.append(frame.x)
+        hits += frame.collision
+    assert driver.laps >= 2 and hits == 0
+    assert max(xs) > 6.6 and min(xs[100:]) < 1.4  # reached both ends
+    assert abs(frame.y - 2.0) < 0.3
+
+
+def test_follower_waits_for_an_obstacle_in_its_way():
+    from sim.follower import RouteFollower
+    from sim.sensors import laser_angles
+
+    plan = box_room_plan(width=8.0, depth=4.0, furniture=[{"id": "box", "type": "cabinet", "pose": [5.0, 2.0, 0.0]}])
+    sim = Simulator(plan, SimConfig(sensors=SensorsConfig(forward=None)), seed=0)
+    driver = RouteFollower([(1.0, 2.0), (7.0, 2.0)], False, sim.config.robot, laser_angles(181, 180.0))
+    frame = sim.reset()
+    for _ in range(130):  # reaches the cabinet after ~10 s, then waits (it backs off after 6 s blocked)
+        frame = sim.step(*driver.command(frame.pose, frame.laser, frame.collision))
+        assert not frame.collision
+    front = frame.x + sim.config.robot.body_length / 2
+    assert 4.6 - 0.3 < front < 4.6  # stopped just short of the cabinet's face (x = 4.6)
