@@ -101,6 +101,10 @@ def main(argv: list[str] | None = None) -> int:
         ratios.append(pano / fwd)
         print(f"  {w:4d}x{h:<4d} {fps:8.1f} frames/s   capture {pano:6.2f} ms vs forward {fwd:6.2f} ms  ratio {pano / fwd:4.2f}")
     print(f"  max panorama/forward ratio: {max(ratios):.2f} (target <= 2)")
+    for w, h in ((256, 64),):  # fewer source pixels: cheaper, blurrier strip
+        pano = capture_ms(SensorsConfig(forward=None, laser=None, panorama=PanoramaConfig(width=w, height=h, oversample=0.5)))
+        fwd = capture_ms(SensorsConfig(forward=CameraConfig(width=w, height=h), laser=None))
+        print(f"  {w}x{h} with oversample 0.5: capture {pano:6.2f} ms vs forward {fwd:6.2f} ms  ratio {pano / fwd:4.2f}")
 
     cfg = replace(SimConfig(), sensors=SensorsConfig(forward=CameraConfig(), panorama=PanoramaConfig()))
     duration = args.record_minutes * 60
