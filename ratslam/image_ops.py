@@ -99,7 +99,7 @@ def box_downsample(image: np.ndarray, width: int, height: int) -> np.ndarray:
     """Area-average a (H, W) float image to (height, width), exactly, for any ratio.
 
     Each output pixel is the mean of the input area it covers (fractional pixels
-    weighted by overlap), as two small matrix products. Upsampling (output larger than
+    weighted by overlap). Upsampling (output larger than
     input) is refused: it would invent detail the camera did not see.
     """
     h, w = image.shape
@@ -108,9 +108,11 @@ def box_downsample(image: np.ndarray, width: int, height: int) -> np.ndarray:
                          field="image.shape", value=(h, w))
     if width == w and height == h:
         return np.ascontiguousarray(image, dtype=np.float32)
-    rows = _area_weights(h, height)
-    cols = _area_weights(w, width)
-    return (rows @ image.astype(np.float32, copy=False)) @ cols.T
+    # OpenCV's INTER_AREA is exactly this area average (equal to the overlap-weight matrices
+    # of _area_weights within float32 rounding) and, unlike a BLAS product of a large
+    # camera frame, never stalls on busy worker threads
+    return cv2.resize(np.ascontiguousarray(image, dtype=np.float32), (width, height),
+                      interpolation=cv2.INTER_AREA)
 
 
 def global_normalise(image: np.ndarray, target_mean: float) -> np.ndarray:

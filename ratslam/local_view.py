@@ -220,7 +220,10 @@ class _GrowingStore:
 #: OpenBLAS to run them on the calling thread: its worker threads, on a machine whose cores
 #: are all busy (simulator, other workers), made the single large product 5-8x slower.
 _BLOCK_MACS = 200_000
-_GEMV_ELEMENTS = 8192  # per-frequency matrix-vector products of the fft matcher
+#: per-frequency complex matrix-vector products of the fft matcher: OpenBLAS threads a
+#: complex gemv from 4096 elements, and its spinning threads stalled frames by up to a
+#: second on a loaded machine (mean 16-22 ms per frame instead of 0.9 ms)
+_GEMV_ELEMENTS = 4000
 
 
 def _blocked_cross(regions: np.ndarray, variants: np.ndarray) -> np.ndarray:
@@ -363,7 +366,7 @@ class _FFTEngine:
         stored = self.spectra.view()  # (K, N, rows)
         n = stored.shape[1]
         peaks = np.empty(n)
-        block = max(64, _GEMV_ELEMENTS // stored.shape[2])
+        block = max(1, _GEMV_ELEMENTS // stored.shape[2])
         for start in range(0, n, block):
             products = np.matmul(stored[:, start:start + block], spectrum)[:, :, 0]  # (K, b)
             peaks[start:start + block] = np.fft.irfft(products, n=self.width, axis=0).max(axis=0)
