@@ -120,6 +120,13 @@ def run(args: argparse.Namespace) -> int:
     a, b = load_results(args.a), load_results(args.b)
     if a["scenario"].get("name") != b["scenario"].get("name"):
         print(f"note: comparing different scenarios: {a['scenario'].get('name')} vs {b['scenario'].get('name')}")
+    setup = sorted(k for k in set(a["scenario"]) | set(b["scenario"])
+                   if k not in ("seeds", "thresholds", "metrics", "description", "tags", "paper", "name")
+                   and a["scenario"].get(k) != b["scenario"].get(k))
+    if setup:
+        print(f"note: the runs differ in {', '.join(setup)}")
+    if a.get("seeds") != b.get("seeds"):
+        print(f"note: different seeds: {a.get('seeds')} vs {b.get('seeds')}")
     rows, regressions = compare(a, b, tolerance, timing_tolerance)
     header = ("METRIC", "A", "B", "DIFF", "REL", "VERDICT")
     table = [header] + [(r["metric"], _cell(r["a"]), _cell(r["b"]), _cell(r["diff"]), _pct(r["rel"]), r["verdict"]) for r in rows]
