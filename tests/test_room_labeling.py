@@ -1,0 +1,165 @@
+"""RoomLabeling: the protocol route, the env contract, rewards, vector envs, the quick protocol."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from sim.floorplan import load_floorplan
+from tasks.errors import TaskError
+from tasks.registration import register_envs
+from tasks.room_routes import PHASES, RouteConfig, plan_protocol_route, planning_grid, split_halves
+from tasks.room_scoring import confusion_matrix, outcome_rates
+
+
+@pytest.fixture(scope="module")
+def office():
+    return load_floorplan("office_small")
+
+
+# ------------------------------------------------------------------------------- route
+
+def test_protocol_route_visits_each_half_then_revisits_it(office):
+    west, east = split_halves(office)
+    assert set(west) == {"room_1", "room_2", "corridor_1"}        # the floor's own sections
+    assert set(east) == {"room_3", "room_4", "corridor_2"}
+    config = RouteConfig()
+    route = plan_protocol_route(office, np.random.default_rng(3), config)
+    grid = planning_grid(office, config)
+    assert [p.name for p in route.phases] == list(PHASES)
+    for k, phase in enumerate(route.phases):
+        pts = phase.waypoints
+        assert bool(np.all(grid.is_free(pts[:, 0], pts[:, 1])))
+        assert np.all(np.linalg.norm(np.diff(pts, axis=0), axis=1) < 0.6)  # resampled legs
+        if k:
+            np.testing.assert_allclose(pts[0], route.phases[k - 1].waypoints[-1])
+        assert set(phase.rooms) == set((west, east)[phase.section - 1])
+        rooms_passed = set(office.rooms_at(pts[:, 0], pts[:, 1]).tolist())
+        assert set(phase.rooms) <= rooms_passed
+    # the revisit repeats the tour: every revisit point near a first-pass point,
+    # the detour room further than the others
+    for section in (0, 1):
+        learn, recog = route.phases[2 * section], route.phases[2 * section + 1]
+        assert learn.rooms == recog.rooms and len(recog.detours) == 1
+        d = np.min(np.linalg.norm(recog.waypoints[:, None] - learn.waypoints[None], axis=2), axis=1)
+        assert np.median(d) < 0.6
+
+
+def test_route_depends_on_the_seed_only(office):
+    a = plan_protocol_route(office, np.random.default_rng(5))
+    b = plan_protocol_route(office, np.random.default_rng(5))
+    c = plan_protocol_route(office, np.random.default_rng(6))
+    for pa, pb in zip(a.phases, b.phases):
+        np.testing.assert_array_equal(pa.waypoints, pb.waypoints)
+    assert any(pa.waypoints.shape != pc.waypoints.shape or not np.allclose(pa.waypoints, pc.waypoints)
+               for pa, pc in zip(a.phases, c.phases))
+
+
+def test_scoring_rates_and_confusion():
+    truth = ["a", "a", "b", "b", None, "b"]
+    labels = ["a", None, "b", "a", "a", "uncertain"]
+    rates = outcome_rates(truth, labels)
+    assert rates["steps"] == 5
+    assert rates["accuracy"] == pytest.approx(2 / 5)
+    assert rates["uncertain_rate"] == pytest.approx(2 / 5)
+    assert rates["wrong_rate"] == pytest.approx(1 / 5)
+    m = confusion_matrix(truth, labels, ["a", "b"])
+    np.testing.assert_array_equal(m, [[1, 0, 1], [1, 1, 1]])
+
+
+# --------------------------------------------------------------------------------- env
+
+@pytest.fixture(scope="module")
+def env():
+    register_envs()
+    environment = gym.make("ratsim/RoomLabeling-v0", render_mode="rgb_array")
+    yield environment
+    environment.close()
+
+
+def test_env_passes_gymnasium_check_env(env):
+    check_env(env.unwrapped)
+
+
+def test_observation_info_and_render(env):
+    obs, info = env.reset(seed=11)
+    assert env.observation_space.contains(obs)
+    concepts = info["concepts"]
+    assert concepts == env.unwrapped.concepts and len(concepts) == 6
+    assert info["phase"] == "learning_1" and obs["phase"] == 0
+    # the teacher's label is the ground-truth room from the floor plan's polygons
+    x, y, _ = info["pose"]
+    assert info["room"] == env.unwrapped.task.plan.room_at(x, y)
+    assert obs["label"] == concepts.index(info["room"])
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = env.step(len(concepts))
+        assert reward == 0.0 and not terminated          # learning phase: no reward
+    image = env.render()
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    assert image.shape == env.render().shape
+    with pytest.raises(TaskError):
+        env.step(len(concepts) + 1)
+
+
+def test_recognition_rewards(env):
+    obs, info = env.reset(seed=2)
+    task = env.unwrapped.task
+    task.phase_index = 1                  # jump to recognition phase 1 (test only)
+    task._start_follower()
+    obs = task.get_observation()
+    concepts = info["concepts"]
+    assert obs["label"] == len(concepts)  # no teacher's label while recognising
+    for outcome, expected in (("correct", 1.0), ("uncertain", 0.0), ("wrong", -1.0)):
+        k = concepts.index(task.get_info()["room"])
+        action = {"correct": k, "uncertain": len(concepts), "wrong": (k + 1) % len(concepts)}[outcome]
+        _, reward, _, _, info = env.step(action)
+        assert reward == expected and info["last_outcome"] == outcome
+
+
+def _make_env():
+    from tasks.registration import register_envs as _register
+
+    _register()
+    return gym.make("ratsim/RoomLabeling-v0")
+
+
+def test_async_vector_env_with_spawn():
+    envs = gym.vector.AsyncVectorEnv([_make_env, _make_env], context="spawn")
+    try:
+        obs, infos = envs.reset(seed=[1, 2])
+        assert obs["image"].shape[0] == 2
+        actions = np.array([6, 6])
+        for _ in range(3):
+            obs, rewards, terminated, truncated, infos = envs.step(actions)
+        assert np.all(rewards == 0.0) and not terminated.any()
+        assert list(infos["phase"]) == ["learning_1", "learning_1"]
+    finally:
+        envs.close()
+
+
+# -------------------------------------------------------------------------- the protocol
+
+def test_quick_office_rooms_meets_thresholds(tmp_path):
+    # One seed CI can afford (~30 s). Seeds differ: the map RatSLAM builds decides the
+    # recognition results; `python -m benchmarks.room_labeling --seeds 5 --quick` prints all.
+    from benchmarks.room_labeling import THRESHOLDS, run_office_rooms_episode
+
+    metrics = run_office_rooms_episode(1, True, tmp_path)
+    for name, threshold in THRESHOLDS.items():
+        assert metrics[name] >= threshold, (name, metrics[name])
+    # the env's own scoring of the agent's live answers agrees with the benchmark's
+    for section in ("1", "2"):
+        assert metrics[f"env_recognition_accuracy_{section}"] == pytest.approx(
+            metrics[f"online_recognition_accuracy_{section}"])
+    for prefix in ("", "online_"):
+        for phase in ("learning", "recognition"):
+            for section in ("1", "2"):
+                total = sum(metrics[f"{prefix}{phase}_{what}_{section}"]
+                            for what in ("accuracy", "uncertain", "wrong"))
+                assert total == pytest.approx(1.0)
+    saved = json.loads((tmp_path / "room_labeling.json").read_text())
+    assert len(saved["confusion"]["recognition_1"]) == 6
+    assert (tmp_path / "room_labels_map.png").stat().st_size > 0
+    assert (tmp_path / "room_labels_confusion.png").stat().st_size > 0
