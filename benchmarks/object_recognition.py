@@ -5,7 +5,8 @@ robot is put at 1-6 m from it with a clear line of sight, and the pan-tilt-zoom 
 (640x480 renders; RFCH runs on a 320x240 copy) looks its way. Per view the pipeline is the
 paper's: RFCH vote matrices of all taught objects at 1x -> hypotheses -> zoom views planned
 by the greedy cover from the laser range (intermediate level, RFCH again, far level) ->
-SIFT verification of the objects whose hypotheses a view covers. The same views are
+SIFT verification of the objects whose hypotheses a view covers. (At the far level RFCH is
+not repeated: taught from the small view, its votes on 4-16x close-ups fell below T.) The same views are
 rendered with the object hidden to count false recognitions. Objects are taught from
 rendered empty / with-object pairs (a close-up at 1 m zoomed until the object fills 70 %
 of the image height for SIFT, a 2 m 1x view for RFCH). Recognised bearings from several viewpoints are triangulated.
@@ -29,8 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 OBJECT_RECOGNITION_PARAMS: dict[str, Any] = {
     "objects": ["rice", "book", "cup", "zip_disks", "soda_can"],
@@ -85,6 +84,7 @@ class PTZWorld:
     """
 
     def __init__(self, plan, ptz_height_m: float, width: int = 640, height: int = 480) -> None:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before mujoco loads
         import mujoco
 
         import assets
@@ -228,17 +228,22 @@ class PTZWorld:
 
 def _viewpoints(world: PTZWorld, name: str, distance: float, count: int, rng: np.random.Generator,
                 around: float | None = None, spread_deg: float = 60.0) -> list[tuple[float, float, float, float]]:
-    """(x, y, theta, tilt_deg) robot poses with the camera ``distance`` from the object, free
-    floor under the robot and a clear line of sight, within ``spread_deg`` of the direction
-    ``around`` (from the object; default: its front, -y in the object frame)."""
+    """(x, y, theta, tilt_deg) robot poses with the camera ``distance`` (+-10 %) from the
+    object, free floor under the robot and a clear line of sight, within ``spread_deg`` of
+    the direction ``around`` (from the object; default: its front, -y in the object frame),
+    widened 1.6x then 2.4x where too few are found."""
     cx, cy, cz = world.centre(name)
     _, _, _, yaw = world.objects[name]
     if around is None:
         around = yaw - math.pi / 2
     cam_fwd = world.config.sensors.ptz.forward_m
     out = []
-    for a in around + np.radians(rng.uniform(-spread_deg, spread_deg, 60)):
-        rx, ry = cx + (distance + cam_fwd) * math.cos(a), cy + (distance + cam_fwd) * math.sin(a)
+    # widen the sector if the floor offers too few places (desks against walls)
+    sectors = [spread_deg] + [w for w in (1.6 * spread_deg, 2.4 * spread_deg) if w <= 180.0]
+    angles = np.concatenate([rng.uniform(-w, w, 60) for w in sectors])
+    for a in around + np.radians(angles):
+        r = distance + cam_fwd + float(rng.uniform(-0.1, 0.1)) * distance
+        rx, ry = cx + r * math.cos(a), cy + r * math.sin(a)
         if not world.grid.is_free(np.array([rx]), np.array([ry]))[0]:
             continue
         if any(math.hypot(rx - q[0], ry - q[1]) < 0.3 for q in out):
@@ -328,17 +333,15 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
 
 
 def _located(world: PTZWorld, name: str, verification, model, present: bool) -> bool:
-    """Whether a verification points at the object's true place in the current view."""
-    import cv2
-
-    if not present or verification.homography is None:
+    """Whether a verification points at the object's true place in the current view: the
+    median of its matched scene points inside the object's projected box (plus a margin)."""
+    if not present or verification.scene_points.size == 0:
         return False
-    h, w = model.sift_image.shape[:2]
-    u, v = cv2.perspectiveTransform(np.array([[[w / 2, h / 2]]], np.float64), verification.homography)[0, 0]
+    u, v = np.median(verification.scene_points, axis=0)
     box = world.object_box_px(name)
     if box is None:
         return False
-    margin = max(20.0, 0.5 * (box[3] - box[1]))
+    margin = max(20.0, 0.25 * (box[3] - box[1]))
     return box[0] - margin <= u <= box[2] + margin and box[1] - margin <= v <= box[3] + margin
 
 
@@ -391,13 +394,23 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
             present = _present(world, n, hidden)
             log.sift_attempts.append((n, present, result.recognised))
             log.sift_detail.append((n, present, result.n_matches, round(result.threshold, 1), round(world.sensors.ptz.state.zoom, 2)))
-            if params.get("debug_dir"):
+            if params.get("debug_dir") and params.get("debug_all"):
                 import cv2
 
                 tag = f"{n}_{len(log.sift_detail)}_{result.n_matches}"
                 cv2.imwrite(str(Path(params["debug_dir"]) / f"sift_{tag}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             if result.recognised:
                 correct = _located(world, n, result, models[n], present)
+                if not correct and params.get("debug_dir"):
+                    import cv2
+
+                    canvas = cv2.cvtColor(image, cv2.COLOR_RGB2BGR).copy()
+                    box = world.object_box_px(n)
+                    if box is not None:
+                        cv2.rectangle(canvas, (int(box[0]), int(box[1])), (int(box[2]), int(box[3])), (0, 255, 0), 2)
+                    for px, py in result.scene_points:
+                        cv2.circle(canvas, (int(px), int(py)), 3, (0, 0, 255), -1)
+                    cv2.imwrite(str(Path(params["debug_dir"]) / f"false_{n}_{len(log.sift_detail)}.png"), canvas)
                 centre = result.centre_px()
                 import cv2
 
@@ -410,6 +423,10 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
         """One view: RFCH, verification of what needs no more zoom, the next views."""
         image, laser = world.look(pan, tilt_deg, zoom)
         log.views_rendered += 1
+        if depth >= 2:  # the far level: RFCH confirmed these at the intermediate level; verify
+            log.trace.append((depth, round(zoom, 2), None, {n: None for n in names}, {}))
+            verify_here(image, names)
+            return []
         # RFCH windows sized for the object at this zoom and (laser) range; 1x scan: taught range
         scale = zoom * rfch_distance / float(np.clip(range_m, 1.0, 8.0))
         votes, cells, objs, strength = rfch_hypotheses(image, names, scale, multiscale=depth > 0)
@@ -515,6 +532,7 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
         distances = [float(d) for d in p["distances_m"]]
         per = {}  # (name, distance) -> list of dicts
         false_recognitions = 0
+        false_log: list[dict] = []
         sift = {"tp": 0, "pos": 0, "fp": 0, "neg": 0}
         hyp_stats = {"recall": [], "false": []}
         zoom_stats = {"greedy": [], "exact": []}
@@ -529,6 +547,7 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
                     search_view(world, models, pose, set(), p, log, rec)
                     recognised = any(s.name == n and s.correct for s in log.sightings)
                     false_recognitions += sum(not s.correct for s in log.sightings)
+                    false_log += [{"scene": n, "distance": d, "object": s.name, "hidden": False} for s in log.sightings if not s.correct]
                     sightings[n] += [s for s in log.sightings if s.name == n and s.correct and 1.5 <= d <= 4.5]
                     for name_, present, fired in log.sift_attempts:
                         if present:
@@ -552,6 +571,7 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
                     search_view(world, models, pose, {n}, p, hidden_log, names=[n])
                     world.hide(n, False)
                     false_recognitions += sum(s.name == n or not s.correct for s in hidden_log.sightings)
+                    false_log += [{"scene": n, "distance": d, "object": s.name, "hidden": True} for s in hidden_log.sightings]
                     for name_, present, fired in hidden_log.sift_attempts:
                         if not present:
                             sift["neg"] += 1
@@ -570,6 +590,13 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
             if rows:
                 metrics[f"recognition_rate_3m_zoom_{n}"] = float(np.mean([r["zoom"] for r in rows]))
         metrics["false_recognitions"] = float(false_recognitions)
+        metrics["false_recognitions_hidden"] = float(sum(f["hidden"] for f in false_log))
+        metrics["searches"] = float(sum(len(v) for v in per.values()))
+        if out_dir is not None:
+            from benchmarks.fileio import write_json_atomic
+
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            write_json_atomic(Path(out_dir) / "false_recognitions.json", false_log)
         metrics["hypothesis_recall"] = float(np.mean(hyp_stats["recall"])) if hyp_stats["recall"] else float("nan")
         metrics["false_hypotheses_per_image"] = float(np.mean(hyp_stats["false"])) if hyp_stats["false"] else float("nan")
         metrics["zoom_views_greedy_mean"] = float(np.mean(zoom_stats["greedy"])) if zoom_stats["greedy"] else float("nan")
@@ -717,8 +744,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="3 m only, one viewpoint per object")
     parser.add_argument("--out", default=None, help="folder for the plots and metrics.json")
+    parser.add_argument("--debug", action="store_true", help="save images of false recognitions into --out")
     args = parser.parse_args(argv)
     params = dict(QUICK_PARAMS) if args.quick else {}
+    if args.debug and args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        params["debug_dir"] = args.out
     metrics = run_object_recognition(args.world, args.seed, args.out, params)
     for k, v in metrics.items():
         print(f"{k:40s} {v:.4g}")
