@@ -75,6 +75,8 @@ class LocalViewConfig:
     activation_scale: float = 0.05
     #: sad/scanline: exact SAD on this many best-ranked templates; 0 = exhaustive
     prefilter_candidates: int = 256
+    #: sad/scanline: the prefilter ranks on pool x pool block means (1 = full resolution)
+    prefilter_pool: int = 2
     #: refine the best shift to sub-pixel (V fit for SAD, parabola for correlation)
     subpixel: bool = True
     #: template slots allocated up front (the store doubles when full)
@@ -86,7 +88,7 @@ class LocalViewConfig:
         if self.matcher not in MATCHERS:
             raise ConfigError(f"must be one of {MATCHERS}", field="matcher", value=self.matcher)
         for name, low in (("template_width", 2), ("template_height", 1), ("shift_step", 1),
-                          ("initial_capacity", 1), ("max_active", 1)):
+                          ("initial_capacity", 1), ("max_active", 1), ("prefilter_pool", 1)):
             _check_int(self, name, low)
         for name in ("shift_max", "patch_radius", "prefilter_candidates"):
             _check_int(self, name, 0)
@@ -104,6 +106,10 @@ class LocalViewConfig:
         if self.matcher != "fft" and not self.panoramic and 2 * self.shift_max >= self.template_width:
             raise ConfigError(f"2 * shift_max must be below template_width={self.template_width}",
                               field="shift_max", value=self.shift_max)
+        compared = self.template_width if self.panoramic else self.template_width - 2 * self.shift_max
+        if self.matcher != "fft" and self.prefilter_pool > compared:
+            raise ConfigError(f"must not exceed the {compared} compared columns",
+                              field="prefilter_pool", value=self.prefilter_pool)
         if (self.matcher == "fft" or self.panoramic) and self.crop[:2] != (0.0, 1.0):
             raise ConfigError("a panorama must keep its full width (left 0, right 1)",
                               field="crop", value=self.crop)
@@ -158,7 +164,8 @@ class ViewMatch:
     ``error``: distance to the best previously stored template, before any learning
     (sad/scanline: mean absolute difference at the sub-pixel shift, i.e. the floor of the
     V fitted to the integer shifts; fft: ``1 - m`` at the interpolated peak; ``inf`` when
-    no template existed). ``activation``: the active cell's level in [0, 1] (1 for a new one).
+    no template existed; for a new template after the sad/scanline prefilter, the nearest
+    among the compared candidates). ``activation``: the active cell's level in [0, 1] (1 for a new one).
     ``shift``: the best column shift in template pixels (sub-pixel), ``score``: the
     matcher's raw quality (m for fft, the error for sad/scanline), ``n_compared``: how
     many templates were compared exactly. ``active_ids`` / ``active_levels``: every
@@ -264,6 +271,13 @@ class _ShiftSADEngine:
         # shift (content entering and leaving the window) leaves no residual
         self.normalise = config.matcher == "scanline"
         self.regions = _GrowingStore((self.region_size,), config.initial_capacity)
+        # the prefilter ranks on pool x pool block means of the compared region: a quarter
+        # of the memory traffic per template at pool 2
+        pool = config.prefilter_pool
+        self.pool = pool
+        self.pooled_shape = (rows // pool, cols.size // pool) if rows >= pool else (rows, cols.size // pool)
+        pooled_size = self.pooled_shape[0] * self.pooled_shape[1]
+        self.pooled = _GrowingStore((pooled_size,), config.initial_capacity)
         self.norms = _GrowingStore((), config.initial_capacity, dtype=np.float64)
 
     def add(self, template: np.ndarray) -> None:
@@ -271,7 +285,20 @@ class _ShiftSADEngine:
         if self.normalise:
             region = region / np.float32(max(float(region.mean()), 1e-12))
         self.regions.append(region)
-        self.norms.append(float(np.dot(region.astype(np.float64), region)))
+        pooled = self._pool(region[None, :])[0]
+        self.pooled.append(pooled)
+        self.norms.append(float(np.dot(pooled.astype(np.float64), pooled)))
+
+    def _pool(self, flat: np.ndarray) -> np.ndarray:
+        """Block means of (k, region_size) regions: (k, pooled_size) float32."""
+        if self.pool == 1:
+            return flat
+        rows = self.region_size // self.region_cols.size
+        hp, wp = self.pooled_shape
+        ph = self.pool if rows >= self.pool else 1
+        blocks = flat.reshape(-1, rows, self.region_cols.size)[:, :hp * ph, :wp * self.pool]
+        blocks = blocks.reshape(-1, hp, ph, wp, self.pool)
+        return np.ascontiguousarray(blocks.mean(axis=(2, 4), dtype=np.float32)).reshape(flat.shape[0], -1)
 
     def match(self, view: np.ndarray) -> "_EngineResult":
         """The best template, its sub-pixel shift and mean abs error, and every compared template's."""
@@ -283,9 +310,10 @@ class _ShiftSADEngine:
         n = regions.shape[0]
         k = self.config.prefilter_candidates
         if 0 < k < n:
-            cross = _blocked_cross(regions, variants)  # (N, D)
+            pooled_variants = self._pool(variants)
+            cross = _blocked_cross(self.pooled.view(), pooled_variants)  # (N, D)
             dist2 = self.norms.view()[:, None] - 2.0 * cross  # + |v|^2, constant per shift
-            dist2 += (variants.astype(np.float64) ** 2).sum(axis=1)[None, :]
+            dist2 += (pooled_variants.astype(np.float64) ** 2).sum(axis=1)[None, :]
             candidates = np.sort(np.argpartition(dist2.min(axis=1), k - 1)[:k])
         else:
             candidates = np.arange(n)
@@ -426,7 +454,8 @@ class LocalViewCells:
         if self.config.matcher == "fft":
             size += (width // 2 + 1) * rows * 8
         else:
-            size += self._engine.region_size * 4 + 8
+            engine = self._engine
+            size += (engine.region_size + engine.pooled_shape[0] * engine.pooled_shape[1]) * 4 + 8
         return size
 
     def preprocess(self, image: np.ndarray) -> np.ndarray:

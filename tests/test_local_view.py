@@ -181,7 +181,10 @@ def test_prefilter_never_changes_the_decision_on_a_revisited_route():
     for k, view in enumerate(laps):
         a, b = fast.on_image(view), exact.on_image(view)
         assert (a.template_id, a.is_new) == (b.template_id, b.is_new)
-        assert a.error == pytest.approx(b.error, abs=1e-9)
+        if a.is_new:  # the error is then the nearest among the compared candidates
+            assert min(a.error, b.error) > fast.config.sad_threshold
+        else:
+            assert a.error == pytest.approx(b.error, abs=1e-9)
         pruned += a.n_compared < b.n_compared
         recognised += k >= first.size and not a.is_new
     assert pruned >= len(laps) - 40  # the prefilter was in use once 32 templates existed
@@ -311,6 +314,7 @@ def test_bad_images_raise_input_error(image, field):
     ({"fov_deg": float("nan")}, "fov_deg"),
     ({"patch_radius": True}, "patch_radius"),
     ({"panoramic": "yes"}, "panoramic"),
+    ({"prefilter_pool": 17}, "prefilter_pool"),  # 24 - 2 * 4 = 16 compared columns
 ])
 def test_bad_config_raises_config_error(kwargs, field):
     with pytest.raises(ConfigError) as err:
