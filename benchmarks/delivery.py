@@ -120,7 +120,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     places = tuple([charger] + delivery)
     horizon = 450.0 + n * 90.0  # tour plus deliveries of 1-2 minutes
     schedules = door_schedules(plan, horizon, rng, p["door_closed_s"], p["door_open_s"]) if p["door_changes"] else ()
-    env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=("panorama", "laser"),
+    env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=("forward", "laser"),
                       frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
                       dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
                       success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]))

@@ -74,6 +74,7 @@ class DeliveryConfig:
     geodesic_resolution_m: float = 0.05
     geodesic_robot_radius_m: float = 0.25
     guide_robot_radius_m: float = 0.4   # the guide plans with this clearance (falls back to the above)
+    tour_both_ways: bool = False        # the tour comes back through its places in reverse
     reward: RewardConfig = field(default_factory=RewardConfig)
     guide: DriverConfig = field(default_factory=DriverConfig)
     sim: Mapping[str, Any] | None = None  # further SimConfig overrides
@@ -503,7 +504,7 @@ class DeliveryTask(Task):
 
     def _init_tour(self, frame, goal: str | None) -> None:
         here = self._nearest_place(frame.x, frame.y)
-        stops = tour_order(self, here)
+        stops = tour_order(self, here, self.episode_config.tour_both_ways)
         self.tour_plan = TourPlan(self, stops, frame)
 
     # -- rendering -----------------------------------------------------------------------
@@ -557,16 +558,19 @@ class DeliveryTask(Task):
             self.sim.close()
 
 
-def tour_order(task: DeliveryTask, start: str) -> tuple[str, ...]:
-    """Greedy nearest-neighbour order over the places (geodesic), from ``start`` and back to it."""
+def tour_order(task: DeliveryTask, start: str, both_ways: bool = True) -> tuple[str, ...]:
+    """Greedy nearest-neighbour order over the places (geodesic) from ``start``; ``both_ways``
+    comes back through them in reverse (every leg driven in both directions, so a forward
+    camera has seen each stretch both ways), else returns straight to ``start``."""
     left = [n for n in task.place_names if n != start]
     order = [start]
     while left:
         p = task.plan.place(order[-1])
         d = [task.geodesic(n)(p.x, p.y) for n in left]
         order.append(left.pop(int(np.argmin(d))))
-    order.append(start)
-    return tuple(order)
+    if both_ways:
+        return tuple(order + order[-2::-1])
+    return tuple(order + [start])
 
 
 class TourPlan:

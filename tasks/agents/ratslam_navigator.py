@@ -27,8 +27,8 @@ from tasks.errors import TaskError
 class NavigatorConfig:
     """The navigator's behaviour: RatSLAM preset, planning rate, arrival, failure handling."""
 
-    preset: str = "panoramic"         # ratslam preset (panoramic FFT matching, as in the paper)
-    camera: str = "panorama"          # observation key of the camera fed to RatSLAM
+    preset: str = "indoor"            # ratslam preset: 24x18 SAD on the forward camera (relocalises best on revisits)
+    camera: str = "forward"           # observation key of the camera fed to RatSLAM
     replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
     arrive_m: float = 0.25            # stop when the map pose is this near the taught place
     stall_s: float = 10.0             # no progress for this long: the link ahead failed
@@ -37,6 +37,8 @@ class NavigatorConfig:
     timeout_s: float = 290.0          # give up on a delivery after this long
     recover_s: float = 3.0            # after a stall: back off and turn for this long
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
+    join_window: int = 80             # route experiences searched for the point to join the route at
+    join_radius_m: float = 1.5        # ... within this of the robot's map pose
     driver: DriverConfig = field(default_factory=DriverConfig)
 
 
@@ -102,8 +104,8 @@ class RatSLAMNavigator:
     def teach(self, name: str) -> None:
         """The guide says the robot stands at ``name``: remember the active experience and the offset."""
         em = self.slam.experience_map
-        if em.current < 0:
-            return
+        if em.current < 0 or name in self.places:
+            return  # the first lesson stands (a tour passes its places twice)
         self.places[name] = (int(em.current), em.rel[:2].copy())
 
     # -- the guided tour ---------------------------------------------------------------
@@ -196,9 +198,14 @@ class RatSLAMNavigator:
             self.reason = "no route"
         else:
             wp = route.waypoints
-            # skip route experiences behind the robot (the first is the active one)
-            d = np.hypot(wp[:, 0] - x, wp[:, 1] - y)
-            k = int(np.argmin(d[: max(1, min(len(d), 6))]))
+            # Join the route at its last experience near the robot among the first ones: a route
+            # from a freshly made experience runs back along the robot's own trail to the last
+            # place it recognised and then forward past the robot again; driving that loop would
+            # make it turn back.
+            head = wp[: self.config.join_window]
+            d = np.hypot(head[:, 0] - x, head[:, 1] - y)
+            near = np.flatnonzero(d < self.config.join_radius_m)
+            k = int(near.max()) if near.size else int(np.argmin(d))
             path = np.vstack([[x, y], wp[k:], target[None]])
             self._route_exps = route.experiences[k:]
             if self.reason == "no route":
@@ -235,9 +242,14 @@ class RatSLAMNavigator:
         if len(exps) >= 2:
             p = em.poses[exps]
             ahead = np.flatnonzero(np.hypot(p[:, 0] - x, p[:, 1] - y) < self.config.failure_reach_m)
+            links = em.links()
+            floor = 1.5 * em.config.link_min_confidence / max(em.config.link_failure_factor, 1e-9)
             for i in ahead[:-1][: self.config.links_blamed]:
                 a, b = int(exps[i]), int(exps[i + 1])
-                if em.find_link(a, b) >= 0:
+                sel = ((links["src"] == a) & (links["dst"] == b)) | ((links["src"] == b) & (links["dst"] == a))
+                # lower the confidence, but never so far that the link is dropped: a closed door
+                # opens again, and a link that is gone could never be planned over again
+                if sel.any() and float(links["confidence"][sel].max()) > floor:
                     em.report_traversal(a, b, False)
                     self.link_failures += 1
         self._recover = self.config.recover_s
