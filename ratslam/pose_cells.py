@@ -23,7 +23,7 @@ from ratslam.errors import InputError
 
 _DECAY_CUTOFF = 30.0  # injection = energy * (30 - exp(1.2 * decay)) / 30 (OpenRatSLAM's law)
 _DECAY_GAIN = 1.2
-_RING_MARGIN = 2      # extra cells around a shifted packet for the spectral shift's tails
+_RING_MARGIN = 1      # extra cells around a shifted packet for the spectral shift's tails
 _RINGING_FLOOR = 1.0   # a shift alone zeroes values below floor * global inhibition
 
 
@@ -139,6 +139,19 @@ class PoseCellNetwork:
             self._spectra[key] = spec
         return spec
 
+    def _transfer(self, nx: int, ny: int, nt: int, kx_n: int):
+        """Cached float32 spectra of the kernels for a block shape: (E_xy, E_xy*I_xy, E_t, E_t*I_t)."""
+        key = ("transfer", nx, ny, nt)
+        out = self._spectra.get(key)
+        if out is None:
+            ex, ey, et = (self._spectrum(n, self._exc) for n in (nx, ny, nt))
+            ix, iy, it = (self._spectrum(n, self._inh) for n in (nx, ny, nt))
+            exy = np.outer(ex[:kx_n], ey)
+            out = (exy.astype(np.float32), (exy * np.outer(ix[:kx_n], iy)).astype(np.float32),
+                   et.astype(np.float32), (et * it).astype(np.float32))
+            self._spectra[key] = out
+        return out
+
     def _update(self, attract: bool, v: float, omega: float, dt: float) -> None:
         """Fused step on the active block: eq. 1 and path integration.
 
@@ -169,31 +182,27 @@ class PoseCellNetwork:
         block = self.activity[ix]
         nx, ny, nt = block.shape
         total_in = block.sum()
-        a = sp_fft.rfft2(block, axes=(1, 0))          # real FFT along x', full along y'
+        a = sp_fft.rfft2(block.astype(np.float32), axes=(1, 0))   # real FFT along x', full along y'
         kx_n = a.shape[0]
         if attract or r != 0.0:                        # theta' operations in its Fourier domain
             a = sp_fft.fft(a, axis=2)
-            theta = np.ones(nt, dtype=complex)
+            theta = np.ones(nt, dtype=np.complex64)
             if r != 0.0:
-                theta = np.exp(-2j * np.pi * sp_fft.fftfreq(nt) * r)
+                theta = np.exp(-2j * np.pi * sp_fft.fftfreq(nt) * r).astype(np.complex64)
             if attract:
-                exy = np.outer(self._spectrum(nx, self._exc)[:kx_n], self._spectrum(ny, self._exc))
-                ixy = np.outer(self._spectrum(nx, self._inh)[:kx_n], self._spectrum(ny, self._inh))
-                et = self._spectrum(nt, self._exc)
-                it = self._spectrum(nt, self._inh)
+                exy, exy_ixy, et, et_it = self._transfer(nx, ny, nt, kx_n)
                 # rotate, then P*E - (P*E)*I, as one transfer function
-                a *= exy[:, :, None] * (theta * et)[None, None, :] \
-                    - (exy * ixy)[:, :, None] * (theta * et * it)[None, None, :]
+                a *= exy[:, :, None] * (theta * et)[None, None, :] - exy_ixy[:, :, None] * (theta * et_it)[None, None, :]
             else:
                 a *= theta[None, None, :]
             a = sp_fft.ifft(a, axis=2)
         a = a.reshape(kx_n * ny, nt)
         if d != 0.0:
             heading = ts * c.th_size_rad
-            px = np.exp(-2j * np.pi * np.outer(sp_fft.rfftfreq(nx), d * np.cos(heading)))  # (kx, nt)
-            py = np.exp(-2j * np.pi * np.outer(sp_fft.fftfreq(ny), d * np.sin(heading)))   # (ny, nt)
+            px = np.exp(-2j * np.pi * np.outer(sp_fft.rfftfreq(nx), d * np.cos(heading))).astype(np.complex64)
+            py = np.exp(-2j * np.pi * np.outer(sp_fft.fftfreq(ny), d * np.sin(heading))).astype(np.complex64)
             a = a * (px[:, None, :] * py[None, :, :]).reshape(kx_n * ny, nt)
-        block = sp_fft.irfft2(a.reshape(kx_n, ny, nt), s=(ny, nx), axes=(1, 0))
+        block = sp_fft.irfft2(a.reshape(kx_n, ny, nt), s=(ny, nx), axes=(1, 0)).astype(np.float64)
         if attract:
             block -= c.global_inhibition
             np.maximum(block, 0.0, out=block)

@@ -157,3 +157,21 @@ def test_non_finite_odometry_is_an_input_error():
     pc = PoseCellNetwork(PoseCellConfig(dim_x=11, dim_y=11))
     with pytest.raises(InputError):
         pc.step(float("nan"), 0.0, 0.1)
+
+
+def test_active_region_update_matches_the_whole_network_update():
+    cfg = PoseCellConfig(dim_x=30, dim_y=30, dim_th=36)
+    sparse = PoseCellNetwork(cfg, start=(29.0, 1.0, 35.0))
+    dense = PoseCellNetwork(cfg, start=(29.0, 1.0, 35.0))
+    rng = np.random.default_rng(0)
+    for i in range(60):
+        v, w = rng.uniform(0, 1.5), rng.uniform(-2, 2)
+        sparse.step(v, w, 0.1)
+        for s in dense._support:      # the whole network as the block: plain circular operations
+            s[:] = True
+        dense.step(v, w, 0.1)
+        if i == 30:
+            sparse.on_view(0, 1.0)
+            dense.on_view(0, 1.0)
+    assert np.abs(sparse.activity - dense.activity).max() < 1e-3 * dense.activity.max()
+    assert np.allclose(sparse.best, dense.best, atol=1e-2)
