@@ -104,7 +104,7 @@ def test_model_round_trip_and_corrupt_files(model, tmp_path):
     np.testing.assert_array_equal(back.histogram, model.histogram)
     np.testing.assert_array_equal(back.codebook.centers, model.codebook.centers)
     np.testing.assert_array_equal(back.sift_descriptors, model.sift_descriptors)
-    assert back.codebook.reject_radius == model.codebook.reject_radius
+    np.testing.assert_array_equal(back.codebook.reject_radius, model.codebook.reject_radius)
     assert not list(tmp_path.glob("*.tmp"))
     truncated = tmp_path / "truncated.npz"
     truncated.write_bytes(path.read_bytes()[:200])
