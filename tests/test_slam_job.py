@@ -16,7 +16,7 @@ from ratslam.tum import write_tum
 PLACES, RADIUS, SPEED, DT = 40, 2.0, 0.4, 0.1
 
 
-def _circle_data(folder, laps=1.3):
+def _circle_data(folder, laps=3.0):
     textures = np.random.default_rng(5).integers(0, 255, size=(PLACES, 24, 32)).astype(np.uint8)
     omega = SPEED / RADIUS
     n = int(laps * 2 * math.pi * RADIUS / SPEED / DT)
@@ -26,7 +26,7 @@ def _circle_data(folder, laps=1.3):
         th = omega * i * DT
         place = int(th / (2 * math.pi) * PLACES) % PLACES
         cv2.imwrite(str(folder / "images" / f"{i:05d}.png"), textures[place])
-        rows.append(f"{i * DT:.3f},{SPEED * 1.03:.5f},{omega + 0.004:.5f}")
+        rows.append(f"{i * DT:.3f},{SPEED * 1.05:.5f},{omega + 0.006:.5f}")
         gt.append((RADIUS * math.sin(th), RADIUS - RADIUS * math.cos(th), th))
     (folder / "odometry.csv").write_text("\n".join(rows) + "\n")
     write_tum(folder / "gt.tum", np.arange(n) * DT, np.array(gt))
