@@ -188,6 +188,15 @@ def place_revisits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius: fl
     return sorted(out, key=lambda e: (e[1], e[0]))
 
 
+def _dead_reckoning_ate(odometry: np.ndarray, frame_t: np.ndarray, gt_xy: np.ndarray, valid: np.ndarray) -> float:
+    """ATE of dead reckoning from ``odometry`` rows (t, v, omega), sampled at the frame times."""
+    dr = dead_reckoning(odometry[:, 0], odometry[:, 1], odometry[:, 2])
+    k = np.clip(np.searchsorted(odometry[:, 0], frame_t, side="right") - 1, 0, len(odometry) - 1)
+    before = frame_t < odometry[0, 0]
+    dr_xy = np.where(before[:, None], 0.0, dr[k, :2])
+    return ate_rmse(dr_xy[valid], gt_xy[valid])
+
+
 def score(rec: RunRecord, gt: np.ndarray | None, odometry: np.ndarray | None,
           places: np.ndarray | None = None) -> dict[str, float]:
     """metrics.json: counts, ATE of the map and of dead reckoning under the same alignment,
@@ -214,12 +223,13 @@ def score(rec: RunRecord, gt: np.ndarray | None, odometry: np.ndarray | None,
     m["robot_pose_ate_rmse_m"] = ate_rmse(s.frame_map_poses()[valid, :2], gt_xy[valid])
     scale, rot, trans = umeyama(est, gt_xy[valid])
     m["map_scale"] = float(scale)
-    if odometry is not None and len(odometry):
-        dr = dead_reckoning(odometry[:, 0], odometry[:, 1], odometry[:, 2])
-        k = np.clip(np.searchsorted(odometry[:, 0], rec.frame_t, side="right") - 1, 0, len(odometry) - 1)
-        before = rec.frame_t < odometry[0, 0]
-        dr_xy = np.where(before[:, None], 0.0, dr[k, :2])
-        m["odom_ate_rmse_m"] = ate_rmse(dr_xy[valid], gt_xy[valid])
+    used = odometry
+    if s.config.system.odometry == "visual":   # "the same odometry" is then the visual odometry
+        used = np.asarray(s.visual_odometry_samples, dtype=float).reshape(-1, 3)
+        if odometry is not None and len(odometry):
+            m["wheel_odom_ate_rmse_m"] = _dead_reckoning_ate(odometry, rec.frame_t, gt_xy, valid)
+    if used is not None and len(used):
+        m["odom_ate_rmse_m"] = _dead_reckoning_ate(used, rec.frame_t, gt_xy, valid)
         m["ate_ratio"] = m["ate_rmse_m"] / m["odom_ate_rmse_m"] if m["odom_ate_rmse_m"] > 0 else float("nan")
     # closures: where the robot was when it closed vs where the target experience was made
     lc = em.loop_closures

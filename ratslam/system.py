@@ -51,6 +51,7 @@ class RatSLAM:
         self.frame_times: list[float] = []    # per frame: time stamp
         self.frame_experiences: list[int] = []  # per frame: active experience after the frame
         self.frame_offsets: list[tuple[float, float, float]] = []  # per frame: odometry since it
+        self.visual_odometry_samples: list[tuple[float, float, float]] = []  # (t, v, omega) from images
         self._stage_ms = {s: [] for s in STAGES}   # per frame, per stage (ms)
         self._pending_ms = dict.fromkeys(STAGES, 0.0)
 
@@ -128,6 +129,7 @@ class RatSLAM:
                 t2 = _time.perf_counter()
                 v, omega = self.visual_odometry.on_image(image, dt)
                 self._pending_ms["visual_odometry"] += (_time.perf_counter() - t2) * 1e3
+                self.visual_odometry_samples.append((t, float(v), float(omega)))
                 self.on_odometry(v, omega, min(dt, self.config.system.max_odometry_dt))
             else:
                 t2 = _time.perf_counter()
@@ -243,6 +245,7 @@ class RatSLAM:
         d["system/frame_times"] = np.asarray(self.frame_times, dtype=float)
         d["system/frame_experiences"] = np.asarray(self.frame_experiences, dtype=np.int64)
         d["system/frame_offsets"] = np.asarray(self.frame_offsets, dtype=float).reshape(-1, 3)
+        d["system/visual_odometry_samples"] = np.asarray(self.visual_odometry_samples, dtype=float).reshape(-1, 3)
         return d
 
     def load_state_dict(self, d: dict[str, object]) -> None:
@@ -267,6 +270,8 @@ class RatSLAM:
         self.frame_times = [float(x) for x in np.asarray(d["system/frame_times"])]
         self.frame_experiences = [int(x) for x in np.asarray(d["system/frame_experiences"])]
         self.frame_offsets = [tuple(float(v) for v in row) for row in np.asarray(d["system/frame_offsets"])]
+        self.visual_odometry_samples = [tuple(float(v) for v in row)
+                                        for row in np.asarray(d["system/visual_odometry_samples"])]
         if len(self.frame_times) != self.frames or len(self.frame_experiences) != self.frames \
                 or len(self.frame_offsets) != self.frames:
             raise ValueError("frame records do not match the frame count")
