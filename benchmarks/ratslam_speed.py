@@ -88,10 +88,13 @@ def report_stack(label: str, system: RatSLAM) -> dict[str, float]:
     print(f"\n{label}: {system.frames} frames, {system.n_templates} templates, "
           f"{system.n_experiences} experiences, {system.n_links} links, {system.n_loop_closures} closures")
     print(f"  per frame: median {np.median(frame[warm]):.3f} ms, mean {np.mean(frame[warm]):.3f} ms, "
-          f"p95 {np.percentile(frame[warm], 95):.3f} ms")
+          f"p95 {np.percentile(frame[warm], 95):.3f} ms, p10 {np.percentile(frame[warm], 10):.3f} ms "
+          f"(p10 is the least disturbed by other load on the machine)")
     for s in STAGES:
-        print(f"    {s:16s} median {np.median(stages[s][warm]):.3f} ms   mean {np.mean(stages[s][warm]):.3f} ms")
-    return {"median": float(np.median(frame[warm]))}
+        print(f"    {s:16s} median {np.median(stages[s][warm]):.3f} ms   p10 {np.percentile(stages[s][warm], 10):.3f} ms"
+              f"   mean {np.mean(stages[s][warm]):.3f} ms")
+    print(f"  machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    return {"median": float(np.median(frame[warm])), "p10": float(np.percentile(frame[warm], 10))}
 
 
 def time_local_view(n_templates: int, queries: int = 60) -> float:
@@ -110,7 +113,7 @@ def time_local_view(n_templates: int, queries: int = 60) -> float:
         t0 = time.perf_counter()
         cells.on_image(revisits[k])
         times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e3)
+    return float(np.median(times) * 1e3), float(np.min(times) * 1e3)
 
 
 def planning_map(n: int, extra: int, seed: int = 0) -> ExperienceMap:
@@ -146,7 +149,7 @@ def time_planning(n: int = 2000, repeats: int = 50) -> tuple[float, float]:
         t0 = time.perf_counter()                          # same map and start: the temporal map is reused
         planner.route(goal2, start)
         warm.append(time.perf_counter() - t0)
-    return float(np.median(cold) * 1e3), float(np.median(warm) * 1e3)
+    return float(np.median(cold) * 1e3), float(np.median(warm) * 1e3), float(np.min(cold) * 1e3)
 
 
 def memory_figures() -> tuple[float, float, float]:
@@ -182,7 +185,7 @@ def cost_plot(system: RatSLAM, path: Path) -> None:
                 ax.plot(xs, _running_median(stages[s]), lw=1, label=s)
         ax.plot(xs, _running_median(frame), color="k", lw=1.5, label="whole frame")
         ax.set_xlabel(label)
-        ax.set_ylabel("ms per frame (running median of 101)")
+        ax.set_ylabel("ms per frame (running 20th percentile of 101)")
         ax.axhline(1.0, color="r", ls="--", lw=0.8)
         ax.legend(fontsize=7)
     fig.suptitle("RatSLAM per-frame cost vs map size (templates grow with frames until revisits)")
@@ -191,9 +194,10 @@ def cost_plot(system: RatSLAM, path: Path) -> None:
 
 
 def _running_median(a: np.ndarray, w: int = 101) -> np.ndarray:
-    from scipy.ndimage import median_filter
+    """Running 20th percentile: robust to the bursts other processes cause on a shared machine."""
+    from scipy.ndimage import percentile_filter
 
-    return median_filter(a, size=w, mode="nearest") if a.size else a
+    return percentile_filter(a, 20, size=w, mode="nearest") if a.size else a
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -214,16 +218,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"RatSLAM speed, one core (BLAS threads {os.environ.get('OPENBLAS_NUM_THREADS')}), source: {source}")
     small = run_stack((30, 30, 36), frames())
     r30 = report_stack("pose cells 30x30x36 (indoor preset otherwise)", small)
-    print(f"  peers: {PEERS['frame_30x30x36']}; target <= 1 ms -> {'OK' if r30['median'] <= 1.0 else 'ABOVE'}")
+    print(f"  peers: {PEERS['frame_30x30x36']}; target <= 1 ms -> median {'OK' if r30['median'] <= 1.0 else 'ABOVE'}, "
+          f"p10 {'OK' if r30['p10'] <= 1.0 else 'ABOVE'}")
     big = run_stack((200, 100, 36), frames())
     report_stack("pose cells 200x100x36 (RatChat size)", big)
 
-    lv_ms = time_local_view(args.templates)
+    lv_ms, lv_min = time_local_view(args.templates)
     print(f"\nlocal view (SAD 24x18, +-4 shifts) against {args.templates} templates: {lv_ms:.3f} ms per frame "
+          f"median, {lv_min:.3f} ms fastest "
           f"(peers: {PEERS['local_view_10k']}; target <= 5 ms -> {'OK' if lv_ms <= 5 else 'ABOVE'})")
 
-    cold, warm = time_planning(2000)
-    print(f"planning over 2,000 experiences: {cold:.3f} ms (graph rebuilt + temporal map + route), "
+    cold, warm, cold_min = time_planning(2000)
+    print(f"planning over 2,000 experiences: {cold:.3f} ms median, {cold_min:.3f} ms fastest "
+          f"(graph rebuilt + temporal map + route), "
           f"{warm:.3f} ms (route on a cached temporal map) "
           f"(peers: {PEERS['planning_2000']}; target <= 1 ms -> {'OK' if cold <= 1 else 'ABOVE'})")
 
