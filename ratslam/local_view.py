@@ -12,7 +12,9 @@ Three matchers, chosen by :attr:`LocalViewConfig.matcher`:
 ``"fft"``
     Panoramic row-wise cross-correlation in the Fourier domain (overview paper eqs. 9-11)
     against the stored spectra of all templates at once; the peak gives the match quality
-    ``m`` and the relative rotation (sub-pixel). Activation ``max(m, 0)`` (eq. 11).
+    ``m`` and the relative rotation (sub-pixel). Activation ``max(m, 0)`` (eq. 11). With
+    many templates, the lowest ``fft_prefilter_frequencies`` rank them all first and the
+    best ``prefilter_candidates`` are correlated at full resolution.
 ``"scanline"``
     Scanline intensity profiles (column means, normalised) compared by mean absolute
     difference over shifts: the camera-only outdoor matcher of the suburb experiment.
@@ -73,10 +75,13 @@ class LocalViewConfig:
     fft_threshold: float = 0.6
     #: sad/scanline inverse-distance activation a = s / (s + error); s is this scale
     activation_scale: float = 0.05
-    #: sad/scanline: exact SAD on this many best-ranked templates; 0 = exhaustive
+    #: exact SAD (sad/scanline) or full correlation (fft) on this many best-ranked
+    #: templates; 0 = exhaustive
     prefilter_candidates: int = 256
     #: sad/scanline: the prefilter ranks on pool x pool block means (1 = full resolution)
     prefilter_pool: int = 2
+    #: fft: the prefilter ranks on this many lowest row frequencies; 0 = exhaustive
+    fft_prefilter_frequencies: int = 8
     #: refine the best shift to sub-pixel (V fit for SAD, parabola for correlation)
     subpixel: bool = True
     #: template slots allocated up front (the store doubles when full)
@@ -90,7 +95,7 @@ class LocalViewConfig:
         for name, low in (("template_width", 2), ("template_height", 1), ("shift_step", 1),
                           ("initial_capacity", 1), ("max_active", 1), ("prefilter_pool", 1)):
             _check_int(self, name, low)
-        for name in ("shift_max", "patch_radius", "prefilter_candidates"):
+        for name in ("shift_max", "patch_radius", "prefilter_candidates", "fft_prefilter_frequencies"):
             _check_int(self, name, 0)
         object.__setattr__(self, "crop", image_ops.validate_crop(self.crop, "crop"))
         _check_float(self, "fov_deg", 0.0, 360.0, low_open=True)
@@ -393,12 +398,19 @@ class _FFTEngine:
         spectrum = self._spectrum(view).astype(np.complex64)[:, :, None]  # (K, rows, 1)
         stored = self.spectra.view()  # (K, N, rows)
         n = stored.shape[1]
-        peaks = np.empty(n)
-        block = max(1, _GEMV_ELEMENTS // stored.shape[2])
-        for start in range(0, n, block):
-            products = np.matmul(stored[:, start:start + block], spectrum)[:, :, 0]  # (K, b)
-            peaks[start:start + block] = np.fft.irfft(products, n=self.width, axis=0).max(axis=0)
-        best = int(np.argmax(peaks))
+        k = self.config.prefilter_candidates
+        low = self.config.fft_prefilter_frequencies
+        if 0 < k < n and 0 < low < stored.shape[0] - 1:
+            # rank every template on the lowest frequencies only (a fraction of the memory
+            # traffic), then correlate the best k at full resolution
+            coarse = self._peaks(stored[:low + 1], spectrum[:low + 1], 2 * low)
+            ids = np.sort(np.argpartition(coarse, n - k)[n - k:])
+            peaks = self._peaks(stored[:, ids], spectrum, self.width)
+        else:
+            ids = np.arange(n)
+            peaks = self._peaks(stored, spectrum, self.width)
+        row = int(np.argmax(peaks))
+        best = int(ids[row])
         products = np.matmul(stored[:, best:best + 1], spectrum)[:, :, 0]
         curve = np.fft.irfft(products, n=self.width, axis=0)[:, 0]
         j = int(np.argmax(curve))
@@ -410,9 +422,19 @@ class _FFTEngine:
                 offset = float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
                 shift += offset
                 # the parabola's vertex: a rotation between two columns keeps its quality
-                peaks = peaks.copy()
-                peaks[best] = min(1.0, centre - 0.25 * (left - right) * offset)
-        return _EngineResult(best, shift, float(peaks[best]), np.arange(peaks.size), peaks)
+                peaks[row] = min(1.0, centre - 0.25 * (left - right) * offset)
+        return _EngineResult(best, shift, float(peaks[row]), ids, peaks)
+
+    @staticmethod
+    def _peaks(stored: np.ndarray, spectrum: np.ndarray, width: int) -> np.ndarray:
+        """Peak of the circular row cross-correlation with each stored template (eq. 10)."""
+        n = stored.shape[1]
+        peaks = np.empty(n)
+        block = max(1, _GEMV_ELEMENTS // stored.shape[2])
+        for start in range(0, n, block):
+            products = np.matmul(stored[:, start:start + block], spectrum)[:, :, 0]  # (K, b)
+            peaks[start:start + block] = np.fft.irfft(products, n=width, axis=0).max(axis=0)
+        return peaks
 
 
 class LocalViewCells:

@@ -230,6 +230,20 @@ def test_fft_learns_a_novel_panorama_and_matches_noisy_rotated_ones(panoramas):
     assert novel.score < lv.config.fft_threshold
 
 
+def test_fft_prefilter_gives_the_exhaustive_decision(panoramas):
+    rng = np.random.default_rng(17)
+    base = dict(matcher="fft", template_width=64, template_height=16)
+    fast = LocalViewCells(LocalViewConfig(prefilter_candidates=4, **base))
+    exact = LocalViewCells(LocalViewConfig(prefilter_candidates=0, **base))
+    stream = list(panoramas[:30]) + [noisy(rng, np.roll(panoramas[i], int(rng.integers(256)), axis=1), 0.05)
+                                     for i in rng.integers(0, 40, 40)]
+    for pano in stream:
+        a, b = fast.on_image(pano), exact.on_image(pano)
+        assert (a.template_id, a.is_new) == (b.template_id, b.is_new)
+        assert a.relative_angle == pytest.approx(b.relative_angle, abs=1e-9)
+    assert fast.n_templates == exact.n_templates > 30
+
+
 # ---------------------------------------------------------------- scanline matcher
 
 def test_scanline_matches_profiles_with_shift():
@@ -314,7 +328,8 @@ def test_bad_images_raise_input_error(image, field):
     ({"fov_deg": float("nan")}, "fov_deg"),
     ({"patch_radius": True}, "patch_radius"),
     ({"panoramic": "yes"}, "panoramic"),
-    ({"prefilter_pool": 17}, "prefilter_pool"),  # 24 - 2 * 4 = 16 compared columns
+    ({"prefilter_pool": 17}, "prefilter_pool"),
+    ({"fft_prefilter_frequencies": -1}, "fft_prefilter_frequencies"),  # 24 - 2 * 4 = 16 compared columns
 ])
 def test_bad_config_raises_config_error(kwargs, field):
     with pytest.raises(ConfigError) as err:
