@@ -53,7 +53,7 @@ def circular_mean(weights: np.ndarray, positions: np.ndarray, period: int) -> fl
     s = float(np.dot(weights, np.sin(ang)))
     c = float(np.dot(weights, np.cos(ang)))
     m = (math.atan2(s, c) * period / (2.0 * math.pi)) % period
-    return 0.0 if m >= period else m
+    return 0.0 if m >= period - 1e-6 else m
 
 
 class PoseCellNetwork:
