@@ -32,6 +32,8 @@ class DriverConfig:
     centre_span: float = 1.6         # m, side ranges beyond this do not count as a corridor wall
     goal_tolerance: float = 0.15     # m: within this of the last waypoint the driver stops
     backoff_s: float = 0.8           # after a collision, reverse this long
+    gap_seeking: bool = False        # steer to the free heading nearest the carrot's bearing (experimental)
+    gap_need: float = 0.9            # m of body-wide free corridor a heading needs
 
 
 class PathDriver:
@@ -113,6 +115,13 @@ class PathDriver:
         speed = min(c.speed, 0.25 + 0.8 * dist_goal)  # ease into the goal
         omega = 2.2 * speed * math.sin(err) / max(math.hypot(carrot[0] - x, carrot[1] - y), 0.3)
         v = speed * max(0.0, math.cos(err)) ** 2
+        if laser is not None and self.angles is not None and c.gap_seeking and abs(err) <= math.radians(c.turn_in_place_deg):
+            free_err = self._free_heading(np.asarray(laser, float), err,
+                                          min(c.gap_need, math.hypot(carrot[0] - x, carrot[1] - y)))
+            if free_err is not None and abs(free_err - err) > 1e-6:
+                err = free_err
+                omega = 2.2 * speed * math.sin(err) / 0.6
+                v = speed * max(0.0, math.cos(err)) ** 2
         if abs(err) > math.radians(c.turn_in_place_deg):
             v = 0.0
             omega = math.copysign(min(c.max_omega, 0.4 + abs(err)), err)
@@ -139,6 +148,25 @@ class PathDriver:
             look *= 0.5
             carrot = self.carrot(x, y, look)
         return carrot
+
+    def _free_heading(self, r: np.ndarray, bearing: float, need: float) -> float | None:
+        """The heading (robot frame) nearest ``bearing`` along which a body-wide corridor is free
+        for ``need`` metres; ``bearing`` itself when it is free, None when no heading is."""
+        c = self.cfg
+        cands = np.concatenate([[bearing], np.linspace(-1.4, 1.4, 29)])
+        px, py = r * self._cos, r * self._sin
+        cs, sn = np.cos(cands)[:, None], np.sin(cands)[:, None]
+        xr = px[None, :] * cs + py[None, :] * sn
+        yr = -px[None, :] * sn + py[None, :] * cs
+        blocking = (xr > 0) & (np.abs(yr) < c.half_width + 0.08)
+        free = np.where(blocking, xr, np.inf).min(axis=1) - c.body_front
+        ok = free >= need
+        if ok[0]:
+            return bearing
+        if not ok.any():
+            return None
+        k = int(np.argmin(np.where(ok, np.abs(cands - bearing), np.inf)))
+        return float(cands[k])
 
     def _avoid(self, r: np.ndarray, v: float, omega: float, err: float, dist_goal: float) -> tuple[float, float]:
         c = self.cfg
