@@ -346,13 +346,16 @@ def _located(world: PTZWorld, name: str, verification, model, present: bool) -> 
 
 
 def _present(world: PTZWorld, name: str, hidden: set[str]) -> bool:
+    """The object is in the current view: at least 10 % of its projected box is in frame."""
     if name in hidden:
         return False
     box = world.object_box_px(name)
     if box is None:
         return False
-    u, v = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-    return 0 <= u < world.width and 0 <= v < world.height
+    area = max(box[2] - box[0], 1e-6) * max(box[3] - box[1], 1e-6)
+    w = max(0.0, min(box[2], world.width) - max(box[0], 0.0))
+    h = max(0.0, min(box[3], world.height) - max(box[1], 0.0))
+    return w * h >= 0.1 * area
 
 
 def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: dict, log: ViewLog,
