@@ -64,7 +64,7 @@ class Simulator:
         cfg = self.config
         if self.sensors is not None:
             self.sensors.close()
-        furniture_rng, self._noise_seed = np.random.SeedSequence([seed, 1]).spawn(2)
+        furniture_rng, self._noise_seed = self._seed_sequences(seed)
         furniture = (
             displace_furniture(self.plan, np.random.default_rng(furniture_rng), cfg.furniture_jitter_m)
             if cfg.displace_furniture else self.plan.furniture
@@ -84,11 +84,19 @@ class Simulator:
         self._robot_radius = 0.5 * float(np.hypot(r.body_length, r.track + r.wheel_width))
         self._built_seed = seed
 
+    @staticmethod
+    def _seed_sequences(seed: int) -> list[np.random.SeedSequence]:
+        """(furniture, noise) seed sequences of a world seed."""
+        return np.random.SeedSequence([seed, 1]).spawn(2)
+
     def reset(self, seed: int | None = None, pose: tuple[float, float, float] | None = None) -> SensorFrame:
         """Start an episode (a new ``seed`` rebuilds the world); returns the frame at t = 0."""
         if seed is not None and int(seed) != self._built_seed:
             self.seed = int(seed)
             self._build(self.seed)
+        elif seed is not None:
+            # Same seed again: restart the noise streams so the episode repeats exactly.
+            self._noise_seed = self._seed_sequences(self.seed)[1]
         cfg = self.config
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)

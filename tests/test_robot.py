@@ -154,3 +154,18 @@ def test_config_from_dict_overrides_and_rejects_unknown_fields():
     assert cfg.sensors.panorama.width == 64 and cfg.sensors.forward is None and cfg.sensors.laser is not None
     with pytest.raises(ConfigError, match="robot.wheels"):
         from_dict(SimConfig, {"robot": {"wheels": 3}})
+
+
+def test_reset_with_the_same_seed_repeats_the_episode_exactly(hall):
+    sim = make(hall, noise=OdometryNoise(), seed=5)
+
+    def episode(seed):
+        sim.reset(seed=seed, pose=(2.0, 5.0, 0.0))
+        frames = [sim.step(0.4, 0.2) for _ in range(20)]
+        return np.array([(f.v, f.omega, f.x, f.y, f.theta) for f in frames])
+
+    first = episode(5)
+    other = episode(6)
+    again = episode(5)
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first[:, :2], other[:, :2])
