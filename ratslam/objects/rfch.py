@@ -360,6 +360,13 @@ class PairGrid:
         cell = ((yy // cell_px) * self.cols + xx // cell_px).astype(np.int32)
         self.bounds = np.cumsum([0] + [cell[p].size for p, _ in self.slices])
         self.first_cell = np.concatenate([cell[p].ravel() for p, _ in self.slices])
+        self._bases: dict[int, np.ndarray] = {}
+
+    def cell_base(self, stride: int) -> np.ndarray:
+        """``first_cell * stride`` (int32), computed once per stride and kept."""
+        if stride not in self._bases:
+            self._bases[stride] = self.first_cell * np.int32(stride)
+        return self._bases[stride]
 
     def pair_codes(self, labels: np.ndarray, n_codes: int) -> np.ndarray:
         """Ordered pair code ``label(p) * n_codes + label(q)`` of every pair (int32)."""
@@ -399,9 +406,11 @@ def scan_labels(
     lut[a, b] = np.arange(nonzero.size, dtype=np.int32)
     lut[b, a] = lut[a, b]  # ordered codes of either orientation hit the same bin
     codes = grid.pair_codes(labels, k + 1)
+    stride = k * (k + 1) // 2 + 1  # most bins any model of K centres can have: same for all
     index = np.take(lut.ravel(), codes)
-    index += grid.first_cell * np.int32(n_bins)
-    counts = np.bincount(index, minlength=rows * cols * n_bins).astype(np.float32).reshape(rows, cols, n_bins)
+    index += grid.cell_base(stride)
+    counts = np.bincount(index, minlength=rows * cols * stride).reshape(rows, cols, stride)
+    counts = np.ascontiguousarray(counts[:, :, :n_bins], dtype=np.float32)
     sums = window_sums(counts, window_cells)
     total = sums.sum(axis=2)
     model = flat_model[nonzero].astype(np.float32)
