@@ -190,7 +190,10 @@ def plan_zoom_views(
             hit = cov[loc] & left  # each hypothesis is assigned to the first view covering it
             left &= ~cov[loc]
             covered = members[hit]
-            centre = (float(loc // grid_shape[1]), float(loc % grid_shape[1]))
+            # centre on the middle of the covered hypotheses (they all stay in view: they lie
+            # within reach of the chosen cell, so within reach of their bounding box's middle)
+            lo, hi = cells[covered].min(axis=0), cells[covered].max(axis=0)
+            centre = (float(lo[0] + hi[0]) / 2.0, float(lo[1] + hi[1]) / 2.0)
             views.append(ZoomView(level, zoom, rel, centre, covered, tuple(sorted(set(names[covered])))))
     return views
 
