@@ -37,7 +37,7 @@ class NavigatorConfig:
     timeout_s: float = 290.0          # give up on a delivery after this long
     recover_s: float = 3.0            # after a stall: back off and turn for this long
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
-    join_window: int = 80             # route experiences searched for the point to join the route at
+    join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     driver: DriverConfig = field(default_factory=DriverConfig)
 
@@ -202,10 +202,14 @@ class RatSLAMNavigator:
             # from a freshly made experience runs back along the robot's own trail to the last
             # place it recognised and then forward past the robot again; driving that loop would
             # make it turn back.
-            head = wp[: self.config.join_window]
+            # So the leading run of experiences made since the tour (that trail) is skipped, and
+            # the route is joined at its last point near the robot within the window after it.
+            taught = route.experiences < self._taught_experiences
+            i0 = int(np.argmax(taught)) if self._taught_experiences and taught.any() and not taught[0] else 0
+            head = wp[i0: i0 + self.config.join_window]
             d = np.hypot(head[:, 0] - x, head[:, 1] - y)
             near = np.flatnonzero(d < self.config.join_radius_m)
-            k = int(near.max()) if near.size else int(np.argmin(d))
+            k = i0 + (int(near.max()) if near.size else int(np.argmin(d)))
             path = np.vstack([[x, y], wp[k:], target[None]])
             self._route_exps = route.experiences[k:]
             if self.reason == "no route":
