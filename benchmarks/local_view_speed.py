@@ -3,9 +3,9 @@
     python -m benchmarks.local_view_speed [--max-templates 10000] [--queries 60]
         [--agreement 200] [--threads 1] [--plot FILE.png]
 
-For each matcher (SAD 24x18 with +-4 column shifts and the BLAS prefilter, the same SAD
-searched exhaustively, the FFT panoramic matcher at 64x16, scanline profiles of 64
-columns) it fills the store with templates from a synthetic route, then times
+For each matcher (SAD 24x18 with +-4 column shifts and its prefilter, the same SAD
+searched exhaustively, the FFT panoramic matcher at 64x16 with and without its
+low-frequency prefilter, scanline profiles of 64 columns) it fills the store with templates from a synthetic route, then times
 ``on_image`` on noisy revisits at several store sizes: median milliseconds per frame,
 with the fastest frame beside it (the cost without other processes' interference) and the
 preprocessing (crop, downsample, normalise) share. It prints memory
@@ -136,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         "sad 24x18 +-4 exhaustive": (LocalViewConfig(matcher="sad", prefilter_candidates=0), first_lap),
         "fft 64x16 panoramic": (LocalViewConfig(matcher="fft", template_width=64, template_height=16,
                                                 fov_deg=360.0), pano_places),
+        "fft 64x16 exhaustive": (LocalViewConfig(matcher="fft", template_width=64, template_height=16,
+                                                 fov_deg=360.0, prefilter_candidates=0), pano_places),
         "scanline 64 +-6": (LocalViewConfig(matcher="scanline", template_width=64, shift_max=6), first_lap),
     }
     results: dict[str, list[tuple[int, float, float, float]]] = {}
