@@ -129,6 +129,10 @@ class MultiViewRenderer:
     def close(self) -> None:
         """Free the GL resources (also done at garbage collection)."""
         if self._con is not None:
+            # GL object names are per context: freeing while another renderer's context is
+            # current would delete THAT renderer's buffers and textures (silent blank frames)
+            if self._ctx is not None:
+                self._ctx.make_current()
             self._con.free()
             self._con = None
         if self._ctx is not None:

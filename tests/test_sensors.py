@@ -189,3 +189,14 @@ def test_missing_opengl_names_the_system_packages():
     env["MUJOCO_GL"] = "glfw"  # no display: glfw cannot make a context
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert "RENDER-ERROR" in out.stdout and "libegl1" in out.stdout and "MUJOCO_GL" in out.stdout
+
+
+def test_closing_one_renderer_leaves_another_intact(room):
+    """Freeing a renderer while another's GL context is current must not delete the other's buffers."""
+    keep, other, current = (sim_with(room, forward=CameraConfig()) for _ in range(3))
+    for s in (keep, other, current):
+        s.reset(pose=(1.0, 1.0, 0.0))  # ``current`` rendered last: its context is current
+    other.close()
+    img = current.set_pose(2.0, 2.0, 1.0).images["forward"]
+    expect = keep.set_pose(2.0, 2.0, 1.0).images["forward"]
+    assert np.array_equal(img, expect) and img.std() > 5
