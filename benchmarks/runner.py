@@ -33,7 +33,7 @@ from benchmarks.scenario import Scenario, Threshold
 
 RESULTS_FORMAT = "ratsim-results/1"
 EPISODE_FORMAT = "ratsim-episode/1"
-_PACKAGES = ("ratsim", "mujoco", "numpy", "scipy", "opencv-python-headless", "gymnasium", "shapely", "matplotlib")
+_PACKAGES = ("ratsim", "mujoco", "numpy", "scipy", "opencv-python-headless", "gymnasium", "trimesh", "matplotlib")
 
 
 @dataclass

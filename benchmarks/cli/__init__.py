@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from ratslam.errors import RatsimError
@@ -33,7 +34,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _single_threaded_blas() -> None:
+    """Default BLAS to one thread (the user's setting wins).
+
+    The per-frame paths are small matrix products; OpenBLAS's spinning worker threads
+    stalled them for seconds on a busy 2-core machine. Parallelism comes from the
+    episode executors instead. Must run before numpy is first imported; spawned
+    workers inherit it.
+    """
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
 def main(argv: list[str] | None = None) -> int:
+    _single_threaded_blas()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
