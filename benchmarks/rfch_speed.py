@@ -62,13 +62,13 @@ def main(argv: list[str] | None = None) -> int:
         cpu.append(time.thread_time() - c0)
     times_ms, cpu_ms = np.array(times) * 1000, np.array(cpu) * 1000
     # stage split (one pass, best of a few)
-    def best(fn, n=10):
+    def best(fn, n=10):  # CPU time of this thread: waiting for a core does not count
         out = []
         for _ in range(n):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             fn()
-            out.append(time.perf_counter() - t0)
-        return 1000 * min(out)
+            out.append(time.thread_time() - t0)
+        return 1000 * float(np.median(out))
     channels = rfch._descriptor_channels(scene, config)
     prepared = rfch.prepare_descriptors(channels)
     grid = rfch.PairGrid(scene.shape[:2], config.cell_px, config.d_max)
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     print(f"RFCH scan, 320x240, {len(models)} objects, {config.n_clusters} clusters, d_max {config.d_max}, cell {config.cell_px} px")
     print(f"  median {np.median(times_ms):.1f} ms   best {times_ms.min():.1f} ms   mean {times_ms.mean():.1f} ms over {args.repeats} scans")
-    print("  stages (best of 10): " + ", ".join(f"{k} {v:.1f} ms" for k, v in stages.items()))
+    print("  stages (median CPU of 10): " + ", ".join(f"{k} {v:.1f} ms" for k, v in stages.items()))
     print(f"  CPU time of this thread: median {np.median(cpu_ms):.1f} ms (wall time includes waiting for a core on a loaded machine)")
     print(f"  target <= 50 ms: {'met' if np.median(times_ms) <= 50 else 'NOT met'} (median wall), {'met' if np.median(cpu_ms) <= 50 else 'NOT met'} (median CPU)")
     return 0

@@ -209,9 +209,13 @@ def pixel_descriptors(image: np.ndarray, config: RFCHConfig = RFCHConfig()) -> n
     return np.stack(_descriptor_channels(_check_image(image), config), axis=2)
 
 
+_MEAN_OF_CHANNELS = np.full((1, 3), 1.0 / 3.0, dtype=np.float32)
+_SUM_OF_CHANNELS = np.ones((1, 3), dtype=np.float32)
+
+
 def _descriptor_channels(image: np.ndarray, config: RFCHConfig) -> list[np.ndarray]:
     rgb = image.astype(np.float32) * np.float32(1.0 / 255.0)
-    gray = rgb.mean(axis=2)
+    gray = cv2.transform(rgb, _MEAN_OF_CHANNELS)  # the channel mean (numpy's mean is ~80x slower here)
     channels = []
     for sigma in config.scales:
         g = cv2.GaussianBlur(gray, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
@@ -221,9 +225,10 @@ def _descriptor_channels(image: np.ndarray, config: RFCHConfig) -> list[np.ndarr
         channels.append(sigma * sigma * cv2.Laplacian(g, cv2.CV_32F, ksize=1))
     if config.use_colour:
         smooth = cv2.GaussianBlur(rgb, (0, 0), sigmaX=1.0, sigmaY=1.0)
-        total = smooth.sum(axis=2) + 1e-3
-        channels.append(smooth[..., 0] / total)
-        channels.append(smooth[..., 1] / total)
+        r, g, _ = cv2.split(smooth)
+        total = cv2.transform(smooth, _SUM_OF_CHANNELS) + np.float32(1e-3)
+        channels.append(cv2.divide(r, total))
+        channels.append(cv2.divide(g, total))
     return [c.astype(np.float32, copy=False) for c in channels]
 
 
@@ -344,39 +349,52 @@ def object_histogram(labels: np.ndarray, mask: np.ndarray, n_labels: int, d_max:
 
 
 class PairGrid:
-    """Per-image-shape bookkeeping of the scan: every in-image pixel pair at distance below
-    ``d_max`` (one half-disk of offsets) and the vote-matrix cell of its first pixel.
+    """Per-image-shape bookkeeping of the scan, built once and shared by all objects.
 
-    Built once per image shape and shared by all objects scanned in that image.
+    Pixel pairs closer than ``d_max`` are one half-disk of offsets from their first pixel.
+    The label image is copied into a frame padded with the "unlabelled" label so that
+    every offset of every pixel is a valid flat index (pairs leaving the image then land
+    in the discarded bin). ``pairs_per_cell`` counts the in-image pairs whose first pixel
+    lies in each cell: a window's total number of pairs is geometry, not labels.
     """
 
     def __init__(self, shape: tuple[int, int], cell_px: int, d_max: float) -> None:
         h, w = int(shape[0]), int(shape[1])
         self.shape = (h, w)
         self.cell_px = int(cell_px)
+        self.d_max = float(d_max)
         self.rows, self.cols = -(-h // cell_px), -(-w // cell_px)
-        self.slices = [_pair_slices((h, w), int(dy), int(dx)) for dy, dx in pair_offsets(d_max)]
+        offsets = pair_offsets(d_max)
+        self.pad = int(np.abs(offsets).max()) if offsets.size else 0
+        self.padded_width = w + 2 * self.pad
+        self.offsets_flat = (offsets[:, 0] * self.padded_width + offsets[:, 1]).astype(np.intp)
         yy, xx = np.mgrid[0:h, 0:w]
-        cell = ((yy // cell_px) * self.cols + xx // cell_px).astype(np.int32)
-        self.bounds = np.cumsum([0] + [cell[p].size for p, _ in self.slices])
-        self.first_cell = np.concatenate([cell[p].ravel() for p, _ in self.slices])
-        self._bases: dict[int, np.ndarray] = {}
+        cell = (yy // cell_px) * self.cols + xx // cell_px
+        self.cell = cell.astype(np.intp).ravel()
+        self.padded_index = (yy * self.padded_width + xx + self.pad).astype(np.intp).ravel()
+        partners = np.zeros((h, w), dtype=np.float64)  # in-image second pixels per first pixel
+        for dy, dx in offsets:
+            p, _ = _pair_slices((h, w), int(dy), int(dx))
+            partners[p] += 1.0
+        in_cell = np.bincount(self.cell, weights=partners.ravel(), minlength=self.rows * self.cols)
+        self.pairs_per_cell = in_cell.astype(np.float32).reshape(self.rows, self.cols, 1)
+        self._totals: dict[tuple[int, int], np.ndarray] = {}
+        self._frame = np.empty((h + self.pad, self.padded_width), dtype=np.int32)
 
-    def cell_base(self, stride: int) -> np.ndarray:
-        """``first_cell * stride`` (int32), computed once per stride and kept."""
-        if stride not in self._bases:
-            self._bases[stride] = self.first_cell * np.int32(stride)
-        return self._bases[stride]
+    def window_totals(self, window_cells: tuple[int, int]) -> np.ndarray:
+        """(rows, cols) float32 number of pairs whose first pixel lies in each window."""
+        key = (int(window_cells[0]), int(window_cells[1]))
+        if key not in self._totals:
+            self._totals[key] = window_sums(self.pairs_per_cell, key)[:, :, 0]
+        return self._totals[key]
 
-    def pair_codes(self, labels: np.ndarray, n_codes: int) -> np.ndarray:
-        """Ordered pair code ``label(p) * n_codes + label(q)`` of every pair (int32)."""
-        lab = labels.astype(np.int32, copy=False)
-        scaled = lab * np.int32(n_codes)
-        codes = np.empty(int(self.bounds[-1]), dtype=np.int32)
-        for i, (p, q) in enumerate(self.slices):
-            out = codes[self.bounds[i] : self.bounds[i + 1]].reshape(lab[p].shape)
-            np.add(scaled[p], lab[q], out=out)
-        return codes
+    def padded_labels(self, labels: np.ndarray, unlabelled: int) -> np.ndarray:
+        """Flat ``labels`` in the padded frame (border = ``unlabelled``); a reused buffer."""
+        h, w = self.shape
+        frame = self._frame
+        frame.fill(unlabelled)
+        frame[:h, self.pad : self.pad + w] = labels
+        return frame.reshape(-1)
 
 
 def scan_labels(
@@ -393,28 +411,44 @@ def scan_labels(
     ``window_cells`` cells (clipped at the border); its vote is the intersection of
     ``model_hist`` with the histogram of the pixel pairs whose first pixel lies in the
     window, normalised by all such pairs.
+
+    Only a pair whose first pixel is labelled can fall into a model bin, so only those
+    pairs are binned (one gather per offset from the padded label frame: 9-52 % of the
+    pairs on the speed benchmark's scene); the normaliser is the window's geometric pair
+    count, which is what all its pairs, binned or not, add up to.
     """
     k = model_hist.shape[0]
-    if grid is None or grid.shape != labels.shape or grid.cell_px != cell_px:
+    labels = np.asarray(labels)
+    if grid is None or grid.shape != labels.shape or grid.cell_px != cell_px or grid.d_max != float(d_max):
         grid = PairGrid(labels.shape, cell_px, d_max)
     rows, cols = grid.rows, grid.cols
     flat_model = model_hist.ravel()
     nonzero = np.flatnonzero(flat_model)
-    n_bins = nonzero.size + 1  # the last bin gathers pairs the model never has
+    n_bins = nonzero.size
+    stride = n_bins + 1  # the last bin gathers pairs the model never has (discarded)
     a, b = np.divmod(nonzero, k)
-    lut = np.full((k + 1, k + 1), nonzero.size, dtype=np.int32)
-    lut[a, b] = np.arange(nonzero.size, dtype=np.int32)
-    lut[b, a] = lut[a, b]  # ordered codes of either orientation hit the same bin
-    codes = grid.pair_codes(labels, k + 1)
-    stride = k * (k + 1) // 2 + 1  # most bins any model of K centres can have: same for all
-    index = np.take(lut.ravel(), codes)
-    index += grid.cell_base(stride)
+    lut = np.full((k + 1) * (k + 1), n_bins, dtype=np.intp)
+    lut[a * (k + 1) + b] = np.arange(n_bins)
+    lut[b * (k + 1) + a] = np.arange(n_bins)  # ordered codes of either orientation hit the same bin
+    flat = labels.reshape(-1)
+    first = np.flatnonzero(flat < k)
+    padded = grid.padded_labels(labels, k)
+    first_code = flat[first].astype(np.intp) * (k + 1)
+    first_bin = grid.cell[first] * stride
+    at = grid.padded_index[first]
+    n = first.size
+    index = np.empty(n * grid.offsets_flat.size, dtype=np.intp)
+    for i, off in enumerate(grid.offsets_flat):
+        seg = index[i * n : (i + 1) * n]
+        np.add(first_code, padded[at + off], out=seg)
+        np.take(lut, seg, out=seg)
+        seg += first_bin
     counts = np.bincount(index, minlength=rows * cols * stride).reshape(rows, cols, stride)
-    counts = np.ascontiguousarray(counts[:, :, :n_bins], dtype=np.float32)
+    counts = counts[:, :, :n_bins].astype(np.float32)
     sums = window_sums(counts, window_cells)
-    total = sums.sum(axis=2)
+    total = grid.window_totals(window_cells)
     model = flat_model[nonzero].astype(np.float32)
-    inter = np.minimum(sums[:, :, :-1], model[None, None, :] * total[:, :, None]).sum(axis=2)
+    inter = np.minimum(sums, model[None, None, :] * total[:, :, None]).sum(axis=2)
     return np.divide(inter, total, out=np.zeros_like(inter), where=total > 0)
 
 
