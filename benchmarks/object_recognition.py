@@ -35,7 +35,18 @@ OBJECT_RECOGNITION_PARAMS: dict[str, Any] = {
     "objects": ["rice", "book", "cup", "zip_disks", "soda_can"],
     "distances_m": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
     "viewpoints": 2,  # viewpoints per object and distance
-    "view_spread_deg": 45.0,  # test viewpoints within this angle of the taught face
+    "view_spread_deg": 45.0,  # test views look within this angle of the taught view
+    # Turn each object in place so the camera sees it within view_spread_deg of the taught
+    # view, from any free place at the distance. Off: the places themselves lie around the
+    # taught direction, and where the furniture leaves none within the spread (office_small
+    # at 3 m: cup 50-70 deg, soda can 50-110 deg off any face reachable for teaching) the
+    # sector widens to 72 then 108 deg, beyond what one SIFT view of a curved label covers.
+    "turn_to_camera": True,
+    "viewpoint_samples": 240,  # directions tried per distance when placing all around
+    # where SIFT fails in a 1x view that the laser's near reading (<= 1 m: a chair or desk
+    # in front at the laser's height, 0.6 m for the cup at 3 m) kept from zooming, zoom on as
+    # if the object were at least this far (0 = off)
+    "occluded_range_m": 2.5,
     "far_skip_m": 1.0,  # within this range the far zoom level is skipped (the low laser often
     # measures the desk front, closer than the object: skipping the far level undershot the zoom)
     "ptz_height_m": 1.0,  # camera height above the floor (the robot's head)
@@ -145,6 +156,12 @@ class PTZWorld:
         x, y, z, _ = self.objects[name]
         self.data.mocap_pos[self.object_mocap[name]] = (x, y, z - 100.0 if hidden else z)
 
+    def turn(self, name: str, yaw: float) -> None:
+        """Turn the object in place about its vertical axis (the origin is its base centre)."""
+        x, y, z, _ = self.objects[name]
+        self.objects[name] = (x, y, z, float(yaw))
+        self.data.mocap_quat[self.object_mocap[name]] = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
+
     def place_robot(self, x: float, y: float, theta: float) -> None:
         q = self.ids.free_qpos
         self.data.qpos[q : q + 3] = (x, y, self.config.robot.wheel_radius)
@@ -227,11 +244,13 @@ class PTZWorld:
 
 
 def _viewpoints(world: PTZWorld, name: str, distance: float, count: int, rng: np.random.Generator,
-                around: float | None = None, spread_deg: float = 60.0) -> list[tuple[float, float, float, float]]:
+                around: float | None = None, spread_deg: float = 60.0, widen: bool = True,
+                nearest_first: bool = False, samples: int = 60) -> list[tuple[float, float, float, float]]:
     """(x, y, theta, tilt_deg) robot poses with the camera ``distance`` (+-10 %) from the
     object, free floor under the robot and a clear line of sight, within ``spread_deg`` of
     the direction ``around`` (from the object; default: its front, -y in the object frame),
-    widened 1.6x then 2.4x where too few are found."""
+    widened 1.6x then 2.4x where too few are found (unless ``widen`` is off).
+    ``nearest_first`` tries the sampled directions closest to ``around`` first."""
     cx, cy, cz = world.centre(name)
     _, _, _, yaw = world.objects[name]
     if around is None:
@@ -239,8 +258,10 @@ def _viewpoints(world: PTZWorld, name: str, distance: float, count: int, rng: np
     cam_fwd = world.config.sensors.ptz.forward_m
     out = []
     # widen the sector if the floor offers too few places (desks against walls)
-    sectors = [spread_deg] + [w for w in (1.6 * spread_deg, 2.4 * spread_deg) if w <= 180.0]
-    angles = np.concatenate([rng.uniform(-w, w, 60) for w in sectors])
+    sectors = [spread_deg] + ([w for w in (1.6 * spread_deg, 2.4 * spread_deg) if w <= 180.0] if widen else [])
+    angles = np.concatenate([rng.uniform(-w, w, samples) for w in sectors])
+    if nearest_first:
+        angles = angles[np.argsort(np.abs(angles), kind="stable")]
     for a in around + np.radians(angles):
         r = distance + cam_fwd + float(rng.uniform(-0.1, 0.1)) * distance
         rx, ry = cx + r * math.cos(a), cy + r * math.sin(a)
@@ -273,8 +294,11 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
     The close-up is taken at ``teach_sift`` = (distance, fill): zoomed so the object spans
     ``fill`` of the image height; the RFCH view at ``teach_rfch`` = (distance, zoom); where
     the floor does not allow that distance, a farther one with the zoom scaled to keep the
-    object's apparent size. The object's faces are tried front,
-    back, then sides; the taught direction is returned so that test views see that face.
+    object's apparent size. The object's faces are tried front, back, then sides, each from
+    the free place nearest its normal; the direction from the object to the close-up's
+    camera is returned so that test views are placed around the view that was taught (a
+    label on a cylinder has no face: 25 deg off the normal in teaching plus 45 deg in the
+    test put the cup and the soda can 60-70 deg from what SIFT had learnt).
     """
     from ratslam.objects.teaching import build_model, segment_object
 
@@ -292,7 +316,7 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
         faces = [direction] if direction is not None else [yaw - math.pi / 2 + k * math.pi / 2 for k in (0, 2, 1, 3)]
         for distance in (distance0, 1.25 * distance0, 1.5 * distance0, 2.0 * distance0):
             for face in faces:
-                poses = _viewpoints(world, name, distance, 1, rng, around=face, spread_deg=25.0)
+                poses = _viewpoints(world, name, distance, 1, rng, around=face, spread_deg=25.0, nearest_first=True)
                 if poses:
                     found = (poses[0], face, zoom0 * distance / distance0)
                     break
@@ -301,6 +325,9 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
         if found is None:
             return None, None
         (x, y, th, tilt), direction, zoom = found
+        if direction is not None and not small:  # centre the test views on the taught view itself
+            cx, cy, _ = world.centre(name)
+            direction = math.atan2(y - cy, x - cx)
         if not small:
             reference = math.hypot(x - world.centre(name)[0], y - world.centre(name)[1]) / zoom
         world.place_robot(x, y, th)
@@ -390,8 +417,9 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
         strength = np.concatenate(strength) if strength else np.zeros(0)
         return votes, cells, objs, strength
 
-    def verify_here(image, names):
+    def verify_here(image, names) -> set[str]:
         features = extract_sift(image)
+        found = set()
         for n in names:
             result = verify(models[n], image, scene_features=features)
             present = _present(world, n, hidden)
@@ -403,6 +431,7 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
                 tag = f"{n}_{len(log.sift_detail)}_{result.n_matches}"
                 cv2.imwrite(str(Path(params["debug_dir"]) / f"sift_{tag}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             if result.recognised:
+                found.add(n)
                 correct = _located(world, n, result, models[n], present)
                 if not correct and params.get("debug_dir"):
                     import cv2
@@ -421,8 +450,9 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
                     h, w = models[n].sift_image.shape[:2]
                     centre = cv2.perspectiveTransform(np.array([[[w / 2, h / 2]]], np.float64), result.homography)[0, 0]
                 log.sightings.append(Sighting(n, world.camera_xy(), world.pixel_bearing(*centre), correct))
+        return found
 
-    def explore(pan, tilt_deg, zoom, names, depth, range_m) -> list:
+    def explore(pan, tilt_deg, zoom, names, depth, range_m, range_floor_m=0.0) -> list:
         """One view: RFCH, verification of what needs no more zoom, the next views."""
         image, laser = world.look(pan, tilt_deg, zoom)
         log.views_rendered += 1
@@ -455,7 +485,7 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
         first = next(iter(votes.values()))
         grid, cell_px = first.votes.shape, 2.0 * first.cell_px
         bearings = [world.pixel_bearing((c[1] + 0.5) * cell_px, (c[0] + 0.5) * cell_px) for c in cells]
-        ranges = np.array([world.laser_range(laser, b) for b in bearings])
+        ranges = np.maximum([world.laser_range(laser, b) for b in bearings], range_floor_m)
         if depth >= 2:  # 1x -> intermediate -> far: verify at the far level
             ranges = np.zeros_like(ranges)
         refs = np.array([models[o].sift_reference_range_m for o in objs])
@@ -469,18 +499,24 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
             if record is not None:
                 record["views"] = views
         here = sorted({n for v in views if v.level == "none" for n in v.objects})
-        if here:
-            verify_here(image, here)
+        found = verify_here(image, here) if here else set()
         vfov = math.radians(world.model.cam_fovy[world.cam])
         hfov = 2 * math.atan(math.tan(vfov / 2) * world.width / world.height)
         out = []
+        floor = float(params["occluded_range_m"])
         for v in views:
-            if v.level == "none":
+            missed = [n for n in v.objects if n not in found]
+            if v.level == "none" and not (zoom < zoom_cfg.intermediate_zoom and missed and floor > 0):
                 continue
             dpan, dtilt = cell_to_angles(v.centre_cell, grid, hfov, vfov)
             priority = float(strength[v.hypotheses].max())
+            if v.level == "none":  # the laser saw something near at its height, yet SIFT found nothing
+                # at 1x: the near reading is taken as an occluder and the next levels assume at least ``floor``
+                out.append((priority, pan + math.degrees(dpan), tilt_deg + math.degrees(dtilt), zoom_cfg.intermediate_zoom,
+                            missed, floor, floor))
+                continue
             out.append((priority, pan + math.degrees(dpan), tilt_deg + math.degrees(dtilt), v.zoom, list(v.objects),
-                        float(np.median(ranges[v.hypotheses]))))
+                        float(np.median(ranges[v.hypotheses])), range_floor_m))
         return out
 
     def schedule(items: list, limit: int) -> list:
@@ -506,7 +542,7 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
         for item in schedule(queue, cap if depth else 1):
             if log.views_rendered >= int(params["max_views_per_search"]):
                 break
-            upcoming += explore(item[1], item[2], item[3], item[4], depth, item[5])
+            upcoming += explore(*item[1:5], depth, *item[5:])
         queue = upcoming
         if not queue:
             break
@@ -543,8 +579,20 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
         record: dict = {}
         for n in models:
             for d in distances:
-                poses = _viewpoints(world, n, d, int(p["viewpoints"]), rng, around=faces[n], spread_deg=float(p["view_spread_deg"]))
+                spread = float(p["view_spread_deg"])
+                yaw0 = world.objects[n][3]
+                if p["turn_to_camera"]:  # any free place; the object turned to show the taught view
+                    poses = _viewpoints(world, n, d, int(p["viewpoints"]), rng, around=faces[n], spread_deg=180.0,
+                                        widen=False, samples=int(p["viewpoint_samples"]))
+                else:
+                    poses = _viewpoints(world, n, d, int(p["viewpoints"]), rng, around=faces[n], spread_deg=spread)
                 for k, pose in enumerate(poses):
+                    cx, cy, _ = world.centre(n)
+                    camera_dir = math.atan2(pose[1] - cy, pose[0] - cx)
+                    if p["turn_to_camera"]:
+                        offset = math.radians(float(rng.uniform(-spread, spread)))
+                        world.turn(n, yaw0 + camera_dir - offset - faces[n])
+                    view_angle = abs(math.degrees(math.remainder(camera_dir - (faces[n] + world.objects[n][3] - yaw0), 2 * math.pi)))
                     log = ViewLog()
                     rec = record if (not record and abs(d - 3.0) < 1e-6) else None
                     search_view(world, models, pose, set(), p, log, rec)
@@ -579,7 +627,9 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
                         if not present:
                             sift["neg"] += 1
                             sift["fp"] += int(fired)
-                    per.setdefault((n, d), []).append({"zoom": recognised, "nozoom": nozoom, "views": log.views_rendered})
+                    per.setdefault((n, d), []).append({"zoom": recognised, "nozoom": nozoom, "views": log.views_rendered,
+                                                       "angle": view_angle})
+                    world.turn(n, yaw0)
         metrics: dict[str, float] = {}
         for d in distances:
             rows = [r for n in models for r in per.get((n, d), [])]
@@ -592,6 +642,10 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
             rows = per.get((n, 3.0), [])
             if rows:
                 metrics[f"recognition_rate_3m_zoom_{n}"] = float(np.mean([r["zoom"] for r in rows]))
+        angles = [r["angle"] for rows in per.values() for r in rows]
+        if angles:  # how far from the taught view the test views looked
+            metrics["view_angle_from_taught_deg_mean"] = float(np.mean(angles))
+            metrics["view_angle_from_taught_deg_max"] = float(np.max(angles))
         metrics["false_recognitions"] = float(false_recognitions)
         metrics["false_recognitions_hidden"] = float(sum(f["hidden"] for f in false_log))
         metrics["searches"] = float(sum(len(v) for v in per.values()))

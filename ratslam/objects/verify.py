@@ -44,6 +44,9 @@ class VerifyConfig:
     max_features: int = 0
     flann_trees: int = 4
     flann_checks: int = 64
+    contrast_threshold: float = 0.04
+    octave_layers: int = 3
+    sigma: float = 1.6
 
     def __post_init__(self) -> None:
         if not (0.0 < self.ratio < 1.0):
@@ -81,7 +84,8 @@ def _gray(image: np.ndarray) -> np.ndarray:
 def extract_sift(image: np.ndarray, mask: np.ndarray | None = None, config: VerifyConfig = VerifyConfig()) -> tuple[np.ndarray, np.ndarray]:
     """SIFT keypoint positions (n, 2) float32 (x, y) and descriptors (n, 128) float32."""
     gray = _gray(image)
-    sift = cv2.SIFT_create(nfeatures=config.max_features)
+    sift = cv2.SIFT_create(nfeatures=config.max_features, nOctaveLayers=config.octave_layers,
+                           contrastThreshold=config.contrast_threshold, sigma=config.sigma)
     m = None if mask is None else np.asarray(mask, dtype=np.uint8) * 255
     keypoints, desc = sift.detectAndCompute(gray, m)
     if desc is None or len(keypoints) == 0:
