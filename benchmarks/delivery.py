@@ -40,6 +40,9 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "frame_dt": 0.2,
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
     "success_radius_m": 1.0,
+    "tour_both_ways": True,        # the tour drives every leg both ways (a forward camera sees each stretch both ways)
+    "navigator": {},               # NavigatorConfig overrides (driver: DriverConfig overrides)
+    "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
 
 
@@ -92,6 +95,19 @@ def delivery_sequence(places: list[str], charger: str, n: int, dock_every: int, 
     return out
 
 
+def navigator_config(overrides: dict[str, Any]):
+    """The navigator's config with ``overrides`` (a ``driver`` mapping overrides its DriverConfig)."""
+    from dataclasses import replace
+
+    from tasks.agents.ratslam_navigator import NavigatorConfig
+
+    base = NavigatorConfig()
+    o = dict(overrides or {})
+    if "driver" in o:
+        o["driver"] = replace(base.driver, **dict(o["driver"]))
+    return replace(base, **o)
+
+
 def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_deliveries: int | None = None,
                                 floor: str = "office_large", floor_seed: int | None = None,
                                 params: dict[str, Any] | None = None, progress=None) -> dict[str, float]:
@@ -120,14 +136,17 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     places = tuple([charger] + delivery)
     horizon = 450.0 + n * 90.0  # tour plus deliveries of 1-2 minutes
     schedules = door_schedules(plan, horizon, rng, p["door_closed_s"], p["door_open_s"]) if p["door_changes"] else ()
-    env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=("forward", "laser"),
+    nav_config = navigator_config(p["navigator"])
+    env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=(nav_config.camera, "laser"),
                       frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
                       dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
-                      success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]))
+                      success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
+                      tour_both_ways=bool(p["tour_both_ways"]))
     register_envs()
     env = gym.make("ratsim/Delivery-v0", **env_kwargs)
     task: DeliveryTask = env.unwrapped.task
-    nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]))
+    nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]),
+                           config=nav_config, overrides=p["ratslam"] or None)
     started = time.perf_counter()
     tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0)
     tour_wall = time.perf_counter() - started

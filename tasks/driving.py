@@ -34,6 +34,10 @@ class DriverConfig:
     backoff_s: float = 0.8           # after a collision, reverse this long
     gap_seeking: bool = False        # steer to the free heading nearest the carrot's bearing (experimental)
     gap_need: float = 0.9            # m of body-wide free corridor a heading needs
+    local_planner: str = "pursuit"   # "pursuit" (carrot + repulsion) or "gap" (free heading nearest a far target)
+    gap_target_m: float = 2.5        # gap planner: the target this far along the path sets the wanted bearing
+    gap_clearance: float = 0.08      # gap planner: margin beyond the half width a heading's corridor keeps
+    gap_hysteresis: float = 0.25     # gap planner: cost (per rad) of moving away from the last chosen heading
 
 
 class PathDriver:
@@ -47,6 +51,10 @@ class PathDriver:
         self.path = np.zeros((0, 2))
         self._seg = 0
         self._backoff = 0.0
+        self._last_heading = 0.0
+        if self.angles is not None:
+            self._cands = np.deg2rad(np.arange(-84.0, 84.1, 3.0))
+            self._cc, self._cs = np.cos(self._cands)[:, None], np.sin(self._cands)[:, None]
 
     def set_path(self, path: np.ndarray, keep_progress: bool = False) -> None:
         """A new path to follow (replanning); progress restarts at the segment nearest the robot."""
@@ -103,6 +111,8 @@ class PathDriver:
         x, y, th = (float(v) for v in pose)
         if len(self.path) == 0 or self.at_end(x, y):
             return 0.0, 0.0
+        if c.local_planner == "gap" and laser is not None and self.angles is not None:
+            return self._gap_command(x, y, th, np.asarray(laser, float), collision, dt)
         goal = self.path[-1]
         carrot = self._visible_carrot(x, y, th, laser)
         err = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
@@ -128,6 +138,75 @@ class PathDriver:
         if laser is not None and self.angles is not None:
             v, omega = self._avoid(np.asarray(laser, float), v, omega, err, dist_goal)
         return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))
+
+    def _gap_command(self, x: float, y: float, th: float, r: np.ndarray, collision: bool,
+                     dt: float) -> tuple[float, float]:
+        """Gap following (a vector-field-histogram in one dimension): among headings whose
+        body-wide corridor is free, the one nearest the bearing of a target a few metres along
+        the path, kept near the last choice; clearance, not the path, decides where to pass, so
+        a doorway a map error puts beside the path is still found."""
+        c = self.cfg
+        goal = self.path[-1]
+        dist_goal = math.hypot(goal[0] - x, goal[1] - y)
+        target = self.carrot(x, y, c.gap_target_m)
+        dist_t = math.hypot(target[0] - x, target[1] - y)
+        bearing = _wrap(math.atan2(target[1] - y, target[0] - x) - th)
+        if collision and self._backoff <= 0:
+            self._backoff = c.backoff_s
+        if self._backoff > 0:
+            self._backoff -= dt
+            return -0.12, float(np.clip(-1.0 * bearing, -c.max_omega, c.max_omega))
+        if abs(bearing) > math.radians(max(c.turn_in_place_deg, 85.0)) and dist_t > 0.3:
+            self._last_heading = 0.0
+            return 0.0, float(math.copysign(min(c.max_omega, 0.4 + abs(bearing)), bearing))
+        free = self._corridor_free(r)
+        need = min(c.gap_need, max(dist_t - 0.1, 0.35))
+        cost = np.abs(self._cands - bearing) + c.gap_hysteresis * np.abs(self._cands - self._last_heading)
+        # a little preference for roomy headings (centring in corridors and doorways)
+        side = self._side_clearance(r)
+        cost += 0.3 * np.clip(0.35 - side, 0.0, None) / 0.35
+        ok = free >= need
+        speed = min(c.speed, 0.2 + 0.8 * dist_goal)
+        if not ok.any():
+            k = int(np.argmax(free))
+            if free[k] < 0.3:  # boxed in: turn toward the target side
+                self._last_heading = 0.0
+                return 0.0, float(math.copysign(0.8, bearing if abs(bearing) > 0.05 else 1.0))
+            speed *= 0.5
+        else:
+            k = int(np.argmin(np.where(ok, cost, np.inf)))
+        h = float(self._cands[k])
+        self._last_heading = h
+        self.debug = (bearing, h, float(free[k]), need, int(ok.sum()), dist_t)
+        ahead = float(free[np.argmin(np.abs(self._cands))])
+        v = speed * max(0.0, math.cos(h)) ** 2
+        if ahead < c.slow_clearance:
+            v *= float(np.clip((ahead - c.stop_clearance) / (c.slow_clearance - c.stop_clearance), 0.0, 1.0)) * 0.7 + 0.3
+        if ahead < c.stop_clearance:
+            v = 0.0
+        if abs(h) > math.radians(50):
+            v = min(v, 0.08)
+        omega = 1.6 * h
+        return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))
+
+    def _corridor_free(self, r: np.ndarray) -> np.ndarray:
+        """Free length (m, from the body front) of the body-wide corridor along each candidate heading."""
+        c = self.cfg
+        px, py = r * self._cos, r * self._sin
+        xr = px[None, :] * self._cc + py[None, :] * self._cs
+        yr = -px[None, :] * self._cs + py[None, :] * self._cc
+        blocking = (xr > -0.05) & (np.abs(yr) < c.half_width + c.gap_clearance)
+        return np.where(blocking, xr, np.inf).min(axis=1) - c.body_front
+
+    def _side_clearance(self, r: np.ndarray, reach: float = 1.0) -> np.ndarray:
+        """Smallest sideways gap (m, beyond the half width) within ``reach`` along each candidate heading."""
+        c = self.cfg
+        px, py = r * self._cos, r * self._sin
+        xr = px[None, :] * self._cc + py[None, :] * self._cs
+        yr = -px[None, :] * self._cs + py[None, :] * self._cc
+        near = (xr > 0) & (xr < reach)
+        gap = np.where(near, np.abs(yr) - c.half_width, np.inf).min(axis=1)
+        return np.clip(gap, 0.0, 1.0)
 
     def _visible_carrot(self, x: float, y: float, th: float, laser: np.ndarray | None) -> np.ndarray:
         """The carrot, pulled in along the path while the laser shows something in front of it
@@ -212,3 +291,190 @@ class PathDriver:
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class LocalMapConfig:
+    """The local planner's rolling laser grid (odometry frame) and its path search."""
+
+    resolution: float = 0.1          # m per cell
+    size_m: float = 16.0             # grid side, centred on the robot (recentred as it drives)
+    robot_radius: float = 0.27       # m: cells nearer an obstacle than this are not entered
+    comfort_m: float = 0.7           # m: cells nearer than this cost more (corridor centring)
+    clearance_cost: float = 4.0      # extra cost per cell at the obstacle's edge (falls to 0 at comfort_m)
+    hit: float = 1.0                 # evidence a laser hit adds to its cell
+    miss: float = 0.5                # evidence a beam passing through removes
+    occupied: float = 0.6            # evidence above which a cell is an obstacle
+    max_evidence: float = 2.0        # a cell's evidence saturates here (so it fades within seconds)
+    forget_per_s: float = 0.95       # evidence decays by this factor per second (people move, doors open)
+    laser_forward_m: float = 0.16    # laser ahead of the wheel axle
+    max_range: float = 8.0
+    target_m: float = 4.0            # the map route this far ahead is the local goal
+    target_weight: float = 3.0       # cost per metre the local path's end misses the local goal by
+    plan_every_s: float = 0.6
+    lookahead_m: float = 0.6         # pure pursuit on the local path
+    speed: float = 0.45
+    max_omega: float = 1.2
+    turn_in_place_deg: float = 60.0
+    stop_clearance: float = 0.12     # m free ahead of the body below which it does not drive forward
+    body_front: float = 0.07
+    half_width: float = 0.2
+
+
+class LocalPlanner:
+    """Laser local planner: a rolling evidence grid in the odometry frame (so obstacles behind
+    the 180-degree laser are remembered), and a Dijkstra path on it from the robot to the cell
+    that best trades path cost against missing the local goal (the map route a few metres
+    ahead). Unknown space counts as free; cost rises near obstacles, so paths keep to the middle
+    of corridors and doorways. A doorway the map puts 0.7 m off is found because the search,
+    not the map, decides where to pass."""
+
+    def __init__(self, laser_angles: np.ndarray, config: LocalMapConfig | None = None) -> None:
+        self.cfg = config or LocalMapConfig()
+        c = self.cfg
+        self.angles = np.asarray(laser_angles, float)
+        self._cos, self._sin = np.cos(self.angles), np.sin(self.angles)
+        self.n = int(round(c.size_m / c.resolution))
+        self.ev = np.zeros((self.n, self.n), np.float32)
+        self.origin = None  # odometry-frame position of cell (0, 0)'s corner
+        self._samples = np.arange(0.0, c.max_range, c.resolution)
+        self.path = np.zeros((0, 2))
+        self._next_plan = -math.inf
+        self._goal = None
+        k = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
+        self._nbr = k
+        self._nbr_len = np.hypot(k[:, 0], k[:, 1]) * c.resolution
+
+    # -- the grid --------------------------------------------------------------------------
+
+    def _recentre(self, x: float, y: float) -> None:
+        c = self.cfg
+        half = 0.5 * self.n * c.resolution
+        if self.origin is None:
+            self.origin = np.array([x - half, y - half])
+            return
+        shift = np.floor((np.array([x, y]) - self.origin - half) / c.resolution).astype(int)
+        if np.all(np.abs(shift) < self.n // 5):
+            return
+        sx, sy = int(shift[0]), int(shift[1])
+        new = np.zeros_like(self.ev)
+        src = self.ev[max(sy, 0): self.n + min(sy, 0), max(sx, 0): self.n + min(sx, 0)]
+        new[max(-sy, 0): max(-sy, 0) + src.shape[0], max(-sx, 0): max(-sx, 0) + src.shape[1]] = src
+        self.ev = new
+        self.origin = self.origin + shift * c.resolution
+
+    def _cells(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = self.cfg
+        ix = np.floor((px - self.origin[0]) / c.resolution).astype(int)
+        iy = np.floor((py - self.origin[1]) / c.resolution).astype(int)
+        ok = (ix >= 0) & (ix < self.n) & (iy >= 0) & (iy < self.n)
+        return ix, iy, ok
+
+    def integrate(self, pose, laser: np.ndarray, dt: float) -> None:
+        """Add one scan taken at odometry pose ``pose``: hits gain evidence, cells beams pass lose it."""
+        c = self.cfg
+        x, y, th = (float(v) for v in pose)
+        self._recentre(x, y)
+        self.ev *= c.forget_per_s ** dt
+        r = np.asarray(laser, float)
+        lx, ly = x + c.laser_forward_m * math.cos(th), y + c.laser_forward_m * math.sin(th)
+        ca, sa = np.cos(th + self.angles), np.sin(th + self.angles)
+        through = self._samples[None, :] < (r[:, None] - 1.5 * c.resolution)
+        sx = (lx + self._samples[None, :] * ca[:, None])[through]
+        sy = (ly + self._samples[None, :] * sa[:, None])[through]
+        ix, iy, ok = self._cells(sx, sy)
+        free = np.zeros(self.n * self.n, bool)
+        free[iy[ok] * self.n + ix[ok]] = True
+        self.ev.reshape(-1)[free] -= c.miss
+        hit = r < c.max_range - 0.05
+        hx, hy, ok = self._cells(lx + r[hit] * ca[hit], ly + r[hit] * sa[hit])
+        cells = np.unique(hy[ok] * self.n + hx[ok])
+        self.ev.reshape(-1)[cells] += c.hit
+        np.clip(self.ev, -2.0, c.max_evidence, out=self.ev)
+
+    # -- planning --------------------------------------------------------------------------
+
+    def plan(self, pose, target: np.ndarray) -> bool:
+        """A path (odometry frame) from the robot toward ``target``; False when none exists."""
+        import cv2
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        c = self.cfg
+        n = self.n
+        x, y, _ = (float(v) for v in pose)
+        occ = (self.ev > c.occupied).astype(np.uint8)
+        dist = cv2.distanceTransform((1 - occ).astype(np.uint8), cv2.DIST_L2, 5) * c.resolution
+        rx, ry, ok = self._cells(np.array([x]), np.array([y]))
+        if not ok[0]:
+            return False
+        rx, ry = int(rx[0]), int(ry[0])
+        yy, xx = np.mgrid[0:n, 0:n]
+        near_robot = (xx - rx) ** 2 + (yy - ry) ** 2 <= (c.robot_radius / c.resolution) ** 2
+        passable = (dist >= c.robot_radius) | (near_robot & (occ == 0))
+        cost = 1.0 + c.clearance_cost * np.clip((c.comfort_m - dist) / c.comfort_m, 0.0, 1.0)
+        idx = np.arange(n * n).reshape(n, n)
+        rows, cols, w = [], [], []
+        for (dy, dx), length in zip(self._nbr, self._nbr_len):
+            a = idx[max(-dy, 0): n - max(dy, 0), max(-dx, 0): n - max(dx, 0)]
+            b = idx[max(dy, 0): n + min(dy, 0) or None, max(dx, 0): n + min(dx, 0) or None]
+            m = passable.reshape(-1)[a.reshape(-1)] & passable.reshape(-1)[b.reshape(-1)]
+            ar, br = a.reshape(-1)[m], b.reshape(-1)[m]
+            rows.append(ar)
+            cols.append(br)
+            w.append(length * 0.5 * (cost.reshape(-1)[ar] + cost.reshape(-1)[br]))
+        g = csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n * n, n * n))
+        d, pred = dijkstra(g, directed=True, indices=ry * n + rx, return_predecessors=True)
+        cx = self.origin[0] + (xx.reshape(-1) + 0.5) * c.resolution
+        cy = self.origin[1] + (yy.reshape(-1) + 0.5) * c.resolution
+        miss = np.hypot(cx - target[0], cy - target[1])
+        score = np.where(np.isfinite(d), d + c.target_weight * miss, np.inf)
+        goal = int(np.argmin(score))
+        if not np.isfinite(score[goal]):
+            return False
+        cells = [goal]
+        while cells[-1] != ry * n + rx and pred[cells[-1]] >= 0:
+            cells.append(int(pred[cells[-1]]))
+        cells = np.array(cells[::-1])
+        self.path = np.column_stack([cx[cells], cy[cells]])
+        self.path[0] = (x, y)
+        self._goal = target
+        return True
+
+    def command(self, pose, laser: np.ndarray, target: np.ndarray, t: float, collision: bool = False) -> tuple[float, float]:
+        """(v, omega) along the local path to ``target`` (odometry frame), replanning periodically."""
+        c = self.cfg
+        x, y, th = (float(v) for v in pose)
+        if t >= self._next_plan or len(self.path) < 2:
+            self._next_plan = t + c.plan_every_s
+            if not self.plan(pose, target):
+                self.path = np.zeros((0, 2))
+        if len(self.path) < 2:
+            # boxed in (or a ghost of a passer-by around it): forget half the evidence, look around
+            self.ev *= 0.5
+            self._next_plan = t
+            return 0.0, 0.6
+        d = np.hypot(self.path[:, 0] - x, self.path[:, 1] - y)
+        i = int(np.argmin(d))
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.path[i:], axis=0).T))])
+        j = i + int(np.searchsorted(along, c.lookahead_m))
+        carrot = self.path[min(j, len(self.path) - 1)]
+        dist = math.hypot(carrot[0] - x, carrot[1] - y)
+        if dist < 0.05:
+            return 0.0, 0.0
+        err = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
+        if abs(err) > math.radians(c.turn_in_place_deg):
+            return 0.0, float(math.copysign(min(c.max_omega, 0.4 + abs(err)), err))
+        end_dist = math.hypot(self.path[-1, 0] - x, self.path[-1, 1] - y)
+        v = min(c.speed, 0.15 + 0.8 * end_dist) * math.cos(err) ** 2
+        omega = 2.0 * v * math.sin(err) / max(dist, 0.3) + 0.8 * err
+        r = np.asarray(laser, float)
+        px, py = r * self._cos, r * self._sin
+        ahead = (px > 0) & (np.abs(py) < c.half_width + 0.03)
+        front = float(px[ahead].min()) - c.body_front - (c.laser_forward_m - 0.16) if ahead.any() else np.inf
+        if front < c.stop_clearance:
+            v = 0.0
+            self._next_plan = t  # the path runs into something new: replan now
+        elif front < 0.5:
+            v *= 0.4 + 0.6 * (front - c.stop_clearance) / (0.5 - c.stop_clearance)
+        return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))

@@ -19,7 +19,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from tasks.driving import DriverConfig, PathDriver
+from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
 
 
@@ -40,6 +40,8 @@ class NavigatorConfig:
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     driver: DriverConfig = field(default_factory=DriverConfig)
+    local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
+    local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
 
 
 @dataclass
@@ -66,7 +68,9 @@ class RatSLAMNavigator:
         self.place_names = tuple(place_names)
         self.frame_dt = float(frame_dt)
         self.slam = RatSLAM(load_config(self.config.preset, overrides=overrides))
-        self.driver = PathDriver(laser_angles, self.config.driver)
+        self.driver = PathDriver(laser_angles, self.config.driver)  # holds the route in the map frame
+        self.local = LocalPlanner(laser_angles, self.config.local_map) if self.config.local_planner == "grid" else None
+        self.odom = np.zeros(3)  # dead-reckoned pose (the local planner's frame)
         self.places: dict[str, tuple[int, np.ndarray]] = {}  # name -> (experience, offset x, y in its frame)
         self.time = 0.0
         self.reports: list[DeliveryReport] = []
@@ -82,6 +86,10 @@ class RatSLAMNavigator:
         v, w = (float(x) for x in obs["odometry"])
         self.slam.on_odometry(v, w, self.frame_dt)
         self.time += self.frame_dt
+        th = self.odom[2] + 0.5 * w * self.frame_dt
+        self.odom += (v * self.frame_dt * math.cos(th), v * self.frame_dt * math.sin(th), w * self.frame_dt)
+        if self.local is not None and obs.get("laser") is not None:
+            self.local.integrate(self.odom, obs["laser"], self.frame_dt)
         img = obs[self.config.camera]
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
 
@@ -183,8 +191,21 @@ class RatSLAMNavigator:
             self._best_remaining, self._best_time = remaining, self.time
         if not_moving or self.time - self._best_time > 4 * self.config.stall_s:
             self._stalled()
-        v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
+        if self.local is not None and laser is not None:
+            v, w = self.local.command(self.odom, laser, self._to_odom(self.driver.carrot(x, y, self.local.cfg.target_m)),
+                                      self.time)
+        else:
+            v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
         return np.array([v, w], np.float32)
+
+    def _to_odom(self, p: np.ndarray) -> np.ndarray:
+        """A map-frame point in the dead-reckoned frame, through the robot's pose in both."""
+        mx, my, mth = self.pose
+        ox, oy, oth = self.odom
+        d = oth - mth
+        c, s = math.cos(d), math.sin(d)
+        dx, dy = float(p[0]) - mx, float(p[1]) - my
+        return np.array([ox + c * dx - s * dy, oy + s * dx + c * dy])
 
     def _plan(self, target: np.ndarray) -> None:
         """Plan on the temporal map to the goal's experience; the route's map poses become the path."""
