@@ -174,10 +174,27 @@ def run_frames(system: RatSLAM, frames: Iterable[Frame], total: int | None = Non
 
 
 # ------------------------------------------------------------------ scoring
+def distinct_places(places: np.ndarray, radius: float) -> np.ndarray:
+    """Indices of the places kept when waypoints within ``radius`` of an earlier kept one are
+    merged: a route that goes out and back lists the same spot twice, and each return to it
+    is one revisit, not two."""
+    places = np.asarray(places, dtype=float).reshape(-1, 2)
+    kept: list[int] = []
+    for k, p in enumerate(places):
+        if not kept or np.min(np.hypot(*(places[kept] - p).T)) > radius:
+            kept.append(k)
+    return np.asarray(kept, dtype=np.int64)
+
+
 def place_revisits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius: float, gap: float) -> list[tuple[int, int, int]]:
-    """(place, first frame, last frame) of every return to a place after >= ``gap`` s away."""
+    """(place, first frame, last frame) of every return to a place after >= ``gap`` s away.
+
+    Places are the distinct waypoints (:func:`distinct_places`); ``place`` indexes ``places``.
+    """
     out = []
-    for k, p in enumerate(np.asarray(places, dtype=float).reshape(-1, 2)):
+    places = np.asarray(places, dtype=float).reshape(-1, 2)
+    for k in distinct_places(places, radius):
+        p = places[k]
         idx = np.flatnonzero(np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1]) <= radius)
         if idx.size == 0:
             continue

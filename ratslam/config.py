@@ -86,6 +86,10 @@ class ExperienceMapConfig:
     relax_iterations: int = 20           # relaxation sweeps per update (all links at once)
     relax_tolerance_m: float = 1e-4      # stop sweeping when no experience moves more than this
     zone_offset_correction: bool = True  # place the robot within a re-entered zone, not at its centre
+    #: match an experience's theta' zone after turning it by the view's relative angle (what
+    #: the local view measured since the experience was made): a panorama seen facing the
+    #: other way then re-enters the place's experiences instead of making new ones
+    zone_view_rotation: bool = False
     solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
     solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
     link_success_gain: float = 0.2       # confidence += gain * (1 - confidence) on a traversal
@@ -94,7 +98,7 @@ class ExperienceMapConfig:
     time_average: float = 0.3            # weight of a new traversal time in the link's running mean
 
     def __post_init__(self) -> None:
-        for name in ("solve_on_closure", "zone_offset_correction"):
+        for name in ("solve_on_closure", "zone_offset_correction", "zone_view_rotation"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
         for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m", "solve_min_error_m"):
             v = getattr(self, name)

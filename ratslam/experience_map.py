@@ -87,6 +87,7 @@ class ExperienceMap:
             "cell": (np.float64, (3,)),      # pose-cell x', y', theta' (cells)
             "template": (np.int64, ()),
             "time": (np.float64, ()),
+            "view_angle": (np.float64, ()),  # the view's relative angle when it was made (rad)
         })
         self._link = _Growable({
             "src": (np.int64, ()),
@@ -162,8 +163,14 @@ class ExperienceMap:
         self.rel_time += dt
 
     # ------------------------------------------------------------------ matching
-    def activation(self, cell: tuple[float, float, float], template_id: int) -> tuple[np.ndarray, np.ndarray]:
-        """RatChat eqs. 3-6: (experience ids of this template, their activation E; 0 outside the zone)."""
+    def activation(self, cell: tuple[float, float, float], template_id: int,
+                   view_angle: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """RatChat eqs. 3-6: (experience ids of this template, their activation E; 0 outside the zone).
+
+        ``view_angle`` (rad): the view's rotation relative to the template; with
+        ``zone_view_rotation`` each experience's theta' zone turns by how much the view has
+        rotated since that experience was made.
+        """
         ids = np.asarray(self._by_template.get(int(template_id), ()), dtype=np.int64)
         if ids.size == 0:
             return ids, np.zeros(0)
@@ -172,16 +179,20 @@ class ExperienceMap:
         cells = self._exp["cell"][ids]
         dx = np.abs(cells[:, 0] - cell[0])
         dy = np.abs(cells[:, 1] - cell[1])
-        dth = np.abs(cells[:, 2] - cell[2])
+        if c.zone_view_rotation:
+            turn = (view_angle - self._exp["view_angle"][ids]) * (nt / (2.0 * math.pi))
+            dth = np.abs((cells[:, 2] + turn - cell[2]) % nt)
+        else:
+            dth = np.abs(cells[:, 2] - cell[2])
         dx, dy, dth = np.minimum(dx, nx - dx), np.minimum(dy, ny - dy), np.minimum(dth, nt - dth)
         rr = np.hypot(dx, dy) / c.zone_radius_cells
         tr = dth / c.zone_theta_cells
         e = np.where((rr <= 1.0) & (tr <= 1.0), 2.0 - rr - tr, 0.0)
         return ids, e
 
-    def best_match(self, cell: tuple[float, float, float], template_id: int) -> int:
+    def best_match(self, cell: tuple[float, float, float], template_id: int, view_angle: float = 0.0) -> int:
         """The most active experience for this pose-cell peak and view, or -1 if none is active."""
-        ids, e = self.activation(cell, template_id)
+        ids, e = self.activation(cell, template_id, view_angle)
         if ids.size == 0:
             return -1
         inzone = e > 0.0
@@ -191,8 +202,9 @@ class ExperienceMap:
 
     # ------------------------------------------------------------------ growth
     def _add_experience(self, pose: np.ndarray, cell: tuple[float, float, float], template_id: int,
-                        time: float) -> int:
-        i = self._exp.append(pose=pose, cell=np.asarray(cell, dtype=float), template=int(template_id), time=time)
+                        time: float, view_angle: float = 0.0) -> int:
+        i = self._exp.append(pose=pose, cell=np.asarray(cell, dtype=float), template=int(template_id), time=time,
+                             view_angle=view_angle if self.config.zone_view_rotation else 0.0)
         self._by_template.setdefault(int(template_id), []).append(i)
         self.version += 1
         return i
@@ -238,8 +250,9 @@ class ExperienceMap:
         return -1
 
     def update(self, cell: tuple[float, float, float], template_id: int, time: float,
-               behaviour: int = 0) -> int:
-        """One map step for the current pose-cell peak ``cell`` and view ``template_id``.
+               behaviour: int = 0, view_angle: float = 0.0) -> int:
+        """One map step for the current pose-cell peak ``cell`` and view ``template_id`` (seen
+        rotated by ``view_angle`` rad from the template; used with ``zone_view_rotation``).
 
         Creates an experience when none is active (eq. 7), links the previous one to it, closes
         a loop when an existing unlinked experience becomes active, then relaxes (eq. 8).
@@ -247,7 +260,7 @@ class ExperienceMap:
         """
         if template_id < 0:
             raise InputError("template id must be >= 0", field="template_id", value=template_id)
-        ids, e = self.activation(cell, template_id)
+        ids, e = self.activation(cell, template_id, view_angle)
         if self.current >= 0 and np.any((ids == self.current) & (e > 0.0)):
             self._relax_if_needed()  # the active experience stays active while the peak is in its zone
             return self.current
@@ -255,7 +268,7 @@ class ExperienceMap:
         match = int(ids[np.flatnonzero(inzone)[np.argmax(e[inzone])]]) if inzone.any() else -1
         if match < 0:
             pose = self.robot_pose() if self.current >= 0 else np.zeros(3)
-            new = self._add_experience(pose, cell, template_id, time)
+            new = self._add_experience(pose, cell, template_id, time, view_angle)
             if self.current >= 0:
                 self._add_link(self.current, new, time, behaviour)
             self._move_to(new)
@@ -414,6 +427,8 @@ class ExperienceMap:
         return d
 
     def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
+        if "exp_view_angle" not in d and "exp_time" in d:   # saved before the column existed
+            d = dict(d, exp_view_angle=np.zeros(len(np.asarray(d["exp_time"]))))
         self._exp.load("exp_", d)
         self._link.load("link_", d)
         self._by_template = {}

@@ -141,7 +141,8 @@ class RatSLAM:
 
     def _map_step(self) -> None:
         if self.view_template >= 0:
-            self.experience_map.update(self.pose_cells.best, self.view_template, self.time)
+            self.experience_map.update(self.pose_cells.best, self.view_template, self.time,
+                                       view_angle=self.view_angle)
 
     def _end_frame(self, t: float) -> None:
         self.frames += 1

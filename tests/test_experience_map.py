@@ -165,3 +165,26 @@ def test_closure_solve_reaches_the_fixed_point_of_the_sweeps():
     before = solved.poses.copy()
     solved.relax(50)
     assert np.max(np.abs(solved.poses[:, :2] - before[:, :2])) < 5e-3
+
+
+def test_zone_view_rotation_recognises_a_place_passed_facing_the_other_way():
+    # experience made facing theta' = 0 (view angle 0); back at the place facing theta' = 18
+    # (180 degrees), the panorama matches the same template rotated by pi
+    for rotate, expected in ((False, 2), (True, 0)):
+        em = ExperienceMap(ExperienceMapConfig(zone_view_rotation=rotate), (30, 30, 36))
+        em.update((5.0, 5.0, 0.0), 3, 0.0)
+        _drive(em, 1.0, 0.0, 0.1, 10)
+        em.update((9.0, 5.0, 0.0), 4, 1.0)
+        _drive(em, 0.0, math.pi, 0.1, 10)       # turn round
+        _drive(em, 1.0, 0.0, 0.1, 10)           # and drive back
+        assert em.update((5.0, 5.0, 18.0), 3, 3.0, view_angle=math.pi) == expected
+        if rotate:   # back over the existing link, the robot now facing the other way
+            assert em.n_experiences == 2 and em.n_links == 1
+            assert abs(abs(em.robot_pose()[2] - em.poses[0, 2]) - math.pi) < 1e-6
+            # an experience made at a rotated view stores that angle: seen again at the same
+            # rotation it is active, seen unrotated (facing the other way again) it is not
+            em.update((20.0, 5.0, 9.0), 5, 4.0, view_angle=-0.5)
+            ids, e = em.activation((20.0, 5.0, 9.0), 5, view_angle=-0.5)
+            assert e[0] == pytest.approx(2.0)
+            _, e = em.activation((20.0, 5.0, 9.0), 5, view_angle=-0.5 + math.pi)
+            assert e[0] == 0.0

@@ -87,3 +87,20 @@ def test_bad_sources_and_files(tmp_path, capsys):
     assert main(["slam", str(tmp_path), "--out", str(tmp_path / "o"), "--config", str(cfg)]) == 1
     err = capsys.readouterr().err
     assert "bad.json" in err and "pose_cells.dim_x" in err
+
+
+def test_revisits_count_each_return_to_a_repeated_waypoint_once():
+    from benchmarks.slam_job import distinct_places, place_revisits
+
+    # out along x to (10, 0) and back, twice; the route lists (5, 0) twice (out and back)
+    t = np.arange(0.0, 400.0, 0.5)
+    x = 10.0 * np.abs(((t / 100.0) % 2.0) - 1.0)
+    xy = np.column_stack([10.0 - x, np.zeros_like(x)])
+    places = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0], [5.0, 0.0], [5.3, 0.0]])
+    assert distinct_places(places, 1.0).tolist() == [0, 1, 2]
+    events = place_revisits(t, xy, places, 1.0, 60.0)
+    # (0,0) at t=0, 200, 390-400: two returns; (10,0) at 100, 300: one;
+    # (5,0) at 50, 150, 250, 350: returns 150 (100 s after 50), 250, 350
+    per_place = {k: sum(1 for e in events if e[0] == k) for k in (0, 1, 2)}
+    assert per_place == {0: 2, 1: 3, 2: 1}
+    assert all(t[b] - t[a] <= 20.0 for _, a, b in events)   # 2 m of path at 0.1 m/s
