@@ -47,6 +47,7 @@ OBJECT_RECOGNITION_PARAMS: dict[str, Any] = {
     # in front at the laser's height, 0.6 m for the cup at 3 m) kept from zooming, zoom on as
     # if the object were at least this far (0 = off)
     "occluded_range_m": 2.5,
+    "far_retry": True,  # where SIFT fails at the far level, zoom one ladder step further once
     "far_skip_m": 1.0,  # within this range the far zoom level is skipped (the low laser often
     # measures the desk front, closer than the object: skipping the far level undershot the zoom)
     "ptz_height_m": 1.0,  # camera height above the floor (the robot's head)
@@ -316,7 +317,7 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
         faces = [direction] if direction is not None else [yaw - math.pi / 2 + k * math.pi / 2 for k in (0, 2, 1, 3)]
         for distance in (distance0, 1.25 * distance0, 1.5 * distance0, 2.0 * distance0):
             for face in faces:
-                poses = _viewpoints(world, name, distance, 1, rng, around=face, spread_deg=25.0, nearest_first=True)
+                poses = _viewpoints(world, name, distance, 1, rng, around=face, spread_deg=25.0, nearest_first=bool(params.get("teach_nearest_normal", False)))
                 if poses:
                     found = (poses[0], face, zoom0 * distance / distance0)
                     break
@@ -458,7 +459,11 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
         log.views_rendered += 1
         if depth >= 2:  # the far level: RFCH confirmed these at the intermediate level; verify
             log.trace.append((depth, round(zoom, 2), None, {n: None for n in names}, {}))
-            verify_here(image, names)
+            missed = [n for n in names if n not in verify_here(image, names)]
+            ladder = [z for z in zoom_cfg.zoom_ladder if z > zoom * (1 + 1e-9)]
+            if depth == 2 and missed and ladder and params["far_retry"]:
+                # the laser measured the desk front, nearer than the object: one step closer
+                return [(0.0, pan, tilt_deg, ladder[0], missed, range_m, range_floor_m)]
             return []
         # RFCH windows sized for the object at this zoom and (laser) range; 1x scan: taught range
         scale = zoom * rfch_distance / float(np.clip(range_m, 1.0, 8.0))
@@ -537,7 +542,7 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
 
     # breadth first, level by level
     queue = [(1.0, 0.0, tilt, 1.0, sorted(names or models), rfch_distance)]
-    for depth in range(3):
+    for depth in range(4):
         upcoming = []
         for item in schedule(queue, cap if depth else 1):
             if log.views_rendered >= int(params["max_views_per_search"]):
