@@ -41,6 +41,8 @@ from ratslam.errors import ConfigError, StateFileError
 MATCHERS = ("sad", "fft", "scanline")
 STATE_VERSION = 1
 _CHUNK_ELEMENTS = 1 << 21  # bound on temporaries in exhaustive exact matching
+_EXACT_FIRST = 8           # templates with the lowest error bounds matched exactly first
+_BOUND_MIN_ELEMENTS = 300_000  # below this much exact work the bounds cost more than they save
 
 
 @dataclass(frozen=True)
@@ -322,7 +324,7 @@ class _ShiftSADEngine:
             candidates = np.sort(np.argpartition(dist2.min(axis=1), k - 1)[:k])
         else:
             candidates = np.arange(n)
-        errors = self._exact(regions, candidates, variants)  # (C, D)
+        errors = self._bounded_exact(regions, candidates, variants)  # (C, D)
         best_per_template = errors.min(axis=1)
         row = int(np.argmin(best_per_template))  # first minimum: lowest template id
         curve = errors[row]
@@ -337,6 +339,38 @@ class _ShiftSADEngine:
             error = max(0.0, error - slope * abs(offset))
             best_per_template[row] = error
         return _EngineResult(int(candidates[row]), shift, error, candidates, best_per_template)
+
+    def _bounded_exact(self, regions: np.ndarray, candidates: np.ndarray, variants: np.ndarray) -> np.ndarray:
+        """Exact errors (C, D) of the candidates that can matter; a lower bound for the rest.
+
+        The mean absolute difference of pool x pool block means never exceeds the pixels'
+        (|mean of a difference| <= mean of its |.|), so a template whose pooled error at every
+        shift is above both the best exact error found so far and the match threshold can
+        neither be the best match nor an active cell: its exact error is not computed and
+        its bound stands in. The best template, its curve and every matching cell's error are
+        the exact values, bit for bit; only far templates' errors are left approximate.
+        """
+        if self.pool == 1 or candidates.size <= _EXACT_FIRST or candidates.size * variants.size < _BOUND_MIN_ELEMENTS:
+            return self._exact(regions, candidates, variants)
+        pooled_variants = self._pool(variants)
+        rows = self.region_size // self.region_cols.size
+        block_pixels = self.pool * (self.pool if rows >= self.pool else 1)
+        diff = self.pooled.view()[candidates][:, None, :] - pooled_variants[None, :, :]
+        np.abs(diff, out=diff)
+        bound = diff.sum(axis=2).astype(np.float64) * (block_pixels / self.region_size)  # (C, D)
+        lowest = bound.min(axis=1)
+        first = np.argpartition(lowest, _EXACT_FIRST - 1)[:_EXACT_FIRST]
+        first_errors = self._exact(regions, candidates[first], variants)
+        threshold = self.config.sad_threshold if self.config.matcher == "sad" else self.config.scanline_threshold
+        cut = max(float(first_errors.min()), threshold)
+        cut += 1e-4 * cut + 1e-6                      # float32 rounding of the bound, with room
+        errors = bound
+        errors[first] = first_errors
+        rest = np.flatnonzero(lowest <= cut)
+        rest = rest[~np.isin(rest, first)]
+        if rest.size:
+            errors[rest] = self._exact(regions, candidates[rest], variants)
+        return errors
 
     def _exact(self, regions: np.ndarray, candidates: np.ndarray, variants: np.ndarray) -> np.ndarray:
         per = max(1, _CHUNK_ELEMENTS // (variants.size or 1))

@@ -192,6 +192,26 @@ def test_prefilter_never_changes_the_decision_on_a_revisited_route():
     assert fast.n_templates == exact.n_templates
 
 
+def test_error_bounds_skip_far_templates_without_changing_any_output(monkeypatch):
+    """Pooled-error lower bounds skip the exact SAD of far templates: every ViewMatch field
+    equals the one of exact matching of all candidates, bit for bit."""
+    import ratslam.local_view as lvmod
+
+    rng = np.random.default_rng(8)
+    world = textured(rng, (54, 6000), blur=2.0)
+    first = np.arange(0, 5900, 20)
+    again = np.clip(first + rng.integers(-4, 5, first.size), 0, 5928)
+    laps = route_views(rng, world, first, 72, 0.03) + route_views(rng, world, again[::3], 72, 0.05)
+    cfg = LocalViewConfig(prefilter_candidates=256, sad_threshold=0.1)
+    outputs = []
+    for exact_first in (10 ** 9, 8):      # 10**9: the bounds are never used
+        monkeypatch.setattr(lvmod, "_EXACT_FIRST", exact_first)
+        cells = LocalViewCells(cfg)
+        outputs.append([cells.on_image(view) for view in laps])
+    assert outputs[0] == outputs[1]
+    assert sum(not m.is_new for m in outputs[1][first.size:]) > 0.9 * (len(laps) - first.size)
+
+
 # ---------------------------------------------------------------- FFT panoramic matcher
 
 @pytest.fixture(scope="module")
