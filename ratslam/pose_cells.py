@@ -152,6 +152,16 @@ class PoseCellNetwork:
             self._spectra[key] = out
         return out
 
+    def _freqs(self, kind: str, n: int) -> np.ndarray:
+        """Cached DFT sample frequencies (``rfftfreq`` for "real", ``fftfreq`` for "full")."""
+        key = (kind, n)
+        f = self._spectra.get(key)
+        if f is None:
+            f = sp_fft.rfftfreq(n) if kind == "real" else sp_fft.fftfreq(n)
+            f.setflags(write=False)
+            self._spectra[key] = f
+        return f
+
     def _update(self, attract: bool, v: float, omega: float, dt: float) -> None:
         """Fused step on the active block: eq. 1 and path integration.
 
@@ -188,7 +198,7 @@ class PoseCellNetwork:
             a = sp_fft.fft(a, axis=2)
             theta = np.ones(nt, dtype=np.complex64)
             if r != 0.0:
-                theta = np.exp(-2j * np.pi * sp_fft.fftfreq(nt) * r).astype(np.complex64)
+                theta = np.exp(-2j * np.pi * self._freqs("full", nt) * r).astype(np.complex64)
             if attract:
                 exy, exy_ixy, et, et_it = self._transfer(nx, ny, nt, kx_n)
                 # rotate, then P*E - (P*E)*I, as one transfer function
@@ -199,8 +209,8 @@ class PoseCellNetwork:
         a = a.reshape(kx_n * ny, nt)
         if d != 0.0:
             heading = ts * c.th_size_rad
-            px = np.exp(-2j * np.pi * np.outer(sp_fft.rfftfreq(nx), d * np.cos(heading))).astype(np.complex64)
-            py = np.exp(-2j * np.pi * np.outer(sp_fft.fftfreq(ny), d * np.sin(heading))).astype(np.complex64)
+            px = np.exp(-2j * np.pi * np.outer(self._freqs("real", nx), d * np.cos(heading))).astype(np.complex64)
+            py = np.exp(-2j * np.pi * np.outer(self._freqs("full", ny), d * np.sin(heading))).astype(np.complex64)
             a = a * (px[:, None, :] * py[None, :, :]).reshape(kx_n * ny, nt)
         block = sp_fft.irfft2(a.reshape(kx_n, ny, nt), s=(ny, nx), axes=(1, 0)).astype(np.float64)
         if attract:
