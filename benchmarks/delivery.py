@@ -41,7 +41,7 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
     "success_radius_m": 1.0,
     "tour_both_ways": True,        # the tour drives every leg both ways (a forward camera sees each stretch both ways)
-    "navigator": {},               # NavigatorConfig overrides (driver: DriverConfig overrides)
+    "navigator": {},               # NavigatorConfig overrides (driver, local_map: their configs' overrides)
     "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
 
@@ -105,6 +105,8 @@ def navigator_config(overrides: dict[str, Any]):
     o = dict(overrides or {})
     if "driver" in o:
         o["driver"] = replace(base.driver, **dict(o["driver"]))
+    if "local_map" in o:
+        o["local_map"] = replace(base.local_map, **dict(o["local_map"]))
     return replace(base, **o)
 
 

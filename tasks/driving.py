@@ -306,7 +306,7 @@ class LocalMapConfig:
     miss: float = 0.5                # evidence a beam passing through removes
     occupied: float = 0.6            # evidence above which a cell is an obstacle
     max_evidence: float = 2.0        # a cell's evidence saturates here (so it fades within seconds)
-    forget_per_s: float = 0.95       # evidence decays by this factor per second (people move, doors open)
+    forget_per_s: float = 0.99       # evidence decays by this factor per second (people move, doors open)
     laser_forward_m: float = 0.16    # laser ahead of the wheel axle
     max_range: float = 8.0
     target_m: float = 4.0            # the map route this far ahead is the local goal
@@ -411,7 +411,7 @@ class LocalPlanner:
         rx, ry = int(rx[0]), int(ry[0])
         yy, xx = np.mgrid[0:n, 0:n]
         near_robot = (xx - rx) ** 2 + (yy - ry) ** 2 <= (c.robot_radius / c.resolution) ** 2
-        passable = (dist >= c.robot_radius) | (near_robot & (occ == 0))
+        passable = (dist >= c.robot_radius) | near_robot  # the robot stands there, so it can leave
         cost = 1.0 + c.clearance_cost * np.clip((c.comfort_m - dist) / c.comfort_m, 0.0, 1.0)
         idx = np.arange(n * n).reshape(n, n)
         rows, cols, w = [], [], []
@@ -441,6 +441,13 @@ class LocalPlanner:
         self._goal = target
         return True
 
+    def _forget_near(self, x: float, y: float, radius: float) -> None:
+        c = self.cfg
+        yy, xx = np.mgrid[0:self.n, 0:self.n]
+        cx = self.origin[0] + (xx + 0.5) * c.resolution
+        cy = self.origin[1] + (yy + 0.5) * c.resolution
+        self.ev[np.hypot(cx - x, cy - y) < radius] = 0.0
+
     def command(self, pose, laser: np.ndarray, target: np.ndarray, t: float, collision: bool = False) -> tuple[float, float]:
         """(v, omega) along the local path to ``target`` (odometry frame), replanning periodically."""
         c = self.cfg
@@ -450,8 +457,8 @@ class LocalPlanner:
             if not self.plan(pose, target):
                 self.path = np.zeros((0, 2))
         if len(self.path) < 2:
-            # boxed in (or a ghost of a passer-by around it): forget half the evidence, look around
-            self.ev *= 0.5
+            # boxed in (or a ghost of a passer-by around it): forget the evidence near it, look around
+            self._forget_near(x, y, 0.8)
             self._next_plan = t
             return 0.0, 0.6
         d = np.hypot(self.path[:, 0] - x, self.path[:, 1] - y)

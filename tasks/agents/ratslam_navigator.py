@@ -29,6 +29,7 @@ class NavigatorConfig:
 
     preset: str = "indoor"            # ratslam preset: 24x18 SAD on the forward camera (relocalises best on revisits)
     camera: str = "forward"           # observation key of the camera fed to RatSLAM
+    inject_energy: float = 0.2        # pose-cell view injection (preset's 0.05 never relocalised on revisits: 0/10)
     replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
     arrive_m: float = 0.25            # stop when the map pose is this near the taught place
     stall_s: float = 10.0             # no progress for this long: the link ahead failed
@@ -36,6 +37,8 @@ class NavigatorConfig:
     failure_reach_m: float = 2.5      # links starting this near ahead take the blame for a stall
     timeout_s: float = 290.0          # give up on a delivery after this long
     recover_s: float = 3.0            # after a stall: back off and turn for this long
+    unaccepted_s: float = 3.0         # stopped at the map's goal this long without the env accepting: look around
+    look_around_omega: float = 0.6    # rad/s of that turn on the spot (one full turn: new views relocalise)
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
@@ -67,7 +70,10 @@ class RatSLAMNavigator:
         self.config = config or NavigatorConfig()
         self.place_names = tuple(place_names)
         self.frame_dt = float(frame_dt)
-        self.slam = RatSLAM(load_config(self.config.preset, overrides=overrides))
+        merged: dict[str, Any] = {"pose_cells": {"inject_energy": self.config.inject_energy}}
+        for section, values in (overrides or {}).items():
+            merged[section] = {**merged.get(section, {}), **dict(values)}
+        self.slam = RatSLAM(load_config(self.config.preset, overrides=merged))
         self.driver = PathDriver(laser_angles, self.config.driver)  # holds the route in the map frame
         self.local = LocalPlanner(laser_angles, self.config.local_map) if self.config.local_planner == "grid" else None
         self.odom = np.zeros(3)  # dead-reckoned pose (the local planner's frame)
@@ -156,6 +162,7 @@ class RatSLAMNavigator:
         self.link_failures = 0
         self.reason = ""
         self._stopped_at_goal = 0.0
+        self._look_around = 0.0
         self._history.clear()
 
     def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -170,8 +177,18 @@ class RatSLAMNavigator:
             return np.zeros(2, np.float32)
         x, y, th = self.pose
         target = self.place_position(self.goal)
+        if self._look_around > 0:
+            self._look_around -= self.frame_dt
+            if self._look_around <= 0:
+                self._next_plan = self.time
+            return np.array([0.0, self.config.look_around_omega], np.float32)
         if math.hypot(target[0] - x, target[1] - y) < self.config.arrive_m:
             self._stopped_at_goal += self.frame_dt
+            if self._stopped_at_goal >= self.config.unaccepted_s:
+                # the delivery was not accepted, so the map pose is off: a full turn on the spot
+                # shows the camera new views to relocalise from, then plan again
+                self._stopped_at_goal = 0.0
+                self._look_around = 2 * math.pi / self.config.look_around_omega
             return np.zeros(2, np.float32)
         if self.time >= self._next_plan:
             self._plan(target)
