@@ -2,9 +2,17 @@
 
 Two image regions give two column-mean profiles per frame. Rotation is the shift that
 best aligns the rotation-region profile with the previous frame's
-(``omega = shift * radians_per_column / dt``); translation is the residual mean absolute
-difference of the translation-region profile once its best shift is removed, scaled and
-clipped (``v = min(residual * vtrans_scaling / dt, vtrans_max)``), as OpenRatSLAM does.
+(``omega = shift * radians_per_column / dt``). Translation, with ``translation="residual"``,
+is the residual mean absolute difference of the translation-region profile once its best
+shift is removed, scaled and clipped (``v = min(residual * vtrans_scaling / dt, vtrans_max)``),
+as OpenRatSLAM does. That residual measures how much the view changed, not how far the
+robot moved (on the simulator's images it was anti-correlated with speed), so
+``translation="floor_flow"`` measures the vertical flow of the floor instead: for a level
+pinhole camera at height h with focal length f (pixels), a floor point u rows below the
+horizon moves to ``u + u^2 * D / (f h)`` when the robot advances D. The row-mean profile of
+the region below the horizon is warped by ``u -> u - k u^2`` for a range of k, the best k
+(sub-step by a parabola) gives ``v = k * floor_scale / dt`` with ``floor_scale = f h``.
+Row means cover the whole width, so a turn (a horizontal shift) barely changes them.
 
 Unlike OpenRatSLAM, every shift is scored on the same number of columns (its
 variable-overlap mean favours large shifts), shifts are refined to sub-pixel, and the real
@@ -53,6 +61,19 @@ class VisualOdometryConfig:
     #: angles before matching; off by default: OpenRatSLAM's linear shift * fov / width
     #: measured as well on the simulator's 58-degree camera
     pinhole: bool = False
+    #: how translation is measured: "residual" (OpenRatSLAM) or "floor_flow" (see the module doc)
+    translation: str = "residual"
+    #: floor_flow: the horizon's row as a fraction of the image height (0.5: a level camera)
+    horizon: float = 0.5
+    #: floor_flow: top of the floor region (fraction of the image height, below the horizon)
+    floor_top: float = 0.55
+    #: floor_flow: metres advanced per frame per unit of the warp k (focal length in pixels
+    #: times camera height in metres; calibrated, see the camera_only preset)
+    floor_scale: float = 26.0
+    #: floor_flow: the warps tried, k in [floor_k_min, floor_k_max] (1/pixel) in floor_k_steps
+    floor_k_min: float = -0.004
+    floor_k_max: float = 0.008
+    floor_k_steps: int = 41
 
     def __post_init__(self) -> None:
         fov = self.fov_deg
@@ -79,6 +100,24 @@ class VisualOdometryConfig:
         for name in ("subpixel", "pinhole"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError("must be true or false", field=name, value=getattr(self, name))
+        if self.translation not in ("residual", "floor_flow"):
+            raise ConfigError("must be 'residual' or 'floor_flow'", field="translation", value=self.translation)
+        for name, low, high in (("horizon", 0.0, 1.0), ("floor_top", 0.0, 1.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value < high:
+                raise ConfigError(f"must be in [{low}, {high})", field=name, value=value)
+            object.__setattr__(self, name, float(value))
+        if self.floor_top <= self.horizon:
+            raise ConfigError(f"must be below the horizon ({self.horizon})", field="floor_top", value=self.floor_top)
+        for name in ("floor_scale", "floor_k_min", "floor_k_max"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError("must be a finite number", field=name, value=value)
+            object.__setattr__(self, name, float(value))
+        if not self.floor_k_min < self.floor_k_max:
+            raise ConfigError(f"must exceed floor_k_min={self.floor_k_min}", field="floor_k_max", value=self.floor_k_max)
+        if isinstance(self.floor_k_steps, bool) or not isinstance(self.floor_k_steps, int) or self.floor_k_steps < 3:
+            raise ConfigError("must be an integer >= 3", field="floor_k_steps", value=self.floor_k_steps)
         if self.pinhole and self.fov_deg >= 180.0:
             raise ConfigError("a pinhole camera needs fov_deg < 180", field="fov_deg", value=self.fov_deg)
 
@@ -100,9 +139,11 @@ class VisualOdometry:
         self.config = config
         self._prev_rotation: np.ndarray | None = None
         self._prev_translation: np.ndarray | None = None
+        self._prev_floor: np.ndarray | None = None
         self._prev_shape: tuple[int, int] = (0, 0)
         self.last_shift = 0.0  # rotation-profile shift of the latest frame, in profile columns
         self.last_residual = 0.0  # translation residual of the latest frame
+        self.last_floor_k = 0.0  # floor_flow: the latest frame's warp k
 
     def profiles(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rotation, translation) column-mean profiles of one image (intensities in [0, 1])."""
@@ -140,10 +181,12 @@ class VisualOdometry:
         if prev_rotation is not None and shape != self._prev_shape:
             raise InputError(f"changed size between frames (was {self._prev_shape})",
                              field="image.shape", value=tuple(image.shape))
-        self._prev_rotation, self._prev_translation = rotation, translation
+        floor = self.floor_profile(image) if self.config.translation == "floor_flow" else None
+        prev_floor = self._prev_floor
+        self._prev_rotation, self._prev_translation, self._prev_floor = rotation, translation, floor
         self._prev_shape = shape
         if prev_rotation is None:
-            self.last_shift, self.last_residual = 0.0, 0.0
+            self.last_shift, self.last_residual, self.last_floor_k = 0.0, 0.0, 0.0
             return 0.0, 0.0
         shift, _ = best_shift(prev_rotation, rotation, self.config.max_shift, self.config.subpixel)
         _, residual = best_shift(prev_translation, translation, self.config.max_shift, self.config.subpixel)
@@ -152,8 +195,45 @@ class VisualOdometry:
         left, right = self.config.view_angles(self.config.rotation_region)
         radians_per_column = (right - left) / rotation.size
         omega = shift * radians_per_column / dt
-        v = min(residual * self.config.vtrans_scaling / dt, self.config.vtrans_max)
+        if floor is not None and prev_floor is not None:
+            self.last_floor_k = self._floor_warp(prev_floor, floor, image.shape[0])
+            v = self.last_floor_k * self.config.floor_scale / dt
+            v = float(np.clip(v, -self.config.vtrans_max, self.config.vtrans_max))
+        else:
+            v = min(residual * self.config.vtrans_scaling / dt, self.config.vtrans_max)
         return float(v), float(omega)
+
+    def _floor_rows(self, height: int) -> tuple[int, np.ndarray]:
+        """First row of the floor region and each region row's distance below the horizon (px)."""
+        y0 = min(int(round(self.config.floor_top * height)), height - 2)
+        return y0, np.arange(y0, height) + 0.5 - self.config.horizon * height
+
+    def floor_profile(self, image: np.ndarray) -> np.ndarray:
+        """Row means of the floor region (float64, one per image row below ``floor_top``)."""
+        gray = image_ops.to_gray(image)
+        y0, _ = self._floor_rows(gray.shape[0])
+        return gray[y0:].mean(axis=1, dtype=np.float64)
+
+    def _floor_warp(self, previous: np.ndarray, current: np.ndarray, height: int) -> float:
+        """The k (1/px) whose warp u -> u - k u^2 of ``previous`` best matches ``current``."""
+        c = self.config
+        _, u = self._floor_rows(height)
+        ks = np.linspace(c.floor_k_min, c.floor_k_max, c.floor_k_steps)
+        source = np.clip(u[None, :] - ks[:, None] * (u * u)[None, :] - u[0], 0.0, u.size - 1.0)
+        i0 = np.minimum(source.astype(np.int64), u.size - 2)
+        frac = source - i0
+        predicted = previous[i0] * (1.0 - frac) + previous[i0 + 1] * frac          # (K, rows)
+        predicted /= np.maximum(predicted.mean(axis=1, keepdims=True), 1e-12)
+        target = current / max(float(current.mean()), 1e-12)
+        errors = np.abs(predicted - target[None, :]).mean(axis=1)
+        j = int(np.argmin(errors))
+        k = float(ks[j])
+        if 0 < j < ks.size - 1:
+            left, centre, right = errors[j - 1], errors[j], errors[j + 1]
+            denom = left - 2.0 * centre + right
+            if denom > 1e-12:
+                k += float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5)) * (ks[1] - ks[0])
+        return k
 
     def state_dict(self) -> dict:
         """The previous frame's profiles: numpy arrays and scalars only."""
@@ -165,6 +245,8 @@ class VisualOdometry:
             "prev_rotation": self._prev_rotation.copy() if has else empty,
             "prev_translation": self._prev_translation.copy() if has else empty,
             "prev_shape": np.array(self._prev_shape, dtype=np.int64),
+            "prev_floor": self._prev_floor.copy() if has and self._prev_floor is not None
+            else np.zeros(0),
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -177,7 +259,7 @@ class VisualOdometry:
             raise StateFileError(f"unsupported version (this code reads {STATE_VERSION})",
                                  field="visual_odometry.version", value=version)
         if not bool(np.asarray(d["has_previous"])):
-            self._prev_rotation = self._prev_translation = None
+            self._prev_rotation = self._prev_translation = self._prev_floor = None
             self._prev_shape = (0, 0)
             return
         arrays = []
@@ -193,6 +275,11 @@ class VisualOdometry:
                                  field="visual_odometry.prev_shape", value=shape.tolist())
         self._prev_rotation, self._prev_translation = arrays
         self._prev_shape = (int(shape[0]), int(shape[1]))
+        floor = np.asarray(d.get("prev_floor", np.zeros(0)), dtype=np.float64).reshape(-1)
+        if self.config.translation == "floor_flow" and (floor.size < 2 or not np.isfinite(floor).all()):
+            raise StateFileError("floor_flow needs the previous floor profile",
+                                 field="visual_odometry.prev_floor", value=tuple(floor.shape))
+        self._prev_floor = floor.copy() if floor.size else None
 
 
 def best_shift(previous: np.ndarray, current: np.ndarray, max_shift: int,

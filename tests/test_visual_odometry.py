@@ -203,3 +203,32 @@ def test_rotation_of_the_rendered_robot_turning_in_place():
         assert vo.on_image(sim.set_pose(x, y, th).images["forward"], 0.1) == (0.0, 0.0)
     finally:
         sim.close()
+
+
+def _floor_image(position_m: float, f_px: float = 58.0, height_m: float = 0.45, rows: int = 48,
+                 cols: int = 64, supersample: int = 16) -> np.ndarray:
+    """A level pinhole camera over a floor striped across the direction of travel, the robot at
+    ``position_m``: row u (px below the horizon) sees the floor point X = position + f h / u."""
+    y = (np.arange(rows * supersample) + 0.5) / supersample          # sub-row centres
+    u = y - rows / 2.0
+    z = np.where(u > 0, f_px * height_m / np.maximum(u, 1e-9), np.inf) + position_m
+    inv = np.where(np.isfinite(z), 1.0 / z, 0.0)
+    stripes = 0.5 + 0.3 * np.sin(2.0 * np.pi * inv / 0.35)           # texture in 1/Z: smooth rows
+    value = np.where(u > 0, stripes, 0.6).reshape(rows, supersample).mean(axis=1)
+    return np.repeat(value[:, None], cols, axis=1).astype(np.float32)
+
+
+def test_floor_flow_measures_the_distance_advanced():
+    cfg = VisualOdometryConfig(translation="floor_flow", floor_scale=58.0 * 0.45, vtrans_max=5.0)
+    for advance in (0.0, 0.02, 0.04, 0.06):
+        vo = VisualOdometry(cfg)
+        vo.on_image(_floor_image(1.0), 0.1)
+        v, omega = vo.on_image(_floor_image(1.0 + advance), 0.1)
+        assert v * 0.1 == pytest.approx(advance, abs=0.1 * advance + 0.002)
+        assert omega == pytest.approx(0.0, abs=1e-9)
+    # state round trip keeps the floor profile
+    vo = VisualOdometry(cfg)
+    vo.on_image(_floor_image(1.0), 0.1)
+    other = VisualOdometry(cfg)
+    other.load_state_dict(vo.state_dict())
+    assert other.on_image(_floor_image(1.04), 0.1) == vo.on_image(_floor_image(1.04), 0.1)
