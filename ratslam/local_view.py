@@ -366,8 +366,9 @@ class _ShiftSADEngine:
         cut += 1e-4 * cut + 1e-6                      # float32 rounding of the bound, with room
         errors = bound
         errors[first] = first_errors
-        rest = np.flatnonzero(lowest <= cut)
-        rest = rest[~np.isin(rest, first)]
+        open_rows = lowest <= cut
+        open_rows[first] = False
+        rest = np.flatnonzero(open_rows)
         if rest.size:
             errors[rest] = self._exact(regions, candidates[rest], variants)
         return errors
