@@ -75,6 +75,10 @@ class PoseCellNetwork:
         self._assoc_strength = np.zeros((0, a))
         self._decay = np.zeros(0)
         self.best = (0.0, 0.0, 0.0)
+        self._last_block = None
+        r = c.decode_radius
+        rt = min(r, (c.dim_th - 1) // 2)
+        self._decode_offsets = (np.arange(-r, r + 1), np.arange(-rt, rt + 1))
         x0, y0, t0 = start if start is not None else (c.dim_x // 2, c.dim_y // 2, 0)
         self.reset(x0, y0, t0)
 
@@ -225,6 +229,7 @@ class PoseCellNetwork:
         block *= (1.0 if attract else total_in) / total
         self.activity[ix] = block
         self._refresh_support(block, xs, ys, ts)
+        self._last_block = (block, xs, ys, ts)
 
     def attractor_step(self) -> None:
         """Eq. 1 alone: excite, inhibit, global inhibition, clamp at 0, normalise to sum 1."""
@@ -236,25 +241,30 @@ class PoseCellNetwork:
 
     def step(self, v: float, omega: float, dt: float) -> tuple[float, float, float]:
         """One network update for an odometry reading; returns the decoded best pose (cells)."""
+        self._last_block = None
         self._update(True, v, omega, dt)
-        self.best = self.decode()
+        self.best = self.decode(self._last_block)
+        self._last_block = None
         return self.best
 
     # ------------------------------------------------------------------ decoding
-    def decode(self) -> tuple[float, float, float]:
+    def decode(self, updated: tuple | None = None) -> tuple[float, float, float]:
         """Best pose: the most active cell, refined by circular means of the x', y', theta'
-        marginals of its (2r+1)^3 neighbourhood (correct across the wrap)."""
-        xs, ys, ts = self.active_region()
-        if xs.size == 0:
-            return self.best
-        block = self.activity[np.ix_(xs, ys, ts)]
+        marginals of its (2r+1)^3 neighbourhood (correct across the wrap).
+
+        ``updated``: the block (and its index sets) the last update wrote, which contains the
+        active region and is zero outside it, so its first maximum is the same cell."""
+        if updated is not None:
+            block, xs, ys, ts = updated
+        else:
+            xs, ys, ts = self.active_region()
+            if xs.size == 0:
+                return self.best
+            block = self.activity[np.ix_(xs, ys, ts)]
         i, j, k = np.unravel_index(int(np.argmax(block)), block.shape)
         cx, cy, ct = int(xs[i]), int(ys[j]), int(ts[k])
-        r = self.config.decode_radius
         nx, ny, nt = self.shape
-        offs = np.arange(-r, r + 1)
-        rt = min(r, (nt - 1) // 2)
-        offt = np.arange(-rt, rt + 1)
+        offs, offt = self._decode_offsets
         gx, gy, gt = (cx + offs) % nx, (cy + offs) % ny, (ct + offt) % nt
         nb = self.activity[np.ix_(gx, gy, gt)]
         x = circular_mean(nb.sum(axis=(1, 2)), cx + offs, nx)
