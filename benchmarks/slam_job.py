@@ -190,6 +190,9 @@ def place_revisits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius: fl
     """(place, first frame, last frame) of every return to a place after >= ``gap`` s away.
 
     Places are the distinct waypoints (:func:`distinct_places`); ``place`` indexes ``places``.
+    A visit is a run of consecutive frames within ``radius``; a revisit is a visit that starts
+    at least ``gap`` s after the previous visit ended, and its frames are that run only (not
+    the excursions of later, shorter returns, where another place may be recognised).
     """
     out = []
     places = np.asarray(places, dtype=float).reshape(-1, 2)
@@ -198,10 +201,11 @@ def place_revisits(t: np.ndarray, xy: np.ndarray, places: np.ndarray, radius: fl
         idx = np.flatnonzero(np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1]) <= radius)
         if idx.size == 0:
             continue
-        breaks = np.flatnonzero(np.diff(t[idx]) > gap)
+        breaks = np.flatnonzero(np.diff(idx) > 1)
         starts = np.r_[idx[0], idx[breaks + 1]]
         ends = np.r_[idx[breaks], idx[-1]]
-        out += [(k, int(a), int(b)) for a, b in zip(starts[1:], ends[1:])]
+        away = t[starts[1:]] - t[ends[:-1]]
+        out += [(k, int(a), int(b)) for a, b, w in zip(starts[1:], ends[1:], away) if w >= gap]
     return sorted(out, key=lambda e: (e[1], e[0]))
 
 
