@@ -341,6 +341,7 @@ class LocalPlanner:
         self.path = np.zeros((0, 2))
         self._next_plan = -math.inf
         self._goal = None
+        self.stuck = False
         k = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
         self._nbr = k
         self._nbr_len = np.hypot(k[:, 0], k[:, 1]) * c.resolution
@@ -456,7 +457,10 @@ class LocalPlanner:
             self._next_plan = t + c.plan_every_s
             if not self.plan(pose, target):
                 self.path = np.zeros((0, 2))
-        if len(self.path) < 2:
+        self.stuck = len(self.path) < 2
+        if self.stuck:
+            # no cell nearer the local goal is reachable (the goal is inside an obstacle, or it is
+            # boxed in, or a ghost of a passer-by is around it): forget the evidence near it, look around
             # boxed in (or a ghost of a passer-by around it): forget the evidence near it, look around
             self._forget_near(x, y, 0.8)
             self._next_plan = t

@@ -32,6 +32,7 @@ class NavigatorConfig:
     inject_energy: float = 0.2        # pose-cell view injection (preset's 0.05 never relocalised on revisits: 0/10)
     replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
     arrive_m: float = 0.25            # stop when the map pose is this near the taught place
+    arrive_stuck_m: float = 1.0       # ... or this near when the local planner can get no nearer
     stall_s: float = 10.0             # no progress for this long: the link ahead failed
     stall_progress_m: float = 0.3     # progress that counts (path length to the goal)
     failure_reach_m: float = 2.5      # links starting this near ahead take the blame for a stall
@@ -163,6 +164,7 @@ class RatSLAMNavigator:
         self.reason = ""
         self._stopped_at_goal = 0.0
         self._look_around = 0.0
+        self._holding = False
         self._history.clear()
 
     def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -181,8 +183,14 @@ class RatSLAMNavigator:
             self._look_around -= self.frame_dt
             if self._look_around <= 0:
                 self._next_plan = self.time
+                self._holding = False
+                if self.local is not None:
+                    self.local.stuck = False
             return np.array([0.0, self.config.look_around_omega], np.float32)
-        if math.hypot(target[0] - x, target[1] - y) < self.config.arrive_m:
+        to_goal = math.hypot(target[0] - x, target[1] - y)
+        if self.local is not None and self.local.stuck and to_goal < self.config.arrive_stuck_m:
+            self._holding = True  # as near as it can get: wait there for the env to accept
+        if to_goal < self.config.arrive_m or (self._holding and to_goal < self.config.arrive_stuck_m):
             self._stopped_at_goal += self.frame_dt
             if self._stopped_at_goal >= self.config.unaccepted_s:
                 # the delivery was not accepted, so the map pose is off: a full turn on the spot
