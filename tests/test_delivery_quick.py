@@ -38,9 +38,11 @@ def test_redundant_doors_keep_every_place_reachable():
 
 
 @pytest.mark.skipif(not os.environ.get("RATSIM_DELIVERY_QUICK"),
-                    reason="about 4-5 minutes on 2 cores and currently failing; set RATSIM_DELIVERY_QUICK=1 to run it")
-@pytest.mark.xfail(reason="the RatSLAM navigator is below target (see the Delivery report): its forward-camera map "
-                          "closes few loops, so routes follow the tour chain and deliveries time out", strict=False)
+                    reason="about 2.5-4 minutes on 2 cores and below target (measured 8/10 at seed 0, needs 9/10); "
+                           "set RATSIM_DELIVERY_QUICK=1 to run it")
+@pytest.mark.xfail(reason="the RatSLAM navigator is below target: 8/10 on the quick run (one delivery stopped 2.7 m "
+                          "from its place the map believed it had reached, one stuck against a wall the map route "
+                          "cut through)", strict=False)
 def test_office_delivery_quick(tmp_path):
     m = run_office_delivery_episode(0, True, tmp_path)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
@@ -49,3 +51,61 @@ def test_office_delivery_quick(tmp_path):
     assert m["success_rate"] >= 0.9, failures
     assert m["dockings"] >= 1
     assert (tmp_path / "delivery_routes.png").is_file() and (tmp_path / "delivery_success_time.png").is_file()
+
+
+def _wall_scan(angles, x_wall, gap):
+    """Ranges of a 180-degree laser at the origin facing +x to a wall at x = x_wall with a gap."""
+    import numpy as np
+
+    r = np.full(len(angles), 8.0)
+    c = np.cos(angles)
+    hit = c > 1e-3
+    d = np.where(hit, x_wall / np.where(hit, c, 1.0), np.inf)
+    y = d * np.sin(angles)
+    blocked = hit & ~((y > gap[0]) & (y < gap[1])) & (d < 8.0)
+    r[blocked] = d[blocked]
+    return r
+
+
+def test_local_planner_finds_a_doorway_the_route_misses():
+    """The route's target is straight ahead through a wall; the only way is a 1 m gap 0.8-1.8 m
+    to the left: the local path must pass through the gap, clear of the wall by the robot radius."""
+    import numpy as np
+
+    from tasks.driving import LocalMapConfig, LocalPlanner
+
+    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    cfg = LocalMapConfig(laser_forward_m=0.0)
+    lp = LocalPlanner(angles, cfg)
+    scan = _wall_scan(angles, 2.0, (0.8, 1.8))
+    for _ in range(3):
+        lp.integrate((0.0, 0.0, 0.0), scan, 0.2)
+    assert lp.plan((0.0, 0.0, 0.0), np.array([4.0, 0.0]))
+    p = lp.path
+    assert p[-1, 0] > 2.5  # it got past the wall
+    crossing = p[np.argmin(np.abs(p[:, 0] - 2.0)), 1]
+    assert 0.8 + cfg.robot_radius - 0.1 <= crossing <= 1.8 - cfg.robot_radius + 0.1
+    # a closed wall: the path ends short of it, nearest the target
+    lp2 = LocalPlanner(angles, cfg)
+    for _ in range(3):
+        lp2.integrate((0.0, 0.0, 0.0), _wall_scan(angles, 2.0, (9.0, 9.0)), 0.2)
+    # the wall is only known where the laser saw it: unknown space beyond its ends stays passable
+    assert lp2.plan((0.0, 0.0, 0.0), np.array([4.0, 0.0]))
+    assert not np.any((np.abs(lp2.path[:, 0] - 2.0) < 0.15) & (np.abs(lp2.path[:, 1]) < 7.5))
+
+
+def test_local_planner_forgets_a_passer_by():
+    """An obstacle seen once fades when the laser later sees through its cells."""
+    import numpy as np
+
+    from tasks.driving import LocalPlanner
+
+    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    lp = LocalPlanner(angles)
+    person = np.full(181, 8.0)
+    person[85:96] = 1.0
+    lp.integrate((0.0, 0.0, 0.0), person, 0.2)
+    assert (lp.ev > lp.cfg.occupied).sum() > 0
+    for _ in range(4):
+        lp.integrate((0.0, 0.0, 0.0), np.full(181, 8.0), 0.2)
+    assert (lp.ev > lp.cfg.occupied).sum() == 0
