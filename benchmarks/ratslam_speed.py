@@ -200,12 +200,23 @@ def _running_median(a: np.ndarray, w: int = 101) -> np.ndarray:
     return percentile_filter(a, 20, size=w, mode="nearest") if a.size else a
 
 
+def cpu_ms_per_frame(dims: tuple[int, int, int], frames: list, repeats: int) -> float:
+    """Fastest of ``repeats`` whole runs in process CPU time per frame: robust to other load."""
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.process_time()
+        run_stack(dims, iter(frames))
+        best = min(best, (time.process_time() - t0) / max(1, len(frames)))
+    return best * 1e3
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--log", default=None, help="a ratsim log directory (default: a synthetic route)")
     p.add_argument("--frames", type=int, default=3000, help="frames to run (default 3000)")
     p.add_argument("--templates", type=int, default=10000, help="stored templates for the matching figure")
     p.add_argument("--out", default="ratslam_speed_out", help="folder for the plot")
+    p.add_argument("--cpu-repeats", type=int, default=3, help="runs for the CPU-time figure (0: skip)")
     args = p.parse_args(argv)
 
     def frames():
@@ -220,6 +231,10 @@ def main(argv: list[str] | None = None) -> int:
     r30 = report_stack("pose cells 30x30x36 (indoor preset otherwise)", small)
     print(f"  peers: {PEERS['frame_30x30x36']}; target <= 1 ms -> median {'OK' if r30['median'] <= 1.0 else 'ABOVE'}, "
           f"p10 {'OK' if r30['p10'] <= 1.0 else 'ABOVE'}")
+    if args.cpu_repeats > 0:
+        cpu = cpu_ms_per_frame((30, 30, 36), list(frames()), args.cpu_repeats)
+        print(f"  CPU time (whole stack incl. Python overhead), fastest of {args.cpu_repeats} runs: "
+              f"{cpu:.3f} ms per frame")
     big = run_stack((200, 100, 36), frames())
     report_stack("pose cells 200x100x36 (RatChat size)", big)
 
