@@ -2,10 +2,16 @@
 
 Every target object stands where the built-in office places it (on a desk or bench). The
 robot is put at 1-6 m from it with a clear line of sight, and the pan-tilt-zoom camera
-(640x480 renders; RFCH runs on a 320x240 copy) looks its way. Per view the pipeline is the
+(640x480 renders; RFCH runs on a 320x240 copy) looks its way. The object is turned in place
+so that the camera sees it within ``view_spread_deg`` of the view SIFT was taught from (the
+desks leave few free places near a face's normal: at 3 m office_small offered the cup only
+50-70 deg and the soda can 50-110 deg off any face that could be taught, where one close-up
+of a curved label gets 0-4 matches). Per view the pipeline is the
 paper's: RFCH vote matrices of all taught objects at 1x -> hypotheses -> zoom views planned
 by the greedy cover from the laser range (intermediate level, RFCH again, far level) ->
-SIFT verification of the objects whose hypotheses a view covers. (At the far level RFCH is
+SIFT verification of the objects whose hypotheses a view covers; where SIFT fails in a 1x
+view that a near laser reading kept from zooming, or at the far level, the search zooms on
+once (the low laser often measures a chair or the desk front, nearer than the object). (At the far level RFCH is
 not repeated: taught from the small view, its votes on 4-16x close-ups fell below T.) The same views are
 rendered with the object hidden to count false recognitions. Objects are taught from
 rendered empty / with-object pairs (a close-up at 1 m zoomed until the object fills 70 %
@@ -91,8 +97,9 @@ class ViewLog:
 class PTZWorld:
     """A built-in office with textured objects and a robot whose PTZ camera can be aimed.
 
-    Built from :func:`sim.world.build_spec`; object geoms that carry no texture get the
-    label texture listed in ``assets/objects/objects.json``.
+    Built from :func:`sim.world.build_spec`, the simulator's own world (which puts the
+    label textures of ``assets/objects/`` on the objects); only the sensors are driven here
+    directly, so that the head can be set exactly instead of slewing.
     """
 
     def __init__(self, plan, ptz_height_m: float, width: int = 640, height: int = 480) -> None:
@@ -115,20 +122,6 @@ class PTZWorld:
         spec, tags = build_spec(plan, self.config)
         catalogue = {e["name"]: e for e in json.loads(assets.path("objects", "objects.json").read_text())["objects"]}
         self.catalogue = catalogue
-        for body in spec.bodies:
-            if not body.name.startswith("object:"):
-                continue
-            name = body.name.split(":", 1)[1]
-            if name not in catalogue:
-                continue
-            for geom in body.geoms:
-                if not geom.material:
-                    spec.add_texture(name=f"tex:{name}", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                                     file=str(assets.path("objects", catalogue[name]["texture"])))
-                    mat = spec.add_material(name=f"mat:{name}")
-                    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex:{name}"
-                    geom.material = f"mat:{name}"
-                    geom.rgba = [1, 1, 1, 1]
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.objects = {info[0]: info[1] for kind, info in tags if kind == "object"}

@@ -31,7 +31,13 @@ class VerifyConfig:
     ``use_homography``: count only RANSAC homography inliers (on by default: in synthetic
     clutter made of the labels' own primitives, ratio-test matches alone reached 10-23
     on scenes without the object, above 1/20 of 182 training features; inliers stayed <= 6).
+    ``ransac_px``: RANSAC inlier distance (px). A label on a cylinder is no plane: turned
+    20-40 deg from the close-up, the cup and soda can at 3 m (12x) kept 12-22 ratio-test
+    matches but 5-14 inliers at 5 px; 10 px kept 1-4 more but left the 3 m recognition
+    rates of seeds 0-2 unchanged (SIFT true positives +0.03), so the stricter 5 px stays.
     ``max_features``: cap on SIFT features per image (0 = no cap).
+    ``contrast_threshold`` / ``octave_layers`` / ``sigma``: OpenCV's SIFT detector settings
+    (its defaults; 0.02 added ~10 % features on the labels, not more matches).
     """
 
     ratio: float = 0.8
