@@ -145,3 +145,18 @@ def test_background_threshold_rises_above_background_votes():
     t = rfch.background_threshold(model, [empty], quantile=1.0, margin=0.01)
     assert t >= 0.2
     assert rfch.scan(empty, [model])["red"].votes.max() < t
+
+
+def test_shared_pair_grid_gives_the_same_votes_and_unlabelled_scene_votes_zero():
+    """One PairGrid reused across label images (its padded frame is a buffer) changes nothing."""
+    rng = np.random.default_rng(7)
+    k, cell, d_max = 5, 4, 3.0
+    model = rfch.cooccurrence_histogram(rng.integers(0, k, (10, 10)), k, d_max)
+    grid = rfch.PairGrid((18, 22), cell, d_max)
+    for _ in range(3):
+        labels = rng.integers(0, k + 1, (18, 22))
+        shared = rfch.scan_labels(labels, model, (2, 2), cell, d_max, grid)
+        fresh = rfch.scan_labels(labels, model, (2, 2), cell, d_max)
+        np.testing.assert_array_equal(shared, fresh)
+    blank = rfch.scan_labels(np.full((18, 22), k), model, (2, 2), cell, d_max, grid)
+    assert blank.shape == (5, 6) and not blank.any()
