@@ -8,10 +8,12 @@ normalised histogram of unordered label pairs ``{a, b}`` over all pixel pairs cl
 ``d_max``; two RFCHs are compared by histogram intersection.
 
 Scanning a scene is vectorised: the image is labelled once per codebook, every pixel pair
-(one pass per neighbour offset) is binned into the vote-matrix cell of its first pixel with
-one ``np.bincount``, and per-window histograms for all windows at once come from an
-un-normalised separable box filter over the cell grid. A window's histogram is normalised by *all* its pixel pairs, so
-pairs touching unlabelled (rejected) pixels lower the vote.
+whose first pixel is labelled (one gather per neighbour offset) is binned into the
+vote-matrix cell of its first pixel with one ``np.bincount``, and per-window histograms for
+all windows at once come from an un-normalised separable box filter over the cell grid. A
+window's histogram is normalised by *all* its pixel pairs (a geometric count), so pairs
+touching unlabelled (rejected) pixels lower the vote. Five objects on a 320x240 image:
+about 31 ms (``benchmarks/rfch_speed.py``).
 """
 
 from __future__ import annotations
