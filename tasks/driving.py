@@ -177,7 +177,6 @@ class PathDriver:
             k = int(np.argmin(np.where(ok, cost, np.inf)))
         h = float(self._cands[k])
         self._last_heading = h
-        self.debug = (bearing, h, float(free[k]), need, int(ok.sum()), dist_t)
         ahead = float(free[np.argmin(np.abs(self._cands))])
         v = speed * max(0.0, math.cos(h)) ** 2
         if ahead < c.slow_clearance:
