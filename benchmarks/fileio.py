@@ -8,31 +8,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
+from ratslam.atomic import write_bytes_atomic, write_text_atomic
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+__all__ = ["write_bytes_atomic", "write_text_atomic", "dumps_json", "write_json_atomic", "save_figure_atomic"]
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Atomically write UTF-8 text."""
-    return write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def dumps_json(data: Any) -> str:

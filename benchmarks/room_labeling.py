@@ -23,12 +23,13 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from benchmarks.fileio import save_figure_atomic, write_text_atomic
 
 PAPER = {"learning_accuracy_1": 0.9826, "recognition_accuracy_1": 0.9045,
          "learning_accuracy_2": 0.9843, "recognition_accuracy_2": 0.8984}
@@ -220,7 +221,7 @@ def plot_fig8(record: dict[str, Any], path: Path, title: str) -> Path:
     handles.append(plt.Line2D([], [], ls="", marker="x", color="k", label="uncertain"))
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
-    _atomic_savefig(fig, path)
+    save_figure_atomic(fig, path)
     plt.close(fig)
     return path
 
@@ -249,35 +250,9 @@ def plot_confusion(confusions: dict[str, Any], path: Path, title: str) -> Path:
         ax.set_title(name.replace("_", " "), fontsize=9)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    _atomic_savefig(fig, path)
+    save_figure_atomic(fig, path)
     plt.close(fig)
     return path
-
-
-def _atomic_savefig(fig, path: Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def _atomic_json(data: Any, path: Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(data, handle, indent=1)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 # ----------------------------------------------------------------------------- episodes
@@ -295,8 +270,8 @@ def run_episode(seed: int, quick: bool, out_dir: str | os.PathLike | None, *,
     if out_dir is not None:
         out = Path(out_dir)
         name = record["plan"].name
-        _atomic_json({"seed": seed, "quick": quick, "floor": name, "metrics": metrics,
-                      "confusion": confusions}, out / "room_labeling.json")
+        record_json = {"seed": seed, "quick": quick, "floor": name, "metrics": metrics, "confusion": confusions}
+        write_text_atomic(out / "room_labeling.json", json.dumps(record_json, indent=1))
         if plots:
             plot_fig8(record, out / "room_labels_map.png", f"{name} seed {seed}")
             plot_confusion(confusions, out / "room_labels_confusion.png", f"{name} seed {seed}")

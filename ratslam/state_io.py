@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from ratslam.atomic import atomic_open
 from ratslam.config import config_from_dict
 from ratslam.errors import ConfigError, StateFileError
 from ratslam.system import RatSLAM
@@ -69,18 +69,8 @@ def save_state(system: RatSLAM, path: str | os.PathLike) -> Path:
               "counters": system.counters()}
     arrays[_HEADER] = np.array(json.dumps(header, sort_keys=True))
     arrays[_KINDS] = np.array(json.dumps(kinds, sort_keys=True))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
     return path
 
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ratslam.atomic import write_text_atomic
 from ratslam.errors import InputError
 
 
@@ -70,9 +70,4 @@ def write_tum(path: str | os.PathLike, t: np.ndarray, pose: np.ndarray) -> Path:
     q = yaw_to_quaternion(pose[:, 2])
     lines = [f"{ti:.6f} {x:.6f} {y:.6f} 0.000000 {q0:.9f} {q1:.9f} {q2:.9f} {q3:.9f}"
              for ti, (x, y), (q0, q1, q2, q3) in zip(t, pose[:, :2], q)]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write("# timestamp tx ty tz qx qy qz qw\n" + "\n".join(lines) + ("\n" if lines else ""))
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, "# timestamp tx ty tz qx qy qz qw\n" + "\n".join(lines) + ("\n" if lines else ""))

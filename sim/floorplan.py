@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 import assets
+from ratslam.atomic import write_text_atomic
 from sim.errors import FloorPlanError
 
 FORMAT = "ratsim-floorplan/1"
@@ -1163,18 +1163,7 @@ def floorplan_to_dict(plan: FloorPlan) -> dict[str, Any]:
 def save_floorplan(plan: FloorPlan, path: str | os.PathLike) -> Path:
     """Write a plan as JSON atomically (temporary file, then rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(floorplan_to_dict(plan), fh, indent=1)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(path, json.dumps(floorplan_to_dict(plan), indent=1) + "\n")
 
 
 __all__ = [

@@ -10,13 +10,13 @@ them as PNG files (written to a temporary name, then renamed).
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Mapping
 
 import cv2
 import numpy as np
 
+from ratslam.atomic import write_bytes_atomic
 from sim.errors import RenderError
 from sim.floorplan import DECORATION_KINDS, TEXTURE_PATTERNS, FloorPlan, Material
 
@@ -206,16 +206,7 @@ def write_png(image: np.ndarray, path: str | os.PathLike) -> Path:
     ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR))
     if not ok:
         raise RenderError("PNG encoding failed", file=path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buf.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_bytes_atomic(path, buf.tobytes())
 
 
 def write_textures(plan: FloorPlan, directory: str | os.PathLike, size: int = DEFAULT_SIZE,
