@@ -147,7 +147,11 @@ class SonarConfig:
 
 @dataclass(frozen=True)
 class LightingConfig:
-    """Scene lighting; ``day_night_period_s`` > 0 darkens from day to night over that time."""
+    """Scene lighting; ``day_night_period_s`` > 0 darkens from day to night over that time.
+
+    With ``day_night_cycle`` the light follows a repeating day -> night -> day cosine
+    whose full cycle lasts ``day_night_period_s`` (night at half the period).
+    """
 
     day_ambient: float = 0.35
     day_diffuse: float = 0.6
@@ -155,6 +159,7 @@ class LightingConfig:
     night_diffuse: float = 0.15
     headlight: float = 0.25
     day_night_period_s: float = 0.0  # 0: always day
+    day_night_cycle: bool = False  # False: one ramp from day to night, then night
 
 
 @dataclass(frozen=True)

@@ -336,9 +336,12 @@ def _colour(rgb: np.ndarray, grayscale: bool) -> np.ndarray:
 
 
 def light_level(cfg: LightingConfig, t: float) -> float:
-    """Daylight fraction at time ``t``: 1 (day) falling linearly to 0 (night) over the period."""
+    """Daylight fraction at time ``t``: 1 (day) falling linearly to 0 (night) over the period,
+    or, with ``cfg.day_night_cycle``, a cosine cycle back to day at each full period."""
     if cfg.day_night_period_s <= 0:
         return 1.0
+    if cfg.day_night_cycle:
+        return float(0.5 * (1.0 + math.cos(2.0 * math.pi * t / cfg.day_night_period_s)))
     return float(max(0.0, 1.0 - t / cfg.day_night_period_s))
 
 

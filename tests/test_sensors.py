@@ -171,6 +171,18 @@ def test_day_to_night_darkens(room):
     assert night < 0.6 * day
 
 
+def test_day_night_cycle_returns_to_day(room):
+    cfg = SimConfig(odometry=OdometryNoise.none(), sensors=SensorsConfig(forward=CameraConfig(), laser=None),
+                    lighting=LightingConfig(day_night_period_s=2.0, day_night_cycle=True))
+    sim = Simulator(room, cfg, seed=0)
+    means = [sim.reset(pose=(1.0, 2.0, 0.0)).images["forward"].mean()]
+    for _ in range(20):  # 0.1 s frames: night at 1 s, day again at 2 s
+        means.append(sim.step(0.0, 0.0).images["forward"].mean())
+    day, night, day_again = means[0], means[10], means[20]
+    assert night < 0.6 * day
+    assert day_again == pytest.approx(day, rel=0.02)
+
+
 def test_buffer_larger_than_model_raises_render_error(room):
     sim = sim_with(room, forward=CameraConfig())
     with pytest.raises(RenderError):
