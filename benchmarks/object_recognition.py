@@ -338,6 +338,10 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
     model = build_model(name, size_class, views["teach_rfch"][0], views["teach_rfch"][1],
                         views["teach_sift"][0], views["teach_sift"][1], seed=seed,
                         sift_reference_range_m=reference)
+    if world.catalogue[name].get("shape") == "cylinder":  # curved label: cylinder verification model
+        from dataclasses import replace as _replace_surface
+
+        model = _replace_surface(model, surface="cylinder")
     if params.get("rfch_threshold", "calibrated") == "calibrated":  # above the empty view's votes
         from dataclasses import replace as _replace
 

@@ -96,3 +96,53 @@ def test_features_respect_the_mask_and_config_checks():
     assert empty_xy.shape == (0, 2) and empty_desc.shape == (0, 128)
     with pytest.raises(ConfigError):
         VerifyConfig(ratio=1.5)
+
+
+def wrapped_view(label, turn_deg, cover_deg=200.0):
+    """Orthographic view of ``label`` wrapped round an upright cylinder (covering ``cover_deg``
+    of it), turned by ``turn_deg`` about its axis: each column x sees arc angle asin(x / R)."""
+    h, w = label.shape[:2]
+    radius = w / np.radians(cover_deg)
+    xs = np.arange(-int(radius), int(radius) + 1, dtype=np.float64)
+    phi = np.arcsin(np.clip(xs / radius, -1, 1)) + np.radians(turn_deg)
+    s = phi * radius + w / 2
+    map_x = np.tile(s.astype(np.float32), (h, 1))
+    map_y = np.tile(np.arange(h, dtype=np.float32)[:, None], (1, xs.size))
+    view = cv2.remap(label, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(128, 128, 128))
+    inside = (s >= 0) & (s < w - 1) & (np.abs(xs) < 0.97 * radius)
+    return view[:, inside]
+
+
+@pytest.fixture(scope="module")
+def can():
+    """A label on a cylinder, taught facing the camera, marked as a cylinder."""
+    from dataclasses import replace
+
+    label = front_label("rice")
+    taught = wrapped_view(label, 0.0)
+    small = cv2.resize(taught, (taught.shape[1] // 4, taught.shape[0] // 4), interpolation=cv2.INTER_AREA)
+    model = build_model("can", "small", small, np.ones(small.shape[:2], bool), taught, np.ones(taught.shape[:2], bool))
+    return replace(model, surface="cylinder"), label
+
+
+@pytest.mark.parametrize("turn,scale,seed", [(35.0, 0.6, 20), (-40.0, 0.5, 21), (45.0, 0.7, 22)])
+def test_cylinder_model_keeps_matches_a_homography_drops(can, turn, scale, seed):
+    from dataclasses import replace
+
+    model, label = can
+    scene = paste(clutter(seed), wrapped_view(label, turn), scale, 0, (330, 240))
+    curved = verify(model, scene)
+    planar = verify(replace(model, surface="plane"), scene)
+    assert curved.n_matches >= planar.n_matches
+    assert curved.recognised, (curved.n_matches, curved.threshold, planar.n_matches)
+    assert np.linalg.norm(curved.centre_px() - np.array([330, 240])) < 40
+
+
+@pytest.mark.parametrize("seed", range(30, 36))
+def test_cylinder_model_rejects_scenes_without_the_object(can, seed):
+    model, _ = can
+    scene = clutter(seed)
+    if seed % 2 == 0:  # a distractor sharing the colours
+        scene = paste(scene, front_label("cereal_box"), 0.6, 5 * seed, (300, 240))
+    result = verify(model, scene)
+    assert not result.recognised, (result.n_matches, result.threshold)

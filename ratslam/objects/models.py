@@ -44,6 +44,7 @@ class ObjectModel:
     sift_descriptors: np.ndarray
     sift_fraction: float = 1.0 / 20.0
     sift_reference_range_m: float = float("nan")  # range at 1x that looks like the close-up
+    surface: str = "plane"  # "plane" | "cylinder": which verification model its label follows
 
     @property
     def n_training_features(self) -> int:
@@ -85,6 +86,7 @@ def save_model(model: ObjectModel, path: str | os.PathLike) -> Path:
         "d_max": np.float64(model.d_max),
         "sift_fraction": np.float64(model.sift_fraction),
         "sift_reference_range_m": np.float64(model.sift_reference_range_m),
+        "surface": np.str_(model.surface),
         "rfch_image": model.rfch_image,
         "rfch_mask": model.rfch_mask,
         "sift_image": model.sift_image,
@@ -138,10 +140,11 @@ def load_model(path: str | os.PathLike) -> ObjectModel:
         "sift_keypoints": fields["sift_keypoints"].shape == (fields["sift_descriptors"].shape[0], 2),
         "window_px": fields["window_px"].shape == (2,) and bool(np.all(fields["window_px"] > 0)),
         "size_class": str(fields["size_class"]) in ("small", "large"),
+        "surface": str(fields.get("surface", "plane")) in ("plane", "cylinder"),
     }
     for key, ok in checks.items():
         if not ok:
-            raise StateFileError("inconsistent with the other fields", file=path, field=key, value=fields[key].shape)
+            raise StateFileError("inconsistent with the other fields", file=path, field=key, value=getattr(fields.get(key), "shape", None))
     codebook = Codebook(
         centers=fields["centers"],
         mean=fields["mean"],
@@ -164,4 +167,5 @@ def load_model(path: str | os.PathLike) -> ObjectModel:
         sift_descriptors=fields["sift_descriptors"],
         sift_fraction=float(fields["sift_fraction"]),
         sift_reference_range_m=float(fields["sift_reference_range_m"]),
+        surface=str(fields["surface"]) if "surface" in fields else "plane",  # older files: planar
     )

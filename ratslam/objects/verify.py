@@ -35,6 +35,11 @@ class VerifyConfig:
     20-40 deg from the close-up, the cup and soda can at 3 m (12x) kept 12-22 ratio-test
     matches but 5-14 inliers at 5 px; 10 px kept 1-4 more but left the 3 m recognition
     rates of seeds 0-2 unchanged (SIFT true positives +0.03), so the stricter 5 px stays.
+    ``curved_samples``: RANSAC samples of the cylinder model (objects whose model says
+    ``surface == "cylinder"``): a label wrapped on an upright cylinder maps to the scene by
+    x' = a0 + a1 x + a2 y + a3 x^2, y' = b0 + b1 x + b2 y + b3 x y (4-point minimal sample, as
+    a homography), inliers at the same ``ransac_px``; the fit must keep orientation and its
+    inliers must span ``min_spread`` of the model features' extent in x and in y.
     ``max_features``: cap on SIFT features per image (0 = no cap).
     ``contrast_threshold`` / ``octave_layers`` / ``sigma``: OpenCV's SIFT detector settings
     (its defaults; 0.02 added ~10 % features on the labels, not more matches).
@@ -47,6 +52,8 @@ class VerifyConfig:
     min_matches: int = 8
     use_homography: bool = True
     ransac_px: float = 5.0
+    curved_samples: int = 400
+    min_spread: float = 0.3
     max_features: int = 0
     flann_trees: int = 4
     flann_checks: int = 64
@@ -129,6 +136,51 @@ def _distinct(matches: np.ndarray, scene_xy: np.ndarray, model_xy: np.ndarray, p
     return matches[keep]
 
 
+def _curved_inliers(src: np.ndarray, dst: np.ndarray, extent: np.ndarray, config: VerifyConfig,
+                    rng: np.random.Generator) -> np.ndarray:
+    """Inlier mask of the best cylinder-label model (see ``VerifyConfig.curved_samples``)."""
+    n = src.shape[0]
+    best = np.zeros(n, dtype=bool)
+    if n < 5:
+        return best
+    centre = src.mean(axis=0)
+    scale = max(float(np.abs(src - centre).max()), 1e-6)
+    u, v = ((src - centre) / scale).T
+
+    def design(uu, vv):
+        one = np.ones_like(uu)
+        return np.stack([one, uu, vv, uu * uu], -1), np.stack([one, uu, vv, uu * vv], -1)
+
+    ax, ay = design(u, v)  # (n, 4) each
+    samples = np.argsort(rng.random((config.curved_samples, n)), axis=1)[:, :4]
+    sx, sy = ax[samples], ay[samples]  # (k, 4, 4)
+    ok = (np.abs(np.linalg.det(sx)) > 1e-9) & (np.abs(np.linalg.det(sy)) > 1e-9)
+    if not ok.any():
+        return best
+    px = np.linalg.solve(sx[ok], dst[samples[ok], 0][..., None])[..., 0]  # (k, 4)
+    py = np.linalg.solve(sy[ok], dst[samples[ok], 1][..., None])[..., 0]
+    err = np.hypot(px @ ax.T - dst[:, 0], py @ ay.T - dst[:, 1])  # (k, n)
+    inl = err < config.ransac_px
+    for _ in range(2):  # refit on the best sample's inliers, then recount
+        pick = inl[int(np.argmax(inl.sum(axis=1)))]
+        if pick.sum() < 5:
+            return best
+        cx = np.linalg.lstsq(ax[pick], dst[pick, 0], rcond=None)[0]
+        cy = np.linalg.lstsq(ay[pick], dst[pick, 1], rcond=None)[0]
+        inl = (np.hypot(ax @ cx - dst[:, 0], ay @ cy - dst[:, 1]) < config.ransac_px)[None]
+    keep = inl[0]
+    if keep.sum() < 5:
+        return best
+    uk, vk = u[keep], v[keep]
+    # orientation kept over the inliers' span: dx'/dx > 0 and dy'/dy > 0 (no mirror / fold)
+    if (cx[1] + 2 * cx[3] * uk).min() <= 0 or (cy[2] + cy[3] * uk).min() <= 0:
+        return best
+    spread = (src[keep].max(axis=0) - src[keep].min(axis=0)) / np.maximum(extent, 1e-6)
+    if (spread < config.min_spread).any():
+        return best
+    return keep
+
+
 def verify(model, image: np.ndarray, config: VerifyConfig = VerifyConfig(), scene_features=None) -> Verification:
     """Match ``model`` (an ObjectModel) against ``image``; ``scene_features`` may be reused."""
     scene_xy, scene_desc = scene_features if scene_features is not None else extract_sift(image, None, config)
@@ -149,6 +201,14 @@ def verify(model, image: np.ndarray, config: VerifyConfig = VerifyConfig(), scen
         else:
             keep = inliers.ravel().astype(bool)
             count, points = int(keep.sum()), points[keep]
+        if getattr(model, "surface", "plane") == "cylinder":
+            kp = model.sift_keypoints
+            extent = kp.max(axis=0) - kp.min(axis=0) if kp.shape[0] else np.ones(2, np.float32)
+            rng = np.random.default_rng(matches.shape[0])  # deterministic per call
+            curved = _curved_inliers(src.reshape(-1, 2).astype(np.float64), dst.reshape(-1, 2).astype(np.float64),
+                                     extent.astype(np.float64), config, rng)
+            if curved.sum() > count:
+                count, points, homography = int(curved.sum()), scene_xy[matches[curved, 1]], None
     elif config.use_homography:
         count, points = 0, np.zeros((0, 2), np.float32)
     return Verification(
