@@ -38,11 +38,14 @@ def test_redundant_doors_keep_every_place_reachable():
 
 
 @pytest.mark.skipif(not os.environ.get("RATSIM_DELIVERY_QUICK"),
-                    reason="about 2.5-4 minutes on 2 cores and below target (measured 8/10 at seed 0, 6/10 at seed 1; needs 9/10); "
+                    reason="about 2.5-4 minutes on 2 cores and below target (measured 8/10 at seed 0, 6/10 at seed 1 "
+                           "with the forward camera; the panoramic preset measured 4/10 and 6/10; needs 9/10); "
                            "set RATSIM_DELIVERY_QUICK=1 to run it")
-@pytest.mark.xfail(reason="the RatSLAM navigator is below target: 8/10 on the quick run at seed 0 (one delivery "
-                          "stopped 2.7 m from the cubicle desk the map believed it had reached, one stuck against a "
-                          "wall the map route cut through), 6/10 at seed 1", strict=False)
+@pytest.mark.xfail(reason="the RatSLAM navigator is below target: 8/10 on the quick run at seed 0 (forward camera, "
+                          "indoor preset, inject_energy 0.2: one delivery stopped 2.5-2.7 m from the cubicle desk the "
+                          "map believed it had reached, aliased cubicle rows; one stuck against a wall the map route "
+                          "cut through), 6/10 at seed 1; the panoramic camera and preset: 4/10 (seed 0) and 6/10 "
+                          "(seed 1) at inject_energy 0.2, 0/10 (seed 0) at 0.05", strict=False)
 def test_office_delivery_quick(tmp_path):
     m = run_office_delivery_episode(0, True, tmp_path)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7

@@ -43,6 +43,10 @@ class NavigatorConfig:
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
+    stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
+    stall_target_s: float = 15.0      # ... for this long (a map route cutting a wall: the far point lies past it)
+    search_radius_m: float = 0.0      # after a look-around the env still refuses: try points this far around the goal
+                                      # (0: off; 2.5 m measured 6/10 at seeds 0 and 1, so off)
     driver: DriverConfig = field(default_factory=DriverConfig)
     local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
@@ -83,6 +87,7 @@ class RatSLAMNavigator:
         self.reports: list[DeliveryReport] = []
         self.goal: str | None = None
         self._recover = 0.0
+        self._far_until = -math.inf
         self._taught_experiences = 0
         self._history: list[tuple[float, float, float]] = []
 
@@ -165,6 +170,8 @@ class RatSLAMNavigator:
         self._stopped_at_goal = 0.0
         self._look_around = 0.0
         self._holding = False
+        self._far_until = -math.inf
+        self._unaccepted = 0
         self._history.clear()
 
     def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -179,6 +186,12 @@ class RatSLAMNavigator:
             return np.zeros(2, np.float32)
         x, y, th = self.pose
         target = self.place_position(self.goal)
+        if self._unaccepted >= 2 and self.config.search_radius_m > 0:
+            # arrivals the env refused even after a look-around: the map may alias this place
+            # with one nearby, so try points around it (map axes) in turn
+            a = 0.5 * math.pi * ((self._unaccepted - 2) % 4)
+            r = self.config.search_radius_m
+            target = target + np.array([r * math.cos(a), r * math.sin(a)])
         if self._look_around > 0:
             self._look_around -= self.frame_dt
             if self._look_around <= 0:
@@ -196,7 +209,12 @@ class RatSLAMNavigator:
                 # the delivery was not accepted, so the map pose is off: a full turn on the spot
                 # shows the camera new views to relocalise from, then plan again
                 self._stopped_at_goal = 0.0
-                self._look_around = 2 * math.pi / self.config.look_around_omega
+                self._unaccepted += 1
+                self._holding = False
+                if self._unaccepted == 1 or self.config.search_radius_m <= 0:
+                    self._look_around = 2 * math.pi / self.config.look_around_omega
+                else:
+                    self._next_plan = self.time
             return np.zeros(2, np.float32)
         if self.time >= self._next_plan:
             self._plan(target)
@@ -217,8 +235,10 @@ class RatSLAMNavigator:
         if not_moving or self.time - self._best_time > 4 * self.config.stall_s:
             self._stalled()
         if self.local is not None and laser is not None:
-            v, w = self.local.command(self.odom, laser, self._to_odom(self.driver.carrot(x, y, self.local.cfg.target_m)),
-                                      self.time)
+            reach = self.local.cfg.target_m
+            if self.config.stall_target_m > 0 and self.time < self._far_until:
+                reach = self.config.stall_target_m
+            v, w = self.local.command(self.odom, laser, self._to_odom(self.driver.carrot(x, y, reach)), self.time)
         else:
             v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
         return np.array([v, w], np.float32)
@@ -303,6 +323,7 @@ class RatSLAMNavigator:
                     em.report_traversal(a, b, False)
                     self.link_failures += 1
         self._recover = self.config.recover_s
+        self._far_until = self.time + self.config.stall_target_s
         self._history.clear()
         self._best_remaining, self._best_time = math.inf, self.time
         self._next_plan = self.time  # replan now
