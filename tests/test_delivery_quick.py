@@ -45,7 +45,7 @@ def test_redundant_doors_keep_every_place_reachable():
                           "indoor preset, inject_energy 0.2: one delivery stopped 2.5-2.7 m from the cubicle desk the "
                           "map believed it had reached, aliased cubicle rows; one stuck against a wall the map route "
                           "cut through), 6/10 at seed 1; the panoramic camera and preset: 4/10 (seed 0) and 6/10 "
-                          "(seed 1) at inject_energy 0.2, 0/10 (seed 0) at 0.05", strict=False)
+                          "(seed 1) at inject_energy 0.2, 0/10 (seed 0) at 0.05, 3/10 and 0/10 at 0.4", strict=False)
 def test_office_delivery_quick(tmp_path):
     m = run_office_delivery_episode(0, True, tmp_path)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
