@@ -38,8 +38,11 @@ class VerifyConfig:
     ``curved_samples``: RANSAC samples of the cylinder model (objects whose model says
     ``surface == "cylinder"``): a label wrapped on an upright cylinder maps to the scene by
     x' = a0 + a1 x + a2 y + a3 x^2, y' = b0 + b1 x + b2 y + b3 x y (4-point minimal sample, as
-    a homography), inliers at the same ``ransac_px``; the fit must keep orientation and its
-    inliers must span ``min_spread`` of the model features' extent in x and in y.
+    a homography), inliers within ``curved_ransac_px``; the fit must keep orientation and its
+    inliers must span ``min_spread`` of the model features' extent in x and in y. Measured on
+    office_small seeds 0-2 (8 px vs the 5 px of the plane model): 3 m zoom rates unchanged
+    (0.9/0.8/0.8), SIFT true positives +0.003/+0.018, false positives 0: in most failing
+    views the cup has fewer than 9 ratio-test matches before any geometric check.
     ``max_features``: cap on SIFT features per image (0 = no cap).
     ``contrast_threshold`` / ``octave_layers`` / ``sigma``: OpenCV's SIFT detector settings
     (its defaults; 0.02 added ~10 % features on the labels, not more matches).
@@ -53,6 +56,7 @@ class VerifyConfig:
     use_homography: bool = True
     ransac_px: float = 5.0
     curved_samples: int = 400
+    curved_ransac_px: float = 8.0
     min_spread: float = 0.3
     max_features: int = 0
     flann_trees: int = 4
@@ -160,14 +164,14 @@ def _curved_inliers(src: np.ndarray, dst: np.ndarray, extent: np.ndarray, config
     px = np.linalg.solve(sx[ok], dst[samples[ok], 0][..., None])[..., 0]  # (k, 4)
     py = np.linalg.solve(sy[ok], dst[samples[ok], 1][..., None])[..., 0]
     err = np.hypot(px @ ax.T - dst[:, 0], py @ ay.T - dst[:, 1])  # (k, n)
-    inl = err < config.ransac_px
+    inl = err < config.curved_ransac_px
     for _ in range(2):  # refit on the best sample's inliers, then recount
         pick = inl[int(np.argmax(inl.sum(axis=1)))]
         if pick.sum() < 5:
             return best
         cx = np.linalg.lstsq(ax[pick], dst[pick, 0], rcond=None)[0]
         cy = np.linalg.lstsq(ay[pick], dst[pick, 1], rcond=None)[0]
-        inl = (np.hypot(ax @ cx - dst[:, 0], ay @ cy - dst[:, 1]) < config.ransac_px)[None]
+        inl = (np.hypot(ax @ cx - dst[:, 0], ay @ cy - dst[:, 1]) < config.curved_ransac_px)[None]
     keep = inl[0]
     if keep.sum() < 5:
         return best
