@@ -126,7 +126,7 @@ def can():
 
 
 @pytest.mark.parametrize("turn,scale,seed", [(35.0, 0.6, 20), (-40.0, 0.5, 21), (45.0, 0.7, 22)])
-def test_cylinder_model_keeps_matches_a_homography_drops(can, turn, scale, seed):
+def test_cylinder_model_recognises_a_turned_wrapped_label_at_least_as_well_as_a_homography(can, turn, scale, seed):
     from dataclasses import replace
 
     model, label = can
