@@ -351,14 +351,7 @@ class ConceptLearner:
     # -- teaching --------------------------------------------------------------------
     def add_examples(self, active_ids, labels: Sequence[str]) -> None:
         """Remember the teacher's labels for these time steps (active experience ids)."""
-        ids = np.atleast_1d(np.asarray(active_ids))
-        labels = list(labels)
-        if ids.ndim != 1 or len(labels) != ids.size:
-            raise InputError("need one label per active experience id", field="labels",
-                             value=(ids.size, len(labels)))
-        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0):
-            raise InputError("active experience ids must be non-negative integers",
-                             field="active_ids", value=ids.dtype if ids.size else None)
+        ids, labels = _taught_examples(active_ids, labels)
         self.add_concepts([label for label in dict.fromkeys(labels)])
         self._example_ids = np.concatenate([self._example_ids, ids.astype(np.int64)])
         self._example_labels = np.concatenate([self._example_labels, self.concept_index(labels)])
@@ -534,6 +527,19 @@ def _as_mapping(value) -> dict:
     return json.loads(str(np.asarray(value)))
 
 
+def _taught_examples(active_ids, labels: Sequence[str]) -> tuple[np.ndarray, list[str]]:
+    """Validate a teacher's examples: one label per non-negative integer experience id."""
+    ids = np.atleast_1d(np.asarray(active_ids))
+    labels = list(labels)
+    if ids.ndim != 1 or len(labels) != ids.size:
+        raise InputError("need one label per active experience id", field="labels",
+                         value=(ids.size, len(labels)))
+    if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0):
+        raise InputError("active experience ids must be non-negative integers",
+                         field="active_ids", value=ids.dtype)
+    return ids, labels
+
+
 def _atomic_savez(path: str | os.PathLike, arrays: dict) -> None:
     with atomic_open(path, "wb") as handle:
         np.savez(handle, **arrays)
@@ -558,14 +564,7 @@ class NearestLabelBaseline:
         return tuple(self._concepts)
 
     def add_examples(self, active_ids, labels: Sequence[str]) -> None:
-        ids = np.atleast_1d(np.asarray(active_ids))
-        labels = list(labels)
-        if ids.ndim != 1 or len(labels) != ids.size:
-            raise InputError("need one label per active experience id", field="labels",
-                             value=(ids.size, len(labels)))
-        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0):
-            raise InputError("active experience ids must be non-negative integers",
-                             field="active_ids", value=ids.dtype)
+        ids, labels = _taught_examples(active_ids, labels)
         for label in labels:
             if label not in self._concepts:
                 self._concepts.append(label)
