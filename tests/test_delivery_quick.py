@@ -112,3 +112,20 @@ def test_local_planner_forgets_a_passer_by():
     for _ in range(4):
         lp.integrate((0.0, 0.0, 0.0), np.full(181, 8.0), 0.2)
     assert (lp.ev > lp.cfg.occupied).sum() == 0
+
+
+def test_place_scan_check_tells_a_turned_view_from_another_aisle():
+    """The scan stored at a taught place matches itself turned by a few beams (error 0) and a
+    scan of a room 1 m wider fails (error near 1 m): the arrival check can tell aliased aisles."""
+    import numpy as np
+
+    from tasks.agents.ratslam_navigator import RatSLAMNavigator
+
+    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    nav = RatSLAMNavigator(("a",), angles, 0.1)
+    ref = np.clip(1.5 / np.maximum(np.abs(np.sin(angles)), 1e-3), 0.0, 8.0)  # a 3 m wide corridor
+    nav.place_scans["a"] = (ref, 0.0)
+    assert nav.scan_error("a", np.roll(ref, 3)) < 0.1
+    wider = np.clip(2.5 / np.maximum(np.abs(np.sin(angles)), 1e-3), 0.0, 8.0)
+    assert nav.scan_error("a", wider) > 0.5
+    assert nav.scan_error("b", ref) == float("inf")

@@ -47,6 +47,12 @@ class NavigatorConfig:
     stall_target_s: float = 15.0      # ... for this long (a map route cutting a wall: the far point lies past it)
     search_radius_m: float = 0.0      # after a look-around the env still refuses: try points this far around the goal
                                       # (0: off; 2.5 m measured 6/10 at seeds 0 and 1, so off)
+    scan_match_m: float = 0.0         # arrival by the map is accepted only when the laser scan matches the one stored
+                                      # at the taught place within this mean range error (m); 0: off (0.7 measured
+                                      # 2/10 at seed 0, 9/10 at seed 1; 0.5: 2/10, 8/10; so off)
+    scan_search_m: float = 2.5        # ... otherwise search this far either way along the taught heading (aisles alias)
+    scan_shift_beams: int = 8         # beam shifts (rotations) tried when comparing scans
+    scan_search_tries: int = 4        # offsets tried (+d, -d, +2d, -2d) before the check is dropped (back to the map's place)
     driver: DriverConfig = field(default_factory=DriverConfig)
     local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
@@ -90,6 +96,9 @@ class RatSLAMNavigator:
         self._far_until = -math.inf
         self._taught_experiences = 0
         self._history: list[tuple[float, float, float]] = []
+        self.place_scans: dict[str, tuple[np.ndarray, float]] = {}  # name -> (laser ranges, heading rel. to experience)
+        self._last_laser: np.ndarray | None = None
+        self._scan_try = 0
 
     # -- perception ------------------------------------------------------------------
 
@@ -100,12 +109,16 @@ class RatSLAMNavigator:
         self.time += self.frame_dt
         th = self.odom[2] + 0.5 * w * self.frame_dt
         self.odom += (v * self.frame_dt * math.cos(th), v * self.frame_dt * math.sin(th), w * self.frame_dt)
+        if obs.get("laser") is not None:
+            self._last_laser = np.asarray(obs["laser"], np.float64)
         if self.local is not None and obs.get("laser") is not None:
             self.local.integrate(self.odom, obs["laser"], self.frame_dt)
         img = obs[self.config.camera]
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
 
     def _first_view(self, obs: Mapping[str, np.ndarray]) -> None:
+        if obs.get("laser") is not None:
+            self._last_laser = np.asarray(obs["laser"], np.float64)
         img = obs[self.config.camera]
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
 
@@ -127,6 +140,35 @@ class RatSLAMNavigator:
         if em.current < 0 or name in self.places:
             return  # the first lesson stands (a tour passes its places twice)
         self.places[name] = (int(em.current), em.rel[:2].copy())
+        if self._last_laser is not None:
+            self.place_scans[name] = (self._last_laser.copy(), float(em.rel[2]))
+
+    def scan_error(self, name: str, laser: np.ndarray) -> float:
+        """Mean range difference (m) between ``laser`` and the scan stored at ``name``, best over
+        small beam shifts (the robot's heading differs a little); inf when none is stored."""
+        if name not in self.place_scans or laser is None:
+            return math.inf
+        ref = self.place_scans[name][0]
+        cur = np.nan_to_num(np.asarray(laser, np.float64), nan=0.0, posinf=10.0)
+        ref = np.nan_to_num(ref, nan=0.0, posinf=10.0)
+        if cur.shape != ref.shape:
+            return math.inf
+        k = self.config.scan_shift_beams
+        n = len(ref)
+        shifts = np.arange(-k, k + 1)
+        idx = np.arange(k, n - k)
+        diff = np.abs(cur[idx[None, :] + shifts[:, None]] - ref[idx][None, :])
+        return float(diff.mean(axis=1).min())
+
+    def _search_offset(self, name: str) -> np.ndarray:
+        """The current along-aisle search offset (map frame) around a taught place."""
+        if not 0 < self._scan_try <= self.config.scan_search_tries or name not in self.place_scans:
+            return np.zeros(2)
+        exp, _ = self.places[name]
+        heading = float(self.slam.experience_map.poses[exp, 2]) + self.place_scans[name][1]
+        i = self._scan_try - 1
+        d = self.config.scan_search_m * (1 + i // 2) * (1 if i % 2 == 0 else -1)
+        return np.array([d * math.cos(heading), d * math.sin(heading)])
 
     # -- the guided tour ---------------------------------------------------------------
 
@@ -172,6 +214,7 @@ class RatSLAMNavigator:
         self._holding = False
         self._far_until = -math.inf
         self._unaccepted = 0
+        self._scan_try = 0
         self._history.clear()
 
     def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -185,7 +228,7 @@ class RatSLAMNavigator:
             self.reason = "timeout"
             return np.zeros(2, np.float32)
         x, y, th = self.pose
-        target = self.place_position(self.goal)
+        target = self.place_position(self.goal) + self._search_offset(self.goal)
         if self._unaccepted >= 2 and self.config.search_radius_m > 0:
             # arrivals the env refused even after a look-around: the map may alias this place
             # with one nearby, so try points around it (map axes) in turn
@@ -204,6 +247,17 @@ class RatSLAMNavigator:
         if self.local is not None and self.local.stuck and to_goal < self.config.arrive_stuck_m:
             self._holding = True  # as near as it can get: wait there for the env to accept
         if to_goal < self.config.arrive_m or (self._holding and to_goal < self.config.arrive_stuck_m):
+            if (self.config.scan_match_m > 0 and self._scan_try <= self.config.scan_search_tries
+                    and self.goal in self.place_scans
+                    and self.scan_error(self.goal, obs.get("laser")) > self.config.scan_match_m):
+                # the map says "here" but the laser sees another place (parallel aisles alias):
+                # try the next point along the taught heading
+                self._scan_try += 1
+                self._holding = False
+                if self.local is not None:
+                    self.local.stuck = False
+                self._next_plan = self.time
+                return np.zeros(2, np.float32)
             self._stopped_at_goal += self.frame_dt
             if self._stopped_at_goal >= self.config.unaccepted_s:
                 # the delivery was not accepted, so the map pose is off: a full turn on the spot
