@@ -49,14 +49,15 @@ class ObjectSpec:
     ink: tuple[int, int, int]
     words: tuple[str, ...]
     mass_kg: float
+    detail: bool = False  # extra high-contrast glyph rows: sparse labels give SIFT too few features
 
 
 OBJECTS: tuple[ObjectSpec, ...] = (
     ObjectSpec("rice", "box", (0.14, 0.07, 0.22), "large", "target", (236, 196, 48), (196, 32, 32), (40, 24, 16), ("RICE", "BASMATI", "1 kg"), 1.0),
     ObjectSpec("book", "box", (0.17, 0.035, 0.24), "large", "target", (34, 56, 128), (232, 232, 224), (236, 200, 64), ("ROBOT", "VISION", "MAPS"), 0.6),
-    ObjectSpec("cup", "cylinder", (0.08, 0.08, 0.095), "small", "target", (232, 232, 228), (200, 44, 44), (30, 60, 150), ("CAFE", "UNO"), 0.25),
+    ObjectSpec("cup", "cylinder", (0.08, 0.08, 0.095), "small", "target", (232, 232, 228), (200, 44, 44), (30, 60, 150), ("CAFE", "UNO"), 0.25, True),
     ObjectSpec("zip_disks", "box", (0.105, 0.045, 0.10), "small", "target", (40, 92, 200), (160, 160, 168), (250, 250, 250), ("ZIP", "100MB", "x10"), 0.2),
-    ObjectSpec("soda_can", "cylinder", (0.066, 0.066, 0.122), "small", "target", (204, 24, 34), (245, 245, 245), (20, 20, 20), ("FIZZ", "COLA"), 0.35),
+    ObjectSpec("soda_can", "cylinder", (0.066, 0.066, 0.122), "small", "target", (204, 24, 34), (245, 245, 245), (20, 20, 20), ("FIZZ", "COLA"), 0.35, True),
     ObjectSpec("cereal_box", "box", (0.19, 0.07, 0.27), "large", "distractor", (236, 196, 48), (196, 32, 32), (250, 250, 250), ("OATS", "CRUNCH"), 0.5),
     ObjectSpec("mug", "cylinder", (0.085, 0.085, 0.10), "small", "distractor", (232, 232, 228), (200, 44, 44), (200, 44, 44), ("MUG",), 0.3),
     ObjectSpec("tin", "cylinder", (0.07, 0.07, 0.11), "small", "distractor", (204, 24, 34), (245, 245, 245), (245, 245, 245), ("TEA", "TIN"), 0.3),
@@ -77,13 +78,38 @@ def _put_text_fit(img: np.ndarray, text: str, box: tuple[int, int, int, int], co
     cv2.putText(img, text, org, font, scale, colour, thick, cv2.LINE_AA)
 
 
-def _label_panel(w: int, h: int, spec: ObjectSpec, rng: np.random.Generator, main: bool) -> np.ndarray:
-    """One face's artwork (RGB): base colour, accent band, words, shapes, a barcode."""
+def _glyph_rows(img: np.ndarray, y0: int, y1: int, colour, rng: np.random.Generator) -> None:
+    """Rows of random blocky 4x5-cell glyphs (text-like, high contrast) between rows y0 and y1."""
+    h, w = img.shape[:2]
+    cell = max(4, h // 45)
+    gw, gh = 4 * cell, 5 * cell
+    y = y0
+    while y + gh <= y1:
+        x = int(rng.integers(cell, 3 * cell))
+        while x + gw <= w - cell:
+            bits = rng.random((5, 4)) < 0.5
+            bits[rng.integers(5), rng.integers(4)] = True
+            block = np.kron(bits, np.ones((cell, cell), bool))
+            img[y : y + gh, x : x + gw][block] = colour
+            x += gw + cell * (3 if rng.random() < 0.2 else 1)  # word gaps
+        y += gh + cell
+
+
+def _label_panel(w: int, h: int, spec: ObjectSpec, rng: np.random.Generator, main: bool,
+                 detail_rng: np.random.Generator | None = None) -> np.ndarray:
+    """One face's artwork (RGB): base colour, accent band, words, shapes, a barcode.
+
+    With ``detail_rng`` (objects whose ``detail`` is set) glyph rows fill the top strip and
+    the bottom of the face; a separate generator keeps every other object's label unchanged.
+    """
     img = np.empty((h, w, 3), np.uint8)
     img[:] = spec.base
     font = _FONTS[int(rng.integers(len(_FONTS)))]
     band_y = int(h * rng.uniform(0.15, 0.35))
     band_h = max(2, int(h * rng.uniform(0.18, 0.28)))
+    if detail_rng is not None:
+        _glyph_rows(img, int(0.03 * h), band_y - 2, spec.ink, detail_rng)
+        _glyph_rows(img, int(0.70 * h) if main else int(0.55 * h), int(0.97 * h) if main else int(0.76 * h), spec.ink, detail_rng)
     cv2.rectangle(img, (0, band_y), (w, band_y + band_h), spec.accent, -1)
     words = list(spec.words)
     _put_text_fit(img, words[0], (int(0.06 * w), band_y, int(0.94 * w), band_y + band_h), spec.ink if main else spec.base, font)
@@ -140,8 +166,9 @@ def cylinder_texture(spec: ObjectSpec, rng: np.random.Generator) -> np.ndarray:
     wrap, hz, cap = _px(2 * math.pi * r), _px(h), _px(2 * r)
     atlas = np.zeros((hz + cap, max(wrap, 2 * cap), 3), np.uint8)
     half = wrap // 2
-    atlas[:hz, :half] = _label_panel(half, hz, spec, rng, main=True)
-    atlas[:hz, half:wrap] = _label_panel(wrap - half, hz, spec, rng, main=False)
+    detail_rng = np.random.default_rng([SEED, len(spec.name), 7]) if spec.detail else None
+    atlas[:hz, :half] = _label_panel(half, hz, spec, rng, main=True, detail_rng=detail_rng)
+    atlas[:hz, half:wrap] = _label_panel(wrap - half, hz, spec, rng, main=False, detail_rng=detail_rng)
     for k in range(2):
         disc = np.empty((cap, cap, 3), np.uint8)
         disc[:] = spec.accent if k == 0 else spec.base
