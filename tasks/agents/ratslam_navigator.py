@@ -49,7 +49,7 @@ class NavigatorConfig:
                                       # (0: off; 2.5 m measured 6/10 at seeds 0 and 1, so off)
     scan_match_m: float = 0.0         # arrival by the map is accepted only when the laser scan matches the one stored
                                       # at the taught place within this mean range error (m); 0: off (0.7 measured
-                                      # 2/10 at seed 0, 9/10 at seed 1; 0.5: 2/10, 8/10; so off)
+                                      # 2/10 at seed 0, 9/10 at seed 1; 0.5: 2/10, 8/10; 1.0: 8/10, 6/10; so off)
     scan_search_m: float = 2.5        # ... otherwise search this far either way along the taught heading (aisles alias)
     scan_shift_beams: int = 8         # beam shifts (rotations) tried when comparing scans
     scan_search_tries: int = 4        # offsets tried (+d, -d, +2d, -2d) before the check is dropped (back to the map's place)
