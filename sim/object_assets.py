@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import cv2
 import numpy as np
 import trimesh
 
+from ratslam.atomic import write_bytes_atomic
 from sim.errors import SimError
 
 SEED = 2024
@@ -271,19 +271,6 @@ def build_object(spec: ObjectSpec, index: int, seed: int = SEED) -> tuple[str, n
     return obj_text(spec.name, v, f, uv), texture, mesh
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def generate(out_dir: str | os.PathLike, seed: int = SEED) -> list[Path]:
     """Write every object's OBJ and PNG and ``objects.json`` into ``out_dir``."""
     out = Path(out_dir)
@@ -295,7 +282,7 @@ def generate(out_dir: str | os.PathLike, seed: int = SEED) -> list[Path]:
         if not ok:
             raise SimError("PNG encoding failed", field=f"objects[{spec.name}].texture")
         for fname, data in ((f"{spec.name}.obj", text.encode()), (f"{spec.name}.png", png.tobytes())):
-            _write_atomic(out / fname, data)
+            write_bytes_atomic(out / fname, data)
             written.append(out / fname)
         entries.append({
             "name": spec.name,
@@ -318,7 +305,7 @@ def generate(out_dir: str | os.PathLike, seed: int = SEED) -> list[Path]:
         "frame": "metres; origin at the centre of the base, +z up, label front towards -y; OBJ v=0 is the image's bottom row",
         "objects": entries,
     }
-    _write_atomic(out / CATALOGUE, (json.dumps(catalogue, indent=2) + "\n").encode())
+    write_bytes_atomic(out / CATALOGUE, (json.dumps(catalogue, indent=2) + "\n").encode())
     written.append(out / CATALOGUE)
     return written
 

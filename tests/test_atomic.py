@@ -27,3 +27,8 @@ def test_read_modes_are_refused(tmp_path):
     with pytest.raises(ValueError):
         with atomic_open(tmp_path / "x", "r"):
             pass
+
+
+def test_written_files_are_ordinary_readable_data_files(tmp_path):
+    target = write_text_atomic(tmp_path / "results.json", "{}\n")
+    assert target.stat().st_mode & 0o777 == 0o644

@@ -7,13 +7,13 @@ field and raises :class:`StateFileError` naming the file and field on anything c
 from __future__ import annotations
 
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ratslam.atomic import atomic_open
 from ratslam.errors import StateFileError
 from ratslam.objects.rfch import Codebook
 
@@ -98,15 +98,8 @@ def save_model(model: ObjectModel, path: str | os.PathLike) -> Path:
         "sift_keypoints": model.sift_keypoints,
         "sift_descriptors": model.sift_descriptors,
     }
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez_compressed(handle, **payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb") as handle:
+        np.savez_compressed(handle, **payload)
     return path
 
 
