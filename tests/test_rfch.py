@@ -88,13 +88,18 @@ def _object_scene(seed):
     return scene, obj
 
 
-def test_scan_finds_the_object_where_it_is():
+def _trained_red_model():
+    """The red test object taught from scene 0 (placed at rows 100-140, columns 200-230)."""
     scene, obj = _object_scene(0)
     train = scene.copy()
     train[100:140, 200:230] = obj
     mask = np.zeros((240, 320), bool)
     mask[100:140, 200:230] = True
-    model = build_model("red", "small", train, mask, train, mask)
+    return build_model("red", "small", train, mask, train, mask), obj
+
+
+def test_scan_finds_the_object_where_it_is():
+    model, obj = _trained_red_model()
     test_scene, _ = _object_scene(1)  # another background, object elsewhere
     test_scene[40:80, 60:90] = obj
     votes = rfch.scan(test_scene, [model])["red"]
@@ -135,12 +140,7 @@ def test_bad_inputs_raise_project_errors():
 
 
 def test_background_threshold_rises_above_background_votes():
-    scene, obj = _object_scene(0)
-    train = scene.copy()
-    train[100:140, 200:230] = obj
-    mask = np.zeros((240, 320), bool)
-    mask[100:140, 200:230] = True
-    model = build_model("red", "small", train, mask, train, mask)
+    model, obj = _trained_red_model()
     empty, _ = _object_scene(3)
     t = rfch.background_threshold(model, [empty], quantile=1.0, margin=0.01)
     assert t >= 0.2
