@@ -107,6 +107,8 @@ def navigator_config(overrides: dict[str, Any]):
         o["driver"] = replace(base.driver, **dict(o["driver"]))
     if "local_map" in o:
         o["local_map"] = replace(base.local_map, **dict(o["local_map"]))
+    if "scan_tracker" in o:
+        o["scan_tracker"] = replace(base.scan_tracker, **dict(o["scan_tracker"]))
     return replace(base, **o)
 
 

@@ -19,6 +19,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig
 from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
 
@@ -56,6 +57,7 @@ class NavigatorConfig:
     driver: DriverConfig = field(default_factory=DriverConfig)
     local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
+    scan_tracker: ScanTrackerConfig = field(default_factory=ScanTrackerConfig)  # laser fixes of the map pose
 
 
 @dataclass
@@ -99,6 +101,9 @@ class RatSLAMNavigator:
         self.place_scans: dict[str, tuple[np.ndarray, float]] = {}  # name -> (laser ranges, heading rel. to experience)
         self._last_laser: np.ndarray | None = None
         self._scan_try = 0
+        # laser tracking against the tour's experiences (each keeps the scan taken where it was made)
+        self.tracker = ScanTracker(laser_angles, self.config.scan_tracker) if self.config.scan_tracker.enabled else None
+        self._touring = False
 
     # -- perception ------------------------------------------------------------------
 
@@ -115,16 +120,37 @@ class RatSLAMNavigator:
             self.local.integrate(self.odom, obs["laser"], self.frame_dt)
         img = obs[self.config.camera]
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
+        self._track(v, w)
+
+    def _track(self, v: float, w: float) -> None:
+        """Tour: new experiences keep the scan taken where they were made. After it: carry the
+        laser track by odometry and fix it against those scans."""
+        if self.tracker is None or self._last_laser is None:
+            return
+        if self._touring:
+            while self.tracker.n_refs < self.slam.n_experiences:
+                self.tracker.add_reference(self.tracker.n_refs, self._last_laser)
+            return
+        if self.tracker.n_refs == 0:
+            return
+        self.tracker.integrate(v, w, self.frame_dt)
+        self.tracker.update(self.time, self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
+                            fallback=self.slam.robot_map_pose)
 
     def _first_view(self, obs: Mapping[str, np.ndarray]) -> None:
         if obs.get("laser") is not None:
             self._last_laser = np.asarray(obs["laser"], np.float64)
         img = obs[self.config.camera]
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
+        self._track(0.0, 0.0)
 
     @property
     def pose(self) -> np.ndarray:
-        """The robot's pose in its own map frame."""
+        """The robot's pose in its own map frame: the laser track while it holds, else RatSLAM's."""
+        if self.tracker is not None and self.tracker.valid:
+            p = self.tracker.pose(self.slam.experience_map.poses[: self.tracker.n_refs])
+            if p is not None:
+                return p
         return self.slam.robot_map_pose
 
     def place_position(self, name: str) -> np.ndarray:
@@ -178,6 +204,7 @@ class RatSLAMNavigator:
         if start is not None:
             opts["start"] = start
         obs, info = env.reset(seed=seed, options=opts)
+        self._touring = True
         self._first_view(obs)
         if info.get("tour_place"):
             self.teach(info["tour_place"])
@@ -191,6 +218,10 @@ class RatSLAMNavigator:
             if terminated or truncated:
                 break
         self._taught_experiences = self.slam.n_experiences
+        self._touring = False
+        em = self.slam.experience_map
+        if self.tracker is not None and 0 <= em.current < self.tracker.n_refs:
+            self.tracker.seed(em.current, em.rel)
         missing = [n for n in self.place_names if n not in self.places]
         return {"steps": steps, "taught": sorted(self.places), "missing": missing,
                 "experiences": self.slam.n_experiences, "templates": self.slam.n_templates,
@@ -342,7 +373,10 @@ class RatSLAMNavigator:
         self.replans += 1
 
     def _start_experience(self, x: float, y: float) -> int:
-        """Where to plan from: RatSLAM's active experience (its own localisation)."""
+        """Where to plan from: the laser track's tour experience while it holds, else RatSLAM's
+        active experience (its own localisation)."""
+        if self.tracker is not None and self.tracker.valid and self.tracker.anchor >= 0:
+            return self.tracker.anchor
         return self.slam.experience_map.current
 
     def anchor(self, name: str) -> None:
@@ -357,6 +391,8 @@ class RatSLAMNavigator:
         em.current = int(exp)
         em.rel[:] = (off[0], off[1], dth)
         em.rel_time = 0.0
+        if self.tracker is not None and exp < self.tracker.n_refs:
+            self.tracker.seed(exp, em.rel)
 
     def _stalled(self) -> None:
         """No progress: the links just ahead on the route are reported as failed, then replan."""

@@ -1,0 +1,284 @@
+"""Laser scan tracking against the tour's experiences: a metric fix for the navigator's map pose.
+
+RatSLAM's map pose is good to a metre or so between view recognitions, and a wrong
+recognition in a row of look-alike cubicles moves it by the row's period. Arrival needs
+better than the 1 m success radius, so the navigator also tracks its pose with the laser:
+every tour experience keeps the scan taken when it was made (the robot stood at the
+experience's origin), the scans of the experiences near the pose estimate are composed
+into a local point map with the experiences' current (relaxing) map poses, and the live
+scan is registered to that map by ICP (point to point, closed-form 2-D Procrustes), from
+the tracked pose and, every few seconds, from a spread of starts at the nearby
+experiences. The fix is kept relative to the nearest tour experience, so it moves with
+the map as the map relaxes, and is carried between fixes by odometry.
+
+Pure numpy/scipy; the experience poses are passed in, so this knows nothing of RatSLAM.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from tasks.errors import TaskError
+
+
+@dataclass(frozen=True)
+class ScanTrackerConfig:
+    """Laser tracking: reference scans, the local map, ICP and when a fix is accepted."""
+
+    enabled: bool = True
+    forward_m: float = 0.16          # the laser ahead of the wheel axle (sim LaserConfig.forward_m)
+    max_range: float = 8.0           # readings at or beyond this are no-hits
+    voxel_m: float = 0.05            # reference points are thinned to one per voxel
+    submap_radius_m: float = 7.0     # tour experiences this near the estimate build the local map
+    track_every_s: float = 0.6       # ICP from the tracked pose this often
+    search_every_s: float = 3.0      # ... and from starts at the nearby experiences this often
+    search_radius_m: float = 3.0     # experiences this near the estimate are starts of the search
+    max_starts: int = 24             # at most this many search starts (nearest first)
+    iterations: int = 14             # ICP iterations
+    corr_start_m: float = 1.0        # correspondence gate at the first iteration ...
+    corr_end_m: float = 0.2          # ... shrinking to this at the last
+    inlier_m: float = 0.12           # a live point this near the map counts as explained
+    accept_inliers: float = 0.6      # a fix needs this fraction of the live points explained
+    min_points: int = 30             # live hits needed to try a fix
+    jump_margin: float = 0.1         # a fix over 1 m from the estimate must explain this much more than the local one
+    lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
+
+    def __post_init__(self) -> None:
+        for name in ("forward_m",):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise TaskError("must be a finite number", field=f"scan_tracker.{name}", value=v)
+        for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s",
+                     "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise TaskError("must be > 0", field=f"scan_tracker.{name}", value=v)
+        for name in ("max_starts", "iterations", "min_points"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise TaskError("must be an integer >= 1", field=f"scan_tracker.{name}", value=v)
+        for name in ("accept_inliers", "jump_margin"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise TaskError("must be in [0, 1]", field=f"scan_tracker.{name}", value=v)
+
+
+def scan_points(ranges: np.ndarray, angles: np.ndarray, forward_m: float, max_range: float) -> np.ndarray:
+    """(N, 2) laser hits in the robot frame (x forward, y left); no-hits and non-finite readings dropped."""
+    r = np.asarray(ranges, np.float64)
+    ok = np.isfinite(r) & (r < max_range - 0.05) & (r > 0)
+    a = np.asarray(angles, np.float64)[ok]
+    return np.column_stack([forward_m + r[ok] * np.cos(a), r[ok] * np.sin(a)])
+
+
+def voxel_thin(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One point (the first) per ``voxel``-sized square cell."""
+    if len(points) == 0:
+        return points
+    keys = np.floor(points / voxel).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return points[np.sort(first)]
+
+
+def transform(poses: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (N, 2) in the frames of ``poses`` (S, 3) -> (S, N, 2) in the outer frame."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    x, y = points[None, :, 0], points[None, :, 1]
+    return np.stack([poses[:, 0:1] + c * x - s * y, poses[:, 1:2] + s * x + c * y], axis=-1)
+
+
+def icp(points: np.ndarray, tree: cKDTree, ref: np.ndarray, starts: np.ndarray, iterations: int,
+        corr_start_m: float, corr_end_m: float, inlier_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Register ``points`` (robot frame) to the reference cloud from every start pose at once.
+
+    Point-to-point ICP; each iteration pairs every transformed point with its nearest
+    reference point within a gate that shrinks from ``corr_start_m`` to ``corr_end_m`` and
+    applies the closed-form rigid 2-D alignment of the pairs. Returns the final poses (S, 3)
+    and the fraction of points within ``inlier_m`` of the reference at each.
+    """
+    poses = np.array(starts, np.float64, copy=True).reshape(-1, 3)
+    n_s, n_p = len(poses), len(points)
+    gates = np.geomspace(corr_start_m, corr_end_m, max(iterations, 1))
+    m = len(ref)
+    for gate in gates:
+        p = transform(poses, points)
+        dist, idx = tree.query(p.reshape(-1, 2), distance_upper_bound=float(gate))
+        w = np.isfinite(dist).reshape(n_s, n_p).astype(np.float64)
+        q = ref[np.minimum(idx, m - 1)].reshape(n_s, n_p, 2)
+        wsum = w.sum(axis=1)
+        good = wsum >= 3
+        ws = np.maximum(wsum, 1.0)[:, None]
+        mp = (w[..., None] * p).sum(axis=1) / ws
+        mq = (w[..., None] * q).sum(axis=1) / ws
+        pc, qc = p - mp[:, None], q - mq[:, None]
+        sxx = (w * (pc[..., 0] * qc[..., 0] + pc[..., 1] * qc[..., 1])).sum(axis=1)
+        sxy = (w * (pc[..., 0] * qc[..., 1] - pc[..., 1] * qc[..., 0])).sum(axis=1)
+        ang = np.where(good, np.arctan2(sxy, sxx), 0.0)
+        c, s = np.cos(ang), np.sin(ang)
+        tx = mq[:, 0] - (c * mp[:, 0] - s * mp[:, 1])
+        ty = mq[:, 1] - (s * mp[:, 0] + c * mp[:, 1])
+        tx, ty = np.where(good, tx, 0.0), np.where(good, ty, 0.0)
+        x, y = poses[:, 0].copy(), poses[:, 1].copy()
+        poses[:, 0] = c * x - s * y + tx
+        poses[:, 1] = s * x + c * y + ty
+        poses[:, 2] = np.angle(np.exp(1j * (poses[:, 2] + ang)))
+    p = transform(poses, points)
+    dist, _ = tree.query(p.reshape(-1, 2), distance_upper_bound=inlier_m)
+    frac = np.isfinite(dist).reshape(n_s, n_p).mean(axis=1) if n_p else np.zeros(n_s)
+    return poses, frac
+
+
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Planar pose a (+) b."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
+                     (a[2] + b[2] + math.pi) % (2 * math.pi) - math.pi])
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pose b in the frame of pose a (inverse(a) (+) b)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, (b[2] - a[2] + math.pi) % (2 * math.pi) - math.pi])
+
+
+class ScanTracker:
+    """Tracks the robot's pose relative to the tour's experiences with the laser."""
+
+    def __init__(self, laser_angles: np.ndarray, config: ScanTrackerConfig | None = None) -> None:
+        self.cfg = config or ScanTrackerConfig()
+        self.angles = np.asarray(laser_angles, np.float64)
+        self._ref_chunks: list[np.ndarray] = []
+        self._ref_owner_chunks: list[np.ndarray] = []
+        self._ref: np.ndarray | None = None
+        self._owner: np.ndarray | None = None
+        self.n_refs = 0
+        self.anchor = -1                 # the tour experience the estimate is kept relative to
+        self.rel = np.zeros(3)           # the estimate in the anchor's frame
+        self.valid = False
+        self.since_fix_m = math.inf
+        self._next_track = -math.inf
+        self._next_search = -math.inf
+        self.fixes = 0
+        self.jumps = 0
+        self.last_inliers = 0.0
+
+    # -- references ------------------------------------------------------------------------
+
+    def add_reference(self, experience: int, ranges: np.ndarray) -> None:
+        """The scan taken where ``experience`` was made (experiences are numbered 0, 1, ... in order)."""
+        if experience != self.n_refs:
+            raise TaskError("reference scans must be added in experience order", field="experience",
+                            value={"got": int(experience), "expected": self.n_refs})
+        pts = voxel_thin(scan_points(ranges, self.angles, self.cfg.forward_m, self.cfg.max_range), self.cfg.voxel_m)
+        self._ref_chunks.append(pts)
+        self._ref_owner_chunks.append(np.full(len(pts), experience, np.int64))
+        self.n_refs += 1
+        self._ref = None
+
+    def _flat(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._ref is None:
+            self._ref = np.concatenate(self._ref_chunks) if self._ref_chunks else np.zeros((0, 2))
+            self._owner = np.concatenate(self._ref_owner_chunks) if self._ref_owner_chunks else np.zeros(0, np.int64)
+        return self._ref, self._owner
+
+    # -- the estimate ------------------------------------------------------------------------
+
+    def seed(self, anchor: int, rel: np.ndarray) -> None:
+        """Set the estimate (e.g. from RatSLAM's pose, or at a place the env accepted)."""
+        self.anchor = int(anchor)
+        self.rel = np.asarray(rel, np.float64).copy()
+        self.valid = True
+        self.since_fix_m = 0.0
+
+    def integrate(self, v: float, omega: float, dt: float) -> None:
+        """Carry the estimate by odometry between fixes."""
+        if self.anchor < 0:
+            return
+        mid = self.rel[2] + 0.5 * omega * dt
+        self.rel[0] += v * dt * math.cos(mid)
+        self.rel[1] += v * dt * math.sin(mid)
+        self.rel[2] += omega * dt
+        self.since_fix_m += abs(v) * dt
+        if self.since_fix_m > self.cfg.lost_after_m:
+            self.valid = False
+
+    def pose(self, poses: np.ndarray) -> np.ndarray | None:
+        """The estimate in the map (``poses``: the experiences' current map poses), None before a seed."""
+        if self.anchor < 0 or self.anchor >= len(poses):
+            return None
+        return compose(poses[self.anchor], self.rel)
+
+    def update(self, t: float, ranges: np.ndarray | None, poses: np.ndarray,
+               fallback: np.ndarray | None = None) -> bool:
+        """Try a fix now if one is due; True when the estimate was corrected.
+
+        ``poses``: the map poses of the experiences that have reference scans; ``fallback``:
+        another map pose estimate (RatSLAM's) whose neighbourhood the search also tries
+        while the track is lost.
+        """
+        c = self.cfg
+        if ranges is None or self.n_refs == 0 or t < self._next_track:
+            return False
+        est = self.pose(poses)
+        if est is None:
+            if fallback is None:
+                return False
+            est = np.asarray(fallback, np.float64)
+        self._next_track = t + c.track_every_s
+        search = t >= self._next_search or not self.valid
+        if search:
+            self._next_search = t + c.search_every_s
+        points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
+        if len(points) < c.min_points:
+            return False
+        ref, owner = self._flat()
+        n = min(len(poses), self.n_refs)
+        centres = [est[:2]] + ([np.asarray(fallback[:2], np.float64)] if (fallback is not None and not self.valid) else [])
+        d_all = np.min([np.hypot(poses[:n, 0] - q[0], poses[:n, 1] - q[1]) for q in centres], axis=0)
+        near = d_all < c.submap_radius_m
+        if not near.any():
+            return False
+        sel = near[owner] & (owner < n)
+        if sel.sum() < c.min_points:
+            return False
+        own = owner[sel]
+        base = poses[own]
+        loc = ref[sel]
+        cs, sn = np.cos(base[:, 2]), np.sin(base[:, 2])
+        cloud = np.column_stack([base[:, 0] + cs * loc[:, 0] - sn * loc[:, 1], base[:, 1] + sn * loc[:, 0] + cs * loc[:, 1]])
+        cloud = voxel_thin(cloud, c.voxel_m)
+        tree = cKDTree(cloud)
+        starts = [est]
+        if search:
+            cand = np.flatnonzero(d_all < c.search_radius_m)
+            cand = cand[np.argsort(d_all[cand])][: c.max_starts]
+            if len(cand):
+                s = np.column_stack([poses[cand, 0], poses[cand, 1], np.full(len(cand), est[2])])
+                starts.append(s)
+            if fallback is not None and not self.valid:
+                starts.append(np.asarray(fallback, np.float64)[None])
+        starts = np.vstack([np.atleast_2d(s) for s in starts])
+        out, frac = icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
+        jump = np.hypot(out[:, 0] - est[0], out[:, 1] - est[1])
+        local = jump <= 1.0
+        best_local = int(np.flatnonzero(local)[np.argmax(frac[local])]) if local.any() else -1
+        k = int(np.argmax(frac))
+        if best_local >= 0 and frac[k] < frac[best_local] + c.jump_margin:
+            k = best_local
+        self.last_inliers = float(frac[k])
+        if frac[k] < c.accept_inliers:
+            return False
+        fix = out[k]
+        anchor = int(np.argmin(np.hypot(poses[:n, 0] - fix[0], poses[:n, 1] - fix[1])))
+        self.jumps += int(jump[k] > 1.0)
+        self.anchor = anchor
+        self.rel = relative(poses[anchor], fix)
+        self.valid = True
+        self.since_fix_m = 0.0
+        self.fixes += 1
+        return True

@@ -1,0 +1,115 @@
+"""Laser scan tracking: ICP and the tracker against scans ray-cast in a known 2-D room."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig, icp, relative, scan_points
+from tasks.errors import TaskError
+
+ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 181))
+FORWARD = 0.16
+
+# an L-shaped room with a few boxes (segments x0, y0, x1, y1): not symmetric, so a scan fixes the pose
+SEGMENTS = np.array([
+    (0, 0, 12, 0), (12, 0, 12, 5), (12, 5, 6, 5), (6, 5, 6, 9), (6, 9, 0, 9), (0, 9, 0, 0),
+    (2, 2, 3, 2), (3, 2, 3, 2.6), (3, 2.6, 2, 2.6), (2, 2.6, 2, 2),
+    (8, 1, 9.5, 1), (9.5, 1, 9.5, 1.4), (9.5, 1.4, 8, 1.4), (8, 1.4, 8, 1),
+    (1.5, 6.5, 2.5, 7.5),
+], float)
+
+
+def cast(pose, max_range=8.0):
+    """Ranges of the 181 beams from the laser of a robot at ``pose`` (exact ray-segment hits)."""
+    x, y, th = pose
+    ox, oy = x + FORWARD * math.cos(th), y + FORWARD * math.sin(th)
+    d = np.stack([np.cos(th + ANGLES), np.sin(th + ANGLES)], axis=1)[:, None, :]
+    a, b = SEGMENTS[None, :, :2], SEGMENTS[None, :, 2:]
+    e = b - a
+    denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
+    w = a - np.array([ox, oy])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (w[..., 0] * e[..., 1] - w[..., 1] * e[..., 0]) / denom
+        u = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
+    hit = (np.abs(denom) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1)
+    r = np.where(hit, t, np.inf).min(axis=1)
+    return np.minimum(r, max_range)
+
+
+def test_icp_recovers_a_known_offset():
+    ref_pose = np.array([4.0, 2.5, 0.3])
+    true = np.array([4.7, 2.2, 0.45])
+    from scipy.spatial import cKDTree
+
+    ref = scan_points(cast(ref_pose), ANGLES, FORWARD, 8.0)
+    c, s = math.cos(ref_pose[2]), math.sin(ref_pose[2])
+    world = np.column_stack([ref_pose[0] + c * ref[:, 0] - s * ref[:, 1], ref_pose[1] + s * ref[:, 0] + c * ref[:, 1]])
+    live = scan_points(cast(true), ANGLES, FORWARD, 8.0)
+    out, frac = icp(live, cKDTree(world), world, np.array([ref_pose]), 20, 1.0, 0.1, 0.12)
+    assert math.hypot(out[0, 0] - true[0], out[0, 1] - true[1]) < 0.05
+    assert abs(out[0, 2] - true[2]) < math.radians(1.5)
+    assert frac[0] > 0.8
+
+
+def _tracker_with_tour(config=None):
+    """A tracker whose 'experiences' lie every 0.5 m along a path through the room."""
+    xs = np.arange(1.0, 11.0, 0.5)
+    poses = [np.array([x, 3.6, 0.0]) for x in xs] + [np.array([x, 3.2, math.pi]) for x in xs[::-1]]
+    poses += [np.array([3.5, y, math.pi / 2]) for y in np.arange(4.0, 8.0, 0.5)]
+    poses = np.array(poses)
+    tr = ScanTracker(ANGLES, config or ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1))
+    for i, p in enumerate(poses):
+        tr.add_reference(i, cast(p))
+    return tr, poses
+
+
+def test_tracker_search_corrects_a_metre_and_a_half_error():
+    tr, poses = _tracker_with_tour()
+    true = np.array([7.3, 3.9, 0.1])
+    wrong = true + np.array([-1.5, 0.4, 0.08])
+    k = int(np.argmin(np.hypot(poses[:, 0] - wrong[0], poses[:, 1] - wrong[1])))
+    tr.seed(k, relative(poses[k], wrong))
+    assert tr.update(0.0, cast(true), poses)
+    est = tr.pose(poses)
+    assert math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08
+    assert abs(est[2] - true[2]) < math.radians(2.0)
+    assert tr.jumps == 1
+
+
+def test_tracker_follows_odometry_and_keeps_locked():
+    tr, poses = _tracker_with_tour()
+    pose = np.array([2.0, 3.5, 0.0])
+    k = int(np.argmin(np.hypot(poses[:, 0] - pose[0], poses[:, 1] - pose[1])))
+    tr.seed(k, relative(poses[k], pose))
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for _ in range(60):  # drive 6 m east with odometry reading 5 % long and a heading bias
+        v, w, dt = 0.5, 0.02, 0.2
+        th = pose[2] + 0.5 * w * dt
+        pose = pose + np.array([v * dt * math.cos(th), v * dt * math.sin(th), w * dt])
+        tr.integrate(1.05 * v, w + 0.03, dt)
+        t += dt
+        tr.update(t, cast(pose) + rng.normal(0.0, 0.01, len(ANGLES)), poses)
+    est = tr.pose(poses)
+    assert tr.valid and tr.fixes > 20
+    assert math.hypot(est[0] - pose[0], est[1] - pose[1]) < 0.1
+
+
+def test_no_fix_where_the_scan_does_not_fit():
+    tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1, lost_after_m=1.0))
+    tr.seed(5, np.zeros(3))
+    garbage = np.random.default_rng(0).uniform(0.3, 7.0, len(ANGLES))
+    assert not tr.update(0.0, garbage, poses)
+    tr.integrate(0.5, 0.0, 3.0)  # 1.5 m without a fix: lost
+    assert not tr.valid
+
+
+def test_config_and_reference_errors():
+    with pytest.raises(TaskError, match="accept_inliers"):
+        ScanTrackerConfig(accept_inliers=1.5)
+    with pytest.raises(TaskError, match="iterations"):
+        ScanTrackerConfig(iterations=0)
+    tr = ScanTracker(ANGLES)
+    with pytest.raises(TaskError, match="experience order"):
+        tr.add_reference(3, cast((1.0, 1.0, 0.0)))
