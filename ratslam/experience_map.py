@@ -289,6 +289,32 @@ class ExperienceMap:
         self._relax_if_needed()
         return self.current
 
+    def close_loop(self, target: int, offset, time: float, behaviour: int = 0) -> int:
+        """Another sensor (a laser scan match, say) recognised experience ``target`` with the
+        robot at ``offset`` (x m, y m, theta rad) in its frame: link the active experience to it
+        with the measured transition, as a view recognition would (eq. 8 relaxes the loop), and
+        continue from ``target``. Returns the active experience."""
+        if not (isinstance(target, (int, np.integer)) and 0 <= int(target) < self.n_experiences):
+            raise InputError("no such experience", field="target", value=target)
+        offset = np.asarray(offset, dtype=float).reshape(-1)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise InputError("must be three finite numbers (x, y, theta)", field="offset", value=offset.tolist())
+        target = int(target)
+        if self.current < 0 or target == self.current:
+            return self.current
+        k = self.find_link(self.current, target)
+        if k >= 0:
+            self._traversed(k, self.rel_time)
+        else:
+            k = self._add_link(self.current, target, time, behaviour, self._compose_inverse(self.rel, offset))
+            self.loop_closures.append(LoopClosure(float(time), self.current, target))
+            if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
+                self.solve()
+        self._move_to(target)
+        self.rel[:] = offset
+        self._relax_if_needed()
+        return self.current
+
     def _move_to(self, i: int) -> None:
         self.current = i
         self.rel[:] = 0.0

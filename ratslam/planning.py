@@ -60,12 +60,15 @@ class Planner:
         self._times: np.ndarray | None = None
         self._pred: np.ndarray | None = None
 
-    def graph(self) -> csr_matrix:
-        """The traversable link graph (links below ``min_confidence`` are left out)."""
-        key = (self.map.version, self.map.n_experiences)
+    def graph(self, made_until: float | None = None) -> csr_matrix:
+        """The traversable link graph (links below ``min_confidence`` are left out; with
+        ``made_until``, so are links made after that map time: a core map, e.g. a guided tour's)."""
+        key = (self.map.version, self.map.n_experiences, made_until)
         if self._graph is None or self._graph_key != key:
             links = self.map.links()
             ok = links["confidence"] >= self.config.min_confidence
+            if made_until is not None:
+                ok &= links["time"] <= made_until
             cost = links["dt"][ok]
             if self.config.confidence_weighting:
                 cost = cost / np.maximum(links["confidence"][ok], 1e-9)
@@ -84,20 +87,23 @@ class Planner:
             raise InputError("no such experience", field="start", value=s)
         return s
 
-    def _solve(self, start: int) -> tuple[np.ndarray, np.ndarray]:
-        key = (self.map.version, self.map.n_experiences, start, self.map.n_links)
+    def _solve(self, start: int, made_until: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        key = (self.map.version, self.map.n_experiences, start, self.map.n_links, made_until)
         if self._cache_key != key:
-            times, pred = dijkstra(self.graph(), directed=False, indices=start, return_predecessors=True)
+            times, pred = dijkstra(self.graph(made_until), directed=False, indices=start, return_predecessors=True)
             self._times, self._pred, self._cache_key = times, pred, key
         return self._times, self._pred
 
-    def route(self, goal: int, start: int | None = None) -> Route | None:
+    def route(self, goal: int, start: int | None = None, made_until: float | None = None) -> Route | None:
         """Route from ``start`` to ``goal`` by steepest descent of the temporal map from the goal
-        (each step goes to the neighbour the goal's travel time came through); None if unreachable."""
+        (each step goes to the neighbour the goal's travel time came through); None if unreachable.
+        ``made_until``: plan only over links made up to that map time (see :meth:`graph`)."""
         s = self._start(start)
         if not 0 <= int(goal) < self.map.n_experiences:
             raise InputError("no such experience", field="goal", value=goal)
-        times, pred = self._solve(s)
+        if made_until is not None and not np.isfinite(made_until):
+            raise InputError("must be a finite map time", field="made_until", value=made_until)
+        times, pred = self._solve(s, made_until)
         if not np.isfinite(times[goal]):
             return None
         path = [int(goal)]

@@ -188,3 +188,29 @@ def test_zone_view_rotation_recognises_a_place_passed_facing_the_other_way():
             assert e[0] == pytest.approx(2.0)
             _, e = em.activation((20.0, 5.0, 9.0), 5, view_angle=-0.5 + math.pi)
             assert e[0] == 0.0
+
+
+def test_close_loop_from_another_sensor_links_with_the_measured_transition():
+    """Out 2 m and back with odometry reading 0.3 m short on the way back: a laser match says
+    the robot stands 0.1 m ahead of experience 0, so the closing link carries that offset and
+    relaxation spreads the 0.3 m error instead of the map keeping two copies of the start."""
+    em = ExperienceMap(ExperienceMapConfig(), (60, 60, 36))
+    em.update((5.0, 5.0, 0.0), 0, 0.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((9.0, 5.0, 0.0), 1, 1.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    _drive(em, 1.0, math.pi * 10, 0.01, 10)                  # turn round on the spot (0.1 m on)
+    _drive(em, 1.0, 0.0, 0.1, 17)                           # 1.7 m back (truly 2.0 m)
+    assert em.update((20.0, 20.0, 18.0), 3, 3.0) == 3        # a new experience where it believes it is
+    current = em.close_loop(0, (0.1, 0.0, math.pi), 3.1)
+    assert current == 0 and np.allclose(em.rel, (0.1, 0.0, math.pi))
+    assert em.loop_closures[-1].source == 3 and em.loop_closures[-1].target == 0
+    for _ in range(200):
+        em.relax()
+    # the loop's 0.3 m odometric error is spread over its links: experience 3 sits ~0.1 m from 0
+    assert math.hypot(*(em.poses[3, :2] - em.poses[0, :2])) < 0.25
+    with pytest.raises(InputError, match="target"):
+        em.close_loop(99, (0.0, 0.0, 0.0), 4.0)
+    with pytest.raises(InputError, match="offset"):
+        em.close_loop(1, (0.0, float("nan"), 0.0), 4.0)

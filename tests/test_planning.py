@@ -90,3 +90,22 @@ def test_low_confidence_links_cost_more():
     assert list(planner.route(2, 0).experiences) == [0, 1, 2]
     em.report_traversal(0, 1, False)                  # confidence 0.5: 2 s now costs 4 s
     assert list(planner.route(2, 0).experiences) == [0, 3, 2]
+
+
+def test_made_until_plans_only_over_the_core_map():
+    """A shortcut learned later is used by default and ignored when planning on the core map."""
+    em = ExperienceMap(ExperienceMapConfig(relax_iterations=0), (500, 500, 36))
+    em.update((0.0, 0.0, 0.0), 0, 0.0)
+    for i in range(1, 10):
+        em.integrate(1.0, 0.0, 2.0)
+        em.update((10.0 * i, 0.0, 0.0), i, float(i))
+    em._move_to(0)
+    em.integrate(1.0, 0.0, 3.0)
+    em.update((90.0, 0.0, 0.0), 9, 100.0)  # 0 -> 9 recognised at map time 100: a shortcut link
+    planner = Planner(em, PlanningConfig())
+    assert list(planner.route(9, 0).experiences) == [0, 9]
+    core = planner.route(9, 0, made_until=50.0)
+    assert list(core.experiences) == list(range(10))
+    assert core.travel_time == pytest.approx(18.0)
+    with pytest.raises(Exception, match="made_until"):
+        planner.route(9, 0, made_until=float("nan"))

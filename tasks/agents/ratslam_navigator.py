@@ -9,6 +9,16 @@ link's confidence when it cannot get through (a closed door, a blocked passage) 
 around it, and gives up after a time-out and reports why. Everything it uses comes from
 its observation (camera, odometry, laser) and the goal; ground truth in ``info`` is only
 read by the scorer, never here (the tour's place names are the teacher's words).
+
+Beyond the paper (whose laser served obstacle avoidance and corridor centring only), the
+laser also keeps the map pose metric (:mod:`tasks.agents.scan_tracking`): every tour
+experience keeps the scan taken where it was made; on the tour's second pass a scan that
+matches experiences made long before closes a loop with the measured offset (the passes of
+a look-alike cubicle aisle, which views alone left 1.5-2.5 m apart, line up); while
+delivering, the pose is tracked against those scans, and the route is planned from the
+experience the track is at. RatSLAM keeps mapping and relaxing throughout; its own pose is
+the fall-back when the laser track is lost. ``scan_tracker.enabled`` and
+``tour_laser_closures`` switch the two off.
 """
 
 from __future__ import annotations
@@ -30,7 +40,9 @@ class NavigatorConfig:
 
     preset: str = "indoor"            # ratslam preset: 24x18 SAD on the forward camera (relocalises best on revisits)
     camera: str = "forward"           # observation key of the camera fed to RatSLAM
-    inject_energy: float = 0.2        # pose-cell view injection (preset's 0.05 never relocalised on revisits: 0/10)
+    inject_energy: float = 0.05       # pose-cell view injection while delivering (the preset's; see NavigatorConfig notes)
+    tour_inject_energy: float = 0.05  # ... and on the tour (0.2 closed false loops in the cubicle aisle, bending the taught map)
+    plan_on_tour_links: bool = False  # plan only over the links the tour made (measured 15/20 against 17/20 over all links, seeds 0-1)
     replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
     arrive_m: float = 0.25            # stop when the map pose is this near the taught place
     arrive_stuck_m: float = 1.0       # ... or this near when the local planner can get no nearer
@@ -58,6 +70,11 @@ class NavigatorConfig:
     local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
     scan_tracker: ScanTrackerConfig = field(default_factory=ScanTrackerConfig)  # laser fixes of the map pose
+    tour_laser_closures: bool = True  # on the tour, a laser match to an experience made long before closes a loop
+    tour_closure_every_s: float = 1.0
+    tour_closure_age_s: float = 60.0  # ... only experiences at least this old (not the robot's fresh trail)
+    tour_closure_inliers: float = 0.85  # ... explaining this fraction of the scan
+    tour_closure_m: float = 2.0       # ... at most this far from RatSLAM's pose
 
 
 @dataclass
@@ -83,7 +100,7 @@ class RatSLAMNavigator:
         self.config = config or NavigatorConfig()
         self.place_names = tuple(place_names)
         self.frame_dt = float(frame_dt)
-        merged: dict[str, Any] = {"pose_cells": {"inject_energy": self.config.inject_energy}}
+        merged: dict[str, Any] = {"pose_cells": {"inject_energy": self.config.tour_inject_energy}}
         for section, values in (overrides or {}).items():
             merged[section] = {**merged.get(section, {}), **dict(values)}
         self.slam = RatSLAM(load_config(self.config.preset, overrides=merged))
@@ -97,6 +114,7 @@ class RatSLAMNavigator:
         self._recover = 0.0
         self._far_until = -math.inf
         self._taught_experiences = 0
+        self._tour_end_time: float | None = None
         self._history: list[tuple[float, float, float]] = []
         self.place_scans: dict[str, tuple[np.ndarray, float]] = {}  # name -> (laser ranges, heading rel. to experience)
         self._last_laser: np.ndarray | None = None
@@ -104,6 +122,8 @@ class RatSLAMNavigator:
         # laser tracking against the tour's experiences (each keeps the scan taken where it was made)
         self.tracker = ScanTracker(laser_angles, self.config.scan_tracker) if self.config.scan_tracker.enabled else None
         self._touring = False
+        self._next_closure = 0.0
+        self.tour_laser_closures = 0
 
     # -- perception ------------------------------------------------------------------
 
@@ -130,12 +150,35 @@ class RatSLAMNavigator:
         if self._touring:
             while self.tracker.n_refs < self.slam.n_experiences:
                 self.tracker.add_reference(self.tracker.n_refs, self._last_laser)
+            if self.config.tour_laser_closures and self.time >= self._next_closure:
+                self._next_closure = self.time + self.config.tour_closure_every_s
+                self._tour_closure()
             return
         if self.tracker.n_refs == 0:
             return
         self.tracker.integrate(v, w, self.frame_dt)
         self.tracker.update(self.time, self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
                             fallback=self.slam.robot_map_pose)
+
+    def _tour_closure(self) -> None:
+        """A second pass of the tour: where the laser matches the scans of experiences made long
+        before, close the loop with the measured offset (the passes of a look-alike aisle,
+        which views alone leave apart, are pulled together)."""
+        from tasks.agents.scan_tracking import relative
+
+        em = self.slam.experience_map
+        n = self.tracker.n_refs
+        usable = em.experience_times[:n] < self.slam.time - self.config.tour_closure_age_s
+        if not usable.any() or em.current < 0:
+            return
+        est = self.slam.robot_map_pose
+        found = self.tracker.locate(self._last_laser, em.poses[:n], est, usable)
+        if found is None:
+            return
+        fix, frac, target = found
+        if frac >= self.config.tour_closure_inliers and math.hypot(fix[0] - est[0], fix[1] - est[1]) <= self.config.tour_closure_m:
+            em.close_loop(target, relative(em.poses[target], fix), self.slam.time)
+            self.tour_laser_closures += 1
 
     def _first_view(self, obs: Mapping[str, np.ndarray]) -> None:
         if obs.get("laser") is not None:
@@ -218,7 +261,13 @@ class RatSLAMNavigator:
             if terminated or truncated:
                 break
         self._taught_experiences = self.slam.n_experiences
+        self._tour_end_time = float(self.slam.time)
         self._touring = False
+        pc = self.slam.pose_cells
+        if pc.config.inject_energy != self.config.inject_energy:
+            from dataclasses import replace
+
+            pc.config = replace(pc.config, inject_energy=self.config.inject_energy)
         em = self.slam.experience_map
         if self.tracker is not None and 0 <= em.current < self.tracker.n_refs:
             self.tracker.seed(em.current, em.rel)
@@ -342,7 +391,11 @@ class RatSLAMNavigator:
         self._next_plan = self.time + self.config.replan_s
         exp, _ = self.places[self.goal]
         x, y, _ = self.pose
-        route = self.slam.planner.route(exp, start=self._start_experience(x, y))
+        core = self._tour_end_time if (self.config.plan_on_tour_links and self._tour_end_time is not None) else None
+        start = self._start_experience(x, y)
+        route = self.slam.planner.route(exp, start=start, made_until=core) if core is not None and start < self._taught_experiences else None
+        if route is None:
+            route = self.slam.planner.route(exp, start=start)
         if route is None:
             path = np.array([[x, y], target])
             self._route_exps = np.zeros(0, np.int64)

@@ -44,7 +44,10 @@ class ScanTrackerConfig:
     inlier_m: float = 0.12           # a live point this near the map counts as explained
     accept_inliers: float = 0.6      # a fix needs this fraction of the live points explained
     min_points: int = 30             # live hits needed to try a fix
-    jump_margin: float = 0.1         # a fix over 1 m from the estimate must explain this much more than the local one
+    jump_margin: float = 0.1         # a jump must explain this much more of the scan than the best local fix
+    local_m: float = 0.3             # a fix this near the estimate is local (taken at once) ...
+    local_per_m: float = 0.05        # ... plus this per metre driven since the last fix ...
+    jump_m: float = 1.0              # ... up to this; farther fixes are jumps, taken when the next search confirms them
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
 
     def __post_init__(self) -> None:
@@ -52,7 +55,7 @@ class ScanTrackerConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise TaskError("must be a finite number", field=f"scan_tracker.{name}", value=v)
-        for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s",
+        for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s", "local_m", "local_per_m", "jump_m",
                      "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -80,7 +83,8 @@ def voxel_thin(points: np.ndarray, voxel: float) -> np.ndarray:
     if len(points) == 0:
         return points
     keys = np.floor(points / voxel).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    flat = (keys[:, 0] - keys[:, 0].min()) * (int(keys[:, 1].max() - keys[:, 1].min()) + 1) + (keys[:, 1] - keys[:, 1].min())
+    _, first = np.unique(flat, return_index=True)
     return points[np.sort(first)]
 
 
@@ -166,6 +170,10 @@ class ScanTracker:
         self.fixes = 0
         self.jumps = 0
         self.last_inliers = 0.0
+        self._cloud = np.zeros((0, 2))
+        self._tree: cKDTree | None = None
+        self._cloud_at = np.zeros(2)
+        self._pending: tuple[int, np.ndarray] | None = None  # a proposed jump awaiting confirmation
 
     # -- references ------------------------------------------------------------------------
 
@@ -179,6 +187,87 @@ class ScanTracker:
         self._ref_owner_chunks.append(np.full(len(pts), experience, np.int64))
         self.n_refs += 1
         self._ref = None
+        self._tree = None
+
+    def _build_submap(self, poses: np.ndarray, near: np.ndarray) -> bool:
+        """Compose the scans of the ``near`` experiences into one cloud (map frame) and index it."""
+        ref, owner = self._flat()
+        sel = near[np.minimum(owner, len(near) - 1)] & (owner < len(near))
+        if sel.sum() < self.cfg.min_points:
+            self._tree = None
+            return False
+        base = poses[owner[sel]]
+        loc = ref[sel]
+        cs, sn = np.cos(base[:, 2]), np.sin(base[:, 2])
+        cloud = np.column_stack([base[:, 0] + cs * loc[:, 0] - sn * loc[:, 1],
+                                 base[:, 1] + sn * loc[:, 0] + cs * loc[:, 1]])
+        self._cloud = voxel_thin(cloud, self.cfg.voxel_m)
+        self._tree = cKDTree(self._cloud)
+        return True
+
+    def locate(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray,
+               usable: np.ndarray) -> tuple[np.ndarray, float, int] | None:
+        """One registration, no tracking state: the scan against the local map of the ``usable``
+        experiences (a mask over ``poses``) near ``estimate``, from the estimate and from starts
+        at those experiences. Returns (map pose, fraction explained, the experience in sight
+        nearest the pose) for the start that explains most, preferring the one nearest the
+        estimate among near-ties; None when there is too little to match."""
+        c = self.cfg
+        points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
+        n = min(len(poses), self.n_refs)
+        usable = np.asarray(usable, bool)[:n]
+        if len(points) < c.min_points or not usable.any():
+            return None
+        est = np.asarray(estimate, np.float64)
+        d = np.hypot(poses[:n, 0] - est[0], poses[:n, 1] - est[1])
+        saved = (self._cloud, self._tree)
+        try:
+            if not self._build_submap(poses[:n], usable & (d < c.submap_radius_m)):
+                return None
+            cloud, tree = self._cloud, self._tree
+            cand = np.flatnonzero(usable & (d < c.search_radius_m))
+            cand = cand[np.argsort(d[cand])][: c.max_starts]
+            starts = np.vstack([est[None], np.column_stack([poses[cand, :2], np.full(len(cand), est[2])])])
+            out, frac = icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
+            jump = np.hypot(out[:, 0] - est[0], out[:, 1] - est[1])
+            ties = np.flatnonzero(frac >= frac.max() - 0.02)
+            k = int(ties[np.argmin(jump[ties])])
+            anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k])
+            return out[k], float(frac[k]), anchor
+        finally:
+            self._cloud, self._tree = saved
+
+    def _confirmed(self, poses: np.ndarray, fix: np.ndarray) -> bool:
+        """True when ``fix`` agrees (within 0.5 m) with the jump proposed at the last search,
+        carried by odometry since; otherwise ``fix`` becomes the proposal."""
+        if self._pending is not None:
+            a, rel = self._pending
+            p = compose(poses[a], rel)
+            if math.hypot(p[0] - fix[0], p[1] - fix[1]) < 0.5:
+                return True
+        a = int(np.argmin(np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])))
+        self._pending = (a, relative(poses[a], fix))
+        return False
+
+    def _visible_anchor(self, poses: np.ndarray, fix: np.ndarray, candidates: int = 8) -> int:
+        """The nearest experience in sight of ``fix``: the straight line to it passes no point of
+        the local map (the nearest one may be behind a wall, in the corridor beside a room)."""
+        d = np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])
+        order = np.argsort(d)[:candidates]
+        order = order[np.isfinite(d[order])]
+        if self._tree is None or len(order) <= 1:
+            return int(order[0]) if len(order) else int(np.argmin(d))
+        step = 0.05
+        for i in order:
+            length = float(d[i])
+            if length < 0.3:
+                return int(i)
+            f = np.arange(0.15, length - 0.1, step) / length
+            seg = fix[None, :2] + f[:, None] * (poses[i, :2] - fix[:2])[None, :]
+            dist, _ = self._tree.query(seg, distance_upper_bound=0.08)
+            if not np.isfinite(dist).any():
+                return int(i)
+        return int(order[0])
 
     def _flat(self) -> tuple[np.ndarray, np.ndarray]:
         if self._ref is None:
@@ -204,6 +293,10 @@ class ScanTracker:
         self.rel[1] += v * dt * math.sin(mid)
         self.rel[2] += omega * dt
         self.since_fix_m += abs(v) * dt
+        if self._pending is not None:
+            rel = self._pending[1]
+            mid = rel[2] + 0.5 * omega * dt
+            rel += (v * dt * math.cos(mid), v * dt * math.sin(mid), omega * dt)
         if self.since_fix_m > self.cfg.lost_after_m:
             self.valid = False
 
@@ -236,23 +329,16 @@ class ScanTracker:
         points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
         if len(points) < c.min_points:
             return False
-        ref, owner = self._flat()
         n = min(len(poses), self.n_refs)
         centres = [est[:2]] + ([np.asarray(fallback[:2], np.float64)] if (fallback is not None and not self.valid) else [])
         d_all = np.min([np.hypot(poses[:n, 0] - q[0], poses[:n, 1] - q[1]) for q in centres], axis=0)
-        near = d_all < c.submap_radius_m
-        if not near.any():
-            return False
-        sel = near[owner] & (owner < n)
-        if sel.sum() < c.min_points:
-            return False
-        own = owner[sel]
-        base = poses[own]
-        loc = ref[sel]
-        cs, sn = np.cos(base[:, 2]), np.sin(base[:, 2])
-        cloud = np.column_stack([base[:, 0] + cs * loc[:, 0] - sn * loc[:, 1], base[:, 1] + sn * loc[:, 0] + cs * loc[:, 1]])
-        cloud = voxel_thin(cloud, c.voxel_m)
-        tree = cKDTree(cloud)
+        if search or self._tree is None or math.hypot(est[0] - self._cloud_at[0], est[1] - self._cloud_at[1]) > 1.5:
+            # the local map is rebuilt at each search and when the robot has moved on (the map
+            # relaxes slowly, so a few seconds' old composition is still right)
+            if not self._build_submap(poses[:n], d_all < c.submap_radius_m):
+                return False
+            self._cloud_at = est[:2].copy()
+        cloud, tree = self._cloud, self._tree
         starts = [est]
         if search:
             cand = np.flatnonzero(d_all < c.search_radius_m)
@@ -265,17 +351,26 @@ class ScanTracker:
         starts = np.vstack([np.atleast_2d(s) for s in starts])
         out, frac = icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
         jump = np.hypot(out[:, 0] - est[0], out[:, 1] - est[1])
-        local = jump <= 1.0
-        best_local = int(np.flatnonzero(local)[np.argmax(frac[local])]) if local.any() else -1
+        # odometry drifts a few centimetres between fixes, so a larger correction is a jump to
+        # confirm (the periodic desks of a cubicle aisle fit half a period off as well)
+        reach = min(c.jump_m, c.local_m + c.local_per_m * (self.since_fix_m if self.valid else math.inf))
+        local = jump <= reach
+        k_local = int(np.flatnonzero(local)[np.argmax(frac[local])]) if local.any() else -1
         k = int(np.argmax(frac))
-        if best_local >= 0 and frac[k] < frac[best_local] + c.jump_margin:
-            k = best_local
-        self.last_inliers = float(frac[k])
-        if frac[k] < c.accept_inliers:
+        if k_local >= 0 and frac[k] < frac[k_local] + c.jump_margin:
+            k = k_local
+        if k != k_local and frac[k] >= c.accept_inliers and not self._confirmed(poses[:n], out[k]):
+            # a jump is taken only when the next search finds the same place again (look-alike
+            # rooms, the other cubicle farm, can explain one scan as well as the right one)
+            k = k_local
+        self.last_inliers = float(frac[k]) if k >= 0 else 0.0
+        if k < 0 or frac[k] < c.accept_inliers:
             return False
         fix = out[k]
-        anchor = int(np.argmin(np.hypot(poses[:n, 0] - fix[0], poses[:n, 1] - fix[1])))
-        self.jumps += int(jump[k] > 1.0)
+        anchor = self._visible_anchor(poses[:n], fix)
+        self.jumps += int(jump[k] > reach)
+        if jump[k] > reach:
+            self._pending = None
         self.anchor = anchor
         self.rel = relative(poses[anchor], fix)
         self.valid = True
