@@ -6,9 +6,6 @@ scores it. The paper's robot: 1,088 of 1,089 deliveries.
 """
 
 import json
-import os
-
-import pytest
 
 from benchmarks import registry
 from benchmarks.delivery import DELIVERY_PLACES, delivery_sequence, redundant_doors, run_office_delivery_episode
@@ -37,16 +34,8 @@ def test_redundant_doors_keep_every_place_reachable():
     assert doors and "door_office1" not in doors and "door_kitchen" not in doors
 
 
-@pytest.mark.skipif(not os.environ.get("RATSIM_DELIVERY_QUICK"),
-                    reason="about 2.5-4 minutes on 2 cores and below target (measured 8/10 at seed 0, 6/10 at seed 1 "
-                           "with the forward camera; the panoramic preset measured 4/10 and 6/10; needs 9/10); "
-                           "set RATSIM_DELIVERY_QUICK=1 to run it")
-@pytest.mark.xfail(reason="the RatSLAM navigator is below target: 8/10 on the quick run at seed 0 (forward camera, "
-                          "indoor preset, inject_energy 0.2: one delivery stopped 2.5-2.7 m from the cubicle desk the "
-                          "map believed it had reached, aliased cubicle rows; one stuck against a wall the map route "
-                          "cut through), 6/10 at seed 1; the panoramic camera and preset: 4/10 (seed 0) and 6/10 "
-                          "(seed 1) at inject_energy 0.2, 0/10 (seed 0) at 0.05, 3/10 and 0/10 at 0.4", strict=False)
 def test_office_delivery_quick(tmp_path):
+    """About 2 minutes on 2 cores; measured 10/10 at seeds 0-3 (SPL 0.89-0.96)."""
     m = run_office_delivery_episode(0, True, tmp_path)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
     failures = json.loads((tmp_path / "failures.json").read_text())
