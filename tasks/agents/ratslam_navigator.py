@@ -40,7 +40,7 @@ class NavigatorConfig:
 
     preset: str = "indoor"            # ratslam preset: 24x18 SAD on the forward camera (relocalises best on revisits)
     camera: str = "forward"           # observation key of the camera fed to RatSLAM
-    inject_energy: float = 0.05       # pose-cell view injection while delivering (the preset's; see NavigatorConfig notes)
+    inject_energy: float = 0.05       # pose-cell view injection while delivering (the preset's; the laser track keeps the pose, and 0.2 closed false loops)
     tour_inject_energy: float = 0.05  # ... and on the tour (0.2 closed false loops in the cubicle aisle, bending the taught map)
     plan_on_tour_links: bool = False  # plan only over the links the tour made (measured 15/20 against 17/20 over all links, seeds 0-1)
     replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
