@@ -126,3 +126,15 @@ def test_the_anchor_is_the_nearest_experience_in_sight_not_the_one_behind_a_wall
     poses = np.array([[0.0, 0.6, 0.0],    # behind the wall, 0.9 m away
                       [1.4, -0.3, 0.0]])  # on the robot's side, 1.4 m away
     assert tr._visible_anchor(poses, np.array([0.0, -0.3, 0.0])) == 1
+
+
+def test_locate_registers_once_and_reports_the_best_fit_elsewhere():
+    tr, poses = _tracker_with_tour()
+    true = np.array([5.2, 3.3, 0.05])
+    usable = np.ones(len(poses), bool)
+    fix, frac, anchor = tr.locate(cast(true), poses, true + np.array([0.6, -0.3, 0.0]), usable)
+    assert math.hypot(fix[0] - true[0], fix[1] - true[1]) < 0.08 and frac > 0.8
+    assert math.hypot(*(poses[anchor, :2] - true[:2])) < 0.6
+    assert tr.last_runner_up < frac - 0.1  # the asymmetric room has no look-alike place
+    assert tr.anchor == -1 and tr.fixes == 0  # no tracking state was touched
+    assert tr.locate(cast(true), poses, true, np.zeros(len(poses), bool)) is None

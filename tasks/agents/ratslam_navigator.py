@@ -75,6 +75,7 @@ class NavigatorConfig:
     tour_closure_age_s: float = 60.0  # ... only experiences at least this old (not the robot's fresh trail)
     tour_closure_inliers: float = 0.85  # ... explaining this fraction of the scan
     tour_closure_m: float = 2.0       # ... at most this far from RatSLAM's pose
+    tour_closure_margin: float = 0.0  # ... explaining this much more than the best fit elsewhere (look-alike rooms; 0: off)
 
 
 @dataclass
@@ -176,7 +177,9 @@ class RatSLAMNavigator:
         if found is None:
             return
         fix, frac, target = found
-        if frac >= self.config.tour_closure_inliers and math.hypot(fix[0] - est[0], fix[1] - est[1]) <= self.config.tour_closure_m:
+        margin = self.config.tour_closure_margin
+        unique = margin <= 0 or frac - self.tracker.last_runner_up >= margin
+        if unique and frac >= self.config.tour_closure_inliers and math.hypot(fix[0] - est[0], fix[1] - est[1]) <= self.config.tour_closure_m:
             em.close_loop(target, relative(em.poses[target], fix), self.slam.time)
             self.tour_laser_closures += 1
 

@@ -170,6 +170,7 @@ class ScanTracker:
         self.fixes = 0
         self.jumps = 0
         self.last_inliers = 0.0
+        self.last_runner_up = 0.0        # locate: the best fit found over 0.75 m from the returned one
         self._cloud = np.zeros((0, 2))
         self._tree: cKDTree | None = None
         self._cloud_at = np.zeros(2)
@@ -232,6 +233,10 @@ class ScanTracker:
             jump = np.hypot(out[:, 0] - est[0], out[:, 1] - est[1])
             ties = np.flatnonzero(frac >= frac.max() - 0.02)
             k = int(ties[np.argmin(jump[ties])])
+            # how well the best explanation elsewhere (over 0.75 m away) fits: a scan that two
+            # places explain about as well is ambiguous (look-alike rooms)
+            apart = np.hypot(out[:, 0] - out[k, 0], out[:, 1] - out[k, 1]) > 0.75
+            self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
             anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k])
             return out[k], float(frac[k]), anchor
         finally:
