@@ -138,3 +138,15 @@ def test_locate_registers_once_and_reports_the_best_fit_elsewhere():
     assert tr.last_runner_up < frac - 0.1  # the asymmetric room has no look-alike place
     assert tr.anchor == -1 and tr.fixes == 0  # no tracking state was touched
     assert tr.locate(cast(true), poses, true, np.zeros(len(poses), bool)) is None
+
+
+def test_relocalise_finds_the_robot_anywhere_on_the_map():
+    tr, poses = _tracker_with_tour()
+    tr.seed(0, np.zeros(3))  # believes it is at the first experience, 6 m away, facing the other way
+    true = np.array([7.6, 3.1, 2.9])
+    assert tr.relocalise(cast(true), poses)
+    est = tr.pose(poses)
+    assert math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08
+    assert tr.relocalisations == 1 and tr.valid
+    garbage = np.random.default_rng(1).uniform(0.3, 7.0, len(ANGLES))
+    assert not tr.relocalise(garbage, poses)

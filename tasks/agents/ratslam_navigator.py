@@ -70,6 +70,7 @@ class NavigatorConfig:
     local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
     scan_tracker: ScanTrackerConfig = field(default_factory=ScanTrackerConfig)  # laser fixes of the map pose
+    relocalise_on_failure: bool = True  # after a failed delivery, search the whole tour map with the laser
     tour_laser_closures: bool = True  # on the tour, a laser match to an experience made long before closes a loop
     tour_closure_every_s: float = 1.0
     tour_closure_age_s: float = 60.0  # ... only experiences at least this old (not the robot's fresh trail)
@@ -478,7 +479,13 @@ class RatSLAMNavigator:
         return self.reason in ("timeout", "unknown place")
 
     def end(self, success: bool) -> DeliveryReport:
-        """Close the current delivery with the env's verdict and report it."""
+        """Close the current delivery with the env's verdict and report it. After a failure the
+        laser track may be lost, so it is recovered by a global laser search first."""
+        if not success and self.config.relocalise_on_failure and self.tracker is not None \
+                and self.tracker.n_refs and self._last_laser is not None:
+            # ties are broken toward RatSLAM's own pose: the track itself is what is in doubt
+            self.tracker.relocalise(self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
+                                    self.slam.robot_map_pose)
         reason = "arrived" if success else (self.reason or "episode ended")
         r = DeliveryReport(self.goal or "", bool(success), reason, self.time - self.started, self.replans,
                            self.link_failures)

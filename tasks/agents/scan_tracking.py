@@ -170,7 +170,8 @@ class ScanTracker:
         self.fixes = 0
         self.jumps = 0
         self.last_inliers = 0.0
-        self.last_runner_up = 0.0        # locate: the best fit found over 0.75 m from the returned one
+        self.last_runner_up = 0.0
+        self.relocalisations = 0        # locate: the best fit found over 0.75 m from the returned one
         self._cloud = np.zeros((0, 2))
         self._tree: cKDTree | None = None
         self._cloud_at = np.zeros(2)
@@ -239,6 +240,44 @@ class ScanTracker:
             self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
             anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k])
             return out[k], float(frac[k]), anchor
+        finally:
+            self._cloud, self._tree = saved
+
+    def relocalise(self, ranges: np.ndarray, poses: np.ndarray, prior: np.ndarray | None = None,
+                   headings: int = 4) -> bool:
+        """Global recovery (after a failed delivery, the track may be lost): register the scan to
+        the map of every reference experience from starts at all of them, in ``headings``
+        directions each; among the fits within 0.03 of the best, the one nearest ``prior`` (the
+        current estimate, else RatSLAM's pose) wins. Seeds the track there; False when the scan
+        fits nowhere well enough."""
+        c = self.cfg
+        points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
+        n = min(len(poses), self.n_refs)
+        if len(points) < c.min_points or n == 0:
+            return False
+        saved = (self._cloud, self._tree)
+        try:
+            if not self._build_submap(poses[:n], np.ones(n, bool)):
+                return False
+            turns = 2 * math.pi * np.arange(headings) / headings
+            starts = np.column_stack([np.repeat(poses[:n, :2], headings, axis=0),
+                                      (np.repeat(poses[:n, 2], headings) + np.tile(turns, n))])
+            out, frac = icp(points, self._tree, self._cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m,
+                            c.inlier_m)
+            best = float(frac.max())
+            if best < c.accept_inliers:
+                return False
+            ties = np.flatnonzero(frac >= best - 0.03)
+            if prior is not None:
+                p = np.asarray(prior, np.float64)
+                k = int(ties[np.argmin(np.hypot(out[ties, 0] - p[0], out[ties, 1] - p[1]))])
+            else:
+                k = int(ties[np.argmax(frac[ties])])
+            anchor = self._visible_anchor(poses[:n], out[k])
+            self.seed(anchor, relative(poses[anchor], out[k]))
+            self._pending = None
+            self.relocalisations += 1
+            return True
         finally:
             self._cloud, self._tree = saved
 
