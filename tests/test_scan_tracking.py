@@ -126,6 +126,7 @@ def test_the_anchor_is_the_nearest_experience_in_sight_not_the_one_behind_a_wall
     poses = np.array([[0.0, 0.6, 0.0],    # behind the wall, 0.9 m away
                       [1.4, -0.3, 0.0]])  # on the robot's side, 1.4 m away
     assert tr._visible_anchor(poses, np.array([0.0, -0.3, 0.0])) == 1
+    assert list(tr.in_sight((0.0, -0.3), [(0.0, 0.6), (1.4, -0.3), (4.0, -2.0), (4.0, 2.0)])) == [False, True, True, False]
 
 
 def test_locate_registers_once_and_reports_the_best_fit_elsewhere():

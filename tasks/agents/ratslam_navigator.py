@@ -70,7 +70,9 @@ class NavigatorConfig:
     local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
     scan_tracker: ScanTrackerConfig = field(default_factory=ScanTrackerConfig)  # laser fixes of the map pose
-    relocalise_on_failure: bool = True  # after a failed delivery, search the whole tour map with the laser
+    relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
+                                         # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off)
+    join_in_sight: bool = False       # join the route only at points the laser map shows in sight (same measurement)
     tour_laser_closures: bool = True  # on the tour, a laser match to an experience made long before closes a loop
     tour_closure_every_s: float = 1.0
     tour_closure_age_s: float = 60.0  # ... only experiences at least this old (not the robot's fresh trail)
@@ -417,6 +419,12 @@ class RatSLAMNavigator:
             head = wp[i0: i0 + self.config.join_window]
             d = np.hypot(head[:, 0] - x, head[:, 1] - y)
             near = np.flatnonzero(d < self.config.join_radius_m)
+            if self.config.join_in_sight and near.size and self.tracker is not None and self.tracker.valid:
+                # never join the route behind a wall (the corridor beside the room being left);
+                # with nothing near in sight, start at the route's start (the experience in sight)
+                near = near[self.tracker.in_sight((x, y), head[near])]
+                if not near.size:
+                    near = np.array([0])
             k = i0 + (int(near.max()) if near.size else int(np.argmin(d)))
             path = np.vstack([[x, y], wp[k:], target[None]])
             self._route_exps = route.experiences[k:]

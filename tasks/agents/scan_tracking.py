@@ -293,25 +293,37 @@ class ScanTracker:
         self._pending = (a, relative(poses[a], fix))
         return False
 
+    def in_sight(self, origin: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """For each target point (K, 2): whether the straight line from ``origin`` passes no point
+        of the current local map (True for all when there is no local map)."""
+        targets = np.asarray(targets, np.float64).reshape(-1, 2)
+        out = np.ones(len(targets), bool)
+        if self._tree is None:
+            return out
+        o = np.asarray(origin, np.float64)[:2]
+        for j, q in enumerate(targets):
+            length = float(math.hypot(q[0] - o[0], q[1] - o[1]))
+            if not math.isfinite(length):
+                out[j] = False
+                continue
+            if length < 0.3:
+                continue
+            f = np.arange(0.15, length - 0.1, 0.05) / length
+            seg = o[None, :] + f[:, None] * (q - o)[None, :]
+            dist, _ = self._tree.query(seg, distance_upper_bound=0.08)
+            out[j] = not np.isfinite(dist).any()
+        return out
+
     def _visible_anchor(self, poses: np.ndarray, fix: np.ndarray, candidates: int = 8) -> int:
         """The nearest experience in sight of ``fix``: the straight line to it passes no point of
         the local map (the nearest one may be behind a wall, in the corridor beside a room)."""
         d = np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])
         order = np.argsort(d)[:candidates]
         order = order[np.isfinite(d[order])]
-        if self._tree is None or len(order) <= 1:
-            return int(order[0]) if len(order) else int(np.argmin(d))
-        step = 0.05
-        for i in order:
-            length = float(d[i])
-            if length < 0.3:
-                return int(i)
-            f = np.arange(0.15, length - 0.1, step) / length
-            seg = fix[None, :2] + f[:, None] * (poses[i, :2] - fix[:2])[None, :]
-            dist, _ = self._tree.query(seg, distance_upper_bound=0.08)
-            if not np.isfinite(dist).any():
-                return int(i)
-        return int(order[0])
+        if len(order) == 0:
+            return int(np.argmin(d))
+        seen = self.in_sight(fix, poses[order, :2])
+        return int(order[int(np.argmax(seen))]) if seen.any() else int(order[0])
 
     def _flat(self) -> tuple[np.ndarray, np.ndarray]:
         if self._ref is None:
