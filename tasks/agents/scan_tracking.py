@@ -136,6 +136,14 @@ def icp(points: np.ndarray, tree: cKDTree, ref: np.ndarray, starts: np.ndarray, 
     return poses, frac
 
 
+def _advance(rel: np.ndarray, v: float, omega: float, dt: float) -> None:
+    """Carry a pose (in place) by one odometry step (midpoint heading)."""
+    mid = rel[2] + 0.5 * omega * dt
+    rel[0] += v * dt * math.cos(mid)
+    rel[1] += v * dt * math.sin(mid)
+    rel[2] += omega * dt
+
+
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Planar pose a (+) b."""
     c, s = math.cos(a[2]), math.sin(a[2])
@@ -344,15 +352,10 @@ class ScanTracker:
         """Carry the estimate by odometry between fixes."""
         if self.anchor < 0:
             return
-        mid = self.rel[2] + 0.5 * omega * dt
-        self.rel[0] += v * dt * math.cos(mid)
-        self.rel[1] += v * dt * math.sin(mid)
-        self.rel[2] += omega * dt
+        _advance(self.rel, v, omega, dt)
         self.since_fix_m += abs(v) * dt
         if self._pending is not None:
-            rel = self._pending[1]
-            mid = rel[2] + 0.5 * omega * dt
-            rel += (v * dt * math.cos(mid), v * dt * math.sin(mid), omega * dt)
+            _advance(self._pending[1], v, omega, dt)
         if self.since_fix_m > self.cfg.lost_after_m:
             self.valid = False
 
