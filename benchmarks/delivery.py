@@ -15,7 +15,6 @@ harness's episode kind.
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -119,7 +118,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     import gymnasium as gym
 
     from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
-    from tasks.delivery import DeliveryTask, config_with, DeliveryConfig
+    from tasks.delivery import DeliveryTask
     from tasks.registration import register_envs
     from sim.floorplan import load_floorplan
 
@@ -173,6 +172,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
         })
         routes.append(np.asarray(task.trajectory, float))
+        if (i + 1) % 10 == 0 and i + 1 < n:
+            # a long run keeps what it has measured so far (atomically replaced; "complete": false)
+            write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, False))
         if progress is not None:
             progress(i + 1, n)
     wall = time.perf_counter() - started
@@ -180,7 +182,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     ok = [r for r in records if r["success"]]
     failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"]}
                 for r in records if not r["success"]]
-    write_json_atomic(out_dir / "deliveries.json", {"tour": tour, "deliveries": records, "doors": [list(s[:1]) + [list(s[1]), s[2]] for s in schedules]})
+    write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, True))
     write_json_atomic(out_dir / "failures.json", failures)
     np.savez_compressed(out_dir / "routes.npz", **{f"d{i:04d}": r for i, r in enumerate(routes)})
     plot_routes(task, records, routes, out_dir / "delivery_routes.png")
@@ -201,6 +203,12 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
+
+
+def _deliveries_record(tour: dict, records: list[dict], schedules: tuple, complete: bool) -> dict:
+    """The contents of ``deliveries.json``: the tour, the deliveries so far, the door schedules."""
+    return {"complete": bool(complete), "tour": tour, "deliveries": records,
+            "doors": [list(s[:1]) + [list(s[1]), s[2]] for s in schedules]}
 
 
 def plot_routes(task, records: list[dict], routes: list[np.ndarray], path: Path) -> Path:

@@ -40,6 +40,8 @@ def test_office_delivery_quick(tmp_path):
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
     failures = json.loads((tmp_path / "failures.json").read_text())
     assert len(failures) == m["failures"]
+    record = json.loads((tmp_path / "deliveries.json").read_text())
+    assert record["complete"] is True and len(record["deliveries"]) == 10
     assert m["success_rate"] >= 0.9, failures
     assert m["dockings"] >= 1
     assert (tmp_path / "delivery_routes.png").is_file() and (tmp_path / "delivery_success_time.png").is_file()
