@@ -273,21 +273,24 @@ class ExperienceMap:
                 self._add_link(self.current, new, time, behaviour)
             self._move_to(new)
         elif match != self.current:
-            offset = self._zone_offset(cell, match)
-            if self.current >= 0:
-                k = self.find_link(self.current, match)
-                if k >= 0:
-                    self._traversed(k, self.rel_time)
-                else:
-                    transition = self._compose_inverse(self.rel, offset)
-                    k = self._add_link(self.current, match, time, behaviour, transition)
-                    self.loop_closures.append(LoopClosure(float(time), self.current, match))
-                    if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
-                        self.solve()
-            self._move_to(match)
-            self.rel[:] = offset
+            self._recognised(match, self._zone_offset(cell, match), time, behaviour)
         self._relax_if_needed()
         return self.current
+
+    def _recognised(self, target: int, offset: np.ndarray, time: float, behaviour: int) -> None:
+        """The robot is at ``offset`` in experience ``target``'s frame: count the link from the
+        active experience as traversed, or close a loop with a new one; continue from ``target``."""
+        if self.current >= 0:
+            k = self.find_link(self.current, target)
+            if k >= 0:
+                self._traversed(k, self.rel_time)
+            else:
+                k = self._add_link(self.current, target, time, behaviour, self._compose_inverse(self.rel, offset))
+                self.loop_closures.append(LoopClosure(float(time), self.current, target))
+                if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
+                    self.solve()
+        self._move_to(target)
+        self.rel[:] = offset
 
     def close_loop(self, target: int, offset, time: float, behaviour: int = 0) -> int:
         """Another sensor (a laser scan match, say) recognised experience ``target`` with the
@@ -302,16 +305,7 @@ class ExperienceMap:
         target = int(target)
         if self.current < 0 or target == self.current:
             return self.current
-        k = self.find_link(self.current, target)
-        if k >= 0:
-            self._traversed(k, self.rel_time)
-        else:
-            k = self._add_link(self.current, target, time, behaviour, self._compose_inverse(self.rel, offset))
-            self.loop_closures.append(LoopClosure(float(time), self.current, target))
-            if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
-                self.solve()
-        self._move_to(target)
-        self.rel[:] = offset
+        self._recognised(target, offset, time, behaviour)
         self._relax_if_needed()
         return self.current
 
