@@ -29,7 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig
+from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig, relative
 from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
 
@@ -168,8 +168,6 @@ class RatSLAMNavigator:
         """A second pass of the tour: where the laser matches the scans of experiences made long
         before, close the loop with the measured offset (the passes of a look-alike aisle,
         which views alone leave apart, are pulled together)."""
-        from tasks.agents.scan_tracking import relative
-
         em = self.slam.experience_map
         n = self.tracker.n_refs
         usable = em.experience_times[:n] < self.slam.time - self.config.tour_closure_age_s
@@ -487,8 +485,9 @@ class RatSLAMNavigator:
         return self.reason in ("timeout", "unknown place")
 
     def end(self, success: bool) -> DeliveryReport:
-        """Close the current delivery with the env's verdict and report it. After a failure the
-        laser track may be lost, so it is recovered by a global laser search first."""
+        """Close the current delivery with the env's verdict and report it. After a failure, with
+        ``relocalise_on_failure``, the laser track (which may be lost) is recovered by a global
+        laser search first."""
         if not success and self.config.relocalise_on_failure and self.tracker is not None \
                 and self.tracker.n_refs and self._last_laser is not None:
             # ties are broken toward RatSLAM's own pose: the track itself is what is in doubt

@@ -178,8 +178,8 @@ class ScanTracker:
         self.fixes = 0
         self.jumps = 0
         self.last_inliers = 0.0
-        self.last_runner_up = 0.0
-        self.relocalisations = 0        # locate: the best fit found over 0.75 m from the returned one
+        self.last_runner_up = 0.0        # locate: the best fit found over 0.75 m from the returned one
+        self.relocalisations = 0
         self._cloud = np.zeros((0, 2))
         self._tree: cKDTree | None = None
         self._cloud_at = np.zeros(2)
@@ -199,21 +199,26 @@ class ScanTracker:
         self._ref = None
         self._tree = None
 
-    def _build_submap(self, poses: np.ndarray, near: np.ndarray) -> bool:
-        """Compose the scans of the ``near`` experiences into one cloud (map frame) and index it."""
+    def _submap(self, poses: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, cKDTree] | None:
+        """The scans of the ``near`` experiences composed into one cloud (map frame) and its
+        index; None when they hold too few points."""
         ref, owner = self._flat()
         sel = near[np.minimum(owner, len(near) - 1)] & (owner < len(near))
         if sel.sum() < self.cfg.min_points:
-            self._tree = None
-            return False
+            return None
         base = poses[owner[sel]]
         loc = ref[sel]
         cs, sn = np.cos(base[:, 2]), np.sin(base[:, 2])
         cloud = np.column_stack([base[:, 0] + cs * loc[:, 0] - sn * loc[:, 1],
                                  base[:, 1] + sn * loc[:, 0] + cs * loc[:, 1]])
-        self._cloud = voxel_thin(cloud, self.cfg.voxel_m)
-        self._tree = cKDTree(self._cloud)
-        return True
+        cloud = voxel_thin(cloud, self.cfg.voxel_m)
+        return cloud, cKDTree(cloud)
+
+    def _icp(self, points: np.ndarray, cloud: np.ndarray, tree: cKDTree,
+             starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`icp` with this tracker's iterations, gates and inlier distance."""
+        c = self.cfg
+        return icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
 
     def locate(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray,
                usable: np.ndarray) -> tuple[np.ndarray, float, int] | None:
@@ -230,64 +235,58 @@ class ScanTracker:
             return None
         est = np.asarray(estimate, np.float64)
         d = np.hypot(poses[:n, 0] - est[0], poses[:n, 1] - est[1])
-        saved = (self._cloud, self._tree)
-        try:
-            if not self._build_submap(poses[:n], usable & (d < c.submap_radius_m)):
-                return None
-            cloud, tree = self._cloud, self._tree
-            cand = np.flatnonzero(usable & (d < c.search_radius_m))
-            cand = cand[np.argsort(d[cand])][: c.max_starts]
-            starts = np.vstack([est[None], np.column_stack([poses[cand, :2], np.full(len(cand), est[2])])])
-            out, frac = icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
-            jump = np.hypot(out[:, 0] - est[0], out[:, 1] - est[1])
-            ties = np.flatnonzero(frac >= frac.max() - 0.02)
-            k = int(ties[np.argmin(jump[ties])])
-            # how well the best explanation elsewhere (over 0.75 m away) fits: a scan that two
-            # places explain about as well is ambiguous (look-alike rooms)
-            apart = np.hypot(out[:, 0] - out[k, 0], out[:, 1] - out[k, 1]) > 0.75
-            self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
-            anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k])
-            return out[k], float(frac[k]), anchor
-        finally:
-            self._cloud, self._tree = saved
+        built = self._submap(poses[:n], usable & (d < c.submap_radius_m))
+        if built is None:
+            return None
+        cloud, tree = built
+        cand = np.flatnonzero(usable & (d < c.search_radius_m))
+        cand = cand[np.argsort(d[cand])][: c.max_starts]
+        starts = np.vstack([est[None], np.column_stack([poses[cand, :2], np.full(len(cand), est[2])])])
+        out, frac = self._icp(points, cloud, tree, starts)
+        jump = np.hypot(out[:, 0] - est[0], out[:, 1] - est[1])
+        ties = np.flatnonzero(frac >= frac.max() - 0.02)
+        k = int(ties[np.argmin(jump[ties])])
+        # how well the best explanation elsewhere (over 0.75 m away) fits: a scan that two
+        # places explain about as well is ambiguous (look-alike rooms)
+        apart = np.hypot(out[:, 0] - out[k, 0], out[:, 1] - out[k, 1]) > 0.75
+        self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
+        anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k], tree)
+        return out[k], float(frac[k]), anchor
 
     def relocalise(self, ranges: np.ndarray, poses: np.ndarray, prior: np.ndarray | None = None,
                    headings: int = 4) -> bool:
         """Global recovery (after a failed delivery, the track may be lost): register the scan to
         the map of every reference experience from starts at all of them, in ``headings``
-        directions each; among the fits within 0.03 of the best, the one nearest ``prior`` (the
-        current estimate, else RatSLAM's pose) wins. Seeds the track there; False when the scan
-        fits nowhere well enough."""
+        directions each; among the fits within 0.03 of the best, the one nearest ``prior`` (if
+        given; else the best) wins. Seeds the track there; False when the scan fits nowhere well
+        enough."""
         c = self.cfg
         points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
         n = min(len(poses), self.n_refs)
         if len(points) < c.min_points or n == 0:
             return False
-        saved = (self._cloud, self._tree)
-        try:
-            if not self._build_submap(poses[:n], np.ones(n, bool)):
-                return False
-            turns = 2 * math.pi * np.arange(headings) / headings
-            starts = np.column_stack([np.repeat(poses[:n, :2], headings, axis=0),
-                                      (np.repeat(poses[:n, 2], headings) + np.tile(turns, n))])
-            out, frac = icp(points, self._tree, self._cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m,
-                            c.inlier_m)
-            best = float(frac.max())
-            if best < c.accept_inliers:
-                return False
-            ties = np.flatnonzero(frac >= best - 0.03)
-            if prior is not None:
-                p = np.asarray(prior, np.float64)
-                k = int(ties[np.argmin(np.hypot(out[ties, 0] - p[0], out[ties, 1] - p[1]))])
-            else:
-                k = int(ties[np.argmax(frac[ties])])
-            anchor = self._visible_anchor(poses[:n], out[k])
-            self.seed(anchor, relative(poses[anchor], out[k]))
-            self._pending = None
-            self.relocalisations += 1
-            return True
-        finally:
-            self._cloud, self._tree = saved
+        built = self._submap(poses[:n], np.ones(n, bool))
+        if built is None:
+            return False
+        cloud, tree = built
+        turns = 2 * math.pi * np.arange(headings) / headings
+        starts = np.column_stack([np.repeat(poses[:n, :2], headings, axis=0),
+                                  (np.repeat(poses[:n, 2], headings) + np.tile(turns, n))])
+        out, frac = self._icp(points, cloud, tree, starts)
+        best = float(frac.max())
+        if best < c.accept_inliers:
+            return False
+        ties = np.flatnonzero(frac >= best - 0.03)
+        if prior is not None:
+            p = np.asarray(prior, np.float64)
+            k = int(ties[np.argmin(np.hypot(out[ties, 0] - p[0], out[ties, 1] - p[1]))])
+        else:
+            k = int(ties[np.argmax(frac[ties])])
+        anchor = self._visible_anchor(poses[:n], out[k], tree)
+        self.seed(anchor, relative(poses[anchor], out[k]))
+        self._pending = None
+        self.relocalisations += 1
+        return True
 
     def _confirmed(self, poses: np.ndarray, fix: np.ndarray) -> bool:
         """True when ``fix`` agrees (within 0.5 m) with the jump proposed at the last search,
@@ -301,12 +300,13 @@ class ScanTracker:
         self._pending = (a, relative(poses[a], fix))
         return False
 
-    def in_sight(self, origin: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    def in_sight(self, origin: np.ndarray, targets: np.ndarray, tree: cKDTree | None = None) -> np.ndarray:
         """For each target point (K, 2): whether the straight line from ``origin`` passes no point
-        of the current local map (True for all when there is no local map)."""
+        of a local map (``tree``, default the tracking one; True for all when there is none)."""
         targets = np.asarray(targets, np.float64).reshape(-1, 2)
         out = np.ones(len(targets), bool)
-        if self._tree is None:
+        tree = self._tree if tree is None else tree
+        if tree is None:
             return out
         o = np.asarray(origin, np.float64)[:2]
         for j, q in enumerate(targets):
@@ -318,11 +318,12 @@ class ScanTracker:
                 continue
             f = np.arange(0.15, length - 0.1, 0.05) / length
             seg = o[None, :] + f[:, None] * (q - o)[None, :]
-            dist, _ = self._tree.query(seg, distance_upper_bound=0.08)
+            dist, _ = tree.query(seg, distance_upper_bound=0.08)
             out[j] = not np.isfinite(dist).any()
         return out
 
-    def _visible_anchor(self, poses: np.ndarray, fix: np.ndarray, candidates: int = 8) -> int:
+    def _visible_anchor(self, poses: np.ndarray, fix: np.ndarray, tree: cKDTree | None = None,
+                        candidates: int = 8) -> int:
         """The nearest experience in sight of ``fix``: the straight line to it passes no point of
         the local map (the nearest one may be behind a wall, in the corridor beside a room)."""
         d = np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])
@@ -330,7 +331,7 @@ class ScanTracker:
         order = order[np.isfinite(d[order])]
         if len(order) == 0:
             return int(np.argmin(d))
-        seen = self.in_sight(fix, poses[order, :2])
+        seen = self.in_sight(fix, poses[order, :2], tree)
         return int(order[int(np.argmax(seen))]) if seen.any() else int(order[0])
 
     def _flat(self) -> tuple[np.ndarray, np.ndarray]:
@@ -394,8 +395,11 @@ class ScanTracker:
         if search or self._tree is None or math.hypot(est[0] - self._cloud_at[0], est[1] - self._cloud_at[1]) > 1.5:
             # the local map is rebuilt at each search and when the robot has moved on (the map
             # relaxes slowly, so a few seconds' old composition is still right)
-            if not self._build_submap(poses[:n], d_all < c.submap_radius_m):
+            built = self._submap(poses[:n], d_all < c.submap_radius_m)
+            if built is None:
+                self._tree = None
                 return False
+            self._cloud, self._tree = built
             self._cloud_at = est[:2].copy()
         cloud, tree = self._cloud, self._tree
         starts = [est]
@@ -408,7 +412,7 @@ class ScanTracker:
             if fallback is not None and not self.valid:
                 starts.append(np.asarray(fallback, np.float64)[None])
         starts = np.vstack([np.atleast_2d(s) for s in starts])
-        out, frac = icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
+        out, frac = self._icp(points, cloud, tree, starts)
         jump = np.hypot(out[:, 0] - est[0], out[:, 1] - est[1])
         # odometry drifts a few centimetres between fixes, so a larger correction is a jump to
         # confirm (the periodic desks of a cubicle aisle fit half a period off as well)
