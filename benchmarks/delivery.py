@@ -95,19 +95,17 @@ def delivery_sequence(places: list[str], charger: str, n: int, dock_every: int, 
 
 
 def navigator_config(overrides: dict[str, Any]):
-    """The navigator's config with ``overrides`` (a ``driver`` mapping overrides its DriverConfig)."""
+    """The navigator's config with ``overrides``; a mapping given for a nested config
+    (``driver``, ``local_map``, ``scan_tracker``) overrides fields of that config."""
     from dataclasses import replace
 
     from tasks.agents.ratslam_navigator import NavigatorConfig
 
     base = NavigatorConfig()
     o = dict(overrides or {})
-    if "driver" in o:
-        o["driver"] = replace(base.driver, **dict(o["driver"]))
-    if "local_map" in o:
-        o["local_map"] = replace(base.local_map, **dict(o["local_map"]))
-    if "scan_tracker" in o:
-        o["scan_tracker"] = replace(base.scan_tracker, **dict(o["scan_tracker"]))
+    for name in ("driver", "local_map", "scan_tracker"):
+        if name in o:
+            o[name] = replace(getattr(base, name), **dict(o[name]))
     return replace(base, **o)
 
 
