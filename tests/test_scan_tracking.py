@@ -151,3 +151,30 @@ def test_relocalise_finds_the_robot_anywhere_on_the_map():
     assert tr.relocalisations == 1 and tr.valid
     garbage = np.random.default_rng(1).uniform(0.3, 7.0, len(ANGLES))
     assert not tr.relocalise(garbage, poses)
+
+
+def test_a_fix_that_turns_the_heading_is_a_jump_to_confirm():
+    """Odometry's heading drifts slowly, so a fix that turns it by more than ``local_turn_rad``
+    is taken only once the next search confirms it (a look-alike fit can agree on position,
+    not on heading). Here the gate is set at 0.05 rad and the estimate is 0.2 rad off."""
+    tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1, local_turn_rad=0.05))
+    true = np.array([6.1, 3.4, 0.05])
+    wrong = true + np.array([0.0, 0.0, 0.2])
+    k = int(np.argmin(np.hypot(poses[:, 0] - true[0], poses[:, 1] - true[1])))
+    tr.seed(k, relative(poses[k], wrong))
+    assert not tr.update(0.0, cast(true), poses)
+    assert abs(tr.pose(poses)[2] - wrong[2]) < 1e-9  # proposed, not taken
+    assert tr.update(0.2, cast(true), poses)
+    est = tr.pose(poses)
+    assert abs(est[2] - true[2]) < math.radians(2.0) and tr.jumps == 1
+    assert math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08
+
+
+def test_locate_rivals_can_be_limited_to_the_callers_prior():
+    tr, poses = _tracker_with_tour()
+    true = np.array([5.2, 3.3, 0.05])
+    usable = np.ones(len(poses), bool)
+    tr.locate(cast(true), poses, true, usable)
+    anywhere = tr.last_runner_up
+    tr.locate(cast(true), poses, true, usable, runner_up_within=0.5)
+    assert anywhere > 0.0 and tr.last_runner_up == 0.0  # every other fit lies farther than 0.5 m away

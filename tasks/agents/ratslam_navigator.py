@@ -73,12 +73,13 @@ class NavigatorConfig:
     relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
                                          # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off)
     join_in_sight: bool = False       # join the route only at points the laser map shows in sight (same measurement)
+    retaught_closures: bool = True    # on the tour, a place the guide names again closes the loop to its first lesson
     tour_laser_closures: bool = True  # on the tour, a laser match to an experience made long before closes a loop
     tour_closure_every_s: float = 1.0
     tour_closure_age_s: float = 60.0  # ... only experiences at least this old (not the robot's fresh trail)
     tour_closure_inliers: float = 0.85  # ... explaining this fraction of the scan
     tour_closure_m: float = 2.0       # ... at most this far from RatSLAM's pose
-    tour_closure_margin: float = 0.0  # ... explaining this much more than the best fit elsewhere (look-alike rooms; 0: off)
+    tour_closure_margin: float = 0.02  # ... explaining this much more than the best other fit within tour_closure_m (look-alike rooms; 0: off)
 
 
 @dataclass
@@ -128,6 +129,7 @@ class RatSLAMNavigator:
         self._touring = False
         self._next_closure = 0.0
         self.tour_laser_closures = 0
+        self.retaught = 0                # teacher's-word loop closures on the tour
 
     # -- perception ------------------------------------------------------------------
 
@@ -174,7 +176,7 @@ class RatSLAMNavigator:
         if not usable.any() or em.current < 0:
             return
         est = self.slam.robot_map_pose
-        found = self.tracker.locate(self._last_laser, em.poses[:n], est, usable)
+        found = self.tracker.locate(self._last_laser, em.poses[:n], est, usable, runner_up_within=self.config.tour_closure_m)
         if found is None:
             return
         fix, frac, target = found
@@ -208,10 +210,20 @@ class RatSLAMNavigator:
         return np.array([x + c * off[0] - s * off[1], y + s * off[0] + c * off[1]])
 
     def teach(self, name: str) -> None:
-        """The guide says the robot stands at ``name``: remember the active experience and the offset."""
+        """The guide says the robot stands at ``name``: remember the active experience and the offset.
+        A place named again (the tour comes back through its places and ends where it began)
+        is a loop closure on the teacher's word, with ``retaught_closures``."""
         em = self.slam.experience_map
-        if em.current < 0 or name in self.places:
-            return  # the first lesson stands (a tour passes its places twice)
+        if em.current < 0:
+            return
+        if name in self.places:
+            # the first lesson stands; the robot is back at it, so the map continues from there
+            if self.config.retaught_closures:
+                exp, off = self.places[name]
+                dth = (float(self.pose[2]) - float(em.poses[exp, 2]) + math.pi) % (2 * math.pi) - math.pi
+                if em.close_loop(exp, np.array([off[0], off[1], dth]), self.slam.time) == exp:
+                    self.retaught += 1
+            return
         self.places[name] = (int(em.current), em.rel[:2].copy())
         if self._last_laser is not None:
             self.place_scans[name] = (self._last_laser.copy(), float(em.rel[2]))

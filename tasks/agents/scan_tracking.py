@@ -45,9 +45,11 @@ class ScanTrackerConfig:
     accept_inliers: float = 0.6      # a fix needs this fraction of the live points explained
     min_points: int = 30             # live hits needed to try a fix
     jump_margin: float = 0.1         # a jump must explain this much more of the scan than the best local fix
+    jump_inliers: float = 0.8        # ... and at least this fraction of it (a marginal fit elsewhere is no evidence)
     local_m: float = 0.3             # a fix this near the estimate is local (taken at once) ...
     local_per_m: float = 0.05        # ... plus this per metre driven since the last fix ...
     jump_m: float = 1.0              # ... up to this; farther fixes are jumps, taken when the next search confirms them
+    local_turn_rad: float = 0.3      # a fix turning the heading more than this is a jump too (odometry's heading drifts slowly)
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
 
     def __post_init__(self) -> None:
@@ -55,7 +57,7 @@ class ScanTrackerConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise TaskError("must be a finite number", field=f"scan_tracker.{name}", value=v)
-        for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s", "local_m", "local_per_m", "jump_m",
+        for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s", "local_m", "local_per_m", "jump_m", "local_turn_rad",
                      "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -64,7 +66,7 @@ class ScanTrackerConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise TaskError("must be an integer >= 1", field=f"scan_tracker.{name}", value=v)
-        for name in ("accept_inliers", "jump_margin"):
+        for name in ("accept_inliers", "jump_margin", "jump_inliers"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v <= 1):
                 raise TaskError("must be in [0, 1]", field=f"scan_tracker.{name}", value=v)
@@ -221,12 +223,14 @@ class ScanTracker:
         return icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
 
     def locate(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray,
-               usable: np.ndarray) -> tuple[np.ndarray, float, int] | None:
+               usable: np.ndarray, runner_up_within: float | None = None) -> tuple[np.ndarray, float, int] | None:
         """One registration, no tracking state: the scan against the local map of the ``usable``
         experiences (a mask over ``poses``) near ``estimate``, from the estimate and from starts
         at those experiences. Returns (map pose, fraction explained, the experience in sight
         nearest the pose) for the start that explains most, preferring the one nearest the
-        estimate among near-ties; None when there is too little to match."""
+        estimate among near-ties; None when there is too little to match. ``last_runner_up`` is
+        the best fit over 0.75 m from it (within ``runner_up_within`` of the estimate, if
+        given)."""
         c = self.cfg
         points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
         n = min(len(poses), self.n_refs)
@@ -249,6 +253,8 @@ class ScanTracker:
         # how well the best explanation elsewhere (over 0.75 m away) fits: a scan that two
         # places explain about as well is ambiguous (look-alike rooms)
         apart = np.hypot(out[:, 0] - out[k, 0], out[:, 1] - out[k, 1]) > 0.75
+        if runner_up_within is not None:
+            apart &= jump <= runner_up_within  # only rivals the caller's prior also allows
         self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
         anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k], tree)
         return out[k], float(frac[k]), anchor
@@ -289,12 +295,12 @@ class ScanTracker:
         return True
 
     def _confirmed(self, poses: np.ndarray, fix: np.ndarray) -> bool:
-        """True when ``fix`` agrees (within 0.5 m) with the jump proposed at the last search,
+        """True when ``fix`` agrees (within 0.5 m and 0.3 rad) with the jump proposed at the last search,
         carried by odometry since; otherwise ``fix`` becomes the proposal."""
         if self._pending is not None:
             a, rel = self._pending
             p = compose(poses[a], rel)
-            if math.hypot(p[0] - fix[0], p[1] - fix[1]) < 0.5:
+            if math.hypot(p[0] - fix[0], p[1] - fix[1]) < 0.5 and abs((p[2] - fix[2] + math.pi) % (2 * math.pi) - math.pi) < 0.3:
                 return True
         a = int(np.argmin(np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])))
         self._pending = (a, relative(poses[a], fix))
@@ -417,22 +423,24 @@ class ScanTracker:
         # odometry drifts a few centimetres between fixes, so a larger correction is a jump to
         # confirm (the periodic desks of a cubicle aisle fit half a period off as well)
         reach = min(c.jump_m, c.local_m + c.local_per_m * (self.since_fix_m if self.valid else math.inf))
-        local = jump <= reach
+        turn = np.abs((out[:, 2] - est[2] + math.pi) % (2 * math.pi) - math.pi)
+        local = (jump <= reach) & (turn <= c.local_turn_rad)
         k_local = int(np.flatnonzero(local)[np.argmax(frac[local])]) if local.any() else -1
         k = int(np.argmax(frac))
         if k_local >= 0 and frac[k] < frac[k_local] + c.jump_margin:
             k = k_local
-        if k != k_local and frac[k] >= c.accept_inliers and not self._confirmed(poses[:n], out[k]):
+        if k != k_local and (frac[k] < c.jump_inliers or not self._confirmed(poses[:n], out[k])):
             # a jump is taken only when the next search finds the same place again (look-alike
             # rooms, the other cubicle farm, can explain one scan as well as the right one)
             k = k_local
         self.last_inliers = float(frac[k]) if k >= 0 else 0.0
         if k < 0 or frac[k] < c.accept_inliers:
             return False
+        jumped = not local[k]
         fix = out[k]
         anchor = self._visible_anchor(poses[:n], fix)
-        self.jumps += int(jump[k] > reach)
-        if jump[k] > reach:
+        self.jumps += int(jumped)
+        if jumped:
             self._pending = None
         self.anchor = anchor
         self.rel = relative(poses[anchor], fix)
