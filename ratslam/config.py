@@ -117,10 +117,13 @@ class PlanningConfig:
 
     min_confidence: float = 0.1          # links below this confidence are not planned over
     confidence_weighting: bool = True    # travel cost = time / confidence
+    blocked_cost_s: float = 600.0        # added to a link that passes through a blocked zone (Planner.route(blocked=...))
 
     def __post_init__(self) -> None:
         _check(isinstance(self.min_confidence, (int, float)) and 0 <= self.min_confidence <= 1,
                "min_confidence", self.min_confidence, "must be in [0, 1]")
+        _check(isinstance(self.blocked_cost_s, (int, float)) and math.isfinite(self.blocked_cost_s)
+               and self.blocked_cost_s >= 0, "blocked_cost_s", self.blocked_cost_s, "must be a finite number >= 0")
         _check(isinstance(self.confidence_weighting, bool), "confidence_weighting",
                self.confidence_weighting, "must be true or false")
 

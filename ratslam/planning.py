@@ -48,6 +48,30 @@ def link_graph(src: np.ndarray, dst: np.ndarray, cost: np.ndarray, n: int) -> cs
     return csr_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n, n))
 
 
+def _zones(blocked: np.ndarray | None) -> np.ndarray:
+    """Blocked zones as a (K, 3) float array (map x, y, radius); empty for None."""
+    if blocked is None:
+        return np.zeros((0, 3))
+    z = np.asarray(blocked, dtype=np.float64)
+    if z.size == 0:
+        return np.zeros((0, 3))
+    if z.ndim != 2 or z.shape[1] != 3 or not np.all(np.isfinite(z)) or np.any(z[:, 2] < 0):
+        raise InputError("must be (K, 3) finite rows of map x, y and a radius >= 0", field="blocked",
+                         value=getattr(blocked, "shape", blocked))
+    return z
+
+
+def _through(a: np.ndarray, b: np.ndarray, zones: np.ndarray) -> np.ndarray:
+    """For segments a->b (L, 2): 1.0 where the segment passes within a zone's radius, else 0.0."""
+    ab = b - a
+    length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)[:, None]
+    rel = zones[None, :, :2] - a[:, None, :]                       # (L, K, 2)
+    t = np.clip((rel * ab[:, None, :]).sum(axis=2) / length2, 0.0, 1.0)
+    nearest = a[:, None, :] + t[..., None] * ab[:, None, :]
+    d = np.hypot(*(nearest - zones[None, :, :2]).transpose(2, 0, 1))
+    return (d <= zones[None, :, 2]).any(axis=1).astype(np.float64)
+
+
 class Planner:
     """Temporal map and routes over an :class:`ExperienceMap`; the graph is cached per map version."""
 
@@ -60,19 +84,26 @@ class Planner:
         self._times: np.ndarray | None = None
         self._pred: np.ndarray | None = None
 
-    def graph(self, made_until: float | None = None) -> csr_matrix:
+    def graph(self, made_until: float | None = None, blocked: np.ndarray | None = None) -> csr_matrix:
         """The traversable link graph (links below ``min_confidence`` are left out; with
-        ``made_until``, so are links made after that map time: a core map, e.g. a guided tour's)."""
-        key = (self.map.version, self.map.n_experiences, made_until)
+        ``made_until``, so are links made after that map time: a core map, e.g. a guided tour's).
+        ``blocked``: (K, 3) zones (map x, y, radius m); a link whose segment passes through one
+        costs ``blocked_cost_s`` more (a closed door: every link through it, not just the one tried)."""
+        blocked = _zones(blocked)
+        key = (self.map.version, self.map.n_experiences, made_until, blocked.tobytes())
         if self._graph is None or self._graph_key != key:
             links = self.map.links()
             ok = links["confidence"] >= self.config.min_confidence
             if made_until is not None:
                 ok &= links["time"] <= made_until
+            src, dst = links["src"][ok], links["dst"][ok]
             cost = links["dt"][ok]
             if self.config.confidence_weighting:
                 cost = cost / np.maximum(links["confidence"][ok], 1e-9)
-            self._graph = link_graph(links["src"][ok], links["dst"][ok], cost, self.map.n_experiences)
+            if len(blocked) and len(src):
+                poses = self.map.poses
+                cost = cost + self.config.blocked_cost_s * _through(poses[src, :2], poses[dst, :2], blocked)
+            self._graph = link_graph(src, dst, cost, self.map.n_experiences)
             self._graph_key = key
         return self._graph
 
@@ -87,23 +118,27 @@ class Planner:
             raise InputError("no such experience", field="start", value=s)
         return s
 
-    def _solve(self, start: int, made_until: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        key = (self.map.version, self.map.n_experiences, start, self.map.n_links, made_until)
+    def _solve(self, start: int, made_until: float | None = None,
+               blocked: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        blocked = _zones(blocked)
+        key = (self.map.version, self.map.n_experiences, start, self.map.n_links, made_until, blocked.tobytes())
         if self._cache_key != key:
-            times, pred = dijkstra(self.graph(made_until), directed=False, indices=start, return_predecessors=True)
+            times, pred = dijkstra(self.graph(made_until, blocked), directed=False, indices=start, return_predecessors=True)
             self._times, self._pred, self._cache_key = times, pred, key
         return self._times, self._pred
 
-    def route(self, goal: int, start: int | None = None, made_until: float | None = None) -> Route | None:
+    def route(self, goal: int, start: int | None = None, made_until: float | None = None,
+              blocked: np.ndarray | None = None) -> Route | None:
         """Route from ``start`` to ``goal`` by steepest descent of the temporal map from the goal
         (each step goes to the neighbour the goal's travel time came through); None if unreachable.
-        ``made_until``: plan only over links made up to that map time (see :meth:`graph`)."""
+        ``made_until``: plan only over links made up to that map time; ``blocked``: zones that
+        links pass through at a cost (see :meth:`graph`)."""
         s = self._start(start)
         if not 0 <= int(goal) < self.map.n_experiences:
             raise InputError("no such experience", field="goal", value=goal)
         if made_until is not None and not np.isfinite(made_until):
             raise InputError("must be a finite map time", field="made_until", value=made_until)
-        times, pred = self._solve(s, made_until)
+        times, pred = self._solve(s, made_until, blocked)
         if not np.isfinite(times[goal]):
             return None
         path = [int(goal)]

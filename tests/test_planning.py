@@ -109,3 +109,40 @@ def test_made_until_plans_only_over_the_core_map():
     assert core.travel_time == pytest.approx(18.0)
     with pytest.raises(Exception, match="made_until"):
         planner.route(9, 0, made_until=float("nan"))
+
+
+def test_a_blocked_zone_sends_every_route_around_it():
+    """Two parallel chains pass a doorway at x = 10 on their way to the goal; a detour runs far
+    to the north. Blocking the doorway costs both chains through it (not just the one tried),
+    so the route takes the detour."""
+    em = ExperienceMap(ExperienceMapConfig(relax_iterations=0), (500, 500, 36))
+
+    def visit(x, y, view):
+        """Turn to face (x, y) (1 s), drive there at 1 m/s and see ``view`` there."""
+        px, py, th = em.robot_pose()
+        turn = (math.atan2(y - py, x - px) - th + math.pi) % (2 * math.pi) - math.pi
+        em.integrate(0.0, turn, 1.0)
+        em.integrate(1.0, 0.0, math.hypot(x - px, y - py))
+        em.update((x + 100.0, y + 100.0, 0.0), view, 0.0)
+
+    em.update((100.0, 100.0, 0.0), 0, 0.0)
+    for i, x in enumerate((4.0, 8.0, 12.0, 16.0)):       # chain A along y = 0 ...
+        visit(x, 0.0, 1 + i)
+    visit(20.0, 0.0, 100)                                 # ... to the goal
+    goal = em.current
+    for start, route in ((0, [(4.0, 1.0), (8.0, 1.0), (12.0, 1.0), (16.0, 1.0)]),  # chain B beside it
+                         (0, [(0.0, 20.0), (10.0, 40.0), (20.0, 20.0)])):          # the long way round
+        em._move_to(start)
+        for j, (x, y) in enumerate(route):
+            visit(x, y, 10 + 10 * len(em.poses) + j)
+        visit(20.0, 0.0, 100)                             # recognises the goal
+    planner = Planner(em, PlanningConfig(blocked_cost_s=600.0))
+    poses = em.poses
+    direct = planner.route(goal, 0)
+    assert poses[direct.experiences, 1].max() < 2.0      # through the doorway
+    around = planner.route(goal, 0, blocked=np.array([[10.0, 0.5, 1.5]]))
+    assert poses[around.experiences, 1].max() > 30.0     # round by the north
+    assert around.travel_time < 600.0                    # the detour itself pays nothing
+    assert planner.route(goal, 0).travel_time == pytest.approx(direct.travel_time)  # zones are per call
+    with pytest.raises(Exception, match="blocked"):
+        planner.route(goal, 0, blocked=np.array([[1.0, 2.0]]))

@@ -54,6 +54,9 @@ class NavigatorConfig:
     unaccepted_s: float = 3.0         # stopped at the map's goal this long without the env accepting: look around
     look_around_omega: float = 0.6    # rad/s of that turn on the spot (one full turn: new views relocalise)
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
+    block_radius_m: float = 0.6       # ... and the route points just ahead become blocked zones of this radius, which
+    block_s: float = 180.0            # ... every link through them avoids (planner.blocked_cost_s) for this long
+                                      # (a closed door: the map has many parallel links through it; 0: off)
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
@@ -130,6 +133,7 @@ class RatSLAMNavigator:
         self._next_closure = 0.0
         self.tour_laser_closures = 0
         self.retaught = 0                # teacher's-word loop closures on the tour
+        self._blocked: list[tuple[int, float]] = []  # (experience, until when) where a stall found the way shut
 
     # -- perception ------------------------------------------------------------------
 
@@ -409,9 +413,11 @@ class RatSLAMNavigator:
         x, y, _ = self.pose
         core = self._tour_end_time if (self.config.plan_on_tour_links and self._tour_end_time is not None) else None
         start = self._start_experience(x, y)
-        route = self.slam.planner.route(exp, start=start, made_until=core) if core is not None and start < self._taught_experiences else None
+        blocked = self._blocked_zones()
+        route = self.slam.planner.route(exp, start=start, made_until=core, blocked=blocked) \
+            if core is not None and start < self._taught_experiences else None
         if route is None:
-            route = self.slam.planner.route(exp, start=start)
+            route = self.slam.planner.route(exp, start=start, blocked=blocked)
         if route is None:
             path = np.array([[x, y], target])
             self._route_exps = np.zeros(0, np.int64)
@@ -447,6 +453,14 @@ class RatSLAMNavigator:
             self._best_remaining, self._best_time = new, self.time
         self.replans += 1
 
+    def _blocked_zones(self) -> np.ndarray | None:
+        """The zones stalls found shut and not yet expired, at their experiences' current map poses."""
+        self._blocked = [(e, until) for e, until in self._blocked if until > self.time]
+        if not self._blocked:
+            return None
+        p = self.slam.experience_map.poses[[e for e, _ in self._blocked]]
+        return np.column_stack([p[:, 0], p[:, 1], np.full(len(p), self.config.block_radius_m)])
+
     def _start_experience(self, x: float, y: float) -> int:
         """Where to plan from: the laser track's tour experience while it holds, else RatSLAM's
         active experience (its own localisation)."""
@@ -479,6 +493,12 @@ class RatSLAMNavigator:
             ahead = np.flatnonzero(np.hypot(p[:, 0] - x, p[:, 1] - y) < self.config.failure_reach_m)
             links = em.links()
             floor = 1.5 * em.config.link_min_confidence / max(em.config.link_failure_factor, 1e-9)
+            if self.config.block_s > 0:
+                # the way just ahead is shut (a closed door, a blocked passage): every link through
+                # it costs more for a while, not only the few the route took
+                d = np.hypot(p[ahead, 0] - x, p[ahead, 1] - y)
+                self._blocked += [(int(exps[i]), self.time + self.config.block_s)
+                                  for i in ahead[d >= self.config.block_radius_m]]
             for i in ahead[:-1][: self.config.links_blamed]:
                 a, b = int(exps[i]), int(exps[i + 1])
                 sel = ((links["src"] == a) & (links["dst"] == b)) | ((links["src"] == b) & (links["dst"] == a))
