@@ -413,10 +413,18 @@ class ExperienceMap:
             self.last_relax_iterations = 0
             return 0
         pose = self._exp["pose"]
+        # the links do not change during the sweeps: gather them (and the gains) once
+        act = self._link["active"]
+        a, b = self._link["src"][act], self._link["dst"][act]
+        heading, d, facing = self._link["heading"][act], self._link["d"][act], self._link["facing"][act]
+        deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+        gain = c.correction / np.maximum(deg, 1)
         for _ in range(iterations):
-            ex, ey, eth, a, b = self._errors()
-            deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
-            gain = c.correction / np.maximum(deg, 1)
+            tha = pose[a, 2]
+            ang = tha + heading
+            ex = pose[b, 0] - (pose[a, 0] + d * np.cos(ang))
+            ey = pose[b, 1] - (pose[a, 1] + d * np.sin(ang))
+            eth = wrap_angle(pose[b, 2] - (tha + facing))
             cx = gain * (np.bincount(a, ex, n) - np.bincount(b, ex, n))
             cy = gain * (np.bincount(a, ey, n) - np.bincount(b, ey, n))
             cth = gain * (np.bincount(a, eth, n) - np.bincount(b, eth, n))
