@@ -343,20 +343,24 @@ class ExperienceMap:
     # ------------------------------------------------------------------ relaxation (eq. 8)
     def link_errors(self) -> tuple[np.ndarray, np.ndarray]:
         """(position error (m), heading error (rad)) of every active link under the current poses."""
-        ex, ey, eth, _, _ = self._errors()
+        ex, ey, eth = self._errors(self._active_links())
         return np.hypot(ex, ey), np.abs(eth)
 
-    def _errors(self):
+    def _active_links(self) -> tuple[np.ndarray, ...]:
+        """The active links' (src, dst, heading, d, facing) columns."""
         act = self._link["active"]
-        a, b = self._link["src"][act], self._link["dst"][act]
+        return tuple(self._link[name][act] for name in ("src", "dst", "heading", "d", "facing"))
+
+    def _errors(self, links: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each link's (x, y, theta) error under the current poses (``links``: :meth:`_active_links`)."""
+        a, b, heading, d, facing = links
         pose = self._exp["pose"]
         tha = pose[a, 2]
-        ang = tha + self._link["heading"][act]
-        d = self._link["d"][act]
+        ang = tha + heading
         ex = pose[b, 0] - (pose[a, 0] + d * np.cos(ang))
         ey = pose[b, 1] - (pose[a, 1] + d * np.sin(ang))
-        eth = wrap_angle(pose[b, 2] - (tha + self._link["facing"][act]))
-        return ex, ey, eth, a, b
+        eth = wrap_angle(pose[b, 2] - (tha + facing))
+        return ex, ey, eth
 
     def _link_error(self, k: int) -> float:
         pose = self._exp["pose"]
@@ -414,17 +418,12 @@ class ExperienceMap:
             return 0
         pose = self._exp["pose"]
         # the links do not change during the sweeps: gather them (and the gains) once
-        act = self._link["active"]
-        a, b = self._link["src"][act], self._link["dst"][act]
-        heading, d, facing = self._link["heading"][act], self._link["d"][act], self._link["facing"][act]
+        links = self._active_links()
+        a, b = links[0], links[1]
         deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
         gain = c.correction / np.maximum(deg, 1)
         for _ in range(iterations):
-            tha = pose[a, 2]
-            ang = tha + heading
-            ex = pose[b, 0] - (pose[a, 0] + d * np.cos(ang))
-            ey = pose[b, 1] - (pose[a, 1] + d * np.sin(ang))
-            eth = wrap_angle(pose[b, 2] - (tha + facing))
+            ex, ey, eth = self._errors(links)
             cx = gain * (np.bincount(a, ex, n) - np.bincount(b, ex, n))
             cy = gain * (np.bincount(a, ey, n) - np.bincount(b, ey, n))
             cth = gain * (np.bincount(a, eth, n) - np.bincount(b, eth, n))
