@@ -29,6 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ratslam.experience_map import wrap_angle
 from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig, relative
 from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
@@ -224,7 +225,7 @@ class RatSLAMNavigator:
             # the first lesson stands; the robot is back at it, so the map continues from there
             if self.config.retaught_closures:
                 exp, off = self.places[name]
-                dth = (float(self.pose[2]) - float(em.poses[exp, 2]) + math.pi) % (2 * math.pi) - math.pi
+                dth = wrap_angle(float(self.pose[2]) - float(em.poses[exp, 2]))
                 if em.close_loop(exp, np.array([off[0], off[1], dth]), self.slam.time) == exp:
                     self.retaught += 1
             return
@@ -476,7 +477,7 @@ class RatSLAMNavigator:
             return
         exp, off = self.places[name]
         # keep the map heading the robot believes it has; only its position snaps to the place
-        dth = (float(self.pose[2]) - float(em.poses[exp, 2]) + math.pi) % (2 * math.pi) - math.pi
+        dth = wrap_angle(float(self.pose[2]) - float(em.poses[exp, 2]))
         em.current = int(exp)
         em.rel[:] = (off[0], off[1], dth)
         em.rel_time = 0.0
@@ -497,8 +498,10 @@ class RatSLAMNavigator:
                 # the way just ahead is shut (a closed door, a blocked passage): every link through
                 # it costs more for a while, not only the few the route took
                 d = np.hypot(p[ahead, 0] - x, p[ahead, 1] - y)
-                self._blocked += [(int(exps[i]), self.time + self.config.block_s)
-                                  for i in ahead[d >= self.config.block_radius_m]]
+                fresh = {int(exps[i]) for i in ahead[d >= self.config.block_radius_m]}
+                # one zone per experience, with the latest expiry (a zone counts once per link)
+                self._blocked = [(e, t) for e, t in self._blocked if e not in fresh] + \
+                    [(e, self.time + self.config.block_s) for e in sorted(fresh)]
             for i in ahead[:-1][: self.config.links_blamed]:
                 a, b = int(exps[i]), int(exps[i + 1])
                 sel = ((links["src"] == a) & (links["dst"] == b)) | ((links["src"] == b) & (links["dst"] == a))

@@ -11,7 +11,8 @@ the tracked pose and, every few seconds, from a spread of starts at the nearby
 experiences. The fix is kept relative to the nearest tour experience, so it moves with
 the map as the map relaxes, and is carried between fixes by odometry.
 
-Pure numpy/scipy; the experience poses are passed in, so this knows nothing of RatSLAM.
+Pure numpy/scipy; the experience poses are passed in, so this knows nothing of RatSLAM's
+state (it borrows only its angle wrap).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ratslam.experience_map import wrap_angle
 from tasks.errors import TaskError
 
 
@@ -150,14 +152,14 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Planar pose a (+) b."""
     c, s = math.cos(a[2]), math.sin(a[2])
     return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
-                     (a[2] + b[2] + math.pi) % (2 * math.pi) - math.pi])
+                     wrap_angle(a[2] + b[2])])
 
 
 def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Pose b in the frame of pose a (inverse(a) (+) b)."""
     c, s = math.cos(a[2]), math.sin(a[2])
     dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, (b[2] - a[2] + math.pi) % (2 * math.pi) - math.pi])
+    return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2])])
 
 
 class ScanTracker:
@@ -300,7 +302,7 @@ class ScanTracker:
         if self._pending is not None:
             a, rel = self._pending
             p = compose(poses[a], rel)
-            if math.hypot(p[0] - fix[0], p[1] - fix[1]) < 0.5 and abs((p[2] - fix[2] + math.pi) % (2 * math.pi) - math.pi) < 0.3:
+            if math.hypot(p[0] - fix[0], p[1] - fix[1]) < 0.5 and abs(wrap_angle(p[2] - fix[2])) < 0.3:
                 return True
         a = int(np.argmin(np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])))
         self._pending = (a, relative(poses[a], fix))
@@ -423,7 +425,7 @@ class ScanTracker:
         # odometry drifts a few centimetres between fixes, so a larger correction is a jump to
         # confirm (the periodic desks of a cubicle aisle fit half a period off as well)
         reach = min(c.jump_m, c.local_m + c.local_per_m * (self.since_fix_m if self.valid else math.inf))
-        turn = np.abs((out[:, 2] - est[2] + math.pi) % (2 * math.pi) - math.pi)
+        turn = np.abs(wrap_angle(out[:, 2] - est[2]))
         local = (jump <= reach) & (turn <= c.local_turn_rad)
         k_local = int(np.flatnonzero(local)[np.argmax(frac[local])]) if local.any() else -1
         k = int(np.argmax(frac))
