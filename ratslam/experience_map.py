@@ -111,6 +111,7 @@ class ExperienceMap:
         self._converged_version = -1         # the version at which relaxation last converged
         self.last_relax_iterations = 0
         self.solves = 0                      # sparse least-squares solves done on loop closures
+        self.frozen = 0                      # experiences [0, frozen) keep their poses (see freeze)
 
     # ------------------------------------------------------------------ views of the state
     @property
@@ -341,6 +342,17 @@ class ExperienceMap:
         return float(conf)
 
     # ------------------------------------------------------------------ relaxation (eq. 8)
+    def freeze(self, n: int | None = None) -> None:
+        """Keep the poses of experiences ``[0, n)`` (all made so far by default) as they are:
+        relaxation and loop-closure solves move only the later ones, which are still linked to
+        and relaxed against the frozen ones. For a map made metric by another sensor (a
+        laser-closed guided tour) that later, noisier links should not bend."""
+        n = self._exp.n if n is None else int(n)
+        if not 0 <= n <= self._exp.n:
+            raise InputError("must be in [0, number of experiences]", field="frozen", value=n)
+        self.frozen = n
+        self._converged_version = -1
+
     def link_errors(self) -> tuple[np.ndarray, np.ndarray]:
         """(position error (m), heading error (rad)) of every active link under the current poses."""
         ex, ey, eth = self._errors(self._active_links())
@@ -373,28 +385,32 @@ class ExperienceMap:
         """Jump to the fixed point of eq. 8 by sparse least squares, instead of waiting for the
         sweeps to diffuse a loop-closure correction around a long loop (which takes of the order
         of (loop length)^2 sweeps). Headings first (Gauss-Newton on wrapped residuals), then
-        positions for those headings; a tiny pull to the current poses fixes the free gauge."""
+        positions for those headings; a tiny pull to the current poses fixes the free gauge.
+        Frozen experiences (:meth:`freeze`) are held where they are."""
         from scipy.sparse import coo_matrix, identity
         from scipy.sparse.linalg import splu
 
         act = self._link["active"]
         a, b = self._link["src"][act], self._link["dst"][act]
-        n, m = self._exp.n, a.size
-        if m == 0:
+        n, m, f = self._exp.n, a.size, self.frozen
+        if m == 0 or f >= n:
             return
         rows = np.r_[np.arange(m), np.arange(m)]
-        inc = coo_matrix((np.r_[-np.ones(m), np.ones(m)], (rows, np.r_[a, b])), shape=(m, n)).tocsr()
-        normal = (inc.T @ inc + 1e-6 * identity(n)).tocsc()
+        inc = coo_matrix((np.r_[-np.ones(m), np.ones(m)], (rows, np.r_[a, b])), shape=(m, n)).tocsc()
+        free, fixed = inc[:, f:], inc[:, :f]
+        normal = (free.T @ free + 1e-6 * identity(n - f)).tocsc()
         lu = splu(normal)
         pose = self._exp["pose"]
         facing = self._link["facing"][act]
         for _ in range(heading_iterations):
             r = wrap_angle(pose[b, 2] - pose[a, 2] - facing)
-            pose[:, 2] = wrap_angle(pose[:, 2] + lu.solve(-(inc.T @ r)))
+            pose[f:, 2] = wrap_angle(pose[f:, 2] + lu.solve(-(free.T @ r)))
         ang = pose[a, 2] + self._link["heading"][act]
         d = self._link["d"][act]
-        rhs = np.column_stack([inc.T @ (d * np.cos(ang)), inc.T @ (d * np.sin(ang))]) + 1e-6 * pose[:, :2]
-        pose[:, :2] = lu.solve(rhs)
+        # the frozen poses are constants: their share of each link moves to the right-hand side
+        target = np.column_stack([d * np.cos(ang), d * np.sin(ang)]) - fixed @ pose[:f, :2]
+        rhs = free.T @ target + 1e-6 * pose[f:, :2]
+        pose[f:, :2] = lu.solve(rhs)
         self.solves += 1
 
     def _relax_if_needed(self) -> None:
@@ -419,9 +435,16 @@ class ExperienceMap:
         pose = self._exp["pose"]
         # the links do not change during the sweeps: gather them (and the gains) once
         links = self._active_links()
-        a, b = links[0], links[1]
-        deg = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+        deg = np.bincount(links[0], minlength=n) + np.bincount(links[1], minlength=n)
         gain = c.correction / np.maximum(deg, 1)
+        if self.frozen:
+            gain[: self.frozen] = 0.0
+            keep = np.maximum(links[0], links[1]) >= self.frozen
+            links = tuple(col[keep] for col in links)
+            if not links[0].size:
+                self.last_relax_iterations = 0
+                return 0
+        a, b = links[0], links[1]
         for _ in range(iterations):
             ex, ey, eth = self._errors(links)
             cx = gain * (np.bincount(a, ex, n) - np.bincount(b, ex, n))
@@ -449,6 +472,7 @@ class ExperienceMap:
         d["version"] = np.array(self.version)
         d["converged_version"] = np.array(self._converged_version)
         d["solves"] = np.array(self.solves)
+        d["frozen"] = np.array(self.frozen)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
         return d
@@ -470,6 +494,7 @@ class ExperienceMap:
         self.version = int(d["version"])
         self._converged_version = int(d["converged_version"])
         self.solves = int(d["solves"])
+        self.frozen = int(d.get("frozen", 0))   # maps saved before freezing existed froze nothing
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
-        if self.current >= self._exp.n or self.rel.shape != (3,):
+        if self.current >= self._exp.n or self.rel.shape != (3,) or not 0 <= self.frozen <= self._exp.n:
             raise ValueError("experience map state is inconsistent")

@@ -102,6 +102,17 @@ class PathDriver:
             i += 1
         return p[-1]
 
+    def ahead(self, x: float, y: float, start: float, reach: float, step: float = 0.1) -> np.ndarray:
+        """Points every ``step`` m along the path from ``start`` to ``reach`` metres past the
+        robot's projection (fewer where the path ends first); (k, 2)."""
+        if len(self.path) < 2:
+            return self.path[:, :2].copy()
+        proj, seg = self._project(x, y)
+        pts = np.vstack([proj, self.path[seg + 1:]])
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        s = np.arange(start, min(reach, along[-1]) + 1e-9, step)
+        return np.column_stack([np.interp(s, along, pts[:, 0]), np.interp(s, along, pts[:, 1])])
+
     def at_end(self, x: float, y: float) -> bool:
         return len(self.path) > 0 and math.hypot(self.path[-1, 0] - x, self.path[-1, 1] - y) < self.cfg.goal_tolerance
 
@@ -391,6 +402,23 @@ class LocalPlanner:
         cells = np.unique(hy[ok] * self.n + hx[ok])
         self.ev.reshape(-1)[cells] += c.hit
         np.clip(self.ev, -2.0, c.max_evidence, out=self.ev)
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) from each odometry-frame point to the nearest cell the grid holds
+        occupied; inf off the grid or while it is empty."""
+        import cv2
+
+        pts = np.asarray(points, float).reshape(-1, 2)
+        out = np.full(len(pts), np.inf)
+        if self.origin is None or not pts.size:
+            return out
+        occ = (self.ev > self.cfg.occupied).astype(np.uint8)
+        if not occ.any():
+            return out
+        dist = cv2.distanceTransform(1 - occ, cv2.DIST_L2, 5) * self.cfg.resolution
+        ix, iy, ok = self._cells(pts[:, 0], pts[:, 1])
+        out[ok] = dist[iy[ok], ix[ok]]
+        return out
 
     # -- planning --------------------------------------------------------------------------
 

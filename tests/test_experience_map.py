@@ -214,3 +214,68 @@ def test_close_loop_from_another_sensor_links_with_the_measured_transition():
         em.close_loop(99, (0.0, 0.0, 0.0), 4.0)
     with pytest.raises(InputError, match="offset"):
         em.close_loop(1, (0.0, float("nan"), 0.0), 4.0)
+
+
+def _out_and_back_frozen(config: ExperienceMapConfig) -> tuple[ExperienceMap, np.ndarray]:
+    """Out 2 m over three experiences, which are then frozen; back 1.7 m on odometry (truly
+    2.0 m) to a new experience, where another sensor recognises experience 0."""
+    em = ExperienceMap(config, (60, 60, 36))
+    em.update((5.0, 5.0, 0.0), 0, 0.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((9.0, 5.0, 0.0), 1, 1.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    em.freeze()
+    frozen = em.poses.copy()
+    _drive(em, 1.0, math.pi * 10, 0.01, 10)
+    _drive(em, 1.0, 0.0, 0.1, 17)
+    assert em.update((20.0, 20.0, 18.0), 3, 3.0) == 3
+    em.close_loop(0, (0.1, 0.0, math.pi), 3.1)
+    return em, frozen
+
+
+def _closed_form_of_experience_3(em: ExperienceMap) -> np.ndarray:
+    """Experience 3's least-squares pose from its two links to fixed neighbours: the heading is
+    the mean of the two the links give, then the position the mean of the two they give."""
+    links = em.links()
+    p = em.poses
+    k23 = int(np.flatnonzero((links["src"] == 2) & (links["dst"] == 3))[0])
+    k30 = int(np.flatnonzero((links["src"] == 3) & (links["dst"] == 0))[0])
+    th_a = p[2, 2] + links["facing"][k23]
+    th_b = p[0, 2] - links["facing"][k30]
+    th = th_a + 0.5 * math.remainder(th_b - th_a, 2 * math.pi)
+    ang = p[2, 2] + links["heading"][k23]
+    from_2 = p[2, :2] + links["d"][k23] * np.array([math.cos(ang), math.sin(ang)])
+    ang = th + links["heading"][k30]
+    from_0 = p[0, :2] - links["d"][k30] * np.array([math.cos(ang), math.sin(ang)])
+    return np.r_[0.5 * (from_2 + from_0), th]
+
+
+@pytest.mark.parametrize("solve", [False, True])
+def test_frozen_experiences_hold_and_later_ones_relax_against_them(solve):
+    """A frozen map (a laser-closed tour) is not bent by later links: the loop's 0.3 m error
+    lands entirely on the new experience, at the least-squares pose its two links give, both
+    by the sweeps and by the closure solve."""
+    cfg = ExperienceMapConfig(solve_on_closure=solve, solve_min_error_m=0.01, relax_tolerance_m=1e-9)
+    em, frozen = _out_and_back_frozen(cfg)
+    assert em.solves == int(solve)
+    for _ in range(100):
+        em.relax()
+    assert np.array_equal(em.poses[:3], frozen)
+    expected = _closed_form_of_experience_3(em)
+    assert np.allclose(em.poses[3, :2], expected[:2], atol=1e-3)
+    assert abs(math.remainder(em.poses[3, 2] - expected[2], 2 * math.pi)) < 1e-3
+    # unfrozen, the same loop spreads its error over the old experiences too: 0 and 2 close in
+    free = ExperienceMap(cfg, (60, 60, 36))
+    free.load_state_dict({**em.state_dict(), "frozen": np.array(0)})
+    free.relax(200)
+    assert math.hypot(*(free.poses[2, :2] - free.poses[0, :2])) < 1.96
+
+
+def test_freeze_round_trips_and_rejects_a_count_out_of_range():
+    em, _ = _out_and_back_frozen(ExperienceMapConfig())
+    other = ExperienceMap(ExperienceMapConfig(), (60, 60, 36))
+    other.load_state_dict(em.state_dict())
+    assert other.frozen == 3
+    with pytest.raises(InputError, match="frozen"):
+        em.freeze(99)

@@ -55,9 +55,11 @@ class NavigatorConfig:
     unaccepted_s: float = 3.0         # stopped at the map's goal this long without the env accepting: look around
     look_around_omega: float = 0.6    # rad/s of that turn on the spot (one full turn: new views relocalise)
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
-    block_radius_m: float = 0.6       # ... and the route points just ahead become blocked zones of this radius, which
-    block_s: float = 180.0            # ... every link through them avoids (planner.blocked_cost_s) for this long
-                                      # (a closed door: the map has many parallel links through it; 0: off)
+    block_radius_m: float = 0.6       # ... and where the route ahead runs into an obstacle the laser grid holds (a
+    block_s: float = 180.0            # ... closed door) becomes a blocked zone of this radius, which every link through
+                                      # it avoids (planner.blocked_cost_s) for this long (the map has many parallel
+                                      # links through a door; 0: off). Blocking the route points ahead instead also
+                                      # blocked the far side of the door, which the detour passes too
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
@@ -77,6 +79,9 @@ class NavigatorConfig:
     relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
                                          # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off)
     join_in_sight: bool = False       # join the route only at points the laser map shows in sight (same measurement)
+    freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
+                                      # relax against them (off, delivery-time view closures bent the meeting
+                                      # room 0.8 m over 150 deliveries and it was refused from then on)
     retaught_closures: bool = True    # on the tour, a place the guide names again closes the loop to its first lesson
     tour_laser_closures: bool = True  # on the tour, a laser match to an experience made long before closes a loop
     tour_closure_every_s: float = 1.0
@@ -134,7 +139,8 @@ class RatSLAMNavigator:
         self._next_closure = 0.0
         self.tour_laser_closures = 0
         self.retaught = 0                # teacher's-word loop closures on the tour
-        self._blocked: list[tuple[int, float]] = []  # (experience, until when) where a stall found the way shut
+        self._blocked: list[tuple[int, float, float, float]] = []  # (experience, x, y in its frame, until when)
+                                                                  # where a stall found the way shut
 
     # -- perception ------------------------------------------------------------------
 
@@ -290,6 +296,8 @@ class RatSLAMNavigator:
 
             pc.config = replace(pc.config, inject_energy=self.config.inject_energy)
         em = self.slam.experience_map
+        if self.config.freeze_tour_map:
+            em.freeze()
         if self.tracker is not None and 0 <= em.current < self.tracker.n_refs:
             self.tracker.seed(em.current, em.rel)
         missing = [n for n in self.place_names if n not in self.places]
@@ -399,13 +407,14 @@ class RatSLAMNavigator:
         return np.array([v, w], np.float32)
 
     def _to_odom(self, p: np.ndarray) -> np.ndarray:
-        """A map-frame point in the dead-reckoned frame, through the robot's pose in both."""
+        """Map-frame point(s) (2,) or (k, 2) in the dead-reckoned frame, through the robot's pose in both."""
         mx, my, mth = self.pose
         ox, oy, oth = self.odom
         d = oth - mth
         c, s = math.cos(d), math.sin(d)
-        dx, dy = float(p[0]) - mx, float(p[1]) - my
-        return np.array([ox + c * dx - s * dy, oy + s * dx + c * dy])
+        q = np.asarray(p, float)
+        dx, dy = q[..., 0] - mx, q[..., 1] - my
+        return np.stack([ox + c * dx - s * dy, oy + s * dx + c * dy], axis=-1)
 
     def _plan(self, target: np.ndarray) -> None:
         """Plan on the temporal map to the goal's experience; the route's map poses become the path."""
@@ -455,12 +464,42 @@ class RatSLAMNavigator:
         self.replans += 1
 
     def _blocked_zones(self) -> np.ndarray | None:
-        """The zones stalls found shut and not yet expired, at their experiences' current map poses."""
-        self._blocked = [(e, until) for e, until in self._blocked if until > self.time]
+        """The zones stalls found shut and not yet expired, (k, 3) map x, y, radius, placed by
+        their experiences' current map poses."""
+        self._blocked = [z for z in self._blocked if z[3] > self.time]
         if not self._blocked:
             return None
-        p = self.slam.experience_map.poses[[e for e, _ in self._blocked]]
-        return np.column_stack([p[:, 0], p[:, 1], np.full(len(p), self.config.block_radius_m)])
+        z = np.array(self._blocked)
+        p = self.slam.experience_map.poses[z[:, 0].astype(np.int64)]
+        c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+        return np.column_stack([p[:, 0] + c * z[:, 1] - s * z[:, 2], p[:, 1] + s * z[:, 1] + c * z[:, 2],
+                                np.full(len(z), self.config.block_radius_m)])
+
+    def _block_the_obstacle(self, exps: np.ndarray) -> None:
+        """Where the route just ahead runs into an obstacle the local laser grid holds (a closed
+        door), a blocked zone, kept in the frame of the route experience nearest it (the map
+        relaxes), and replacing the zones it overlaps."""
+        if self.local is None or not len(exps):
+            return
+        x, y, _ = self.pose
+        pts = self.driver.ahead(x, y, 0.3, self.config.failure_reach_m)
+        if not len(pts):
+            return
+        clear = self.local.clearance(self._to_odom(pts))
+        hit = np.flatnonzero(clear < self.local.cfg.robot_radius)
+        if not hit.size:
+            return
+        cx, cy = pts[hit[0]]
+        p = self.slam.experience_map.poses[exps]
+        k = int(np.argmin(np.hypot(p[:, 0] - cx, p[:, 1] - cy)))
+        ex, ey, eth = p[k]
+        c, s = math.cos(eth), math.sin(eth)
+        dx, dy = cx - ex, cy - ey
+        zones = self._blocked_zones()
+        if zones is not None:
+            apart = np.hypot(zones[:, 0] - cx, zones[:, 1] - cy) >= self.config.block_radius_m
+            self._blocked = [z for z, keep in zip(self._blocked, apart) if keep]
+        self._blocked.append((int(exps[k]), c * dx + s * dy, -s * dx + c * dy, self.time + self.config.block_s))
 
     def _start_experience(self, x: float, y: float) -> int:
         """Where to plan from: the laser track's tour experience while it holds, else RatSLAM's
@@ -497,11 +536,7 @@ class RatSLAMNavigator:
             if self.config.block_s > 0:
                 # the way just ahead is shut (a closed door, a blocked passage): every link through
                 # it costs more for a while, not only the few the route took
-                d = np.hypot(p[ahead, 0] - x, p[ahead, 1] - y)
-                fresh = {int(exps[i]) for i in ahead[d >= self.config.block_radius_m]}
-                # one zone per experience, with the latest expiry (a zone counts once per link)
-                self._blocked = [(e, t) for e, t in self._blocked if e not in fresh] + \
-                    [(e, self.time + self.config.block_s) for e in sorted(fresh)]
+                self._block_the_obstacle(exps[ahead] if ahead.size else exps[:1])
             for i in ahead[:-1][: self.config.links_blamed]:
                 a, b = int(exps[i]), int(exps[i + 1])
                 sel = ((links["src"] == a) & (links["dst"] == b)) | ((links["src"] == b) & (links["dst"] == a))

@@ -1,0 +1,58 @@
+"""The navigator at a closed door: a stall blocks the zone where the route meets the obstacle."""
+
+import math
+
+import numpy as np
+
+from tasks.agents.ratslam_navigator import NavigatorConfig, RatSLAMNavigator
+from tasks.agents.scan_tracking import ScanTrackerConfig
+
+ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 61))
+FREE = 8.0      # the laser's range: no hit
+
+
+def _wall_at(x_wall: float) -> np.ndarray:
+    """Ranges to a wall across the way ``x_wall`` m ahead of the axle (the laser sits 0.16 m on)."""
+    c = np.cos(ANGLES)
+    d = np.where(c > 1e-3, (x_wall - 0.16) / np.maximum(c, 1e-3), np.inf)
+    return np.minimum(d, FREE)
+
+
+def test_a_stall_at_a_closed_door_blocks_the_door_not_the_way_beyond():
+    """Taught 'start', then 4 m on (a fresh view every frame) 'room'; turned round there and
+    sent back to the start, the robot finds a wall 2 m ahead and cannot move. After
+    ``stall_s`` one zone is blocked, on the route just before the wall, and none past it
+    (where a detour would come back in)."""
+    cfg = NavigatorConfig(scan_tracker=ScanTrackerConfig(enabled=False), tour_laser_closures=False)
+    nav = RatSLAMNavigator(("start", "room"), ANGLES, 0.2, cfg)
+    rng = np.random.default_rng(3)
+    free = np.full(len(ANGLES), FREE)
+
+    def frame(v, w, laser, img=None):
+        img = rng.integers(0, 256, (48, 64), dtype=np.uint8) if img is None else img
+        return {"odometry": np.array([v, w]), "forward": img, "laser": laser}
+
+    nav._first_view(frame(0.0, 0.0, free))
+    nav.teach("start")
+    for _ in range(20):                          # 4 m at 1 m/s
+        nav.observe(frame(1.0, 0.0, free))
+    nav.teach("room")
+    for _ in range(10):                          # turn round on the spot
+        last = frame(0.0, math.pi / 2, free)
+        nav.observe(last)
+    assert math.hypot(nav.pose[0] - 4.0, nav.pose[1]) < 1e-6 and abs(abs(nav.pose[2]) - math.pi) < 1e-6
+    nav.begin("start")
+    obs = frame(0.0, 0.0, _wall_at(2.0), last["forward"])   # the view it already has: no new experience
+    for _ in range(int(1.5 * cfg.stall_s / 0.2)):          # it does not move, whatever it asks
+        nav.observe(obs)
+        nav.act(obs)
+        if nav._blocked:
+            break
+    zones = nav._blocked_zones()
+    assert zones is not None and len(zones) == 1, zones
+    x, y, r = zones[0]
+    assert 2.0 < x < 2.0 + 0.6 and abs(y) < 0.1 and r == cfg.block_radius_m
+    # the zone is kept in its experience's frame: as the map moves, it follows
+    em = nav.slam.experience_map
+    em.poses[:, 1] += 1.0
+    assert np.allclose(nav._blocked_zones()[0, :2], (x, y + 1.0))
