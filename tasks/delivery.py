@@ -240,7 +240,7 @@ class DeliveryTask(Task):
         self.place_names = names
         self.grid = augment_grid(build_occupancy(plan, OccupancyConfig(
             resolution=cfg.geodesic_resolution_m, robot_radius=cfg.geodesic_robot_radius_m)), plan)
-        self._guide_grid = None
+        self._guide_grids: dict[tuple[str, ...], Any] = {}
         self.episode_config = cfg
         if cfg.extra_people > 0 and cfg.people:
             self.plan = plan = plan.with_changes(people=plan.people + walkers(plan, self.guide_grid(), cfg.extra_people,
@@ -480,21 +480,31 @@ class DeliveryTask(Task):
 
     # -- the guided tour ---------------------------------------------------------------
 
-    def guide_grid(self):
-        """A grid with extra clearance for the guide's paths (keeps it mid-corridor)."""
-        if self._guide_grid is None:
+    def guide_grid(self, closed: tuple[str, ...] = ()):
+        """A grid with extra clearance for the guide's paths (keeps it mid-corridor), with the
+        doors named in ``closed`` shut (cached per set of shut doors)."""
+        key = tuple(sorted(closed))
+        grid = self._guide_grids.get(key)
+        if grid is None:
             from sim.occupancy import OccupancyConfig, build_occupancy
 
-            self._guide_grid = augment_grid(build_occupancy(self.plan, OccupancyConfig(
+            plan = self.plan if not key else self.plan.with_changes(doors=tuple(
+                replace(d, open=False, schedule=()) if d.id in key else d for d in self.plan.doors))
+            grid = self._guide_grids[key] = augment_grid(build_occupancy(plan, OccupancyConfig(
                 resolution=self.episode_config.geodesic_resolution_m,
                 robot_radius=self.episode_config.guide_robot_radius_m)), self.plan)
-        return self._guide_grid
+        return grid
 
-    def guide_path(self, a, b) -> np.ndarray:
-        """The guide's path between two points: with extra clearance when possible."""
+    def closed_doors(self, t: float) -> tuple[str, ...]:
+        """The doors shut at world time ``t`` (ground truth: the guide's, never the agent's)."""
+        return tuple(d.id for d in self.plan.doors if not d.is_open_at(t))
+
+    def guide_path(self, a, b, closed: tuple[str, ...] = ()) -> np.ndarray:
+        """The guide's path between two points: with extra clearance when possible, round the
+        doors in ``closed``."""
         from sim.errors import FloorPlanError
 
-        g = self.guide_grid()
+        g = self.guide_grid(closed)
         try:
             pts = g.shortest_path(_free_point(g, a), _free_point(g, b))[0]
             return np.vstack([np.asarray(a, float)[None, :2], pts, np.asarray(b, float)[None, :2]])
@@ -590,15 +600,34 @@ class TourPlan:
 
     def _set_leg(self, frame) -> None:
         p = self.task.plan.place(self.stops[self.index])
-        path = self.task.guide_path((frame.x, frame.y), (p.x, p.y))
+        self._closed = self.task.closed_doors(frame.t)
+        path = self.task.guide_path((frame.x, frame.y), (p.x, p.y), self._closed)
         path[-1] = (p.x, p.y)
         self.driver.set_path(path)
 
+    def _path_shut(self, frame) -> bool:
+        """A door has shut since the leg was planned, and the path ahead runs through it."""
+        closed = self.task.closed_doors(frame.t)
+        newly = not set(closed) <= set(self._closed)
+        before, self._closed = self._closed, closed
+        if not newly:
+            return False
+        ahead = self.driver.ahead(frame.x, frame.y, 0.0, math.inf, 0.05)
+        if not len(ahead):
+            return False
+        was = self.task.guide_grid(before).is_free(ahead[:, 0], ahead[:, 1])
+        now = self.task.guide_grid(closed).is_free(ahead[:, 0], ahead[:, 1])
+        return bool(np.any(was & ~now))
+
     def advance(self, frame) -> None:
-        """Update after a step: arrive at a stop, pause, name it, then head for the next."""
+        """Update after a step: arrive at a stop, pause, name it, then head for the next. A
+        door that shuts across the way ahead sends the guide round it (a teacher would not
+        push the robot at a closed door for minutes)."""
         self.place_here = ""
         if self.done:
             return
+        if self._pause >= self.PAUSE_S and self._path_shut(frame):
+            self._set_leg(frame)
         p = self.task.plan.place(self.stops[self.index])
         if math.hypot(frame.x - p.x, frame.y - p.y) < max(0.3, self.driver.cfg.goal_tolerance * 2):
             self._pause -= frame.dt

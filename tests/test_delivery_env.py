@@ -130,3 +130,40 @@ def test_async_vector_env_spawn(tmp_path):
         assert obs["forward"].shape == (2, 24, 32, 1)
     finally:
         envs.close()
+
+
+def _two_doors_floor(tmp_path):
+    """An 8 x 6 m box halved by a wall at x = 4 with two doors, one on the straight way from
+    'a' to 'b' (y = 1.2) and one 3.6 m round (y = 4.8)."""
+    from sim.floorplan import save_floorplan
+    from sim.world import box_room_plan
+
+    plan = box_room_plan(width=8.0, depth=6.0, name="two_doors", extra={
+        "walls": [{"id": "mid", "start": [4.0, 0.0], "end": [4.0, 6.0], "material": "wall"}],
+        "doors": [{"id": "door_s", "wall": "mid", "center": [4.0, 1.2], "width": 1.0},
+                  {"id": "door_n", "wall": "mid", "center": [4.0, 4.8], "width": 1.0}],
+        "places": [{"name": "a", "pose": [1.5, 1.2, 0.0], "kind": "delivery"},
+                   {"name": "b", "pose": [6.5, 1.2, 0.0], "kind": "delivery"}],
+        "routes": [{"name": "tour", "waypoints": [[1.5, 1.2], [6.5, 1.2]]}]})
+    return str(save_floorplan(plan, tmp_path / "two_doors.json"))
+
+
+def test_the_tour_guide_goes_round_a_door_that_shuts_across_its_way(tmp_path):
+    """The straight door shuts 2 s into the tour for 200 s: the guide takes the other door
+    and names 'b' long before the first reopens (it used to push at the shut door)."""
+    env = gym.make("ratsim/Delivery-v0", floor=_two_doors_floor(tmp_path), people=False, doors=True,
+                   door_schedules=(("door_s", (2.0, 200.0), True), ("door_n", (), True)),
+                   sensors={"forward": {"width": 32, "height": 24}, "laser": {"beams": 61}},
+                   odometry_noise="none")
+    obs, info = env.reset(seed=0, options={"tour": True, "start": "a", "time_limit_s": 150.0})
+    task = env.unwrapped.task
+    named, ys = None, []
+    while named is None:
+        obs, _, terminated, truncated, info = env.step(info["guide_action"])
+        ys.append(info["pose"][1])
+        if info.get("tour_place") == "b":
+            named = info["t"]
+        assert not (terminated or truncated), "the guide never reached b"
+    assert task.closed_doors(named) == ("door_s",)
+    assert named < 100.0 and max(ys) > 4.0      # through the north door, well before the south one opens
+    env.close()
