@@ -18,11 +18,10 @@ def _wall_at(x_wall: float) -> np.ndarray:
     return np.minimum(d, FREE)
 
 
-def test_a_stall_at_a_closed_door_blocks_the_door_not_the_way_beyond():
+def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None) -> RatSLAMNavigator:
     """Taught 'start', then 4 m on (a fresh view every frame) 'room'; turned round there and
-    sent back to the start, the robot finds a wall 2 m ahead and cannot move. After
-    ``stall_s`` one zone is blocked, on the route just before the wall, and none past it
-    (where a detour would come back in)."""
+    sent back to the start, the robot finds a wall 2 m ahead and cannot move for
+    ``stall_seconds``. ``tour_end``: links made until then count as the tour's."""
     cfg = NavigatorConfig(scan_tracker=ScanTrackerConfig(enabled=False), tour_laser_closures=False)
     nav = RatSLAMNavigator(("start", "room"), ANGLES, 0.2, cfg)
     rng = np.random.default_rng(3)
@@ -41,18 +40,35 @@ def test_a_stall_at_a_closed_door_blocks_the_door_not_the_way_beyond():
         last = frame(0.0, math.pi / 2, free)
         nav.observe(last)
     assert math.hypot(nav.pose[0] - 4.0, nav.pose[1]) < 1e-6 and abs(abs(nav.pose[2]) - math.pi) < 1e-6
+    nav._tour_end_time = tour_end
     nav.begin("start")
     obs = frame(0.0, 0.0, _wall_at(2.0), last["forward"])   # the view it already has: no new experience
-    for _ in range(int(1.5 * cfg.stall_s / 0.2)):          # it does not move, whatever it asks
+    for _ in range(int(stall_seconds / 0.2)):              # it does not move, whatever it asks
         nav.observe(obs)
         nav.act(obs)
-        if nav._blocked:
-            break
+    return nav
+
+
+def test_a_stall_at_a_closed_door_blocks_the_door_not_the_way_beyond():
+    """After ``stall_s`` one zone is blocked, on the route just before the wall, and none past
+    it (where a detour would come back in)."""
+    nav = _stuck_before_a_wall(NavigatorConfig().stall_s + 1.0)
     zones = nav._blocked_zones()
     assert zones is not None and len(zones) == 1, zones
     x, y, r = zones[0]
-    assert 2.0 < x < 2.0 + 0.6 and abs(y) < 0.1 and r == cfg.block_radius_m
+    assert 2.0 < x < 2.0 + 0.6 and abs(y) < 0.1 and r == nav.config.block_radius_m
     # the zone is kept in its experience's frame: as the map moves, it follows
     em = nav.slam.experience_map
     em.poses[:, 1] += 1.0
     assert np.allclose(nav._blocked_zones()[0, :2], (x, y + 1.0))
+
+
+def test_links_made_after_the_tour_that_keep_failing_are_dropped_tour_links_are_not():
+    """Stalled a minute (several stalls): the links just ahead lose confidence each time. Made
+    on the tour, they stay at a floor (the door will open); made since, they are removed."""
+    tour = _stuck_before_a_wall(60.0, tour_end=1e9)
+    links = tour.slam.experience_map.links()
+    assert tour.slam.experience_map.n_links == len(links["src"]) and tour.link_failures >= 3
+    assert links["confidence"].min() >= 0.1
+    since = _stuck_before_a_wall(60.0, tour_end=-1.0)
+    assert len(since.slam.experience_map.links()["src"]) < len(links["src"])

@@ -55,6 +55,9 @@ class NavigatorConfig:
     unaccepted_s: float = 3.0         # stopped at the map's goal this long without the env accepting: look around
     look_around_omega: float = 0.6    # rad/s of that turn on the spot (one full turn: new views relocalise)
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
+    drop_failed_links: bool = True    # ... down to removal for links made after the tour (tour links keep a floor:
+                                      # doors reopen; off, a false closure through office_1's wall kept the robot
+                                      # pushing at the wall for whole deliveries)
     block_radius_m: float = 0.6       # ... and where the route ahead runs into an obstacle the laser grid holds (a
     block_s: float = 180.0            # ... closed door) becomes a blocked zone of this radius, which every link through
                                       # it avoids (planner.blocked_cost_s) for this long (the map has many parallel
@@ -540,9 +543,14 @@ class RatSLAMNavigator:
             for i in ahead[:-1][: self.config.links_blamed]:
                 a, b = int(exps[i]), int(exps[i + 1])
                 sel = ((links["src"] == a) & (links["dst"] == b)) | ((links["src"] == b) & (links["dst"] == a))
-                # lower the confidence, but never so far that the link is dropped: a closed door
-                # opens again, and a link that is gone could never be planned over again
-                if sel.any() and float(links["confidence"][sel].max()) > floor:
+                # lower the confidence; a tour link never so far that it is dropped (a closed door
+                # opens again, and a link that is gone could never be planned over again), while a
+                # link made since (a false view closure through a wall, say) goes as the paper's do
+                if not sel.any():
+                    continue
+                kept = not self.config.drop_failed_links or (
+                    self._tour_end_time is not None and float(links["time"][sel].min()) <= self._tour_end_time)
+                if not kept or float(links["confidence"][sel].max()) > floor:
                     em.report_traversal(a, b, False)
                     self.link_failures += 1
         self._recover = self.config.recover_s
