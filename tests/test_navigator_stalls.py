@@ -72,3 +72,12 @@ def test_links_made_after_the_tour_that_keep_failing_are_dropped_tour_links_are_
     assert links["confidence"].min() >= 0.1
     since = _stuck_before_a_wall(60.0, tour_end=-1.0)
     assert len(since.slam.experience_map.links()["src"]) < len(links["src"])
+
+
+def test_the_route_is_joined_only_where_the_way_is_clear_of_the_laser_grid():
+    """Facing a wall 2 m ahead (map x = 2): a route point before it can be joined, one past it
+    cannot (the robot would push at the wall), one off to the side can."""
+    nav = _stuck_before_a_wall(1.0)
+    x, y, _ = nav.pose
+    ok = nav._clear_way((x, y), np.array([[3.0, 0.0], [1.5, 0.0], [3.5, 1.0]]))
+    assert ok.tolist() == [True, False, True]

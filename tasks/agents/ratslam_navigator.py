@@ -82,6 +82,9 @@ class NavigatorConfig:
     relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
                                          # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off)
     join_in_sight: bool = False       # join the route only at points the laser map shows in sight (same measurement)
+    join_clear_m: float = 0.1         # join only at route points the straight way to keeps this clear of the local laser
+                                      # grid's obstacles, where there are any (0: off; off, the robot joined a route
+                                      # point past a wall and pushed at the wall while the door beside it was shut)
     freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
                                       # relax against them (off, delivery-time view closures bent the meeting
                                       # room 0.8 m over 150 deliveries and it was refused from then on)
@@ -448,6 +451,12 @@ class RatSLAMNavigator:
             head = wp[i0: i0 + self.config.join_window]
             d = np.hypot(head[:, 0] - x, head[:, 1] - y)
             near = np.flatnonzero(d < self.config.join_radius_m)
+            if self.config.join_clear_m > 0 and near.size > 1 and self.local is not None:
+                # never join behind what the laser grid holds (the wall between the robot and a
+                # route point past a door): keep the points the straight way to is clear
+                clear = near[self._clear_way((x, y), head[near])]
+                if clear.size:
+                    near = clear
             if self.config.join_in_sight and near.size and self.tracker is not None and self.tracker.valid:
                 # never join the route behind a wall (the corridor beside the room being left);
                 # with nothing near in sight, start at the route's start (the experience in sight)
@@ -465,6 +474,19 @@ class RatSLAMNavigator:
         if new > old + 1.0:  # the route changed: progress is measured afresh
             self._best_remaining, self._best_time = new, self.time
         self.replans += 1
+
+    def _clear_way(self, start, points: np.ndarray, step: float = 0.1, skip: float = 0.3) -> np.ndarray:
+        """For each map-frame point: is the straight way from ``start`` to it (past the first
+        ``skip`` m, where the robot itself stands) at least ``join_clear_m`` from every
+        obstacle the local laser grid holds?"""
+        p0 = np.asarray(start, float)[:2]
+        d = points - p0
+        length = np.hypot(d[:, 0], d[:, 1])
+        s = np.arange(skip, max(float(length.max()), skip) + step, step)
+        frac = np.clip(s[None, :] / np.maximum(length[:, None], 1e-9), 0.0, 1.0)   # (K, S)
+        samples = p0 + frac[..., None] * d[:, None, :]
+        clear = self.local.clearance(self._to_odom(samples.reshape(-1, 2))).reshape(frac.shape)
+        return np.all((clear >= self.config.join_clear_m) | (s[None, :] > length[:, None]), axis=1)
 
     def _blocked_zones(self) -> np.ndarray | None:
         """The zones stalls found shut and not yet expired, (k, 3) map x, y, radius, placed by
