@@ -149,6 +149,34 @@ class Planner:
         return Route(experiences=ids, waypoints=poses[:, :2].copy(), headings=poses[:, 2].copy(),
                      travel_time=float(times[goal]))
 
+    def route_from_best(self, goal: int, starts, start_costs, made_until: float | None = None,
+                        blocked: np.ndarray | None = None) -> Route | None:
+        """The quickest route to ``goal`` from any of ``starts``, each costing ``start_costs``
+        (s) more (the time to reach it from where the robot stands): one temporal map from
+        the goal (links run both ways) serves every start. None if none reaches the goal."""
+        starts = np.asarray(starts, dtype=np.int64).reshape(-1)
+        extra = np.asarray(start_costs, dtype=np.float64).reshape(-1)
+        if starts.size == 0 or extra.shape != starts.shape or not np.all(np.isfinite(extra)):
+            raise InputError("starts and start_costs must be non-empty, of one length, finite",
+                             field="starts", value=(starts.size, extra.size))
+        g = self._start(goal)
+        if np.any((starts < 0) | (starts >= self.map.n_experiences)):
+            raise InputError("no such experience", field="starts", value=starts.tolist())
+        if made_until is not None and not np.isfinite(made_until):
+            raise InputError("must be a finite map time", field="made_until", value=made_until)
+        times, pred = self._solve(g, made_until, blocked)
+        total = times[starts] + extra
+        k = int(np.argmin(total))
+        if not np.isfinite(total[k]):
+            return None
+        path = [int(starts[k])]
+        while path[-1] != g:
+            path.append(int(pred[path[-1]]))
+        ids = np.array(path, dtype=np.int64)
+        poses = self.map.poses[ids]
+        return Route(experiences=ids, waypoints=poses[:, :2].copy(), headings=poses[:, 2].copy(),
+                     travel_time=float(times[starts[k]]))
+
     def nearest_experience(self, xy: tuple[float, float]) -> int:
         """The experience closest to a map position (to turn a map goal into a goal experience)."""
         if self.map.n_experiences == 0:

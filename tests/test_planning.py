@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ratslam.config import ExperienceMapConfig, PlanningConfig
+from ratslam.errors import InputError
 from ratslam.experience_map import ExperienceMap
 from ratslam.planning import Planner
 
@@ -146,3 +147,26 @@ def test_a_blocked_zone_sends_every_route_around_it():
     assert planner.route(goal, 0).travel_time == pytest.approx(direct.travel_time)  # zones are per call
     with pytest.raises(Exception, match="blocked"):
         planner.route(goal, 0, blocked=np.array([[1.0, 2.0]]))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_route_from_best_start_minimises_reach_plus_travel_time(seed):
+    """Against networkx: of several starts, each with a cost to reach it, the route begins at
+    the one whose cost plus its shortest travel time to the goal is least."""
+    rng = np.random.default_rng(seed)
+    em = _random_map(rng, 60, 40)
+    planner = Planner(em, PlanningConfig())
+    goal = int(rng.integers(60))
+    starts = rng.choice(60, size=5, replace=False)
+    costs = rng.uniform(0.0, 20.0, size=5)
+    ref = nx.single_source_dijkstra_path_length(_networkx(em), goal)
+    totals = [ref.get(int(s), math.inf) + c for s, c in zip(starts, costs)]
+    best = int(np.argmin(totals))
+    route = planner.route_from_best(goal, starts, costs)
+    assert route.experiences[0] == starts[best] and route.experiences[-1] == goal
+    assert route.travel_time == pytest.approx(ref[int(starts[best])])
+    g = _networkx(em)
+    total = sum(g[a][b]["weight"] for a, b in zip(route.experiences[:-1], route.experiences[1:]))
+    assert total == pytest.approx(route.travel_time)
+    with pytest.raises(InputError, match="starts"):
+        planner.route_from_best(goal, starts, costs[:2])

@@ -63,6 +63,9 @@ class NavigatorConfig:
                                       # it avoids (planner.blocked_cost_s) for this long (the map has many parallel
                                       # links through a door; 0: off). Blocking the route points ahead instead also
                                       # blocked the far side of the door, which the detour passes too
+    start_radius_m: float = 2.0       # plan from the experience this near that is quickest to the goal, counting the
+                                      # straight way to it, if that way is clear of the local laser grid (0: from the
+                                      # laser track's anchor, which can lie behind a wall)
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
@@ -433,7 +436,7 @@ class RatSLAMNavigator:
         route = self.slam.planner.route(exp, start=start, made_until=core, blocked=blocked) \
             if core is not None and start < self._taught_experiences else None
         if route is None:
-            route = self.slam.planner.route(exp, start=start, blocked=blocked)
+            route = self._route_from_near(exp, start, x, y, blocked)
         if route is None:
             path = np.array([[x, y], target])
             self._route_exps = np.zeros(0, np.int64)
@@ -474,6 +477,23 @@ class RatSLAMNavigator:
         if new > old + 1.0:  # the route changed: progress is measured afresh
             self._best_remaining, self._best_time = new, self.time
         self.replans += 1
+
+    def _route_from_near(self, goal: int, start: int, x: float, y: float, blocked: np.ndarray | None):
+        """The route from the experience within ``start_radius_m`` that is quickest to the goal,
+        counting the straight way to it, among those that way is clear of the local laser
+        grid's obstacles; from ``start`` (the laser track's anchor) when none is, or when off.
+        The anchor can lie behind a wall (the corridor beside the room), and a route from
+        there pushes the robot at that wall."""
+        planner = self.slam.planner
+        if self.config.start_radius_m <= 0 or self.local is None:
+            return planner.route(goal, start=start, blocked=blocked)
+        p = self.slam.experience_map.poses
+        d = np.hypot(p[:, 0] - x, p[:, 1] - y)
+        near = np.flatnonzero(d < self.config.start_radius_m)
+        near = near[self._clear_way((x, y), p[near, :2])] if near.size else near
+        if not near.size:
+            return planner.route(goal, start=start, blocked=blocked)
+        return planner.route_from_best(goal, near, d[near] / self.local.cfg.speed, blocked=blocked)
 
     def _clear_way(self, start, points: np.ndarray, step: float = 0.1, skip: float = 0.3) -> np.ndarray:
         """For each map-frame point: is the straight way from ``start`` to it (past the first
