@@ -168,6 +168,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
             "replans": report.replans, "link_failures": report.link_failures, "start": start_xy,
             "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
+            "doors_shut": list(task.closed_doors(float(info["t"]))),   # at the end (a failure's door, say)
         })
         routes.append(np.asarray(task.trajectory, float))
         if (i + 1) % 10 == 0 and i + 1 < n:
@@ -178,8 +179,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     wall = time.perf_counter() - started
     env.close()
     ok = [r for r in records if r["success"]]
-    failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"]}
-                for r in records if not r["success"]]
+    failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"],
+                 "doors_shut": r["doors_shut"]} for r in records if not r["success"]]
     write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, True))
     write_json_atomic(out_dir / "failures.json", failures)
     np.savez_compressed(out_dir / "routes.npz", **{f"d{i:04d}": r for i, r in enumerate(routes)})

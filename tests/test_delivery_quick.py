@@ -35,13 +35,17 @@ def test_redundant_doors_keep_every_place_reachable():
 
 
 def test_office_delivery_quick(tmp_path):
-    """About 2 minutes on 2 cores; measured 10/10 at seeds 0-3 (SPL 0.89-0.96)."""
+    """About 2 minutes on 2 cores; measured 9/10 at seed 0 (SPL 0.82) and 10/10 at seeds 1-3."""
     m = run_office_delivery_episode(0, True, tmp_path)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
     failures = json.loads((tmp_path / "failures.json").read_text())
     assert len(failures) == m["failures"]
     record = json.loads((tmp_path / "deliveries.json").read_text())
     assert record["complete"] is True and len(record["deliveries"]) == 10
+    # each delivery says which doors were shut at its end, from the schedules it ran under
+    doors = {d[0] for d in record["doors"]}
+    assert all(set(r["doors_shut"]) <= doors for r in record["deliveries"])
+    assert any(r["doors_shut"] for r in record["deliveries"])
     assert m["success_rate"] >= 0.9, failures
     assert m["dockings"] >= 1
     assert (tmp_path / "delivery_routes.png").is_file() and (tmp_path / "delivery_success_time.png").is_file()

@@ -3,9 +3,11 @@
 import math
 
 import numpy as np
+import pytest
 
 from tasks.agents.ratslam_navigator import NavigatorConfig, RatSLAMNavigator
 from tasks.agents.scan_tracking import ScanTrackerConfig
+from tasks.errors import TaskError
 
 ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 61))
 FREE = 8.0      # the laser's range: no hit
@@ -18,11 +20,12 @@ def _wall_at(x_wall: float) -> np.ndarray:
     return np.minimum(d, FREE)
 
 
-def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None) -> RatSLAMNavigator:
+def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, **config) -> RatSLAMNavigator:
     """Taught 'start', then 4 m on (a fresh view every frame) 'room'; turned round there and
     sent back to the start, the robot finds a wall 2 m ahead and cannot move for
-    ``stall_seconds``. ``tour_end``: links made until then count as the tour's."""
-    cfg = NavigatorConfig(scan_tracker=ScanTrackerConfig(enabled=False), tour_laser_closures=False)
+    ``stall_seconds``. ``tour_end``: links made until then count as the tour's; ``config``:
+    navigator settings."""
+    cfg = NavigatorConfig(scan_tracker=ScanTrackerConfig(enabled=False), tour_laser_closures=False, **config)
     nav = RatSLAMNavigator(("start", "room"), ANGLES, 0.2, cfg)
     rng = np.random.default_rng(3)
     free = np.full(len(ANGLES), FREE)
@@ -50,9 +53,9 @@ def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None) ->
 
 
 def test_a_stall_at_a_closed_door_blocks_the_door_not_the_way_beyond():
-    """After ``stall_s`` one zone is blocked, on the route just before the wall, and none past
-    it (where a detour would come back in)."""
-    nav = _stuck_before_a_wall(NavigatorConfig().stall_s + 1.0)
+    """With ``block_at="obstacle"``, after ``stall_s`` one zone is blocked, on the route just
+    before the wall, and none past it (where a detour would come back in)."""
+    nav = _stuck_before_a_wall(NavigatorConfig().stall_s + 1.0, block_at="obstacle")
     zones = nav._blocked_zones()
     assert zones is not None and len(zones) == 1, zones
     x, y, r = zones[0]
@@ -61,6 +64,19 @@ def test_a_stall_at_a_closed_door_blocks_the_door_not_the_way_beyond():
     em = nav.slam.experience_map
     em.poses[:, 1] += 1.0
     assert np.allclose(nav._blocked_zones()[0, :2], (x, y + 1.0))
+
+
+def test_by_default_a_stall_blocks_the_route_points_ahead():
+    """By default (``block_at="route"``) the route points 0.6-2.5 m ahead become zones, so past the
+    wall too; an unknown choice is refused by name."""
+    nav = _stuck_before_a_wall(NavigatorConfig().stall_s + 1.0)
+    zones = nav._blocked_zones()
+    x, _, _ = nav.pose
+    assert zones is not None and len(zones) > 3
+    d = x - zones[:, 0]
+    assert d.min() >= nav.config.block_radius_m - 1e-9 and d.max() <= nav.config.failure_reach_m
+    with pytest.raises(TaskError, match="block_at"):
+        RatSLAMNavigator(("a",), ANGLES, 0.2, NavigatorConfig(block_at="door"))
 
 
 def test_links_made_after_the_tour_that_keep_failing_are_dropped_tour_links_are_not():
@@ -77,7 +93,7 @@ def test_links_made_after_the_tour_that_keep_failing_are_dropped_tour_links_are_
 def test_the_route_is_joined_only_where_the_way_is_clear_of_the_laser_grid():
     """Facing a wall 2 m ahead (map x = 2): a route point before it can be joined, one past it
     cannot (the robot would push at the wall), one off to the side can."""
-    nav = _stuck_before_a_wall(1.0)
+    nav = _stuck_before_a_wall(1.0, join_clear_m=0.1)
     x, y, _ = nav.pose
     ok = nav._clear_way((x, y), np.array([[3.0, 0.0], [1.5, 0.0], [3.5, 1.0]]))
     assert ok.tolist() == [True, False, True]

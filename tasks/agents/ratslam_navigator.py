@@ -58,14 +58,18 @@ class NavigatorConfig:
     drop_failed_links: bool = True    # ... down to removal for links made after the tour (tour links keep a floor:
                                       # doors reopen; off, a false closure through office_1's wall kept the robot
                                       # pushing at the wall for whole deliveries)
-    block_radius_m: float = 0.6       # ... and where the route ahead runs into an obstacle the laser grid holds (a
-    block_s: float = 180.0            # ... closed door) becomes a blocked zone of this radius, which every link through
-                                      # it avoids (planner.blocked_cost_s) for this long (the map has many parallel
-                                      # links through a door; 0: off). Blocking the route points ahead instead also
-                                      # blocked the far side of the door, which the detour passes too
-    start_radius_m: float = 2.0       # plan from the experience this near that is quickest to the goal, counting the
+    block_radius_m: float = 0.6       # ... and the route points just ahead become blocked zones of this radius, which
+    block_s: float = 180.0            # ... every link through them avoids (planner.blocked_cost_s) for this long
+                                      # (a closed door: the map has many parallel links through it; 0: off)
+    block_at: str = "route"           # "route": the route points 0.6-2.5 m ahead; "obstacle": one zone where the route
+                                      # ahead meets an obstacle in the local laser grid (route points also block the
+                                      # far side of a door, where a detour comes back in). Full run, seed 0, with freezing
+                                      # and drop_failed_links: "route" 197/200, "obstacle" 192/200 (lost 141-147)
+    start_radius_m: float = 0.0       # plan from the experience this near that is quickest to the goal, counting the
                                       # straight way to it, if that way is clear of the local laser grid (0: from the
-                                      # laser track's anchor, which can lie behind a wall)
+                                      # laser track's anchor, which can lie behind a wall). 2.0 with join_clear_m 0.1
+                                      # and "obstacle": quick seeds 0-3 10/10, but the seed-0 full run lost its place
+                                      # at delivery 170 (168/180) and seed 1 at delivery 11, so off
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
@@ -85,9 +89,10 @@ class NavigatorConfig:
     relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
                                          # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off)
     join_in_sight: bool = False       # join the route only at points the laser map shows in sight (same measurement)
-    join_clear_m: float = 0.1         # join only at route points the straight way to keeps this clear of the local laser
-                                      # grid's obstacles, where there are any (0: off; off, the robot joined a route
-                                      # point past a wall and pushed at the wall while the door beside it was shut)
+    join_clear_m: float = 0.0         # join only at route points the straight way to keeps this clear of the local laser
+                                      # grid's obstacles, where there are any (0: off; see start_radius_m: measured
+                                      # with it). It targets a robot that joined a route point past a wall and pushed at
+                                      # the wall while the door beside it was shut
     freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
                                       # relax against them (off, delivery-time view closures bent the meeting
                                       # room 0.8 m over 150 deliveries and it was refused from then on)
@@ -121,6 +126,8 @@ class RatSLAMNavigator:
         from ratslam.system import RatSLAM
 
         self.config = config or NavigatorConfig()
+        if self.config.block_at not in ("route", "obstacle"):
+            raise TaskError("must be 'route' or 'obstacle'", field="navigator.block_at", value=self.config.block_at)
         self.place_names = tuple(place_names)
         self.frame_dt = float(frame_dt)
         merged: dict[str, Any] = {"pose_cells": {"inject_energy": self.config.tour_inject_energy}}
@@ -578,10 +585,16 @@ class RatSLAMNavigator:
             ahead = np.flatnonzero(np.hypot(p[:, 0] - x, p[:, 1] - y) < self.config.failure_reach_m)
             links = em.links()
             floor = 1.5 * em.config.link_min_confidence / max(em.config.link_failure_factor, 1e-9)
-            if self.config.block_s > 0:
+            if self.config.block_s > 0 and self.config.block_at == "obstacle":
                 # the way just ahead is shut (a closed door, a blocked passage): every link through
                 # it costs more for a while, not only the few the route took
                 self._block_the_obstacle(exps[ahead] if ahead.size else exps[:1])
+            elif self.config.block_s > 0:
+                d = np.hypot(p[ahead, 0] - x, p[ahead, 1] - y)
+                fresh = {int(exps[i]) for i in ahead[d >= self.config.block_radius_m]}
+                # one zone per experience, with the latest expiry (a zone counts once per link)
+                self._blocked = [z for z in self._blocked if z[0] not in fresh] + \
+                    [(e, 0.0, 0.0, self.time + self.config.block_s) for e in sorted(fresh)]
             for i in ahead[:-1][: self.config.links_blamed]:
                 a, b = int(exps[i]), int(exps[i + 1])
                 sel = ((links["src"] == a) & (links["dst"] == b)) | ((links["src"] == b) & (links["dst"] == a))
