@@ -505,7 +505,8 @@ class RatSLAMNavigator:
     def _clear_way(self, start, points: np.ndarray, step: float = 0.1, skip: float = 0.3) -> np.ndarray:
         """For each map-frame point: is the straight way from ``start`` to it (past the first
         ``skip`` m, where the robot itself stands) at least ``join_clear_m`` from every
-        obstacle the local laser grid holds?"""
+        obstacle the local laser grid holds? (The one threshold of both the join and the
+        choice of start; at 0 every way counts as clear.)"""
         p0 = np.asarray(start, float)[:2]
         d = points - p0
         length = np.hypot(d[:, 0], d[:, 1])
