@@ -403,19 +403,21 @@ class LocalPlanner:
         self.ev.reshape(-1)[cells] += c.hit
         np.clip(self.ev, -2.0, c.max_evidence, out=self.ev)
 
+    def _obstacle_distance(self) -> np.ndarray:
+        """Each cell's distance (m) to the nearest cell whose evidence makes it an obstacle."""
+        import cv2
+
+        occ = (self.ev > self.cfg.occupied).astype(np.uint8)
+        return cv2.distanceTransform(1 - occ, cv2.DIST_L2, 5) * self.cfg.resolution
+
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) from each odometry-frame point to the nearest cell the grid holds
         occupied; inf off the grid or while it is empty."""
-        import cv2
-
         pts = np.asarray(points, float).reshape(-1, 2)
         out = np.full(len(pts), np.inf)
-        if self.origin is None or not pts.size:
+        if self.origin is None or not pts.size or not (self.ev > self.cfg.occupied).any():
             return out
-        occ = (self.ev > self.cfg.occupied).astype(np.uint8)
-        if not occ.any():
-            return out
-        dist = cv2.distanceTransform(1 - occ, cv2.DIST_L2, 5) * self.cfg.resolution
+        dist = self._obstacle_distance()
         ix, iy, ok = self._cells(pts[:, 0], pts[:, 1])
         out[ok] = dist[iy[ok], ix[ok]]
         return out
@@ -424,15 +426,13 @@ class LocalPlanner:
 
     def plan(self, pose, target: np.ndarray) -> bool:
         """A path (odometry frame) from the robot toward ``target``; False when none exists."""
-        import cv2
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
         c = self.cfg
         n = self.n
         x, y, _ = (float(v) for v in pose)
-        occ = (self.ev > c.occupied).astype(np.uint8)
-        dist = cv2.distanceTransform((1 - occ).astype(np.uint8), cv2.DIST_L2, 5) * c.resolution
+        dist = self._obstacle_distance()
         rx, ry, ok = self._cells(np.array([x]), np.array([y]))
         if not ok[0]:
             return False
