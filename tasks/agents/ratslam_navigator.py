@@ -69,7 +69,8 @@ class NavigatorConfig:
                                       # straight way to it, if that way is clear of the local laser grid (0: from the
                                       # laser track's anchor, which can lie behind a wall). 2.0 with join_clear_m 0.1
                                       # and "obstacle": quick seeds 0-3 10/10, but the seed-0 full run lost its place
-                                      # at delivery 170 (168/180) and seed 1 at delivery 11, so off
+                                      # at delivery 170 (168/180) and seed 1 at delivery 11; with "route", seed 0 lost
+                                      # it at delivery 24 (31/50). So off
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
