@@ -72,6 +72,19 @@ def _through(a: np.ndarray, b: np.ndarray, zones: np.ndarray) -> np.ndarray:
     return (d <= zones[None, :, 2]).any(axis=1).astype(np.float64)
 
 
+def _check_made_until(made_until: float | None) -> None:
+    if made_until is not None and not np.isfinite(made_until):
+        raise InputError("must be a finite map time", field="made_until", value=made_until)
+
+
+def _walk(pred: np.ndarray, node: int, root: int) -> list[int]:
+    """Experiences from ``node`` to ``root`` along a Dijkstra predecessor tree rooted at ``root``."""
+    path = [node]
+    while path[-1] != root:
+        path.append(int(pred[path[-1]]))
+    return path
+
+
 class Planner:
     """Temporal map and routes over an :class:`ExperienceMap`; the graph is cached per map version."""
 
@@ -136,18 +149,18 @@ class Planner:
         s = self._start(start)
         if not 0 <= int(goal) < self.map.n_experiences:
             raise InputError("no such experience", field="goal", value=goal)
-        if made_until is not None and not np.isfinite(made_until):
-            raise InputError("must be a finite map time", field="made_until", value=made_until)
+        _check_made_until(made_until)
         times, pred = self._solve(s, made_until, blocked)
         if not np.isfinite(times[goal]):
             return None
-        path = [int(goal)]
-        while path[-1] != s:
-            path.append(int(pred[path[-1]]))
-        ids = np.array(path[::-1], dtype=np.int64)
+        return self._route(_walk(pred, int(goal), s)[::-1], float(times[goal]))
+
+    def _route(self, ids: list[int], travel_time: float) -> Route:
+        """A :class:`Route` over experiences ``ids`` (start first) at their current map poses."""
+        ids = np.array(ids, dtype=np.int64)
         poses = self.map.poses[ids]
         return Route(experiences=ids, waypoints=poses[:, :2].copy(), headings=poses[:, 2].copy(),
-                     travel_time=float(times[goal]))
+                     travel_time=travel_time)
 
     def route_from_best(self, goal: int, starts, start_costs, made_until: float | None = None,
                         blocked: np.ndarray | None = None) -> Route | None:
@@ -162,20 +175,13 @@ class Planner:
         g = self._start(goal)
         if np.any((starts < 0) | (starts >= self.map.n_experiences)):
             raise InputError("no such experience", field="starts", value=starts.tolist())
-        if made_until is not None and not np.isfinite(made_until):
-            raise InputError("must be a finite map time", field="made_until", value=made_until)
+        _check_made_until(made_until)
         times, pred = self._solve(g, made_until, blocked)
         total = times[starts] + extra
         k = int(np.argmin(total))
         if not np.isfinite(total[k]):
             return None
-        path = [int(starts[k])]
-        while path[-1] != g:
-            path.append(int(pred[path[-1]]))
-        ids = np.array(path, dtype=np.int64)
-        poses = self.map.poses[ids]
-        return Route(experiences=ids, waypoints=poses[:, :2].copy(), headings=poses[:, 2].copy(),
-                     travel_time=float(times[starts[k]]))
+        return self._route(_walk(pred, int(starts[k]), g), float(times[starts[k]]))
 
     def nearest_experience(self, xy: tuple[float, float]) -> int:
         """The experience closest to a map position (to turn a map goal into a goal experience)."""

@@ -546,14 +546,12 @@ class RatSLAMNavigator:
         cx, cy = pts[hit[0]]
         p = self.slam.experience_map.poses[exps]
         k = int(np.argmin(np.hypot(p[:, 0] - cx, p[:, 1] - cy)))
-        ex, ey, eth = p[k]
-        c, s = math.cos(eth), math.sin(eth)
-        dx, dy = cx - ex, cy - ey
+        ox, oy, _ = relative(p[k], np.array([cx, cy, p[k, 2]]))
         zones = self._blocked_zones()
         if zones is not None:
             apart = np.hypot(zones[:, 0] - cx, zones[:, 1] - cy) >= self.config.block_radius_m
             self._blocked = [z for z, keep in zip(self._blocked, apart) if keep]
-        self._blocked.append((int(exps[k]), c * dx + s * dy, -s * dx + c * dy, self.time + self.config.block_s))
+        self._blocked.append((int(exps[k]), float(ox), float(oy), self.time + self.config.block_s))
 
     def _start_experience(self, x: float, y: float) -> int:
         """Where to plan from: the laser track's tour experience while it holds, else RatSLAM's
