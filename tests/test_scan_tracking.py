@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig, icp, relative, scan_points
+from tasks.agents.scan_tracking import (ScanTracker, ScanTrackerConfig, cloud_normals, icp, relative, scan_points,
+                                       translation_constraint)
 from tasks.errors import TaskError
 
 ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 181))
@@ -20,12 +21,16 @@ SEGMENTS = np.array([
 ], float)
 
 
-def cast(pose, max_range=8.0):
+# a straight corridor 2.5 m wide and 60 m long: no scan inside it sees an end wall
+CORRIDOR = np.array([(0, 0, 60, 0), (0, 2.5, 60, 2.5)], float)
+
+
+def cast(pose, max_range=8.0, segments=SEGMENTS):
     """Ranges of the 181 beams from the laser of a robot at ``pose`` (exact ray-segment hits)."""
     x, y, th = pose
     ox, oy = x + FORWARD * math.cos(th), y + FORWARD * math.sin(th)
     d = np.stack([np.cos(th + ANGLES), np.sin(th + ANGLES)], axis=1)[:, None, :]
-    a, b = SEGMENTS[None, :, :2], SEGMENTS[None, :, 2:]
+    a, b = segments[None, :, :2], segments[None, :, 2:]
     e = b - a
     denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
     w = a - np.array([ox, oy])
@@ -178,3 +183,65 @@ def test_locate_rivals_can_be_limited_to_the_callers_prior():
     anywhere = tr.last_runner_up
     tr.locate(cast(true), poses, true, usable, runner_up_within=0.5)
     assert anywhere > 0.0 and tr.last_runner_up == 0.0  # every other fit lies farther than 0.5 m away
+
+
+def _world_cloud(pose, segments=SEGMENTS):
+    """The scan taken at ``pose`` as points in the room's frame, and their index."""
+    from scipy.spatial import cKDTree
+
+    pts = scan_points(cast(pose, segments=segments), ANGLES, FORWARD, 8.0)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    world = np.column_stack([pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1]])
+    return world, cKDTree(world)
+
+
+def test_cloud_normals_are_perpendicular_to_the_walls():
+    world, tree = _world_cloud(np.array([20.0, 1.2, 0.0]), CORRIDOR)
+    n = cloud_normals(world, tree)
+    ok = np.isfinite(n[:, 0])
+    assert ok[np.abs(world[:, 0] - 20.0) < 4.0].all()  # near the robot the hits lie close together
+    assert not ok.all()  # at grazing incidence far off they lie over 0.25 m apart: no normal
+    assert np.allclose(np.abs(n[ok, 1]), 1.0, atol=1e-6)  # both walls run along x
+    assert np.allclose(np.linalg.norm(n[ok], axis=1), 1.0)
+    lone = np.array([[0.0, 0.0], [5.0, 5.0]])
+    from scipy.spatial import cKDTree
+    assert np.isnan(cloud_normals(lone, cKDTree(lone))).all()  # no neighbours, no normal
+
+
+def test_translation_constraint_is_near_zero_in_a_corridor_and_not_in_a_room():
+    """Two scans of a corridor fit equally well anywhere along it; the room's walls and boxes
+    pin the fit in every direction."""
+    pose = np.array([20.0, 1.2, 0.0])
+    world, tree = _world_cloud(pose, CORRIDOR)
+    live = scan_points(cast(pose, segments=CORRIDOR), ANGLES, FORWARD, 8.0)
+    in_corridor = translation_constraint(live, pose, tree, cloud_normals(world, tree), 0.12)
+    room_pose = np.array([4.0, 3.0, 0.3])
+    world, tree = _world_cloud(room_pose)
+    live = scan_points(cast(room_pose), ANGLES, FORWARD, 8.0)
+    in_room = translation_constraint(live, room_pose, tree, cloud_normals(world, tree), 0.12)
+    assert in_corridor < 0.005 < 0.05 < in_room
+    assert translation_constraint(np.zeros((0, 2)), pose, tree, cloud_normals(world, tree), 0.12) == 0.0
+
+
+def test_match_each_registers_to_each_experience_alone():
+    """Pairwise registration to single experiences' scans: the one the robot stands near
+    recovers the offset and pins it; a corridor scan matches but pins nothing along it."""
+    tr, poses = _tracker_with_tour()
+    true = np.array([5.2, 3.3, 0.05])
+    near = int(np.argmin(np.hypot(poses[:, 0] - true[0], poses[:, 1] - true[1]) + 5 * (np.cos(poses[:, 2]) < 0)))
+    start = true + np.array([0.3, -0.2, 0.04])
+    out, frac, pinned = tr.match_each(cast(true), poses, np.array([near]), start)
+    assert math.hypot(out[0, 0] - true[0], out[0, 1] - true[1]) < 0.05 and frac[0] > 0.8 and pinned[0] > 0.05
+
+    corridor = ScanTracker(ANGLES)
+    exps = np.array([[10.0, 1.2, 0.0], [30.0, 1.2, 0.0]])
+    for i, p in enumerate(exps):
+        corridor.add_reference(i, cast(p, segments=CORRIDOR))
+    out, frac, pinned = corridor.match_each(cast(np.array([11.0, 1.25, 0.0]), segments=CORRIDOR), exps,
+                                            np.array([0, 1]), np.array([10.2, 1.3, 0.0]))
+    assert frac[0] > 0.9 and pinned[0] < 0.005  # it fits ...
+    assert abs(out[0, 0] - 11.0) > 0.5  # ... 0.8 m off along the corridor: its scan says nothing about x
+    assert frac[1] == 0.0 and pinned[1] == 0.0  # the one 20 m on shares no wall with the live scan
+    garbage = np.full(len(ANGLES), np.inf)
+    out, frac, pinned = corridor.match_each(garbage, exps, np.array([0]), exps[0])
+    assert frac[0] == 0.0 and pinned[0] == 0.0 and np.allclose(out[0], exps[0])

@@ -14,7 +14,8 @@ Beyond the paper (whose laser served obstacle avoidance and corridor centring on
 laser also keeps the map pose metric (:mod:`tasks.agents.scan_tracking`): every tour
 experience keeps the scan taken where it was made; on the tour's second pass a scan that
 matches experiences made long before closes a loop with the measured offset (the passes of
-a look-alike cubicle aisle, which views alone left 1.5-2.5 m apart, line up); while
+a look-alike cubicle aisle, which views alone left 1.5-2.5 m apart, line up), registered
+pairwise to the one old experience whose own scan it matches; while
 delivering, the pose is tracked against those scans, and the route is planned from the
 experience the track is at. RatSLAM keeps mapping and relaxing throughout; its own pose is
 the fall-back when the laser track is lost. ``scan_tracker.enabled`` and
@@ -104,6 +105,14 @@ class NavigatorConfig:
     tour_closure_inliers: float = 0.85  # ... explaining this fraction of the scan
     tour_closure_m: float = 2.0       # ... at most this far from RatSLAM's pose
     tour_closure_margin: float = 0.02  # ... explaining this much more than the best other fit within tour_closure_m (look-alike rooms; 0: off)
+    tour_closure_pair_inliers: float = 0.5  # ... and then registered to one nearby old experience's own scan alone, which
+                                      # must explain this fraction; the loop closes to the best of them with that
+                                      # pairwise offset (0: off, close to the nearest in sight with the local map's fit)
+    tour_closure_pair_radius_m: float = 2.0  # ... experiences this near the fit are tried ...
+    tour_closure_pair_tries: int = 16  # ... at most this many, nearest first
+    tour_closure_pair_m: float = 0.3  # ... and the pairwise fit must lie this near the local map's
+    tour_closure_pair_pinned: float = 0.01  # ... and pin the translation at least this well in its weakest direction
+                                      # (scan_tracking.translation_constraint: two scans of a corridor slide along it)
 
 
 @dataclass
@@ -210,9 +219,38 @@ class RatSLAMNavigator:
         fix, frac, target = found
         margin = self.config.tour_closure_margin
         unique = margin <= 0 or frac - self.tracker.last_runner_up >= margin
-        if unique and frac >= self.config.tour_closure_inliers and math.hypot(fix[0] - est[0], fix[1] - est[1]) <= self.config.tour_closure_m:
-            em.close_loop(target, relative(em.poses[target], fix), self.slam.time)
-            self.tour_laser_closures += 1
+        if not (unique and frac >= self.config.tour_closure_inliers
+                and math.hypot(fix[0] - est[0], fix[1] - est[1]) <= self.config.tour_closure_m):
+            return
+        if self.config.tour_closure_pair_inliers > 0:
+            paired = self._pair_closure(usable, fix)
+            if paired is None:
+                return
+            target, fix = paired
+        em.close_loop(target, relative(em.poses[target], fix), self.slam.time)
+        self.tour_laser_closures += 1
+
+    def _pair_closure(self, usable: np.ndarray, fix: np.ndarray) -> tuple[int, np.ndarray] | None:
+        """The old experience near ``fix`` whose own scan the live one matches best, and the
+        pairwise fit; None when none explains ``tour_closure_pair_inliers`` of the scan, the
+        fit leaves the translation unpinned (a corridor) or it strays from ``fix``. Where the
+        map is bent, the local map holds two copies of a wall, and its fit can be a metre off
+        as seen from every single experience: on the full tours of seeds 0-4, most closures
+        over 0.5 m wrong matched their target's own scan with under 10% of the scan, and the
+        wrong pairwise fits left pinned under 0.002 (correct ones: a median of 0.2)."""
+        cfg = self.config
+        poses = self.slam.experience_map.poses[: self.tracker.n_refs]
+        d = np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])
+        cand = np.flatnonzero(usable & (d < cfg.tour_closure_pair_radius_m))
+        if len(cand) == 0:
+            return None
+        cand = cand[np.argsort(d[cand])][: cfg.tour_closure_pair_tries]
+        out, frac, pinned = self.tracker.match_each(self._last_laser, poses, cand, fix)
+        j = int(np.argmax(frac))
+        if frac[j] < cfg.tour_closure_pair_inliers or pinned[j] < cfg.tour_closure_pair_pinned \
+                or math.hypot(out[j, 0] - fix[0], out[j, 1] - fix[1]) > cfg.tour_closure_pair_m:
+            return None
+        return int(cand[j]), out[j]
 
     def _first_view(self, obs: Mapping[str, np.ndarray]) -> None:
         if obs.get("laser") is not None:

@@ -140,6 +140,46 @@ def icp(points: np.ndarray, tree: cKDTree, ref: np.ndarray, starts: np.ndarray, 
     return poses, frac
 
 
+def cloud_normals(cloud: np.ndarray, tree: cKDTree, k: int = 8, radius: float = 0.25) -> np.ndarray:
+    """Unit normals (M, 2) of a 2-D point cloud: the least-spread direction of each point's
+    neighbours within ``radius`` (principal axes of their scatter); NaN where fewer than three
+    neighbours lie that near."""
+    m = len(cloud)
+    if m == 0:
+        return np.zeros((0, 2))
+    dist, idx = tree.query(cloud, k=min(k, m), distance_upper_bound=radius)
+    dist, idx = dist.reshape(m, -1), idx.reshape(m, -1)
+    w = np.isfinite(dist).astype(np.float64)
+    nb = cloud[np.minimum(idx, m - 1)]
+    cnt = w.sum(axis=1)
+    mean = (w[..., None] * nb).sum(axis=1) / np.maximum(cnt, 1.0)[:, None]
+    c = nb - mean[:, None]
+    cxx = (w * c[..., 0] ** 2).sum(axis=1)
+    cyy = (w * c[..., 1] ** 2).sum(axis=1)
+    cxy = (w * c[..., 0] * c[..., 1]).sum(axis=1)
+    major = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # the direction of greatest spread
+    normals = np.column_stack([-np.sin(major), np.cos(major)])
+    normals[cnt < 3] = np.nan
+    return normals
+
+
+def translation_constraint(points: np.ndarray, pose: np.ndarray, tree: cKDTree, normals: np.ndarray,
+                           inlier_m: float) -> float:
+    """How well a fit at ``pose`` pins the translation in its weakest direction: the smaller
+    eigenvalue of the sum of n n^T over the surface normals at the points' matches (within
+    ``inlier_m``), per live point. About 0.5 in a square room with every point matched; near 0
+    in a long corridor, whose walls say nothing about the position along it (ICP then slides)."""
+    if len(points) == 0:
+        return 0.0
+    p = transform(np.asarray(pose, np.float64).reshape(1, 3), points)[0]
+    dist, idx = tree.query(p, distance_upper_bound=inlier_m)
+    n = normals[idx[np.isfinite(dist)]]
+    n = n[np.isfinite(n[:, 0])]
+    if len(n) == 0:
+        return 0.0
+    return float(np.linalg.eigvalsh(n.T @ n / len(points))[0])
+
+
 def _advance(rel: np.ndarray, v: float, omega: float, dt: float) -> None:
     """Carry a pose (in place) by one odometry step (midpoint heading)."""
     mid = rel[2] + 0.5 * omega * dt
@@ -183,6 +223,7 @@ class ScanTracker:
         self.jumps = 0
         self.last_inliers = 0.0
         self.last_runner_up = 0.0        # locate: the best fit found over 0.75 m from the returned one
+        self.last_constraint = 0.0       # locate: translation_constraint of the returned fit
         self.relocalisations = 0
         self._cloud = np.zeros((0, 2))
         self._tree: cKDTree | None = None
@@ -258,6 +299,7 @@ class ScanTracker:
         if runner_up_within is not None:
             apart &= jump <= runner_up_within  # only rivals the caller's prior also allows
         self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
+        self.last_constraint = translation_constraint(points, out[k], tree, cloud_normals(cloud, tree), c.inlier_m)
         anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k], tree)
         return out[k], float(frac[k]), anchor
 
@@ -295,6 +337,34 @@ class ScanTracker:
         self._pending = None
         self.relocalisations += 1
         return True
+
+    def match_each(self, ranges: np.ndarray, poses: np.ndarray, candidates: np.ndarray,
+                   start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Register the scan to each ``candidates`` experience's own scan alone, from ``start``
+        (a map pose): a pairwise constraint between the two scans, which a local map composed
+        from many experiences cannot give where their poses disagree (a bent map's corridor
+        holds two copies of each wall). Returns the map poses (K, 3), the fractions explained
+        (K,) and each fit's :func:`translation_constraint` (K,) (two scans of a corridor slide
+        along it); 0 where an experience's scan holds too few points."""
+        c = self.cfg
+        points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
+        cand = np.asarray(candidates, np.int64).reshape(-1)
+        out = np.tile(np.asarray(start, np.float64), (len(cand), 1))
+        frac = np.zeros(len(cand))
+        pinned = np.zeros(len(cand))
+        if len(points) < c.min_points:
+            return out, frac, pinned
+        ref, owner = self._flat()
+        start_at = np.searchsorted(owner, cand)
+        stop_at = np.searchsorted(owner, cand, side="right")
+        for j, (e, a, b) in enumerate(zip(cand, start_at, stop_at)):
+            if b - a < c.min_points or e >= len(poses):
+                continue
+            cloud = transform(poses[e][None], ref[a:b])[0]
+            tree = cKDTree(cloud)
+            out[j:j + 1], frac[j:j + 1] = self._icp(points, cloud, tree, out[j:j + 1])
+            pinned[j] = translation_constraint(points, out[j], tree, cloud_normals(cloud, tree), c.inlier_m)
+        return out, frac, pinned
 
     def _confirmed(self, poses: np.ndarray, fix: np.ndarray) -> bool:
         """True when ``fix`` agrees (within 0.5 m and 0.3 rad) with the jump proposed at the last search,
