@@ -149,8 +149,15 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]),
                            config=nav_config, overrides=p["ratslam"] or None)
     started = time.perf_counter()
-    tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0)
+    made_at: list[np.ndarray] = []  # ground truth where each tour experience was made (for scoring only)
+
+    def record_truth(info: dict) -> None:
+        while len(made_at) < nav.slam.n_experiences:
+            made_at.append(np.asarray(info["pose"][:2], float))
+
+    tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0, on_step=record_truth)
     tour_wall = time.perf_counter() - started
+    tour["map_error_m"] = tour_map_error(task, nav, np.asarray(made_at).reshape(-1, 2))
     goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
     records, routes = [], []
     obs = None
@@ -199,9 +206,25 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "experiences": float(nav.slam.n_experiences),
         "templates": float(nav.slam.n_templates),
         "tour_places_taught": float(len(tour["taught"])),
+        "tour_map_error_m": max((v for v in tour["map_error_m"].values() if v is not None), default=float("nan")),
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
+
+
+def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:
+    """How bent the tour map is around each taught place: the median residual (m) of the
+    experiences within 6 m, after their best rigid fit from ground truth (ratslam.evaluation.
+    local_map_error); None where too few lie near. The navigator freezes this map, so a bent
+    place stays bent for the whole run."""
+    from ratslam.evaluation import local_map_error
+
+    names = sorted(nav.places)
+    if not names or len(made_at) == 0:
+        return {n: None for n in names}
+    centres = np.array([[task.plan.place(n).x, task.plan.place(n).y] for n in names])
+    err = local_map_error(nav.slam.experience_map.poses[: len(made_at), :2], made_at, centres)
+    return {n: (round(float(e), 4) if np.isfinite(e) else None) for n, e in zip(names, err)}
 
 
 def _deliveries_record(tour: dict, records: list[dict], schedules: tuple, complete: bool) -> dict:

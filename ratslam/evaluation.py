@@ -1,8 +1,9 @@
 """Trajectory and map evaluation against ground truth (pure numpy).
 
 Umeyama similarity alignment (the experience map is topologically right but not metric, so
-scale is estimated too), absolute trajectory error, dead reckoning, timestamp association and
-false loop closures (closures joining places that are far apart in ground truth).
+scale is estimated too), absolute trajectory error, the local error of a map around given
+places, dead reckoning, timestamp association and false loop closures (closures joining
+places that are far apart in ground truth).
 """
 
 from __future__ import annotations
@@ -45,6 +46,29 @@ def ate_rmse(est_xy: np.ndarray, gt_xy: np.ndarray, with_scale: bool = True) -> 
     """Absolute trajectory error (RMSE, m) after similarity (or rigid) alignment."""
     aligned = align(est_xy, gt_xy, with_scale)
     return float(np.sqrt(np.mean(np.sum((aligned - np.asarray(gt_xy, dtype=float)) ** 2, axis=1))))
+
+
+def local_map_error(map_xy: np.ndarray, gt_xy: np.ndarray, centres: np.ndarray, radius: float = 6.0,
+                    min_points: int = 5) -> np.ndarray:
+    """Median residual (m) of the map around each centre, after the best rigid fit of the
+    ground-truth points within ``radius`` of it (in ground truth) onto their map points: how
+    bent the map is there, whatever its global drift (a navigator drives by its local map).
+    ``map_xy``, ``gt_xy``: (N, 2) the same points (experiences) in both; ``centres``: (K, 2)
+    in ground truth. NaN where fewer than ``min_points`` lie that near."""
+    map_xy = np.asarray(map_xy, dtype=float)
+    gt_xy = np.asarray(gt_xy, dtype=float)
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if map_xy.shape != gt_xy.shape or map_xy.ndim != 2 or map_xy.shape[1] != 2:
+        raise InputError("need two equal (N, 2) point sets", field="points", value=(map_xy.shape, gt_xy.shape))
+    if not (math.isfinite(radius) and radius > 0):
+        raise InputError("must be > 0", field="radius", value=radius)
+    out = np.full(len(centres), np.nan)
+    for k, c in enumerate(centres):
+        near = np.hypot(gt_xy[:, 0] - c[0], gt_xy[:, 1] - c[1]) < radius
+        if near.sum() >= max(min_points, 2):
+            fitted = align(gt_xy[near], map_xy[near], with_scale=False)
+            out[k] = float(np.median(np.hypot(*(fitted - map_xy[near]).T)))
+    return out
 
 
 def dead_reckoning(t: np.ndarray, v: np.ndarray, omega: np.ndarray, start=(0.0, 0.0, 0.0)) -> np.ndarray:

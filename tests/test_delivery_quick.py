@@ -35,13 +35,18 @@ def test_redundant_doors_keep_every_place_reachable():
 
 
 def test_office_delivery_quick(tmp_path):
-    """About 2 minutes on 2 cores; measured 9/10 at seed 0 (SPL 0.82) and 10/10 at seeds 1-3."""
+    """About 2 minutes on 2 cores; measured 9/10 at seed 0 (SPL 0.79) and 10/10 at seed 1."""
     m = run_office_delivery_episode(0, True, tmp_path)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
+    # the frozen tour map is straight around every place (pairwise tour closures: the worst
+    # place's median residual was 0.10 m; closing to the local map's fit it reached 0.6-0.7 m
+    # at some seeds' full tours)
+    assert m["tour_map_error_m"] < 0.25
     failures = json.loads((tmp_path / "failures.json").read_text())
     assert len(failures) == m["failures"]
     record = json.loads((tmp_path / "deliveries.json").read_text())
     assert record["complete"] is True and len(record["deliveries"]) == 10
+    assert sorted(record["tour"]["map_error_m"]) == sorted(record["tour"]["taught"])
     # each delivery says which doors were shut at its end, from the schedules it ran under
     doors = {d[0] for d in record["doors"]}
     assert all(set(r["doors_shut"]) <= doors for r in record["deliveries"])

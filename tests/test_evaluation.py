@@ -61,3 +61,29 @@ def test_associate_and_false_closures_and_revisits():
     xy = np.column_stack([np.cos(2 * np.pi * t / 50) * 5, np.sin(2 * np.pi * t / 50) * 5])
     spans = revisits(xy, t, radius=0.5, min_gap_s=30)
     assert spans and spans[0][0] == 50
+
+
+def test_local_map_error_sees_a_bend_not_a_global_drift():
+    """A map that is the ground truth turned and moved has no local error anywhere; bend its
+    east half by 0.5 m and the error shows around the bend and not far from it."""
+    from ratslam.evaluation import local_map_error
+
+    gx, gy = np.meshgrid(np.arange(0.0, 30.0, 0.5), np.arange(0.0, 4.0, 0.5))
+    gt = np.column_stack([gx.ravel(), gy.ravel()])
+    th = 0.4
+    rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    moved = gt @ rot.T + np.array([12.0, -3.0])
+    centres = np.array([[3.0, 2.0], [15.0, 2.0], [27.0, 2.0], [80.0, 2.0]])
+    err = local_map_error(moved, gt, centres)
+    assert np.all(err[:3] < 1e-9) and np.isnan(err[3])  # nothing lies near the last centre
+    bent = moved.copy()
+    bent[gt[:, 0] >= 15.0] += 0.5 * rot[:, 1]  # the east half slides 0.5 m sideways
+    err = local_map_error(bent, gt, centres)
+    assert err[0] < 1e-9 and err[2] < 1e-9  # 6 m from the bend on either side: still straight
+    # across the bend half the points are 0.5 m off the other half: a fit that moves only
+    # leaves each 0.25 m off (RMS); turning as well does a little better, but not to zero
+    assert 0.05 < err[1] < 0.3
+    with pytest.raises(InputError):
+        local_map_error(moved[:5], gt, centres)
+    with pytest.raises(InputError):
+        local_map_error(moved, gt, centres, radius=0.0)

@@ -245,3 +245,30 @@ def test_match_each_registers_to_each_experience_alone():
     garbage = np.full(len(ANGLES), np.inf)
     out, frac, pinned = corridor.match_each(garbage, exps, np.array([0]), exps[0])
     assert frac[0] == 0.0 and pinned[0] == 0.0 and np.allclose(out[0], exps[0])
+
+
+def test_a_wall_seen_from_afar_still_blocks_the_line_of_sight():
+    """Hits on a wall seen from a distance lie ~0.25 m apart; a line crossing between two of
+    them is blocked at the default gap and slips through at 0.08 m."""
+    from scipy.spatial import cKDTree
+
+    wall = np.column_stack([np.arange(-3.0, 3.01, 0.25), np.zeros(25)])  # sparse hits along y = 0
+    origin, target = (0.12, -1.0), [(0.12, 1.0)]
+    assert not ScanTracker(ANGLES).in_sight(origin, target, cKDTree(wall))[0]
+    assert ScanTracker(ANGLES, ScanTrackerConfig(sight_gap_m=0.08)).in_sight(origin, target, cKDTree(wall))[0]
+
+
+def test_the_anchor_search_looks_past_a_crowd_of_experiences_behind_a_wall():
+    """Many passes of the corridor behind the wall put 20 experiences nearer than the one in
+    the robot's room: with 8 candidates the anchor fell behind the wall, with the default 32
+    it is the one in sight."""
+    from scipy.spatial import cKDTree
+
+    wall = np.column_stack([np.arange(-4.0, 4.0, 0.05), np.zeros(160)])
+    behind = np.column_stack([np.linspace(-0.6, 0.6, 20), np.full(20, 0.7), np.zeros(20)])
+    poses = np.vstack([behind, [[1.8, -0.4, 0.0]]])
+    fix = np.array([0.0, -0.4, 0.0])
+    tr = ScanTracker(ANGLES)
+    assert tr._visible_anchor(poses, fix, cKDTree(wall)) == 20
+    few = ScanTracker(ANGLES, ScanTrackerConfig(anchor_candidates=8))
+    assert few._visible_anchor(poses, fix, cKDTree(wall)) < 20

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -89,8 +89,13 @@ class NavigatorConfig:
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
     scan_tracker: ScanTrackerConfig = field(default_factory=ScanTrackerConfig)  # laser fixes of the map pose
     relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
-                                         # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off)
-    join_in_sight: bool = False       # join the route only at points the laser map shows in sight (same measurement)
+                                         # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off,
+                                         # in an earlier session's quick runs)
+    join_in_sight: bool = True        # join the route only at points the laser map shows in sight: a robot the
+                                      # local planner had turned along a wall (a person in the doorway) joined the
+                                      # route in the corridor behind the wall, 1.3 m away, and drove into the corner
+                                      # (off, with pairwise tour closures: the full runs failed from delivery 7 at
+                                      # seed 0 and from delivery 1 at seed 1; on, both replays delivered)
     join_clear_m: float = 0.0         # join only at route points the straight way to keeps this clear of the local laser
                                       # grid's obstacles, where there are any (0: off; see start_radius_m: measured
                                       # with it). It targets a robot that joined a route point past a wall and pushed at
@@ -323,8 +328,11 @@ class RatSLAMNavigator:
 
     # -- the guided tour ---------------------------------------------------------------
 
-    def run_tour(self, env, start: str | None = None, time_limit_s: float = 3600.0, seed: int | None = None) -> dict:
-        """Drive the guided tour through ``env`` (the guide's command is the teacher's joystick)."""
+    def run_tour(self, env, start: str | None = None, time_limit_s: float = 3600.0, seed: int | None = None,
+                 on_step: Callable[[Mapping[str, Any]], None] | None = None) -> dict:
+        """Drive the guided tour through ``env`` (the guide's command is the teacher's joystick).
+        ``on_step`` is handed each step's ``info`` after the navigator has seen the step (a
+        scorer's hook, e.g. to record the ground truth where each experience was made)."""
         opts: dict[str, Any] = {"tour": True, "time_limit_s": time_limit_s}
         if start is not None:
             opts["start"] = start
@@ -333,6 +341,8 @@ class RatSLAMNavigator:
         self._first_view(obs)
         if info.get("tour_place"):
             self.teach(info["tour_place"])
+        if on_step is not None:
+            on_step(info)
         steps = 0
         while True:
             obs, _, terminated, truncated, info = env.step(info["guide_action"])
@@ -340,6 +350,8 @@ class RatSLAMNavigator:
             steps += 1
             if info.get("tour_place"):
                 self.teach(info["tour_place"])
+            if on_step is not None:
+                on_step(info)
             if terminated or truncated:
                 break
         self._taught_experiences = self.slam.n_experiences

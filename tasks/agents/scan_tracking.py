@@ -53,6 +53,11 @@ class ScanTrackerConfig:
     jump_m: float = 1.0              # ... up to this; farther fixes are jumps, taken when the next search confirms them
     local_turn_rad: float = 0.3      # a fix turning the heading more than this is a jump too (odometry's heading drifts slowly)
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
+    sight_gap_m: float = 0.15        # a line passing this near a local map point is blocked (0.08 let lines through
+                                     # the gaps between a wall's hits seen from afar, 1 degree apart)
+    anchor_candidates: int = 32      # the nearest experiences tried for the one in sight the fix is kept relative to
+                                     # (8: in office_1 beside its wall the 8 nearest all lay in the corridor behind
+                                     # it, the route was planned from there and the robot drove into the corner)
 
     def __post_init__(self) -> None:
         for name in ("forward_m",):
@@ -60,11 +65,11 @@ class ScanTrackerConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise TaskError("must be a finite number", field=f"scan_tracker.{name}", value=v)
         for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s", "local_m", "local_per_m", "jump_m", "local_turn_rad",
-                     "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m"):
+                     "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m", "sight_gap_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise TaskError("must be > 0", field=f"scan_tracker.{name}", value=v)
-        for name in ("max_starts", "iterations", "min_points"):
+        for name in ("max_starts", "iterations", "min_points", "anchor_candidates"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise TaskError("must be an integer >= 1", field=f"scan_tracker.{name}", value=v)
@@ -380,32 +385,33 @@ class ScanTracker:
 
     def in_sight(self, origin: np.ndarray, targets: np.ndarray, tree: cKDTree | None = None) -> np.ndarray:
         """For each target point (K, 2): whether the straight line from ``origin`` passes no point
-        of a local map (``tree``, default the tracking one; True for all when there is none)."""
+        of a local map (``tree``, default the tracking one; True for all when there is none).
+        The line is sampled every 5 cm from 0.15 m out to 0.1 m short of the target, and a sample
+        within ``sight_gap_m`` of a map point blocks it; targets nearer than 0.3 m are in sight,
+        non-finite ones are not."""
         targets = np.asarray(targets, np.float64).reshape(-1, 2)
-        out = np.ones(len(targets), bool)
         tree = self._tree if tree is None else tree
-        if tree is None:
-            return out
+        if tree is None or len(targets) == 0:
+            return np.ones(len(targets), bool)
         o = np.asarray(origin, np.float64)[:2]
-        for j, q in enumerate(targets):
-            length = float(math.hypot(q[0] - o[0], q[1] - o[1]))
-            if not math.isfinite(length):
-                out[j] = False
-                continue
-            if length < 0.3:
-                continue
-            f = np.arange(0.15, length - 0.1, 0.05) / length
-            seg = o[None, :] + f[:, None] * (q - o)[None, :]
-            dist, _ = tree.query(seg, distance_upper_bound=0.08)
-            out[j] = not np.isfinite(dist).any()
-        return out
+        length = np.hypot(targets[:, 0] - o[0], targets[:, 1] - o[1])
+        finite = np.isfinite(length)
+        length = np.where(finite, length, 0.0)
+        steps = np.arange(0.15, max(float(length.max()) - 0.1, 0.15), 0.05)
+        used = steps[None, :] < (length - 0.1)[:, None]          # (K, S) samples on each line
+        f = steps[None, :] / np.maximum(length, 1e-9)[:, None]
+        seg = o[None, None, :] + f[..., None] * (targets - o)[:, None, :]
+        dist, _ = tree.query(seg[used], distance_upper_bound=self.cfg.sight_gap_m)
+        hit = np.zeros(used.shape, bool)
+        hit[used] = np.isfinite(dist)
+        return finite & ((length < 0.3) | ~hit.any(axis=1))
 
-    def _visible_anchor(self, poses: np.ndarray, fix: np.ndarray, tree: cKDTree | None = None,
-                        candidates: int = 8) -> int:
+    def _visible_anchor(self, poses: np.ndarray, fix: np.ndarray, tree: cKDTree | None = None) -> int:
         """The nearest experience in sight of ``fix``: the straight line to it passes no point of
-        the local map (the nearest one may be behind a wall, in the corridor beside a room)."""
+        the local map (the nearest one may be behind a wall, in the corridor beside a room).
+        The ``anchor_candidates`` nearest are tried; the nearest of all if none is in sight."""
         d = np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])
-        order = np.argsort(d)[:candidates]
+        order = np.argsort(d)[: self.cfg.anchor_candidates]
         order = order[np.isfinite(d[order])]
         if len(order) == 0:
             return int(np.argmin(d))
