@@ -99,7 +99,8 @@ class NavigatorConfig:
     join_clear_m: float = 0.0         # join only at route points the straight way to keeps this clear of the local laser
                                       # grid's obstacles, where there are any (0: off; see start_radius_m: measured
                                       # with it). It targets a robot that joined a route point past a wall and pushed at
-                                      # the wall while the door beside it was shut
+                                      # the wall while the door beside it was shut. 0.1 alone (route zones, before
+                                      # join_in_sight): seed-0 full run 195/200 against 197/200 off, so off
     freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
                                       # relax against them (off, delivery-time view closures bent the meeting
                                       # room 0.8 m over 150 deliveries and it was refused from then on)
