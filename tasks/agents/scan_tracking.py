@@ -228,7 +228,6 @@ class ScanTracker:
         self.jumps = 0
         self.last_inliers = 0.0
         self.last_runner_up = 0.0        # locate: the best fit found over 0.75 m from the returned one
-        self.last_constraint = 0.0       # locate: translation_constraint of the returned fit
         self.relocalisations = 0
         self._cloud = np.zeros((0, 2))
         self._tree: cKDTree | None = None
@@ -304,7 +303,6 @@ class ScanTracker:
         if runner_up_within is not None:
             apart &= jump <= runner_up_within  # only rivals the caller's prior also allows
         self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
-        self.last_constraint = translation_constraint(points, out[k], tree, cloud_normals(cloud, tree), c.inlier_m)
         anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k], tree)
         return out[k], float(frac[k]), anchor
 
