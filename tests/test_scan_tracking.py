@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tasks.agents.scan_tracking import (ScanTracker, ScanTrackerConfig, cloud_normals, icp, relative, scan_points,
-                                       translation_constraint)
+from tasks.agents.scan_tracking import (ScanTracker, ScanTrackerConfig, cloud_normals, icp, pinned_correction, relative,
+                                       scan_points, translation_constraint)
 from tasks.errors import TaskError
 
 ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 181))
@@ -247,6 +247,44 @@ def test_match_each_registers_to_each_experience_alone():
     assert frac[0] == 0.0 and pinned[0] == 0.0 and np.allclose(out[0], exps[0])
 
 
+def test_pinned_correction_keeps_the_estimate_along_unpinned_directions():
+    """Closed form: information pinning only y (and a rotated case) keeps x from the estimate."""
+    est, fix = np.array([1.0, 2.0, 0.1]), np.array([1.3, 2.2, 0.15])
+    out = pinned_correction(est, fix, np.diag([0.001, 0.4]), 0.01)
+    assert np.allclose(out, [1.0, 2.2, 0.15])
+    assert np.allclose(pinned_correction(est, fix, np.diag([0.3, 0.4]), 0.01), fix)  # a room: the whole fix
+    assert np.allclose(pinned_correction(est, fix, np.diag([0.3, 0.4]), 0.0), fix)
+    assert np.allclose(pinned_correction(est, fix, np.zeros((2, 2)), 0.01), [1.0, 2.0, 0.15])  # nothing pinned
+    u = np.array([math.cos(0.5), math.sin(0.5)])  # a wall normal at 0.5 rad: only that component moves
+    out = pinned_correction(est, fix, 0.3 * np.outer(u, u), 0.01)
+    assert np.allclose(out[:2] - est[:2], u * (u @ (fix[:2] - est[:2])))
+
+
+def _corridor_track(local_pinned: float) -> np.ndarray:
+    """A corridor toured from x 12 to 16 only, so its local map ends at x 24 while the robot at
+    x 20 sees the walls out to 28: a fit's unmatched far end drags it back along the corridor.
+    Returns the pose after three local fixes from an estimate 0.2 m ahead and 0.15 m aside."""
+    exps = np.array([[x, 1.2, 0.0] for x in np.arange(12.0, 16.01, 0.5)])
+    tr = ScanTracker(ANGLES, ScanTrackerConfig(track_every_s=0.1, search_every_s=100.0, local_pinned=local_pinned))
+    for i, p in enumerate(exps):
+        tr.add_reference(i, cast(p, segments=CORRIDOR))
+    true = np.array([20.0, 1.2, 0.0])
+    tr.seed(len(exps) - 1, relative(exps[-1], true + np.array([0.2, 0.15, 0.0])))
+    for t in (0.0, 0.2, 0.4):
+        assert tr.update(t, cast(true, segments=CORRIDOR), exps)
+    return tr.pose(exps)
+
+
+def test_a_local_fix_in_a_corridor_corrects_only_across_it():
+    """Along a corridor the walls pin nothing: the odometry estimate stands there instead of
+    wherever ICP slid to, and the offset across the corridor is corrected."""
+    p = _corridor_track(ScanTrackerConfig().local_pinned)
+    assert abs(p[1] - 1.2) < 0.02     # across: corrected
+    assert abs(p[0] - 20.2) < 0.02    # along: the estimate's
+    slid = _corridor_track(0.0)       # unpinned, the fit slides 0.4 m back
+    assert abs(slid[1] - 1.2) < 0.02 and slid[0] < 20.0
+
+
 def test_a_wall_seen_from_afar_still_blocks_the_line_of_sight():
     """Hits on a wall seen from a distance lie ~0.25 m apart; a line crossing between two of
     them is blocked at the default gap and slips through at 0.08 m."""
@@ -270,5 +308,11 @@ def test_the_anchor_search_looks_past_a_crowd_of_experiences_behind_a_wall():
     fix = np.array([0.0, -0.4, 0.0])
     tr = ScanTracker(ANGLES)
     assert tr._visible_anchor(poses, fix, cKDTree(wall)) == 20
-    few = ScanTracker(ANGLES, ScanTrackerConfig(anchor_candidates=8))
+    few = ScanTracker(ANGLES, ScanTrackerConfig(anchor_candidates=8, anchor_search_m=1e-3))
     assert few._visible_anchor(poses, fix, cKDTree(wall)) < 20
+    # past the nearest candidates, the search goes on over all within anchor_search_m
+    assert ScanTracker(ANGLES, ScanTrackerConfig(anchor_candidates=8))._visible_anchor(poses, fix, cKDTree(wall)) == 20
+    crowd = np.column_stack([np.repeat(np.linspace(-1.0, 1.0, 25), 4), np.tile([0.5, 0.7, 0.9, 1.1], 25), np.zeros(100)])
+    poses = np.vstack([crowd, [[1.8, -0.4, 0.0]]])  # 100 behind the wall nearer than the one in the room
+    assert tr._visible_anchor(poses, fix, cKDTree(wall)) == 100
+    assert ScanTracker(ANGLES, ScanTrackerConfig(anchor_search_m=1.5))._visible_anchor(poses, fix, cKDTree(wall)) < 100

@@ -51,13 +51,22 @@ class ScanTrackerConfig:
     local_m: float = 0.3             # a fix this near the estimate is local (taken at once) ...
     local_per_m: float = 0.05        # ... plus this per metre driven since the last fix ...
     jump_m: float = 1.0              # ... up to this; farther fixes are jumps, taken when the next search confirms them
-    local_turn_rad: float = 0.3      # a fix turning the heading more than this is a jump too (odometry's heading drifts slowly)
+    local_turn_rad: float = 0.1      # a fix turning the heading more than this is a jump too: odometry's heading drifts
+                                     # a few degrees a minute, and the 10-17 degree turns fits gave in doorways while the
+                                     # robot turned were mostly wrong (0.3 took one at lab_2's door, the track was lost and
+                                     # seed 0's full run failed from delivery 46)
+    local_pinned: float = 0.01       # a local fix moves the estimate only along directions its walls pin this well
+                                     # (normal_information's eigenvalue; along the others odometry's estimate stands:
+                                     # a run of fits sliding along lab_2's benches moved the track 3 m; 0: off)
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
     sight_gap_m: float = 0.15        # a line passing this near a local map point is blocked (0.08 let lines through
                                      # the gaps between a wall's hits seen from afar, 1 degree apart)
     anchor_candidates: int = 32      # the nearest experiences tried for the one in sight the fix is kept relative to
                                      # (8: in office_1 beside its wall the 8 nearest all lay in the corridor behind
-                                     # it, the route was planned from there and the robot drove into the corner)
+                                     # it, the route was planned from there and the robot drove into the corner) ...
+    anchor_search_m: float = 4.0     # ... then, if none of them is in sight, all the others this near (32: in office_1
+                                     # 1.3 m from its south wall the corridor's many passes held the 32 nearest, and
+                                     # seed 1's full run was trapped there from delivery 98)
 
     def __post_init__(self) -> None:
         for name in ("forward_m",):
@@ -65,7 +74,8 @@ class ScanTrackerConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise TaskError("must be a finite number", field=f"scan_tracker.{name}", value=v)
         for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s", "local_m", "local_per_m", "jump_m", "local_turn_rad",
-                     "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m", "sight_gap_m"):
+                     "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m", "sight_gap_m",
+                     "anchor_search_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise TaskError("must be > 0", field=f"scan_tracker.{name}", value=v)
@@ -73,6 +83,8 @@ class ScanTrackerConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise TaskError("must be an integer >= 1", field=f"scan_tracker.{name}", value=v)
+        if not (isinstance(self.local_pinned, (int, float)) and 0 <= self.local_pinned <= 1):
+            raise TaskError("must be in [0, 1]", field="scan_tracker.local_pinned", value=self.local_pinned)
         for name in ("accept_inliers", "jump_margin", "jump_inliers"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v <= 1):
@@ -168,21 +180,41 @@ def cloud_normals(cloud: np.ndarray, tree: cKDTree, k: int = 8, radius: float = 
     return normals
 
 
-def translation_constraint(points: np.ndarray, pose: np.ndarray, tree: cKDTree, normals: np.ndarray,
-                           inlier_m: float) -> float:
-    """How well a fit at ``pose`` pins the translation in its weakest direction: the smaller
-    eigenvalue of the sum of n n^T over the surface normals at the points' matches (within
-    ``inlier_m``), per live point. About 0.5 in a square room with every point matched; near 0
-    in a long corridor, whose walls say nothing about the position along it (ICP then slides)."""
+def normal_information(points: np.ndarray, pose: np.ndarray, tree: cKDTree, normals: np.ndarray,
+                       inlier_m: float) -> np.ndarray:
+    """The 2x2 information a fit at ``pose`` has about the translation: the sum of n n^T over
+    the surface normals at the points' matches (within ``inlier_m``), per live point (point-to-
+    plane ICP's Hessian in translation). Its eigenvectors are the directions the walls in view
+    pin, their eigenvalues how well."""
     if len(points) == 0:
-        return 0.0
+        return np.zeros((2, 2))
     p = transform(np.asarray(pose, np.float64).reshape(1, 3), points)[0]
     dist, idx = tree.query(p, distance_upper_bound=inlier_m)
     n = normals[idx[np.isfinite(dist)]]
     n = n[np.isfinite(n[:, 0])]
-    if len(n) == 0:
-        return 0.0
-    return float(np.linalg.eigvalsh(n.T @ n / len(points))[0])
+    return n.T @ n / len(points) if len(n) else np.zeros((2, 2))
+
+
+def translation_constraint(points: np.ndarray, pose: np.ndarray, tree: cKDTree, normals: np.ndarray,
+                           inlier_m: float) -> float:
+    """How well a fit at ``pose`` pins the translation in its weakest direction: the smaller
+    eigenvalue of :func:`normal_information`. About 0.5 in a square room with every point
+    matched; near 0 in a long corridor, whose walls say nothing about the position along it
+    (ICP then slides)."""
+    return float(np.linalg.eigvalsh(normal_information(points, pose, tree, normals, inlier_m))[0])
+
+
+def pinned_correction(estimate: np.ndarray, fix: np.ndarray, information: np.ndarray, floor: float) -> np.ndarray:
+    """``fix`` with its translation from ``estimate`` kept only along the directions the fit
+    pins (eigenvalue of ``information`` at least ``floor``); along the others the estimate
+    stands (solution remapping for degenerate registration, Zhang, Kaess & Singh 2016: a
+    corridor's walls say nothing about the position along it, and an unpinned fit slides)."""
+    w, v = np.linalg.eigh(np.asarray(information, np.float64))
+    delta = np.asarray(fix[:2], np.float64) - np.asarray(estimate[:2], np.float64)
+    keep = v[:, w >= floor]
+    out = np.array(fix, np.float64, copy=True)
+    out[:2] = np.asarray(estimate[:2], np.float64) + keep @ (keep.T @ delta)
+    return out
 
 
 def _advance(rel: np.ndarray, v: float, omega: float, dt: float) -> None:
@@ -231,6 +263,7 @@ class ScanTracker:
         self.relocalisations = 0
         self._cloud = np.zeros((0, 2))
         self._tree: cKDTree | None = None
+        self._normals = np.zeros((0, 2))
         self._cloud_at = np.zeros(2)
         self._pending: tuple[int, np.ndarray] | None = None  # a proposed jump awaiting confirmation
 
@@ -407,14 +440,21 @@ class ScanTracker:
     def _visible_anchor(self, poses: np.ndarray, fix: np.ndarray, tree: cKDTree | None = None) -> int:
         """The nearest experience in sight of ``fix``: the straight line to it passes no point of
         the local map (the nearest one may be behind a wall, in the corridor beside a room).
-        The ``anchor_candidates`` nearest are tried; the nearest of all if none is in sight."""
+        The ``anchor_candidates`` nearest are tried first, then every other one within
+        ``anchor_search_m``; the nearest of all if none is in sight."""
         d = np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])
-        order = np.argsort(d)[: self.cfg.anchor_candidates]
+        order = np.argsort(d)
         order = order[np.isfinite(d[order])]
         if len(order) == 0:
             return int(np.argmin(d))
-        seen = self.in_sight(fix, poses[order, :2], tree)
-        return int(order[int(np.argmax(seen))]) if seen.any() else int(order[0])
+        first = order[: self.cfg.anchor_candidates]
+        rest = order[self.cfg.anchor_candidates:]
+        for batch in (first, rest[d[rest] < self.cfg.anchor_search_m]):
+            if len(batch):
+                seen = self.in_sight(fix, poses[batch, :2], tree)
+                if seen.any():
+                    return int(batch[int(np.argmax(seen))])
+        return int(order[0])
 
     def _flat(self) -> tuple[np.ndarray, np.ndarray]:
         if self._ref is None:
@@ -482,6 +522,7 @@ class ScanTracker:
                 self._tree = None
                 return False
             self._cloud, self._tree = built
+            self._normals = cloud_normals(self._cloud, self._tree) if c.local_pinned > 0 else np.zeros((0, 2))
             self._cloud_at = est[:2].copy()
         cloud, tree = self._cloud, self._tree
         starts = [est]
@@ -514,6 +555,9 @@ class ScanTracker:
             return False
         jumped = not local[k]
         fix = out[k]
+        if not jumped and c.local_pinned > 0:
+            fix = pinned_correction(est, fix, normal_information(points, fix, tree, self._normals, c.inlier_m),
+                                    c.local_pinned)
         anchor = self._visible_anchor(poses[:n], fix)
         self.jumps += int(jumped)
         if jumped:
