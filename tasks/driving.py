@@ -424,8 +424,9 @@ class LocalPlanner:
 
     # -- planning --------------------------------------------------------------------------
 
-    def plan(self, pose, target: np.ndarray) -> bool:
-        """A path (odometry frame) from the robot toward ``target``; False when none exists."""
+    def plan(self, pose, target: np.ndarray, target_weight: float | None = None) -> bool:
+        """A path (odometry frame) from the robot toward ``target``; False when none exists.
+        ``target_weight`` overrides the config's cost per metre of missing the target."""
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
@@ -456,7 +457,8 @@ class LocalPlanner:
         cx = self.origin[0] + (xx.reshape(-1) + 0.5) * c.resolution
         cy = self.origin[1] + (yy.reshape(-1) + 0.5) * c.resolution
         miss = np.hypot(cx - target[0], cy - target[1])
-        score = np.where(np.isfinite(d), d + c.target_weight * miss, np.inf)
+        weight = c.target_weight if target_weight is None else float(target_weight)
+        score = np.where(np.isfinite(d), d + weight * miss, np.inf)
         goal = int(np.argmin(score))
         if not np.isfinite(score[goal]):
             return False
@@ -476,13 +478,15 @@ class LocalPlanner:
         cy = self.origin[1] + (yy + 0.5) * c.resolution
         self.ev[np.hypot(cx - x, cy - y) < radius] = 0.0
 
-    def command(self, pose, laser: np.ndarray, target: np.ndarray, t: float, collision: bool = False) -> tuple[float, float]:
-        """(v, omega) along the local path to ``target`` (odometry frame), replanning periodically."""
+    def command(self, pose, laser: np.ndarray, target: np.ndarray, t: float, collision: bool = False,
+                target_weight: float | None = None) -> tuple[float, float]:
+        """(v, omega) along the local path to ``target`` (odometry frame), replanning periodically
+        (``target_weight``: see :meth:`plan`)."""
         c = self.cfg
         x, y, th = (float(v) for v in pose)
         if t >= self._next_plan or len(self.path) < 2:
             self._next_plan = t + c.plan_every_s
-            if not self.plan(pose, target):
+            if not self.plan(pose, target, target_weight):
                 self.path = np.zeros((0, 2))
         self.stuck = len(self.path) < 2
         if self.stuck:

@@ -97,6 +97,30 @@ def test_local_planner_finds_a_doorway_the_route_misses():
     assert not np.any((np.abs(lp2.path[:, 0] - 2.0) < 0.15) & (np.abs(lp2.path[:, 1]) < 7.5))
 
 
+def test_an_insisting_local_planner_goes_round_through_the_door():
+    """The target lies 1 m past a wall 0.6 m ahead, the door 2.2-3.2 m to the left. At the
+    default cost of missing it the path settles at the wall; insisting (the navigator's weight
+    after repeated stalls) it goes round through the door and ends at the target."""
+    import numpy as np
+
+    from tasks.agents.ratslam_navigator import NavigatorConfig
+    from tasks.driving import LocalMapConfig, LocalPlanner
+
+    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    cfg = LocalMapConfig(laser_forward_m=0.0)
+    lp = LocalPlanner(angles, cfg)
+    for _ in range(3):
+        lp.integrate((0.0, 0.0, 0.0), _wall_scan(angles, 0.6, (2.2, 3.2)), 0.2)
+    target = np.array([1.6, 0.0])
+    assert lp.plan((0.0, 0.0, 0.0), target)
+    assert lp.path[-1, 0] < 0.6 and np.hypot(*(lp.path[-1] - target)) > 1.0
+    assert lp.plan((0.0, 0.0, 0.0), target, target_weight=NavigatorConfig().insist_weight)
+    p = lp.path
+    assert np.hypot(*(p[-1] - target)) < 0.2
+    crossing = p[np.argmin(np.abs(p[:, 0] - 0.6)), 1]
+    assert 2.2 <= crossing <= 3.2
+
+
 def test_local_planner_forgets_a_passer_by():
     """An obstacle seen once fades when the laser later sees through its cells."""
     import numpy as np

@@ -74,6 +74,12 @@ class NavigatorConfig:
                                       # it at delivery 24 (31/50). So off
     join_window: int = 300            # route experiences searched for the point to join the route at
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
+    insist_after_stalls: int = 2      # from this many stalls in one delivery on (0: off), after each stall ...
+    insist_weight: float = 12.0       # ... the local planner costs each metre it misses the route's carrot by this much
+                                      # (LocalMapConfig.target_weight, 3: a robot in a room beside the corridor the route
+                                      # runs along settles at the wall nearest the carrot rather than go round through
+                                      # the door; seeds 0 and 1 sat so in lab_2 and office_1 for whole deliveries) ...
+    insist_s: float = 30.0            # ... for this long
     stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
     stall_target_s: float = 15.0      # ... for this long (a map route cutting a wall: the far point lies past it)
     search_radius_m: float = 0.0      # after a look-around the env still refuses: try points this far around the goal
@@ -159,6 +165,8 @@ class RatSLAMNavigator:
         self.goal: str | None = None
         self._recover = 0.0
         self._far_until = -math.inf
+        self._insist_until = -math.inf
+        self._stalls = 0
         self._taught_experiences = 0
         self._tour_end_time: float | None = None
         self._history: list[tuple[float, float, float]] = []
@@ -390,6 +398,8 @@ class RatSLAMNavigator:
         self._look_around = 0.0
         self._holding = False
         self._far_until = -math.inf
+        self._insist_until = -math.inf
+        self._stalls = 0
         self._unaccepted = 0
         self._scan_try = 0
         self._history.clear()
@@ -469,7 +479,9 @@ class RatSLAMNavigator:
             reach = self.local.cfg.target_m
             if self.config.stall_target_m > 0 and self.time < self._far_until:
                 reach = self.config.stall_target_m
-            v, w = self.local.command(self.odom, laser, self._to_odom(self.driver.carrot(x, y, reach)), self.time)
+            weight = self.config.insist_weight if self.time < self._insist_until else None
+            v, w = self.local.command(self.odom, laser, self._to_odom(self.driver.carrot(x, y, reach)), self.time,
+                                      target_weight=weight)
         else:
             v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
         return np.array([v, w], np.float32)
@@ -661,6 +673,9 @@ class RatSLAMNavigator:
                     self.link_failures += 1
         self._recover = self.config.recover_s
         self._far_until = self.time + self.config.stall_target_s
+        self._stalls += 1
+        if 0 < self.config.insist_after_stalls <= self._stalls:
+            self._insist_until = self.time + self.config.insist_s
         self._history.clear()
         self._best_remaining, self._best_time = math.inf, self.time
         self._next_plan = self.time  # replan now
