@@ -97,3 +97,18 @@ def test_the_route_is_joined_only_where_the_way_is_clear_of_the_laser_grid():
     x, y, _ = nav.pose
     ok = nav._clear_way((x, y), np.array([[3.0, 0.0], [1.5, 0.0], [3.5, 1.0]]))
     assert ok.tolist() == [True, False, True]
+
+
+def test_the_local_planner_insists_on_the_route_from_the_second_stall_on():
+    """One stall: the local planner keeps its usual cost of missing the carrot; from the second
+    on it insists for ``insist_s``; bad settings are refused by name."""
+    cfg = NavigatorConfig()
+    once = _stuck_before_a_wall(cfg.stall_s + 1.0)
+    assert once._stalls == 1 and once._insist_until < once.time
+    twice = _stuck_before_a_wall(2 * cfg.stall_s + cfg.recover_s + 2.0)
+    assert twice._stalls == 2 and twice.time < twice._insist_until <= twice.time + cfg.insist_s
+    off = _stuck_before_a_wall(2 * cfg.stall_s + cfg.recover_s + 2.0, insist_after_stalls=0)
+    assert off._stalls == 2 and off._insist_until < off.time
+    for bad in ({"insist_weight": -1.0}, {"insist_s": math.nan}, {"insist_after_stalls": 1.5}):
+        with pytest.raises(TaskError, match=next(iter(bad))):
+            RatSLAMNavigator(("a",), ANGLES, 0.2, NavigatorConfig(**bad))

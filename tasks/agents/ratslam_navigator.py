@@ -150,6 +150,13 @@ class RatSLAMNavigator:
         self.config = config or NavigatorConfig()
         if self.config.block_at not in ("route", "obstacle"):
             raise TaskError("must be 'route' or 'obstacle'", field="navigator.block_at", value=self.config.block_at)
+        c = self.config
+        if not (isinstance(c.insist_after_stalls, int) and c.insist_after_stalls >= 0):
+            raise TaskError("must be an integer >= 0", field="navigator.insist_after_stalls", value=c.insist_after_stalls)
+        for name in ("insist_weight", "insist_s"):
+            v = getattr(c, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise TaskError("must be a finite number >= 0", field=f"navigator.{name}", value=v)
         self.place_names = tuple(place_names)
         self.frame_dt = float(frame_dt)
         merged: dict[str, Any] = {"pose_cells": {"inject_energy": self.config.tour_inject_energy}}

@@ -57,7 +57,9 @@ class ScanTrackerConfig:
                                      # seed 0's full run failed from delivery 46)
     local_pinned: float = 0.01       # a local fix moves the estimate only along directions its walls pin this well
                                      # (normal_information's eigenvalue; along the others odometry's estimate stands:
-                                     # a run of fits sliding along lab_2's benches moved the track 3 m; 0: off)
+                                     # a run of fits sliding along lab_2's benches moved the track 3 m in an earlier run;
+                                     # 0: off. Not measured alone: with it alone seed 0 still lost its place at delivery
+                                     # 46, to a wrong turn, see local_turn_rad; with both, 198/200)
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
     sight_gap_m: float = 0.15        # a line passing this near a local map point is blocked (0.08 let lines through
                                      # the gaps between a wall's hits seen from afar, 1 degree apart)
