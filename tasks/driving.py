@@ -321,6 +321,10 @@ class LocalMapConfig:
     max_range: float = 8.0
     target_m: float = 4.0            # the map route this far ahead is the local goal
     target_weight: float = 3.0       # cost per metre the local path's end misses the local goal by
+    detour_m: float = 0.0            # the miss is measured through the grid's free space (from the free cells near the
+                                     # local goal), up to this much over the straight line: a goal just past a wall is
+                                     # reached through the door a few metres along instead of missed at the wall (the
+                                     # straight miss prefers the wall); a longer way round counts as that much (0: off)
     plan_every_s: float = 0.6
     lookahead_m: float = 0.6         # pure pursuit on the local path
     speed: float = 0.45
@@ -329,6 +333,22 @@ class LocalMapConfig:
     stop_clearance: float = 0.12     # m free ahead of the body below which it does not drive forward
     body_front: float = 0.07
     half_width: float = 0.2
+
+    def __post_init__(self) -> None:
+        from dataclasses import fields
+
+        from tasks.errors import TaskError
+
+        at_least_zero = {"clearance_cost", "detour_m", "stop_clearance", "body_front", "laser_forward_m"}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            low = 0.0 if f.name in at_least_zero else None
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    and (v >= 0 if low is not None else v > 0)):
+                raise TaskError("must be a finite number " + (">= 0" if low is not None else "> 0"),
+                                field=f"local_map.{f.name}", value=v)
+        if self.forget_per_s > 1:
+            raise TaskError("must be in (0, 1]", field="local_map.forget_per_s", value=self.forget_per_s)
 
 
 class LocalPlanner:
@@ -410,6 +430,13 @@ class LocalPlanner:
         occ = (self.ev > self.cfg.occupied).astype(np.uint8)
         return cv2.distanceTransform(1 - occ, cv2.DIST_L2, 5) * self.cfg.resolution
 
+    def obstacles(self) -> np.ndarray:
+        """Centres (odometry frame) of the cells the grid holds occupied, (M, 2)."""
+        if self.origin is None:
+            return np.zeros((0, 2))
+        iy, ix = np.nonzero(self.ev > self.cfg.occupied)
+        return self.origin + (np.column_stack([ix, iy]) + 0.5) * self.cfg.resolution
+
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) from each odometry-frame point to the nearest cell the grid holds
         occupied; inf off the grid or while it is empty."""
@@ -426,7 +453,8 @@ class LocalPlanner:
 
     def plan(self, pose, target: np.ndarray, target_weight: float | None = None) -> bool:
         """A path (odometry frame) from the robot toward ``target``; False when none exists.
-        ``target_weight`` overrides the config's cost per metre of missing the target."""
+        ``target_weight`` overrides the config's cost per metre of missing the target; with
+        ``detour_m`` the miss is the way through free space (see :meth:`_miss`)."""
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
@@ -443,7 +471,7 @@ class LocalPlanner:
         passable = (dist >= c.robot_radius) | near_robot  # the robot stands there, so it can leave
         cost = 1.0 + c.clearance_cost * np.clip((c.comfort_m - dist) / c.comfort_m, 0.0, 1.0)
         idx = np.arange(n * n).reshape(n, n)
-        rows, cols, w = [], [], []
+        rows, cols, w, lens = [], [], [], []
         for (dy, dx), length in zip(self._nbr, self._nbr_len):
             a = idx[max(-dy, 0): n - max(dy, 0), max(-dx, 0): n - max(dx, 0)]
             b = idx[max(dy, 0): n + min(dy, 0) or None, max(dx, 0): n + min(dx, 0) or None]
@@ -452,12 +480,16 @@ class LocalPlanner:
             rows.append(ar)
             cols.append(br)
             w.append(length * 0.5 * (cost.reshape(-1)[ar] + cost.reshape(-1)[br]))
-        g = csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n * n, n * n))
+            lens.append(np.full(ar.size, length))
+        rows, cols, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
+        g = csr_matrix((w, (rows, cols)), shape=(n * n, n * n))
         d, pred = dijkstra(g, directed=True, indices=ry * n + rx, return_predecessors=True)
         cx = self.origin[0] + (xx.reshape(-1) + 0.5) * c.resolution
         cy = self.origin[1] + (yy.reshape(-1) + 0.5) * c.resolution
-        miss = np.hypot(cx - target[0], cy - target[1])
         weight = c.target_weight if target_weight is None else float(target_weight)
+        miss = np.hypot(cx - target[0], cy - target[1])
+        if c.detour_m > 0:
+            miss = self._miss(miss, passable.reshape(-1), rows, cols, np.concatenate(lens))
         score = np.where(np.isfinite(d), d + weight * miss, np.inf)
         goal = int(np.argmin(score))
         if not np.isfinite(score[goal]):
@@ -470,6 +502,27 @@ class LocalPlanner:
         self.path[0] = (x, y)
         self._goal = target
         return True
+
+    def _miss(self, straight: np.ndarray, passable: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+              length: np.ndarray) -> np.ndarray:
+        """Per cell (flat), how far the local goal is: the shortest way through passable cells
+        (the grid's edges ``rows`` -> ``cols`` of ``length`` m) from the passable cells within 0.5 m of it (plus their straight distance to it), but
+        at most ``detour_m`` more than the straight line ``straight``, which stands where no
+        way leads (the goal inside an obstacle, or shut off)."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        c = self.cfg
+        m = len(straight)
+        seeds = np.flatnonzero(passable & (straight <= 0.5))
+        if not seeds.size:
+            return straight
+        # one more node, the goal, joined to each seed by the seed's straight distance to it
+        g = csr_matrix((np.concatenate([length, straight[seeds]]),
+                        (np.concatenate([rows, np.full(seeds.size, m)]), np.concatenate([cols, seeds]))),
+                       shape=(m + 1, m + 1))
+        way = dijkstra(g, directed=True, indices=m)[:m]
+        return np.minimum(way, straight + c.detour_m)
 
     def _forget_near(self, x: float, y: float, radius: float) -> None:
         c = self.cfg

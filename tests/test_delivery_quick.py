@@ -121,6 +121,46 @@ def test_an_insisting_local_planner_goes_round_through_the_door():
     assert 2.2 <= crossing <= 3.2
 
 
+def test_a_local_planner_measuring_the_miss_through_free_space_goes_through_the_door():
+    """The same wall and door: with ``detour_m`` the miss is the way round through free space,
+    so at the usual weight the path goes through the door and ends at the target. A door far
+    along (a longer way round than ``detour_m``) counts as that much: the path ends at the wall."""
+    import numpy as np
+
+    from tasks.driving import LocalMapConfig, LocalPlanner
+
+    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    cfg = LocalMapConfig(laser_forward_m=0.0, detour_m=2.0)
+    lp = LocalPlanner(angles, cfg)
+    for _ in range(3):
+        lp.integrate((0.0, 0.0, 0.0), _wall_scan(angles, 0.6, (2.2, 3.2)), 0.2)
+    target = np.array([1.6, 0.0])
+    assert lp.plan((0.0, 0.0, 0.0), target)
+    p = lp.path
+    assert np.hypot(*(p[-1] - target)) < 0.2
+    crossing = p[np.argmin(np.abs(p[:, 0] - 0.6)), 1]
+    assert 2.2 <= crossing <= 3.2
+    far = LocalPlanner(angles, cfg)
+    for _ in range(3):
+        far.integrate((0.0, 0.0, 0.0), _wall_scan(angles, 0.6, (6.0, 7.0)), 0.2)
+    assert far.plan((0.0, 0.0, 0.0), target)
+    assert far.path[-1, 0] < 0.6 and np.hypot(*(far.path[-1] - target)) > 1.0
+
+
+def test_local_map_settings_out_of_range_are_refused_by_name():
+    import math
+
+    import pytest
+
+    from tasks.driving import LocalMapConfig
+    from tasks.errors import TaskError
+
+    for bad in ({"detour_m": -1.0}, {"resolution": 0.0}, {"forget_per_s": 1.5}, {"speed": math.nan},
+                {"target_weight": "3"}):
+        with pytest.raises(TaskError, match=next(iter(bad))):
+            LocalMapConfig(**bad)
+
+
 def test_local_planner_forgets_a_passer_by():
     """An obstacle seen once fades when the laser later sees through its cells."""
     import numpy as np

@@ -20,10 +20,12 @@ def _wall_at(x_wall: float) -> np.ndarray:
     return np.minimum(d, FREE)
 
 
-def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, **config) -> RatSLAMNavigator:
+def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, wall: float | None = 2.0,
+                         **config) -> RatSLAMNavigator:
     """Taught 'start', then 4 m on (a fresh view every frame) 'room'; turned round there and
     sent back to the start, the robot finds a wall 2 m ahead and cannot move for
-    ``stall_seconds``. ``tour_end``: links made until then count as the tour's; ``config``:
+    ``stall_seconds``. ``tour_end``: links made until then count as the tour's; ``wall``: how far
+    ahead the wall is (None: no wall, nothing in sight, and still it cannot move); ``config``:
     navigator settings."""
     cfg = NavigatorConfig(scan_tracker=ScanTrackerConfig(enabled=False), tour_laser_closures=False, **config)
     nav = RatSLAMNavigator(("start", "room"), ANGLES, 0.2, cfg)
@@ -45,7 +47,7 @@ def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, **
     assert math.hypot(nav.pose[0] - 4.0, nav.pose[1]) < 1e-6 and abs(abs(nav.pose[2]) - math.pi) < 1e-6
     nav._tour_end_time = tour_end
     nav.begin("start")
-    obs = frame(0.0, 0.0, _wall_at(2.0), last["forward"])   # the view it already has: no new experience
+    obs = frame(0.0, 0.0, free if wall is None else _wall_at(wall), last["forward"])   # the view it already has: no new experience
     for _ in range(int(stall_seconds / 0.2)):              # it does not move, whatever it asks
         nav.observe(obs)
         nav.act(obs)
@@ -77,6 +79,31 @@ def test_by_default_a_stall_blocks_the_route_points_ahead():
     assert d.min() >= nav.config.block_radius_m - 1e-9 and d.max() <= nav.config.failure_reach_m
     with pytest.raises(TaskError, match="block_at"):
         RatSLAMNavigator(("a",), ANGLES, 0.2, NavigatorConfig(block_at="door"))
+
+
+def test_crossings_block_only_where_the_map_links_run_through_the_wall():
+    """With ``block_at="crossings"`` a stall blocks one small zone where the links back to the
+    start run through the wall the laser sees 2 m ahead (a shut door's leaf), nothing before or
+    past it; a link that runs beside the wall is not taxed, one through it is."""
+    nav = _stuck_before_a_wall(NavigatorConfig().stall_s + 1.0, block_at="crossings")
+    zones = nav._blocked_zones()
+    assert zones is not None and len(zones) == 1, zones
+    x, y, r = zones[0]
+    assert abs(x - 2.0) <= 0.1 and abs(y) < 0.1 and r == nav.config.crossing_radius_m
+    from ratslam.planning import _through
+    beside = _through(np.array([[2.5, 0.4], [1.0, 0.0]]), np.array([[1.5, 0.4], [3.0, 0.0]]), zones)
+    assert beside.tolist() == [0.0, 1.0]
+
+
+def test_crossings_fall_back_to_the_route_points_when_no_link_crosses_an_obstacle():
+    """Stalled with nothing in sight (no link runs through an obstacle): the route points ahead
+    are blocked, as by default; bad crossing settings are refused by name."""
+    nav = _stuck_before_a_wall(NavigatorConfig().stall_s + 1.0, wall=None, block_at="crossings")
+    zones = nav._blocked_zones()
+    assert zones is not None and len(zones) > 3 and np.all(zones[:, 2] == nav.config.block_radius_m)
+    for bad in ({"crossing_reach_m": 0.0}, {"crossing_radius_m": math.inf}):
+        with pytest.raises(TaskError, match=next(iter(bad))):
+            RatSLAMNavigator(("a",), ANGLES, 0.2, NavigatorConfig(**bad))
 
 
 def test_links_made_after_the_tour_that_keep_failing_are_dropped_tour_links_are_not():
@@ -112,3 +139,12 @@ def test_the_local_planner_insists_on_the_route_from_the_second_stall_on():
     for bad in ({"insist_weight": -1.0}, {"insist_s": math.nan}, {"insist_after_stalls": 1.5}):
         with pytest.raises(TaskError, match=next(iter(bad))):
             RatSLAMNavigator(("a",), ANGLES, 0.2, NavigatorConfig(**bad))
+
+
+def test_the_tracker_is_handed_what_the_laser_grid_saw_round_the_robot():
+    """Facing a wall 2 m ahead: the obstacles the local grid holds within 4 m, in the robot's
+    own frame, lie on the wall (x = 2 m ahead, within a cell), none farther than 4 m."""
+    nav = _stuck_before_a_wall(1.0)
+    pts = nav._seen_around(4.0)
+    assert len(pts) > 20
+    assert np.all(np.abs(pts[:, 0] - 2.0) < 0.15) and np.all(np.hypot(pts[:, 0], pts[:, 1]) < 4.0)

@@ -316,3 +316,47 @@ def test_the_anchor_search_looks_past_a_crowd_of_experiences_behind_a_wall():
     poses = np.vstack([crowd, [[1.8, -0.4, 0.0]]])  # 100 behind the wall nearer than the one in the room
     assert tr._visible_anchor(poses, fix, cKDTree(wall)) == 100
     assert ScanTracker(ANGLES, ScanTrackerConfig(anchor_search_m=1.5))._visible_anchor(poses, fix, cKDTree(wall)) < 100
+
+
+def _seen_all_round(pose):
+    """What a robot at ``pose`` saw all round it (two half scans, front and back) as points in
+    its own frame: the navigator's laser grid, carried by odometry."""
+    x, y, th = pose
+    pts = []
+    for turn in (0.0, math.pi):
+        p = scan_points(cast(np.array([x, y, th + turn])), ANGLES, FORWARD, 8.0)
+        c, s = math.cos(turn), math.sin(turn)
+        pts.append(np.column_stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]]))
+    return np.vstack(pts)
+
+
+def test_a_jump_must_fit_what_the_robot_saw_all_round_it():
+    """The track is 1.5 m off and the scan ahead fits the true pose. When the obstacles seen
+    all round (``history``) fit there too, the confirmed jump is taken; when they fit where the
+    track has it (a twin of a wall with a gap, seen through one half scan), it is refused and
+    the track stays; without ``history_m`` the history is not asked for."""
+    true = np.array([7.3, 3.9, 0.1])
+    wrong = true + np.array([-1.5, 0.4, 0.08])
+    cfg = ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1, history_m=4.0)
+    for seen_at, moves in ((true, True), (wrong, False)):
+        tr, poses = _tracker_with_tour(cfg)
+        k = int(np.argmin(np.hypot(poses[:, 0] - wrong[0], poses[:, 1] - wrong[1])))
+        tr.seed(k, relative(poses[k], wrong))
+        seen = _seen_all_round(seen_at)
+        history = lambda radius: seen[np.hypot(seen[:, 0], seen[:, 1]) < radius]  # noqa: E731
+        for t in (0.0, 0.2, 0.4):
+            tr.update(t, cast(true), poses, history=history)
+        est = tr.pose(poses)
+        there, here = tr.last_history
+        if moves:
+            assert tr.jumps == 1 and math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08 and there > here
+        else:
+            assert tr.jumps == 0 and math.hypot(est[0] - true[0], est[1] - true[1]) > 1.0 and there < here
+    tr, poses = _tracker_with_tour()
+    k = int(np.argmin(np.hypot(poses[:, 0] - wrong[0], poses[:, 1] - wrong[1])))
+    tr.seed(k, relative(poses[k], wrong))
+    for t in (0.0, 0.2):
+        tr.update(t, cast(true), poses, history=lambda radius: pytest.fail("history asked for while off"))
+    assert tr.jumps == 1
+    with pytest.raises(TaskError, match="history_m"):
+        ScanTrackerConfig(history_m=-1.0)

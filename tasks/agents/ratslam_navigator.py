@@ -65,7 +65,13 @@ class NavigatorConfig:
     block_at: str = "route"           # "route": the route points 0.6-2.5 m ahead; "obstacle": one zone where the route
                                       # ahead meets an obstacle in the local laser grid (route points also block the
                                       # far side of a door, where a detour comes back in). Full run, seed 0, with freezing
-                                      # and drop_failed_links: "route" 197/200, "obstacle" 192/200 (lost 141-147)
+                                      # and drop_failed_links: "route" 197/200, "obstacle" 192/200 (lost 141-147);
+                                      # "crossings": a zone wherever a map link near the robot passes through an obstacle
+                                      # the local laser grid holds now (every link through a shut door's leaf, none
+                                      # beside it), the route points when none does
+    crossing_reach_m: float = 4.0     # "crossings": links passing this near the robot are checked ...
+    crossing_radius_m: float = 0.3    # ... and each crossing becomes a zone of this radius (links along a corridor keep
+                                      # clear of a door leaf's zones; through the doorway they cannot)
     start_radius_m: float = 0.0       # plan from the experience this near that is quickest to the goal, counting the
                                       # straight way to it, if that way is clear of the local laser grid (0: from the
                                       # laser track's anchor, which can lie behind a wall). 2.0 with join_clear_m 0.1
@@ -148,9 +154,14 @@ class RatSLAMNavigator:
         from ratslam.system import RatSLAM
 
         self.config = config or NavigatorConfig()
-        if self.config.block_at not in ("route", "obstacle"):
-            raise TaskError("must be 'route' or 'obstacle'", field="navigator.block_at", value=self.config.block_at)
+        if self.config.block_at not in ("route", "obstacle", "crossings"):
+            raise TaskError("must be 'route', 'obstacle' or 'crossings'", field="navigator.block_at",
+                            value=self.config.block_at)
         c = self.config
+        for name in ("crossing_reach_m", "crossing_radius_m"):
+            v = getattr(c, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise TaskError("must be a finite number > 0", field=f"navigator.{name}", value=v)
         if not (isinstance(c.insist_after_stalls, int) and c.insist_after_stalls >= 0):
             raise TaskError("must be an integer >= 0", field="navigator.insist_after_stalls", value=c.insist_after_stalls)
         for name in ("insist_weight", "insist_s"):
@@ -186,8 +197,8 @@ class RatSLAMNavigator:
         self._next_closure = 0.0
         self.tour_laser_closures = 0
         self.retaught = 0                # teacher's-word loop closures on the tour
-        self._blocked: list[tuple[int, float, float, float]] = []  # (experience, x, y in its frame, until when)
-                                                                  # where a stall found the way shut
+        self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
+                                                                         # when, radius) where a stall found the way shut
 
     # -- perception ------------------------------------------------------------------
 
@@ -222,7 +233,18 @@ class RatSLAMNavigator:
             return
         self.tracker.integrate(v, w, self.frame_dt)
         self.tracker.update(self.time, self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
-                            fallback=self.slam.robot_map_pose)
+                            fallback=self.slam.robot_map_pose,
+                            history=self._seen_around if self.local is not None else None)
+
+    def _seen_around(self, radius: float) -> np.ndarray:
+        """The obstacles the local laser grid holds within ``radius`` of the robot, (M, 2) in
+        the robot's frame (odometry carries them: what it saw behind it a minute ago)."""
+        pts = self.local.obstacles()
+        ox, oy, oth = self.odom
+        d = pts - (ox, oy)
+        d = d[np.hypot(d[:, 0], d[:, 1]) < radius]
+        c, s = math.cos(oth), math.sin(oth)
+        return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
 
     def _tour_closure(self) -> None:
         """A second pass of the tour: where the laser matches the scans of experiences made long
@@ -596,8 +618,7 @@ class RatSLAMNavigator:
         z = np.array(self._blocked)
         p = self.slam.experience_map.poses[z[:, 0].astype(np.int64)]
         c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
-        return np.column_stack([p[:, 0] + c * z[:, 1] - s * z[:, 2], p[:, 1] + s * z[:, 1] + c * z[:, 2],
-                                np.full(len(z), self.config.block_radius_m)])
+        return np.column_stack([p[:, 0] + c * z[:, 1] - s * z[:, 2], p[:, 1] + s * z[:, 1] + c * z[:, 2], z[:, 4]])
 
     def _block_the_obstacle(self, exps: np.ndarray) -> None:
         """Where the route just ahead runs into an obstacle the local laser grid holds (a closed
@@ -621,7 +642,65 @@ class RatSLAMNavigator:
         if zones is not None:
             apart = np.hypot(zones[:, 0] - cx, zones[:, 1] - cy) >= self.config.block_radius_m
             self._blocked = [z for z, keep in zip(self._blocked, apart) if keep]
-        self._blocked.append((int(exps[k]), float(ox), float(oy), self.time + self.config.block_s))
+        self._blocked.append((int(exps[k]), float(ox), float(oy), self.time + self.config.block_s,
+                              self.config.block_radius_m))
+
+    def _block_crossings(self) -> bool:
+        """A zone (``crossing_radius_m``) wherever a map link passing within ``crossing_reach_m``
+        of the robot runs into an obstacle the local laser grid holds now from free space (a
+        shut door's leaf, a wall a false link cuts through; the links of a pass through a
+        doorway mostly end in the doorway itself, on the leaf; a link with both ends inside an
+        obstacle is a misplaced pass, not evidence). Each zone is kept in the frame of its
+        link's nearer end, and replaces the zones it overlaps; none is placed over the goal.
+        False when no link runs into an obstacle."""
+        if self.local is None:
+            return False
+        em = self.slam.experience_map
+        links = em.links()
+        if not len(links["src"]):
+            return False
+        x, y, _ = self.pose
+        poses = em.poses
+        a, b = poses[links["src"], :2], poses[links["dst"], :2]
+        ab = b - a
+        length = np.hypot(ab[:, 0], ab[:, 1])
+        t = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1]) / np.maximum(length ** 2, 1e-12), 0.0, 1.0)
+        near = np.flatnonzero(np.hypot(a[:, 0] + t * ab[:, 0] - x, a[:, 1] + t * ab[:, 1] - y)
+                              < self.config.crossing_reach_m)
+        near = near[length[near] > 1e-6]
+        if not near.size:
+            return False
+        step = 0.5 * self.local.cfg.resolution
+        s = np.arange(0.0, float(length[near].max()) + step, step)
+        on = s[None, :] <= length[near, None]                                    # (K, S) samples on each link
+        f = np.clip(s[None, :] / length[near, None], 0.0, 1.0)
+        pts = a[near, None, :] + f[..., None] * ab[near, None, :]
+        inside = (self.local.clearance(self._to_odom(pts.reshape(-1, 2))).reshape(f.shape) < step) & on
+        ends = self.local.clearance(self._to_odom(np.vstack([a[near], b[near]]))).reshape(2, -1)
+        cross = np.flatnonzero(inside.any(axis=1) & (ends >= step).any(axis=0))
+        if not cross.size:
+            return False
+        first = np.argmax(inside[cross], axis=1)
+        hits = pts[cross, first]
+        target = self.place_position(self.goal) if self.goal in self.places else None
+        zones = self._blocked_zones()
+        r = self.config.crossing_radius_m
+        added: list[np.ndarray] = []
+        for (hx, hy), j in zip(hits, near[cross]):
+            if any(math.hypot(hx - q[0], hy - q[1]) < 0.5 * r for q in added):
+                continue
+            if target is not None and math.hypot(hx - target[0], hy - target[1]) < r:
+                continue  # a zone over the goal would make every route pay, and steer none
+            end = int(links["src"][j]) if math.hypot(hx - a[j, 0], hy - a[j, 1]) <= math.hypot(hx - b[j, 0], hy - b[j, 1]) \
+                else int(links["dst"][j])
+            ox, oy, _ = relative(poses[end], np.array([hx, hy, poses[end, 2]]))
+            if zones is not None:
+                keep = np.hypot(zones[:, 0] - hx, zones[:, 1] - hy) >= zones[:, 2] + r
+                self._blocked = [z for z, k in zip(self._blocked, keep) if k]
+                zones = zones[keep]
+            self._blocked.append((end, float(ox), float(oy), self.time + self.config.block_s, r))
+            added.append(np.array([hx, hy]))
+        return bool(added)
 
     def _start_experience(self, x: float, y: float) -> int:
         """Where to plan from: the laser track's tour experience while it holds, else RatSLAM's
@@ -659,12 +738,17 @@ class RatSLAMNavigator:
                 # the way just ahead is shut (a closed door, a blocked passage): every link through
                 # it costs more for a while, not only the few the route took
                 self._block_the_obstacle(exps[ahead] if ahead.size else exps[:1])
-            elif self.config.block_s > 0:
+            elif self.config.block_s > 0 and not (self.config.block_at == "crossings" and self._block_crossings()):
                 d = np.hypot(p[ahead, 0] - x, p[ahead, 1] - y)
-                fresh = {int(exps[i]) for i in ahead[d >= self.config.block_radius_m]}
+                keep = d >= self.config.block_radius_m
+                if self.config.block_at == "crossings" and self.goal in self.places:
+                    # a zone over the goal would make every route pay, and steer none
+                    g = self.place_position(self.goal)
+                    keep &= np.hypot(p[ahead, 0] - g[0], p[ahead, 1] - g[1]) >= self.config.block_radius_m
+                fresh = {int(exps[i]) for i in ahead[keep]}
                 # one zone per experience, with the latest expiry (a zone counts once per link)
                 self._blocked = [z for z in self._blocked if z[0] not in fresh] + \
-                    [(e, 0.0, 0.0, self.time + self.config.block_s) for e in sorted(fresh)]
+                    [(e, 0.0, 0.0, self.time + self.config.block_s, self.config.block_radius_m) for e in sorted(fresh)]
             for i in ahead[:-1][: self.config.links_blamed]:
                 a, b = int(exps[i]), int(exps[i + 1])
                 sel = ((links["src"] == a) & (links["dst"] == b)) | ((links["src"] == b) & (links["dst"] == a))

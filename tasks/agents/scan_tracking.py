@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -60,6 +61,12 @@ class ScanTrackerConfig:
                                      # a run of fits sliding along lab_2's benches moved the track 3 m in an earlier run;
                                      # 0: off. Not measured alone: with it alone seed 0 still lost its place at delivery
                                      # 46, to a wrong turn, see local_turn_rad; with both, 198/200)
+    history_m: float = 0.0           # a jump of a valid track is taken only if the obstacles seen in the last minutes
+                                     # within this of the robot (the navigator's laser grid, all round it) fit the
+                                     # jump's place at least as well as the place it leaves (0: off; facing the wall
+                                     # between cubicles_1 and the corridor, the two doors' 1.6 m gaps 2.5 m apart look
+                                     # alike, and a fit there moved the track across the wall)
+    history_inlier_m: float = 0.2    # ... a grid cell this near the local map counts as fitting
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
     sight_gap_m: float = 0.15        # a line passing this near a local map point is blocked (0.08 let lines through
                                      # the gaps between a wall's hits seen from afar, 1 degree apart)
@@ -77,7 +84,7 @@ class ScanTrackerConfig:
                 raise TaskError("must be a finite number", field=f"scan_tracker.{name}", value=v)
         for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s", "local_m", "local_per_m", "jump_m", "local_turn_rad",
                      "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m", "sight_gap_m",
-                     "anchor_search_m"):
+                     "anchor_search_m", "history_inlier_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise TaskError("must be > 0", field=f"scan_tracker.{name}", value=v)
@@ -85,6 +92,8 @@ class ScanTrackerConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise TaskError("must be an integer >= 1", field=f"scan_tracker.{name}", value=v)
+        if not (isinstance(self.history_m, (int, float)) and math.isfinite(self.history_m) and self.history_m >= 0):
+            raise TaskError("must be a finite number >= 0", field="scan_tracker.history_m", value=self.history_m)
         if not (isinstance(self.local_pinned, (int, float)) and 0 <= self.local_pinned <= 1):
             raise TaskError("must be in [0, 1]", field="scan_tracker.local_pinned", value=self.local_pinned)
         for name in ("accept_inliers", "jump_margin", "jump_inliers"):
@@ -263,6 +272,7 @@ class ScanTracker:
         self.last_inliers = 0.0
         self.last_runner_up = 0.0        # locate: the best fit found over 0.75 m from the returned one
         self.relocalisations = 0
+        self.last_history = (math.nan, math.nan)  # the last jump's history fit: (there, where it was)
         self._cloud = np.zeros((0, 2))
         self._tree: cKDTree | None = None
         self._normals = np.zeros((0, 2))
@@ -404,6 +414,13 @@ class ScanTracker:
             pinned[j] = translation_constraint(points, out[j], tree, cloud_normals(cloud, tree), c.inlier_m)
         return out, frac, pinned
 
+    def _fit_fraction(self, points: np.ndarray, pose: np.ndarray, tree: cKDTree) -> float:
+        """The fraction of ``points`` (robot frame) within ``history_inlier_m`` of the local map
+        with the robot at ``pose``."""
+        p = transform(np.asarray(pose, np.float64).reshape(1, 3), points)[0]
+        dist, _ = tree.query(p, distance_upper_bound=self.cfg.history_inlier_m)
+        return float(np.isfinite(dist).mean())
+
     def _confirmed(self, poses: np.ndarray, fix: np.ndarray) -> bool:
         """True when ``fix`` agrees (within 0.5 m and 0.3 rad) with the jump proposed at the last search,
         carried by odometry since; otherwise ``fix`` becomes the proposal."""
@@ -491,12 +508,14 @@ class ScanTracker:
         return compose(poses[self.anchor], self.rel)
 
     def update(self, t: float, ranges: np.ndarray | None, poses: np.ndarray,
-               fallback: np.ndarray | None = None) -> bool:
+               fallback: np.ndarray | None = None,
+               history: Callable[[float], np.ndarray] | None = None) -> bool:
         """Try a fix now if one is due; True when the estimate was corrected.
 
         ``poses``: the map poses of the experiences that have reference scans; ``fallback``:
         another map pose estimate (RatSLAM's) whose neighbourhood the search also tries
-        while the track is lost.
+        while the track is lost; ``history(radius)``: the obstacles seen lately within
+        ``radius`` of the robot, (M, 2) in its frame, which a jump must fit (``history_m``).
         """
         c = self.cfg
         if ranges is None or self.n_refs == 0 or t < self._next_track:
@@ -552,6 +571,18 @@ class ScanTracker:
             # a jump is taken only when the next search finds the same place again (look-alike
             # rooms, the other cubicle farm, can explain one scan as well as the right one)
             k = k_local
+        elif k != k_local and self.valid and c.history_m > 0 and history is not None:
+            # ... and, for a track that holds, when what the robot saw all round it lately fits
+            # there at least as well as where the track has it (one scan of a wall with a gap
+            # cannot tell one door from its twin 2.5 m away; the room behind the robot can)
+            seen = np.asarray(history(c.history_m), np.float64).reshape(-1, 2)
+            if len(seen) >= c.min_points:
+                stay = out[k_local] if k_local >= 0 else est
+                there, here = (self._fit_fraction(seen, q, tree) for q in (out[k], stay))
+                self.last_history = (there, here)
+                if there < here:
+                    self._pending = None
+                    k = k_local
         self.last_inliers = float(frac[k]) if k >= 0 else 0.0
         if k < 0 or frac[k] < c.accept_inliers:
             return False
