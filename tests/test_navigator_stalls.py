@@ -95,6 +95,21 @@ def test_crossings_block_only_where_the_map_links_run_through_the_wall():
     assert beside.tolist() == [0.0, 1.0]
 
 
+def test_crossings_block_every_pass_through_the_wall_and_keep_the_zones_apart():
+    """Two more passes run through the wall 0.8 m either side of the first: blocking again adds
+    a zone on each where it meets the wall and keeps the first one (they do not overlap)."""
+    nav = _stuck_before_a_wall(NavigatorConfig().stall_s + 1.0, block_at="crossings")
+    em = nav.slam.experience_map
+    for y in (0.8, -0.8):
+        a = em._add_experience(np.array([3.0, y, math.pi]), (0.0, 0.0, 0.0), 0, nav.time)
+        b = em._add_experience(np.array([1.0, y, math.pi]), (0.0, 0.0, 0.0), 0, nav.time)
+        em._add_link(a, b, nav.time, 0, np.array([2.0, 0.0, 0.0]))
+    assert nav._block_crossings()
+    zones = nav._blocked_zones()
+    assert len(zones) == 3, zones
+    assert np.allclose(np.sort(zones[:, 1]), [-0.8, 0.0, 0.8], atol=0.1) and np.all(np.abs(zones[:, 0] - 2.0) <= 0.15)
+
+
 def test_crossings_fall_back_to_the_route_points_when_no_link_crosses_an_obstacle():
     """Stalled with nothing in sight (no link runs through an obstacle): the route points ahead
     are blocked, as by default; bad crossing settings are refused by name."""

@@ -683,24 +683,30 @@ class RatSLAMNavigator:
         first = np.argmax(inside[cross], axis=1)
         hits = pts[cross, first]
         target = self.place_position(self.goal) if self.goal in self.places else None
-        zones = self._blocked_zones()
         r = self.config.crossing_radius_m
-        added: list[np.ndarray] = []
+        added: list[tuple[int, float, float, float, float]] = []
+        at: list[tuple[float, float]] = []
         for (hx, hy), j in zip(hits, near[cross]):
-            if any(math.hypot(hx - q[0], hy - q[1]) < 0.5 * r for q in added):
+            if any(math.hypot(hx - q[0], hy - q[1]) < 0.5 * r for q in at):
                 continue
             if target is not None and math.hypot(hx - target[0], hy - target[1]) < r:
                 continue  # a zone over the goal would make every route pay, and steer none
             end = int(links["src"][j]) if math.hypot(hx - a[j, 0], hy - a[j, 1]) <= math.hypot(hx - b[j, 0], hy - b[j, 1]) \
                 else int(links["dst"][j])
             ox, oy, _ = relative(poses[end], np.array([hx, hy, poses[end, 2]]))
-            if zones is not None:
-                keep = np.hypot(zones[:, 0] - hx, zones[:, 1] - hy) >= zones[:, 2] + r
-                self._blocked = [z for z, k in zip(self._blocked, keep) if k]
-                zones = zones[keep]
-            self._blocked.append((end, float(ox), float(oy), self.time + self.config.block_s, r))
-            added.append(np.array([hx, hy]))
-        return bool(added)
+            added.append((end, float(ox), float(oy), self.time + self.config.block_s, r))
+            at.append((float(hx), float(hy)))
+        if not added:
+            return False
+        zones = self._blocked_zones()
+        if zones is not None:
+            # the fresh zones replace the older ones they overlap (one expiry per place)
+            q = np.array(at)
+            apart = (np.hypot(zones[:, None, 0] - q[None, :, 0], zones[:, None, 1] - q[None, :, 1])
+                     >= zones[:, None, 2] + r).all(axis=1)
+            self._blocked = [z for z, keep in zip(self._blocked, apart) if keep]
+        self._blocked += added
+        return True
 
     def _start_experience(self, x: float, y: float) -> int:
         """Where to plan from: the laser track's tour experience while it holds, else RatSLAM's
