@@ -65,7 +65,10 @@ class ScanTrackerConfig:
                                      # within this of the robot (the navigator's laser grid, all round it) fit the
                                      # jump's place at least as well as the place it leaves (0: off; facing the wall
                                      # between cubicles_1 and the corridor, the two doors' 1.6 m gaps 2.5 m apart look
-                                     # alike, and a fit there moved the track across the wall)
+                                     # alike, and a fit there moved the track across the wall. Not measured alone; 4.0
+                                     # with local_map.detour_m and block_at="crossings": seed 0 lost its track in the
+                                     # main corridor at delivery 49 and did not get it back (likely, not checked: along a
+                                     # corridor both places fit the history alike, and a tie keeps the track), so off)
     history_inlier_m: float = 0.2    # ... a grid cell this near the local map counts as fitting
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
     sight_gap_m: float = 0.15        # a line passing this near a local map point is blocked (0.08 let lines through
