@@ -68,8 +68,8 @@ class NavigatorConfig:
                                       # and drop_failed_links: "route" 197/200, "obstacle" 192/200 (lost 141-147);
                                       # "crossings": a zone wherever a map link near the robot passes through an obstacle
                                       # the local laser grid holds now (every link through a shut door's leaf, none
-                                      # beside it), the route points when none does. Full runs stopped at 127, 80, 125
-                                      # and 109 deliveries at seeds 0-3: 1, 0, 0, 3 failures, against 1, 1, 0, 1 by then
+                                      # beside it), the route points when none does. Full runs stopped at 142, 94, 139
+                                      # and 118 deliveries at seeds 0-3: 2, 0, 0, 3 failures, against 2, 1, 0, 1 by then
                                       # with "route"; so off
     crossing_reach_m: float = 4.0     # "crossings": links passing this near the robot are checked ...
     crossing_radius_m: float = 0.3    # ... and each crossing becomes a zone of this radius (links along a corridor keep
