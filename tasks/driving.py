@@ -342,13 +342,13 @@ class LocalMapConfig:
 
         from tasks.errors import TaskError
 
-        at_least_zero = {"clearance_cost", "detour_m", "stop_clearance", "body_front", "laser_forward_m"}
+        zero_ok = {"clearance_cost", "detour_m", "stop_clearance", "body_front", "laser_forward_m"}
         for f in fields(self):
             v = getattr(self, f.name)
-            low = 0.0 if f.name in at_least_zero else None
+            ok_zero = f.name in zero_ok
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    and (v >= 0 if low is not None else v > 0)):
-                raise TaskError("must be a finite number " + (">= 0" if low is not None else "> 0"),
+                    and (v >= 0 if ok_zero else v > 0)):
+                raise TaskError("must be a finite number " + (">= 0" if ok_zero else "> 0"),
                                 field=f"local_map.{f.name}", value=v)
         if self.forget_per_s > 1:
             raise TaskError("must be in (0, 1]", field="local_map.forget_per_s", value=self.forget_per_s)
@@ -483,7 +483,8 @@ class LocalPlanner:
             rows.append(ar)
             cols.append(br)
             w.append(length * 0.5 * (cost.reshape(-1)[ar] + cost.reshape(-1)[br]))
-            lens.append(np.full(ar.size, length))
+            if c.detour_m > 0:
+                lens.append(np.full(ar.size, length))
         rows, cols, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
         g = csr_matrix((w, (rows, cols)), shape=(n * n, n * n))
         d, pred = dijkstra(g, directed=True, indices=ry * n + rx, return_predecessors=True)
@@ -509,9 +510,10 @@ class LocalPlanner:
     def _miss(self, straight: np.ndarray, passable: np.ndarray, rows: np.ndarray, cols: np.ndarray,
               length: np.ndarray) -> np.ndarray:
         """Per cell (flat), how far the local goal is: the shortest way through passable cells
-        (the grid's edges ``rows`` -> ``cols`` of ``length`` m) from the passable cells within 0.5 m of it (plus their straight distance to it), but
-        at most ``detour_m`` more than the straight line ``straight``, which stands where no
-        way leads (the goal inside an obstacle, or shut off)."""
+        (the grid's edges ``rows`` -> ``cols``, ``length`` m each) from the passable cells
+        within 0.5 m of it (plus their straight distance to it), but at most ``detour_m`` more
+        than the straight line ``straight``, which stands where no way leads (the goal inside
+        an obstacle, or shut off)."""
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
