@@ -61,8 +61,9 @@ def _zones(blocked: np.ndarray | None) -> np.ndarray:
     return z
 
 
-def _through(a: np.ndarray, b: np.ndarray, zones: np.ndarray) -> np.ndarray:
-    """For segments a->b (L, 2): 1.0 where the segment passes within a zone's radius, else 0.0."""
+def segments_through(a: np.ndarray, b: np.ndarray, zones: np.ndarray) -> np.ndarray:
+    """For segments a->b (L, 2): 1.0 where the segment passes within a zone's radius (zones:
+    (K, 3) x, y, radius), else 0.0."""
     ab = b - a
     length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)[:, None]
     rel = zones[None, :, :2] - a[:, None, :]                       # (L, K, 2)
@@ -115,7 +116,7 @@ class Planner:
                 cost = cost / np.maximum(links["confidence"][ok], 1e-9)
             if len(blocked) and len(src):
                 poses = self.map.poses
-                cost = cost + self.config.blocked_cost_s * _through(poses[src, :2], poses[dst, :2], blocked)
+                cost = cost + self.config.blocked_cost_s * segments_through(poses[src, :2], poses[dst, :2], blocked)
             self._graph = link_graph(src, dst, cost, self.map.n_experiences)
             self._graph_key = key
         return self._graph

@@ -90,8 +90,8 @@ def test_crossings_block_only_where_the_map_links_run_through_the_wall():
     assert zones is not None and len(zones) == 1, zones
     x, y, r = zones[0]
     assert abs(x - 2.0) <= 0.1 and abs(y) < 0.1 and r == nav.config.crossing_radius_m
-    from ratslam.planning import _through
-    beside = _through(np.array([[2.5, 0.4], [1.0, 0.0]]), np.array([[1.5, 0.4], [3.0, 0.0]]), zones)
+    from ratslam.planning import segments_through
+    beside = segments_through(np.array([[2.5, 0.4], [1.0, 0.0]]), np.array([[1.5, 0.4], [3.0, 0.0]]), zones)
     assert beside.tolist() == [0.0, 1.0]
 
 

@@ -31,6 +31,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ratslam.experience_map import wrap_angle
+from ratslam.planning import segments_through
 from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig, relative
 from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
@@ -666,9 +667,7 @@ class RatSLAMNavigator:
         a, b = poses[links["src"], :2], poses[links["dst"], :2]
         ab = b - a
         length = np.hypot(ab[:, 0], ab[:, 1])
-        t = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1]) / np.maximum(length ** 2, 1e-12), 0.0, 1.0)
-        near = np.flatnonzero(np.hypot(a[:, 0] + t * ab[:, 0] - x, a[:, 1] + t * ab[:, 1] - y)
-                              < self.config.crossing_reach_m)
+        near = np.flatnonzero(segments_through(a, b, np.array([[x, y, self.config.crossing_reach_m]])) > 0)
         near = near[length[near] > 1e-6]
         if not near.size:
             return False
