@@ -325,9 +325,9 @@ class LocalMapConfig:
                                      # local goal), up to this much over the straight line: a goal just past a wall is
                                      # reached through the door a few metres along instead of missed at the wall (the
                                      # straight miss prefers the wall); a longer way round counts as that much (0: off.
-                                     # 2.0 alone: full runs at seeds 0 and 2 stopped at 65 and 66 deliveries with one
-                                     # failure, a shut door; with block_at="crossings" (before its zone fix) and
-                                     # scan_tracker.history_m 4: seed 0 lost its place from delivery 49, so off)
+                                     # 2.0 alone, full runs: seed 0 199/200 (default 197), seed 2 197/200 (default 196);
+                                     # seeds 1 and 3 not yet run with it, so still off. With block_at="crossings" (before
+                                     # its zone fix) and scan_tracker.history_m 4: seed 0 lost its place from delivery 49)
     plan_every_s: float = 0.6
     lookahead_m: float = 0.6         # pure pursuit on the local path
     speed: float = 0.45
