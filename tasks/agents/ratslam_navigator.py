@@ -676,8 +676,10 @@ class RatSLAMNavigator:
         on = s[None, :] <= length[near, None]                                    # (K, S) samples on each link
         f = np.clip(s[None, :] / length[near, None], 0.0, 1.0)
         pts = a[near, None, :] + f[..., None] * ab[near, None, :]
-        inside = (self.local.clearance(self._to_odom(pts.reshape(-1, 2))).reshape(f.shape) < step) & on
-        ends = self.local.clearance(self._to_odom(np.vstack([a[near], b[near]]))).reshape(2, -1)
+        # one clearance query (one distance transform of the grid) for the samples and the ends
+        clear = self.local.clearance(self._to_odom(np.vstack([pts.reshape(-1, 2), a[near], b[near]])))
+        inside = (clear[: f.size].reshape(f.shape) < step) & on
+        ends = clear[f.size:].reshape(2, -1)
         cross = np.flatnonzero(inside.any(axis=1) & (ends >= step).any(axis=0))
         if not cross.size:
             return False
