@@ -1,8 +1,10 @@
 """The world's own motion: doors on their schedules, people on their paths, lighting, furniture.
 
-Everything here is a pure function of time (and of the episode seed for furniture), so a
-replay with the same seed reproduces the same world. Doors and people are mocap bodies
-posed once per frame; furniture is displaced before the world is compiled.
+Everything here is a function of time (and of the episode seed for furniture), so a replay
+with the same seed reproduces the same world. The one exception is a door's safety sensor:
+a closing door holds open while the robot is in its doorway, which depends on where the
+robot drove (still deterministic). Doors and people are mocap bodies posed once per frame;
+furniture is displaced before the world is compiled.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ DOOR_SWING_S = 1.5  # seconds for a door to slide fully open or shut
 # Doors slide along their wall: an open leaf lies at angle 0 from DoorBody.yaw, starting at
 # DoorBody.hinge (kept so code written for swinging doors still finds the open leaf).
 DOOR_OPEN_ANGLE = 0.0
+DOOR_SENSOR_MARGIN_M = 0.05  # a door's safety sensor sees a body this far beyond the leaf's track
 
 
 def displace_furniture(plan: FloorPlan, rng: np.random.Generator, jitter_m: float) -> tuple[Furniture, ...]:
@@ -51,26 +54,63 @@ class WorldDynamics:
     """Poses doors and people and sets the lighting for a time ``t``."""
 
     def __init__(self, plan: FloorPlan, index: WorldIndex, lighting: LightingConfig,
-                 doors_move: bool = True, people_move: bool = True) -> None:
+                 doors_move: bool = True, people_move: bool = True, door_safety: bool = True) -> None:
         self.plan = plan
         self.index = index
         self.lighting = lighting
         self.doors_move = doors_move
         self.people_move = people_move
+        self.door_safety = door_safety
         self._doors = {d.id: d for d in plan.doors}
         self._people = {p.id: p for p in plan.people}
+        bodies = index.doors
+        self._door_centre = np.array([b.closed for b in bodies], float).reshape(-1, 2)
+        self._door_along = np.array([b.slide for b in bodies], float).reshape(-1, 2)
+        self._door_half = np.array([(b.width / 2, b.depth / 2) for b in bodies], float).reshape(-1, 2)
+        self._hold = np.zeros(len(bodies))
+        self._opening = self._scheduled(0.0)  # as the doors stood at the last sense()
+
+    def reset(self) -> None:
+        """Forget the doors' safety holds (a new episode from t = 0)."""
+        self._hold = np.zeros(len(self._hold))
+        self._opening = self._scheduled(0.0)
+
+    def _scheduled(self, t: float) -> np.ndarray:
+        """Every door's opening by its schedule alone."""
+        return np.array([door_opening(self._doors[b.name].schedule if self.doors_move else (),
+                                      self._doors[b.name].open, t) for b in self.index.doors], float)
 
     def door_states(self, t: float) -> dict[str, float]:
-        """Opening fraction of every door at ``t``."""
-        out = {}
-        for body in self.index.doors:
-            d = self._doors[body.name]
-            out[body.name] = door_opening(d.schedule if self.doors_move else (), d.open, t)
-        return out
+        """Opening fraction of every door at ``t`` (its schedule, or its safety hold if more open)."""
+        frac = np.maximum(self._scheduled(t), self._hold)
+        return {b.name: float(f) for b, f in zip(self.index.doors, frac)}
+
+    def in_doorways(self, xy: tuple[float, float], radius: float) -> np.ndarray:
+        """Which doorways a disc (the robot's body) at ``xy`` overlaps: the strip the leaf shuts
+        across, widened by ``radius`` and the sensor's margin."""
+        rel = np.asarray(xy, float) - self._door_centre
+        along = np.abs(np.einsum("ij,ij->i", rel, self._door_along))
+        across = np.abs(rel[:, 0] * self._door_along[:, 1] - rel[:, 1] * self._door_along[:, 0])
+        reach = radius + DOOR_SENSOR_MARGIN_M
+        return (along < self._door_half[:, 0] + reach) & (across < self._door_half[:, 1] + reach)
+
+    def sense(self, t: float, xy: tuple[float, float], radius: float, dt: float) -> None:
+        """Advance the doors' safety sensors by ``dt`` to time ``t``, the robot's body at ``xy``.
+
+        A door that is not fully shut and has the robot in its doorway stops closing and
+        slides open again (at its usual speed); once the doorway is clear it shuts over
+        DOOR_SWING_S. A shut door never opens for the robot: it stays a closed door.
+        """
+        if not self.door_safety or not len(self._hold):
+            return
+        held = self.in_doorways(xy, radius) & (self._opening > 0.0)
+        step = dt / DOOR_SWING_S
+        self._hold = np.where(held, np.minimum(1.0, self._opening + step), np.maximum(0.0, self._hold - step))
+        self._opening = np.maximum(self._scheduled(t), self._hold)
 
     def apply(self, model: mujoco.MjModel, data: mujoco.MjData, t: float) -> None:
         """Move every mocap body and set the light level for time ``t``."""
-        for body, frac in zip(self.index.doors, self.door_states(t).values()):
+        for body, frac in zip(self.index.doors, np.maximum(self._scheduled(t), self._hold)):
             shift = frac * body.width
             data.mocap_pos[body.mocap, :2] = (body.closed[0] + shift * body.slide[0], body.closed[1] + shift * body.slide[1])
         for body in self.index.people:

@@ -74,7 +74,8 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         self.ids = RobotIds.from_model(self.model)
         self.sensors = SensorSuite(self.model, cfg.sensors)
-        self.dynamics = WorldDynamics(self.plan, self.index, cfg.lighting, cfg.door_schedule, cfg.people)
+        self.dynamics = WorldDynamics(self.plan, self.index, cfg.lighting, cfg.door_schedule, cfg.people,
+                                      cfg.door_safety)
         self.drive = DiffDrive(cfg.robot)
         robot_geoms = np.zeros(self.model.ngeom, bool)
         robot_geoms[self.ids.geoms] = True
@@ -109,6 +110,7 @@ class Simulator:
         self.drive.reset()
         if self.sensors.ptz is not None:
             self.sensors.ptz.reset()
+        self.dynamics.reset()
         self.dynamics.apply(m, d, 0.0)
         mujoco.mj_forward(m, d)
         self.t = 0.0
@@ -166,7 +168,10 @@ class Simulator:
         self._steps += cfg.substeps
         self.t = self._steps * dt  # integer step count: no drift from summing floats
         self._frame_index += 1
-        # the world as it is at the end of the step: doors, people, light
+        # the world as it is at the end of the step: doors (their safety sensors see the
+        # robot where it stands now), people, light
+        q = ids.free_qpos
+        self.dynamics.sense(self.t, (float(d.qpos[q]), float(d.qpos[q + 1])), self._robot_radius, cfg.substeps * dt)
         self.dynamics.apply(m, d, self.t)
         if self.index.doors or self.index.people:
             mujoco.mj_kinematics(m, d)

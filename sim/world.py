@@ -36,7 +36,8 @@ TEXTURE_PIXELS = 64
 
 @dataclass(frozen=True)
 class DoorBody:
-    """A sliding door leaf: mocap index, closed centre, unit slide direction along its wall, width.
+    """A sliding door leaf: mocap index, closed centre, unit slide direction along its wall,
+    width, height and the thickness of its wall (the doorway's depth).
 
     Opening slides the leaf by its width into the longer neighbouring wall piece (the
     leaf is thinner than the wall), so an open door never blocks a corridor or a route.
@@ -48,6 +49,7 @@ class DoorBody:
     slide: tuple[float, float]
     width: float
     height: float
+    depth: float
 
     @property
     def yaw(self) -> float:
@@ -219,7 +221,7 @@ def build_spec(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, flo
                       size=[d.width / 2 - 0.01, min(DOOR_THICKNESS, wall.thickness * 0.6) / 2, d.height / 2 - 0.005],
                       material=materials.get(None, "door"), group=DYNAMIC_GROUP,
                       contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
-        tags.append(("door", (d.id, tuple(d.center), (sign * ux, sign * uy), d.width, d.height)))
+        tags.append(("door", (d.id, tuple(d.center), (sign * ux, sign * uy), d.width, d.height, wall.thickness)))
     for p in plan.people if config.people else ():
         x, y = p.position_at(0.0)
         body = spec.worldbody.add_body(name=f"person:{p.id}", mocap=True, pos=[float(x), float(y), 0])
@@ -263,8 +265,9 @@ def compile_world(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, 
     index = WorldIndex()
     for kind, info in tags:
         if kind == "door":
-            name, closed, slide, width, height = info
-            index.doors.append(DoorBody(name, int(model.body_mocapid[model.body(f"door:{name}").id]), closed, slide, width, height))
+            name, closed, slide, width, height, depth = info
+            index.doors.append(DoorBody(name, int(model.body_mocapid[model.body(f"door:{name}").id]),
+                                        closed, slide, width, height, depth))
         elif kind == "person":
             name, height, radius = info
             index.people.append(PersonBody(name, int(model.body_mocapid[model.body(f"person:{name}").id]), height, radius))

@@ -99,6 +99,50 @@ def test_door_opens_on_schedule_and_laser_sees_through():
     assert frame.laser[mid] > closed + 1.0  # the opening is clear
 
 
+def _hold_run(safety, enter_at=0.0, steps=40):
+    """Robot in d1's doorway (from t = ``enter_at``) while the door's schedule shuts it at t = 1."""
+    sim = Simulator(door_room(schedule=(1.0,), open_=True), SimConfig(sensors=EXACT_LASER, people=False, door_safety=safety), seed=0)
+    sim.reset(pose=(6.0, 2.0, 0.0) if enter_at else (8.0, 2.0, 0.0))
+    states = []
+    for _ in range(steps):
+        if enter_at and abs(sim.t - enter_at) < 1e-9:
+            sim.set_pose(8.0, 1.9, 0.0)
+        sim.step(0.0, 0.0)
+        states.append(sim.door_states()["d1"])
+    return sim, np.array(states)
+
+
+def test_a_closing_door_holds_open_while_the_robot_is_in_its_doorway():
+    sim, states = _hold_run(True)
+    assert states.min() == 1.0  # never started closing
+    assert np.allclose(sim.pose[:2], (8.0, 2.0), atol=0.01)  # and never pushed the robot
+    sim.set_pose(6.0, 2.0, 0.0)  # out of the doorway: it shuts at its usual speed
+    for _ in range(int(math.ceil(1.5 / 0.1)) + 1):
+        sim.step(0.0, 0.0)
+    assert sim.door_states()["d1"] == 0.0
+    # without the safety sensor the leaf shuts on schedule and shoves the robot aside
+    sim, states = _hold_run(False)
+    assert states[-1] == 0.0
+    assert math.dist(sim.pose[:2], (8.0, 2.0)) > 0.2
+
+
+def test_a_door_already_closing_reopens_for_the_robot():
+    _, states = _hold_run(True, enter_at=1.2)
+    k = int(round(1.2 / 0.1))
+    assert 0.8 < states[k - 1] < 0.9  # closing when the robot stepped in
+    assert states[k] > states[k - 1]  # then it reverses
+    assert states[-1] == 1.0
+
+
+def test_a_shut_door_does_not_open_for_the_robot():
+    sim = Simulator(door_room(schedule=(), open_=False), SimConfig(sensors=EXACT_LASER, people=False), seed=0)
+    sim.reset(pose=(7.66, 2.0, 0.0))  # against the shut leaf, inside the sensor's reach
+    assert sim.dynamics.in_doorways(sim.pose[:2], sim._robot_radius).tolist() == [True]
+    for _ in range(20):
+        sim.step(0.0, 0.0)
+    assert sim.door_states()["d1"] == 0.0
+
+
 def test_people_walk_their_paths_as_obstacles():
     plan = door_room()
     sim = Simulator(plan, SimConfig(sensors=EXACT_LASER), seed=0)
