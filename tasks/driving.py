@@ -39,6 +39,12 @@ class DriverConfig:
     gap_clearance: float = 0.08      # gap planner: margin beyond the half width a heading's corridor keeps
     gap_hysteresis: float = 0.25     # gap planner: cost (per rad) of moving away from the last chosen heading
 
+    def __post_init__(self) -> None:
+        from tasks.errors import check_config_fields
+
+        check_config_fields(self, "driver", positive=("speed", "lookahead", "max_omega", "half_width", "gap_need", "gap_target_m"),
+                            choices={"local_planner": ("pursuit", "gap")})
+
 
 class PathDriver:
     """Drives along an (N, 2) path; ``command(pose, laser)`` -> (v, omega)."""
@@ -338,18 +344,10 @@ class LocalMapConfig:
     half_width: float = 0.2
 
     def __post_init__(self) -> None:
-        from dataclasses import fields
-
-        from tasks.errors import TaskError
+        from tasks.errors import TaskError, check_config_fields
 
         zero_ok = {"clearance_cost", "detour_m", "stop_clearance", "body_front", "laser_forward_m"}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            ok_zero = f.name in zero_ok
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    and (v >= 0 if ok_zero else v > 0)):
-                raise TaskError("must be a finite number " + (">= 0" if ok_zero else "> 0"),
-                                field=f"local_map.{f.name}", value=v)
+        check_config_fields(self, "local_map", positive=tuple(sorted(set(self.__dataclass_fields__) - zero_ok)))
         if self.forget_per_s > 1:
             raise TaskError("must be in (0, 1]", field="local_map.forget_per_s", value=self.forget_per_s)
 

@@ -135,6 +135,22 @@ class NavigatorConfig:
     tour_closure_pair_pinned: float = 0.01  # ... and pin the translation at least this well in its weakest direction
                                       # (scan_tracking.translation_constraint: two scans of a corridor slide along it)
 
+    def __post_init__(self) -> None:
+        from tasks.errors import check_config_fields
+
+        check_config_fields(
+            self, "navigator",
+            positive=("replan_s", "arrive_m", "arrive_stuck_m", "stall_s", "failure_reach_m", "timeout_s",
+                      "unaccepted_s", "look_around_omega", "block_radius_m", "crossing_reach_m", "crossing_radius_m",
+                      "join_radius_m", "stall_target_s", "scan_search_m", "tour_closure_every_s", "tour_closure_m",
+                      "tour_closure_pair_radius_m", "tour_closure_pair_m"),
+            fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
+                       "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
+            at_least_one=("join_window", "tour_closure_pair_tries"),
+            choices={"block_at": ("route", "obstacle", "crossings"), "local_planner": ("grid", "pursuit")})
+        if not self.camera:
+            raise TaskError("must name a camera", field="navigator.camera", value=self.camera)
+
 
 @dataclass
 class DeliveryReport:
@@ -157,20 +173,6 @@ class RatSLAMNavigator:
         from ratslam.system import RatSLAM
 
         self.config = config or NavigatorConfig()
-        if self.config.block_at not in ("route", "obstacle", "crossings"):
-            raise TaskError("must be 'route', 'obstacle' or 'crossings'", field="navigator.block_at",
-                            value=self.config.block_at)
-        c = self.config
-        for name in ("crossing_reach_m", "crossing_radius_m"):
-            v = getattr(c, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise TaskError("must be a finite number > 0", field=f"navigator.{name}", value=v)
-        if not (isinstance(c.insist_after_stalls, int) and c.insist_after_stalls >= 0):
-            raise TaskError("must be an integer >= 0", field="navigator.insist_after_stalls", value=c.insist_after_stalls)
-        for name in ("insist_weight", "insist_s"):
-            v = getattr(c, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise TaskError("must be a finite number >= 0", field=f"navigator.{name}", value=v)
         self.place_names = tuple(place_names)
         self.frame_dt = float(frame_dt)
         merged: dict[str, Any] = {"pose_cells": {"inject_energy": self.config.tour_inject_energy}}
