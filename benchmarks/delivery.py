@@ -40,6 +40,7 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
     "success_radius_m": 1.0,
     "tour_both_ways": True,        # the tour drives every leg both ways (a forward camera sees each stretch both ways)
+    "tour_order": "nearest",       # "cover": the order of places whose legs drive most of the shortest ways between them (being measured)
     "navigator": {},               # NavigatorConfig overrides (driver, local_map: their configs' overrides)
     "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
@@ -142,7 +143,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
                       frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
                       dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
                       success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
-                      tour_both_ways=bool(p["tour_both_ways"]))
+                      tour_both_ways=bool(p["tour_both_ways"]), tour_order=str(p["tour_order"]))
     register_envs()
     env = gym.make("ratsim/Delivery-v0", **env_kwargs)
     task: DeliveryTask = env.unwrapped.task

@@ -75,6 +75,8 @@ class DeliveryConfig:
     geodesic_robot_radius_m: float = 0.25
     guide_robot_radius_m: float = 0.4   # the guide plans with this clearance (falls back to the above)
     tour_both_ways: bool = False        # the tour comes back through its places in reverse
+    tour_order: str = "nearest"         # "nearest": nearest place next; "cover": the order whose legs drive
+                                        # most of the shortest ways between every two places (tour_cover_order)
     reward: RewardConfig = field(default_factory=RewardConfig)
     guide: DriverConfig = field(default_factory=DriverConfig)
     sim: Mapping[str, Any] | None = None  # further SimConfig overrides
@@ -86,6 +88,8 @@ class DeliveryConfig:
                 raise TaskError("must be a positive number", field=name, value=v)
         if self.odometry_noise not in ("default", "none"):
             raise TaskError("must be 'default' or 'none'", field="odometry_noise", value=self.odometry_noise)
+        if self.tour_order not in ("nearest", "cover"):
+            raise TaskError("must be 'nearest' or 'cover'", field="tour_order", value=self.tour_order)
 
 
 # Option keys that rebuild the world (they may change at reset); the others pick the episode.
@@ -514,7 +518,9 @@ class DeliveryTask(Task):
 
     def _init_tour(self, frame, goal: str | None) -> None:
         here = self._nearest_place(frame.x, frame.y)
-        stops = tour_order(self, here, self.episode_config.tour_both_ways)
+        cfg = self.episode_config
+        order = tour_cover_order if cfg.tour_order == "cover" else tour_order
+        stops = order(self, here, cfg.tour_both_ways)
         self.tour_plan = TourPlan(self, stops, frame)
 
     # -- rendering -----------------------------------------------------------------------
@@ -581,6 +587,50 @@ def tour_order(task: DeliveryTask, start: str, both_ways: bool = True) -> tuple[
     if both_ways:
         return tuple(order + order[-2::-1])
     return tuple(order + [start])
+
+
+TOUR_COVER_M = 1.0  # a shortest way counts as driven where the guide's path passes this near
+TOUR_COVER_MAX_PLACES = 8  # beyond this many places tour_cover_order falls back to nearest-first
+
+
+def tour_cover_order(task: DeliveryTask, start: str, both_ways: bool = True) -> tuple[str, ...]:
+    """The tour stops (from and back to ``start``) whose guide's legs drive the most of the
+    shortest ways between every two places, for the least driving.
+
+    Deliveries go between any two places, and the navigator can only plan over what the tour
+    drove; a nearest-first tour can skip a main corridor altogether (office_large's: every
+    route from the charger then went round through two rooms, 1.4 times the shortest).
+    Every order of the places is scored by the metres of the pairwise shortest paths further
+    than TOUR_COVER_M from the tour's legs plus the tour's length; the lowest wins (ties: the
+    first in lexicographic order). ``both_ways`` as in :func:`tour_order`.
+    """
+    import itertools
+
+    from scipy.spatial import cKDTree
+
+    from sim.routes import densify
+
+    rest = [n for n in task.place_names if n != start]
+    if len(rest) > TOUR_COVER_MAX_PLACES:
+        return tour_order(task, start, both_ways)
+    xy = {n: (task.plan.place(n).x, task.plan.place(n).y) for n in task.place_names}
+    step = 0.2
+    legs: dict[tuple[str, str], np.ndarray] = {}
+    for a, b in itertools.combinations(task.place_names, 2):
+        legs[a, b] = legs[b, a] = densify(task.guide_path(xy[a], xy[b]), step)
+    length = {k: float(np.linalg.norm(np.diff(v, axis=0), axis=1).sum()) for k, v in legs.items()}
+    shortest = [densify(task.shortest_path(xy[a], xy[b])[0], step) for a, b in itertools.combinations(task.place_names, 2)]
+    best, best_stops = math.inf, None
+    for perm in itertools.permutations(rest):
+        stops = (start, *perm, *(perm[-2::-1] if both_ways else ()), start)
+        pairs = list(zip(stops, stops[1:]))
+        tree = cKDTree(np.vstack([legs[p] for p in pairs]))
+        uncovered = sum(float((tree.query(p, distance_upper_bound=TOUR_COVER_M)[0] > TOUR_COVER_M).sum()) * step
+                        for p in shortest)
+        score = uncovered + sum(length[p] for p in pairs)
+        if score < best - 1e-9:
+            best, best_stops = score, stops
+    return best_stops
 
 
 class TourPlan:

@@ -34,6 +34,32 @@ def test_redundant_doors_keep_every_place_reachable():
     assert doors and "door_office1" not in doors and "door_kitchen" not in doors
 
 
+def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips():
+    """office_large's nearest-first tour (charger, cubicles_1, lab_1, ...) never drives the main
+    corridor west of lab_2, so every route from the charger went round through two rooms;
+    the covering order's legs hold the charger's shortest ways to office_1 and lab_2."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from sim.routes import densify
+    from tasks.delivery import DeliveryConfig, DeliveryTask, tour_cover_order, tour_order
+
+    task = DeliveryTask(DeliveryConfig(places=("charger",) + DELIVERY_PLACES, sensors=("laser",)))
+    xy = {n: (task.plan.place(n).x, task.plan.place(n).y) for n in task.place_names}
+
+    def driven(stops, a, b):
+        legs = cKDTree(np.vstack([densify(task.guide_path(xy[p], xy[q]), 0.2) for p, q in zip(stops, stops[1:])]))
+        way = densify(task.shortest_path(xy[a], xy[b])[0], 0.2)
+        return float(np.mean(legs.query(way)[0] <= 1.0))
+
+    nearest = tour_order(task, "charger", True)
+    cover = tour_cover_order(task, "charger", True)
+    assert cover[0] == cover[-1] == "charger" and sorted(set(cover)) == sorted(task.place_names)
+    assert cover[1:7] == cover[-2:5:-1]  # both ways: back through the same places
+    for goal in ("office_1", "lab_2_bench"):
+        assert driven(nearest, "charger", goal) < 0.5 and driven(cover, "charger", goal) > 0.9, goal
+
+
 def test_office_delivery_quick(tmp_path):
     """About 2 minutes on 2 cores; measured 9/10 at seed 0 (SPL 0.79) and 10/10 at seed 1."""
     m = run_office_delivery_episode(0, True, tmp_path)
