@@ -40,7 +40,9 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
     "success_radius_m": 1.0,
     "tour_both_ways": True,        # the tour drives every leg both ways (a forward camera sees each stretch both ways)
-    "tour_order": "nearest",       # "cover": the order of places whose legs drive most of the shortest ways between them (being measured)
+    "tour_order": "nearest",       # "cover" (the order whose legs drive most of the shortest ways between places, the main
+                                   # corridor included) measured worse: seed 1 lost its track in the main corridor from delivery 9
+                                   # (the tour's 41 m corridor leg bent the map 2 m against the rooms); seed 0 49 / 49, SPL 0.916 vs 0.914
     "navigator": {},               # NavigatorConfig overrides (driver, local_map: their configs' overrides)
     "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
