@@ -161,6 +161,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0, on_step=record_truth)
     tour_wall = time.perf_counter() - started
     tour["map_error_m"] = tour_map_error(task, nav, np.asarray(made_at).reshape(-1, 2))
+    tour["map_ate_m"] = tour_map_ate(nav, np.asarray(made_at).reshape(-1, 2))
     goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
     records, routes = [], []
     obs = None
@@ -210,6 +211,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "templates": float(nav.slam.n_templates),
         "tour_places_taught": float(len(tour["taught"])),
         "tour_map_error_m": max((v for v in tour["map_error_m"].values() if v is not None), default=float("nan")),
+        "tour_map_ate_m": tour["map_ate_m"],
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
@@ -228,6 +230,17 @@ def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:
     centres = np.array([[task.plan.place(n).x, task.plan.place(n).y] for n in names])
     err = local_map_error(nav.slam.experience_map.poses[: len(made_at), :2], made_at, centres)
     return {n: (round(float(e), 4) if np.isfinite(e) else None) for n, e in zip(names, err)}
+
+
+def tour_map_ate(nav, made_at: np.ndarray) -> float:
+    """How bent the tour map is as a whole: RMS residual (m) of every tour experience after one
+    rigid fit to where it was made (ground truth). A map right around each place can still be
+    bent between them (a long corridor leg turned a few degrees against the rooms)."""
+    from ratslam.evaluation import ate_rmse
+
+    if len(made_at) < 3:
+        return float("nan")
+    return round(float(ate_rmse(nav.slam.experience_map.poses[: len(made_at), :2], made_at, with_scale=False)), 4)
 
 
 def _deliveries_record(tour: dict, records: list[dict], schedules: tuple, complete: bool) -> dict:

@@ -327,13 +327,12 @@ class LocalMapConfig:
     max_range: float = 8.0
     target_m: float = 4.0            # the map route this far ahead is the local goal
     target_weight: float = 3.0       # cost per metre the local path's end misses the local goal by
-    detour_m: float = 0.0            # the miss is measured through the grid's free space (from the free cells near the
+    detour_m: float = 2.0            # the miss is measured through the grid's free space (from the free cells near the
                                      # local goal), up to this much over the straight line: a goal just past a wall is
                                      # reached through the door a few metres along instead of missed at the wall (the
-                                     # straight miss prefers the wall); a longer way round counts as that much (0: off.
-                                     # 2.0 alone, full runs: seed 0 199/200 (default 197), seed 2 197/200 (default 196);
-                                     # seeds 1 and 3 not yet run with it, so still off. With block_at="crossings" (before
-                                     # its zone fix) and scan_tracker.history_m 4: seed 0 lost its place from delivery 49)
+                                     # straight miss prefers the wall); a longer way round counts as that much (0: off,
+                                     # the straight miss). Full runs without the doors' safety hold, 2.0 against 0: seed 0
+                                     # 199/200 vs 197, seed 2 197 vs 196; with the hold, seeds 0-3: see the README
     plan_every_s: float = 0.6
     lookahead_m: float = 0.6         # pure pursuit on the local path
     speed: float = 0.45

@@ -124,16 +124,17 @@ def test_local_planner_finds_a_doorway_the_route_misses():
 
 
 def test_an_insisting_local_planner_goes_round_through_the_door():
-    """The target lies 1 m past a wall 0.6 m ahead, the door 2.2-3.2 m to the left. At the
-    default cost of missing it the path settles at the wall; insisting (the navigator's weight
-    after repeated stalls) it goes round through the door and ends at the target."""
+    """The target lies 1 m past a wall 0.6 m ahead, the door 2.2-3.2 m to the left. Measuring the
+    miss in a straight line (``detour_m=0``) at the default cost the path settles at the wall;
+    insisting (the navigator's weight after repeated stalls) it goes round through the door and
+    ends at the target."""
     import numpy as np
 
     from tasks.agents.ratslam_navigator import NavigatorConfig
     from tasks.driving import LocalMapConfig, LocalPlanner
 
     angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
-    cfg = LocalMapConfig(laser_forward_m=0.0)
+    cfg = LocalMapConfig(laser_forward_m=0.0, detour_m=0.0)
     lp = LocalPlanner(angles, cfg)
     for _ in range(3):
         lp.integrate((0.0, 0.0, 0.0), _wall_scan(angles, 0.6, (2.2, 3.2)), 0.2)
