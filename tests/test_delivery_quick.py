@@ -61,13 +61,15 @@ def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips
 
 
 def test_office_delivery_quick(tmp_path):
-    """About 2 minutes on 2 cores; measured 9/10 at seed 0 (SPL 0.79) and 10/10 at seed 1."""
+    """About 2 minutes on 2 cores; measured 10/10 at seed 0 (SPL 0.82)."""
     m = run_office_delivery_episode(0, True, tmp_path)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
     # the frozen tour map is straight around every place (pairwise tour closures: the worst
     # place's median residual was 0.10 m; closing to the local map's fit it reached 0.6-0.7 m
     # at some seeds' full tours)
     assert m["tour_map_error_m"] < 0.25
+    # ... and straight as a whole (one rigid fit of every tour experience: 0.41 m at seed 0)
+    assert m["tour_map_ate_m"] < 0.8
     failures = json.loads((tmp_path / "failures.json").read_text())
     assert len(failures) == m["failures"]
     record = json.loads((tmp_path / "deliveries.json").read_text())
