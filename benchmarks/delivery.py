@@ -15,6 +15,8 @@ harness's episode kind.
 
 from __future__ import annotations
 
+import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -123,6 +125,12 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     from tasks.registration import register_envs
     from sim.floorplan import load_floorplan
 
+    unknown = sorted(set(params or {}) - set(DELIVERY_PARAMS))
+    if unknown:
+        from benchmarks.errors import ScenarioError
+
+        raise ScenarioError(f"unknown delivery parameter (known: {', '.join(DELIVERY_PARAMS)})",
+                            field=f"params.{unknown[0]}", value=(params or {})[unknown[0]])
     p = {**DELIVERY_PARAMS, **(params or {})}
     n = int(n_deliveries if n_deliveries is not None else (p["quick_deliveries"] if quick else p["n_deliveries"]))
     out_dir = Path(out_dir)
@@ -337,9 +345,24 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - a script e
     ap.add_argument("--deliveries", type=int, default=None)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="runs/office-delivery")
+    ap.add_argument("--params", default=None, metavar="JSON",
+                    help='overrides of DELIVERY_PARAMS, e.g. \'{"tour_order": "cover", "navigator": {"local_map": {"detour_m": 0}}}\'')
     args = ap.parse_args(argv)
-    metrics = run_office_delivery_episode(args.seed, args.quick, args.out, args.deliveries,
-                                          progress=lambda i, n: print(f"delivery {i}/{n}", flush=True))
+    from ratslam.errors import RatsimError
+
+    try:
+        params = json.loads(args.params) if args.params else None
+        if params is not None and not isinstance(params, dict):
+            raise ValueError("not a JSON object")
+    except ValueError as e:
+        print(f"error: --params: {e}", file=sys.stderr)
+        return 1
+    try:
+        metrics = run_office_delivery_episode(args.seed, args.quick, args.out, args.deliveries, params=params,
+                                              progress=lambda i, n: print(f"delivery {i}/{n}", flush=True))
+    except RatsimError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     for k, v in metrics.items():
         print(f"{k}: {v:.4g}")
     return 0

@@ -34,6 +34,19 @@ def test_redundant_doors_keep_every_place_reachable():
     assert doors and "door_office1" not in doors and "door_kitchen" not in doors
 
 
+def test_an_unknown_delivery_parameter_is_refused_by_name(tmp_path):
+    import pytest
+
+    from benchmarks.delivery import main
+    from benchmarks.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="params.tour_ordr"):
+        run_office_delivery_episode(0, True, tmp_path, params={"tour_ordr": "cover"})
+    assert main(["--params", "[1", "--out", str(tmp_path)]) == 1
+    assert main(["--params", '{"tour_ordr": 1}', "--out", str(tmp_path)]) == 1
+    assert not any(tmp_path.iterdir())  # nothing written
+
+
 def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips():
     """office_large's nearest-first tour (charger, cubicles_1, lab_1, ...) never drives the main
     corridor west of lab_2, so every route from the charger went round through two rooms;
