@@ -44,7 +44,8 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "tour_both_ways": True,        # the tour drives every leg both ways (a forward camera sees each stretch both ways)
     "tour_order": "nearest",       # "cover" (the order whose legs drive most of the shortest ways between places, the main
                                    # corridor included) measured worse: seed 1 lost its track in the main corridor from delivery 9
-                                   # (the tour's 41 m corridor leg bent the map 2 m against the rooms); seed 0 49 / 49, SPL 0.916 vs 0.914
+                                   # (the tour's 41 m corridor leg bent the map 2 m against the rooms), seed 2 too (not bent: veered
+                                   # into office_2's doorway); seed 0 49 / 49, seed 3 59 / 60, SPL no better (README)
     "navigator": {},               # NavigatorConfig overrides (driver, local_map: their configs' overrides)
     "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
