@@ -80,10 +80,13 @@ class WorldDynamics:
         return np.array([door_opening(self._doors[b.name].schedule if self.doors_move else (),
                                       self._doors[b.name].open, t) for b in self.index.doors], float)
 
+    def _openings(self, t: float) -> np.ndarray:
+        """Every door's opening at ``t``: its schedule's, or its safety hold's if more open."""
+        return np.maximum(self._scheduled(t), self._hold)
+
     def door_states(self, t: float) -> dict[str, float]:
-        """Opening fraction of every door at ``t`` (its schedule, or its safety hold if more open)."""
-        frac = np.maximum(self._scheduled(t), self._hold)
-        return {b.name: float(f) for b, f in zip(self.index.doors, frac)}
+        """Opening fraction of every door at ``t`` (0 shut .. 1 open)."""
+        return {b.name: float(f) for b, f in zip(self.index.doors, self._openings(t))}
 
     def in_doorways(self, xy: tuple[float, float], radius: float) -> np.ndarray:
         """Which doorways a disc (the robot's body) at ``xy`` overlaps: the strip the leaf shuts
@@ -106,11 +109,11 @@ class WorldDynamics:
         held = self.in_doorways(xy, radius) & (self._opening > 0.0)
         step = dt / DOOR_SWING_S
         self._hold = np.where(held, np.minimum(1.0, self._opening + step), np.maximum(0.0, self._hold - step))
-        self._opening = np.maximum(self._scheduled(t), self._hold)
+        self._opening = self._openings(t)
 
     def apply(self, model: mujoco.MjModel, data: mujoco.MjData, t: float) -> None:
         """Move every mocap body and set the light level for time ``t``."""
-        for body, frac in zip(self.index.doors, np.maximum(self._scheduled(t), self._hold)):
+        for body, frac in zip(self.index.doors, self._openings(t)):
             shift = frac * body.width
             data.mocap_pos[body.mocap, :2] = (body.closed[0] + shift * body.slide[0], body.closed[1] + shift * body.slide[1])
         for body in self.index.people:
