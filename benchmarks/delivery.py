@@ -169,8 +169,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
 
     tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0, on_step=record_truth)
     tour_wall = time.perf_counter() - started
-    tour["map_error_m"] = tour_map_error(task, nav, np.asarray(made_at).reshape(-1, 2))
-    tour["map_ate_m"] = tour_map_ate(nav, np.asarray(made_at).reshape(-1, 2))
+    made = np.asarray(made_at).reshape(-1, 2)
+    tour["map_error_m"] = tour_map_error(task, nav, made)
+    tour["map_ate_m"] = tour_map_ate(nav, made)
     goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
     records, routes = [], []
     obs = None
