@@ -8,12 +8,14 @@ class TaskError(RatsimError):
 
 
 def check_config_fields(config: object, section: str, *, positive: tuple[str, ...] = (),
-                        fractions: tuple[str, ...] = (), at_least_one: tuple[str, ...] = (),
+                        fractions: tuple[str, ...] = (), signed: tuple[str, ...] = (),
+                        at_least_one: tuple[str, ...] = (),
                         choices: dict[str, tuple[str, ...]] | None = None) -> None:
     """Check a frozen config dataclass's scalar fields by their declared type.
 
     bool fields must be bools; int fields integers >= 0 (>= 1 if in ``at_least_one``);
-    float fields finite numbers >= 0 (> 0 if in ``positive``, <= 1 if in ``fractions``);
+    float fields finite numbers >= 0 (> 0 if in ``positive``, <= 1 if in ``fractions``, of
+    either sign if in ``signed``);
     str fields one of ``choices[name]`` where given. Nested configs check themselves.
     Raises :class:`TaskError` naming ``section.field`` and the value.
     """
@@ -33,7 +35,10 @@ def check_config_fields(config: object, section: str, *, positive: tuple[str, ..
                 raise TaskError(f"must be an integer >= {low}", field=name, value=v)
         elif kind == "float":
             number = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            if not number or v < 0 or (f.name in positive and v == 0):
+            if f.name in signed:
+                if not number:
+                    raise TaskError("must be a finite number", field=name, value=v)
+            elif not number or v < 0 or (f.name in positive and v == 0):
                 raise TaskError("must be a finite number " + ("> 0" if f.name in positive else ">= 0"), field=name, value=v)
             if f.name in fractions and v > 1:
                 raise TaskError("must be in [0, 1]", field=name, value=v)

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ratslam.experience_map import wrap_angle
-from tasks.errors import TaskError
+from tasks.errors import TaskError, check_config_fields
 
 
 @dataclass(frozen=True)
@@ -81,28 +81,12 @@ class ScanTrackerConfig:
                                      # seed 1's full run was trapped there from delivery 98)
 
     def __post_init__(self) -> None:
-        for name in ("forward_m",):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise TaskError("must be a finite number", field=f"scan_tracker.{name}", value=v)
-        for name in ("max_range", "voxel_m", "submap_radius_m", "track_every_s", "search_every_s", "local_m", "local_per_m", "jump_m", "local_turn_rad",
-                     "search_radius_m", "corr_start_m", "corr_end_m", "inlier_m", "lost_after_m", "sight_gap_m",
-                     "anchor_search_m", "history_inlier_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise TaskError("must be > 0", field=f"scan_tracker.{name}", value=v)
-        for name in ("max_starts", "iterations", "min_points", "anchor_candidates"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 1):
-                raise TaskError("must be an integer >= 1", field=f"scan_tracker.{name}", value=v)
-        if not (isinstance(self.history_m, (int, float)) and math.isfinite(self.history_m) and self.history_m >= 0):
-            raise TaskError("must be a finite number >= 0", field="scan_tracker.history_m", value=self.history_m)
-        if not (isinstance(self.local_pinned, (int, float)) and 0 <= self.local_pinned <= 1):
-            raise TaskError("must be in [0, 1]", field="scan_tracker.local_pinned", value=self.local_pinned)
-        for name in ("accept_inliers", "jump_margin", "jump_inliers"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
-                raise TaskError("must be in [0, 1]", field=f"scan_tracker.{name}", value=v)
+        fractions = ("accept_inliers", "jump_margin", "jump_inliers", "local_pinned")
+        check_config_fields(
+            self, "scan_tracker", signed=("forward_m",), fractions=fractions,
+            positive=tuple(n for n, f in self.__dataclass_fields__.items()
+                           if f.type == "float" and n not in fractions + ("forward_m", "history_m")),
+            at_least_one=("max_starts", "iterations", "min_points", "anchor_candidates"))
 
 
 def scan_points(ranges: np.ndarray, angles: np.ndarray, forward_m: float, max_range: float) -> np.ndarray:
