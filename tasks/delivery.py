@@ -76,7 +76,9 @@ class DeliveryConfig:
     guide_robot_radius_m: float = 0.4   # the guide plans with this clearance (falls back to the above)
     tour_both_ways: bool = False        # the tour comes back through its places in reverse
     tour_order: str = "nearest"         # "nearest": nearest place next; "cover": the order whose legs drive
-                                        # most of the shortest ways between every two places (tour_cover_order)
+                                        # most of the shortest ways between every two places (tour_cover_order);
+                                        # "nearest_cover": nearest-first, then out and back from the start along
+                                        # the shortest ways it left undriven (tour_nearest_cover_order)
     reward: RewardConfig = field(default_factory=RewardConfig)
     guide: DriverConfig = field(default_factory=DriverConfig)
     sim: Mapping[str, Any] | None = None  # further SimConfig overrides
@@ -88,8 +90,8 @@ class DeliveryConfig:
                 raise TaskError("must be a positive number", field=name, value=v)
         if self.odometry_noise not in ("default", "none"):
             raise TaskError("must be 'default' or 'none'", field="odometry_noise", value=self.odometry_noise)
-        if self.tour_order not in ("nearest", "cover"):
-            raise TaskError("must be 'nearest' or 'cover'", field="tour_order", value=self.tour_order)
+        if self.tour_order not in TOUR_ORDERS:
+            raise TaskError(f"must be one of {', '.join(TOUR_ORDERS)}", field="tour_order", value=self.tour_order)
 
 
 # Option keys that rebuild the world (they may change at reset); the others pick the episode.
@@ -519,8 +521,8 @@ class DeliveryTask(Task):
     def _init_tour(self, frame, goal: str | None) -> None:
         here = self._nearest_place(frame.x, frame.y)
         cfg = self.episode_config
-        order = tour_cover_order if cfg.tour_order == "cover" else tour_order
-        stops = order(self, here, cfg.tour_both_ways)
+        order = {"nearest": tour_order, "cover": tour_cover_order, "nearest_cover": tour_nearest_cover_order}
+        stops = order[cfg.tour_order](self, here, cfg.tour_both_ways)
         self.tour_plan = TourPlan(self, stops, frame)
 
     # -- rendering -----------------------------------------------------------------------
@@ -590,7 +592,23 @@ def tour_order(task: DeliveryTask, start: str, both_ways: bool = True) -> tuple[
 
 
 TOUR_COVER_M = 1.0  # a shortest way counts as driven where the guide's path passes this near
+TOUR_COVER_STEP_M = 0.2  # paths are sampled this finely to measure what they cover
 TOUR_COVER_MAX_PLACES = 8  # beyond this many places tour_cover_order falls back to nearest-first
+TOUR_UNDRIVEN_GAIN_M = 20.0  # tour_nearest_cover_order adds an out-and-back leg only if it drives this many undriven metres
+
+
+def _undriven_m(driven: list[np.ndarray], ways: list[np.ndarray]) -> np.ndarray:
+    """Metres of each of ``ways`` (densified paths) further than TOUR_COVER_M from all of ``driven``."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(np.vstack(driven))
+    return np.array([float((tree.query(w, distance_upper_bound=TOUR_COVER_M)[0] > TOUR_COVER_M).sum())
+                     * TOUR_COVER_STEP_M for w in ways])
+
+
+def _place_xy(task: DeliveryTask, name: str) -> tuple[float, float]:
+    p = task.plan.place(name)
+    return (p.x, p.y)
 
 
 def tour_cover_order(task: DeliveryTask, start: str, both_ways: bool = True) -> tuple[str, ...]:
@@ -606,31 +624,63 @@ def tour_cover_order(task: DeliveryTask, start: str, both_ways: bool = True) -> 
     """
     import itertools
 
-    from scipy.spatial import cKDTree
-
     from sim.routes import densify
 
     rest = [n for n in task.place_names if n != start]
     if len(rest) > TOUR_COVER_MAX_PLACES:
         return tour_order(task, start, both_ways)
-    xy = {n: (task.plan.place(n).x, task.plan.place(n).y) for n in task.place_names}
-    step = 0.2
+    xy = {n: _place_xy(task, n) for n in task.place_names}
     legs: dict[tuple[str, str], np.ndarray] = {}
     for a, b in itertools.combinations(task.place_names, 2):
-        legs[a, b] = legs[b, a] = densify(task.guide_path(xy[a], xy[b]), step)
+        legs[a, b] = legs[b, a] = densify(task.guide_path(xy[a], xy[b]), TOUR_COVER_STEP_M)
     length = {k: float(np.linalg.norm(np.diff(v, axis=0), axis=1).sum()) for k, v in legs.items()}
-    shortest = [densify(task.shortest_path(xy[a], xy[b])[0], step) for a, b in itertools.combinations(task.place_names, 2)]
+    shortest = [densify(task.shortest_path(xy[a], xy[b])[0], TOUR_COVER_STEP_M)
+                for a, b in itertools.combinations(task.place_names, 2)]
     best, best_stops = math.inf, None
     for perm in itertools.permutations(rest):
         stops = (start, *perm, *(perm[-2::-1] if both_ways else ()), start)
         pairs = list(zip(stops, stops[1:]))
-        tree = cKDTree(np.vstack([legs[p] for p in pairs]))
-        uncovered = sum(float((tree.query(p, distance_upper_bound=TOUR_COVER_M)[0] > TOUR_COVER_M).sum()) * step
-                        for p in shortest)
-        score = uncovered + sum(length[p] for p in pairs)
+        score = float(_undriven_m([legs[p] for p in pairs], shortest).sum()) + sum(length[p] for p in pairs)
         if score < best - 1e-9:
             best, best_stops = score, stops
     return best_stops
+
+
+def tour_nearest_cover_order(task: DeliveryTask, start: str, both_ways: bool = True) -> tuple[str, ...]:
+    """The nearest-first tour (:func:`tour_order`), then out-and-back legs from ``start``
+    that drive the shortest ways from it which the tour left undriven.
+
+    The nearest-first tour maps the rooms in short legs, but its map can be a tree (on
+    office_large the main corridor is never driven, and a door shut on the one way round
+    made every failure of the full runs). Afterwards the guide drives from ``start`` to the
+    place whose out-and-back legs would drive the most undriven metres of ``start``'s
+    shortest ways to the places, and back, while that gain is at least TOUR_UNDRIVEN_GAIN_M.
+    These legs come last, when both their ends are mapped, so the laser closes them onto the
+    rooms at either end (the covering order drove the corridor first, with nothing to close
+    onto, and its map bent)."""
+    from sim.routes import densify
+
+    stops = list(tour_order(task, start, both_ways))
+    if stops[-1] != start:
+        stops.append(start)
+    xy = {n: _place_xy(task, n) for n in task.place_names}
+    driven = [densify(task.guide_path(xy[a], xy[b]), TOUR_COVER_STEP_M) for a, b in zip(stops, stops[1:])]
+    rest = [n for n in task.place_names if n != start]
+    ways = [densify(task.shortest_path(xy[start], xy[n])[0], TOUR_COVER_STEP_M) for n in rest]
+    legs = {n: [densify(task.guide_path(xy[start], xy[n]), TOUR_COVER_STEP_M),
+                densify(task.guide_path(xy[n], xy[start]), TOUR_COVER_STEP_M)] for n in rest}
+    left = float(_undriven_m(driven, ways).sum())
+    while True:
+        after = {n: float(_undriven_m(driven + legs[n], ways).sum()) for n in rest}
+        best = min(rest, key=lambda n: (after[n], rest.index(n)))
+        if left - after[best] < TOUR_UNDRIVEN_GAIN_M:
+            return tuple(stops)
+        stops += [best, start]
+        driven += legs[best]
+        left = after[best]
+
+
+TOUR_ORDERS = ("nearest", "cover", "nearest_cover")
 
 
 class TourPlan:

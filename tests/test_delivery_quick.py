@@ -55,7 +55,7 @@ def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips
     from scipy.spatial import cKDTree
 
     from sim.routes import densify
-    from tasks.delivery import DeliveryConfig, DeliveryTask, tour_cover_order, tour_order
+    from tasks.delivery import DeliveryConfig, DeliveryTask, tour_cover_order, tour_nearest_cover_order, tour_order
 
     task = DeliveryTask(DeliveryConfig(places=("charger",) + DELIVERY_PLACES, sensors=("laser",)))
     xy = {n: (task.plan.place(n).x, task.plan.place(n).y) for n in task.place_names}
@@ -71,6 +71,12 @@ def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips
     assert cover[1:7] == cover[-2:5:-1]  # both ways: back through the same places
     for goal in ("office_1", "lab_2_bench"):
         assert driven(nearest, "charger", goal) < 0.5 and driven(cover, "charger", goal) > 0.9, goal
+    # the nearest-first tour, then out and back along the main corridor (to office_1, whose way
+    # from the charger runs its length); after that no leg would add 20 m of undriven ways
+    both = tour_nearest_cover_order(task, "charger", True)
+    assert both == nearest + ("office_1", "charger")
+    for goal in ("office_1", "meeting_room"):
+        assert driven(both, "charger", goal) > 0.9, goal
 
 
 def test_office_delivery_quick(tmp_path):
