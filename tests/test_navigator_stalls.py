@@ -163,3 +163,45 @@ def test_the_tracker_is_handed_what_the_laser_grid_saw_round_the_robot():
     pts = nav._seen_around(4.0)
     assert len(pts) > 20
     assert np.all(np.abs(pts[:, 0] - 2.0) < 0.15) and np.all(np.hypot(pts[:, 0], pts[:, 1]) < 4.0)
+
+
+def _two_passes_and_a_detour(**config):
+    """Pass A runs straight along y = 0 from x = 0 to the goal at x = 10 (1 s a link); pass B runs
+    beside it at y = 0.3 from x = 3 to x = 6 and leads, from x = 3, round a 17 m detour to the
+    goal. The robot stands at (5, 0.15) following a route along A, its laser track anchored on B."""
+    nav = RatSLAMNavigator(("start", "goal"), ANGLES, 0.2, NavigatorConfig(tour_laser_closures=False, **config))
+    em = nav.slam.experience_map
+
+    def chain(points, first=None):
+        ids = ([first] if first is not None else []) + \
+              [em._add_experience(np.array([x, y, 0.0]), (0.0, 0.0, 0.0), 0, 0.0) for x, y in points]
+        for a, b in zip(ids, ids[1:]):
+            em.rel_time = 1.0
+            em._add_link(a, b, 0.0, 0, np.r_[em.poses[b, :2] - em.poses[a, :2], 0.0])
+        return ids
+
+    a = chain([(x, 0.0) for x in np.arange(0.0, 10.01, 0.5)])
+    b = chain([(x, 0.3) for x in np.arange(6.0, 2.99, -0.5)])
+    detour = [(3.0, y) for y in np.arange(0.8, 5.01, 0.5)] + [(x, 5.0) for x in np.arange(3.5, 10.01, 0.5)] + \
+             [(10.0, y) for y in np.arange(4.5, 0.49, -0.5)]
+    last = chain(detour, first=b[-1])[-1]
+    em.rel_time = 1.0
+    em._add_link(last, a[-1], 0.0, 0, np.array([0.0, -0.5, 0.0]))
+    anchor = b[2]   # at x = 5
+    nav.tracker.seed(anchor, np.zeros(3))
+    nav._route_exps = np.array(a, np.int64)
+    return nav, a, b, anchor
+
+
+def test_the_route_being_driven_stays_a_start_when_the_anchor_flips_to_a_parallel_pass():
+    """Planned from the anchor alone, the route runs back along B and round the detour; with
+    ``keep_route`` (the default) the route along A, which passes the robot in sight, is the
+    quicker start and is kept. Blocked ahead on A (a stall's zone), the detour wins again."""
+    nav, a, b, anchor = _two_passes_and_a_detour()
+    route = nav._route_from_near(a[-1], anchor, 5.0, 0.15, None)
+    assert set(route.experiences.tolist()) <= set(a) and route.travel_time < 12.0
+    shut = nav._route_from_near(a[-1], anchor, 5.0, 0.15, np.array([[8.0, 0.0, 0.6]]))
+    assert shut.experiences[0] == anchor and not set(shut.experiences.tolist()) <= set(a)
+    off, a, b, anchor = _two_passes_and_a_detour(keep_route=False)
+    route = off._route_from_near(a[-1], anchor, 5.0, 0.15, None)
+    assert route.experiences[0] == anchor and route.travel_time > 20.0

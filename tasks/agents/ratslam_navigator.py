@@ -82,6 +82,8 @@ class NavigatorConfig:
                                       # at delivery 170 (168/180) and seed 1 at delivery 11; with "route", seed 0 lost
                                       # it at delivery 24 (31/50). So off
     join_window: int = 300            # route experiences searched for the point to join the route at
+    keep_route: bool = True           # plan also from the route being driven where it passes the robot in sight
+                                      # (_route_starts: the anchor can flip to a parallel pass whose links lead elsewhere)
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     insist_after_stalls: int = 2      # from this many stalls in one delivery on (0: off), after each stall ...
     insist_weight: float = 12.0       # ... the local planner costs each metre it misses the route's carrot by this much
@@ -588,10 +590,14 @@ class RatSLAMNavigator:
         counting the straight way to it, among those that way is clear of the local laser
         grid's obstacles; from ``start`` (the laser track's anchor) when none is, or when off.
         The anchor can lie behind a wall (the corridor beside the room), and a route from
-        there pushes the robot at that wall."""
+        there pushes the robot at that wall. With ``keep_route``, the current route's
+        experiences near the robot and in sight are starts too (see :meth:`_route_starts`)."""
         planner = self.slam.planner
         if self.config.start_radius_m <= 0 or self.local is None:
-            return planner.route(goal, start=start, blocked=blocked)
+            starts, costs = self._route_starts(start, x, y)
+            if len(starts) == 1:
+                return planner.route(goal, start=start, blocked=blocked)
+            return planner.route_from_best(goal, starts, costs, blocked=blocked)
         p = self.slam.experience_map.poses
         d = np.hypot(p[:, 0] - x, p[:, 1] - y)
         near = np.flatnonzero(d < self.config.start_radius_m)
@@ -599,6 +605,31 @@ class RatSLAMNavigator:
         if not near.size:
             return planner.route(goal, start=start, blocked=blocked)
         return planner.route_from_best(goal, near, d[near] / self.local.cfg.speed, blocked=blocked)
+
+    def _route_starts(self, start: int, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """Starts to plan from and what reaching each costs (s): ``start``, and with ``keep_route``
+        and a laser track that holds, the current route's experiences within ``join_radius_m``
+        of the robot and in sight, at their straight-line distance over the driving speed.
+
+        The anchor is the nearest experience in sight, and where two passes of the tour run
+        side by side it can flip to the other pass, whose links lead elsewhere: in a corridor
+        with a second way round, the plan from there turned the robot back halfway to a door
+        and sent it round the floor (a timeout). The route being driven is still drivable
+        from where the robot stands, so it stays a choice; a stall's blocked zones and failed
+        links make it cost more when it is shut."""
+        one = (np.array([start], np.int64), np.zeros(1))
+        exps = self._route_exps[: self.config.join_window]
+        if not self.config.keep_route or not len(exps) or self.tracker is None or not self.tracker.valid:
+            return one
+        p = self.slam.experience_map.poses[exps]
+        d = np.hypot(p[:, 0] - x, p[:, 1] - y)
+        near = np.flatnonzero(d < self.config.join_radius_m)
+        if near.size:
+            near = near[self.tracker.in_sight((x, y), p[near, :2])]
+        if not near.size:
+            return one
+        speed = self.local.cfg.speed if self.local is not None else self.config.driver.speed
+        return np.r_[start, exps[near]].astype(np.int64), np.r_[0.0, d[near] / max(speed, 1e-6)]
 
     def _clear_way(self, start, points: np.ndarray, step: float = 0.1, skip: float = 0.3) -> np.ndarray:
         """For each map-frame point: is the straight way from ``start`` to it (past the first
