@@ -194,14 +194,14 @@ def _two_passes_and_a_detour(**config):
 
 
 def test_the_route_being_driven_stays_a_start_when_the_anchor_flips_to_a_parallel_pass():
-    """Planned from the anchor alone, the route runs back along B and round the detour; with
-    ``keep_route`` (the default) the route along A, which passes the robot in sight, is the
+    """Planned from the anchor alone (the default), the route runs back along B and round the
+    detour; with ``keep_route`` the route along A, which passes the robot in sight, is the
     quicker start and is kept. Blocked ahead on A (a stall's zone), the detour wins again."""
-    nav, a, b, anchor = _two_passes_and_a_detour()
+    nav, a, b, anchor = _two_passes_and_a_detour(keep_route=True)
     route = nav._route_from_near(a[-1], anchor, 5.0, 0.15, None)
     assert set(route.experiences.tolist()) <= set(a) and route.travel_time < 12.0
     shut = nav._route_from_near(a[-1], anchor, 5.0, 0.15, np.array([[8.0, 0.0, 0.6]]))
     assert shut.experiences[0] == anchor and not set(shut.experiences.tolist()) <= set(a)
-    off, a, b, anchor = _two_passes_and_a_detour(keep_route=False)
+    off, a, b, anchor = _two_passes_and_a_detour()
     route = off._route_from_near(a[-1], anchor, 5.0, 0.15, None)
     assert route.experiences[0] == anchor and route.travel_time > 20.0

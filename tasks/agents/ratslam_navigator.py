@@ -82,8 +82,10 @@ class NavigatorConfig:
                                       # at delivery 170 (168/180) and seed 1 at delivery 11; with "route", seed 0 lost
                                       # it at delivery 24 (31/50). So off
     join_window: int = 300            # route experiences searched for the point to join the route at
-    keep_route: bool = True           # plan also from the route being driven where it passes the robot in sight
-                                      # (_route_starts: the anchor can flip to a parallel pass whose links lead elsewhere)
+    keep_route: bool = False          # plan also from the route being driven where it passes the robot in sight
+                                      # (_route_starts: the anchor can flip to a parallel pass whose links lead elsewhere;
+                                      # with tour_order="nearest_cover" it turned seed 1's delivery 8 from a timeout to
+                                      # 85 s. Off by default: not measured with the nearest-first tour's tree map)
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
     insist_after_stalls: int = 2      # from this many stalls in one delivery on (0: off), after each stall ...
     insist_weight: float = 12.0       # ... the local planner costs each metre it misses the route's carrot by this much
