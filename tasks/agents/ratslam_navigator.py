@@ -129,6 +129,9 @@ class NavigatorConfig:
     tour_closure_age_s: float = 60.0  # ... only experiences at least this old (not the robot's fresh trail)
     tour_closure_inliers: float = 0.85  # ... explaining this fraction of the scan
     tour_closure_m: float = 2.0       # ... at most this far from RatSLAM's pose
+    tour_closure_turn_rad: float = 0.5  # ... and turning its heading by at most this (turning on the spot at the
+                                      # charger, the corridor's dead end, a fit turned the map 70 degrees and the
+                                      # next leg, 41 m along the main corridor, came out 20 m wrong)
     tour_closure_margin: float = 0.02  # ... explaining this much more than the best other fit within tour_closure_m (look-alike rooms; 0: off)
     tour_closure_pair_inliers: float = 0.5  # ... and then registered to one nearby old experience's own scan alone, which
                                       # must explain this fraction; the loop closes to the best of them with that
@@ -147,6 +150,7 @@ class NavigatorConfig:
             positive=("replan_s", "arrive_m", "arrive_stuck_m", "stall_s", "failure_reach_m", "timeout_s",
                       "unaccepted_s", "look_around_omega", "block_radius_m", "crossing_reach_m", "crossing_radius_m",
                       "join_radius_m", "stall_target_s", "scan_search_m", "tour_closure_every_s", "tour_closure_m",
+                      "tour_closure_turn_rad",
                       "tour_closure_pair_radius_m", "tour_closure_pair_m"),
             fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
                        "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
@@ -279,6 +283,8 @@ class RatSLAMNavigator:
             if paired is None:
                 return
             target, fix = paired
+        if abs(float(wrap_angle(fix[2] - est[2]))) > self.config.tour_closure_turn_rad:
+            return
         em.close_loop(target, relative(em.poses[target], fix), self.slam.time)
         self.tour_laser_closures += 1
 
