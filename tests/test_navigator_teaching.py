@@ -45,3 +45,35 @@ def test_without_retaught_closures_the_odometry_error_stays():
     nav = _drive_a_square(False)
     assert nav.retaught == 0
     assert math.hypot(*(nav.pose[:2] - nav.place_position("start"))) > 0.2
+
+
+def _closure_at_a_turned_heading(turn_gate: float, off: float = 0.2) -> RatSLAMNavigator:
+    """On the tour, back beside two old experiences of the L-room (their scans kept), with
+    RatSLAM's heading ``off`` rad wrong: the live scan fits them only at the true heading, so
+    the laser closure would turn the map's heading by ``off``."""
+    from tests.test_scan_tracking import ANGLES as SCAN_ANGLES, cast
+
+    nav = RatSLAMNavigator(("start",), SCAN_ANGLES, 0.2, NavigatorConfig(tour_closure_turn_rad=turn_gate))
+    em = nav.slam.experience_map
+    for x in (4.0, 4.3):
+        e = em._add_experience(np.array([x, 4.0, 0.0]), (0.0, 0.0, 0.0), 0, 0.0)
+        nav.tracker.add_reference(e, cast((x, 4.0, 0.0)))
+    nav.slam.time = 100.0
+    now = em._add_experience(np.array([4.15, 4.0, off]), (0.0, 0.0, 0.0), 1, 100.0)
+    nav.tracker.add_reference(now, cast((4.15, 4.0, 0.0)))
+    em.current = now
+    em.rel[:] = 0.0
+    nav._last_laser = cast((4.15, 4.0, 0.0))
+    nav._tour_closure()
+    return nav
+
+
+def test_a_tour_laser_closure_that_turns_the_heading_too_far_is_refused():
+    """A fit turned 72 degrees at the charger's dead end bent a tour map 20 m; a closure may
+    turn the heading by at most ``tour_closure_turn_rad``. By default (0.5 rad) the closure
+    here is taken and turns the heading toward the truth (0); with the gate below the turn
+    it needs (0.05 rad), the same closure is refused and the heading stays."""
+    taken = _closure_at_a_turned_heading(NavigatorConfig().tour_closure_turn_rad)
+    assert taken.tour_laser_closures == 1 and abs(taken.slam.robot_map_pose[2]) < 0.2 - 0.05
+    refused = _closure_at_a_turned_heading(0.05)
+    assert refused.tour_laser_closures == 0 and abs(refused.slam.robot_map_pose[2] - 0.2) < 1e-9
