@@ -205,3 +205,24 @@ def test_the_route_being_driven_stays_a_start_when_the_anchor_flips_to_a_paralle
     off, a, b, anchor = _two_passes_and_a_detour()
     route = off._route_from_near(a[-1], anchor, 5.0, 0.15, None)
     assert route.experiences[0] == anchor and route.travel_time > 20.0
+
+
+def test_a_stall_off_the_route_blames_the_routes_nearest_stretch_with_blame_off_route():
+    """The local planner has taken the robot 3 m off its route (round a shut door): by default
+    a stall then finds no route experience within ``failure_reach_m`` and blames nothing; with
+    ``blame_off_route`` the stretch of the route nearest the robot is blocked and its links
+    lose confidence."""
+    for blame in (False, True):
+        nav = _stuck_before_a_wall(1.0, blame_off_route=blame)
+        assert len(nav._route_exps) >= 2 and not nav._blocked
+        nav.slam.experience_map.rel[1] += 3.0        # sideways, in the active experience's frame
+        x, y, _ = nav.pose
+        route = nav.slam.experience_map.poses[nav._route_exps]
+        assert np.hypot(route[:, 0] - x, route[:, 1] - y).min() > nav.config.failure_reach_m
+        nav._stalled()
+        zones = nav._blocked_zones()
+        if blame:
+            assert zones is not None and len(zones) > 0 and nav.link_failures > 0
+            assert np.all(np.abs(zones[:, 1]) < 0.1)     # on the route, not where the robot stands
+        else:
+            assert zones is None and nav.link_failures == 0

@@ -57,6 +57,9 @@ class NavigatorConfig:
     unaccepted_s: float = 3.0         # stopped at the map's goal this long without the env accepting: look around
     look_around_omega: float = 0.6    # rad/s of that turn on the spot (one full turn: new views relocalise)
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
+    blame_off_route: bool = False     # a stall with no route experience within failure_reach_m blames the route's
+                                      # stretch nearest the robot (off: nothing is blamed; the local planner had held a
+                                      # robot 3 m off its route beside a shut door for 9 stalls, 110 s, seed 0 delivery 12)
     drop_failed_links: bool = True    # ... down to removal for links made after the tour (tour links keep a floor:
                                       # doors reopen; off, a false closure through office_1's wall kept the robot
                                       # pushing at the wall for whole deliveries)
@@ -781,7 +784,14 @@ class RatSLAMNavigator:
         exps = self._route_exps
         if len(exps) >= 2:
             p = em.poses[exps]
-            ahead = np.flatnonzero(np.hypot(p[:, 0] - x, p[:, 1] - y) < self.config.failure_reach_m)
+            d_route = np.hypot(p[:, 0] - x, p[:, 1] - y)
+            ahead = np.flatnonzero(d_route < self.config.failure_reach_m)
+            if not ahead.size and self.config.blame_off_route:
+                # the local planner has taken the robot off the route (round a shut door, say):
+                # the route's stretch nearest the robot, where it was trying to get, takes the blame
+                k0 = int(np.argmin(d_route))
+                ahead = k0 + np.flatnonzero(np.hypot(p[k0:, 0] - p[k0, 0], p[k0:, 1] - p[k0, 1])
+                                            < self.config.failure_reach_m)
             links = em.links()
             floor = 1.5 * em.config.link_min_confidence / max(em.config.link_failure_factor, 1e-9)
             if self.config.block_s > 0 and self.config.block_at == "obstacle":
