@@ -45,7 +45,9 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "tour_order": "nearest",       # "cover" (the order whose legs drive most of the shortest ways between places, the main
                                    # corridor included) measured worse: seed 1 lost its track in the main corridor from delivery 9
                                    # (the tour's 41 m corridor leg bent the map 2 m against the rooms), seed 2 too (not bent: veered
-                                   # into office_2's doorway); seed 0 49 / 49, seed 3 59 / 60, SPL no better (README)
+                                   # into office_2's doorway); seed 0 49 / 49, seed 3 59 / 60, SPL no better (README).
+                                   # "nearest_cover" (nearest-first, then the main corridor out and back; with
+                                   # navigator.keep_route): seed 0 79 of 86, seeds 1-3 see README, so nearest stays
     "navigator": {},               # NavigatorConfig overrides (driver, local_map: their configs' overrides)
     "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
