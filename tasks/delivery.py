@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+from numbers import Integral
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
@@ -25,7 +26,7 @@ import numpy as np
 from scipy import ndimage
 
 from tasks.driving import DriverConfig, PathDriver
-from tasks.errors import TaskError
+from tasks.errors import TaskError, check_config_fields
 from tasks.metrics import EpisodeOutcome, episode_metrics
 from tasks.task import Task
 
@@ -84,14 +85,12 @@ class DeliveryConfig:
     sim: Mapping[str, Any] | None = None  # further SimConfig overrides
 
     def __post_init__(self) -> None:
-        for name in ("frame_dt", "time_limit_s", "success_radius_m", "geodesic_resolution_m", "geodesic_robot_radius_m"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise TaskError("must be a positive number", field=name, value=v)
-        if self.odometry_noise not in ("default", "none"):
-            raise TaskError("must be 'default' or 'none'", field="odometry_noise", value=self.odometry_noise)
-        if self.tour_order not in TOUR_ORDERS:
-            raise TaskError(f"must be one of {', '.join(TOUR_ORDERS)}", field="tour_order", value=self.tour_order)
+        check_config_fields(self, "delivery",
+                            positive=("frame_dt", "time_limit_s", "success_radius_m", "geodesic_resolution_m",
+                                      "geodesic_robot_radius_m", "guide_robot_radius_m"),
+                            choices={"odometry_noise": ("default", "none"), "tour_order": TOUR_ORDERS})
+        if self.floor_seed is not None and (isinstance(self.floor_seed, bool) or not isinstance(self.floor_seed, Integral)):
+            raise TaskError("must be an integer or None", field="delivery.floor_seed", value=self.floor_seed)
 
 
 # Option keys that rebuild the world (they may change at reset); the others pick the episode.

@@ -21,6 +21,7 @@ def check_config_fields(config: object, section: str, *, positive: tuple[str, ..
     """
     import math
     from dataclasses import fields
+    from numbers import Integral, Real
 
     for f in fields(config):
         v = getattr(config, f.name)
@@ -31,10 +32,10 @@ def check_config_fields(config: object, section: str, *, positive: tuple[str, ..
                 raise TaskError("must be true or false", field=name, value=v)
         elif kind == "int":
             low = 1 if f.name in at_least_one else 0
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= low):
+            if not (isinstance(v, Integral) and not isinstance(v, bool) and v >= low):
                 raise TaskError(f"must be an integer >= {low}", field=name, value=v)
         elif kind == "float":
-            number = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            number = isinstance(v, Real) and not isinstance(v, bool) and math.isfinite(v)
             if f.name in signed:
                 if not number:
                     raise TaskError("must be a finite number", field=name, value=v)

@@ -104,6 +104,21 @@ def test_truncation_continue_and_bad_input(tmp_path):
     env.close()
 
 
+def test_delivery_settings_out_of_range_are_refused_by_name():
+    from tasks.delivery import DeliveryConfig
+
+    for field, bad in (("frame_dt", 0.0), ("time_limit_s", math.nan), ("stop_speed_mps", -0.1),
+                       ("guide_robot_radius_m", 0.0), ("day_night_period_s", -1.0), ("extra_people", 1.5),
+                       ("dynamics_seed", -1), ("doors", 1), ("tour_order", "random"), ("odometry_noise", "high"),
+                       ("floor_seed", "7")):
+        with pytest.raises(TaskError) as e:
+            DeliveryConfig(**{field: bad})
+        assert e.value.field == f"delivery.{field}"
+    # numpy scalars from a user's own arrays are numbers like any other
+    cfg = DeliveryConfig(floor_seed=np.int64(3), dynamics_seed=np.int64(2), frame_dt=np.float32(0.2))
+    assert cfg.floor_seed == 3 and cfg.dynamics_seed == 2
+
+
 def test_render_shows_robot_goal_and_route(tmp_path):
     env = _make(_box_floor(tmp_path), render_mode="rgb_array")
     env.reset(seed=0, options={"start": "a", "goal": "b"})
