@@ -21,12 +21,12 @@ def _wall_at(x_wall: float) -> np.ndarray:
 
 
 def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, wall: float | None = 2.0,
-                         **config) -> RatSLAMNavigator:
+                         scan_at=None, **config) -> RatSLAMNavigator:
     """Taught 'start', then 4 m on (a fresh view every frame) 'room'; turned round there and
     sent back to the start, the robot finds a wall 2 m ahead and cannot move for
     ``stall_seconds``. ``tour_end``: links made until then count as the tour's; ``wall``: how far
-    ahead the wall is (None: no wall, nothing in sight, and still it cannot move); ``config``:
-    navigator settings."""
+    ahead the wall is (None: no wall, nothing in sight, and still it cannot move); ``scan_at``:
+    instead, the laser ranges of stalled frame k; ``config``: navigator settings."""
     cfg = NavigatorConfig(scan_tracker=ScanTrackerConfig(enabled=False), tour_laser_closures=False, **config)
     nav = RatSLAMNavigator(("start", "room"), ANGLES, 0.2, cfg)
     rng = np.random.default_rng(3)
@@ -48,7 +48,9 @@ def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, wa
     nav._tour_end_time = tour_end
     nav.begin("start")
     obs = frame(0.0, 0.0, free if wall is None else _wall_at(wall), last["forward"])   # the view it already has: no new experience
-    for _ in range(int(stall_seconds / 0.2)):              # it does not move, whatever it asks
+    for k in range(int(stall_seconds / 0.2)):              # it does not move, whatever it asks
+        if scan_at is not None:
+            obs = {**obs, "laser": scan_at(k)}
         nav.observe(obs)
         nav.act(obs)
     return nav
@@ -226,3 +228,33 @@ def test_a_stall_off_the_route_blames_the_routes_nearest_stretch_with_blame_off_
             assert np.all(np.abs(zones[:, 1]) < 0.1)     # on the route, not where the robot stands
         else:
             assert zones is None and nav.link_failures == 0
+
+
+def _person_at(y: float, x: float = 1.5, radius: float = 0.25) -> np.ndarray:
+    """Ranges to a person (a circle) ``x`` m ahead of the laser and ``y`` m to its left."""
+    c, s = np.cos(ANGLES), np.sin(ANGLES)
+    b = x * c + y * s
+    disc = b * b - (x * x + y * y - radius * radius)
+    hit = np.where(disc >= 0, b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+    return np.minimum(np.where(hit > 0, hit, np.inf), FREE)
+
+
+def test_a_stall_behind_a_person_walking_past_blames_nothing_with_yield_to_movers():
+    """A person crossing 1.5 m ahead (0.5 m/s, back and forth) holds the robot up: by default
+    the stall blocks the way and lowers its links as for a shut door; with
+    ``yield_to_movers`` nothing is blamed for the first ``mover_yields`` stalls, and a wall
+    (nothing moves) is blamed as before."""
+    def walker(k: int) -> np.ndarray:
+        phase = (0.1 * k) % 4.0                      # 0.1 m a frame, 2 m across and back
+        return _person_at((phase if phase < 2.0 else 4.0 - phase) - 1.0)
+
+    stall = NavigatorConfig().stall_s + 1.0
+    default = _stuck_before_a_wall(stall, scan_at=walker)
+    assert default._blocked and default.link_failures > 0
+    nav = _stuck_before_a_wall(stall, scan_at=walker, yield_to_movers=True)
+    assert not nav._blocked and nav.link_failures == 0 and nav.mover_yields == 1
+    # the yields run out: a person pacing before a shut door cannot excuse it for ever
+    nav = _stuck_before_a_wall(3 * stall, scan_at=walker, yield_to_movers=True)
+    assert nav.mover_yields == nav.config.mover_yields and nav._blocked and nav.link_failures > 0
+    wall = _stuck_before_a_wall(stall, yield_to_movers=True)
+    assert wall._blocked and wall.link_failures > 0 and wall.mover_yields == 0

@@ -60,6 +60,18 @@ class NavigatorConfig:
     blame_off_route: bool = False     # a stall with no route experience within failure_reach_m blames the route's
                                       # stretch nearest the robot (off: nothing is blamed; the local planner had held a
                                       # robot 3 m off its route beside a shut door for 9 stalls, 110 s, seed 0 delivery 12)
+    yield_to_movers: bool = False     # a stall while something near the robot moves (a person walking past, seen as
+                                      # beams that reach past where it stood or stop short of where was free: movers.py)
+                                      # blames nothing and blocks nothing; the stall clock starts again (off: a person
+                                      # pacing the main corridor read as a shut way, its zones sent the robot round the
+                                      # floor into lab_2 and the delivery timed out, seed 1 delivery 14 of a
+                                      # nearest_cover run)
+    mover_window_s: float = 3.0       # ... comparing the scan with those of up to this long ago (odometry carries them)
+    mover_reach_m: float = 3.0        # ... hits within this of the laser only
+    mover_change_m: float = 0.4       # ... a hit counts when the other scan sees past it by this much
+    mover_beams: int = 4              # ... and this many hits must count
+    mover_yields: int = 2             # ... at most this many stalls in one delivery are so excused (a shut door with
+                                      # people about still gets blamed)
     drop_failed_links: bool = True    # ... down to removal for links made after the tour (tour links keep a floor:
                                       # doors reopen; off, a false closure through office_1's wall kept the robot
                                       # pushing at the wall for whole deliveries)
@@ -153,11 +165,11 @@ class NavigatorConfig:
             positive=("replan_s", "arrive_m", "arrive_stuck_m", "stall_s", "failure_reach_m", "timeout_s",
                       "unaccepted_s", "look_around_omega", "block_radius_m", "crossing_reach_m", "crossing_radius_m",
                       "join_radius_m", "stall_target_s", "scan_search_m", "tour_closure_every_s", "tour_closure_m",
-                      "tour_closure_turn_rad",
+                      "tour_closure_turn_rad", "mover_window_s", "mover_reach_m", "mover_change_m",
                       "tour_closure_pair_radius_m", "tour_closure_pair_m"),
             fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
                        "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
-            at_least_one=("join_window", "tour_closure_pair_tries"),
+            at_least_one=("join_window", "tour_closure_pair_tries", "mover_beams"),
             choices={"block_at": ("route", "obstacle", "crossings"), "local_planner": ("grid", "pursuit")})
         if not self.camera:
             raise TaskError("must name a camera", field="navigator.camera", value=self.camera)
@@ -190,6 +202,7 @@ class RatSLAMNavigator:
         for section, values in (overrides or {}).items():
             merged[section] = {**merged.get(section, {}), **dict(values)}
         self.slam = RatSLAM(load_config(self.config.preset, overrides=merged))
+        self._laser_angles = np.asarray(laser_angles, np.float64)
         self.driver = PathDriver(laser_angles, self.config.driver)  # holds the route in the map frame
         self.local = LocalPlanner(laser_angles, self.config.local_map) if self.config.local_planner == "grid" else None
         self.odom = np.zeros(3)  # dead-reckoned pose (the local planner's frame)
@@ -206,6 +219,9 @@ class RatSLAMNavigator:
         self._history: list[tuple[float, float, float]] = []
         self.place_scans: dict[str, tuple[np.ndarray, float]] = {}  # name -> (laser ranges, heading rel. to experience)
         self._last_laser: np.ndarray | None = None
+        self._scans: list[tuple[float, np.ndarray, np.ndarray]] = []  # (time, odometry pose, laser) every 0.5 s
+        self.mover_yields = 0            # stalls excused because something near moved (all deliveries)
+        self._yields = 0                 # ... in this delivery
         self._scan_try = 0
         # laser tracking against the tour's experiences (each keeps the scan taken where it was made)
         self.tracker = ScanTracker(laser_angles, self.config.scan_tracker) if self.config.scan_tracker.enabled else None
@@ -227,6 +243,10 @@ class RatSLAMNavigator:
         self.odom += (v * self.frame_dt * math.cos(th), v * self.frame_dt * math.sin(th), w * self.frame_dt)
         if obs.get("laser") is not None:
             self._last_laser = np.asarray(obs["laser"], np.float64)
+            if self.config.yield_to_movers and (not self._scans or self.time - self._scans[-1][0] >= 0.5 - 1e-9):
+                self._scans.append((self.time, self.odom.copy(), self._last_laser.copy()))
+                while self._scans and self._scans[0][0] < self.time - self.config.mover_window_s - 1e-9:
+                    self._scans.pop(0)
         if self.local is not None and obs.get("laser") is not None:
             self.local.integrate(self.odom, obs["laser"], self.frame_dt)
         img = obs[self.config.camera]
@@ -447,6 +467,7 @@ class RatSLAMNavigator:
         self._far_until = -math.inf
         self._insist_until = -math.inf
         self._stalls = 0
+        self._yields = 0
         self._unaccepted = 0
         self._scan_try = 0
         self._history.clear()
@@ -778,7 +799,15 @@ class RatSLAMNavigator:
             self.tracker.seed(exp, em.rel)
 
     def _stalled(self) -> None:
-        """No progress: the links just ahead on the route are reported as failed, then replan."""
+        """No progress: the links just ahead on the route are reported as failed, then replan
+        (with ``yield_to_movers``, unless something near the robot is moving)."""
+        if self.config.yield_to_movers and self._yields < self.config.mover_yields and self._mover_near():
+            self._yields += 1
+            self.mover_yields += 1
+            self._history.clear()
+            self._best_remaining, self._best_time = math.inf, self.time
+            self._next_plan = self.time
+            return
         em = self.slam.experience_map
         x, y, _ = self.pose
         exps = self._route_exps
@@ -830,6 +859,18 @@ class RatSLAMNavigator:
         self._history.clear()
         self._best_remaining, self._best_time = math.inf, self.time
         self._next_plan = self.time  # replan now
+
+    def _mover_near(self) -> bool:
+        """Whether the present scan and one of the last ``mover_window_s`` differ near the robot
+        by at least ``mover_beams`` hits (movers.moved_near)."""
+        if self._last_laser is None or not self._scans:
+            return False
+        from tasks.agents.movers import moved_near
+
+        c, lm = self.config, self.config.local_map
+        return any(moved_near(laser, pose, self._last_laser, self.odom, self._laser_angles, forward_m=lm.laser_forward_m,
+                              max_range=lm.max_range, reach_m=c.mover_reach_m, change_m=c.mover_change_m)
+                   >= c.mover_beams for t, pose, laser in self._scans if t < self.time - 0.25)
 
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")

@@ -1,0 +1,60 @@
+"""Moving obstacles from two laser scans: did something near the robot move between them?
+
+A stall behind a person who walks on is not a shut way. Comparing the scan of a few seconds
+ago (carried into the robot's present frame by odometry) with the present one tells the
+two apart: a static scene reprojects onto itself, a walker leaves beams that now reach
+past where it stood, or cut short where there was free space. Pure numpy, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def scan_points(ranges: np.ndarray, angles: np.ndarray, pose, forward_m: float, max_range: float,
+                reach_m: float) -> np.ndarray:
+    """The scan's hits nearer than ``reach_m`` (and short of ``max_range``), (M, 2) in the
+    frame ``pose`` = (x, y, theta) is given in; the laser sits ``forward_m`` ahead of it."""
+    r = np.asarray(ranges, np.float64)
+    keep = np.isfinite(r) & (r < min(reach_m, max_range - 1e-6))
+    x, y, th = (float(v) for v in pose)
+    lx, ly = x + forward_m * math.cos(th), y + forward_m * math.sin(th)
+    a = th + np.asarray(angles, np.float64)[keep]
+    return np.column_stack([lx + r[keep] * np.cos(a), ly + r[keep] * np.sin(a)])
+
+
+def vanished_points(points: np.ndarray, ranges: np.ndarray, angles: np.ndarray, pose, forward_m: float,
+                    change_m: float) -> int:
+    """How many of ``points`` (hits of an earlier scan, in the odometry frame) the scan
+    ``ranges`` taken at ``pose`` now sees through by more than ``change_m`` on its beam and
+    on both neighbours (an edge seen from a slightly other pose does not count). Points
+    outside the field of view are not counted."""
+    if len(points) == 0:
+        return 0
+    ang = np.asarray(angles, np.float64)
+    r = np.asarray(ranges, np.float64)
+    r = np.where(np.isfinite(r), r, np.inf)
+    x, y, th = (float(v) for v in pose)
+    lx, ly = x + forward_m * math.cos(th), y + forward_m * math.sin(th)
+    d = points - (lx, ly)
+    dist = np.hypot(d[:, 0], d[:, 1])
+    bearing = (np.arctan2(d[:, 1], d[:, 0]) - th + math.pi) % (2 * math.pi) - math.pi
+    step = (ang[-1] - ang[0]) / max(len(ang) - 1, 1)
+    k = np.rint((bearing - ang[0]) / step).astype(np.int64)
+    inside = (k >= 1) & (k <= len(ang) - 2)
+    k, dist = k[inside], dist[inside]
+    near = np.minimum(np.minimum(r[k - 1], r[k]), r[k + 1])
+    return int(np.count_nonzero(near > dist + change_m))
+
+
+def moved_near(old_ranges: np.ndarray, old_pose, ranges: np.ndarray, pose, angles: np.ndarray, *,
+               forward_m: float, max_range: float, reach_m: float, change_m: float) -> int:
+    """Beams' worth of change near the robot between an earlier scan and this one, both
+    ways: hits of the old scan the new one sees through (something left) plus hits of the
+    new one the old saw through (something came). Poses are odometry poses."""
+    old_pts = scan_points(old_ranges, angles, old_pose, forward_m, max_range, reach_m)
+    new_pts = scan_points(ranges, angles, pose, forward_m, max_range, reach_m)
+    return (vanished_points(old_pts, ranges, angles, pose, forward_m, change_m)
+            + vanished_points(new_pts, old_ranges, angles, old_pose, forward_m, change_m))
