@@ -66,7 +66,8 @@ class NavigatorConfig:
                                       # pacing the main corridor read as a shut way, its zones sent the robot round the
                                       # floor into lab_2 and the delivery timed out, seed 1 delivery 14 of a
                                       # nearest_cover run)
-    mover_window_s: float = 3.0       # ... comparing the scan with those of up to this long ago (odometry carries them)
+    mover_window_s: float = 10.0      # ... comparing every two scans of this long (odometry carries them; stall_s: a
+                                      # robot spinning on the spot had the walker in view only 10 s before its stall)
     mover_reach_m: float = 3.0        # ... hits within this of the laser only
     mover_change_m: float = 0.4       # ... a hit counts when the other scan sees past it by this much
     mover_beams: int = 4              # ... and this many hits must count
@@ -861,16 +862,21 @@ class RatSLAMNavigator:
         self._next_plan = self.time  # replan now
 
     def _mover_near(self) -> bool:
-        """Whether the present scan and one of the last ``mover_window_s`` differ near the robot
-        by at least ``mover_beams`` hits (movers.moved_near)."""
+        """Whether any two scans of the last ``mover_window_s`` (the present one included)
+        differ near the robot by at least ``mover_beams`` hits (movers.moved_near). Every pair,
+        not only against the present scan: a robot turning on the spot has the walker that
+        held it up in view in some scans only."""
         if self._last_laser is None or not self._scans:
             return False
         from tasks.agents.movers import moved_near
 
         c, lm = self.config, self.config.local_map
-        return any(moved_near(laser, pose, self._last_laser, self.odom, self._laser_angles, forward_m=lm.laser_forward_m,
-                              max_range=lm.max_range, reach_m=c.mover_reach_m, change_m=c.mover_change_m)
-                   >= c.mover_beams for t, pose, laser in self._scans if t < self.time - 0.25)
+        scans = [(pose, laser) for t, pose, laser in self._scans if t < self.time - 0.25] + \
+            [(self.odom.copy(), self._last_laser)]
+        return any(moved_near(scans[i][1], scans[i][0], scans[j][1], scans[j][0], self._laser_angles,
+                              forward_m=lm.laser_forward_m, max_range=lm.max_range, reach_m=c.mover_reach_m,
+                              change_m=c.mover_change_m) >= c.mover_beams
+                   for i in range(len(scans)) for j in range(i + 1, len(scans)))
 
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")
