@@ -11,7 +11,8 @@ ray = pytest.importorskip("ray", reason="ray is not installed: pip install -e '.
 
 
 def test_ray_gives_the_same_results_as_in_process(tmp_path, monkeypatch):
-    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")  # a private local test runtime
+    # RAY_AUTH_MODE is left as the environment has it: Ray 2.61 reads it when imported, so
+    # changing it here would start a runtime with another auth mode than this client's
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     scenario = registry.load(str(drive_scenario(tmp_path, duration_s=6)))
     local = run_scenario(scenario, tmp_path / "local", seeds=[0, 1, 2], progress=False, report=False)
