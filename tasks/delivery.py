@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 import os
-from numbers import Integral
 from dataclasses import dataclass, field, replace
+from numbers import Integral
 from typing import Any, Mapping
 
 import gymnasium as gym

@@ -221,7 +221,7 @@ class RatSLAMNavigator:
         self.place_scans: dict[str, tuple[np.ndarray, float]] = {}  # name -> (laser ranges, heading rel. to experience)
         self._last_laser: np.ndarray | None = None
         self._scans: list[tuple[float, np.ndarray, np.ndarray]] = []  # (time, odometry pose, laser) every 0.5 s
-        self.mover_yields = 0            # stalls excused because something near moved (all deliveries)
+        self.stalls_yielded = 0          # stalls excused because something near moved (all deliveries)
         self._yields = 0                 # ... in this delivery
         self._scan_try = 0
         # laser tracking against the tour's experiences (each keeps the scan taken where it was made)
@@ -804,7 +804,7 @@ class RatSLAMNavigator:
         (with ``yield_to_movers``, unless something near the robot is moving)."""
         if self.config.yield_to_movers and self._yields < self.config.mover_yields and self._mover_near():
             self._yields += 1
-            self.mover_yields += 1
+            self.stalls_yielded += 1
             self._history.clear()
             self._best_remaining, self._best_time = math.inf, self.time
             self._next_plan = self.time
