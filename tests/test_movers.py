@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from tasks.agents.movers import moved_near, vanished_points, scan_points
+from tasks.agents.movers import moved_near, near_hits, vanished_points
 
 ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 181))
 FORWARD = 0.16
@@ -66,7 +66,7 @@ def test_a_person_walking_across_is_seen_moving_and_one_standing_still_is_not():
 
 def test_points_outside_the_field_of_view_are_not_counted():
     """Hits behind the robot after it turned round cannot be checked: they do not count."""
-    pts = scan_points(_cast((0.0, 0.0, 0.0), ROOM), ANGLES, (0.0, 0.0, 0.0), FORWARD, MAX_RANGE, 3.0)
+    pts = near_hits(_cast((0.0, 0.0, 0.0), ROOM), ANGLES, (0.0, 0.0, 0.0), FORWARD, MAX_RANGE, 3.0)
     assert len(pts) > 50
     behind = np.full(len(ANGLES), MAX_RANGE)   # facing back, sees nothing near
     assert vanished_points(pts, behind, ANGLES, (0.0, 0.0, math.pi), FORWARD, 0.4) <= 2

@@ -3,7 +3,7 @@
 A stall behind a person who walks on is not a shut way. Comparing the scan of a few seconds
 ago (carried into the robot's present frame by odometry) with the present one tells the
 two apart: a static scene reprojects onto itself, a walker leaves beams that now reach
-past where it stood, or cut short where there was free space. Pure numpy, no I/O.
+past where it stood, or cut short where there was free space. No I/O.
 """
 
 from __future__ import annotations
@@ -12,17 +12,16 @@ import math
 
 import numpy as np
 
+from tasks.agents.scan_tracking import scan_points, transform
 
-def scan_points(ranges: np.ndarray, angles: np.ndarray, pose, forward_m: float, max_range: float,
-                reach_m: float) -> np.ndarray:
-    """The scan's hits nearer than ``reach_m`` (and short of ``max_range``), (M, 2) in the
-    frame ``pose`` = (x, y, theta) is given in; the laser sits ``forward_m`` ahead of it."""
-    r = np.asarray(ranges, np.float64)
-    keep = np.isfinite(r) & (r < min(reach_m, max_range - 1e-6))
-    x, y, th = (float(v) for v in pose)
-    lx, ly = x + forward_m * math.cos(th), y + forward_m * math.sin(th)
-    a = th + np.asarray(angles, np.float64)[keep]
-    return np.column_stack([lx + r[keep] * np.cos(a), ly + r[keep] * np.sin(a)])
+
+def near_hits(ranges: np.ndarray, angles: np.ndarray, pose, forward_m: float, max_range: float,
+              reach_m: float) -> np.ndarray:
+    """The scan's hits within ``reach_m`` of the laser, (M, 2) in the frame ``pose`` =
+    (x, y, theta) is given in (scan_tracking.scan_points, carried by scan_tracking.transform)."""
+    pts = scan_points(ranges, angles, forward_m, max_range)
+    pts = pts[np.hypot(pts[:, 0] - forward_m, pts[:, 1]) < reach_m]
+    return transform(np.asarray(pose, np.float64)[None, :], pts)[0]
 
 
 def vanished_points(points: np.ndarray, ranges: np.ndarray, angles: np.ndarray, pose, forward_m: float,
@@ -49,12 +48,27 @@ def vanished_points(points: np.ndarray, ranges: np.ndarray, angles: np.ndarray, 
     return int(np.count_nonzero(near > dist + change_m))
 
 
+def _two_way(a, b, angles: np.ndarray, forward_m: float, change_m: float) -> int:
+    """Change between scans ``a`` and ``b``, each (pose, ranges, near hits): hits of each
+    the other sees through."""
+    return (vanished_points(a[2], b[1], angles, b[0], forward_m, change_m)
+            + vanished_points(b[2], a[1], angles, a[0], forward_m, change_m))
+
+
 def moved_near(old_ranges: np.ndarray, old_pose, ranges: np.ndarray, pose, angles: np.ndarray, *,
                forward_m: float, max_range: float, reach_m: float, change_m: float) -> int:
     """Beams' worth of change near the robot between an earlier scan and this one, both
     ways: hits of the old scan the new one sees through (something left) plus hits of the
     new one the old saw through (something came). Poses are odometry poses."""
-    old_pts = scan_points(old_ranges, angles, old_pose, forward_m, max_range, reach_m)
-    new_pts = scan_points(ranges, angles, pose, forward_m, max_range, reach_m)
-    return (vanished_points(old_pts, ranges, angles, pose, forward_m, change_m)
-            + vanished_points(new_pts, old_ranges, angles, old_pose, forward_m, change_m))
+    old = (old_pose, old_ranges, near_hits(old_ranges, angles, old_pose, forward_m, max_range, reach_m))
+    new = (pose, ranges, near_hits(ranges, angles, pose, forward_m, max_range, reach_m))
+    return _two_way(old, new, angles, forward_m, change_m)
+
+
+def any_pair_moved(scans, angles: np.ndarray, *, forward_m: float, max_range: float, reach_m: float,
+                   change_m: float, beams: int) -> bool:
+    """Whether any two of ``scans`` ((odometry pose, ranges), ...) differ near the robot by
+    at least ``beams`` (moved_near); each scan's hits are found once."""
+    seen = [(pose, ranges, near_hits(ranges, angles, pose, forward_m, max_range, reach_m)) for pose, ranges in scans]
+    return any(_two_way(seen[i], seen[j], angles, forward_m, change_m) >= beams
+               for i in range(len(seen)) for j in range(i + 1, len(seen)))

@@ -863,20 +863,18 @@ class RatSLAMNavigator:
 
     def _mover_near(self) -> bool:
         """Whether any two scans of the last ``mover_window_s`` (the present one included)
-        differ near the robot by at least ``mover_beams`` hits (movers.moved_near). Every pair,
+        differ near the robot by at least ``mover_beams`` hits (movers.any_pair_moved). Every pair,
         not only against the present scan: a robot turning on the spot has the walker that
         held it up in view in some scans only."""
         if self._last_laser is None or not self._scans:
             return False
-        from tasks.agents.movers import moved_near
+        from tasks.agents.movers import any_pair_moved
 
         c, lm = self.config, self.config.local_map
         scans = [(pose, laser) for t, pose, laser in self._scans if t < self.time - 0.25] + \
             [(self.odom.copy(), self._last_laser)]
-        return any(moved_near(scans[i][1], scans[i][0], scans[j][1], scans[j][0], self._laser_angles,
-                              forward_m=lm.laser_forward_m, max_range=lm.max_range, reach_m=c.mover_reach_m,
-                              change_m=c.mover_change_m) >= c.mover_beams
-                   for i in range(len(scans)) for j in range(i + 1, len(scans)))
+        return any_pair_moved(scans, self._laser_angles, forward_m=lm.laser_forward_m, max_range=lm.max_range,
+                              reach_m=c.mover_reach_m, change_m=c.mover_change_m, beams=c.mover_beams)
 
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")
