@@ -37,6 +37,7 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "door_closed_s": [60.0, 240.0],
     "door_open_s": [60.0, 180.0],
     "extra_people": 2,
+    "people_yield": False,         # people walk through the robot (True: a walker waits while the robot is in its way)
     "day_night": True,             # light falls from day to night over the expected run length
     "frame_dt": 0.2,
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
@@ -154,6 +155,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     nav_config = navigator_config(p["navigator"])
     env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=(nav_config.camera, "laser"),
                       frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
+                      people_yield=bool(p["people_yield"]),
                       dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
                       success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
                       tour_both_ways=bool(p["tour_both_ways"]), tour_order=str(p["tour_order"]))
@@ -181,6 +183,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     for i, goal in enumerate(goals):
         t_wall = time.perf_counter()
         start_xy = tuple(float(v) for v in task._frame.pose[:2])
+        yielded_before = nav.stalls_yielded
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
         m = info.get("metrics") or task.get_metrics()
         steps += int(m["steps"])
@@ -189,7 +192,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             "reason": report.reason, "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
             "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
             "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
-            "replans": report.replans, "link_failures": report.link_failures, "start": start_xy,
+            "replans": report.replans, "link_failures": report.link_failures,
+            "stalls_yielded": nav.stalls_yielded - yielded_before, "start": start_xy,
             "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
             "doors_shut": list(task.closed_doors(float(info["t"]))),   # at the end (a failure's door, say)
         })
@@ -219,6 +223,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "dockings": float(sum(1 for r in ok if r["docking"])),
         "failures": float(len(failures)),
         "link_failures": float(sum(r["link_failures"] for r in records)),
+        "stalls_yielded": float(nav.stalls_yielded),
         "experiences": float(nav.slam.n_experiences),
         "templates": float(nav.slam.n_templates),
         "tour_places_taught": float(len(tour["taught"])),

@@ -98,6 +98,8 @@ def test_office_delivery_quick(tmp_path):
     doors = {d[0] for d in record["doors"]}
     assert all(set(r["doors_shut"]) <= doors for r in record["deliveries"])
     assert any(r["doors_shut"] for r in record["deliveries"])
+    # excused stalls are counted per delivery (none here: yield_to_movers is off by default)
+    assert sum(r["stalls_yielded"] for r in record["deliveries"]) == m["stalls_yielded"] == 0
     assert m["success_rate"] >= 0.9, failures
     assert m["dockings"] >= 1
     assert (tmp_path / "delivery_routes.png").is_file() and (tmp_path / "delivery_success_time.png").is_file()
