@@ -187,6 +187,7 @@ class SimConfig:
     people: bool = True  # people walking the floor's people paths (False: no people at all)
     door_schedule: bool = True  # doors opening/closing on the floor's schedule
     door_safety: bool = True  # a closing door holds open while the robot is in its doorway (False: it shuts on it)
+    people_yield: bool = False  # a walker waits while the robot stands in its way (False: it walks through the robot)
     displace_furniture: bool = True  # movable furniture jittered per seed
     furniture_jitter_m: float = 0.1
     objects: bool = True  # searchable objects from assets/objects

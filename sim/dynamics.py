@@ -3,7 +3,8 @@
 Everything here is a function of time (and of the episode seed for furniture), so a replay
 with the same seed reproduces the same world. The one exception is a door's safety sensor:
 a closing door holds open while the robot is in its doorway, which depends on where the
-robot drove (still deterministic). Doors and people are mocap bodies posed once per frame;
+robot drove (still deterministic); so, with ``people_yield``, is a walker's pause for the
+robot in its way. Doors and people are mocap bodies posed once per frame;
 furniture is displaced before the world is compiled.
 """
 
@@ -25,6 +26,7 @@ DOOR_SWING_S = 1.5  # seconds for a door to slide fully open or shut
 # DoorBody.hinge (kept so code written for swinging doors still finds the open leaf).
 DOOR_OPEN_ANGLE = 0.0
 DOOR_SENSOR_MARGIN_M = 0.05  # a door's safety sensor sees a body this far beyond the leaf's track
+PERSON_YIELD_GAP_M = 0.4  # with people_yield, a walker stops while the robot's body is this near ahead of its own
 
 
 def displace_furniture(plan: FloorPlan, rng: np.random.Generator, jitter_m: float) -> tuple[Furniture, ...]:
@@ -54,15 +56,21 @@ class WorldDynamics:
     """Poses doors and people and sets the lighting for a time ``t``."""
 
     def __init__(self, plan: FloorPlan, index: WorldIndex, lighting: LightingConfig,
-                 doors_move: bool = True, people_move: bool = True, door_safety: bool = True) -> None:
+                 doors_move: bool = True, people_move: bool = True, door_safety: bool = True,
+                 people_yield: bool = False) -> None:
         self.plan = plan
         self.index = index
         self.lighting = lighting
         self.doors_move = doors_move
         self.people_move = people_move
         self.door_safety = door_safety
+        self.people_yield = people_yield
         self._doors = {d.id: d for d in plan.doors}
         self._people = {p.id: p for p in plan.people}
+        self._walkers = [self._people[b.name] for b in index.people]
+        # time (s) each walker has stood waiting for the robot: it is where its path puts it
+        # at t - wait (exactly t while it never waited)
+        self._wait = np.zeros(len(self._walkers))
         bodies = index.doors
         self._door_centre = np.array([b.closed for b in bodies], float).reshape(-1, 2)
         self._door_along = np.array([b.slide for b in bodies], float).reshape(-1, 2)
@@ -71,9 +79,36 @@ class WorldDynamics:
         self._opening = self._scheduled(0.0)  # as the doors stood at the last sense()
 
     def reset(self) -> None:
-        """Forget the doors' safety holds (a new episode from t = 0)."""
+        """Forget the doors' safety holds and the walkers' waits (a new episode from t = 0)."""
         self._hold = np.zeros(len(self._hold))
         self._opening = self._scheduled(0.0)
+        self._wait = np.zeros(len(self._walkers))
+
+    def person_times(self, t: float) -> np.ndarray:
+        """Where along its path each walker (``index.people`` order) is at ``t``: the path's time."""
+        if not self.people_move:
+            return np.zeros(len(self._walkers))
+        return np.maximum(t - self._wait, 0.0)
+
+    def person_positions(self, t: float) -> np.ndarray:
+        """(N, 2) where each walker (``index.people`` order) stands at ``t``."""
+        times = self.person_times(t)
+        return np.array([p.position_at(tt) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
+
+    def in_walkers_way(self, t: float, xy: tuple[float, float], radius: float) -> np.ndarray:
+        """Which walkers have a disc (the robot's body) at ``xy`` in their way at ``t``: within
+        PERSON_YIELD_GAP_M of touching, and ahead of the walker (less than 90 degrees off the
+        way it walks). A walker standing still (before its start, say) has nothing ahead."""
+        if not self._walkers:
+            return np.zeros(0, bool)
+        times = self.person_times(t)
+        here = self.person_positions(t)
+        ahead = np.array([p.position_at(tt + 0.1) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
+        heading = ahead - here
+        rel = np.asarray(xy, float) - here
+        reach = np.array([p.radius for p in self._walkers]) + radius + PERSON_YIELD_GAP_M
+        near = np.hypot(rel[:, 0], rel[:, 1]) < reach
+        return near & (np.einsum("ij,ij->i", rel, heading) > 1e-12)
 
     def _scheduled(self, t: float) -> np.ndarray:
         """Every door's opening by its schedule alone."""
@@ -103,7 +138,11 @@ class WorldDynamics:
         A door that is not fully shut and has the robot in its doorway stops closing and
         slides open again (at its usual speed); once the doorway is clear it shuts over
         DOOR_SWING_S. A shut door never opens for the robot: it stays a closed door.
+        With ``people_yield``, a walker with the robot in its way at the step's start waits
+        out the step where it stands (a real occupant does not walk through a robot).
         """
+        if self.people_yield and self.people_move and self._walkers:
+            self._wait += np.where(self.in_walkers_way(t - dt, xy, radius), dt, 0.0)
         if not self.door_safety or not len(self._hold):
             return
         held = self.in_doorways(xy, radius) & (self._opening > 0.0)
@@ -116,9 +155,7 @@ class WorldDynamics:
         for body, frac in zip(self.index.doors, self._openings(t)):
             shift = frac * body.width
             data.mocap_pos[body.mocap, :2] = (body.closed[0] + shift * body.slide[0], body.closed[1] + shift * body.slide[1])
-        for body in self.index.people:
-            p = self._people[body.name]
-            tt = t if self.people_move else 0.0
+        for body, p, tt in zip(self.index.people, self._walkers, self.person_times(t)):
             x, y = p.position_at(tt)
             data.mocap_pos[body.mocap, :2] = (x, y)
             if self.people_move:

@@ -9,6 +9,7 @@ import pytest
 
 import assets
 from sim.config import LaserConfig, OdometryNoise, SensorsConfig, SimConfig, sensors_from_names
+from sim.dynamics import PERSON_YIELD_GAP_M
 from sim.floorplan import builtin_floorplans, load_floorplan
 from sim.simulator import Simulator
 from sim.world import COLLIDER_GROUP, VISUAL_GROUP, box_room_plan, merged_box_mesh
@@ -157,6 +158,52 @@ def test_people_walk_their_paths_as_obstacles():
     wall = 4.0 - 0.05 - 1.8 - 0.16
     assert seen.max() == pytest.approx(wall, abs=0.03)  # nobody in front
     assert seen.min() < wall - 0.5  # the person passed in front
+
+
+def _walker_meets_robot(people_yield: bool, steps: int = 40):
+    """The door room's walker (from (2, 3), east at 1 m/s) and the robot standing on its path
+    at (4.5, 3), facing it; returns the simulator, the walker's x per step and the collisions."""
+    sim = Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_yield=people_yield), seed=0)
+    sim.reset(pose=(4.5, 3.0, math.pi))
+    body = sim.model.body("person:p1").id
+    xs, hits = [], []
+    for _ in range(steps):
+        frame = sim.step(0.0, 0.0)
+        xs.append(float(sim.data.xpos[body][0]))
+        hits.append(frame.collision)
+    return sim, np.array(xs), np.array(hits)
+
+
+def test_a_walker_waits_for_the_robot_in_its_way_with_people_yield():
+    """By default people walk their paths through the robot (a collision); with
+    ``people_yield`` the walker stops short of the robot standing in its way, and once the
+    robot has gone walks on, as far behind its timetable as it waited."""
+    _, xs, hits = _walker_meets_robot(False)
+    assert hits.any() and xs.max() > 4.5
+    sim, xs, hits = _walker_meets_robot(True)
+    reach = 0.25 + sim._robot_radius
+    assert not hits.any() and xs.max() < 4.5 - reach
+    assert xs.max() > 4.5 - reach - PERSON_YIELD_GAP_M - 0.15   # walked up to it (0.1 m a step)
+    assert np.allclose(xs[-10:], xs[-1])                   # and stands there
+    waited = float(sim.dynamics._wait[0])
+    assert waited > 1.0
+    sim.set_pose(4.5, 1.0, 0.0)                            # out of the way: on it walks
+    person = sim.plan.people[0]
+    for _ in range(10):
+        sim.step(0.0, 0.0)
+    x = float(sim.data.xpos[sim.model.body("person:p1").id][0])
+    assert x == pytest.approx(float(person.position_at(sim.t - waited)[0]), abs=1e-9) and x > xs[-1] + 0.5
+
+
+def test_a_walker_does_not_wait_for_a_robot_behind_it():
+    """The robot behind the walker (not in its way) holds nobody up: it walks to its timetable."""
+    sim = Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_yield=True), seed=0)
+    sim.reset(pose=(1.5, 2.5, 0.0))      # the walker starts at (2, 3) going east: the robot is near, behind it
+    assert sim.dynamics.in_walkers_way(0.5, sim.pose[:2], sim._robot_radius).tolist() == [False]
+    person = sim.plan.people[0]
+    for _ in range(20):
+        sim.step(0.0, 0.0)
+        assert np.allclose(sim.data.xpos[sim.model.body("person:p1").id][:2], person.position_at(sim.t), atol=1e-9)
 
 
 def test_furniture_displaced_by_seed_only_if_movable():
