@@ -37,7 +37,7 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "door_closed_s": [60.0, 240.0],
     "door_open_s": [60.0, 180.0],
     "extra_people": 2,
-    "people_yield": False,         # people walk through the robot (True: a walker waits while the robot is in its way)
+    "people_yield_s": 0.0,         # people walk through the robot (> 0: a walker waits up to this long for it)
     "day_night": True,             # light falls from day to night over the expected run length
     "frame_dt": 0.2,
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
@@ -155,7 +155,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     nav_config = navigator_config(p["navigator"])
     env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=(nav_config.camera, "laser"),
                       frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
-                      people_yield=bool(p["people_yield"]),
+                      people_yield_s=float(p["people_yield_s"]),
                       dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
                       success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
                       tour_both_ways=bool(p["tour_both_ways"]), tour_order=str(p["tour_order"]))

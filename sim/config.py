@@ -187,7 +187,8 @@ class SimConfig:
     people: bool = True  # people walking the floor's people paths (False: no people at all)
     door_schedule: bool = True  # doors opening/closing on the floor's schedule
     door_safety: bool = True  # a closing door holds open while the robot is in its doorway (False: it shuts on it)
-    people_yield: bool = False  # a walker waits while the robot stands in its way (False: it walks through the robot)
+    people_yield_s: float = 0.0  # a walker waits up to this long (s) while the robot is in its way, then walks
+                                 # on through it (0: it never waits; people do not push the robot)
     displace_furniture: bool = True  # movable furniture jittered per seed
     furniture_jitter_m: float = 0.1
     objects: bool = True  # searchable objects from assets/objects

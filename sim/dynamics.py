@@ -3,7 +3,7 @@
 Everything here is a function of time (and of the episode seed for furniture), so a replay
 with the same seed reproduces the same world. The one exception is a door's safety sensor:
 a closing door holds open while the robot is in its doorway, which depends on where the
-robot drove (still deterministic); so, with ``people_yield``, is a walker's pause for the
+robot drove (still deterministic); so, with ``people_yield_s``, is a walker's pause for the
 robot in its way. Doors and people are mocap bodies posed once per frame;
 furniture is displaced before the world is compiled.
 """
@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from sim.config import LightingConfig
+from sim.errors import ConfigError
 from sim.floorplan import FloorPlan, Furniture
 from sim.sensors import apply_lighting, light_level
 from sim.world import WorldIndex
@@ -26,7 +27,7 @@ DOOR_SWING_S = 1.5  # seconds for a door to slide fully open or shut
 # DoorBody.hinge (kept so code written for swinging doors still finds the open leaf).
 DOOR_OPEN_ANGLE = 0.0
 DOOR_SENSOR_MARGIN_M = 0.05  # a door's safety sensor sees a body this far beyond the leaf's track
-PERSON_YIELD_GAP_M = 0.4  # with people_yield, a walker stops while the robot's body is this near ahead of its own
+PERSON_YIELD_GAP_M = 0.4  # with people_yield_s, a walker stops while the robot's body is this near ahead of its own
 
 
 def displace_furniture(plan: FloorPlan, rng: np.random.Generator, jitter_m: float) -> tuple[Furniture, ...]:
@@ -57,20 +58,23 @@ class WorldDynamics:
 
     def __init__(self, plan: FloorPlan, index: WorldIndex, lighting: LightingConfig,
                  doors_move: bool = True, people_move: bool = True, door_safety: bool = True,
-                 people_yield: bool = False) -> None:
+                 people_yield_s: float = 0.0) -> None:
+        if not (isinstance(people_yield_s, (int, float)) and math.isfinite(people_yield_s) and people_yield_s >= 0):
+            raise ConfigError("must be a finite number of seconds >= 0", field="sim.people_yield_s", value=people_yield_s)
         self.plan = plan
         self.index = index
         self.lighting = lighting
         self.doors_move = doors_move
         self.people_move = people_move
         self.door_safety = door_safety
-        self.people_yield = people_yield
+        self.people_yield_s = float(people_yield_s)
         self._doors = {d.id: d for d in plan.doors}
         self._people = {p.id: p for p in plan.people}
         self._walkers = [self._people[b.name] for b in index.people]
         # time (s) each walker has stood waiting for the robot: it is where its path puts it
         # at t - wait (exactly t while it never waited)
         self._wait = np.zeros(len(self._walkers))
+        self._waiting = np.zeros(len(self._walkers))  # how long each has had the robot in its way, this time
         bodies = index.doors
         self._door_centre = np.array([b.closed for b in bodies], float).reshape(-1, 2)
         self._door_along = np.array([b.slide for b in bodies], float).reshape(-1, 2)
@@ -83,6 +87,7 @@ class WorldDynamics:
         self._hold = np.zeros(len(self._hold))
         self._opening = self._scheduled(0.0)
         self._wait = np.zeros(len(self._walkers))
+        self._waiting = np.zeros(len(self._walkers))
 
     def person_times(self, t: float) -> np.ndarray:
         """Where along its path each walker (``index.people`` order) is at ``t``: the path's time."""
@@ -138,11 +143,15 @@ class WorldDynamics:
         A door that is not fully shut and has the robot in its doorway stops closing and
         slides open again (at its usual speed); once the doorway is clear it shuts over
         DOOR_SWING_S. A shut door never opens for the robot: it stays a closed door.
-        With ``people_yield``, a walker with the robot in its way at the step's start waits
-        out the step where it stands (a real occupant does not walk through a robot).
+        With ``people_yield_s`` > 0, a walker with the robot in its way at the step's start
+        waits out the step where it stands (a real occupant does not walk through a robot),
+        for up to ``people_yield_s`` at a time: then it walks on through (where a real one
+        would step round), so a robot stuck before it cannot hold it, and itself, for ever.
         """
-        if self.people_yield and self.people_move and self._walkers:
-            self._wait += np.where(self.in_walkers_way(t - dt, xy, radius), dt, 0.0)
+        if self.people_yield_s > 0 and self.people_move and self._walkers:
+            in_way = self.in_walkers_way(t - dt, xy, radius)
+            self._wait += np.where(in_way & (self._waiting < self.people_yield_s - 1e-9), dt, 0.0)
+            self._waiting = np.where(in_way, self._waiting + dt, 0.0)
         if not self.door_safety or not len(self._hold):
             return
         held = self.in_doorways(xy, radius) & (self._opening > 0.0)

@@ -10,6 +10,7 @@ import pytest
 import assets
 from sim.config import LaserConfig, OdometryNoise, SensorsConfig, SimConfig, sensors_from_names
 from sim.dynamics import PERSON_YIELD_GAP_M
+from sim.errors import ConfigError
 from sim.floorplan import builtin_floorplans, load_floorplan
 from sim.simulator import Simulator
 from sim.world import COLLIDER_GROUP, VISUAL_GROUP, box_room_plan, merged_box_mesh
@@ -160,10 +161,10 @@ def test_people_walk_their_paths_as_obstacles():
     assert seen.min() < wall - 0.5  # the person passed in front
 
 
-def _walker_meets_robot(people_yield: bool, steps: int = 40):
+def _walker_meets_robot(people_yield_s: float, steps: int = 40):
     """The door room's walker (from (2, 3), east at 1 m/s) and the robot standing on its path
     at (4.5, 3), facing it; returns the simulator, the walker's x per step and the collisions."""
-    sim = Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_yield=people_yield), seed=0)
+    sim = Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_yield_s=people_yield_s), seed=0)
     sim.reset(pose=(4.5, 3.0, math.pi))
     body = sim.model.body("person:p1").id
     xs, hits = [], []
@@ -174,13 +175,13 @@ def _walker_meets_robot(people_yield: bool, steps: int = 40):
     return sim, np.array(xs), np.array(hits)
 
 
-def test_a_walker_waits_for_the_robot_in_its_way_with_people_yield():
+def test_a_walker_waits_for_the_robot_in_its_way_with_people_yield_s():
     """By default people walk their paths through the robot (a collision); with
-    ``people_yield`` the walker stops short of the robot standing in its way, and once the
+    ``people_yield_s`` the walker stops short of the robot standing in its way, and once the
     robot has gone walks on, as far behind its timetable as it waited."""
-    _, xs, hits = _walker_meets_robot(False)
+    _, xs, hits = _walker_meets_robot(0.0)
     assert hits.any() and xs.max() > 4.5
-    sim, xs, hits = _walker_meets_robot(True)
+    sim, xs, hits = _walker_meets_robot(10.0)
     reach = 0.25 + sim._robot_radius
     assert not hits.any() and xs.max() < 4.5 - reach
     assert xs.max() > 4.5 - reach - PERSON_YIELD_GAP_M - 0.15   # walked up to it (0.1 m a step)
@@ -195,9 +196,19 @@ def test_a_walker_waits_for_the_robot_in_its_way_with_people_yield():
     assert x == pytest.approx(float(person.position_at(sim.t - waited)[0]), abs=1e-9) and x > xs[-1] + 0.5
 
 
+def test_a_walker_waits_for_the_robot_only_people_yield_s_at_a_time():
+    """A robot that never moves cannot hold a walker for ever: after 1 s it walks on through."""
+    sim, xs, hits = _walker_meets_robot(1.0)
+    assert float(sim.dynamics._wait[0]) == pytest.approx(1.0, abs=1e-6)
+    assert hits.any() and xs.max() > 4.5
+    with pytest.raises(ConfigError) as e:
+        Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_yield_s=-1.0), seed=0)
+    assert e.value.field == "sim.people_yield_s"
+
+
 def test_a_walker_does_not_wait_for_a_robot_behind_it():
     """The robot behind the walker (not in its way) holds nobody up: it walks to its timetable."""
-    sim = Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_yield=True), seed=0)
+    sim = Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_yield_s=10.0), seed=0)
     sim.reset(pose=(1.5, 2.5, 0.0))      # the walker starts at (2, 3) going east: the robot is near, behind it
     assert sim.dynamics.in_walkers_way(0.5, sim.pose[:2], sim._robot_radius).tolist() == [False]
     person = sim.plan.people[0]
