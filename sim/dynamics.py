@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from numbers import Real
 
 import mujoco
 import numpy as np
@@ -59,7 +60,8 @@ class WorldDynamics:
     def __init__(self, plan: FloorPlan, index: WorldIndex, lighting: LightingConfig,
                  doors_move: bool = True, people_move: bool = True, door_safety: bool = True,
                  people_yield_s: float = 0.0) -> None:
-        if not (isinstance(people_yield_s, (int, float)) and math.isfinite(people_yield_s) and people_yield_s >= 0):
+        if isinstance(people_yield_s, bool) or not (isinstance(people_yield_s, Real) and math.isfinite(people_yield_s)
+                                                    and people_yield_s >= 0):
             raise ConfigError("must be a finite number of seconds >= 0", field="sim.people_yield_s", value=people_yield_s)
         self.plan = plan
         self.index = index
@@ -95,11 +97,6 @@ class WorldDynamics:
             return np.zeros(len(self._walkers))
         return np.maximum(t - self._wait, 0.0)
 
-    def person_positions(self, t: float) -> np.ndarray:
-        """(N, 2) where each walker (``index.people`` order) stands at ``t``."""
-        times = self.person_times(t)
-        return np.array([p.position_at(tt) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
-
     def in_walkers_way(self, t: float, xy: tuple[float, float], radius: float) -> np.ndarray:
         """Which walkers have a disc (the robot's body) at ``xy`` in their way at ``t``: within
         PERSON_YIELD_GAP_M of touching, and ahead of the walker (less than 90 degrees off the
@@ -107,8 +104,8 @@ class WorldDynamics:
         if not self._walkers:
             return np.zeros(0, bool)
         times = self.person_times(t)
-        here = self.person_positions(t)
-        ahead = np.array([p.position_at(tt + 0.1) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
+        here = np.array([p.position_at(tt) for p, tt in zip(self._walkers, times)], float)
+        ahead = np.array([p.position_at(tt + 0.1) for p, tt in zip(self._walkers, times)], float)
         heading = ahead - here
         rel = np.asarray(xy, float) - here
         reach = np.array([p.radius for p in self._walkers]) + radius + PERSON_YIELD_GAP_M
