@@ -183,7 +183,6 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     for i, goal in enumerate(goals):
         t_wall = time.perf_counter()
         start_xy = tuple(float(v) for v in task._frame.pose[:2])
-        yielded_before = nav.stalls_yielded
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
         m = info.get("metrics") or task.get_metrics()
         steps += int(m["steps"])
@@ -193,7 +192,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
             "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
             "replans": report.replans, "link_failures": report.link_failures,
-            "stalls_yielded": nav.stalls_yielded - yielded_before, "start": start_xy,
+            "stalls_yielded": report.stalls_yielded, "start": start_xy,
             "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
             "doors_shut": list(task.closed_doors(float(info["t"]))),   # at the end (a failure's door, say)
         })

@@ -253,6 +253,7 @@ def test_a_stall_behind_a_person_walking_past_blames_nothing_with_yield_to_mover
     assert default._blocked and default.link_failures > 0
     nav = _stuck_before_a_wall(stall, scan_at=walker, yield_to_movers=True)
     assert not nav._blocked and nav.link_failures == 0 and nav.stalls_yielded == 1
+    assert nav.end(False).stalls_yielded == 1             # the delivery's report counts it too
     # the yields run out: a person pacing before a shut door cannot excuse it for ever
     nav = _stuck_before_a_wall(3 * stall, scan_at=walker, yield_to_movers=True)
     assert nav.stalls_yielded == nav.config.mover_yields and nav._blocked and nav.link_failures > 0

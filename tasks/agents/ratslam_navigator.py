@@ -186,6 +186,7 @@ class DeliveryReport:
     time_s: float
     replans: int
     link_failures: int
+    stalls_yielded: int = 0           # stalls excused because something near moved (yield_to_movers)
 
 
 class RatSLAMNavigator:
@@ -890,7 +891,7 @@ class RatSLAMNavigator:
                                     self.slam.robot_map_pose)
         reason = "arrived" if success else (self.reason or "episode ended")
         r = DeliveryReport(self.goal or "", bool(success), reason, self.time - self.started, self.replans,
-                           self.link_failures)
+                           self.link_failures, self._yields)
         self.reports.append(r)
         self.goal = None
         return r
