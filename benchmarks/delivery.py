@@ -120,8 +120,11 @@ def navigator_config(overrides: dict[str, Any]):
 
 def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_deliveries: int | None = None,
                                 floor: str = "office_large", floor_seed: int | None = None,
-                                params: dict[str, Any] | None = None, progress=None) -> dict[str, float]:
-    """Run the delivery experiment once; write its records and plots into ``out_dir``; return its metrics."""
+                                params: dict[str, Any] | None = None, progress=None,
+                                trace: bool = False) -> dict[str, float]:
+    """Run the delivery experiment once; write its records and plots into ``out_dir``; return its metrics.
+    ``trace`` also writes ``trace.npz``: every delivery step's ground truth beside the
+    navigator's state (:class:`DeliveryTrace`), for finding out why a delivery failed."""
     import gymnasium as gym
 
     from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
@@ -178,12 +181,16 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     tour["map_ate_m"] = tour_map_ate(nav, made)
     goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
     records, routes = [], []
+    tracer = DeliveryTrace(task, nav) if trace else None
     obs = None
     steps = 0
     for i, goal in enumerate(goals):
         t_wall = time.perf_counter()
         start_xy = tuple(float(v) for v in task._frame.pose[:2])
-        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
+        if tracer is not None:
+            tracer.delivery = i
+        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]),
+                                    on_step=tracer.record if tracer is not None else None)
         m = info.get("metrics") or task.get_metrics()
         steps += int(m["steps"])
         records.append({
@@ -200,6 +207,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         if (i + 1) % 10 == 0 and i + 1 < n:
             # a long run keeps what it has measured so far (atomically replaced; "complete": false)
             write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, False))
+            if tracer is not None:
+                tracer.save(out_dir / "trace.npz")
         if progress is not None:
             progress(i + 1, n)
     wall = time.perf_counter() - started
@@ -210,6 +219,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, True))
     write_json_atomic(out_dir / "failures.json", failures)
     np.savez_compressed(out_dir / "routes.npz", **{f"d{i:04d}": r for i, r in enumerate(routes)})
+    if tracer is not None:
+        tracer.save(out_dir / "trace.npz")
     plot_routes(task, records, routes, out_dir / "delivery_routes.png")
     plot_per_delivery(records, out_dir / "delivery_success_time.png")
     return {
@@ -231,6 +242,38 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
+
+
+class DeliveryTrace:
+    """Per-step columns of a delivery run: the delivery's index, the ground truth (time, pose,
+    collisions, geodesic distance to the goal, the nearest walker) and the navigator's own
+    state (:meth:`RatSLAMNavigator.diagnostics`). Ground truth here is for diagnosis only;
+    the navigator never sees it."""
+
+    def __init__(self, task, nav) -> None:
+        self.task, self.nav = task, nav
+        self.delivery = -1
+        self.columns: dict[str, list[float]] = {}
+
+    def record(self, info: dict) -> None:
+        pose = np.asarray(info["pose"], float)
+        people = self.task.sim.dynamics.walker_positions(float(info["t"]))
+        walker = float(np.hypot(*(people - pose[:2]).T).min()) if len(people) else np.nan
+        row = {"delivery": float(self.delivery), "t": float(info["t"]), "x": pose[0], "y": pose[1], "yaw": pose[2],
+               "collisions": float(info["collisions"]), "geodesic_m": float(info["geodesic_distance"]),
+               "walker_m": walker, **self.nav.diagnostics()}
+        for k, v in row.items():
+            self.columns.setdefault(k, []).append(float(v))
+
+    def save(self, path: Path) -> Path:
+        """Write the columns so far as one array each (``np.load``), atomically."""
+        import io
+
+        from benchmarks.fileio import write_bytes_atomic
+
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k: np.asarray(v) for k, v in self.columns.items()})
+        return write_bytes_atomic(path, buffer.getvalue())
 
 
 def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:
@@ -353,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - a script e
     ap.add_argument("--deliveries", type=int, default=None)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="runs/office-delivery")
+    ap.add_argument("--trace", action="store_true", help="also write trace.npz (every step's truth and navigator state)")
     ap.add_argument("--params", default=None, metavar="JSON",
                     help='overrides of DELIVERY_PARAMS, e.g. \'{"tour_order": "cover", "navigator": {"local_map": {"detour_m": 0}}}\'')
     args = ap.parse_args(argv)
@@ -367,7 +411,8 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - a script e
         return 1
     try:
         metrics = run_office_delivery_episode(args.seed, args.quick, args.out, args.deliveries, params=params,
-                                              progress=lambda i, n: print(f"delivery {i}/{n}", flush=True))
+                                              progress=lambda i, n: print(f"delivery {i}/{n}", flush=True),
+                                              trace=args.trace)
     except RatsimError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -97,6 +97,11 @@ class WorldDynamics:
             return np.zeros(len(self._walkers))
         return np.maximum(t - self._wait, 0.0)
 
+    def walker_positions(self, t: float) -> np.ndarray:
+        """(N, 2) where each walker (``index.people`` order) stands at ``t`` (ground truth)."""
+        times = self.person_times(t)
+        return np.array([p.position_at(tt) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
+
     def in_walkers_way(self, t: float, xy: tuple[float, float], radius: float) -> np.ndarray:
         """Which walkers have a disc (the robot's body) at ``xy`` in their way at ``t``: within
         PERSON_YIELD_GAP_M of touching, and ahead of the walker (less than 90 degrees off the
@@ -104,7 +109,7 @@ class WorldDynamics:
         if not self._walkers:
             return np.zeros(0, bool)
         times = self.person_times(t)
-        here = np.array([p.position_at(tt) for p, tt in zip(self._walkers, times)], float)
+        here = self.walker_positions(t)
         ahead = np.array([p.position_at(tt + 0.1) for p, tt in zip(self._walkers, times)], float)
         heading = ahead - here
         rel = np.asarray(xy, float) - here

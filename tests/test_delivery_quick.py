@@ -81,7 +81,7 @@ def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips
 
 def test_office_delivery_quick(tmp_path):
     """About 2 minutes on 2 cores; measured 10/10 at seed 0 (SPL 0.82)."""
-    m = run_office_delivery_episode(0, True, tmp_path)
+    m = run_office_delivery_episode(0, True, tmp_path, trace=True)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
     # the frozen tour map is straight around every place (pairwise tour closures: the worst
     # place's median residual was 0.10 m; closing to the local map's fit it reached 0.6-0.7 m
@@ -103,6 +103,17 @@ def test_office_delivery_quick(tmp_path):
     assert m["success_rate"] >= 0.9, failures
     assert m["dockings"] >= 1
     assert (tmp_path / "delivery_routes.png").is_file() and (tmp_path / "delivery_success_time.png").is_file()
+    # the trace has a row per step of every delivery, in order, ending where the env scored it
+    import numpy as np
+
+    trace = np.load(tmp_path / "trace.npz")
+    k = trace["delivery"].astype(int)
+    assert np.all(np.diff(k) >= 0) and sorted(set(k.tolist())) == list(range(10))
+    for r in record["deliveries"]:
+        rows = np.flatnonzero(k == r["index"])
+        assert abs(len(rows) * 0.2 - r["time_s"]) < 0.3
+        assert abs(trace["geodesic_m"][rows[-1]] - r["final_distance_m"]) < 1e-6
+    assert np.all(np.diff(trace["t"]) > 0) and np.all(trace["walker_m"] > 0)
 
 
 def _wall_scan(angles, x_wall, gap):

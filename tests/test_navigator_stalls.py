@@ -21,12 +21,13 @@ def _wall_at(x_wall: float) -> np.ndarray:
 
 
 def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, wall: float | None = 2.0,
-                         scan_at=None, **config) -> RatSLAMNavigator:
+                         scan_at=None, actions: list | None = None, **config) -> RatSLAMNavigator:
     """Taught 'start', then 4 m on (a fresh view every frame) 'room'; turned round there and
     sent back to the start, the robot finds a wall 2 m ahead and cannot move for
     ``stall_seconds``. ``tour_end``: links made until then count as the tour's; ``wall``: how far
     ahead the wall is (None: no wall, nothing in sight, and still it cannot move); ``scan_at``:
-    instead, the laser ranges of stalled frame k; ``config``: navigator settings."""
+    instead, the laser ranges of stalled frame k; ``actions``: collects each stalled frame's command;
+    ``config``: navigator settings."""
     cfg = NavigatorConfig(scan_tracker=ScanTrackerConfig(enabled=False), tour_laser_closures=False, **config)
     nav = RatSLAMNavigator(("start", "room"), ANGLES, 0.2, cfg)
     rng = np.random.default_rng(3)
@@ -52,7 +53,9 @@ def _stuck_before_a_wall(stall_seconds: float, tour_end: float | None = None, wa
         if scan_at is not None:
             obs = {**obs, "laser": scan_at(k)}
         nav.observe(obs)
-        nav.act(obs)
+        action = nav.act(obs)
+        if actions is not None:
+            actions.append(action)
     return nav
 
 
@@ -259,3 +262,28 @@ def test_a_stall_behind_a_person_walking_past_blames_nothing_with_yield_to_mover
     assert nav.stalls_yielded == nav.config.mover_yields and nav._blocked and nav.link_failures > 0
     wall = _stuck_before_a_wall(stall, yield_to_movers=True)
     assert wall._blocked and wall.link_failures > 0 and wall.stalls_yielded == 0
+
+
+def test_an_excused_stall_holds_the_robot_still_for_mover_hold_s():
+    """With ``mover_hold_s``, the robot stands still that long after a stall excused for a
+    person walking past (no stall counts meanwhile), then drives on; by default it drives
+    on at once."""
+    def walker(k: int) -> np.ndarray:
+        phase = (0.1 * k) % 4.0
+        return _person_at((phase if phase < 2.0 else 4.0 - phase) - 1.0)
+
+    stall_s, hold_s, dt = NavigatorConfig().stall_s, 4.0, 0.2
+    frames = int((stall_s + hold_s + 3.0) / dt)
+    held: list = []
+    nav = _stuck_before_a_wall(frames * dt, scan_at=walker, actions=held, yield_to_movers=True, mover_hold_s=hold_s)
+    assert nav.stalls_yielded == 1 and nav.link_failures == 0 and not nav._blocked
+    moving = np.array([np.any(a != 0) for a in held])
+    still = np.flatnonzero(~moving)
+    # one run of still frames, hold_s long, starting where the stall was excused
+    assert len(still) == round(hold_s / dt) and np.all(np.diff(still) == 1), still
+    assert abs(still[0] * dt - stall_s) <= 2 * dt and moving[still[-1] + 1:].all()
+    at_once: list = []
+    _stuck_before_a_wall(frames * dt, scan_at=walker, actions=at_once, yield_to_movers=True)
+    assert all(np.any(a != 0) for a in at_once)
+    with pytest.raises(TaskError, match="mover_hold_s"):
+        NavigatorConfig(mover_hold_s=-1.0)

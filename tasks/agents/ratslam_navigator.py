@@ -73,6 +73,10 @@ class NavigatorConfig:
     mover_beams: int = 4              # ... and this many hits must count
     mover_yields: int = 2             # ... at most this many stalls in one delivery are so excused (a shut door with
                                       # people about still gets blamed)
+    mover_hold_s: float = 0.0         # ... and after each, the robot stands still this long before it drives on, so
+                                      # the person walks clear and the laser grid sees the way free again (0: off, it
+                                      # drives on at once; a walker pacing the gap between lab_2's tables met the
+                                      # robot six times in 230 s there, seed 1 delivery 29 of a nearest_cover run)
     drop_failed_links: bool = True    # ... down to removal for links made after the tour (tour links keep a floor:
                                       # doors reopen; off, a false closure through office_1's wall kept the robot
                                       # pushing at the wall for whole deliveries)
@@ -213,6 +217,7 @@ class RatSLAMNavigator:
         self.reports: list[DeliveryReport] = []
         self.goal: str | None = None
         self._recover = 0.0
+        self._hold_until = -math.inf     # an excused stall's hold (mover_hold_s) lasts until then
         self._far_until = -math.inf
         self._insist_until = -math.inf
         self._stalls = 0
@@ -470,6 +475,7 @@ class RatSLAMNavigator:
         self._insist_until = -math.inf
         self._stalls = 0
         self._yields = 0
+        self._hold_until = -math.inf
         self._unaccepted = 0
         self._scan_try = 0
         self._history.clear()
@@ -530,6 +536,11 @@ class RatSLAMNavigator:
         if self.time >= self._next_plan:
             self._plan(target)
         laser = obs.get("laser")
+        if self.time < self._hold_until:
+            # an excused stall: stand still while the person walks clear (no stall is counted)
+            self._history.clear()
+            self._best_remaining, self._best_time = math.inf, self.time
+            return np.zeros(2, np.float32)
         if self._recover > 0:
             self._recover -= self.frame_dt
             turn = 0.8 if self._recover > 0.5 * self.config.recover_s else 0.0
@@ -806,6 +817,7 @@ class RatSLAMNavigator:
         if self.config.yield_to_movers and self._yields < self.config.mover_yields and self._mover_near():
             self._yields += 1
             self.stalls_yielded += 1
+            self._hold_until = self.time + self.config.mover_hold_s
             self._history.clear()
             self._best_remaining, self._best_time = math.inf, self.time
             self._next_plan = self.time
@@ -877,6 +889,21 @@ class RatSLAMNavigator:
         return any_pair_moved(scans, self._laser_angles, forward_m=lm.laser_forward_m, max_range=lm.max_range,
                               reach_m=c.mover_reach_m, change_m=c.mover_change_m, beams=c.mover_beams)
 
+    def diagnostics(self) -> dict[str, float]:
+        """The navigator's state now, as numbers (a trace's columns): its map pose, the laser
+        track, this delivery's stalls, excused stalls, link failures and replans, the blocked
+        zones in force, whether it holds for a mover, and the nearest laser range."""
+        x, y, th = (float(v) for v in self.pose)
+        tr = self.tracker
+        laser = self._last_laser
+        return {"map_x": x, "map_y": y, "map_th": th,
+                "track_valid": float(tr is not None and tr.valid), "track_anchor": float(tr.anchor if tr else -1),
+                "stalls": float(self._stalls), "yields": float(self._yields),
+                "link_failures": float(getattr(self, "link_failures", 0)), "replans": float(getattr(self, "replans", 0)),
+                "blocked_zones": float(sum(1 for z in self._blocked if z[3] > self.time)),
+                "holding": float(self.time < self._hold_until),
+                "laser_min": float(np.nanmin(laser)) if laser is not None and len(laser) else math.nan}
+
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")
 
@@ -898,11 +925,13 @@ class RatSLAMNavigator:
 
 
 def deliver(env, navigator: RatSLAMNavigator, goal: str, obs, *, continue_episode: bool = True,
-            time_limit_s: float | None = None) -> tuple[Any, dict, DeliveryReport]:
+            time_limit_s: float | None = None,
+            on_step: Callable[[Mapping[str, Any]], None] | None = None) -> tuple[Any, dict, DeliveryReport]:
     """One delivery through the public env API: reset (continuing), drive until done or given up.
 
-    Returns the last observation, the last info (ground truth, for the scorer) and the
-    navigator's report.
+    ``on_step`` is handed each step's ``info`` after the navigator has seen the step (a
+    scorer's hook, as in :meth:`RatSLAMNavigator.run_tour`). Returns the last observation,
+    the last info (ground truth, for the scorer) and the navigator's report.
     """
     opts: dict[str, Any] = {"goal": goal, "continue": continue_episode}
     if time_limit_s is not None:
@@ -916,6 +945,8 @@ def deliver(env, navigator: RatSLAMNavigator, goal: str, obs, *, continue_episod
             break
         obs, _, terminated, truncated, info = env.step(action)
         navigator.observe(obs)
+        if on_step is not None:
+            on_step(info)
         if terminated or truncated:
             break
     report = navigator.end(bool(terminated))
