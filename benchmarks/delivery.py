@@ -181,6 +181,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     tour["map_ate_m"] = tour_map_ate(nav, made)
     goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
     records, routes = [], []
+    world = {"floor": floor if floor_seed is None else None, "floor_seed": floor_seed}
     tracer = DeliveryTrace(task, nav) if trace else None
     obs = None
     steps = 0
@@ -206,7 +207,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         routes.append(np.asarray(task.trajectory, float))
         if (i + 1) % 10 == 0 and i + 1 < n:
             # a long run keeps what it has measured so far (atomically replaced; "complete": false)
-            write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, False))
+            write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, False, world))
             if tracer is not None:
                 tracer.save(out_dir / "trace.npz")
         if progress is not None:
@@ -216,7 +217,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     ok = [r for r in records if r["success"]]
     failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"],
                  "doors_shut": r["doors_shut"]} for r in records if not r["success"]]
-    write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, True))
+    write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, True, world))
     write_json_atomic(out_dir / "failures.json", failures)
     np.savez_compressed(out_dir / "routes.npz", **{f"d{i:04d}": r for i, r in enumerate(routes)})
     if tracer is not None:
@@ -302,9 +303,10 @@ def tour_map_ate(nav, made_at: np.ndarray) -> float:
     return round(float(ate_rmse(nav.slam.experience_map.poses[: len(made_at), :2], made_at, with_scale=False)), 4)
 
 
-def _deliveries_record(tour: dict, records: list[dict], schedules: tuple, complete: bool) -> dict:
-    """The contents of ``deliveries.json``: the tour, the deliveries so far, the door schedules."""
-    return {"complete": bool(complete), "tour": tour, "deliveries": records,
+def _deliveries_record(tour: dict, records: list[dict], schedules: tuple, complete: bool, world: dict) -> dict:
+    """The contents of ``deliveries.json``: the world (floor, floor_seed), the tour, the
+    deliveries so far, the door schedules."""
+    return {"complete": bool(complete), **world, "tour": tour, "deliveries": records,
             "doors": [list(s[:1]) + [list(s[1]), s[2]] for s in schedules]}
 
 

@@ -114,6 +114,12 @@ def test_office_delivery_quick(tmp_path):
         assert abs(len(rows) * 0.2 - r["time_s"]) < 0.3
         assert abs(trace["geodesic_m"][rows[-1]] - r["final_distance_m"]) < 1e-6
     assert np.all(np.diff(trace["t"]) > 0) and np.all(trace["walker_m"] > 0)
+    # the navigator's map pose, put into world coordinates, follows the truth (its laser track)
+    from benchmarks.delivery_trace import load_run, map_to_world, track_error
+
+    trace, record = load_run(tmp_path)
+    _, err = track_error(trace, *map_to_world(trace, record))
+    assert np.median(err) < 0.5 and record["floor"] == "office_large"
 
 
 def _wall_scan(angles, x_wall, gap):

@@ -14,7 +14,7 @@ import sys
 
 from ratslam.errors import RatsimError
 
-SUBCOMMANDS = ("record", "slam", "list", "run", "compare")
+SUBCOMMANDS = ("record", "slam", "list", "run", "compare", "trace")
 
 
 def build_parser() -> argparse.ArgumentParser:

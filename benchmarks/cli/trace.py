@@ -1,0 +1,65 @@
+"""``ratsim trace RUN_DIR --delivery N``: what happened in one delivery of a traced delivery run.
+
+The run folder is one written by ``python -m benchmarks.delivery --trace`` (``trace.npz``
+beside ``deliveries.json``). Prints a table, one row every ``--every`` seconds: where the
+robot truly was, how far its map pose was from there (a lost laser track shows as a
+growing error), the nearest walker, and the navigator's stalls, excused stalls, link
+failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
+Without ``--delivery``, lists the run's failed deliveries.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from benchmarks.errors import UsageError
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    parser = subparsers.add_parser("trace", help="explain one delivery of a traced delivery run", description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="folder of a run made with python -m benchmarks.delivery --trace")
+    parser.add_argument("--delivery", type=int, default=None, metavar="N", help="the delivery's index (0-based)")
+    parser.add_argument("--every", type=float, default=5.0, metavar="S", help="seconds per table row (default 5)")
+    parser.add_argument("--plot", default=None, metavar="FILE", help="also draw the delivery into this PNG")
+    parser.set_defaults(run=run)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    from benchmarks.delivery_trace import delivery_rows, load_run, plot_delivery_trace, summarise
+
+    trace, record = load_run(args.run_dir)
+    deliveries = record["deliveries"]
+    if args.delivery is None:
+        failed = [r for r in deliveries if not r["success"]]
+        print(f"{len(deliveries) - len(failed)} / {len(deliveries)} delivered" + ("; failed:" if failed else ""))
+        for r in failed:
+            print(f"  {r['index']}: to {r['goal']}, {r['reason']}, {r['final_distance_m']:.1f} m short")
+        return 0
+    if not args.every > 0:
+        raise UsageError("must be a positive number of seconds", field="--every", value=args.every)
+    delivery_rows(trace, record, args.delivery)
+    rec = next((r for r in deliveries if r["index"] == args.delivery), None)
+    if rec is not None:
+        verdict = "delivered" if rec["success"] else f"failed: {rec['reason']}"
+        print(f"delivery {args.delivery} to {rec['goal']}: {verdict}, {rec['time_s']:.0f} s, "
+              f"doors shut at the end: {', '.join(rec['doors_shut']) or 'none'}")
+    rows = summarise(trace, record, args.delivery, args.every)
+    keys = list(rows[0])
+    widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
+    print("  ".join(k.rjust(w) for k, w in zip(keys, widths)))
+    for r in rows:
+        print("  ".join(str(r[k]).rjust(w) for k, w in zip(keys, widths)))
+    if args.plot:
+        plan = None
+        if record.get("floor"):
+            from sim.floorplan import load_floorplan
+
+            plan = load_floorplan(record["floor"])
+        elif record.get("floor_seed") is not None:
+            from sim.floorgen import generate_floorplan
+
+            plan = generate_floorplan(int(record["floor_seed"]))
+        print(f"plot: {plot_delivery_trace(trace, record, args.delivery, args.plot, plan)}")
+    return 0

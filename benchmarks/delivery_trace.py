@@ -1,0 +1,163 @@
+"""Why did a delivery fail? Reading a delivery run's ``trace.npz`` beside its ``deliveries.json``.
+
+``python -m benchmarks.delivery --trace`` writes a row per step: the ground truth (pose,
+collisions, geodesic distance to the goal, the nearest walker) and the navigator's own
+state (map pose, laser track, stalls, excused stalls, link failures, blocked zones). This
+module puts the navigator's map pose into world coordinates (one rigid fit over the run's
+delivered steps, the tour map being frozen), so that a lost track shows as a growing
+track error, and summarises or plots one delivery. ``ratsim trace`` is its command.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.errors import UsageError
+
+TRACE_COLUMNS = ("delivery", "t", "x", "y", "yaw", "collisions", "geodesic_m", "walker_m", "map_x", "map_y",
+                 "map_th", "track_valid", "track_anchor", "stalls", "yields", "link_failures", "replans",
+                 "blocked_zones", "holding", "laser_min")
+
+
+def load_run(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The trace's columns and the ``deliveries.json`` record of a run folder; UsageError naming
+    the file when either is missing, corrupt or lacks a column."""
+    run_dir = Path(run_dir)
+    trace_path, record_path = run_dir / "trace.npz", run_dir / "deliveries.json"
+    try:
+        record = json.loads(record_path.read_text(encoding="utf-8"))
+        record["deliveries"]
+    except FileNotFoundError:
+        raise UsageError("no deliveries.json: not a delivery run folder", file=record_path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        raise UsageError(f"not a delivery record: {exc}", file=record_path) from None
+    try:
+        with np.load(trace_path) as data:
+            trace = {k: np.asarray(data[k], float) for k in data.files}
+    except FileNotFoundError:
+        raise UsageError("no trace.npz (run python -m benchmarks.delivery with --trace)", file=trace_path) from None
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise UsageError(f"not a trace file: {exc}", file=trace_path) from None
+    missing = [c for c in TRACE_COLUMNS if c not in trace]
+    if missing:
+        raise UsageError("trace lacks columns", file=trace_path, field="columns", value=missing)
+    lengths = {len(v) for v in trace.values()}
+    if len(lengths) != 1:
+        raise UsageError("trace columns differ in length", file=trace_path, field="columns", value=sorted(lengths))
+    return trace, record
+
+
+def map_to_world(trace: dict[str, np.ndarray], record: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid (R, t) taking map poses to world ones: fitted over the steps of delivered
+    deliveries while the laser track held (a lost track's steps would pull the fit)."""
+    from ratslam.evaluation import umeyama
+
+    delivered = [r["index"] for r in record["deliveries"] if r["success"]]
+    use = np.isin(trace["delivery"].astype(int), delivered) & (trace["track_valid"] > 0)
+    if use.sum() < 2:
+        use = np.ones(len(trace["t"]), bool)
+    if use.sum() < 2:
+        raise UsageError("trace has fewer than 2 steps", field="steps", value=int(use.sum()))
+    src = np.column_stack([trace["map_x"][use], trace["map_y"][use]])
+    dst = np.column_stack([trace["x"][use], trace["y"][use]])
+    _, rot, trans = umeyama(src, dst, with_scale=False)
+    return rot, trans
+
+
+def track_error(trace: dict[str, np.ndarray], rot: np.ndarray, trans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The navigator's map positions in world coordinates (N, 2) and their distance from the truth (N,)."""
+    world = np.column_stack([trace["map_x"], trace["map_y"]]) @ rot.T + trans
+    return world, np.hypot(world[:, 0] - trace["x"], world[:, 1] - trace["y"])
+
+
+def delivery_rows(trace: dict[str, np.ndarray], record: dict[str, Any], index: int) -> np.ndarray:
+    """The trace's row numbers of delivery ``index``; UsageError when the run has none."""
+    rows = np.flatnonzero(trace["delivery"].astype(int) == int(index))
+    if not rows.size:
+        known = sorted({int(k) for k in trace["delivery"]})
+        raise UsageError(f"no steps of that delivery in the trace (it has {known[0]}-{known[-1]})" if known
+                         else "the trace is empty", field="delivery", value=index)
+    return rows
+
+
+def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, every_s: float = 5.0) -> list[dict]:
+    """One row per ``every_s`` of delivery ``index``: time into it, where it truly was, how far
+    the navigator's map pose was from there, the nearest walker (the least over the stretch),
+    and the navigator's counts at the stretch's end (stalls, excused stalls, link failures,
+    blocked zones, collisions since the delivery began)."""
+    if not every_s > 0:
+        raise UsageError("must be a positive number of seconds", field="every_s", value=every_s)
+    rot, trans = map_to_world(trace, record)
+    _, err = track_error(trace, rot, trans)
+    rows = delivery_rows(trace, record, index)
+    t = trace["t"][rows]
+    bins = np.floor((t - t[0]) / every_s).astype(int)
+    out = []
+    c0 = trace["collisions"][rows[0]]
+    for b in np.unique(bins):
+        sel = rows[bins == b]
+        last = sel[-1]
+        out.append({
+            "t_s": round(float(trace["t"][last] - t[0]), 1), "x": round(float(trace["x"][last]), 2),
+            "y": round(float(trace["y"][last]), 2), "goal_m": round(float(trace["geodesic_m"][last]), 1),
+            "track_err_m": round(float(err[last]), 2), "track": int(trace["track_valid"][last]),
+            "walker_m": round(float(np.nanmin(trace["walker_m"][sel])), 2),
+            "laser_min_m": round(float(np.nanmin(trace["laser_min"][sel])), 2),
+            "stalls": int(trace["stalls"][last]), "yields": int(trace["yields"][last]),
+            "link_failures": int(trace["link_failures"][last]), "zones": int(trace["blocked_zones"][last]),
+            "held": int(trace["holding"][sel].max()), "collisions": int(trace["collisions"][last] - c0),
+        })
+    return out
+
+
+def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, path: str | Path,
+                        plan=None) -> Path:
+    """Delivery ``index`` over the floor plan (``plan``, if given): the true path, the
+    navigator's map path in world coordinates, where it stalled; below, the goal's geodesic
+    distance, the track error and the nearest walker against time."""
+    from benchmarks.fileio import save_figure_atomic
+    from benchmarks.report import _pyplot
+
+    plt = _pyplot()
+    rot, trans = map_to_world(trace, record)
+    world, err = track_error(trace, rot, trans)
+    rows = delivery_rows(trace, record, index)
+    rec = next((r for r in record["deliveries"] if r["index"] == index), None)
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 9), gridspec_kw={"height_ratios": [2.2, 1]})
+    if plan is not None:
+        from sim.occupancy import OccupancyConfig, build_occupancy
+
+        g = build_occupancy(plan, OccupancyConfig(resolution=0.1, robot_radius=0.0, doors="all"))
+        h, w = g.obstacles.shape
+        ax.imshow(np.where(g.obstacles, 0.25, 1.0), cmap="gray", origin="lower", vmin=0, vmax=1,
+                  extent=(g.origin[0], g.origin[0] + w * g.resolution, g.origin[1], g.origin[1] + h * g.resolution))
+    ax.plot(trace["x"][rows], trace["y"][rows], "-", color="tab:blue", lw=1.4, label="true path")
+    ax.plot(world[rows, 0], world[rows, 1], "--", color="tab:orange", lw=1.0, label="navigator's map pose")
+    ax.plot(trace["x"][rows[0]], trace["y"][rows[0]], "o", color="tab:green", label="start")
+    stall = rows[1:][np.diff(trace["stalls"][rows]) > 0]
+    excused = rows[1:][np.diff(trace["yields"][rows]) > 0]
+    ax.plot(trace["x"][stall], trace["y"][stall], "x", color="tab:red", ms=8, label="stall blamed")
+    ax.plot(trace["x"][excused], trace["y"][excused], "+", color="tab:purple", ms=9, label="stall excused")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8, loc="best")
+    verdict = "delivered" if rec and rec["success"] else f"failed ({rec['reason']})" if rec else ""
+    ax.set_title(f"delivery {index}" + (f" to {rec['goal']}: {verdict}, {rec['time_s']:.0f} s" if rec else ""))
+    t = trace["t"][rows] - trace["t"][rows[0]]
+    ax2.plot(t, trace["geodesic_m"][rows], color="tab:blue", label="geodesic distance to goal (m)")
+    ax2.plot(t, err[rows], color="tab:orange", label="track error (m)")
+    ax2.plot(t, np.minimum(trace["walker_m"][rows], 10.0), color="tab:gray", lw=0.8, label="nearest walker (m, to 10)")
+    for r in stall:
+        ax2.axvline(trace["t"][r] - trace["t"][rows[0]], color="tab:red", lw=0.8, alpha=0.6)
+    for r in excused:
+        ax2.axvline(trace["t"][r] - trace["t"][rows[0]], color="tab:purple", lw=0.8, alpha=0.6, ls=":")
+    ax2.set_xlabel("time into the delivery (s)")
+    ax2.legend(fontsize=8, loc="upper right")
+    ax2.grid(alpha=0.3)
+    out = save_figure_atomic(fig, path)
+    plt.close(fig)
+    return out

@@ -1,0 +1,82 @@
+"""Reading a traced delivery run: the map pose put into world coordinates, one delivery summarised,
+bad files refused by name."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from benchmarks.cli import main
+from benchmarks.delivery_trace import TRACE_COLUMNS, load_run, map_to_world, summarise, track_error
+from benchmarks.errors import UsageError
+
+
+def _run(tmp_path, lost_from: float | None = None):
+    """Two 20 s deliveries along a known path; the map frame is the world turned 30 degrees and
+    shifted by (5, -2). ``lost_from``: from this time on in the second delivery the map pose
+    runs off by 0.5 m/s (a lost track)."""
+    t = np.arange(0.0, 40.0, 0.2)
+    x, y = 10.0 + 0.5 * t, 3.0 + np.sin(0.2 * t)
+    a = math.radians(30.0)
+    # world = R map + (5, -2) with R a 30-degree turn: map = R^T (world - (5, -2))
+    wx, wy = x - 5.0, y + 2.0
+    mx, my = math.cos(a) * wx + math.sin(a) * wy, -math.sin(a) * wx + math.cos(a) * wy
+    if lost_from is not None:
+        mx = mx + np.where(t >= lost_from, 0.5 * (t - lost_from), 0.0)
+    n = len(t)
+    cols = {c: np.zeros(n) for c in TRACE_COLUMNS}
+    cols.update(delivery=(t >= 20.0).astype(float), t=t, x=x, y=y, map_x=mx, map_y=my, track_valid=np.ones(n),
+                walker_m=np.full(n, 4.0), laser_min=np.full(n, 1.0), geodesic_m=40.0 - t,
+                stalls=(t >= 30.0).astype(float), collisions=(t >= 35.0).astype(float))
+    np.savez(tmp_path / "trace.npz", **cols)
+    record = {"floor": None, "floor_seed": None, "deliveries": [
+        {"index": 0, "goal": "a", "success": True, "reason": "arrived", "time_s": 20.0, "final_distance_m": 0.2,
+         "doors_shut": []},
+        {"index": 1, "goal": "b", "success": lost_from is None, "reason": "arrived" if lost_from is None else "timeout",
+         "time_s": 20.0, "final_distance_m": 0.3, "doors_shut": ["door_x"]}]}
+    (tmp_path / "deliveries.json").write_text(json.dumps(record))
+    return tmp_path
+
+
+def test_the_map_frame_is_found_and_a_lost_track_shows_as_growing_error(tmp_path):
+    trace, record = load_run(_run(tmp_path, lost_from=30.0))
+    rot, trans = map_to_world(trace, record)       # fitted on the delivered delivery only
+    assert np.allclose(trans, (5.0, -2.0), atol=1e-6)
+    assert math.isclose(math.degrees(math.atan2(rot[1, 0], rot[0, 0])), 30.0, abs_tol=1e-6)
+    _, err = track_error(trace, rot, trans)
+    assert np.all(err[trace["t"] < 30.0] < 1e-6)
+    assert math.isclose(err[-1], 0.5 * (trace["t"][-1] - 30.0), rel_tol=1e-6)
+    rows = summarise(trace, record, 1, every_s=5.0)
+    assert [r["t_s"] for r in rows] == [4.8, 9.8, 14.8, 19.8]
+    assert rows[0]["track_err_m"] == 0.0 and rows[-1]["track_err_m"] == pytest.approx(0.5 * 9.8, abs=0.01)
+    assert [r["stalls"] for r in rows] == [0, 0, 1, 1] and [r["collisions"] for r in rows] == [0, 0, 0, 1]
+
+
+def test_ratsim_trace_lists_failures_and_prints_a_delivery(tmp_path, capsys):
+    run = _run(tmp_path, lost_from=30.0)
+    assert main(["trace", str(run)]) == 0
+    assert "1 / 2 delivered; failed:" in capsys.readouterr().out
+    assert main(["trace", str(run), "--delivery", "1", "--plot", str(tmp_path / "d1.png")]) == 0
+    out = capsys.readouterr().out
+    assert "delivery 1 to b: failed: timeout" in out and "door_x" in out and "track_err_m" in out
+    assert (tmp_path / "d1.png").stat().st_size > 0
+    assert main(["trace", str(run), "--delivery", "5"]) == 1
+    assert "delivery=5" in capsys.readouterr().err
+
+
+def test_bad_trace_files_are_refused_by_name(tmp_path):
+    run = _run(tmp_path)
+    (run / "trace.npz").write_bytes(b"not a zip")
+    with pytest.raises(UsageError, match="trace.npz"):
+        load_run(run)
+    np.savez(run / "trace.npz", t=np.zeros(3))
+    with pytest.raises(UsageError, match="lacks columns"):
+        load_run(run)
+    (run / "deliveries.json").write_text("{")
+    with pytest.raises(UsageError, match="deliveries.json"):
+        load_run(run)
+    with pytest.raises(UsageError, match="every_s"):
+        _run(tmp_path)
+        trace, record = load_run(tmp_path)
+        summarise(trace, record, 0, every_s=0.0)
