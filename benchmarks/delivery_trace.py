@@ -139,6 +139,9 @@ def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], in
     ax.plot(trace["x"][rows], trace["y"][rows], "-", color="tab:blue", lw=1.4, label="true path")
     ax.plot(world[rows, 0], world[rows, 1], "--", color="tab:orange", lw=1.0, label="navigator's map pose")
     ax.plot(trace["x"][rows[0]], trace["y"][rows[0]], "o", color="tab:green", label="start")
+    if plan is not None and rec is not None and any(q.name == rec["goal"] for q in plan.places):
+        goal = plan.place(rec["goal"])
+        ax.plot(goal.x, goal.y, "*", color="gold", mec="black", ms=14, label=f"goal ({rec['goal']})")
     stall = rows[1:][np.diff(trace["stalls"][rows]) > 0]
     excused = rows[1:][np.diff(trace["yields"][rows]) > 0]
     ax.plot(trace["x"][stall], trace["y"][stall], "x", color="tab:red", ms=8, label="stall blamed")

@@ -22,6 +22,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--delivery", type=int, default=None, metavar="N", help="the delivery's index (0-based)")
     parser.add_argument("--every", type=float, default=5.0, metavar="S", help="seconds per table row (default 5)")
     parser.add_argument("--plot", default=None, metavar="FILE", help="also draw the delivery into this PNG")
+    parser.add_argument("--floor", default=None, metavar="NAME",
+                        help="the floor to draw under it (default: the one deliveries.json names)")
     parser.set_defaults(run=run)
     return parser
 
@@ -53,10 +55,10 @@ def run(args: argparse.Namespace) -> int:
         print("  ".join(str(r[k]).rjust(w) for k, w in zip(keys, widths)))
     if args.plot:
         plan = None
-        if record.get("floor"):
+        if args.floor or record.get("floor"):
             from sim.floorplan import load_floorplan
 
-            plan = load_floorplan(record["floor"])
+            plan = load_floorplan(args.floor or record["floor"])
         elif record.get("floor_seed") is not None:
             from sim.floorgen import generate_floorplan
 
