@@ -38,6 +38,7 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "door_open_s": [60.0, 180.0],
     "extra_people": 2,
     "people_yield_s": 0.0,         # people walk through the robot (> 0: a walker waits up to this long for it)
+    "people_sidestep_m": 0.0,      # ... and keep to their paths (> 0: a walker steps this far aside to pass it)
     "day_night": True,             # light falls from day to night over the expected run length
     "frame_dt": 0.2,
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
@@ -158,7 +159,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     nav_config = navigator_config(p["navigator"])
     env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=(nav_config.camera, "laser"),
                       frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
-                      people_yield_s=float(p["people_yield_s"]),
+                      people_yield_s=float(p["people_yield_s"]), people_sidestep_m=float(p["people_sidestep_m"]),
                       dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
                       success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
                       tour_both_ways=bool(p["tour_both_ways"]), tour_order=str(p["tour_order"]))

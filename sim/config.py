@@ -189,6 +189,8 @@ class SimConfig:
     door_safety: bool = True  # a closing door holds open while the robot is in its doorway (False: it shuts on it)
     people_yield_s: float = 0.0  # a walker waits up to this long (s) while the robot is in its way, then walks
                                  # on through it (0: it never waits; people do not push the robot)
+    people_sidestep_m: float = 0.0  # a walker steps up to this far (m) off its path to pass the robot in its way,
+                                    # where walls and furniture leave room (0: it keeps to its path)
     displace_furniture: bool = True  # movable furniture jittered per seed
     furniture_jitter_m: float = 0.1
     objects: bool = True  # searchable objects from assets/objects

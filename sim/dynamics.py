@@ -29,6 +29,9 @@ DOOR_SWING_S = 1.5  # seconds for a door to slide fully open or shut
 DOOR_OPEN_ANGLE = 0.0
 DOOR_SENSOR_MARGIN_M = 0.05  # a door's safety sensor sees a body this far beyond the leaf's track
 PERSON_YIELD_GAP_M = 0.4  # with people_yield_s, a walker stops while the robot's body is this near ahead of its own
+PERSON_PASS_GAP_M = 0.15  # with people_sidestep_m, a walker passes the robot's body this far off its own
+PERSON_SIDESTEP_LOOK_M = 1.5  # ... and starts stepping aside when the robot is this near ahead (body to body)
+PERSON_SIDESTEP_SPEED = 0.5  # ... at this many m/s sideways (and back onto its path once past)
 
 
 def displace_furniture(plan: FloorPlan, rng: np.random.Generator, jitter_m: float) -> tuple[Furniture, ...]:
@@ -59,10 +62,11 @@ class WorldDynamics:
 
     def __init__(self, plan: FloorPlan, index: WorldIndex, lighting: LightingConfig,
                  doors_move: bool = True, people_move: bool = True, door_safety: bool = True,
-                 people_yield_s: float = 0.0) -> None:
-        if isinstance(people_yield_s, bool) or not (isinstance(people_yield_s, Real) and math.isfinite(people_yield_s)
-                                                    and people_yield_s >= 0):
-            raise ConfigError("must be a finite number of seconds >= 0", field="sim.people_yield_s", value=people_yield_s)
+                 people_yield_s: float = 0.0, people_sidestep_m: float = 0.0) -> None:
+        for name, value, unit in (("people_yield_s", people_yield_s, "seconds"),
+                                  ("people_sidestep_m", people_sidestep_m, "metres")):
+            if isinstance(value, bool) or not (isinstance(value, Real) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"must be a finite number of {unit} >= 0", field=f"sim.{name}", value=value)
         self.plan = plan
         self.index = index
         self.lighting = lighting
@@ -70,6 +74,7 @@ class WorldDynamics:
         self.people_move = people_move
         self.door_safety = door_safety
         self.people_yield_s = float(people_yield_s)
+        self.people_sidestep_m = float(people_sidestep_m)
         self._doors = {d.id: d for d in plan.doors}
         self._people = {p.id: p for p in plan.people}
         self._walkers = [self._people[b.name] for b in index.people]
@@ -77,6 +82,8 @@ class WorldDynamics:
         # at t - wait (exactly t while it never waited)
         self._wait = np.zeros(len(self._walkers))
         self._waiting = np.zeros(len(self._walkers))  # how long each has had the robot in its way, this time
+        self._side = np.zeros(len(self._walkers))  # how far each walks to the left of its path (m), stepping aside
+        self._free_space = None  # the plan's walls and furniture as a clearance grid (built when first needed)
         bodies = index.doors
         self._door_centre = np.array([b.closed for b in bodies], float).reshape(-1, 2)
         self._door_along = np.array([b.slide for b in bodies], float).reshape(-1, 2)
@@ -90,6 +97,7 @@ class WorldDynamics:
         self._opening = self._scheduled(0.0)
         self._wait = np.zeros(len(self._walkers))
         self._waiting = np.zeros(len(self._walkers))
+        self._side = np.zeros(len(self._walkers))
 
     def person_times(self, t: float) -> np.ndarray:
         """Where along its path each walker (``index.people`` order) is at ``t``: the path's time."""
@@ -97,10 +105,68 @@ class WorldDynamics:
             return np.zeros(len(self._walkers))
         return np.maximum(t - self._wait, 0.0)
 
-    def walker_positions(self, t: float) -> np.ndarray:
-        """(N, 2) where each walker (``index.people`` order) stands at ``t`` (ground truth)."""
+    def _on_paths(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where each walker's path puts it at ``t`` (N, 2) and where 0.1 s further on (N, 2)."""
         times = self.person_times(t)
-        return np.array([p.position_at(tt) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
+        here = np.array([p.position_at(tt) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
+        ahead = np.array([p.position_at(tt + 0.1) for p, tt in zip(self._walkers, times)], float).reshape(-1, 2)
+        return here, ahead - here
+
+    @staticmethod
+    def _unit(step: np.ndarray) -> np.ndarray:
+        """Rows of ``step`` scaled to length 1 (zero rows stay zero: a walker standing still)."""
+        norm = np.hypot(step[:, 0], step[:, 1])
+        return np.where(norm[:, None] > 1e-9, step / np.maximum(norm, 1e-12)[:, None], 0.0)
+
+    def walker_positions(self, t: float) -> np.ndarray:
+        """(N, 2) where each walker (``index.people`` order) stands at ``t`` (ground truth): on its
+        path, or beside it while it steps round the robot (``people_sidestep_m``)."""
+        here, step = self._on_paths(t)
+        if not self._side.any():
+            return here
+        way = self._unit(step)
+        return here + self._side[:, None] * np.column_stack([-way[:, 1], way[:, 0]])
+
+    def _clearance(self, xy: np.ndarray) -> np.ndarray:
+        """Distance (m) from each point (K, 2) to the nearest wall or piece of furniture."""
+        if self._free_space is None:
+            from sim.occupancy import OccupancyConfig, build_occupancy
+
+            self._free_space = build_occupancy(self.plan, OccupancyConfig(resolution=0.05, robot_radius=0.0, doors="all"))
+        return np.asarray(self._free_space.clearance_at(xy[:, 0], xy[:, 1]), float)
+
+    def _step_aside(self, t: float, xy: tuple[float, float], radius: float, dt: float) -> None:
+        """Move each walker's sideways offset toward where it passes the robot's body at ``xy``.
+
+        A walker with the robot ahead (within PERSON_SIDESTEP_LOOK_M, body to body) and in its
+        lane steps to the nearer side of it that keeps PERSON_PASS_GAP_M clear of the robot, if
+        that is at most ``people_sidestep_m`` off its path and clear of walls and furniture where
+        it stands and where it passes; with no such side it keeps its line (and, with
+        ``people_yield_s``, waits). Once past it steps back onto its path. Sideways at most
+        PERSON_SIDESTEP_SPEED."""
+        here, step = self._on_paths(t)
+        way = self._unit(step)
+        left = np.column_stack([-way[:, 1], way[:, 0]])
+        rel = np.asarray(xy, float) - here
+        along = np.einsum("ij,ij->i", rel, way)
+        lateral = np.einsum("ij,ij->i", rel, left)
+        radii = np.array([p.radius for p in self._walkers])
+        gap = radii + radius + PERSON_PASS_GAP_M
+        moving = np.hypot(way[:, 0], way[:, 1]) > 0
+        coming = moving & (along > -gap) & (along < gap + PERSON_SIDESTEP_LOOK_M)
+        in_lane = np.abs(lateral - self._side) < gap
+        target = np.where(coming, self._side, 0.0)
+        for i in np.flatnonzero(coming & in_lane):
+            sides = sorted((lateral[i] + gap[i], lateral[i] - gap[i]), key=abs)
+            for side in sides:
+                if abs(side) > self.people_sidestep_m:
+                    continue
+                probe = here[i] + side * left[i] + np.outer(np.linspace(0.0, max(along[i], 0.0), 4), way[i])
+                if np.all(self._clearance(probe) >= radii[i]):
+                    target[i] = side
+                    break
+        step = PERSON_SIDESTEP_SPEED * dt
+        self._side = self._side + np.clip(target - self._side, -step, step)
 
     def in_walkers_way(self, t: float, xy: tuple[float, float], radius: float) -> np.ndarray:
         """Which walkers have a disc (the robot's body) at ``xy`` in their way at ``t``: within
@@ -108,10 +174,8 @@ class WorldDynamics:
         way it walks). A walker standing still (before its start, say) has nothing ahead."""
         if not self._walkers:
             return np.zeros(0, bool)
-        times = self.person_times(t)
+        _, heading = self._on_paths(t)
         here = self.walker_positions(t)
-        ahead = np.array([p.position_at(tt + 0.1) for p, tt in zip(self._walkers, times)], float)
-        heading = ahead - here
         rel = np.asarray(xy, float) - here
         reach = np.array([p.radius for p in self._walkers]) + radius + PERSON_YIELD_GAP_M
         near = np.hypot(rel[:, 0], rel[:, 1]) < reach
@@ -150,6 +214,8 @@ class WorldDynamics:
         for up to ``people_yield_s`` at a time: then it walks on through (where a real one
         would step round), so a robot stuck before it cannot hold it, and itself, for ever.
         """
+        if self.people_sidestep_m > 0 and self.people_move and self._walkers:
+            self._step_aside(t - dt, xy, radius, dt)
         if self.people_yield_s > 0 and self.people_move and self._walkers:
             in_way = self.in_walkers_way(t - dt, xy, radius)
             self._wait += np.where(in_way & (self._waiting < self.people_yield_s - 1e-9), dt, 0.0)
@@ -166,13 +232,12 @@ class WorldDynamics:
         for body, frac in zip(self.index.doors, self._openings(t)):
             shift = frac * body.width
             data.mocap_pos[body.mocap, :2] = (body.closed[0] + shift * body.slide[0], body.closed[1] + shift * body.slide[1])
-        for body, p, tt in zip(self.index.people, self._walkers, self.person_times(t)):
-            x, y = p.position_at(tt)
-            data.mocap_pos[body.mocap, :2] = (x, y)
-            if self.people_move:
-                nx, ny = p.position_at(tt + 0.1)
-                if abs(nx - x) + abs(ny - y) > 1e-9:
-                    yaw = math.atan2(ny - y, nx - x)
+        if self._walkers:
+            _, step = self._on_paths(t)
+            for body, (x, y), (dx, dy) in zip(self.index.people, self.walker_positions(t), step):
+                data.mocap_pos[body.mocap, :2] = (x, y)
+                if self.people_move and abs(dx) + abs(dy) > 1e-9:
+                    yaw = math.atan2(dy, dx)
                     data.mocap_quat[body.mocap] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         for obj in self.index.objects:
             x, y, z, yaw = obj.pose

@@ -75,7 +75,7 @@ class Simulator:
         self.ids = RobotIds.from_model(self.model)
         self.sensors = SensorSuite(self.model, cfg.sensors)
         self.dynamics = WorldDynamics(self.plan, self.index, cfg.lighting, cfg.door_schedule, cfg.people,
-                                      cfg.door_safety, cfg.people_yield_s)
+                                      cfg.door_safety, cfg.people_yield_s, cfg.people_sidestep_m)
         self.drive = DiffDrive(cfg.robot)
         robot_geoms = np.zeros(self.model.ngeom, bool)
         robot_geoms[self.ids.geoms] = True

@@ -64,6 +64,7 @@ class DeliveryConfig:
     doors: bool = True
     people: bool = True
     people_yield_s: float = 0.0         # a walker waits up to this long (s) for the robot in its way (0: walks through it)
+    people_sidestep_m: float = 0.0      # a walker steps up to this far (m) aside to pass the robot (0: keeps its path)
     day_night_period_s: float = 0.0
     door_schedules: tuple = ()
     extra_people: int = 0               # more people, walking between random places
@@ -95,8 +96,8 @@ class DeliveryConfig:
 
 
 # Option keys that rebuild the world (they may change at reset); the others pick the episode.
-WORLD_OPTIONS = ("floor", "floor_seed", "places", "doors", "people", "people_yield_s", "day_night_period_s",
-                 "door_schedules", "extra_people", "dynamics_seed")
+WORLD_OPTIONS = ("floor", "floor_seed", "places", "doors", "people", "people_yield_s", "people_sidestep_m",
+                 "day_night_period_s", "door_schedules", "extra_people", "dynamics_seed")
 EPISODE_OPTIONS = ("goal", "start", "continue", "tour", "time_limit_s")
 
 
@@ -132,7 +133,7 @@ def _sim_config(cfg: DeliveryConfig):
     data: dict[str, Any] = dict(cfg.sim or {})
     sim = from_dict(SimConfig, data, "sim")
     sim = replace(sim, sensors=sensors, frame_dt=cfg.frame_dt, people=cfg.people, door_schedule=cfg.doors,
-                  people_yield_s=float(cfg.people_yield_s),
+                  people_yield_s=float(cfg.people_yield_s), people_sidestep_m=float(cfg.people_sidestep_m),
                   lighting=replace(sim.lighting, day_night_period_s=float(cfg.day_night_period_s)))
     if cfg.odometry_noise == "none":
         sim = replace(sim, odometry=OdometryNoise.none())

@@ -110,7 +110,7 @@ def test_delivery_settings_out_of_range_are_refused_by_name():
     for field, bad in (("frame_dt", 0.0), ("time_limit_s", math.nan), ("stop_speed_mps", -0.1),
                        ("guide_robot_radius_m", 0.0), ("day_night_period_s", -1.0), ("extra_people", 1.5),
                        ("dynamics_seed", -1), ("doors", 1), ("tour_order", "random"), ("odometry_noise", "high"),
-                       ("floor_seed", "7"), ("people_yield_s", -1.0)):
+                       ("floor_seed", "7"), ("people_yield_s", -1.0), ("people_sidestep_m", math.inf)):
         with pytest.raises(TaskError) as e:
             DeliveryConfig(**{field: bad})
         assert e.value.field == f"delivery.{field}"
@@ -119,14 +119,17 @@ def test_delivery_settings_out_of_range_are_refused_by_name():
     assert cfg.floor_seed == 3 and cfg.dynamics_seed == 2
 
 
-def test_people_yield_s_reaches_the_simulator_and_can_change_at_reset(tmp_path):
-    """``people_yield_s`` (walkers wait for the robot in their way; tests/test_world.py) is a
-    world option: set at make, changed by a reset's options, it is what the simulator runs."""
-    env = _make(_box_floor(tmp_path), people_yield_s=5.0)
+def test_people_yield_s_and_sidestep_reach_the_simulator_and_can_change_at_reset(tmp_path):
+    """``people_yield_s`` and ``people_sidestep_m`` (walkers wait for, or step round, the robot
+    in their way; tests/test_world.py) are world options: set at make, changed by a reset's
+    options, they are what the simulator runs."""
+    env = _make(_box_floor(tmp_path), people_yield_s=5.0, people_sidestep_m=0.8)
     env.reset(seed=0, options={"start": "a", "goal": "b"})
-    assert env.unwrapped.task.sim.dynamics.people_yield_s == 5.0
-    env.reset(seed=0, options={"start": "a", "goal": "b", "people_yield_s": 0.0})
-    assert env.unwrapped.task.sim.dynamics.people_yield_s == 0.0
+    dyn = env.unwrapped.task.sim.dynamics
+    assert (dyn.people_yield_s, dyn.people_sidestep_m) == (5.0, 0.8)
+    env.reset(seed=0, options={"start": "a", "goal": "b", "people_yield_s": 0.0, "people_sidestep_m": 0.0})
+    dyn = env.unwrapped.task.sim.dynamics
+    assert (dyn.people_yield_s, dyn.people_sidestep_m) == (0.0, 0.0)
     env.close()
 
 

@@ -9,7 +9,7 @@ import pytest
 
 import assets
 from sim.config import LaserConfig, OdometryNoise, SensorsConfig, SimConfig, sensors_from_names
-from sim.dynamics import PERSON_YIELD_GAP_M
+from sim.dynamics import PERSON_PASS_GAP_M, PERSON_SIDESTEP_SPEED, PERSON_YIELD_GAP_M
 from sim.errors import ConfigError
 from sim.floorplan import builtin_floorplans, load_floorplan
 from sim.simulator import Simulator
@@ -302,3 +302,48 @@ def test_follower_waits_for_an_obstacle_in_its_way():
         assert not frame.collision
     front = frame.x + sim.config.robot.body_length / 2
     assert 4.6 - 0.3 < front < 4.6  # stopped just short of the cabinet's face (x = 4.6)
+
+
+def _walker_passes_robot(robot_y: float, sidestep_m: float, path_y: float = 3.0, steps: int = 60):
+    """A walker on y = ``path_y`` (east at 1 m/s from x = 1) and the robot standing at
+    (4.5, ``robot_y``); returns the simulator and the walker's (x, y) per step."""
+    plan = box_room_plan(width=8.0, depth=4.0, extra={
+        "people": [{"id": "p1", "path": [[1.0, path_y], [7.5, path_y]], "speed": 1.0, "loop": False}]})
+    sim = Simulator(plan, SimConfig(sensors=EXACT_LASER, people_sidestep_m=sidestep_m), seed=0)
+    sim.reset(pose=(4.5, robot_y, math.pi))
+    body = sim.model.body("person:p1").id
+    xy = []
+    for _ in range(steps):
+        sim.step(0.0, 0.0)
+        xy.append(np.array(sim.data.xpos[body][:2]))
+    return sim, np.array(xy)
+
+
+def test_a_walker_steps_round_the_robot_with_people_sidestep_m():
+    """By default a walker keeps to its path, through the robot; with ``people_sidestep_m`` it
+    steps aside, passes the robot's body at least PERSON_PASS_GAP_M clear, and steps back onto
+    its path once past, on its timetable."""
+    _, xy = _walker_passes_robot(3.0, 0.0)
+    assert np.hypot(xy[:, 0] - 4.5, xy[:, 1] - 3.0).min() < 0.05
+    sim, xy = _walker_passes_robot(3.0, 1.0)
+    gap = np.hypot(xy[:, 0] - 4.5, xy[:, 1] - 3.0) - 0.25 - sim._robot_radius
+    assert gap.min() >= PERSON_PASS_GAP_M - 0.05, gap.min()
+    assert np.abs(xy[:, 1] - 3.0).max() <= 1.0 + 1e-9
+    person = sim.plan.people[0]
+    assert np.allclose(xy[-1], person.position_at(sim.t), atol=1e-6)    # back on its path, on time
+    assert np.all(np.abs(np.diff(xy[:, 1])) <= PERSON_SIDESTEP_SPEED * 0.1 + 1e-9)  # no jumps sideways
+
+
+def test_a_walker_steps_round_on_the_side_with_room_or_keeps_its_line():
+    """The walker steps to the side away from the wall when the nearer side has no room; with
+    neither side within ``people_sidestep_m`` free it keeps its line (through the robot)."""
+    sim, xy = _walker_passes_robot(3.2, 1.0, path_y=3.4)
+    clear = sim.dynamics._clearance(xy)
+    assert clear.min() >= 0.25 - 1e-6 and xy[:, 1].min() < 3.4 - 0.5     # went south, clear of the north wall
+    gap = np.hypot(xy[:, 0] - 4.5, xy[:, 1] - 3.2) - 0.25 - sim._robot_radius
+    assert gap.min() >= PERSON_PASS_GAP_M - 0.05
+    _, xy = _walker_passes_robot(3.0, 0.3)
+    assert np.hypot(xy[:, 0] - 4.5, xy[:, 1] - 3.0).min() < 0.05
+    with pytest.raises(ConfigError) as e:
+        Simulator(door_room(), SimConfig(sensors=EXACT_LASER, people_sidestep_m=float("nan")), seed=0)
+    assert e.value.field == "sim.people_sidestep_m"
