@@ -70,3 +70,32 @@ def test_points_outside_the_field_of_view_are_not_counted():
     assert len(pts) > 50
     behind = np.full(len(ANGLES), MAX_RANGE)   # facing back, sees nothing near
     assert vanished_points(pts, behind, ANGLES, (0.0, 0.0, math.pi), FORWARD, 0.4) <= 2
+
+
+LEGS = tuple((x, y, 0.03) for x in (0.9, 1.6, 2.3) for y in (-1.2, -0.4, 0.4, 1.2))   # chair legs among desks
+HEADINGS = np.deg2rad(np.r_[0.0, [s * d for d in range(1, 9) for s in (1, -1)]])
+
+
+def _pair_moved(odom_error_deg: float, before=(), after=(), headings=HEADINGS) -> bool:
+    """A scan at the origin and one after turning 0.5 rad on the spot, whose odometry heading
+    is ``odom_error_deg`` off; people ``before`` and ``after`` among the chair legs."""
+    from tasks.agents.movers import any_pair_moved
+
+    true_b = (0.0, 0.0, 0.5)
+    odom_b = (0.0, 0.0, 0.5 + math.radians(odom_error_deg))
+    scans = [((0.0, 0.0, 0.0), _cast((0.0, 0.0, 0.0), ROOM, LEGS + tuple(before))),
+             (odom_b, _cast(true_b, ROOM, LEGS + tuple(after)))]
+    return any_pair_moved(scans, ANGLES, forward_m=FORWARD, max_range=MAX_RANGE, reach_m=3.0, change_m=0.4,
+                          beams=4, headings=headings)
+
+
+def test_odometry_heading_drift_among_chair_legs_is_not_a_mover():
+    """Turning among chair legs, odometry a few degrees off (4 in 10 s at the 95th percentile
+    in the delivery runs) makes the legs' edges look moved; a correction of the heading
+    explains that away, and a person who walked 0.8 m is still seen moving."""
+    for error in (3.0, 5.0, -6.0):
+        assert _pair_moved(error, headings=(0.0,))           # uncorrected: the edges count
+        assert not _pair_moved(error)
+    person_a, person_b = ((1.2, 0.8, 0.25),), ((1.2, 0.0, 0.25),)
+    assert _pair_moved(5.0, person_a, person_b)
+    assert not _pair_moved(5.0, person_a, person_a)         # standing among the legs: no mover

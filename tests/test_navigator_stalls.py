@@ -287,3 +287,5 @@ def test_an_excused_stall_holds_the_robot_still_for_mover_hold_s():
     assert all(np.any(a != 0) for a in at_once)
     with pytest.raises(TaskError, match="mover_hold_s"):
         NavigatorConfig(mover_hold_s=-1.0)
+    with pytest.raises(TaskError, match="mover_heading_deg"):
+        NavigatorConfig(mover_heading_deg=math.nan)

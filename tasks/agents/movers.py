@@ -3,7 +3,11 @@
 A stall behind a person who walks on is not a shut way. Comparing the scan of a few seconds
 ago (carried into the robot's present frame by odometry) with the present one tells the
 two apart: a static scene reprojects onto itself, a walker leaves beams that now reach
-past where it stood, or cut short where there was free space. No I/O.
+past where it stood, or cut short where there was free space. Odometry's heading drifts
+while the robot turns (up to 4 degrees in 10 s at the 95th percentile, 7.6 at worst, on
+the spot before a shut door), and among desks and chair legs that alone makes dozens of
+edge hits look moved; so a pair of scans counts as changed only if no small correction of
+the later one's heading explains the change away. No I/O.
 """
 
 from __future__ import annotations
@@ -65,10 +69,32 @@ def moved_near(old_ranges: np.ndarray, old_pose, ranges: np.ndarray, pose, angle
     return _two_way(old, new, angles, forward_m, change_m)
 
 
+def changed_whatever_the_heading(a, b, angles: np.ndarray, *, forward_m: float, max_range: float, reach_m: float,
+                                 change_m: float, beams: int, headings: np.ndarray) -> bool:
+    """Whether scans ``a`` and ``b`` ((odometry pose, ranges, near hits)) differ by at least
+    ``beams`` (:func:`moved_near`'s count) with ``b``'s heading as odometry has it and with
+    every correction in ``headings`` (rad) added to it: a change some correction explains
+    away is odometry's drift, not a mover."""
+    if _two_way(a, b, angles, forward_m, change_m) < beams:
+        return False
+    for d in headings:
+        if d == 0.0:
+            continue
+        pose = np.array(b[0], np.float64)
+        pose[2] += d
+        turned = (pose, b[1], near_hits(b[1], angles, pose, forward_m, max_range, reach_m))
+        if _two_way(a, turned, angles, forward_m, change_m) < beams:
+            return False
+    return True
+
+
 def any_pair_moved(scans, angles: np.ndarray, *, forward_m: float, max_range: float, reach_m: float,
-                   change_m: float, beams: int) -> bool:
+                   change_m: float, beams: int, headings=(0.0,)) -> bool:
     """Whether any two of ``scans`` ((odometry pose, ranges), ...) differ near the robot by
-    at least ``beams`` (moved_near); each scan's hits are found once."""
+    at least ``beams`` (moved_near) whatever correction in ``headings`` (rad) the later one's
+    heading gets (:func:`changed_whatever_the_heading`); each scan's hits are found once."""
     seen = [(pose, ranges, near_hits(ranges, angles, pose, forward_m, max_range, reach_m)) for pose, ranges in scans]
-    return any(_two_way(seen[i], seen[j], angles, forward_m, change_m) >= beams
+    turns = np.asarray(headings, np.float64)
+    return any(changed_whatever_the_heading(seen[i], seen[j], angles, forward_m=forward_m, max_range=max_range,
+                                            reach_m=reach_m, change_m=change_m, beams=beams, headings=turns)
                for i in range(len(seen)) for j in range(i + 1, len(seen)))

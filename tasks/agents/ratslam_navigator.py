@@ -71,6 +71,11 @@ class NavigatorConfig:
     mover_reach_m: float = 3.0        # ... hits within this of the laser only
     mover_change_m: float = 0.4       # ... a hit counts when the other scan sees past it by this much
     mover_beams: int = 4              # ... and this many hits must count
+    mover_heading_deg: float = 8.0    # ... whatever correction of the later scan's heading, in whole degrees up to
+                                      # this either way, is tried (odometry's drift while turning; 0: none tried. Not
+                                      # trying any, three stalls at a shut door with nobody within 7 m were excused,
+                                      # seed 0 delivery 10 of a nearest_cover run: turning among cubicle desks, edges
+                                      # looked moved)
     mover_yields: int = 2             # ... at most this many stalls in one delivery are so excused (a shut door with
                                       # people about still gets blamed)
     mover_hold_s: float = 0.0         # ... and after each, the robot stands still this long before it drives on, so
@@ -876,7 +881,8 @@ class RatSLAMNavigator:
 
     def _mover_near(self) -> bool:
         """Whether any two scans of the last ``mover_window_s`` (the present one included)
-        differ near the robot by at least ``mover_beams`` hits (movers.any_pair_moved). Every pair,
+        differ near the robot by at least ``mover_beams`` hits, whatever correction of up to
+        ``mover_heading_deg`` the later one's heading gets (movers.any_pair_moved). Every pair,
         not only against the present scan: a robot turning on the spot has the walker that
         held it up in view in some scans only."""
         if self._last_laser is None or not self._scans:
@@ -886,8 +892,11 @@ class RatSLAMNavigator:
         c, lm = self.config, self.config.local_map
         scans = [(pose, laser) for t, pose, laser in self._scans if t < self.time - 0.25] + \
             [(self.odom.copy(), self._last_laser)]
+        steps = np.arange(1.0, math.floor(c.mover_heading_deg) + 1.0)
+        headings = np.deg2rad(np.r_[0.0, np.ravel(np.column_stack([steps, -steps]))])
         return any_pair_moved(scans, self._laser_angles, forward_m=lm.laser_forward_m, max_range=lm.max_range,
-                              reach_m=c.mover_reach_m, change_m=c.mover_change_m, beams=c.mover_beams)
+                              reach_m=c.mover_reach_m, change_m=c.mover_change_m, beams=c.mover_beams,
+                              headings=headings)
 
     def diagnostics(self) -> dict[str, float]:
         """The navigator's state now, as numbers (a trace's columns): its map pose, the laser
