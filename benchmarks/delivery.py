@@ -125,7 +125,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
                                 trace: bool = False) -> dict[str, float]:
     """Run the delivery experiment once; write its records and plots into ``out_dir``; return its metrics.
     ``trace`` also writes ``trace.npz``: every delivery step's ground truth beside the
-    navigator's state (:class:`DeliveryTrace`), for finding out why a delivery failed."""
+    navigator's state (:class:`benchmarks.delivery_trace.DeliveryTrace`), for finding out why a
+    delivery failed."""
     import gymnasium as gym
 
     from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
@@ -183,7 +184,11 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
     records, routes = [], []
     world = {"floor": floor if floor_seed is None else None, "floor_seed": floor_seed}
-    tracer = DeliveryTrace(task, nav) if trace else None
+    tracer = None
+    if trace:
+        from benchmarks.delivery_trace import DeliveryTrace
+
+        tracer = DeliveryTrace(task, nav)
     obs = None
     steps = 0
     for i, goal in enumerate(goals):
@@ -244,38 +249,6 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
-
-
-class DeliveryTrace:
-    """Per-step columns of a delivery run: the delivery's index, the ground truth (time, pose,
-    collisions, geodesic distance to the goal, the nearest walker) and the navigator's own
-    state (:meth:`RatSLAMNavigator.diagnostics`). Ground truth here is for diagnosis only;
-    the navigator never sees it."""
-
-    def __init__(self, task, nav) -> None:
-        self.task, self.nav = task, nav
-        self.delivery = -1
-        self.columns: dict[str, list[float]] = {}
-
-    def record(self, info: dict) -> None:
-        pose = np.asarray(info["pose"], float)
-        people = self.task.sim.dynamics.walker_positions(float(info["t"]))
-        walker = float(np.hypot(*(people - pose[:2]).T).min()) if len(people) else np.nan
-        row = {"delivery": float(self.delivery), "t": float(info["t"]), "x": pose[0], "y": pose[1], "yaw": pose[2],
-               "collisions": float(info["collisions"]), "geodesic_m": float(info["geodesic_distance"]),
-               "walker_m": walker, **self.nav.diagnostics()}
-        for k, v in row.items():
-            self.columns.setdefault(k, []).append(float(v))
-
-    def save(self, path: Path) -> Path:
-        """Write the columns so far as one array each (``np.load``), atomically."""
-        import io
-
-        from benchmarks.fileio import write_bytes_atomic
-
-        buffer = io.BytesIO()
-        np.savez(buffer, **{k: np.asarray(v) for k, v in self.columns.items()})
-        return write_bytes_atomic(path, buffer.getvalue())
 
 
 def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:

@@ -1,4 +1,4 @@
-"""Why did a delivery fail? Reading a delivery run's ``trace.npz`` beside its ``deliveries.json``.
+"""Why did a delivery fail? A delivery run's ``trace.npz``, written and read beside its ``deliveries.json``.
 
 ``python -m benchmarks.delivery --trace`` writes a row per step: the ground truth (pose,
 collisions, geodesic distance to the goal, the nearest walker) and the navigator's own
@@ -10,6 +10,7 @@ track error, and summarises or plots one delivery. ``ratsim trace`` is its comma
 
 from __future__ import annotations
 
+import io
 import json
 import zipfile
 from pathlib import Path
@@ -18,10 +19,40 @@ from typing import Any
 import numpy as np
 
 from benchmarks.errors import UsageError
+from benchmarks.fileio import write_bytes_atomic
 
 TRACE_COLUMNS = ("delivery", "t", "x", "y", "yaw", "collisions", "geodesic_m", "walker_m", "map_x", "map_y",
                  "map_th", "track_valid", "track_anchor", "stalls", "yields", "link_failures", "replans",
                  "blocked_zones", "holding", "laser_min")
+
+
+class DeliveryTrace:
+    """Per-step columns of a delivery run: the delivery's index, the ground truth (time, pose,
+    collisions, geodesic distance to the goal, the nearest walker) and the navigator's own
+    state (:meth:`RatSLAMNavigator.diagnostics`). Ground truth here is for diagnosis only;
+    the navigator never sees it."""
+
+    def __init__(self, task, nav) -> None:
+        self.task, self.nav = task, nav
+        self.delivery = -1
+        self.columns: dict[str, list[float]] = {}
+
+    def record(self, info: dict) -> None:
+        """Add one step's row (``deliver``'s ``on_step`` hook: the step's ``info``)."""
+        pose = np.asarray(info["pose"], float)
+        people = self.task.sim.dynamics.walker_positions(float(info["t"]))
+        walker = float(np.hypot(*(people - pose[:2]).T).min()) if len(people) else np.nan
+        row = {"delivery": float(self.delivery), "t": float(info["t"]), "x": pose[0], "y": pose[1], "yaw": pose[2],
+               "collisions": float(info["collisions"]), "geodesic_m": float(info["geodesic_distance"]),
+               "walker_m": walker, **self.nav.diagnostics()}
+        for k, v in row.items():
+            self.columns.setdefault(k, []).append(float(v))
+
+    def save(self, path: Path) -> Path:
+        """Write the columns so far as one array each (``np.load``), atomically."""
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k: np.asarray(v) for k, v in self.columns.items()})
+        return write_bytes_atomic(path, buffer.getvalue())
 
 
 def load_run(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
