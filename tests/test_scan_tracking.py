@@ -360,3 +360,19 @@ def test_a_jump_must_fit_what_the_robot_saw_all_round_it():
     assert tr.jumps == 1
     with pytest.raises(TaskError, match="history_m"):
         ScanTrackerConfig(history_m=-1.0)
+
+
+def test_relocalise_in_a_corridor_keeps_the_priors_heading():
+    """A corridor's scan fits as well turned round; relocalising, the fit facing the way the
+    prior faces wins, not the one facing back at the same place."""
+    exps = np.array([[x, 1.25, th] for x in np.arange(10.0, 30.01, 1.0) for th in (0.0, math.pi)])
+    tr = ScanTracker(ANGLES, ScanTrackerConfig())
+    for i, p in enumerate(exps):
+        tr.add_reference(i, cast(p, segments=CORRIDOR))
+    true = np.array([20.3, 1.1, 0.1])
+    for prior_heading, want in ((0.1, 0.1), (0.1 + math.pi, 0.1 + math.pi)):
+        prior = np.array([20.0, 1.2, prior_heading])
+        assert tr.relocalise(cast(true, segments=CORRIDOR), exps, prior)
+        est = tr.pose(exps)
+        assert abs((est[2] - want + math.pi) % (2 * math.pi) - math.pi) < 0.1, est
+        assert abs(est[1] - (true[1] if want == 0.1 else 2.5 - true[1])) < 0.1

@@ -71,6 +71,8 @@ class ScanTrackerConfig:
                                      # corridor both places fit the history alike, and a tie keeps the track), so off)
     history_inlier_m: float = 0.2    # ... a grid cell this near the local map counts as fitting
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
+    relocalise_turn_rad: float = 0.8  # a global relocalisation keeps to fits turned at most this from the prior's
+                                      # heading where any ties for best (ScanTracker.relocalise)
     sight_gap_m: float = 0.15        # a line passing this near a local map point is blocked (0.08 let lines through
                                      # the gaps between a wall's hits seen from afar, 1 degree apart)
     anchor_candidates: int = 32      # the nearest experiences tried for the one in sight the fix is kept relative to
@@ -343,8 +345,11 @@ class ScanTracker:
         """Global recovery (after a failed delivery, the track may be lost): register the scan to
         the map of every reference experience from starts at all of them, in ``headings``
         directions each; among the fits within 0.03 of the best, the one nearest ``prior`` (if
-        given; else the best) wins. Seeds the track there; False when the scan fits nowhere well
-        enough."""
+        given; else the best) wins, among those turned at most ``relocalise_turn_rad`` from the
+        prior's heading where any is (a corridor's scan fits as well turned round: the fit
+        facing back, at the prior's very place, had put the robot's heading 180 degrees off,
+        and every route after it was driven backwards, seed 0 deliveries 54-58). Seeds the
+        track there; False when the scan fits nowhere well enough."""
         c = self.cfg
         points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
         n = min(len(poses), self.n_refs)
@@ -364,6 +369,9 @@ class ScanTracker:
         ties = np.flatnonzero(frac >= best - 0.03)
         if prior is not None:
             p = np.asarray(prior, np.float64)
+            agree = ties[np.abs(wrap_angle(out[ties, 2] - p[2])) <= c.relocalise_turn_rad]
+            if len(agree):
+                ties = agree
             k = int(ties[np.argmin(np.hypot(out[ties, 0] - p[0], out[ties, 1] - p[1]))])
         else:
             k = int(ties[np.argmax(frac[ties])])
