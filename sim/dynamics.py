@@ -121,7 +121,10 @@ class WorldDynamics:
     def walker_positions(self, t: float) -> np.ndarray:
         """(N, 2) where each walker (``index.people`` order) stands at ``t`` (ground truth): on its
         path, or beside it while it steps round the robot (``people_sidestep_m``)."""
-        here, step = self._on_paths(t)
+        return self._stepped_aside(*self._on_paths(t))
+
+    def _stepped_aside(self, here: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """Path positions ``here`` (with the way on, ``step``) moved by each walker's sideways offset."""
         if not self._side.any():
             return here
         way = self._unit(step)
@@ -174,8 +177,8 @@ class WorldDynamics:
         way it walks). A walker standing still (before its start, say) has nothing ahead."""
         if not self._walkers:
             return np.zeros(0, bool)
-        _, heading = self._on_paths(t)
-        here = self.walker_positions(t)
+        on_path, heading = self._on_paths(t)
+        here = self._stepped_aside(on_path, heading)
         rel = np.asarray(xy, float) - here
         reach = np.array([p.radius for p in self._walkers]) + radius + PERSON_YIELD_GAP_M
         near = np.hypot(rel[:, 0], rel[:, 1]) < reach
@@ -233,8 +236,8 @@ class WorldDynamics:
             shift = frac * body.width
             data.mocap_pos[body.mocap, :2] = (body.closed[0] + shift * body.slide[0], body.closed[1] + shift * body.slide[1])
         if self._walkers:
-            _, step = self._on_paths(t)
-            for body, (x, y), (dx, dy) in zip(self.index.people, self.walker_positions(t), step):
+            on_path, step = self._on_paths(t)
+            for body, (x, y), (dx, dy) in zip(self.index.people, self._stepped_aside(on_path, step), step):
                 data.mocap_pos[body.mocap, :2] = (x, y)
                 if self.people_move and abs(dx) + abs(dy) > 1e-9:
                     yaw = math.atan2(dy, dx)
