@@ -106,7 +106,7 @@ def track_error(trace: dict[str, np.ndarray], rot: np.ndarray, trans: np.ndarray
     return world, np.hypot(world[:, 0] - trace["x"], world[:, 1] - trace["y"])
 
 
-def delivery_rows(trace: dict[str, np.ndarray], record: dict[str, Any], index: int) -> np.ndarray:
+def delivery_rows(trace: dict[str, np.ndarray], index: int) -> np.ndarray:
     """The trace's row numbers of delivery ``index``; UsageError when the run has none."""
     rows = np.flatnonzero(trace["delivery"].astype(int) == int(index))
     if not rows.size:
@@ -125,7 +125,7 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
         raise UsageError("must be a positive number of seconds", field="every_s", value=every_s)
     rot, trans = map_to_world(trace, record)
     _, err = track_error(trace, rot, trans)
-    rows = delivery_rows(trace, record, index)
+    rows = delivery_rows(trace, index)
     t = trace["t"][rows]
     bins = np.floor((t - t[0]) / every_s).astype(int)
     out = []
@@ -157,7 +157,7 @@ def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], in
     plt = _pyplot()
     rot, trans = map_to_world(trace, record)
     world, err = track_error(trace, rot, trans)
-    rows = delivery_rows(trace, record, index)
+    rows = delivery_rows(trace, index)
     rec = next((r for r in record["deliveries"] if r["index"] == index), None)
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 9), gridspec_kw={"height_ratios": [2.2, 1]})
     if plan is not None:

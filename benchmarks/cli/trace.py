@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.every > 0:
         raise UsageError("must be a positive number of seconds", field="--every", value=args.every)
-    delivery_rows(trace, record, args.delivery)
+    delivery_rows(trace, args.delivery)  # an unknown delivery is refused before anything is printed
     rec = next((r for r in deliveries if r["index"] == args.delivery), None)
     if rec is not None:
         verdict = "delivered" if rec["success"] else f"failed: {rec['reason']}"
