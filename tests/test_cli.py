@@ -110,3 +110,17 @@ def test_compare_errors_are_one_line(capsys, tmp_path):
     other.write_text('{"format": "something-else"}')
     one_line_error(capsys, ["compare", str(other), str(other)], "not a ratsim results file")
     one_line_error(capsys, ["compare", str(other), str(other), "--tolerance", "-1"], "--tolerance")
+
+
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly():
+    """``ratsim list | head -0``: no traceback, the shell tools' exit code for a closed pipe."""
+    import subprocess
+    import sys
+
+    code = "import sys; from benchmarks.cli import main; sys.exit(main(['list']))"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the command has written anything
+    err = proc.stderr.read().decode()
+    proc.stderr.close()
+    assert proc.wait(timeout=120) == 141, err
+    assert err == "", err

@@ -2,7 +2,8 @@
 
 Each module in ``SUBCOMMANDS`` defines ``add_parser(subparsers)`` (which must call
 ``parser.set_defaults(run=run)``) and ``run(args) -> int``. Known errors (any
-:class:`ratslam.errors.RatsimError`) become one line on stderr and exit code 1.
+:class:`ratslam.errors.RatsimError`) become one line on stderr and exit code 1; a reader
+that closes the pipe early ends the command quietly (exit code 141, as for shell tools).
 """
 
 from __future__ import annotations
@@ -51,7 +52,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        # the reader went away (``ratsim trace RUN | head``): normal for a Unix filter.
+        # Point stdout at devnull so the interpreter's final flush cannot raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, what a shell tool killed by the pipe returns
     except RatsimError as exc:
         print(f"ratsim {args.command}: error: {exc}", file=sys.stderr)
         return 1
