@@ -7,7 +7,8 @@ that would cut a place off), people walk, and the light falls from day to night 
 run. Each delivery is one continued episode of ``ratsim/Delivery-v0`` driven by
 :class:`tasks.agents.ratslam_navigator.RatSLAMNavigator`; the env's ground truth scores it.
 
-Metrics: ``success_rate``, ``spl``, ``soft_spl``, ``mean_delivery_time_s``, ``collisions``,
+Metrics: ``success_rate``, ``spl``, ``soft_spl``, ``mean_delivery_time_s``, ``collisions`` (of them
+``person_collisions``, walkers passing through the robot),
 ``dockings``, ``failures`` (reasons in ``failures.json``), map size and timing.
 :func:`run_office_delivery_episode` is the entry point; :func:`delivery_episode` is the
 harness's episode kind.
@@ -205,6 +206,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             "reason": report.reason, "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
             "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
             "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
+            "person_collisions": int(m["person_collisions"]),
             "replans": report.replans, "link_failures": report.link_failures,
             "stalls_yielded": report.stalls_yielded, "start": start_xy,
             "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
@@ -237,6 +239,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "soft_spl": float(np.mean([r["soft_spl"] for r in records])) if records else 0.0,
         "mean_delivery_time_s": float(np.mean([r["time_s"] for r in ok])) if ok else 0.0,
         "collisions": float(sum(r["collisions"] for r in records)),
+        "person_collisions": float(sum(r["person_collisions"] for r in records)),
         "dockings": float(sum(1 for r in ok if r["docking"])),
         "failures": float(len(failures)),
         "link_failures": float(sum(r["link_failures"] for r in records)),

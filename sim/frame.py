@@ -22,6 +22,8 @@ class SensorFrame:
     * ``ptz``: (pan_deg, tilt_deg, zoom, moving) or None.
     * ``x``, ``y``, ``theta``: ground-truth pose (m, rad); never give it to the mapper.
     * ``collision``: the robot touched a wall, furniture, a door or a person during the step.
+    * ``person_contact``: of those, the robot's footprint overlapped a walking person at the
+      end of the step (people are kinematic: they walk through the robot, not into it).
     * ``clipped``: the commanded (v, omega) exceeded the limits and was clipped.
     * ``v_cmd``, ``omega_cmd``: the command after clipping.
     """
@@ -38,6 +40,7 @@ class SensorFrame:
     y: float = 0.0
     theta: float = 0.0
     collision: bool = False
+    person_contact: bool = False
     clipped: bool = False
     v_cmd: float = 0.0
     omega_cmd: float = 0.0

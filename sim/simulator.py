@@ -118,7 +118,7 @@ class Simulator:
         self._frame_index = 0
         self._odo_every = max(1, int(round((cfg.odometry_dt or cfg.frame_dt) / cfg.timestep)))
         self._odo_counter = 0
-        return self._frame(0.0, [], False, False)
+        return self._frame(0.0, [], False, False, False)
 
     def _place_robot(self, x: float, y: float, theta: float) -> None:
         q = self.ids.free_qpos
@@ -132,7 +132,7 @@ class Simulator:
         self.drive.reset()
         mujoco.mj_forward(self.model, self.data)
         self.odometry.reset(*self._wheel_angles())
-        return self._frame(0.0, [], False, False)
+        return self._frame(0.0, [], False, False, False)
 
     # -- stepping ------------------------------------------------------------------
 
@@ -175,10 +175,10 @@ class Simulator:
         self.dynamics.apply(m, d, self.t)
         if self.index.doors or self.index.people:
             mujoco.mj_kinematics(m, d)
-        collision = collision or self._near_person()
+        person = self._near_person()
         if self.sensors.ptz is not None:
             self.sensors.ptz.advance(cfg.substeps * dt)
-        return self._frame(cfg.substeps * dt, samples, collision, clipped)
+        return self._frame(cfg.substeps * dt, samples, collision or person, person, clipped)
 
     def ptz_command(self, pan: float | None = None, tilt: float | None = None, zoom: float | None = None) -> bool:
         """Aim the pan-tilt-zoom camera (degrees, zoom factor); it slews at finite rates. Returns True if clipped."""
@@ -208,7 +208,7 @@ class Simulator:
     def _wheel_angles(self) -> tuple[float, float]:
         return float(self.data.qpos[self.ids.left_qpos]), float(self.data.qpos[self.ids.right_qpos])
 
-    def _frame(self, dt: float, samples: list, collision: bool, clipped: bool) -> SensorFrame:
+    def _frame(self, dt: float, samples: list, collision: bool, person_contact: bool, clipped: bool) -> SensorFrame:
         readings = self.sensors.read(self.data, self._sensor_rng)
         odo = np.asarray(samples, float).reshape(-1, 3)
         if len(odo):
@@ -219,7 +219,7 @@ class Simulator:
         ptz = self.sensors.ptz.state.as_array() if self.sensors.ptz is not None else None
         return SensorFrame(
             t=self.t, dt=dt, v=v, omega=w, images=readings.images, laser=readings.laser, sonar=readings.sonar,
-            ptz=ptz, x=x, y=y, theta=th, collision=collision, clipped=clipped,
+            ptz=ptz, x=x, y=y, theta=th, collision=collision, person_contact=person_contact, clipped=clipped,
             v_cmd=self.drive._target[0], omega_cmd=self.drive._target[1], odometry=odo,
         )
 

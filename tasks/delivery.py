@@ -360,6 +360,8 @@ class DeliveryTask(Task):
         self.collisions = 0
         self.collision_frames = 0
         self._was_colliding = False
+        self.person_collisions = 0  # of the collisions, walkers passing through the robot
+        self._was_person = False
         self.steps = 0
         self.trajectory = [frame.pose[:2]]
         self._reward = 0.0
@@ -405,6 +407,9 @@ class DeliveryTask(Task):
             if not self._was_colliding:
                 self.collisions += 1
         self._was_colliding = frame.collision
+        if frame.person_contact and not self._was_person:
+            self.person_collisions += 1
+        self._was_person = frame.person_contact
         d = self._goal_field(frame.x, frame.y)
         rc = self.episode_config.reward
         reward = rc.progress_per_m * (self.distance - d) - rc.time_cost_per_s * frame.dt
@@ -471,6 +476,7 @@ class DeliveryTask(Task):
             "path_length": self.path_length,
             "collision": bool(f.collision),
             "collisions": self.collisions,
+            "person_collisions": self.person_collisions,
             "success": self._arrived,
         }
         if self.tour_plan is not None:
@@ -483,6 +489,7 @@ class DeliveryTask(Task):
         out = episode_metrics(EpisodeOutcome(bool(self._arrived), float(self.start_distance), float(self.path_length),
                                              float(self.distance)))
         out.update({"time_s": self.elapsed_s, "collisions": float(self.collisions),
+                    "person_collisions": float(self.person_collisions),
                     "collision_frames": float(self.collision_frames), "steps": float(self.steps)})
         return out
 

@@ -81,6 +81,33 @@ def test_scripted_episode_reward_and_termination_match_ground_truth(tmp_path):
     env.close()
 
 
+def test_a_walker_passing_through_the_standing_robot_counts_as_one_person_collision(tmp_path):
+    """The task counts collision events and, of them, walkers overlapping the robot: a
+    walker that crosses the robot standing at place ``a`` is one of each; a wall is none."""
+    from sim.floorplan import save_floorplan
+    from sim.world import box_room_plan
+
+    plan = box_room_plan(width=8.0, depth=4.0, name="delivery_walker", extra={
+        "places": [{"name": "a", "pose": [4.0, 2.0, 0.0], "kind": "delivery"},
+                   {"name": "b", "pose": [6.5, 1.0, 0.0], "kind": "delivery"}],
+        "people": [{"id": "p1", "path": [[1.0, 2.0], [7.0, 2.0]], "speed": 1.0, "loop": False}]})
+    floor = str(save_floorplan(plan, tmp_path / "delivery_walker.json"))
+    env = gym.make("ratsim/Delivery-v0", floor=floor, people=True, doors=False, odometry_noise="none",
+                   sensors={"forward": {"width": 32, "height": 24}, "laser": {"beams": 61}}, time_limit_s=8.0)
+    env.reset(seed=0, options={"start": "a", "goal": "b"})
+    truncated = False
+    touching = []
+    while not truncated:
+        _, _, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        touching.append(info["collision"])
+        assert not terminated
+    m = info["metrics"]
+    assert any(touching) and not touching[-1]          # the walker came through and went on
+    assert m["person_collisions"] == 1 and m["collisions"] == 1
+    assert info["person_collisions"] == 1
+    env.close()
+
+
 def test_truncation_continue_and_bad_input(tmp_path):
     env = _make(_box_floor(tmp_path), time_limit_s=1.0)
     obs, info = env.reset(seed=0, options={"start": "a", "goal": "b"})

@@ -119,6 +119,7 @@ def test_collision_with_wall_is_reported(hall):
     for _ in range(40):
         frame = sim.step(0.4, 0.0)
         hits.append(frame.collision)
+        assert not frame.person_contact  # a wall is no person
     assert not hits[0] and any(hits)
     assert frame.x < 14.0 - 0.05 - 0.2  # wall stopped it
 

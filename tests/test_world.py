@@ -261,8 +261,11 @@ def test_objects_have_ground_truth_poses():
 def test_person_walking_into_robot_is_a_collision_but_does_not_push_it():
     sim = Simulator(door_room(), SimConfig(sensors=SensorsConfig(forward=None, laser=None)), seed=0)
     sim.reset(pose=(4.0, 3.0, 0.0))  # standing on the person's path
-    hits = [sim.step(0.0, 0.0).collision for _ in range(60)]
+    frames = [sim.step(0.0, 0.0) for _ in range(60)]
+    hits = [f.collision for f in frames]
     assert any(hits) and not all(hits)
+    # the robot stands in open floor, so every collision here is the walker, and says so
+    assert [f.person_contact for f in frames] == hits
     x, y, th = sim.pose
     assert math.hypot(x - 4.0, y - 3.0) < 0.01 and abs(th) < 0.01
     assert abs(sim.data.qpos[2] - sim.config.robot.wheel_radius) < 0.005  # still on its wheels
