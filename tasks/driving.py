@@ -547,7 +547,6 @@ class LocalPlanner:
         if self.stuck:
             # no cell nearer the local goal is reachable (the goal is inside an obstacle, or it is
             # boxed in, or a ghost of a passer-by is around it): forget the evidence near it, look around
-            # boxed in (or a ghost of a passer-by around it): forget the evidence near it, look around
             self._forget_near(x, y, 0.8)
             self._next_plan = t
             return 0.0, 0.6
