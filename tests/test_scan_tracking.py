@@ -366,13 +366,41 @@ def test_relocalise_in_a_corridor_keeps_the_priors_heading():
     """A corridor's scan fits as well turned round; relocalising, the fit facing the way the
     prior faces wins, not the one facing back at the same place."""
     exps = np.array([[x, 1.25, th] for x in np.arange(10.0, 30.01, 1.0) for th in (0.0, math.pi)])
-    tr = ScanTracker(ANGLES, ScanTrackerConfig())
-    for i, p in enumerate(exps):
-        tr.add_reference(i, cast(p, segments=CORRIDOR))
     true = np.array([20.3, 1.1, 0.1])
     for prior_heading, want in ((0.1, 0.1), (0.1 + math.pi, 0.1 + math.pi)):
+        tr = ScanTracker(ANGLES, ScanTrackerConfig())  # no track yet: the prior decides
+        for i, p in enumerate(exps):
+            tr.add_reference(i, cast(p, segments=CORRIDOR))
         prior = np.array([20.0, 1.2, prior_heading])
         assert tr.relocalise(cast(true, segments=CORRIDOR), exps, prior)
         est = tr.pose(exps)
         assert abs((est[2] - want + math.pi) % (2 * math.pi) - math.pi) < 0.1, est
         assert abs(est[1] - (true[1] if want == 0.1 else 2.5 - true[1])) < 0.1
+
+
+def test_relocalise_keeps_a_valid_track_whose_own_place_fits_as_well_as_any():
+    """In a corridor every place along it fits the scan alike. A valid track at the right place
+    stays there (refined), whatever RatSLAM's pose (the prior) says; a fresh tracker takes the
+    tie nearest the prior, as before."""
+    exps = np.array([[x, 1.25, th] for x in np.arange(10.0, 30.01, 1.0) for th in (0.0, math.pi)])
+    true = np.array([20.3, 1.1, 0.1])
+    prior = np.array([14.0, 1.2, 0.1])  # RatSLAM's pose, 6 m off along the corridor
+    scan = cast(true, segments=CORRIDOR)
+
+    def tracker():
+        tr = ScanTracker(ANGLES, ScanTrackerConfig())
+        for i, p in enumerate(exps):
+            tr.add_reference(i, cast(p, segments=CORRIDOR))
+        return tr
+
+    fresh = tracker()
+    assert fresh.relocalise(scan, exps, prior)
+    assert abs(fresh.pose(exps)[0] - prior[0]) < 1.0  # no track: the tie nearest the prior
+
+    tr = tracker()
+    k = int(np.argmin(np.hypot(exps[:, 0] - true[0], exps[:, 1] - true[1]) + 10 * (exps[:, 2] != 0)))
+    tr.seed(k, relative(exps[k], true + np.array([0.0, 0.15, 0.03])))  # right place, a little off
+    assert tr.relocalise(scan, exps, prior)
+    est = tr.pose(exps)
+    assert abs(est[0] - true[0]) < 0.3 and abs(est[1] - true[1]) < 0.05 and abs(est[2] - true[2]) < 0.02, est
+    assert tr.relocalisations == 1 and tr.valid

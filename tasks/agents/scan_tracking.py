@@ -348,8 +348,11 @@ class ScanTracker:
         given; else the best) wins, among those turned at most ``relocalise_turn_rad`` from the
         prior's heading where any is (a corridor's scan fits as well turned round: the fit
         facing back, at the prior's very place, had put the robot's heading 180 degrees off,
-        and every route after it was driven backwards, seed 0 deliveries 54-58). Seeds the
-        track there; False when the scan fits nowhere well enough."""
+        and every route after it was driven backwards, seed 0 deliveries 54-58). A valid track
+        whose own place (refined from the present estimate) fits as well as that keeps it: the
+        failure need not have been the track's, and the tie nearest RatSLAM's pose had moved a
+        right track 7 m, to a look-alike spot among lab_1's tables (seed 0, deliveries 123-129).
+        Seeds the track there; False when the scan fits nowhere well enough."""
         c = self.cfg
         points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
         n = min(len(poses), self.n_refs)
@@ -362,12 +365,17 @@ class ScanTracker:
         turns = 2 * math.pi * np.arange(headings) / headings
         starts = np.column_stack([np.repeat(poses[:n, :2], headings, axis=0),
                                   (np.repeat(poses[:n, 2], headings) + np.tile(turns, n))])
+        own = self.pose(poses) if self.valid else None
+        if own is not None:
+            starts = np.vstack([starts, own])  # the last start: the track's own estimate
         out, frac = self._icp(points, cloud, tree, starts)
         best = float(frac.max())
         if best < c.accept_inliers:
             return False
         ties = np.flatnonzero(frac >= best - 0.03)
-        if prior is not None:
+        if own is not None and ties[-1] == len(starts) - 1:
+            k = len(starts) - 1  # the track's own place fits as well as any: keep it
+        elif prior is not None:
             p = np.asarray(prior, np.float64)
             agree = ties[np.abs(wrap_angle(out[ties, 2] - p[2])) <= c.relocalise_turn_rad]
             if len(agree):
