@@ -21,6 +21,7 @@ import numpy as np
 from benchmarks.errors import UsageError
 from benchmarks.fileio import write_bytes_atomic
 
+ROUTE_JUMP_M = 1.5  # a step moving the route's point 3 m ahead farther than this chose a new way (driving: 0.1 m)
 TRACE_COLUMNS = ("delivery", "t", "x", "y", "yaw", "collisions", "geodesic_m", "walker_m", "map_x", "map_y",
                  "map_th", "track_valid", "track_anchor", "stalls", "yields", "link_failures", "replans",
                  "blocked_zones", "holding", "laser_min")
@@ -120,7 +121,9 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
     """One row per ``every_s`` of delivery ``index``: time into it, where it truly was, how far
     the navigator's map pose was from there, the nearest walker (the least over the stretch),
     and the navigator's counts at the stretch's end (stalls, excused stalls, link failures,
-    blocked zones, collisions since the delivery began)."""
+    blocked zones, collisions since the delivery began); from traces that hold the route
+    (``route_ahead_x``), also how often in the stretch the route's point 3 m ahead jumped
+    over ``ROUTE_JUMP_M`` (a new way chosen) and the route's travel time at its end."""
     if not every_s > 0:
         raise UsageError("must be a positive number of seconds", field="every_s", value=every_s)
     rot, trans = map_to_world(trace, record)
@@ -130,6 +133,10 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
     bins = np.floor((t - t[0]) / every_s).astype(int)
     out = []
     c0 = trace["collisions"][rows[0]]
+    jumps = None
+    if "route_ahead_x" in trace:
+        ahead = np.column_stack([trace["route_ahead_x"][rows], trace["route_ahead_y"][rows]])
+        jumps = np.r_[False, np.hypot(*np.diff(ahead, axis=0).T) > ROUTE_JUMP_M]
     for b in np.unique(bins):
         sel = rows[bins == b]
         last = sel[-1]
@@ -143,6 +150,9 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
             "link_failures": int(trace["link_failures"][last]), "zones": int(trace["blocked_zones"][last]),
             "held": int(trace["holding"][sel].max()), "collisions": int(trace["collisions"][last] - c0),
         })
+        if jumps is not None:
+            out[-1]["route_jumps"] = int(jumps[bins == b].sum())
+            out[-1]["route_s"] = round(float(trace["route_s"][last]), 1)
     return out
 
 

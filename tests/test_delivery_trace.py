@@ -53,6 +53,21 @@ def test_the_map_frame_is_found_and_a_lost_track_shows_as_growing_error(tmp_path
     assert [r["stalls"] for r in rows] == [0, 0, 1, 1] and [r["collisions"] for r in rows] == [0, 0, 0, 1]
 
 
+def test_a_route_flipping_between_two_ways_shows_as_route_jumps(tmp_path):
+    """Traces that hold the route's point 3 m ahead: in the second delivery the route flips
+    between a way north and a way south every 2 s from t = 30 s; each flip is one jump. Traces
+    without those columns (older runs) summarise as before, without them."""
+    trace, record = load_run(_run(tmp_path))
+    assert "route_jumps" not in summarise(trace, record, 1)[0]
+    t = trace["t"]
+    north = (np.floor((t - 30.0) / 2.0) % 2 == 0) | (t < 30.0)
+    trace = dict(trace, route_ahead_x=trace["x"] + 3.0, route_ahead_y=np.where(north, trace["y"] + 2.0, trace["y"] - 2.0),
+                 route_s=np.where(north, 60.0, 61.0))
+    rows = summarise(trace, record, 1, every_s=5.0)
+    assert [r["route_jumps"] for r in rows] == [0, 0, 2, 2]   # flips at 32, 34 s | 36, 38 s
+    assert rows[0]["route_s"] == 60.0
+
+
 def test_ratsim_trace_lists_failures_and_prints_a_delivery(tmp_path, capsys):
     run = _run(tmp_path, lost_from=30.0)
     assert main(["trace", str(run)]) == 0

@@ -470,6 +470,7 @@ class RatSLAMNavigator:
         self._best_remaining = math.inf
         self._best_time = self.time
         self._route_exps = np.zeros(0, np.int64)
+        self._route_s = math.nan         # the planned route's travel time (s, blocked zones' cost included)
         self.replans = 0
         self.link_failures = 0
         self.reason = ""
@@ -597,6 +598,7 @@ class RatSLAMNavigator:
         if route is None:
             path = np.array([[x, y], target])
             self._route_exps = np.zeros(0, np.int64)
+            self._route_s = math.nan
             self.reason = "no route"
         else:
             wp = route.waypoints
@@ -626,6 +628,7 @@ class RatSLAMNavigator:
             k = i0 + (int(near.max()) if near.size else int(np.argmin(d)))
             path = np.vstack([[x, y], wp[k:], target[None]])
             self._route_exps = route.experiences[k:]
+            self._route_s = float(route.travel_time)
             if self.reason == "no route":
                 self.reason = ""
         old = self.driver.remaining(x, y) if len(self.driver.path) else math.inf
@@ -901,17 +904,22 @@ class RatSLAMNavigator:
     def diagnostics(self) -> dict[str, float]:
         """The navigator's state now, as numbers (a trace's columns): its map pose, the laser
         track, this delivery's stalls, excused stalls, link failures and replans, the blocked
-        zones in force, whether it holds for a mover, and the nearest laser range."""
+        zones in force, whether it holds for a mover, the nearest laser range, and the route:
+        its travel time and its point 3 m ahead (a route flipping between two ways shows as
+        that point jumping back and forth)."""
         x, y, th = (float(v) for v in self.pose)
         tr = self.tracker
         laser = self._last_laser
+        ahead = self.driver.carrot(x, y, 3.0) if len(self.driver.path) else (math.nan, math.nan)
         return {"map_x": x, "map_y": y, "map_th": th,
                 "track_valid": float(tr is not None and tr.valid), "track_anchor": float(tr.anchor if tr else -1),
                 "stalls": float(self._stalls), "yields": float(self._yields),
                 "link_failures": float(getattr(self, "link_failures", 0)), "replans": float(getattr(self, "replans", 0)),
                 "blocked_zones": float(sum(1 for z in self._blocked if z[3] > self.time)),
                 "holding": float(self.time < self._hold_until),
-                "laser_min": float(np.nanmin(laser)) if laser is not None and len(laser) else math.nan}
+                "laser_min": float(np.nanmin(laser)) if laser is not None and len(laser) else math.nan,
+                "route_s": float(getattr(self, "_route_s", math.nan)),
+                "route_ahead_x": float(ahead[0]), "route_ahead_y": float(ahead[1])}
 
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")
