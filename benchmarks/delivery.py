@@ -123,11 +123,13 @@ def navigator_config(overrides: dict[str, Any]):
 def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_deliveries: int | None = None,
                                 floor: str = "office_large", floor_seed: int | None = None,
                                 params: dict[str, Any] | None = None, progress=None,
-                                trace: bool = False) -> dict[str, float]:
+                                trace: bool = False, inspect: int | None = None) -> dict[str, float]:
     """Run the delivery experiment once; write its records and plots into ``out_dir``; return its metrics.
     ``trace`` also writes ``trace.npz``: every delivery step's ground truth beside the
     navigator's state (:class:`benchmarks.delivery_trace.DeliveryTrace`), for finding out why a
-    delivery failed."""
+    delivery failed. ``inspect`` (a delivery's index) also writes ``inspect_N.npz``, that
+    delivery's local view at every step (:mod:`benchmarks.delivery_inspect`), and ends the
+    run after it (the schedules stay those of the whole run, so it replays it exactly)."""
     import gymnasium as gym
 
     from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
@@ -143,6 +145,10 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
                             field=f"params.{unknown[0]}", value=(params or {})[unknown[0]])
     p = {**DELIVERY_PARAMS, **(params or {})}
     n = int(n_deliveries if n_deliveries is not None else (p["quick_deliveries"] if quick else p["n_deliveries"]))
+    if inspect is not None and not 0 <= int(inspect) < n:
+        from benchmarks.errors import ScenarioError
+
+        raise ScenarioError(f"no such delivery (0 to {n - 1})", field="inspect", value=inspect)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng([seed, 11])
@@ -190,6 +196,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         from benchmarks.delivery_trace import DeliveryTrace
 
         tracer = DeliveryTrace(task, nav)
+    inspector = None
     obs = None
     steps = 0
     for i, goal in enumerate(goals):
@@ -197,8 +204,13 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         start_xy = tuple(float(v) for v in task._frame.pose[:2])
         if tracer is not None:
             tracer.delivery = i
+        if inspect is not None and i == int(inspect):
+            from benchmarks.delivery_inspect import DeliveryInspector
+
+            inspector = DeliveryInspector(nav, i)
+        hooks = [h.record for h in (tracer, inspector) if h is not None]
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]),
-                                    on_step=tracer.record if tracer is not None else None)
+                                    on_step=(lambda step: [h(step) for h in hooks]) if hooks else None)
         m = info.get("metrics") or task.get_metrics()
         steps += int(m["steps"])
         records.append({
@@ -220,12 +232,15 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
                 tracer.save(out_dir / "trace.npz")
         if progress is not None:
             progress(i + 1, n)
+        if inspector is not None:
+            inspector.save(out_dir / f"inspect_{i}.npz")
+            break
     wall = time.perf_counter() - started
     env.close()
     ok = [r for r in records if r["success"]]
     failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"],
                  "doors_shut": r["doors_shut"]} for r in records if not r["success"]]
-    write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, True, world))
+    write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, len(records) == n, world))
     write_json_atomic(out_dir / "failures.json", failures)
     np.savez_compressed(out_dir / "routes.npz", **{f"d{i:04d}": r for i, r in enumerate(routes)})
     if tracer is not None:
@@ -376,6 +391,8 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - a script e
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="runs/office-delivery")
     ap.add_argument("--trace", action="store_true", help="also write trace.npz (every step's truth and navigator state)")
+    ap.add_argument("--inspect", type=int, default=None, metavar="N",
+                    help="also write inspect_N.npz (delivery N's local view at every step) and stop after it")
     ap.add_argument("--params", default=None, metavar="JSON",
                     help='overrides of DELIVERY_PARAMS, e.g. \'{"tour_order": "cover", "navigator": {"local_map": {"detour_m": 0}}}\'')
     args = ap.parse_args(argv)
@@ -391,7 +408,7 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - a script e
     try:
         metrics = run_office_delivery_episode(args.seed, args.quick, args.out, args.deliveries, params=params,
                                               progress=lambda i, n: print(f"delivery {i}/{n}", flush=True),
-                                              trace=args.trace)
+                                              trace=args.trace, inspect=args.inspect)
     except RatsimError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -42,6 +42,8 @@ def test_an_unknown_delivery_parameter_is_refused_by_name(tmp_path):
 
     with pytest.raises(ScenarioError, match="params.tour_ordr"):
         run_office_delivery_episode(0, True, tmp_path, params={"tour_ordr": "cover"})
+    with pytest.raises(ScenarioError, match="inspect=10"):
+        run_office_delivery_episode(0, True, tmp_path, inspect=10)  # the quick run has 0-9
     assert main(["--params", "[1", "--out", str(tmp_path)]) == 1
     assert main(["--params", '{"tour_ordr": 1}', "--out", str(tmp_path)]) == 1
     assert not any(tmp_path.iterdir())  # nothing written
@@ -81,7 +83,7 @@ def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips
 
 def test_office_delivery_quick(tmp_path):
     """About 2 minutes on 2 cores; measured 10/10 at seed 0 (SPL 0.82)."""
-    m = run_office_delivery_episode(0, True, tmp_path, trace=True)
+    m = run_office_delivery_episode(0, True, tmp_path, trace=True, inspect=9)
     assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
     # the frozen tour map is straight around every place (pairwise tour closures: the worst
     # place's median residual was 0.10 m; closing to the local map's fit it reached 0.6-0.7 m
@@ -120,6 +122,25 @@ def test_office_delivery_quick(tmp_path):
     trace, record = load_run(tmp_path)
     _, err = track_error(trace, *map_to_world(trace, record))
     assert np.median(err) < 0.5 and record["floor"] == "office_large"
+    # the last delivery's local view, every step: the robot inside its grid, walls in the grid,
+    # the map route starting where the robot stood when it last planned (plans come every 1 s)
+    from benchmarks.cli import main
+    from benchmarks.delivery_inspect import load_inspection
+
+    view = load_inspection(tmp_path / "inspect_9.npz")
+    rows = np.flatnonzero(trace["delivery"] == 9)
+    assert int(view["delivery"]) == 9 and len(view["t"]) == len(rows)
+    assert np.allclose(view["t"], trace["t"][rows]) and np.allclose(view["truth"][:, :2], np.c_[trace["x"], trace["y"]][rows])
+    n = view["evidence"].shape[1]
+    inside = (view["pose"][:, :2] - view["origin"]) / view["resolution"]
+    assert np.all((inside > 0) & (inside < n))
+    assert np.all((view["evidence"] / 50.0 > view["occupied"]).sum(axis=(1, 2)) > 50)
+    planned = np.isfinite(view["route"][:, 0, 0])
+    assert planned.mean() > 0.9
+    gap = np.hypot(*(view["route"][planned, 0] - view["pose"][planned, :2]).T)
+    assert np.median(gap) < 0.3 and gap.max() < 1.5
+    assert main(["trace", str(tmp_path), "--delivery", "9", "--local", str(tmp_path / "local.png"), "--at", "0,5"]) == 0
+    assert (tmp_path / "local.png").stat().st_size > 0
 
 
 def _wall_scan(angles, x_wall, gap):

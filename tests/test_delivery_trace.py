@@ -95,3 +95,33 @@ def test_bad_trace_files_are_refused_by_name(tmp_path):
         _run(tmp_path)
         trace, record = load_run(tmp_path)
         summarise(trace, record, 0, every_s=0.0)
+
+
+def test_local_views_are_drawn_at_the_asked_times_and_bad_inspections_are_refused(tmp_path):
+    """An inspection's snapshots are picked nearest each time asked; a time outside the
+    delivery, a missing or corrupt file are refused by name."""
+    from benchmarks.delivery_inspect import load_inspection, plot_local_views, steps_at
+
+    k, n = 20, 40
+    ev = np.zeros((k, n, n), np.int8)
+    ev[:, 30, :] = 100   # a wall along the grid's top
+    t = 100.0 + 0.2 * np.arange(k)
+    pose = np.c_[1.0 + 0.1 * np.arange(k), np.full(k, 1.5), np.zeros(k)]
+    route = np.full((k, 120, 2), np.nan)
+    route[:, :2] = [[1.0, 1.5], [3.5, 1.5]]
+    np.savez(tmp_path / "inspect_3.npz", delivery=np.array(3), resolution=np.array(0.1), occupied=np.array(0.6),
+             t=t, truth=pose, pose=pose, origin=np.zeros((k, 2)), evidence=ev, local_path=route[:, :100],
+             route=route, zones=np.full((k, 96, 3), np.nan))
+    data = load_inspection(tmp_path / "inspect_3.npz")
+    assert steps_at(data, [0.0, 1.0, 3.8]).tolist() == [0, 5, 19]
+    with pytest.raises(UsageError, match="at=4.5"):
+        steps_at(data, [4.5])
+    assert plot_local_views(data, [0.0, 2.0], tmp_path / "local.png", half_m=2.0).stat().st_size > 0
+    with pytest.raises(UsageError, match="inspect_4.npz"):
+        load_inspection(tmp_path / "inspect_4.npz")
+    (tmp_path / "bad.npz").write_bytes(b"nope")
+    with pytest.raises(UsageError, match="bad.npz"):
+        load_inspection(tmp_path / "bad.npz")
+    np.savez(tmp_path / "short.npz", t=t)
+    with pytest.raises(UsageError, match="lacks arrays"):
+        load_inspection(tmp_path / "short.npz")

@@ -5,7 +5,10 @@ beside ``deliveries.json``). Prints a table, one row every ``--every`` seconds: 
 robot truly was, how far its map pose was from there (a lost laser track shows as a
 growing error), the nearest walker, and the navigator's stalls, excused stalls, link
 failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
-Without ``--delivery``, lists the run's failed deliveries.
+``--local FILE --at T1,T2,...`` draws the local planner's view T seconds into the delivery
+(its laser grid, local path, map route, blocked zones), from the ``inspect_N.npz`` that
+``python -m benchmarks.delivery --inspect N`` wrote. Without ``--delivery``, lists the run's
+failed deliveries.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--plot", default=None, metavar="FILE", help="also draw the delivery into this PNG")
     parser.add_argument("--floor", default=None, metavar="NAME",
                         help="the floor to draw under it (default: the one deliveries.json names)")
+    parser.add_argument("--local", default=None, metavar="FILE",
+                        help="also draw the local planner's view at the --at times into this PNG (needs inspect_N.npz)")
+    parser.add_argument("--at", default=None, metavar="T1,T2,...", help="seconds into the delivery, for --local")
     parser.set_defaults(run=run)
     return parser
 
@@ -41,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.every > 0:
         raise UsageError("must be a positive number of seconds", field="--every", value=args.every)
+    times = _times(args.at) if args.local else None
     delivery_rows(trace, args.delivery)  # an unknown delivery is refused before anything is printed
     rec = next((r for r in deliveries if r["index"] == args.delivery), None)
     if rec is not None:
@@ -64,4 +71,21 @@ def run(args: argparse.Namespace) -> int:
 
             plan = generate_floorplan(int(record["floor_seed"]))
         print(f"plot: {plot_delivery_trace(trace, record, args.delivery, args.plot, plan)}")
+    if args.local:
+        from pathlib import Path
+
+        from benchmarks.delivery_inspect import load_inspection, plot_local_views
+
+        data = load_inspection(Path(args.run_dir) / f"inspect_{args.delivery}.npz")
+        print(f"local views: {plot_local_views(data, times, args.local)}")
     return 0
+
+
+def _times(text: str | None) -> list[float]:
+    """``--at``'s comma-separated seconds; UsageError naming the flag when absent or not numbers."""
+    if not text:
+        raise UsageError("--local needs the times to draw", field="--at", value=text)
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError("not comma-separated seconds", field="--at", value=text) from None

@@ -901,6 +901,23 @@ class RatSLAMNavigator:
                               reach_m=c.mover_reach_m, change_m=c.mover_change_m, beams=c.mover_beams,
                               headings=headings)
 
+    def local_view(self) -> dict[str, np.ndarray] | None:
+        """What the local planner works on now, all in the odometry frame (for inspecting a
+        delivery step by step): the robot's pose, the laser evidence grid and its corner, the
+        local path, the map route and the blocked zones carried into that frame. None before
+        the grid has its first scan (or with no grid planner)."""
+        lp = self.local
+        if lp is None or lp.origin is None:
+            return None
+        route = np.asarray(self.driver.path, float).reshape(-1, 2)
+        zones = self._blocked_zones()
+        zones = np.zeros((0, 3)) if zones is None else np.column_stack([self._to_odom(zones[:, :2]), zones[:, 2]])
+        # copies: the pose and the grid change in place as the robot drives
+        return {"pose": np.array(self.odom, float), "evidence": lp.ev.copy(), "origin": np.array(lp.origin, float),
+                "resolution": float(lp.cfg.resolution), "occupied": float(lp.cfg.occupied),
+                "local_path": np.asarray(lp.path, float).reshape(-1, 2),
+                "route": self._to_odom(route) if len(route) else route, "zones": zones}
+
     def diagnostics(self) -> dict[str, float]:
         """The navigator's state now, as numbers (a trace's columns): its map pose, the laser
         track, this delivery's stalls, excused stalls, link failures and replans, the blocked

@@ -1,0 +1,141 @@
+"""Step-by-step snapshots of one delivery's local view, and a plot of them.
+
+A trace (:mod:`benchmarks.delivery_trace`) says when a delivery went wrong; an inspection
+says why the local planner did what it did then: every step of one delivery keeps the laser
+evidence grid, the local path, the map route and the blocked zones, all in the odometry
+frame (:meth:`RatSLAMNavigator.local_view`). ``python -m benchmarks.delivery --inspect N``
+writes ``inspect_N.npz`` and stops after delivery N; ``ratsim trace RUN --delivery N --local
+FILE --at T,...`` draws the views T seconds into it.
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.errors import UsageError
+from benchmarks.fileio import write_bytes_atomic
+
+ROUTE_POINTS = 120   # the route's first points kept per step (the rest lies beyond the grid)
+PATH_POINTS = 200    # the local path's points kept per step (a 16 m grid at 0.1 m: fewer)
+ZONES = 96           # blocked zones kept per step
+EVIDENCE_SCALE = 50.0  # evidence is stored as int8 of this many steps per unit (saturates at +-2)
+
+
+def _padded(points: np.ndarray, n: int, width: int) -> np.ndarray:
+    out = np.full((n, width), np.nan)
+    k = min(n, len(points))
+    out[:k] = points[:k]
+    return out
+
+
+class DeliveryInspector:
+    """Collects :meth:`RatSLAMNavigator.local_view` at every step of delivery ``index``
+    (``deliver``'s ``on_step`` hook, beside the trace's)."""
+
+    def __init__(self, nav, index: int) -> None:
+        self.nav, self.index = nav, int(index)
+        self.rows: dict[str, list] = {}
+        self.resolution = self.occupied = np.nan
+
+    def record(self, info: dict) -> None:
+        view = self.nav.local_view()
+        if view is None:
+            return
+        self.resolution, self.occupied = view["resolution"], view["occupied"]
+        row = {"t": float(info["t"]), "truth": np.asarray(info["pose"], float), "pose": view["pose"],
+               "origin": view["origin"],
+               "evidence": np.clip(np.round(view["evidence"] * EVIDENCE_SCALE), -127, 127).astype(np.int8),
+               "local_path": _padded(view["local_path"], PATH_POINTS, 2),
+               "route": _padded(view["route"], ROUTE_POINTS, 2), "zones": _padded(view["zones"], ZONES, 3)}
+        for k, v in row.items():
+            self.rows.setdefault(k, []).append(v)
+
+    def save(self, path: Path) -> Path:
+        """Write the snapshots as stacked arrays (``np.load``), atomically and compressed."""
+        if not self.rows:
+            raise UsageError("no step of the delivery was recorded", field="delivery", value=self.index)
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, delivery=np.array(self.index), resolution=np.array(self.resolution),
+                            occupied=np.array(self.occupied), **{k: np.stack(v) for k, v in self.rows.items()})
+        return write_bytes_atomic(path, buffer.getvalue())
+
+
+INSPECT_ARRAYS = ("delivery", "resolution", "occupied", "t", "truth", "pose", "origin", "evidence", "local_path",
+                  "route", "zones")
+
+
+def load_inspection(path: str | Path) -> dict[str, np.ndarray]:
+    """The arrays of an ``inspect_N.npz``; UsageError naming the file when it is missing,
+    corrupt or lacks an array."""
+    path = Path(path)
+    try:
+        with np.load(path) as data:
+            out = {k: np.asarray(data[k]) for k in data.files}
+    except FileNotFoundError:
+        raise UsageError("no inspection (run python -m benchmarks.delivery with --inspect N)", file=path) from None
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise UsageError(f"not an inspection file: {exc}", file=path) from None
+    missing = [k for k in INSPECT_ARRAYS if k not in out]
+    if missing:
+        raise UsageError("inspection lacks arrays", file=path, field="arrays", value=missing)
+    return out
+
+
+def steps_at(data: dict[str, np.ndarray], times_s) -> np.ndarray:
+    """The snapshot nearest each of ``times_s`` (seconds into the delivery); UsageError for
+    a time outside it."""
+    t = data["t"] - data["t"][0]
+    out = []
+    for when in times_s:
+        if not (-1e-9 <= when <= t[-1] + 1e-9):
+            raise UsageError(f"outside the delivery (0 to {t[-1]:.1f} s)", field="at", value=when)
+        out.append(int(np.argmin(np.abs(t - when))))
+    return np.array(out, int)
+
+
+def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, half_m: float = 5.0) -> Path:
+    """One panel per time: the evidence grid (dark: obstacle evidence, black above the
+    planner's threshold), the map route (orange), the local path (blue), the blocked zones
+    (red circles) and the robot, ``half_m`` around it, all in the odometry frame."""
+    from benchmarks.fileio import save_figure_atomic
+    from benchmarks.report import _pyplot
+
+    plt = _pyplot()
+    steps = steps_at(data, times_s)
+    res, occ = float(data["resolution"]), float(data["occupied"])
+    cols = min(4, len(steps))
+    rows = int(np.ceil(len(steps) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
+    t0 = data["t"][0]
+    for ax, k in zip(axes.ravel(), steps):
+        ev = data["evidence"][k].astype(float) / EVIDENCE_SCALE
+        n = ev.shape[0]
+        ox, oy = data["origin"][k]
+        shade = np.where(ev > occ, 0.0, 1.0 - 0.6 * np.clip(ev / max(occ, 1e-9), 0.0, 1.0))
+        ax.imshow(shade, cmap="gray", origin="lower", vmin=0, vmax=1, extent=(ox, ox + n * res, oy, oy + n * res))
+        route, local = data["route"][k], data["local_path"][k]
+        ax.plot(route[:, 0], route[:, 1], ".-", color="tab:orange", ms=3, lw=1.0, label="map route")
+        ax.plot(local[:, 0], local[:, 1], "-", color="tab:blue", lw=1.4, label="local path")
+        for zx, zy, zr in data["zones"][k]:
+            if np.isfinite(zx):
+                ax.add_patch(plt.Circle((zx, zy), zr, color="tab:red", fill=False, lw=0.8))
+        x, y, th = data["pose"][k]
+        ax.plot(x, y, "o", color="tab:green", ms=6)
+        ax.arrow(x, y, 0.5 * np.cos(th), 0.5 * np.sin(th), width=0.03, color="tab:green")
+        ax.set_xlim(x - half_m, x + half_m)
+        ax.set_ylim(y - half_m, y + half_m)
+        ax.set_aspect("equal")
+        ax.set_title(f"{data['t'][k] - t0:.1f} s (truth {data['truth'][k][0]:.1f}, {data['truth'][k][1]:.1f})",
+                     fontsize=9)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[len(steps):]:
+        ax.axis("off")
+    axes.ravel()[0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"delivery {int(data['delivery'])}: the local planner's view (odometry frame)")
+    out = save_figure_atomic(fig, path)
+    plt.close(fig)
+    return out
