@@ -47,7 +47,15 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.every > 0:
         raise UsageError("must be a positive number of seconds", field="--every", value=args.every)
-    times = _times(args.at) if args.local else None
+    inspection = times = None
+    if args.local:  # refused before anything is printed: no such file, no such times
+        from pathlib import Path
+
+        from benchmarks.delivery_inspect import load_inspection, steps_at
+
+        times = _times(args.at)
+        inspection = load_inspection(Path(args.run_dir) / f"inspect_{args.delivery}.npz")
+        steps_at(inspection, times)
     delivery_rows(trace, args.delivery)  # an unknown delivery is refused before anything is printed
     rec = next((r for r in deliveries if r["index"] == args.delivery), None)
     if rec is not None:
@@ -71,13 +79,10 @@ def run(args: argparse.Namespace) -> int:
 
             plan = generate_floorplan(int(record["floor_seed"]))
         print(f"plot: {plot_delivery_trace(trace, record, args.delivery, args.plot, plan)}")
-    if args.local:
-        from pathlib import Path
+    if inspection is not None:
+        from benchmarks.delivery_inspect import plot_local_views
 
-        from benchmarks.delivery_inspect import load_inspection, plot_local_views
-
-        data = load_inspection(Path(args.run_dir) / f"inspect_{args.delivery}.npz")
-        print(f"local views: {plot_local_views(data, times, args.local)}")
+        print(f"local views: {plot_local_views(inspection, times, args.local)}")
     return 0
 
 
