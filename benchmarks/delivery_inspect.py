@@ -97,33 +97,81 @@ def steps_at(data: dict[str, np.ndarray], times_s) -> np.ndarray:
     return np.array(out, int)
 
 
-def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, half_m: float = 5.0) -> Path:
+def odometry_to_world(data: dict[str, np.ndarray], trace: dict[str, np.ndarray], rot: np.ndarray,
+                      trans: np.ndarray) -> np.ndarray:
+    """Per snapshot, the rigid frame (x, y, theta) taking odometry-frame points to world
+    ones: through the navigator's map pose at that step (the trace's row of the same time)
+    and the run's map-to-world fit ``rot``, ``trans`` (:func:`delivery_trace.map_to_world`).
+    Where the map pose is wrong (a lost track) the view lands wrong on the floor, as the
+    navigator saw it."""
+    rows = np.searchsorted(trace["t"], data["t"] - 1e-6)
+    rows = np.clip(rows, 0, len(trace["t"]) - 1)
+    if not np.allclose(trace["t"][rows], data["t"], atol=1e-6):
+        raise UsageError("the inspection's steps are not in the trace (another run?)", field="t",
+                         value=float(data["t"][0]))
+    o, m = data["pose"], np.column_stack([trace["map_x"][rows], trace["map_y"][rows], trace["map_th"][rows]])
+    turn = m[:, 2] - o[:, 2]                                  # odometry -> map: turn, then shift
+    c, s = np.cos(turn), np.sin(turn)
+    shift = m[:, :2] - np.column_stack([c * o[:, 0] - s * o[:, 1], s * o[:, 0] + c * o[:, 1]])
+    world_shift = shift @ rot.T + trans
+    return np.column_stack([world_shift, turn + np.arctan2(rot[1, 0], rot[0, 0])])
+
+
+def _moved(points: np.ndarray, frame: np.ndarray | None) -> np.ndarray:
+    if frame is None:
+        return points
+    c, s = np.cos(frame[2]), np.sin(frame[2])
+    return np.column_stack([frame[0] + c * points[:, 0] - s * points[:, 1], frame[1] + s * points[:, 0] + c * points[:, 1]])
+
+
+def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, half_m: float = 5.0,
+                     frames: np.ndarray | None = None, plan=None) -> Path:
     """One panel per time: the evidence grid (dark: obstacle evidence, black above the
     planner's threshold), the map route (orange), the local path (blue), the blocked zones
-    (red circles) and the robot, ``half_m`` around it, all in the odometry frame."""
+    (red circles) and the robot, ``half_m`` around it; in the odometry frame, or with
+    ``frames`` (:func:`odometry_to_world`) on the floor, its walls (``plan``) in light blue
+    beneath."""
+    from matplotlib.transforms import Affine2D
+
     from benchmarks.fileio import save_figure_atomic
     from benchmarks.report import _pyplot
 
     plt = _pyplot()
     steps = steps_at(data, times_s)
+    walls = None
+    if plan is not None and frames is not None:
+        from sim.occupancy import OccupancyConfig, build_occupancy
+
+        walls = build_occupancy(plan, OccupancyConfig(resolution=0.1, robot_radius=0.0, doors="all"))
     res, occ = float(data["resolution"]), float(data["occupied"])
     cols = min(4, len(steps))
     rows = int(np.ceil(len(steps) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
     t0 = data["t"][0]
     for ax, k in zip(axes.ravel(), steps):
+        frame = frames[k] if frames is not None else None
+        if walls is not None:
+            h, w = walls.obstacles.shape
+            g = walls.origin
+            ax.imshow(np.ma.masked_where(~walls.obstacles, np.ones((h, w))), cmap="Blues", vmin=0, vmax=3,
+                      origin="lower", extent=(g[0], g[0] + w * walls.resolution, g[1], g[1] + h * walls.resolution))
         ev = data["evidence"][k].astype(float) / EVIDENCE_SCALE
         n = ev.shape[0]
         ox, oy = data["origin"][k]
-        shade = np.where(ev > occ, 0.0, 1.0 - 0.6 * np.clip(ev / max(occ, 1e-9), 0.0, 1.0))
-        ax.imshow(shade, cmap="gray", origin="lower", vmin=0, vmax=1, extent=(ox, ox + n * res, oy, oy + n * res))
-        route, local = data["route"][k], data["local_path"][k]
+        alpha = np.clip(ev / max(occ, 1e-9), 0.0, 1.0)  # only evidence of obstacles is drawn
+        image = ax.imshow(np.where(ev > occ, 0.0, 0.45), cmap="gray", origin="lower", vmin=0, vmax=1, alpha=alpha,
+                          extent=(ox, ox + n * res, oy, oy + n * res))
+        if frame is not None:
+            image.set_transform(Affine2D().rotate(frame[2]).translate(frame[0], frame[1]) + ax.transData)
+        route, local = _moved(data["route"][k], frame), _moved(data["local_path"][k], frame)
         ax.plot(route[:, 0], route[:, 1], ".-", color="tab:orange", ms=3, lw=1.0, label="map route")
         ax.plot(local[:, 0], local[:, 1], "-", color="tab:blue", lw=1.4, label="local path")
-        for zx, zy, zr in data["zones"][k]:
-            if np.isfinite(zx):
-                ax.add_patch(plt.Circle((zx, zy), zr, color="tab:red", fill=False, lw=0.8))
-        x, y, th = data["pose"][k]
+        zones = data["zones"][k]
+        zones = zones[np.isfinite(zones[:, 0])]
+        for (zx, zy), zr in zip(_moved(zones[:, :2], frame), zones[:, 2]):
+            ax.add_patch(plt.Circle((zx, zy), zr, color="tab:red", fill=False, lw=0.8))
+        x, y = _moved(data["pose"][k][None, :2], frame)[0]
+        th = data["pose"][k][2] + (frame[2] if frame is not None else 0.0)
         ax.plot(x, y, "o", color="tab:green", ms=6)
         ax.arrow(x, y, 0.5 * np.cos(th), 0.5 * np.sin(th), width=0.03, color="tab:green")
         ax.set_xlim(x - half_m, x + half_m)
@@ -135,7 +183,8 @@ def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, hal
     for ax in axes.ravel()[len(steps):]:
         ax.axis("off")
     axes.ravel()[0].legend(fontsize=7, loc="upper left")
-    fig.suptitle(f"delivery {int(data['delivery'])}: the local planner's view (odometry frame)")
+    where = "on the floor, through the navigator's map pose" if frames is not None else "odometry frame"
+    fig.suptitle(f"delivery {int(data['delivery'])}: the local planner's view ({where})")
     out = save_figure_atomic(fig, path)
     plt.close(fig)
     return out

@@ -125,3 +125,24 @@ def test_local_views_are_drawn_at_the_asked_times_and_bad_inspections_are_refuse
     np.savez(tmp_path / "short.npz", t=t)
     with pytest.raises(UsageError, match="lacks arrays"):
         load_inspection(tmp_path / "short.npz")
+
+
+def test_the_odometry_frame_is_carried_onto_the_floor_through_the_map_pose():
+    """Odometry frame = the map turned 90 degrees and shifted, the map = the world shifted by
+    (1, 2): each snapshot's frame takes the robot's odometry pose, and any point with it, to
+    its world pose."""
+    from benchmarks.delivery_inspect import _moved, odometry_to_world
+
+    t = np.array([0.0, 0.2, 0.4])
+    odom = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.3], [2.0, 1.0, 0.6]])
+    c, s = math.cos(math.pi / 2), math.sin(math.pi / 2)
+    mapped = np.column_stack([3.0 + c * odom[:, 0] - s * odom[:, 1], -1.0 + s * odom[:, 0] + c * odom[:, 1],
+                              odom[:, 2] + math.pi / 2])
+    trace = {"t": np.r_[-0.2, t], "map_x": np.r_[9.0, mapped[:, 0]], "map_y": np.r_[9.0, mapped[:, 1]],
+             "map_th": np.r_[0.0, mapped[:, 2]]}
+    frames = odometry_to_world({"t": t, "pose": odom}, trace, np.eye(2), np.array([1.0, 2.0]))
+    for k in range(3):
+        assert np.allclose(_moved(odom[k:k + 1, :2], frames[k])[0], mapped[k, :2] + (1.0, 2.0))
+        assert math.isclose(frames[k][2], math.pi / 2)
+    with pytest.raises(UsageError, match="not in the trace"):
+        odometry_to_world({"t": t + 0.1, "pose": odom}, trace, np.eye(2), np.zeros(2))

@@ -69,21 +69,27 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         print("  ".join(str(r[k]).rjust(w) for k, w in zip(keys, widths)))
     if args.plot:
-        plan = None
-        if args.floor or record.get("floor"):
-            from sim.floorplan import load_floorplan
-
-            plan = load_floorplan(args.floor or record["floor"])
-        elif record.get("floor_seed") is not None:
-            from sim.floorgen import generate_floorplan
-
-            plan = generate_floorplan(int(record["floor_seed"]))
-        print(f"plot: {plot_delivery_trace(trace, record, args.delivery, args.plot, plan)}")
+        print(f"plot: {plot_delivery_trace(trace, record, args.delivery, args.plot, _plan(args, record))}")
     if inspection is not None:
-        from benchmarks.delivery_inspect import plot_local_views
+        from benchmarks.delivery_inspect import odometry_to_world, plot_local_views
+        from benchmarks.delivery_trace import map_to_world
 
-        print(f"local views: {plot_local_views(inspection, times, args.local)}")
+        frames = odometry_to_world(inspection, trace, *map_to_world(trace, record))
+        print(f"local views: {plot_local_views(inspection, times, args.local, frames=frames, plan=_plan(args, record))}")
     return 0
+
+
+def _plan(args: argparse.Namespace, record: dict):
+    """The floor to draw under the plots: ``--floor``, else the one the run names, else none."""
+    if args.floor or record.get("floor"):
+        from sim.floorplan import load_floorplan
+
+        return load_floorplan(args.floor or record["floor"])
+    if record.get("floor_seed") is not None:
+        from sim.floorgen import generate_floorplan
+
+        return generate_floorplan(int(record["floor_seed"]))
+    return None
 
 
 def _times(text: str | None) -> list[float]:
