@@ -11,7 +11,6 @@ FILE --at T,...`` draws the views T seconds into it.
 from __future__ import annotations
 
 import io
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -71,18 +70,10 @@ INSPECT_ARRAYS = ("delivery", "resolution", "occupied", "t", "truth", "pose", "o
 def load_inspection(path: str | Path) -> dict[str, np.ndarray]:
     """The arrays of an ``inspect_N.npz``; UsageError naming the file when it is missing,
     corrupt or lacks an array."""
-    path = Path(path)
-    try:
-        with np.load(path) as data:
-            out = {k: np.asarray(data[k]) for k in data.files}
-    except FileNotFoundError:
-        raise UsageError("no inspection (run python -m benchmarks.delivery with --inspect N)", file=path) from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise UsageError(f"not an inspection file: {exc}", file=path) from None
-    missing = [k for k in INSPECT_ARRAYS if k not in out]
-    if missing:
-        raise UsageError("inspection lacks arrays", file=path, field="arrays", value=missing)
-    return out
+    from benchmarks.delivery_trace import load_arrays
+
+    return load_arrays(Path(path), INSPECT_ARRAYS, "inspection", "arrays",
+                       "no inspection (run python -m benchmarks.delivery with --inspect N)")
 
 
 def steps_at(data: dict[str, np.ndarray], times_s) -> np.ndarray:

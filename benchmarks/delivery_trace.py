@@ -56,6 +56,23 @@ class DeliveryTrace:
         return write_bytes_atomic(path, buffer.getvalue())
 
 
+def load_arrays(path: Path, required, kind: str, part: str, absent: str, dtype=None) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` the delivery benchmark wrote (a trace, an inspection); UsageError
+    naming the file when it is missing (``absent`` says how to make it), corrupt, or lacks any
+    of ``required`` (its ``part``: columns, arrays)."""
+    try:
+        with np.load(path) as data:
+            out = {k: np.asarray(data[k], dtype) for k in data.files}
+    except FileNotFoundError:
+        raise UsageError(absent, file=path) from None
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise UsageError(f"not a {kind} file: {exc}", file=path) from None
+    missing = [c for c in required if c not in out]
+    if missing:
+        raise UsageError(f"{kind} lacks {part}", file=path, field=part, value=missing)
+    return out
+
+
 def load_run(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """The trace's columns and the ``deliveries.json`` record of a run folder; UsageError naming
     the file when either is missing, corrupt or lacks a column."""
@@ -68,16 +85,8 @@ def load_run(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]
         raise UsageError("no deliveries.json: not a delivery run folder", file=record_path) from None
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise UsageError(f"not a delivery record: {exc}", file=record_path) from None
-    try:
-        with np.load(trace_path) as data:
-            trace = {k: np.asarray(data[k], float) for k in data.files}
-    except FileNotFoundError:
-        raise UsageError("no trace.npz (run python -m benchmarks.delivery with --trace)", file=trace_path) from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise UsageError(f"not a trace file: {exc}", file=trace_path) from None
-    missing = [c for c in TRACE_COLUMNS if c not in trace]
-    if missing:
-        raise UsageError("trace lacks columns", file=trace_path, field="columns", value=missing)
+    trace = load_arrays(trace_path, TRACE_COLUMNS, "trace", "columns", "no trace.npz (run python -m benchmarks.delivery"
+                        " with --trace)", dtype=float)
     lengths = {len(v) for v in trace.values()}
     if len(lengths) != 1:
         raise UsageError("trace columns differ in length", file=trace_path, field="columns", value=sorted(lengths))
