@@ -108,11 +108,11 @@ def odometry_to_world(data: dict[str, np.ndarray], trace: dict[str, np.ndarray],
     return np.column_stack([world_shift, turn + np.arctan2(rot[1, 0], rot[0, 0])])
 
 
-def _moved(points: np.ndarray, frame: np.ndarray | None) -> np.ndarray:
-    if frame is None:
-        return points
-    c, s = np.cos(frame[2]), np.sin(frame[2])
-    return np.column_stack([frame[0] + c * points[:, 0] - s * points[:, 1], frame[1] + s * points[:, 0] + c * points[:, 1]])
+def _moved(points: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Points (N, 2) in ``frame`` (x, y, theta) -> (N, 2) outside it."""
+    from tasks.agents.scan_tracking import transform
+
+    return transform(np.asarray(frame, float)[None], np.asarray(points, float).reshape(-1, 2))[0]
 
 
 def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, half_m: float = 5.0,
@@ -129,31 +129,26 @@ def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, hal
 
     plt = _pyplot()
     steps = steps_at(data, times_s)
-    walls = None
-    if plan is not None and frames is not None:
-        from sim.occupancy import OccupancyConfig, build_occupancy
+    from benchmarks.delivery_trace import floor_obstacles
 
-        walls = build_occupancy(plan, OccupancyConfig(resolution=0.1, robot_radius=0.0, doors="all"))
+    walls = floor_obstacles(plan) if plan is not None and frames is not None else None
     res, occ = float(data["resolution"]), float(data["occupied"])
     cols = min(4, len(steps))
     rows = int(np.ceil(len(steps) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
     t0 = data["t"][0]
     for ax, k in zip(axes.ravel(), steps):
-        frame = frames[k] if frames is not None else None
+        frame = frames[k] if frames is not None else np.zeros(3)
         if walls is not None:
-            h, w = walls.obstacles.shape
-            g = walls.origin
-            ax.imshow(np.ma.masked_where(~walls.obstacles, np.ones((h, w))), cmap="Blues", vmin=0, vmax=3,
-                      origin="lower", extent=(g[0], g[0] + w * walls.resolution, g[1], g[1] + h * walls.resolution))
+            ax.imshow(np.ma.masked_where(~walls[0], np.ones(walls[0].shape)), cmap="Blues", vmin=0, vmax=3,
+                      origin="lower", extent=walls[1])
         ev = data["evidence"][k].astype(float) / EVIDENCE_SCALE
         n = ev.shape[0]
         ox, oy = data["origin"][k]
         alpha = np.clip(ev / max(occ, 1e-9), 0.0, 1.0)  # only evidence of obstacles is drawn
         image = ax.imshow(np.where(ev > occ, 0.0, 0.45), cmap="gray", origin="lower", vmin=0, vmax=1, alpha=alpha,
                           extent=(ox, ox + n * res, oy, oy + n * res))
-        if frame is not None:
-            image.set_transform(Affine2D().rotate(frame[2]).translate(frame[0], frame[1]) + ax.transData)
+        image.set_transform(Affine2D().rotate(frame[2]).translate(frame[0], frame[1]) + ax.transData)
         route, local = _moved(data["route"][k], frame), _moved(data["local_path"][k], frame)
         ax.plot(route[:, 0], route[:, 1], ".-", color="tab:orange", ms=3, lw=1.0, label="map route")
         ax.plot(local[:, 0], local[:, 1], "-", color="tab:blue", lw=1.4, label="local path")
@@ -162,7 +157,7 @@ def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, hal
         for (zx, zy), zr in zip(_moved(zones[:, :2], frame), zones[:, 2]):
             ax.add_patch(plt.Circle((zx, zy), zr, color="tab:red", fill=False, lw=0.8))
         x, y = _moved(data["pose"][k][None, :2], frame)[0]
-        th = data["pose"][k][2] + (frame[2] if frame is not None else 0.0)
+        th = data["pose"][k][2] + frame[2]
         ax.plot(x, y, "o", color="tab:green", ms=6)
         ax.arrow(x, y, 0.5 * np.cos(th), 0.5 * np.sin(th), width=0.03, color="tab:green")
         ax.set_xlim(x - half_m, x + half_m)

@@ -165,6 +165,16 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
     return out
 
 
+def floor_obstacles(plan) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """The floor's walls, furniture and doors on a 0.1 m grid (rows y, columns x) and its
+    ``imshow`` extent, to draw beneath a delivery."""
+    from sim.occupancy import OccupancyConfig, build_occupancy
+
+    g = build_occupancy(plan, OccupancyConfig(resolution=0.1, robot_radius=0.0, doors="all"))
+    h, w = g.obstacles.shape
+    return g.obstacles, (g.origin[0], g.origin[0] + w * g.resolution, g.origin[1], g.origin[1] + h * g.resolution)
+
+
 def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, path: str | Path,
                         plan=None) -> Path:
     """Delivery ``index`` over the floor plan (``plan``, if given): the true path, the
@@ -180,12 +190,8 @@ def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], in
     rec = next((r for r in record["deliveries"] if r["index"] == index), None)
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 9), gridspec_kw={"height_ratios": [2.2, 1]})
     if plan is not None:
-        from sim.occupancy import OccupancyConfig, build_occupancy
-
-        g = build_occupancy(plan, OccupancyConfig(resolution=0.1, robot_radius=0.0, doors="all"))
-        h, w = g.obstacles.shape
-        ax.imshow(np.where(g.obstacles, 0.25, 1.0), cmap="gray", origin="lower", vmin=0, vmax=1,
-                  extent=(g.origin[0], g.origin[0] + w * g.resolution, g.origin[1], g.origin[1] + h * g.resolution))
+        walls, extent = floor_obstacles(plan)
+        ax.imshow(np.where(walls, 0.25, 1.0), cmap="gray", origin="lower", vmin=0, vmax=1, extent=extent)
     ax.plot(trace["x"][rows], trace["y"][rows], "-", color="tab:blue", lw=1.4, label="true path")
     ax.plot(world[rows, 0], world[rows, 1], "--", color="tab:orange", lw=1.0, label="navigator's map pose")
     ax.plot(trace["x"][rows[0]], trace["y"][rows[0]], "o", color="tab:green", label="start")
