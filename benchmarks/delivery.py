@@ -177,7 +177,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]),
                            config=nav_config, overrides=p["ratslam"] or None)
     started = time.perf_counter()
-    made_at: list[np.ndarray] = []  # ground truth where each tour experience was made (for scoring only)
+    made_at: list[np.ndarray] = []  # ground truth where each experience was made (for scoring only)
 
     def record_truth(info: dict) -> None:
         while len(made_at) < nav.slam.n_experiences:
@@ -208,9 +208,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             from benchmarks.delivery_inspect import DeliveryInspector
 
             inspector = DeliveryInspector(nav, i)
-        hooks = [h.record for h in (tracer, inspector) if h is not None]
+        hooks = [record_truth] + [h.record for h in (tracer, inspector) if h is not None]
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]),
-                                    on_step=(lambda step: [h(step) for h in hooks]) if hooks else None)
+                                    on_step=lambda step: [h(step) for h in hooks])
         m = info.get("metrics") or task.get_metrics()
         steps += int(m["steps"])
         records.append({
@@ -233,10 +233,12 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         if progress is not None:
             progress(i + 1, n)
         if inspector is not None:
-            inspector.save(out_dir / f"inspect_{i}.npz")
+            inspector.save(out_dir / f"inspect_{i}.npz", made_at=np.asarray(made_at).reshape(-1, 2))
             break
     wall = time.perf_counter() - started
     env.close()
+    links = map_links(task, nav, np.asarray(made_at).reshape(-1, 2))
+    tour["map_links"] = links
     ok = [r for r in records if r["success"]]
     failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"],
                  "doors_shut": r["doors_shut"]} for r in records if not r["success"]]
@@ -264,6 +266,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "tour_places_taught": float(len(tour["taught"])),
         "tour_map_error_m": max((v for v in tour["map_error_m"].values() if v is not None), default=float("nan")),
         "tour_map_ate_m": tour["map_ate_m"],
+        "false_links": float(links["false"]),
+        "slam_relocalisations": float(nav.slam_relocalisations),
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
@@ -282,6 +286,20 @@ def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:
     centres = np.array([[task.plan.place(n).x, task.plan.place(n).y] for n in names])
     err = local_map_error(nav.slam.experience_map.poses[: len(made_at), :2], made_at, centres)
     return {n: (round(float(e), 4) if np.isfinite(e) else None) for n, e in zip(names, err)}
+
+
+def map_links(task, nav, made_at: np.ndarray) -> dict[str, int]:
+    """The map's links checked against where their experiences were truly made
+    (:mod:`benchmarks.link_truth`): how many are false, and how many of those were made
+    after the tour (while delivering)."""
+    from benchmarks.link_truth import link_summary, link_truth
+    from sim.occupancy import OccupancyConfig, build_occupancy
+
+    grid = build_occupancy(task.plan, OccupancyConfig(resolution=0.05, robot_radius=0.0, doors="all"))
+    links = nav.slam.experience_map.links()
+    truth = link_truth(grid.obstacles, grid.origin, grid.resolution, made_at, links["src"], links["dst"],
+                       links["d"])
+    return link_summary(truth, links["time"], nav.tour_end_time)
 
 
 def tour_map_ate(nav, made_at: np.ndarray) -> float:

@@ -49,17 +49,28 @@ class DeliveryInspector:
                "origin": view["origin"],
                "evidence": np.clip(np.round(view["evidence"] * EVIDENCE_SCALE), -127, 127).astype(np.int8),
                "local_path": _padded(view["local_path"], PATH_POINTS, 2),
-               "route": _padded(view["route"], ROUTE_POINTS, 2), "zones": _padded(view["zones"], ZONES, 3)}
+               "route": _padded(view["route"], ROUTE_POINTS, 2),
+               "route_experiences": _padded(view["route_experiences"][:, None], ROUTE_POINTS, 1)[:, 0],
+               "zones": _padded(view["zones"], ZONES, 3)}
         for k, v in row.items():
             self.rows.setdefault(k, []).append(v)
 
-    def save(self, path: Path) -> Path:
-        """Write the snapshots as stacked arrays (``np.load``), atomically and compressed."""
+    def save(self, path: Path, made_at: np.ndarray | None = None) -> Path:
+        """Write the snapshots as stacked arrays (``np.load``), atomically and compressed, with
+        the experience map as it ends the delivery (poses, links) and, given ``made_at``, each
+        experience's true place when made (ground truth, to judge the route's links with
+        :mod:`benchmarks.link_truth`)."""
         if not self.rows:
             raise UsageError("no step of the delivery was recorded", field="delivery", value=self.index)
+        em = self.nav.slam.experience_map
+        links = em.links()
+        made = np.full((0, 2), np.nan) if made_at is None else np.asarray(made_at, float).reshape(-1, 2)
         buffer = io.BytesIO()
         np.savez_compressed(buffer, delivery=np.array(self.index), resolution=np.array(self.resolution),
-                            occupied=np.array(self.occupied), **{k: np.stack(v) for k, v in self.rows.items()})
+                            occupied=np.array(self.occupied), map_poses=em.poses.copy(), made_at=made,
+                            tour_end_time=np.array(np.nan if self.nav.tour_end_time is None else self.nav.tour_end_time),
+                            **{f"link_{k}": links[k] for k in ("src", "dst", "d", "dt", "confidence", "time")},
+                            **{k: np.stack(v) for k, v in self.rows.items()})
         return write_bytes_atomic(path, buffer.getvalue())
 
 

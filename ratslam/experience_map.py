@@ -310,6 +310,39 @@ class ExperienceMap:
         self._relax_if_needed()
         return self.current
 
+    def relocate(self, target: int, offset) -> None:
+        """Another sensor places the robot at ``offset`` (x m, y m, theta rad) in experience
+        ``target``'s frame: continue from there, with no link (the way from the last
+        experience is not known, so nothing is learnt from it)."""
+        if not (isinstance(target, (int, np.integer)) and 0 <= int(target) < self.n_experiences):
+            raise InputError("no such experience", field="target", value=target)
+        offset = np.asarray(offset, dtype=float).reshape(-1)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise InputError("must be three finite numbers (x, y, theta)", field="offset", value=offset.tolist())
+        self._move_to(int(target))
+        self.rel[:] = offset
+
+    def cell_near(self, target: int, offset) -> tuple[float, float, float]:
+        """The pose cell (x', y', theta' cells) of a robot at ``offset`` in experience
+        ``target``'s frame: its cells shifted by the offset (the inverse of the zone offset)."""
+        n = np.array(self.pose_shape, dtype=float)
+        cell = self._exp["cell"][int(target)]
+        th_cell = 2.0 * math.pi / self.pose_shape[2]
+        th_t = cell[2] * th_cell
+        c, s = math.cos(th_t), math.sin(th_t)
+        ox, oy, oth = (float(v) for v in offset)
+        d = np.array([(c * ox - s * oy) / self.cell_size_m, (s * ox + c * oy) / self.cell_size_m, oth / th_cell])
+        return tuple(float(v) for v in (cell + d) % n)
+
+    def drop_link(self, src: int, dst: int) -> bool:
+        """Remove the link src<->dst (another sensor showed it false); False when there is none."""
+        k = self.find_link(src, dst)
+        if k < 0:
+            return False
+        self._link["active"][k] = False
+        self.version += 1
+        return True
+
     def _move_to(self, i: int) -> None:
         self.current = i
         self.rel[:] = 0.0

@@ -139,6 +139,15 @@ class RatSLAM:
         self.on_view(match.template_id, match.relative_angle, match.activation, t)
         return match
 
+    def relocalise(self, experience: int, offset) -> None:
+        """Another sensor (a laser scan match) places the robot at ``offset`` (x m, y m, theta
+        rad) in ``experience``'s frame: the experience map continues from there without a
+        link, and the pose-cell activity moves to that place's cells (a look-alike view had
+        put both elsewhere)."""
+        em = self.experience_map
+        em.relocate(experience, offset)
+        self.pose_cells.reset(*em.cell_near(int(experience), offset))
+
     def _map_step(self) -> None:
         if self.view_template >= 0:
             self.experience_map.update(self.pose_cells.best, self.view_template, self.time,

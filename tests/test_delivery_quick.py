@@ -139,6 +139,17 @@ def test_office_delivery_quick(tmp_path):
     assert planned.mean() > 0.9
     gap = np.hypot(*(view["route"][planned, 0] - view["pose"][planned, :2]).T)
     assert np.median(gap) < 0.3 and gap.max() < 1.5
+    # the route's points between the robot and the goal are its experiences' (one id each), and
+    # every experience has the true place it was made at
+    n_points = np.isfinite(view["route"][:, :, 0]).sum(axis=1)
+    n_exps = np.isfinite(view["route_experiences"]).sum(axis=1)
+    whole = planned & (n_points < view["route"].shape[1])
+    assert whole.mean() > 0.5 and np.all(n_exps[whole] == n_points[whole] - 2)
+    assert len(view["made_at"]) == len(view["map_poses"]) and np.all(np.isfinite(view["made_at"]))
+    # nearly every map link joins places the robot truly drove between (ground truth)
+    links = record["tour"]["map_links"]
+    assert links["judged"] == links["links"] > 1000 and links["false"] == m["false_links"]
+    assert links["false"] < 0.01 * links["links"], links
     assert main(["trace", str(tmp_path), "--delivery", "9", "--local", str(tmp_path / "local.png"), "--at", "0,5"]) == 0
     assert (tmp_path / "local.png").stat().st_size > 0
 

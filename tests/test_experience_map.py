@@ -279,3 +279,35 @@ def test_freeze_round_trips_and_rejects_a_count_out_of_range():
     assert other.frozen == 3
     with pytest.raises(InputError, match="frozen"):
         em.freeze(99)
+
+
+def test_relocate_continues_from_the_named_experience_without_a_link_and_drop_link_removes_one():
+    """Another sensor places the robot: the map continues from that experience (robot pose
+    composed with the offset), learns no link from it, and a false link can be dropped."""
+    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    em.update((5.0, 5.0, 0.0), 0, 0.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((9.0, 5.0, 0.0), 1, 1.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    links = em.n_links
+    em.relocate(0, (0.5, 0.2, 0.1))
+    assert em.current == 0 and em.n_links == links
+    assert np.allclose(em.robot_pose(), [0.5, 0.2, 0.1])
+    assert em.drop_link(1, 2) and em.find_link(1, 2) < 0 and not em.drop_link(1, 2)
+    assert em.n_links == links - 1
+    with pytest.raises(InputError, match="target"):
+        em.relocate(3, (0.0, 0.0, 0.0))
+    with pytest.raises(InputError, match="offset"):
+        em.relocate(0, (0.0, math.nan, 0.0))
+
+
+def test_cell_near_inverts_the_zone_offset():
+    """The pose cell of a robot at an offset in an experience's frame, read back through the
+    zone offset, gives that offset (theta cells turned by the experience's own heading)."""
+    em = ExperienceMap(ExperienceMapConfig(zone_offset_correction=True), (30, 30, 36), cell_size_m=0.25)
+    em.update((29.0, 4.0, 9.0), 0, 0.0)               # facing 90 degrees, near the x wrap
+    offset = np.array([0.75, -0.5, 0.35])
+    cell = em.cell_near(0, offset)
+    assert all(0 <= c < n for c, n in zip(cell, (30, 30, 36)))
+    np.testing.assert_allclose(em._zone_offset(cell, 0), offset, atol=1e-9)

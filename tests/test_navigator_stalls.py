@@ -289,3 +289,50 @@ def test_an_excused_stall_holds_the_robot_still_for_mover_hold_s():
         NavigatorConfig(mover_hold_s=-1.0)
     with pytest.raises(TaskError, match="mover_heading_deg"):
         NavigatorConfig(mover_heading_deg=math.nan)
+
+
+def _strayed(limit: float, jump: float):
+    """Two aisles 4 m apart, y = 0 and y = 4, each a chain of experiences 0.5 m apart (the
+    tour's, each with its scan, frozen). The laser track holds at (3, 0) in the first; RatSLAM has
+    just recognised the look-alike experience ``jump`` m up at (3, jump) and linked to it."""
+    cfg = NavigatorConfig(tour_laser_closures=False, slam_follows_track_m=limit)
+    nav = RatSLAMNavigator(("start", "goal"), ANGLES, 0.2, cfg)
+    em = nav.slam.experience_map
+    ids = {}
+    for y in (0.0, jump):
+        prev = None
+        for x in np.arange(0.0, 6.01, 0.5):
+            i = em._add_experience(np.array([x, y, 0.0]), (2.0 * x, 2.0 * y + 1.0, 0.0), 0, 0.0)
+            nav.tracker.add_reference(i, np.full(len(ANGLES), FREE))
+            if prev is not None:
+                em.rel_time = 0.5
+                em._add_link(prev, i, 0.0, 0, np.array([0.5, 0.0, 0.0]))
+            ids[(float(x), y)], prev = i, i
+    nav._tour_end_time, nav._touring = 0.0, False
+    em.freeze()                                       # the tour map keeps its poses (freeze_tour_map)
+    here, there = ids[(3.0, 0.0)], ids[(3.0, jump)]
+    nav.tracker.seed(here, np.array([0.1, 0.0, 0.0]))
+    em.relocate(ids[(2.5, 0.0)], np.array([0.5, 0.0, 0.0]))
+    before = len(em.loop_closures)
+    em.close_loop(there, np.zeros(3), 1.0)            # the false recognition: a link 4 m long in no time
+    return nav, before, ids[(2.5, 0.0)], there, here
+
+
+def test_ratslam_put_back_on_the_laser_track_when_a_look_alike_view_moves_it_away():
+    """With ``slam_follows_track_m``, RatSLAM's pose 4 m off the track: the closure it just made
+    is dropped and it continues from the track's anchor, at the track's pose. Within the limit,
+    or off (the default), nothing changes."""
+    nav, before, src, there, here = _strayed(1.5, 4.0)
+    em = nav.slam.experience_map
+    assert em.find_link(src, there) >= 0 and em.current == there
+    nav._follow_track(before)
+    assert em.find_link(src, there) < 0 and nav.closures_dropped == 1 and nav.slam_relocalisations == 1
+    assert em.current == here and np.allclose(nav.slam.robot_map_pose, nav.pose)
+    assert np.allclose(nav.pose, [3.1, 0.0, 0.0])
+    nav._follow_track(len(em.loop_closures))          # back on the track: nothing more to do
+    assert nav.slam_relocalisations == 1
+    for limit, jump in ((1.5, 1.0), (0.0, 4.0)):
+        nav, before, src, there, _ = _strayed(limit, jump)
+        nav._follow_track(before)
+        em = nav.slam.experience_map
+        assert em.find_link(src, there) >= 0 and em.current == there and nav.slam_relocalisations == 0

@@ -144,3 +144,23 @@ def test_presets_load_and_bad_config_names_file_field_value(tmp_path):
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(ConfigError, match="broken.json"):
         load_config(str(tmp_path / "broken.json"))
+
+
+def test_relocalise_moves_the_map_and_the_pose_cells_to_the_named_experience():
+    """Half a lap, then another sensor says the robot is beside the first experience: the map
+    pose is that experience's composed with the offset, the pose-cell peak sits at its cells
+    (shifted by the offset), no link is made, and the next view at that place re-enters it."""
+    system = RatSLAM(small_config())
+    circle_run(system, 0.5, np.random.default_rng(0))
+    em = system.experience_map
+    links = em.n_links
+    offset = np.array([0.1, 0.0, 0.0])
+    system.relocalise(0, offset)
+    assert system.active_experience == 0 and em.n_links == links
+    x, y, th = em.poses[0]
+    assert np.allclose(system.robot_map_pose[:2], [x + 0.1 * math.cos(th), y + 0.1 * math.sin(th)])
+    want = np.array(em.cell_near(0, offset))
+    n = np.array(system.pose_cells.shape, float)
+    assert np.all(np.abs((np.array(system.packet) - want + n / 2) % n - n / 2) <= 0.5)
+    system.on_view(int(em.templates[0]), 0.0, 1.0, t=100.0)
+    assert system.active_experience == 0

@@ -145,6 +145,12 @@ class NavigatorConfig:
                                       # with it). It targets a robot that joined a route point past a wall and pushed at
                                       # the wall while the door beside it was shut. 0.1 alone (route zones, before
                                       # join_in_sight): seed-0 full run 195/200 against 197/200 off, so off
+    slam_follows_track_m: float = 0.0  # after the tour, while the laser track holds: when RatSLAM's own pose strays
+                                      # this far from it (a look-alike view recognised elsewhere: the parallel cubicle
+                                      # aisles), the loop closures just made are dropped and RatSLAM continues from the
+                                      # track (RatSLAM.relocalise). 0: off; its map then grows a copy of the robot's
+                                      # drive in the wrong aisle, and routes over it run through the desks (seed 0
+                                      # delivery 98: a closure 7.5 m long in 0.2 s, on the route for 182 of 1,450 steps)
     freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
                                       # relax against them (off, delivery-time view closures bent the meeting
                                       # room 0.8 m over 150 deliveries and it was refused from then on)
@@ -241,6 +247,8 @@ class RatSLAMNavigator:
         self._next_closure = 0.0
         self.tour_laser_closures = 0
         self.retaught = 0                # teacher's-word loop closures on the tour
+        self.slam_relocalisations = 0    # RatSLAM put back on the laser track (slam_follows_track_m)
+        self.closures_dropped = 0        # ... and the loop closures dropped then
         self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
                                                                          # when, radius) where a stall found the way shut
 
@@ -262,8 +270,30 @@ class RatSLAMNavigator:
         if self.local is not None and obs.get("laser") is not None:
             self.local.integrate(self.odom, obs["laser"], self.frame_dt)
         img = obs[self.config.camera]
+        closures = len(self.slam.experience_map.loop_closures)
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
         self._track(v, w)
+        self._follow_track(closures)
+
+    def _follow_track(self, closures_before: int) -> None:
+        """With ``slam_follows_track_m``, after the tour: where RatSLAM's pose has strayed that far
+        from the laser track, drop the loop closures made since ``closures_before`` (this
+        step's: the false recognition) and relocalise RatSLAM at the track."""
+        limit = self.config.slam_follows_track_m
+        tr = self.tracker
+        if limit <= 0 or self._touring or self._tour_end_time is None or tr is None or not tr.valid or tr.anchor < 0:
+            return
+        em = self.slam.experience_map
+        track = tr.pose(em.poses[: tr.n_refs])
+        if track is None:
+            return
+        own = self.slam.robot_map_pose
+        if math.hypot(own[0] - track[0], own[1] - track[1]) <= limit:
+            return
+        for lc in em.loop_closures[closures_before:]:
+            self.closures_dropped += em.drop_link(lc.source, lc.target)
+        self.slam.relocalise(tr.anchor, tr.rel)
+        self.slam_relocalisations += 1
 
     def _track(self, v: float, w: float) -> None:
         """Tour: new experiences keep the scan taken where they were made. After it: carry the
@@ -905,7 +935,8 @@ class RatSLAMNavigator:
         """What the local planner works on now, all in the odometry frame (for inspecting a
         delivery step by step): the robot's pose, the laser evidence grid and its corner, the
         local path, the map route and the blocked zones carried into that frame. None before
-        the grid has its first scan (or with no grid planner)."""
+        the grid has its first scan (or with no grid planner). ``route_experiences``: the
+        experiences of the route's points after the first (the robot) and before the last (the goal)."""
         lp = self.local
         if lp is None or lp.origin is None:
             return None
@@ -916,7 +947,8 @@ class RatSLAMNavigator:
         return {"pose": np.array(self.odom, float), "evidence": lp.ev.copy(), "origin": np.array(lp.origin, float),
                 "resolution": float(lp.cfg.resolution), "occupied": float(lp.cfg.occupied),
                 "local_path": np.asarray(lp.path, float).reshape(-1, 2),
-                "route": self._to_odom(route) if len(route) else route, "zones": zones}
+                "route": self._to_odom(route) if len(route) else route,
+                "route_experiences": np.asarray(self._route_exps, np.int64).copy(), "zones": zones}
 
     def diagnostics(self) -> dict[str, float]:
         """The navigator's state now, as numbers (a trace's columns): its map pose, the laser
@@ -936,7 +968,14 @@ class RatSLAMNavigator:
                 "holding": float(self.time < self._hold_until),
                 "laser_min": float(np.nanmin(laser)) if laser is not None and len(laser) else math.nan,
                 "route_s": float(getattr(self, "_route_s", math.nan)),
+                "slam_x": float(self.slam.robot_map_pose[0]), "slam_y": float(self.slam.robot_map_pose[1]),
+                "slam_relocalisations": float(self.slam_relocalisations),
                 "route_ahead_x": float(ahead[0]), "route_ahead_y": float(ahead[1])}
+
+    @property
+    def tour_end_time(self) -> float | None:
+        """The map time the guided tour ended at (links made later were made while delivering); None before."""
+        return self._tour_end_time
 
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")
