@@ -9,6 +9,7 @@ confidence, so links that failed to be traversed are avoided before they are rem
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -183,6 +184,22 @@ class Planner:
         if not np.isfinite(total[k]):
             return None
         return self._route(_walk(pred, int(starts[k]), g), float(times[starts[k]]))
+
+    def path_cost(self, experiences, made_until: float | None = None, blocked: np.ndarray | None = None) -> float:
+        """The cost (s) of driving ``experiences`` in order over the graph's links (as
+        :meth:`graph` weighs them, blocked zones included); inf where two in a row are not
+        linked (a link dropped since), 0 for fewer than two. For comparing a route being
+        driven with a fresh plan."""
+        ids = np.asarray(experiences, dtype=np.int64).reshape(-1)
+        if np.any((ids < 0) | (ids >= self.map.n_experiences)):
+            raise InputError("no such experience", field="experiences", value=ids.tolist())
+        if ids.size < 2:
+            return 0.0
+        _check_made_until(made_until)
+        a, b = ids[:-1], ids[1:]
+        keep = a != b
+        w = np.asarray(self.graph(made_until, blocked)[a[keep], b[keep]]).ravel()
+        return float(w.sum()) if np.all(w > 0) else math.inf
 
     def nearest_experience(self, xy: tuple[float, float]) -> int:
         """The experience closest to a map position (to turn a map goal into a goal experience)."""

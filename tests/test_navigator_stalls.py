@@ -336,3 +336,45 @@ def test_ratslam_put_back_on_the_laser_track_when_a_look_alike_view_moves_it_awa
         nav._follow_track(before)
         em = nav.slam.experience_map
         assert em.find_link(src, there) >= 0 and em.current == there and nav.slam_relocalisations == 0
+
+
+def _two_ways(margin: float):
+    """From S at (0, 0) two ways to G at (10, 0): the upper one along y = 1 (10 links of 1 s),
+    the lower along y = -1 (10 links of 0.9 s: 9 s). The robot stands at S driving the upper."""
+    nav = RatSLAMNavigator(("start", "goal"), ANGLES, 0.2,
+                           NavigatorConfig(tour_laser_closures=False, route_margin_s=margin))
+    em = nav.slam.experience_map
+    s = em._add_experience(np.array([0.0, 0.0, 0.0]), (0.0, 0.0, 0.0), 0, 0.0)
+    g = em._add_experience(np.array([10.0, 0.0, 0.0]), (0.0, 0.0, 0.0), 0, 0.0)
+    ways = {}
+    for y, dt in ((1.0, 1.0), (-1.0, 0.9)):
+        ids = [s] + [em._add_experience(np.array([x, y, 0.0]), (0.0, 0.0, 0.0), 0, 0.0) for x in range(1, 10)] + [g]
+        for a, b in zip(ids, ids[1:]):
+            em.rel_time = dt
+            em._add_link(a, b, 0.0, 0, np.r_[em.poses[b, :2] - em.poses[a, :2], 0.0])
+        ways[y] = ids
+    nav.tracker.seed(s, np.zeros(3))
+    nav._route_exps = np.array(ways[1.0], np.int64)
+    return nav, ways, s, g
+
+
+def test_the_route_being_driven_is_kept_unless_a_fresh_plan_is_quicker_by_the_margin():
+    """The fresh plan takes the lower way (9 s); with a 5 s margin the upper way being driven is
+    kept, joined at its farthest point near the robot (1.4 m at the driving speed, then 9 s
+    of links); with 0.5 s, or off, the fresh plan wins; a blocked zone
+    on the upper way makes it cost 600 s more and the fresh plan wins."""
+    nav, ways, s, g = _two_ways(5.0)
+    fresh = nav.slam.planner.route(g, s)
+    assert fresh.experiences.tolist() == ways[-1.0] and fresh.travel_time == pytest.approx(9.0)
+    kept = nav._keep_driven(fresh, g, 0.0, 0.0, None)
+    assert kept.experiences.tolist() == ways[1.0][1:]
+    assert kept.travel_time == pytest.approx(math.sqrt(2.0) / nav._speed() + 9.0)
+    assert nav.routes_kept == 1
+    np.testing.assert_allclose(kept.waypoints[0], [1.0, 1.0])
+    shut = np.array([[5.0, 1.0, 0.3]])
+    fresh_shut = nav.slam.planner.route(g, s, blocked=shut)
+    assert nav._keep_driven(fresh_shut, g, 0.0, 0.0, shut) is fresh_shut
+    for margin in (0.5, 0.0):
+        nav, ways, s, g = _two_ways(margin)
+        fresh = nav.slam.planner.route(g, s)
+        assert nav._keep_driven(fresh, g, 0.0, 0.0, None) is fresh

@@ -170,3 +170,24 @@ def test_route_from_best_start_minimises_reach_plus_travel_time(seed):
     assert total == pytest.approx(route.travel_time)
     with pytest.raises(InputError, match="starts"):
         planner.route_from_best(goal, starts, costs[:2])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_path_cost_adds_the_links_of_any_path_and_is_inf_off_the_links(seed):
+    """A route's own cost is its travel time; any walk over links costs the sum of networkx's
+    edge weights (the cheapest link per pair); a pair with no link makes it inf."""
+    rng = np.random.default_rng(seed)
+    em = _random_map(rng, 60, 40)
+    planner = Planner(em, PlanningConfig())
+    route = planner.route(int(rng.integers(60)), int(rng.integers(60)))
+    assert planner.path_cost(route.experiences) == pytest.approx(route.travel_time)
+    g = _networkx(em)
+    walk = [int(rng.integers(60))]
+    for _ in range(15):
+        walk.append(int(rng.choice(list(g.neighbors(walk[-1])))))
+    assert planner.path_cost(walk) == pytest.approx(sum(g[a][b]["weight"] for a, b in zip(walk[:-1], walk[1:])))
+    missing = next(b for b in range(60) if b != walk[-1] and not g.has_edge(walk[-1], b))
+    assert planner.path_cost(walk + [missing]) == math.inf
+    assert planner.path_cost(walk[:1]) == 0.0
+    with pytest.raises(InputError, match="experiences"):
+        planner.path_cost([0, 60])

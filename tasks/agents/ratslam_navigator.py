@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ratslam.experience_map import wrap_angle
-from ratslam.planning import segments_through
+from ratslam.planning import Route, segments_through
 from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig, relative
 from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
@@ -112,6 +112,10 @@ class NavigatorConfig:
                                       # with tour_order="nearest_cover" it turned seed 1's delivery 8 from a timeout to
                                       # 85 s. Off by default: not measured with the nearest-first tour's tree map)
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
+    route_margin_s: float = 0.0       # keep driving the route being driven unless a fresh plan is quicker by more than
+                                      # this (its own links' cost now; 0: off, every plan may take another way: seed 0
+                                      # delivery 98's route switched way 129 times in 290 s, and seed 0's delivery 53,
+                                      # with slam_follows_track_m, 69 times)
     insist_after_stalls: int = 2      # from this many stalls in one delivery on (0: off), after each stall ...
     insist_weight: float = 12.0       # ... the local planner costs each metre it misses the route's carrot by this much
                                       # (LocalMapConfig.target_weight, 3: a robot in a room beside the corridor the route
@@ -249,6 +253,7 @@ class RatSLAMNavigator:
         self.retaught = 0                # teacher's-word loop closures on the tour
         self.slam_relocalisations = 0    # RatSLAM put back on the laser track (slam_follows_track_m)
         self.closures_dropped = 0        # ... and the loop closures dropped then
+        self.routes_kept = 0             # plans that kept the route being driven (route_margin_s)
         self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
                                                                          # when, radius) where a stall found the way shut
 
@@ -625,6 +630,8 @@ class RatSLAMNavigator:
             if core is not None and start < self._taught_experiences else None
         if route is None:
             route = self._route_from_near(exp, start, x, y, blocked)
+            if route is not None:
+                route = self._keep_driven(route, exp, x, y, blocked)
         if route is None:
             path = np.array([[x, y], target])
             self._route_exps = np.zeros(0, np.int64)
@@ -701,18 +708,53 @@ class RatSLAMNavigator:
         from where the robot stands, so it stays a choice; a stall's blocked zones and failed
         links make it cost more when it is shut."""
         one = (np.array([start], np.int64), np.zeros(1))
-        exps = self._route_exps[: self.config.join_window]
-        if not self.config.keep_route or not len(exps) or self.tracker is None or not self.tracker.valid:
+        if not self.config.keep_route:
             return one
+        near, d = self._driven_near(x, y)
+        if not near.size:
+            return one
+        exps = self._route_exps
+        return np.r_[start, exps[near]].astype(np.int64), np.r_[0.0, d[near] / self._speed()]
+
+    def _speed(self) -> float:
+        return max(self.local.cfg.speed if self.local is not None else self.config.driver.speed, 1e-6)
+
+    def _driven_near(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """The indices of the route being driven (its first ``join_window`` experiences) within
+        ``join_radius_m`` of the robot and in sight of the laser track, and every one's
+        distance; none when the track does not hold."""
+        exps = self._route_exps[: self.config.join_window]
+        if not len(exps) or self.tracker is None or not self.tracker.valid:
+            return np.zeros(0, np.int64), np.zeros(0)
         p = self.slam.experience_map.poses[exps]
         d = np.hypot(p[:, 0] - x, p[:, 1] - y)
         near = np.flatnonzero(d < self.config.join_radius_m)
         if near.size:
             near = near[self.tracker.in_sight((x, y), p[near, :2])]
+        return near, d
+
+    def _keep_driven(self, fresh: Route, goal: int, x: float, y: float, blocked: np.ndarray | None) -> Route:
+        """With ``route_margin_s``: the route being driven, from its farthest point near the robot
+        and in sight, unless the fresh plan is quicker by more than that margin (the driven one's
+        cost over its own links now, blocked zones and dropped links counted). Near-equal ways
+        (two passes of an aisle, a map relaxing) otherwise trade places plan after plan and the
+        robot turns between them."""
+        exps = self._route_exps
+        if self.config.route_margin_s <= 0 or len(exps) < 2 or int(exps[-1]) != int(goal):
+            return fresh
+        near, d = self._driven_near(x, y)
         if not near.size:
-            return one
-        speed = self.local.cfg.speed if self.local is not None else self.config.driver.speed
-        return np.r_[start, exps[near]].astype(np.int64), np.r_[0.0, d[near] / max(speed, 1e-6)]
+            return fresh
+        j = int(near.max())
+        planner = self.slam.planner
+        kept = d[j] / self._speed() + planner.path_cost(exps[j:], blocked=blocked)
+        w0 = fresh.waypoints[0]
+        if kept > fresh.travel_time + math.hypot(w0[0] - x, w0[1] - y) / self._speed() + self.config.route_margin_s:
+            return fresh
+        poses = self.slam.experience_map.poses[exps[j:]]
+        self.routes_kept += 1
+        return Route(experiences=exps[j:].copy(), waypoints=poses[:, :2].copy(), headings=poses[:, 2].copy(),
+                     travel_time=float(kept))
 
     def _clear_way(self, start, points: np.ndarray, step: float = 0.1, skip: float = 0.3) -> np.ndarray:
         """For each map-frame point: is the straight way from ``start`` to it (past the first
@@ -969,7 +1011,7 @@ class RatSLAMNavigator:
                 "laser_min": float(np.nanmin(laser)) if laser is not None and len(laser) else math.nan,
                 "route_s": float(getattr(self, "_route_s", math.nan)),
                 "slam_x": float(self.slam.robot_map_pose[0]), "slam_y": float(self.slam.robot_map_pose[1]),
-                "slam_relocalisations": float(self.slam_relocalisations),
+                "slam_relocalisations": float(self.slam_relocalisations), "routes_kept": float(self.routes_kept),
                 "route_ahead_x": float(ahead[0]), "route_ahead_y": float(ahead[1])}
 
     @property
