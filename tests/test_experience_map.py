@@ -16,6 +16,17 @@ def _drive(em: ExperienceMap, v: float, omega: float, dt: float, steps: int) -> 
         em.integrate(v, omega, dt)
 
 
+def _three_places() -> ExperienceMap:
+    """Three views 1 m apart along x, driven in order: experiences 0, 1, 2 and links 0-1, 1-2."""
+    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    em.update((5.0, 5.0, 0.0), 0, 0.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((9.0, 5.0, 0.0), 1, 1.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    return em
+
+
 def test_new_experience_per_view_with_odometric_links():
     em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
     assert em.update((5.0, 5.0, 0.0), 0, 0.0) == 0
@@ -51,12 +62,7 @@ def test_activation_zone_keeps_the_experience_until_the_peak_leaves_it():
 
 
 def test_revisit_closes_a_loop_to_the_old_experience():
-    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
-    em.update((5.0, 5.0, 0.0), 0, 0.0)
-    _drive(em, 1.0, 0.0, 0.1, 10)
-    em.update((9.0, 5.0, 0.0), 1, 1.0)
-    _drive(em, 1.0, 0.0, 0.1, 10)
-    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    em = _three_places()
     _drive(em, -1.0, 0.0, 0.1, 20)
     assert em.update((5.2, 5.1, 0.0), 0, 4.0) == 0             # back at the first place
     assert len(em.loop_closures) == 1
@@ -284,12 +290,7 @@ def test_freeze_round_trips_and_rejects_a_count_out_of_range():
 def test_relocate_continues_from_the_named_experience_without_a_link_and_drop_link_removes_one():
     """Another sensor places the robot: the map continues from that experience (robot pose
     composed with the offset), learns no link from it, and a false link can be dropped."""
-    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
-    em.update((5.0, 5.0, 0.0), 0, 0.0)
-    _drive(em, 1.0, 0.0, 0.1, 10)
-    em.update((9.0, 5.0, 0.0), 1, 1.0)
-    _drive(em, 1.0, 0.0, 0.1, 10)
-    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    em = _three_places()
     links = em.n_links
     em.relocate(0, (0.5, 0.2, 0.1))
     assert em.current == 0 and em.n_links == links
