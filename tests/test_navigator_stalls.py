@@ -320,8 +320,8 @@ def _strayed(limit: float, jump: float):
 
 def test_ratslam_put_back_on_the_laser_track_when_a_look_alike_view_moves_it_away():
     """With ``slam_follows_track_m``, RatSLAM's pose 4 m off the track: the closure it just made
-    is dropped and it continues from the track's anchor, at the track's pose. Within the limit,
-    or off (the default), nothing changes."""
+    is dropped and it continues from the track's anchor, at the track's pose; not while the
+    track itself has just jumped. Within the limit, or off (the default), nothing changes."""
     nav, before, src, there, here = _strayed(1.5, 4.0)
     em = nav.slam.experience_map
     assert em.find_link(src, there) >= 0 and em.current == there
@@ -331,6 +331,14 @@ def test_ratslam_put_back_on_the_laser_track_when_a_look_alike_view_moves_it_awa
     assert np.allclose(nav.pose, [3.1, 0.0, 0.0])
     nav._follow_track(len(em.loop_closures))          # back on the track: nothing more to do
     assert nav.slam_relocalisations == 1
+    # the track itself has just jumped 3 m: RatSLAM is left alone for slam_follow_hold_s
+    nav, before, src, there, here = _strayed(1.5, 4.0)
+    nav._last_track = np.array([3.1, 3.0])
+    nav._follow_track(before)
+    assert nav.slam_relocalisations == 0 and nav.slam.experience_map.current == there
+    nav.time += nav.config.slam_follow_hold_s
+    nav._follow_track(before)
+    assert nav.slam_relocalisations == 1 and nav.slam.experience_map.current == here
     for limit, jump in ((1.5, 1.0), (0.0, 4.0)):
         nav, before, src, there, _ = _strayed(limit, jump)
         nav._follow_track(before)

@@ -37,6 +37,9 @@ from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
 
 
+TRACK_JUMP_M = 1.0   # the laser track moving this far in one step jumped (a step drives 0.24 m at most)
+
+
 @dataclass(frozen=True)
 class NavigatorConfig:
     """The navigator's behaviour: RatSLAM preset, planning rate, arrival, failure handling."""
@@ -155,6 +158,10 @@ class NavigatorConfig:
                                       # track (RatSLAM.relocalise). 0: off; its map then grows a copy of the robot's
                                       # drive in the wrong aisle, and routes over it run through the desks (seed 0
                                       # delivery 98: a closure 7.5 m long in 0.2 s, on the route for 182 of 1,450 steps)
+    slam_follow_hold_s: float = 30.0  # ... but not for this long after the track itself jumped (over 1 m in one step):
+                                      # with no hold, a track that jumped 2.4 m the wrong way took RatSLAM with it, and
+                                      # the relocalisation after the failed delivery, from RatSLAM's pose, went 23 m
+                                      # wrong (seed 0 deliveries 73 and 74)
     freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
                                       # relax against them (off, delivery-time view closures bent the meeting
                                       # room 0.8 m over 150 deliveries and it was refused from then on)
@@ -254,6 +261,8 @@ class RatSLAMNavigator:
         self.slam_relocalisations = 0    # RatSLAM put back on the laser track (slam_follows_track_m)
         self.closures_dropped = 0        # ... and the loop closures dropped then
         self.routes_kept = 0             # plans that kept the route being driven (route_margin_s)
+        self._last_track: np.ndarray | None = None   # the track's map position at the last step
+        self._track_jumped_at = -math.inf            # ... and when it last jumped
         self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
                                                                          # when, radius) where a stall found the way shut
 
@@ -283,7 +292,8 @@ class RatSLAMNavigator:
     def _follow_track(self, closures_before: int) -> None:
         """With ``slam_follows_track_m``, after the tour: where RatSLAM's pose has strayed that far
         from the laser track, drop the loop closures made since ``closures_before`` (this
-        step's: the false recognition) and relocalise RatSLAM at the track."""
+        step's: the false recognition) and relocalise RatSLAM at the track; not within
+        ``slam_follow_hold_s`` of the track's own jump, when the track may be the one wrong."""
         limit = self.config.slam_follows_track_m
         tr = self.tracker
         if limit <= 0 or self._touring or self._tour_end_time is None or tr is None or not tr.valid or tr.anchor < 0:
@@ -292,6 +302,11 @@ class RatSLAMNavigator:
         track = tr.pose(em.poses[: tr.n_refs])
         if track is None:
             return
+        last, self._last_track = self._last_track, track[:2].copy()
+        if last is not None and math.hypot(track[0] - last[0], track[1] - last[1]) > TRACK_JUMP_M:
+            self._track_jumped_at = self.time
+        if self.time - self._track_jumped_at < self.config.slam_follow_hold_s:
+            return  # the track itself just jumped (a fix elsewhere, a relocalisation): it may be the one wrong
         own = self.slam.robot_map_pose
         if math.hypot(own[0] - track[0], own[1] - track[1]) <= limit:
             return
