@@ -142,6 +142,11 @@ class NavigatorConfig:
     relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
                                          # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off,
                                          # in an earlier session's quick runs)
+    relocalise_when_refused: bool = False  # at the goal by the map pose, refused again after the look-around: search
+                                      # the whole tour map with the laser (as relocalise_on_failure does after a
+                                      # failure). Off: a track 2.7 m off along the main corridor held the robot 2.5 m
+                                      # from cubicles_1's desk, turning on the spot, for the last 130 s (seed 0
+                                      # delivery 11 with slam_follows_track_m and route_margin_s)
     join_in_sight: bool = True        # join the route only at points the laser map shows in sight: a robot the
                                       # local planner had turned along a wall (a person in the doorway) joined the
                                       # route in the corridor behind the wall, 1.3 m away, and drove into the corner
@@ -261,6 +266,7 @@ class RatSLAMNavigator:
         self.slam_relocalisations = 0    # RatSLAM put back on the laser track (slam_follows_track_m)
         self.closures_dropped = 0        # ... and the loop closures dropped then
         self.routes_kept = 0             # plans that kept the route being driven (route_margin_s)
+        self.refused_relocalisations = 0  # global laser searches at a refused goal (relocalise_when_refused)
         self._last_track: np.ndarray | None = None   # the track's map position at the last step
         self._track_jumped_at = -math.inf            # ... and when it last jumped
         self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
@@ -584,6 +590,8 @@ class RatSLAMNavigator:
                 self._stopped_at_goal = 0.0
                 self._unaccepted += 1
                 self._holding = False
+                if self._unaccepted >= 2 and self.config.relocalise_when_refused and self._relocalise_track():
+                    self.refused_relocalisations += 1
                 if self._unaccepted == 1 or self.config.search_radius_m <= 0:
                     self._look_around = 2 * math.pi / self.config.look_around_omega
                 else:
@@ -1034,6 +1042,14 @@ class RatSLAMNavigator:
         """The map time the guided tour ended at (links made later were made while delivering); None before."""
         return self._tour_end_time
 
+    def _relocalise_track(self) -> bool:
+        """A global laser search for the track (``ScanTracker.relocalise``), its ties broken
+        toward RatSLAM's own pose: the track itself is what is in doubt."""
+        if self.tracker is None or not self.tracker.n_refs or self._last_laser is None:
+            return False
+        return self.tracker.relocalise(self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
+                                       self.slam.robot_map_pose)
+
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")
 
@@ -1041,11 +1057,8 @@ class RatSLAMNavigator:
         """Close the current delivery with the env's verdict and report it. After a failure, with
         ``relocalise_on_failure``, the laser track (which may be lost) is recovered by a global
         laser search first."""
-        if not success and self.config.relocalise_on_failure and self.tracker is not None \
-                and self.tracker.n_refs and self._last_laser is not None:
-            # ties are broken toward RatSLAM's own pose: the track itself is what is in doubt
-            self.tracker.relocalise(self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
-                                    self.slam.robot_map_pose)
+        if not success and self.config.relocalise_on_failure:
+            self._relocalise_track()
         reason = "arrived" if success else (self.reason or "episode ended")
         r = DeliveryReport(self.goal or "", bool(success), reason, self.time - self.started, self.replans,
                            self.link_failures, self._yields)
