@@ -16,9 +16,9 @@ def _drive(em: ExperienceMap, v: float, omega: float, dt: float, steps: int) -> 
         em.integrate(v, omega, dt)
 
 
-def _three_places() -> ExperienceMap:
+def _three_places(shape: tuple[int, int, int] = (30, 30, 36)) -> ExperienceMap:
     """Three views 1 m apart along x, driven in order: experiences 0, 1, 2 and links 0-1, 1-2."""
-    em = ExperienceMap(ExperienceMapConfig(), (30, 30, 36))
+    em = ExperienceMap(ExperienceMapConfig(), shape)
     em.update((5.0, 5.0, 0.0), 0, 0.0)
     _drive(em, 1.0, 0.0, 0.1, 10)
     em.update((9.0, 5.0, 0.0), 1, 1.0)
@@ -200,12 +200,7 @@ def test_close_loop_from_another_sensor_links_with_the_measured_transition():
     """Out 2 m and back with odometry reading 0.3 m short on the way back: a laser match says
     the robot stands 0.1 m ahead of experience 0, so the closing link carries that offset and
     relaxation spreads the 0.3 m error instead of the map keeping two copies of the start."""
-    em = ExperienceMap(ExperienceMapConfig(), (60, 60, 36))
-    em.update((5.0, 5.0, 0.0), 0, 0.0)
-    _drive(em, 1.0, 0.0, 0.1, 10)
-    em.update((9.0, 5.0, 0.0), 1, 1.0)
-    _drive(em, 1.0, 0.0, 0.1, 10)
-    em.update((13.0, 5.0, 0.0), 2, 2.0)
+    em = _three_places((60, 60, 36))
     _drive(em, 1.0, math.pi * 10, 0.01, 10)                  # turn round on the spot (0.1 m on)
     _drive(em, 1.0, 0.0, 0.1, 17)                           # 1.7 m back (truly 2.0 m)
     assert em.update((20.0, 20.0, 18.0), 3, 3.0) == 3        # a new experience where it believes it is
