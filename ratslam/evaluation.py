@@ -123,11 +123,3 @@ def revisits(gt_xy: np.ndarray, t: np.ndarray, radius: float = 1.0, min_gap_s: f
     if start is not None:
         spans.append((start, len(t) - 1))
     return spans
-
-
-def heading_error_rms(est_th: np.ndarray, gt_th: np.ndarray) -> float:
-    """RMS of wrapped heading differences after removing the mean offset (rad)."""
-    d = np.angle(np.exp(1j * (np.asarray(est_th) - np.asarray(gt_th))))
-    off = math.atan2(np.mean(np.sin(d)), np.mean(np.cos(d)))
-    d = np.angle(np.exp(1j * (d - off)))
-    return float(np.sqrt(np.mean(d ** 2)))

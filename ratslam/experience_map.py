@@ -191,16 +191,6 @@ class ExperienceMap:
         e = np.where((rr <= 1.0) & (tr <= 1.0), 2.0 - rr - tr, 0.0)
         return ids, e
 
-    def best_match(self, cell: tuple[float, float, float], template_id: int, view_angle: float = 0.0) -> int:
-        """The most active experience for this pose-cell peak and view, or -1 if none is active."""
-        ids, e = self.activation(cell, template_id, view_angle)
-        if ids.size == 0:
-            return -1
-        inzone = e > 0.0
-        if not inzone.any():
-            return -1
-        return int(ids[np.flatnonzero(inzone)[np.argmax(e[inzone])]])
-
     # ------------------------------------------------------------------ growth
     def _add_experience(self, pose: np.ndarray, cell: tuple[float, float, float], template_id: int,
                         time: float, view_angle: float = 0.0) -> int:

@@ -200,10 +200,3 @@ class Planner:
         keep = a != b
         w = np.asarray(self.graph(made_until, blocked)[a[keep], b[keep]]).ravel()
         return float(w.sum()) if np.all(w > 0) else math.inf
-
-    def nearest_experience(self, xy: tuple[float, float]) -> int:
-        """The experience closest to a map position (to turn a map goal into a goal experience)."""
-        if self.map.n_experiences == 0:
-            raise InputError("the map has no experiences", field="experiences", value=0)
-        d = np.hypot(self.map.poses[:, 0] - xy[0], self.map.poses[:, 1] - xy[1])
-        return int(np.argmin(d))

@@ -231,14 +231,6 @@ class PoseCellNetwork:
         self._refresh_support(block, xs, ys, ts)
         self._last_block = (block, xs, ys, ts)
 
-    def attractor_step(self) -> None:
-        """Eq. 1 alone: excite, inhibit, global inhibition, clamp at 0, normalise to sum 1."""
-        self._update(True, 0.0, 0.0, 0.0)
-
-    def path_integrate(self, v: float, omega: float, dt: float) -> None:
-        """Path integration alone: each theta layer moves v*dt along its heading; theta by omega*dt."""
-        self._update(False, v, omega, dt)
-
     def step(self, v: float, omega: float, dt: float) -> tuple[float, float, float]:
         """One network update for an odometry reading; returns the decoded best pose (cells)."""
         self._last_block = None
@@ -271,11 +263,6 @@ class PoseCellNetwork:
         y = circular_mean(nb.sum(axis=(0, 2)), cy + offs, ny)
         th = circular_mean(nb.sum(axis=(0, 1)), ct + offt, nt)
         return (x, y, th)
-
-    def best_pose_radians(self) -> tuple[float, float, float]:
-        """Best pose as (x' cells, y' cells, heading rad)."""
-        x, y, th = self.best
-        return (x, y, th * self.config.th_size_rad)
 
     # ------------------------------------------------------------------ views (eqs. 2-3)
     def _grow_templates(self, n: int) -> None:
