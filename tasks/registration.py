@@ -1,7 +1,9 @@
 """Registers ratsim's gymnasium environments under the ``ratsim/`` namespace.
 
-Call :func:`register_envs` before ``gymnasium.make("ratsim/...")``; calling it again is
-harmless. Each task adds one line to ``ENVIRONMENTS``.
+``import tasks`` calls :func:`register_envs` (gymnasium's own pattern, so
+``gymnasium.make("tasks:ratsim/Delivery-v0")`` works in a fresh interpreter); calling it
+again is harmless. Entry points are strings, so registering imports no env module. Each
+task adds one line to ``ENVIRONMENTS``.
 """
 
 from __future__ import annotations
