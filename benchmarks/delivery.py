@@ -123,18 +123,23 @@ def navigator_config(overrides: dict[str, Any]):
 def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_deliveries: int | None = None,
                                 floor: str = "office_large", floor_seed: int | None = None,
                                 params: dict[str, Any] | None = None, progress=None,
-                                trace: bool = False, inspect: int | None = None) -> dict[str, float]:
+                                trace: bool = False, inspect: int | None = None,
+                                agent_view: bool = True) -> dict[str, float]:
     """Run the delivery experiment once; write its records and plots into ``out_dir``; return its metrics.
     ``trace`` also writes ``trace.npz``: every delivery step's ground truth beside the
     navigator's state (:class:`benchmarks.delivery_trace.DeliveryTrace`), for finding out why a
     delivery failed. ``inspect`` (a delivery's index) also writes ``inspect_N.npz``, that
     delivery's local view at every step (:mod:`benchmarks.delivery_inspect`), and ends the
-    run after it (the schedules stay those of the whole run, so it replays it exactly)."""
+    run after it (the schedules stay those of the whole run, so it replays it exactly).
+    ``agent_view`` (on) hands the navigator only the info keys an agent may read
+    (:class:`tasks.wrappers.AgentInfo`; the scorer here reads the whole of it); off, the
+    raw env (the same results: the navigator reads nothing else)."""
     import gymnasium as gym
 
     from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
     from tasks.delivery import DeliveryTask
     from tasks.registration import register_envs
+    from tasks.wrappers import AgentInfo
     from sim.floorplan import load_floorplan
 
     unknown = sorted(set(params or {}) - set(DELIVERY_PARAMS))
@@ -172,7 +177,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
                       success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
                       tour_both_ways=bool(p["tour_both_ways"]), tour_order=str(p["tour_order"]))
     register_envs()
-    env = gym.make("ratsim/Delivery-v0", **env_kwargs)
+    raw_env = gym.make("ratsim/Delivery-v0", **env_kwargs)
+    env = AgentInfo(raw_env) if agent_view else raw_env
     task: DeliveryTask = env.unwrapped.task
     nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]),
                            config=nav_config, overrides=p["ratslam"] or None)
@@ -215,7 +221,10 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         steps += int(m["steps"])
         records.append({
             "index": i, "goal": goal, "docking": goal == charger, "success": bool(m["success"]),
-            "reason": report.reason, "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
+            "outcome": str(info["outcome"] or "abandoned"),            # the env's verdict (ground truth)
+            "declared_distance_m": _finite_or_none(info["declared_distance_m"]),
+            "reason": report.reason,                                   # the navigator's own account
+            "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
             "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
             "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
             "person_collisions": int(m["person_collisions"]),
@@ -240,7 +249,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     links = map_links(task, nav, np.asarray(made_at).reshape(-1, 2))
     tour["map_links"] = links
     ok = [r for r in records if r["success"]]
-    failures = [{"index": r["index"], "goal": r["goal"], "reason": r["reason"], "final_distance_m": r["final_distance_m"],
+    failures = [{"index": r["index"], "goal": r["goal"], "outcome": r["outcome"], "reason": r["reason"],
+                 "declared_distance_m": r["declared_distance_m"], "final_distance_m": r["final_distance_m"],
                  "doors_shut": r["doors_shut"]} for r in records if not r["success"]]
     write_json_atomic(out_dir / "deliveries.json", _deliveries_record(tour, records, schedules, len(records) == n, world))
     write_json_atomic(out_dir / "failures.json", failures)
@@ -259,6 +269,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "person_collisions": float(sum(r["person_collisions"] for r in records)),
         "dockings": float(sum(1 for r in ok if r["docking"])),
         "failures": float(len(failures)),
+        "declared_elsewhere": float(sum(r["outcome"] == "declared_elsewhere" for r in records)),
+        "declared_moving": float(sum(r["outcome"] == "declared_moving" for r in records)),
+        "timed_out": float(sum(r["outcome"] == "timed_out" for r in records)),
         "link_failures": float(sum(r["link_failures"] for r in records)),
         "stalls_yielded": float(nav.stalls_yielded),
         "experiences": float(nav.slam.n_experiences),
@@ -271,6 +284,12 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
+
+
+def _finite_or_none(x) -> float | None:
+    """A number for JSON: None where it is not finite (no declaration made)."""
+    x = float(x)
+    return x if np.isfinite(x) else None
 
 
 def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:

@@ -3,14 +3,24 @@
 The task composes the simulator: its observation is the robot's own sensors (cameras,
 wheel odometry, laser) and the goal place; its reward is progress along the ground-truth
 geodesic distance to the goal, minus a time cost and collision penalty, plus a bonus on
-arrival. An episode terminates on arrival (within ``success_radius_m`` of the goal and
-stopped) and is truncated at ``time_limit_s``. Geodesic distances come from the floor's
-occupancy grid (Dijkstra over free cells, ``scipy.sparse.csgraph``) and give SPL.
+a correct declaration. The agent declares arrival itself (Habitat's STOP): the action is a
+``Dict`` of ``motion`` (v m/s, omega rad/s) and ``deliver`` (``Discrete(2)``), and the episode
+*terminates only on a declaration*, judged then from ground truth: a success when the
+geodesic distance to the goal is within ``success_radius_m`` and the robot stands still
+(speed within ``stop_speed_mps``, turn rate within ``stop_turn_radps``); otherwise the outcome
+is ``declared_elsewhere`` (with its geodesic distance) or ``declared_moving``. An episode with
+no declaration is truncated at ``time_limit_s`` (``timed_out``). Geodesic distances come from
+the floor's occupancy grid (Dijkstra over free cells, ``scipy.sparse.csgraph``) and give SPL.
+
+What an agent may read is the observation and, in ``info``, only the teacher's words
+(:data:`AGENT_INFO_KEYS`); the rest of ``info`` is ground truth for scorers
+(:class:`tasks.wrappers.AgentInfo` hands an agent only the allowed keys).
 
 Episodes may *continue* from where the last one ended (the lifelong delivery setting of
 the paper: the world's clock keeps running, so doors, people and lighting move on), and a
 *tour* episode lets a guide drive the robot past every place: ``info["guide_action"]``
-is the guide's command and ``info["tour_place"]`` names the place the robot stands at.
+is the guide's command (an action of the env's space; it declares when the tour is over)
+and ``info["tour_place"]`` names the place the robot stands at.
 """
 
 from __future__ import annotations
@@ -31,6 +41,13 @@ from tasks.metrics import EpisodeOutcome, episode_metrics
 from tasks.task import Task
 
 CAMERAS = ("forward", "panorama", "ptz")
+
+# The keys of ``info`` an agent may read: the teacher's words on a guided tour. Everything
+# else in ``info`` is ground truth and verdicts, for scorers only.
+AGENT_INFO_KEYS = ("tour_place", "guide_action", "tour_done")
+
+# How an episode ended, judged by the env from ground truth ("" while it runs).
+OUTCOMES = ("success", "declared_elsewhere", "declared_moving", "timed_out")
 
 
 @dataclass(frozen=True)
@@ -73,7 +90,8 @@ class DeliveryConfig:
     frame_dt: float = 0.1
     time_limit_s: float = 300.0
     success_radius_m: float = 1.0
-    stop_speed_mps: float = 0.05
+    stop_speed_mps: float = 0.05        # a declaration counts only with the robot this slow (m/s) ...
+    stop_turn_radps: float = 0.1        # ... and turning this slowly (rad/s), both measured over the step
     geodesic_resolution_m: float = 0.05
     geodesic_robot_radius_m: float = 0.25
     guide_robot_radius_m: float = 0.4   # the guide plans with this clearance (falls back to the above)
@@ -89,7 +107,7 @@ class DeliveryConfig:
     def __post_init__(self) -> None:
         check_config_fields(self, "delivery",
                             positive=("frame_dt", "time_limit_s", "success_radius_m", "geodesic_resolution_m",
-                                      "geodesic_robot_radius_m", "guide_robot_radius_m"),
+                                      "geodesic_robot_radius_m", "guide_robot_radius_m", "stop_turn_radps"),
                             choices={"odometry_noise": ("default", "none"), "tour_order": TOUR_ORDERS})
         if self.floor_seed is not None and (isinstance(self.floor_seed, bool) or not isinstance(self.floor_seed, Integral)):
             raise TaskError("must be an integer or None", field="delivery.floor_seed", value=self.floor_seed)
@@ -287,8 +305,9 @@ class DeliveryTask(Task):
             obs["sonar"] = gym.spaces.Box(0.0, float(s.sonar.max_range), (len(s.sonar.angles_deg),), np.float32)
         obs["goal"] = gym.spaces.Box(0.0, 1.0, (len(self.place_names),), np.float32)
         self.observation_space = gym.spaces.Dict(obs)
-        self.action_space = gym.spaces.Box(np.array([-r.max_speed, -r.max_omega], np.float32),
+        self.motion_space = gym.spaces.Box(np.array([-r.max_speed, -r.max_omega], np.float32),
                                            np.array([r.max_speed, r.max_omega], np.float32), (2,), np.float32)
+        self.action_space = gym.spaces.Dict({"motion": self.motion_space, "deliver": gym.spaces.Discrete(2)})
 
     def geodesic(self, place: str) -> GeodesicField:
         """The (cached) geodesic distance field to a place."""
@@ -366,7 +385,10 @@ class DeliveryTask(Task):
         self.trajectory = [frame.pose[:2]]
         self._reward = 0.0
         self._arrived = False
+        self.outcome = ""
+        self.declared_distance = math.nan
         self._speed = 0.0
+        self._turn = 0.0
         self._route = None
 
     def _start_pose(self, start) -> tuple[float, float, float]:
@@ -387,20 +409,38 @@ class DeliveryTask(Task):
         d = [math.hypot(self.plan.place(n).x - x, self.plan.place(n).y - y) for n in self.place_names]
         return self.place_names[int(np.argmin(d))]
 
-    def before_step(self, action: Any) -> None:
-        a = np.asarray(action, dtype=float).reshape(-1)
+    def _parse_action(self, action: Any) -> tuple[float, float, bool]:
+        """(v, omega, deliver) of an action of the env's space; anything else is a TaskError naming it."""
+        if not isinstance(action, Mapping) or set(action) != {"motion", "deliver"}:
+            raise TaskError("action must be a dict {'motion': (v m/s, omega rad/s), 'deliver': 0 or 1}",
+                            field="action", value=sorted(action) if isinstance(action, Mapping) else type(action).__name__)
+        try:
+            a = np.asarray(action["motion"], dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise TaskError("must be two finite numbers (v m/s, omega rad/s)", field="action.motion",
+                            value=repr(action["motion"])) from None
         if a.shape != (2,) or not np.isfinite(a).all():
-            raise TaskError("action must be two finite numbers (v m/s, omega rad/s)", field="action",
-                            value=np.asarray(action).tolist())
-        lo, hi = self.action_space.low, self.action_space.high
+            raise TaskError("must be two finite numbers (v m/s, omega rad/s)", field="action.motion",
+                            value=np.asarray(action["motion"]).tolist())
+        d = action["deliver"]
+        d_arr = np.asarray(d)
+        if d_arr.shape != () or d_arr.dtype.kind not in "biu" or int(d_arr) not in (0, 1):
+            raise TaskError("must be 0 or 1 (1: the agent declares it has arrived)", field="action.deliver",
+                            value=d_arr.tolist() if d_arr.dtype.kind in "biufc" else repr(d))
+        lo, hi = self.motion_space.low, self.motion_space.high
         v, w = np.clip(a, lo, hi)
+        return float(v), float(w), bool(int(d_arr))
+
+    def before_step(self, action: Any) -> None:
+        v, w, declared = self._parse_action(action)
         prev = self._frame
-        frame = self.sim.step(float(v), float(w))
+        frame = self.sim.step(v, w)
         self._frame = frame
         self.steps += 1
         step_len = math.hypot(frame.x - prev.x, frame.y - prev.y)
         self.path_length += step_len
         self._speed = step_len / max(frame.dt, 1e-9)
+        self._turn = abs(math.remainder(frame.pose[2] - prev.pose[2], 2 * math.pi)) / max(frame.dt, 1e-9)
         self.trajectory.append(frame.pose[:2])
         if frame.collision:
             self.collision_frames += 1
@@ -416,21 +456,24 @@ class DeliveryTask(Task):
         if frame.collision:
             reward -= rc.collision_penalty
         self.distance = d
-        self._arrived = self._at_goal()
-        if self._arrived:
-            reward += rc.success_bonus
+        if declared:
+            self._judge()
+            if self._arrived:
+                reward += rc.success_bonus
+        elif self.elapsed_s >= self.episode_config.time_limit_s - 1e-9:
+            self.outcome = "timed_out"
         self._reward = float(reward)
         if self.tour_plan is not None:
             self.tour_plan.advance(frame)
 
-    def _at_goal(self) -> bool:
-        f = self._frame
-        g = self.plan.place(self.goal)
-        near = math.hypot(f.x - g.x, f.y - g.y) <= self.episode_config.success_radius_m
-        stopped = self._speed <= self.episode_config.stop_speed_mps and abs(f.v_cmd) <= self.episode_config.stop_speed_mps
-        if self.tour_plan is not None:
-            return near and stopped and self.tour_plan.done
-        return near and stopped
+    def _judge(self) -> None:
+        """The agent declared arrival: judge it from ground truth (geodesic distance, standing still)."""
+        cfg = self.episode_config
+        near = self.distance <= cfg.success_radius_m
+        still = self._speed <= cfg.stop_speed_mps and self._turn <= cfg.stop_turn_radps
+        self._arrived = near and still
+        self.declared_distance = float(self.distance)
+        self.outcome = "success" if self._arrived else ("declared_moving" if near else "declared_elsewhere")
 
     def get_observation(self) -> dict[str, np.ndarray]:
         f = self._frame
@@ -457,7 +500,7 @@ class DeliveryTask(Task):
         return self._frame.t - self.t0
 
     def get_termination(self) -> tuple[bool, bool]:
-        terminated = self._arrived
+        terminated = self.outcome in ("success", "declared_elsewhere", "declared_moving")
         truncated = (not terminated) and self.elapsed_s >= self.episode_config.time_limit_s - 1e-9
         return terminated, truncated
 
@@ -478,9 +521,12 @@ class DeliveryTask(Task):
             "collisions": self.collisions,
             "person_collisions": self.person_collisions,
             "success": self._arrived,
+            "outcome": self.outcome,
+            "declared_distance_m": self.declared_distance,
         }
         if self.tour_plan is not None:
-            info["guide_action"] = np.array(self.tour_plan.command(f), np.float32)
+            info["guide_action"] = {"motion": np.array(self.tour_plan.command(f), np.float32),
+                                    "deliver": int(self.tour_plan.done)}
             info["tour_place"] = self.tour_plan.place_here
             info["tour_done"] = self.tour_plan.done
         return info
@@ -489,6 +535,10 @@ class DeliveryTask(Task):
         out = episode_metrics(EpisodeOutcome(bool(self._arrived), float(self.start_distance), float(self.path_length),
                                              float(self.distance)))
         out.update({"time_s": self.elapsed_s, "collisions": float(self.collisions),
+                    "declared": float(self.outcome in ("success", "declared_elsewhere", "declared_moving")),
+                    "declared_elsewhere": float(self.outcome == "declared_elsewhere"),
+                    "declared_moving": float(self.outcome == "declared_moving"),
+                    "timed_out": float(self.outcome == "timed_out"),
                     "person_collisions": float(self.person_collisions),
                     "collision_frames": float(self.collision_frames), "steps": float(self.steps)})
         return out

@@ -52,13 +52,14 @@ class NavigatorConfig:
     replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
     arrive_m: float = 0.25            # stop when the map pose is this near the taught place
     arrive_stuck_m: float = 1.0       # ... or this near when the local planner can get no nearer
+    declare_still_steps: int = 2      # then declare arrival once its odometry has read still for this many steps
+    still_speed_mps: float = 0.02     # ... speed (m/s) that reads as still
+    still_turn_radps: float = 0.05    # ... turn rate (rad/s) that reads as still (the encoders' noise is 0.002)
     stall_s: float = 10.0             # no progress for this long: the link ahead failed
     stall_progress_m: float = 0.3     # progress that counts (path length to the goal)
     failure_reach_m: float = 2.5      # links starting this near ahead take the blame for a stall
     timeout_s: float = 290.0          # give up on a delivery after this long
     recover_s: float = 3.0            # after a stall: back off and turn for this long
-    unaccepted_s: float = 3.0         # stopped at the map's goal this long without the env accepting: look around
-    look_around_omega: float = 0.6    # rad/s of that turn on the spot (one full turn: new views relocalise)
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
     blame_off_route: bool = False     # a stall with no route experience within failure_reach_m blames the route's
                                       # stretch nearest the robot (off: nothing is blamed; the local planner had held a
@@ -127,26 +128,10 @@ class NavigatorConfig:
     insist_s: float = 30.0            # ... for this long
     stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
     stall_target_s: float = 15.0      # ... for this long (a map route cutting a wall: the far point lies past it)
-    search_radius_m: float = 0.0      # after a look-around the env still refuses: try points this far around the goal
-                                      # (0: off; 2.5 m measured 6/10 at seeds 0 and 1, so off)
-    scan_match_m: float = 0.0         # arrival by the map is accepted only when the laser scan matches the one stored
-                                      # at the taught place within this mean range error (m); 0: off (0.7 measured
-                                      # 2/10 at seed 0, 9/10 at seed 1; 0.5: 2/10, 8/10; 1.0: 8/10, 6/10; so off)
-    scan_search_m: float = 2.5        # ... otherwise search this far either way along the taught heading (aisles alias)
-    scan_shift_beams: int = 8         # beam shifts (rotations) tried when comparing scans
-    scan_search_tries: int = 4        # offsets tried (+d, -d, +2d, -2d) before the check is dropped (back to the map's place)
     driver: DriverConfig = field(default_factory=DriverConfig)
     local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
     scan_tracker: ScanTrackerConfig = field(default_factory=ScanTrackerConfig)  # laser fixes of the map pose
-    relocalise_on_failure: bool = False  # after a failed delivery, search the whole tour map with the laser
-                                         # (on: 10/10, 4/10, 5/10 at seeds 0-2 with join_in_sight, against 10/10 each off,
-                                         # in an earlier session's quick runs)
-    relocalise_when_refused: bool = False  # at the goal by the map pose, refused again after the look-around: search
-                                      # the whole tour map with the laser (as relocalise_on_failure does after a
-                                      # failure). Off: a track 2.7 m off along the main corridor held the robot 2.5 m
-                                      # from cubicles_1's desk, turning on the spot, for the last 130 s (seed 0
-                                      # delivery 11 with slam_follows_track_m and route_margin_s)
     join_in_sight: bool = True        # join the route only at points the laser map shows in sight: a robot the
                                       # local planner had turned along a wall (a person in the doorway) joined the
                                       # route in the corridor behind the wall, 1.3 m away, and drove into the corner
@@ -195,13 +180,13 @@ class NavigatorConfig:
         check_config_fields(
             self, "navigator",
             positive=("replan_s", "arrive_m", "arrive_stuck_m", "stall_s", "failure_reach_m", "timeout_s",
-                      "unaccepted_s", "look_around_omega", "block_radius_m", "crossing_reach_m", "crossing_radius_m",
-                      "join_radius_m", "stall_target_s", "scan_search_m", "tour_closure_every_s", "tour_closure_m",
+                      "still_speed_mps", "still_turn_radps", "block_radius_m", "crossing_reach_m", "crossing_radius_m",
+                      "join_radius_m", "stall_target_s", "tour_closure_every_s", "tour_closure_m",
                       "tour_closure_turn_rad", "mover_window_s", "mover_reach_m", "mover_change_m",
                       "tour_closure_pair_radius_m", "tour_closure_pair_m"),
             fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
                        "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
-            at_least_one=("join_window", "tour_closure_pair_tries", "mover_beams"),
+            at_least_one=("join_window", "tour_closure_pair_tries", "mover_beams", "declare_still_steps"),
             choices={"block_at": ("route", "obstacle", "crossings"), "local_planner": ("grid", "pursuit")})
         if not self.camera:
             raise TaskError("must name a camera", field="navigator.camera", value=self.camera)
@@ -251,12 +236,13 @@ class RatSLAMNavigator:
         self._taught_experiences = 0
         self._tour_end_time: float | None = None
         self._history: list[tuple[float, float, float]] = []
-        self.place_scans: dict[str, tuple[np.ndarray, float]] = {}  # name -> (laser ranges, heading rel. to experience)
         self._last_laser: np.ndarray | None = None
         self._scans: list[tuple[float, np.ndarray, np.ndarray]] = []  # (time, odometry pose, laser) every 0.5 s
         self.stalls_yielded = 0          # stalls excused because something near moved (all deliveries)
         self._yields = 0                 # ... in this delivery
-        self._scan_try = 0
+        self._last_odometry = (0.0, 0.0)  # (v, omega) its encoders read over the last step
+        self.declared = False            # it declared arrival in the current delivery
+        self._still_steps = 0
         # laser tracking against the tour's experiences (each keeps the scan taken where it was made)
         self.tracker = ScanTracker(laser_angles, self.config.scan_tracker) if self.config.scan_tracker.enabled else None
         self._touring = False
@@ -266,7 +252,6 @@ class RatSLAMNavigator:
         self.slam_relocalisations = 0    # RatSLAM put back on the laser track (slam_follows_track_m)
         self.closures_dropped = 0        # ... and the loop closures dropped then
         self.routes_kept = 0             # plans that kept the route being driven (route_margin_s)
-        self.refused_relocalisations = 0  # global laser searches at a refused goal (relocalise_when_refused)
         self._last_track: np.ndarray | None = None   # the track's map position at the last step
         self._track_jumped_at = -math.inf            # ... and when it last jumped
         self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
@@ -277,6 +262,7 @@ class RatSLAMNavigator:
     def observe(self, obs: Mapping[str, np.ndarray]) -> None:
         """Feed one observation to RatSLAM: odometry over the frame, then the camera image."""
         v, w = (float(x) for x in obs["odometry"])
+        self._last_odometry = (v, w)
         self.slam.on_odometry(v, w, self.frame_dt)
         self.time += self.frame_dt
         th = self.odom[2] + 0.5 * w * self.frame_dt
@@ -440,35 +426,6 @@ class RatSLAMNavigator:
                     self.retaught += 1
             return
         self.places[name] = (int(em.current), em.rel[:2].copy())
-        if self._last_laser is not None:
-            self.place_scans[name] = (self._last_laser.copy(), float(em.rel[2]))
-
-    def scan_error(self, name: str, laser: np.ndarray) -> float:
-        """Mean range difference (m) between ``laser`` and the scan stored at ``name``, best over
-        small beam shifts (the robot's heading differs a little); inf when none is stored."""
-        if name not in self.place_scans or laser is None:
-            return math.inf
-        ref = self.place_scans[name][0]
-        cur = np.nan_to_num(np.asarray(laser, np.float64), nan=0.0, posinf=10.0)
-        ref = np.nan_to_num(ref, nan=0.0, posinf=10.0)
-        if cur.shape != ref.shape:
-            return math.inf
-        k = self.config.scan_shift_beams
-        n = len(ref)
-        shifts = np.arange(-k, k + 1)
-        idx = np.arange(k, n - k)
-        diff = np.abs(cur[idx[None, :] + shifts[:, None]] - ref[idx][None, :])
-        return float(diff.mean(axis=1).min())
-
-    def _search_offset(self, name: str) -> np.ndarray:
-        """The current along-aisle search offset (map frame) around a taught place."""
-        if not 0 < self._scan_try <= self.config.scan_search_tries or name not in self.place_scans:
-            return np.zeros(2)
-        exp, _ = self.places[name]
-        heading = float(self.slam.experience_map.poses[exp, 2]) + self.place_scans[name][1]
-        i = self._scan_try - 1
-        d = self.config.scan_search_m * (1 + i // 2) * (1 if i % 2 == 0 else -1)
-        return np.array([d * math.cos(heading), d * math.sin(heading)])
 
     # -- the guided tour ---------------------------------------------------------------
 
@@ -486,7 +443,7 @@ class RatSLAMNavigator:
         if info.get("tour_place"):
             self.teach(info["tour_place"])
         if on_step is not None:
-            on_step(info)
+            on_step(scorer_info(env, info))
         steps = 0
         while True:
             obs, _, terminated, truncated, info = env.step(info["guide_action"])
@@ -495,9 +452,10 @@ class RatSLAMNavigator:
             if info.get("tour_place"):
                 self.teach(info["tour_place"])
             if on_step is not None:
-                on_step(info)
-            if terminated or truncated:
+                on_step(scorer_info(env, info))
+            if terminated or truncated:  # the guide declared the tour over, or its time ran out
                 break
+        completed = bool(info.get("tour_done"))  # the teacher's word, not the env's verdict
         self._taught_experiences = self.slam.n_experiences
         self._tour_end_time = float(self.slam.time)
         self._touring = False
@@ -514,7 +472,7 @@ class RatSLAMNavigator:
         missing = [n for n in self.place_names if n not in self.places]
         return {"steps": steps, "taught": sorted(self.places), "missing": missing,
                 "experiences": self.slam.n_experiences, "templates": self.slam.n_templates,
-                "completed": bool(terminated)}
+                "completed": completed}
 
     # -- delivering ----------------------------------------------------------------------
 
@@ -530,16 +488,14 @@ class RatSLAMNavigator:
         self.replans = 0
         self.link_failures = 0
         self.reason = ""
-        self._stopped_at_goal = 0.0
-        self._look_around = 0.0
         self._holding = False
         self._far_until = -math.inf
         self._insist_until = -math.inf
         self._stalls = 0
         self._yields = 0
         self._hold_until = -math.inf
-        self._unaccepted = 0
-        self._scan_try = 0
+        self.declared = False
+        self._still_steps = 0
         self._history.clear()
 
     def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -548,55 +504,24 @@ class RatSLAMNavigator:
             raise TaskError("no delivery started: call begin(goal)", field="goal", value=None)
         if self.goal not in self.places:
             self.reason = "unknown place"
-            return np.zeros(2, np.float32)
+            return self._action(0.0, 0.0)
         if self.time - self.started >= self.config.timeout_s:
             self.reason = "timeout"
-            return np.zeros(2, np.float32)
+            return self._action(0.0, 0.0)
         x, y, th = self.pose
-        target = self.place_position(self.goal) + self._search_offset(self.goal)
-        if self._unaccepted >= 2 and self.config.search_radius_m > 0:
-            # arrivals the env refused even after a look-around: the map may alias this place
-            # with one nearby, so try points around it (map axes) in turn
-            a = 0.5 * math.pi * ((self._unaccepted - 2) % 4)
-            r = self.config.search_radius_m
-            target = target + np.array([r * math.cos(a), r * math.sin(a)])
-        if self._look_around > 0:
-            self._look_around -= self.frame_dt
-            if self._look_around <= 0:
-                self._next_plan = self.time
-                self._holding = False
-                if self.local is not None:
-                    self.local.stuck = False
-            return np.array([0.0, self.config.look_around_omega], np.float32)
+        target = self.place_position(self.goal)
         to_goal = math.hypot(target[0] - x, target[1] - y)
         if self.local is not None and self.local.stuck and to_goal < self.config.arrive_stuck_m:
-            self._holding = True  # as near as it can get: wait there for the env to accept
+            self._holding = True  # as near as the local planner can get
         if to_goal < self.config.arrive_m or (self._holding and to_goal < self.config.arrive_stuck_m):
-            if (self.config.scan_match_m > 0 and self._scan_try <= self.config.scan_search_tries
-                    and self.goal in self.place_scans
-                    and self.scan_error(self.goal, obs.get("laser")) > self.config.scan_match_m):
-                # the map says "here" but the laser sees another place (parallel aisles alias):
-                # try the next point along the taught heading
-                self._scan_try += 1
-                self._holding = False
-                if self.local is not None:
-                    self.local.stuck = False
-                self._next_plan = self.time
-                return np.zeros(2, np.float32)
-            self._stopped_at_goal += self.frame_dt
-            if self._stopped_at_goal >= self.config.unaccepted_s:
-                # the delivery was not accepted, so the map pose is off: a full turn on the spot
-                # shows the camera new views to relocalise from, then plan again
-                self._stopped_at_goal = 0.0
-                self._unaccepted += 1
-                self._holding = False
-                if self._unaccepted >= 2 and self.config.relocalise_when_refused and self._relocalise_track():
-                    self.refused_relocalisations += 1
-                if self._unaccepted == 1 or self.config.search_radius_m <= 0:
-                    self._look_around = 2 * math.pi / self.config.look_around_omega
-                else:
-                    self._next_plan = self.time
-            return np.zeros(2, np.float32)
+            # its own map pose says it is at the taught place: stop, and once its own odometry
+            # says it stands still, declare arrival (the env judges the declaration)
+            self._still_steps = self._still_steps + 1 if self._standing_still() else 0
+            if self._still_steps >= self.config.declare_still_steps:
+                self.declared = True
+                return self._action(0.0, 0.0, deliver=True)
+            return self._action(0.0, 0.0)
+        self._still_steps = 0
         if self.time >= self._next_plan:
             self._plan(target)
         laser = obs.get("laser")
@@ -604,11 +529,11 @@ class RatSLAMNavigator:
             # an excused stall: stand still while the person walks clear (no stall is counted)
             self._history.clear()
             self._best_remaining, self._best_time = math.inf, self.time
-            return np.zeros(2, np.float32)
+            return self._action(0.0, 0.0)
         if self._recover > 0:
             self._recover -= self.frame_dt
             turn = 0.8 if self._recover > 0.5 * self.config.recover_s else 0.0
-            return np.array([-0.1 if turn else 0.0, turn], np.float32)
+            return self._action(-0.1 if turn else 0.0, turn)
         remaining = self.driver.remaining(x, y)
         self._history.append((self.time, x, y))
         while self._history and self._history[0][0] < self.time - self.config.stall_s:
@@ -629,7 +554,17 @@ class RatSLAMNavigator:
                                       target_weight=weight)
         else:
             v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
-        return np.array([v, w], np.float32)
+        return self._action(v, w)
+
+    @staticmethod
+    def _action(v: float, w: float, deliver: bool = False) -> dict[str, Any]:
+        """An action of ``ratsim/Delivery-v0``: the motion and whether it declares arrival."""
+        return {"motion": np.array([v, w], np.float32), "deliver": int(deliver)}
+
+    def _standing_still(self) -> bool:
+        """Its own odometry of the last step reads (near) zero speed and turn rate."""
+        v, w = self._last_odometry
+        return abs(v) <= self.config.still_speed_mps and abs(w) <= self.config.still_turn_radps
 
     def _to_odom(self, p: np.ndarray) -> np.ndarray:
         """Map-frame point(s) (2,) or (k, 2) in the dead-reckoned frame, through the robot's pose in both."""
@@ -899,21 +834,6 @@ class RatSLAMNavigator:
             return self.tracker.anchor
         return self.slam.experience_map.current
 
-    def anchor(self, name: str) -> None:
-        """The delivery at ``name`` was accepted (the env ended the episode as a success): the robot
-        is at that taught place, so the map continues from the place's experience."""
-        em = self.slam.experience_map
-        if name not in self.places or em.current < 0:
-            return
-        exp, off = self.places[name]
-        # keep the map heading the robot believes it has; only its position snaps to the place
-        dth = wrap_angle(float(self.pose[2]) - float(em.poses[exp, 2]))
-        em.current = int(exp)
-        em.rel[:] = (off[0], off[1], dth)
-        em.rel_time = 0.0
-        if self.tracker is not None and exp < self.tracker.n_refs:
-            self.tracker.seed(exp, em.rel)
-
     def _stalled(self) -> None:
         """No progress: the links just ahead on the route are reported as failed, then replan
         (with ``yield_to_movers``, unless something near the robot is moving)."""
@@ -1042,25 +962,15 @@ class RatSLAMNavigator:
         """The map time the guided tour ended at (links made later were made while delivering); None before."""
         return self._tour_end_time
 
-    def _relocalise_track(self) -> bool:
-        """A global laser search for the track (``ScanTracker.relocalise``), its ties broken
-        toward RatSLAM's own pose: the track itself is what is in doubt."""
-        if self.tracker is None or not self.tracker.n_refs or self._last_laser is None:
-            return False
-        return self.tracker.relocalise(self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
-                                       self.slam.robot_map_pose)
-
     def gave_up(self) -> bool:
         return self.reason in ("timeout", "unknown place")
 
-    def end(self, success: bool) -> DeliveryReport:
-        """Close the current delivery with the env's verdict and report it. After a failure, with
-        ``relocalise_on_failure``, the laser track (which may be lost) is recovered by a global
-        laser search first."""
-        if not success and self.config.relocalise_on_failure:
-            self._relocalise_track()
-        reason = "arrived" if success else (self.reason or "episode ended")
-        r = DeliveryReport(self.goal or "", bool(success), reason, self.time - self.started, self.replans,
+    def end(self) -> DeliveryReport:
+        """Close the current delivery and report it as the robot saw it: it declared arrival,
+        or it gave up (timeout, unknown place), or the episode ended first. Nothing of the
+        env's verdict reaches it; the scorer compares the report with ground truth."""
+        reason = "declared" if self.declared else (self.reason or "episode ended")
+        r = DeliveryReport(self.goal or "", bool(self.declared), reason, self.time - self.started, self.replans,
                            self.link_failures, self._yields)
         self.reports.append(r)
         self.goal = None
@@ -1081,18 +991,21 @@ def deliver(env, navigator: RatSLAMNavigator, goal: str, obs, *, continue_episod
         opts["time_limit_s"] = time_limit_s
     obs, info = env.reset(options=opts)
     navigator.begin(goal)
-    terminated = truncated = False
     while True:
+        # the navigator acts on its observation alone; ``terminated`` / ``truncated`` only end
+        # the loop (a declaration judged, the time limit), as the harness that runs it
         action = navigator.act(obs)
-        if navigator.gave_up():
-            break
         obs, _, terminated, truncated, info = env.step(action)
         navigator.observe(obs)
         if on_step is not None:
-            on_step(info)
+            on_step(scorer_info(env, info))
         if terminated or truncated:
             break
-    report = navigator.end(bool(terminated))
-    if terminated:
-        navigator.anchor(goal)
-    return obs, info, report
+    return obs, scorer_info(env, info), navigator.end()
+
+
+def scorer_info(env, info: Mapping[str, Any]) -> Mapping[str, Any]:
+    """The whole ``info`` of the last step for the scorer: the wrapper's copy where the env
+    hands the agent only its allowed keys (:class:`tasks.wrappers.AgentInfo`)."""
+    truth = getattr(env, "truth", None)
+    return truth if isinstance(truth, Mapping) and truth else info
