@@ -2,8 +2,14 @@
 
 Software EGL (llvmpipe) pays a fixed cost per render pass and per read-back, so every
 camera of a frame is drawn into its own viewport of one offscreen framebuffer and the
-pixels come back with one ``mjr_readPixels``. The GL context is created lazily on first
-use and belongs to the process that created it (never share it across ``fork``).
+pixels come back with one ``mjr_readPixels``.
+
+Fork safety: a GL context (and Mesa's EGL display, whose llvmpipe threads do not survive a
+``fork``) cannot be used in a child process. The context is created lazily, in the process
+that first renders, and recreated when ``os.getpid()`` changed; a child whose parent had
+initialised the EGL device display opens Mesa's surfaceless display instead (the inherited
+one would hang in ``swrast_dri.so``). So ``gymnasium.vector.AsyncVectorEnv`` works with the
+default ``fork`` start method.
 """
 
 from __future__ import annotations
@@ -39,6 +45,77 @@ def backend() -> str:
     return os.environ.get("MUJOCO_GL", "glfw").lower() or "glfw"
 
 
+_EGL_PLATFORM_SURFACELESS_MESA = 0x31DD
+
+
+class _ForkState:
+    """Which EGL displays this process inherited from its parent (process-wide, as libEGL's are).
+
+    ``inherited`` holds "device" and/or "surfaceless": displays a parent had initialised
+    before forking this process, unusable here.
+    """
+
+    inherited: frozenset[str] = frozenset()
+    surfaceless = None  # the surfaceless display this process opened, if any
+
+
+def _after_fork_in_child() -> None:
+    """Forget the parent's EGL display (mujoco.egl would reuse it and hang) and note its kind."""
+    import sys
+
+    egl = sys.modules.get("mujoco.egl")
+    kinds = set(_ForkState.inherited)
+    current = getattr(egl, "EGL_DISPLAY", None) if egl is not None else None
+    if _ForkState.surfaceless is not None:
+        kinds.add("surfaceless")
+    elif current is not None:
+        kinds.add("device")
+    if current is not None:
+        egl.EGL_DISPLAY = None
+    _ForkState.surfaceless = None
+    _ForkState.inherited = frozenset(kinds)
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def _prepare_egl_display() -> None:
+    """In a forked child of a process that rendered, give mujoco.egl a display of its own."""
+    if backend() != "egl" or not _ForkState.inherited:
+        return
+    import mujoco.egl as egl
+
+    if egl.EGL_DISPLAY is not None:
+        return
+    if "surfaceless" in _ForkState.inherited:
+        raise RenderError(
+            "this process was forked from one that had already rendered after a fork itself; "
+            "Mesa's EGL displays do not survive a second fork: create the simulators after the "
+            "fork, or use the 'spawn' start method", field="MUJOCO_GL", value=backend())
+    from mujoco.egl import egl_ext as EGL
+
+    try:
+        display = EGL.eglGetPlatformDisplayEXT(_EGL_PLATFORM_SURFACELESS_MESA, None, None)
+        ok = display != EGL.EGL_NO_DISPLAY and bool(EGL.eglInitialize(display, None, None))
+    except Exception:  # PyOpenGL raises GLError subclasses or returns failure, by configuration
+        ok = False
+    if not ok:
+        raise RenderError("no EGL display in a forked process (the parent's cannot be reused, and Mesa's "
+                          "surfaceless platform is missing): create the simulators after the fork, or use "
+                          "the 'spawn' start method", field="MUJOCO_GL", value=backend())
+    egl.EGL_DISPLAY = display
+    _ForkState.surfaceless = display
+
+
+def _check_backend() -> None:
+    """Fail early, without creating a GL context, where the backend cannot work at all."""
+    name = backend()
+    if name == "glfw" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RenderError(f"no OpenGL for offscreen rendering (no DISPLAY for glfw); {_PACKAGE_HINT[name]}",
+                          field="MUJOCO_GL", value=name)
+
+
 class MultiViewRenderer:
     """Renders a list of :class:`View` s of a model into one buffer and returns the RGB pixels.
 
@@ -55,12 +132,14 @@ class MultiViewRenderer:
                 field="offwidth/offheight",
                 value=(width, height),
             )
+        _check_backend()
         self.model = model
         self.width = width
         self.height = height
         self._ctx = None
         self._con = None
         self._scene = None
+        self._pid: int | None = None  # the process that owns _ctx / _con
         self._option = mujoco.MjvOption()
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -77,19 +156,41 @@ class MultiViewRenderer:
             self._option.geomgroup[g] = 0
 
     def _ensure_context(self) -> None:
-        if self._con is not None:
+        if self._con is not None and self._pid == os.getpid():
             return
+        self._drop_inherited()
         try:
+            _prepare_egl_display()
             ctx = mujoco.GLContext(self.width, self.height)
             ctx.make_current()
             con = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        except RenderError:
+            raise
         except Exception as exc:  # the GL libraries raise many different types
             hint = _PACKAGE_HINT.get(backend(), _PACKAGE_HINT["egl"])
             raise RenderError(f"no OpenGL for offscreen rendering ({exc}); {hint}", field="MUJOCO_GL", value=backend()) from exc
         self._ctx = ctx
         self._con = con
+        self._pid = os.getpid()
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
         self._scene = mujoco.MjvScene(self.model, maxgeom=max(1000, 2 * self.model.ngeom))
+
+    def _drop_inherited(self) -> None:
+        """Forget GL objects a parent process created (after ``fork``) without touching its context.
+
+        With no context current, the GL deletes in ``mjr_freeContext`` are no-ops, so only
+        host memory is released; the parent's context itself is left alone.
+        """
+        if self._con is None or self._pid == os.getpid():
+            return
+        if backend() == "egl":
+            from mujoco.egl import egl_ext as EGL
+
+            EGL.eglReleaseThread()
+            if hasattr(self._ctx, "_context"):
+                self._ctx._context = None  # mujoco.egl.GLContext: do not destroy it on another display
+        self._con.free()
+        self._con = self._ctx = self._scene = None
 
     def render(self, data: mujoco.MjData, views: list[View] | tuple[View, ...]) -> np.ndarray:
         """Draw every view and return the whole buffer (H, W, 3) uint8, row 0 at the top.
@@ -128,6 +229,7 @@ class MultiViewRenderer:
 
     def close(self) -> None:
         """Free the GL resources (also done at garbage collection)."""
+        self._drop_inherited()
         if self._con is not None:
             # GL object names are per context: freeing while another renderer's context is
             # current would delete THAT renderer's buffers and textures (silent blank frames)

@@ -306,9 +306,11 @@ class SensorSuite:
             images[PANORAMA] = cv2.remap(src, self._pano_maps[0], self._pano_maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return images
 
-    def read(self, data: mujoco.MjData, rng: np.random.Generator | None) -> Readings:
-        """Images, laser and sonar of this instant; ``rng`` adds range noise (None: exact)."""
-        images = self.render_images(data)
+    def read(self, data: mujoco.MjData, rng: np.random.Generator | None, render: bool = True) -> Readings:
+        """Images, laser and sonar of this instant; ``rng`` adds range noise (None: exact).
+
+        ``render=False`` leaves the images out (no GL is touched)."""
+        images = self.render_images(data) if render else {}
         laser = sonar = None
         if self._laser is not None:
             cfg = self.config.laser

@@ -56,7 +56,11 @@ class Simulator:
         self._built_seed: int | None = None
         self.sensors: SensorSuite | None = None
         self._build(self.seed)
-        self.reset()
+        self._reset_state(None, None)
+        # the t = 0 frame's laser / sonar noise is drawn as reset draws it (so stepping on
+        # from here repeats), but no image: no GL context exists until the first reset or
+        # step, so a process forked after construction (AsyncVectorEnv) renders safely
+        self._frame(0.0, [], False, False, False, render=False)
 
     # -- construction --------------------------------------------------------------
 
@@ -92,6 +96,11 @@ class Simulator:
 
     def reset(self, seed: int | None = None, pose: tuple[float, float, float] | None = None) -> SensorFrame:
         """Start an episode (a new ``seed`` rebuilds the world); returns the frame at t = 0."""
+        self._reset_state(seed, pose)
+        return self._frame(0.0, [], False, False, False)
+
+    def _reset_state(self, seed: int | None, pose: tuple[float, float, float] | None) -> None:
+        """Everything ``reset`` does but the frame (its sensors read nothing)."""
         if seed is not None and int(seed) != self._built_seed:
             self.seed = int(seed)
             self._build(self.seed)
@@ -118,7 +127,6 @@ class Simulator:
         self._frame_index = 0
         self._odo_every = max(1, int(round((cfg.odometry_dt or cfg.frame_dt) / cfg.timestep)))
         self._odo_counter = 0
-        return self._frame(0.0, [], False, False, False)
 
     def _place_robot(self, x: float, y: float, theta: float) -> None:
         q = self.ids.free_qpos
@@ -208,8 +216,9 @@ class Simulator:
     def _wheel_angles(self) -> tuple[float, float]:
         return float(self.data.qpos[self.ids.left_qpos]), float(self.data.qpos[self.ids.right_qpos])
 
-    def _frame(self, dt: float, samples: list, collision: bool, person_contact: bool, clipped: bool) -> SensorFrame:
-        readings = self.sensors.read(self.data, self._sensor_rng)
+    def _frame(self, dt: float, samples: list, collision: bool, person_contact: bool, clipped: bool,
+               render: bool = True) -> SensorFrame:
+        readings = self.sensors.read(self.data, self._sensor_rng, render=render)
         odo = np.asarray(samples, float).reshape(-1, 3)
         if len(odo):
             v, w = float(odo[:, 1].mean()), float(odo[:, 2].mean())
