@@ -1,6 +1,8 @@
 """Env throughput: ``ratsim/Delivery-v0`` steps per second, one env and AsyncVectorEnv with 2 workers.
 
-    python -m benchmarks.env_speed [--steps 300] [--floor office_large] [--sensors panorama laser]
+    python -m benchmarks.env_speed [--steps 300] [--floor office_large] [--sensors panorama laser] [--context fork]
+
+``--context`` is the workers' start method (default: the platform's, ``fork`` on Linux).
 
 Prints steps/s (env steps; a vector step of 2 envs counts 2) with random actions. Timings
 depend on the machine and its load (software rendering, 2 cores shared).
@@ -42,10 +44,11 @@ def single(steps: int, floor: str, sensors: tuple[str, ...], frame_dt: float) ->
     return rate
 
 
-def vector(steps: int, floor: str, sensors: tuple[str, ...], frame_dt: float, workers: int = 2) -> float:
+def vector(steps: int, floor: str, sensors: tuple[str, ...], frame_dt: float, workers: int = 2,
+           context: str | None = None) -> float:
     import gymnasium as gym
 
-    envs = gym.vector.AsyncVectorEnv([make_env(floor, sensors, frame_dt) for _ in range(workers)], context="spawn")
+    envs = gym.vector.AsyncVectorEnv([make_env(floor, sensors, frame_dt) for _ in range(workers)], context=context)
     try:
         envs.reset(seed=list(range(workers)))
         envs.action_space.seed(0)
@@ -65,14 +68,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--floor", default="office_large")
     ap.add_argument("--sensors", nargs="+", default=["panorama", "laser"])
     ap.add_argument("--frame-dt", type=float, default=0.1)
+    ap.add_argument("--context", choices=("fork", "spawn", "forkserver"), default=None,
+                    help="the workers' start method (default: the platform's; fork on Linux)")
     args = ap.parse_args(argv)
     sensors = tuple(args.sensors)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     one = single(args.steps, args.floor, sensors, args.frame_dt)
-    two = vector(args.steps, args.floor, sensors, args.frame_dt)
+    two = vector(args.steps, args.floor, sensors, args.frame_dt, context=args.context)
+    import multiprocessing
+
+    context = args.context or multiprocessing.get_start_method()
     print(f"floor {args.floor}, sensors {' '.join(sensors)}, frame_dt {args.frame_dt} s, load average {load:.1f}")
     print(f"1 env:                      {one:8.1f} env steps/s")
-    print(f"AsyncVectorEnv (2 workers): {two:8.1f} env steps/s ({two / one:.2f}x)")
+    print(f"AsyncVectorEnv (2 workers, {context}): {two:8.1f} env steps/s ({two / one:.2f}x)")
     return 0
 
 
