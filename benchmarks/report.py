@@ -199,6 +199,41 @@ def _table(header: list[str], rows: list[list[Any]]) -> list[str]:
     return lines + [""]
 
 
+def per_seed_verdicts(results: dict[str, Any]) -> dict[int, dict[str, dict[str, Any]]]:
+    """seed -> threshold label -> {value, bound, passed}, for the thresholds that hold on every seed."""
+    return {e["seed"]: {v["label"]: v for v in e.get("thresholds", [])} for e in results["episodes"]}
+
+
+def threshold_lines(results: dict[str, Any]) -> list[str]:
+    """One plain line per threshold with its verdict on each seed (or on the mean of seeds).
+
+    ``FAIL spl >= 0.7: seed 0 PASS 0.91, seed 1 FAIL 0.65``: it fails as a whole when any seed
+    fails; a ``mean`` threshold reads ``PASS mean spl >= 0.7 (mean of seeds 0, 1): 0.78 vs 0.7``.
+    """
+    grid = per_seed_verdicts(results)
+    lines = []
+    for t in results["aggregate"]["thresholds"]:
+        head = f"{'PASS' if t['passed'] else 'FAIL'} {t['label']}"
+        if t.get("over") == "mean":
+            seeds = ", ".join(map(str, results["seeds"]))
+            lines.append(f"{head} (mean of seeds {seeds}): {_fmt(t['value'])} vs {_fmt(t['bound'])}")
+            continue
+        cells = []
+        for seed in results["seeds"]:
+            v = grid.get(seed, {}).get(t["label"])
+            cells.append(f"seed {seed} " + _verdict_cell(v, "ref" in t, bold=False))
+        lines.append(f"{head}: {', '.join(cells)}")
+    return lines
+
+
+def _verdict_cell(v: dict[str, Any] | None, relative: bool, bold: bool = True) -> str:
+    """``PASS 0.42`` (``vs`` the seed's own bound when it is relative to another metric); ``?`` if unknown."""
+    if v is None:
+        return "?"
+    word = "PASS" if v["passed"] else ("**FAIL**" if bold else "FAIL")
+    return f"{word} {_fmt(v['value'])}" + (f" vs {_fmt(v['bound'])}" if relative else "")
+
+
 def render_markdown(results: dict[str, Any], scenario: Scenario, plots: list[Path]) -> str:
     """The report text: setup, metrics, thresholds, our figures beside the paper's, episodes, plots."""
     agg = results["aggregate"]
@@ -227,8 +262,19 @@ def render_markdown(results: dict[str, Any], scenario: Scenario, plots: list[Pat
             worst = f"{_fmt(t['value'])} vs {_fmt(t['bound'])}"
             if "worst_seed" in t:
                 worst += f" (seed {t['worst_seed']})"
-            rows.append([f"`{t['label']}`", "PASS" if t["passed"] else "**FAIL**", worst, failed])
-        lines += ["## Ground-truth thresholds", ""] + _table(["threshold", "result", "closest (value vs bound)", "failing seeds"], rows)
+            over = "mean of seeds" if t.get("over") == "mean" else "every seed"
+            rows.append([f"`{t['label']}`", over, "PASS" if t["passed"] else "**FAIL**", worst, failed])
+        lines += ["## Ground-truth thresholds", ""] + _table(["threshold", "must hold on", "result", "closest (value vs bound)", "failing seeds"], rows)
+        seeds = results["seeds"]
+        grid = per_seed_verdicts(results)
+        rows = []
+        for t in agg["thresholds"]:
+            if t.get("over") == "mean":
+                cells = ["-"] * len(seeds) + [f"{'PASS' if t['passed'] else '**FAIL**'} {_fmt(t['value'])}"]
+            else:
+                cells = [_verdict_cell(grid.get(seed, {}).get(t["label"]), "ref" in t) for seed in seeds] + ["-"]
+            rows.append([f"`{t['label']}`", *cells])
+        lines += ["## Thresholds per seed", ""] + _table(["threshold", *[f"seed {s}" for s in seeds], "mean of seeds"], rows)
 
     if scenario.paper:
         rows = []

@@ -8,6 +8,15 @@ ground-truth thresholds they must meet, its tags, a one-line description, an opt
 ``quick`` variant (overrides merged over the base) and the paper's figures to print beside
 ours. Loading is strict: every problem is a :class:`ScenarioError` naming file, field and
 value. Defaults live once, in :class:`Scenario`'s field defaults.
+
+Thresholds hold on every seed (``"over": "every"``, the default) unless one says
+``"over": "mean"``. A quick variant's ``thresholds`` merge with the base's *by bound*
+(:func:`merge_thresholds`): a quick threshold replaces the base's threshold on the same
+bound, i.e. the same metric, the same side (upper ``<``/``<=``, lower ``>``/``>=``, exact
+``==``), the same ``over`` and the same ``ref`` (or both absolute); any other quick
+threshold is added. So a quick variant can relax a bound or add one, never drop one.
+Within one list two thresholds on the same bound are an error. A quick variant must run
+at least two seeds (:data:`MIN_QUICK_SEEDS`), so a seed-dependent failure shows in CI.
 """
 
 from __future__ import annotations
@@ -33,6 +42,8 @@ OPERATORS: dict[str, Callable[[float, float], bool]] = {
     "==": operator.eq,
 }
 REDUCTIONS = ("every", "mean")
+SIDES = {"<": "upper", "<=": "upper", ">": "lower", ">=": "lower", "==": "exact"}
+MIN_QUICK_SEEDS = 2
 
 # Fields a ``quick`` variant may not change: they are the scenario's identity.
 _FIXED_IN_QUICK = ("name", "kind", "quick", "tags", "description")
@@ -78,6 +89,11 @@ class Threshold:
             rhs = self.ref if self.factor == 1.0 else f"{_fmt(self.factor)} x {self.ref}"
         prefix = "mean " if self.over == "mean" else ""
         return f"{prefix}{self.metric} {self.op} {rhs}"
+
+    @property
+    def key(self) -> tuple[str, str, str, str | None]:
+        """Which bound this is: (metric, side, over, ref); a quick threshold replaces the same key."""
+        return (self.metric, SIDES[self.op], self.over, self.ref)
 
     def bound(self, metrics: Mapping[str, float]) -> float:
         """The right-hand side for one episode's (or the means') metrics."""
@@ -195,9 +211,20 @@ class Scenario:
             return self
         if self.quick_overrides is None:
             raise ScenarioError("scenario has no quick variant", file=self.file, field="quick")
-        raw = merge(_raw_of(self), self.quick_overrides)
+        overrides = dict(self.quick_overrides)
+        quick_thresholds = overrides.pop("thresholds", None)
+        raw = merge(_raw_of(self), overrides)
         raw.pop("quick", None)
+        if quick_thresholds is not None:
+            # validated on their own, so an error names quick.thresholds[i] as written in the file
+            v = _Validator(self.file, "quick.")
+            names = {m.name for m in v.metrics(raw["metrics"])}
+            raw["thresholds"] = [t.to_dict() for t in merge_thresholds(self.thresholds, v.thresholds(quick_thresholds, names))]
         merged = parse_scenario(raw, name=self.name, file=self.file, where="quick.")
+        if len(merged.seeds) < MIN_QUICK_SEEDS:
+            inherited = "" if "seeds" in overrides else " (inherited from the base: give quick.seeds)"
+            raise ScenarioError(f"a quick variant must run at least {MIN_QUICK_SEEDS} seeds{inherited}",
+                                file=self.file, field="quick.seeds", value=list(merged.seeds))
         return _replace(merged, quick_overrides=copy.deepcopy(self.quick_overrides), is_quick=True)
 
 
@@ -400,7 +427,11 @@ class _Validator:
             over = item.get("over", "every")
             if over not in REDUCTIONS:
                 self.fail(f"{where}.over", over, f"choose from {', '.join(REDUCTIONS)}")
-            out.append(Threshold(metric, op, value_, ref, factor, over))
+            threshold = Threshold(metric, op, value_, ref, factor, over)
+            for j, other in enumerate(out):
+                if other.key == threshold.key:
+                    self.fail(where, dict(item), f"bounds the same as thresholds[{j}] ({other.label}): same metric, side, over and ref; keep one")
+            out.append(threshold)
         return tuple(out)
 
     def world(self, value: Any) -> str | dict | None:
@@ -460,6 +491,21 @@ def merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, An
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def merge_thresholds(base: tuple[Threshold, ...], quick: tuple[Threshold, ...]) -> tuple[Threshold, ...]:
+    """The base's thresholds with each quick one replacing the base's on the same bound (:attr:`Threshold.key`).
+
+    Quick thresholds on a new bound are appended; every base threshold is kept (relaxed or not).
+    """
+    out = list(base)
+    where = {t.key: i for i, t in enumerate(base)}
+    for threshold in quick:
+        if threshold.key in where:
+            out[where[threshold.key]] = threshold
+        else:
+            out.append(threshold)
+    return tuple(out)
 
 
 def _raw_of(scenario: Scenario) -> dict[str, Any]:
