@@ -1,6 +1,8 @@
 """``ratsim run SCENARIO --out DIR``: run a benchmark scenario and score it against ground truth.
 
 Exit code 0 when every threshold passes, 1 otherwise (the failing ones are printed).
+``--all-seeds`` runs a sweep instead: every built-in scenario (or SCENARIO, or those with
+``--tag``) over its own seeds, each into ``DIR/<scenario>/``, indexed by ``DIR/sweep.json``.
 """
 
 from __future__ import annotations
@@ -19,11 +21,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "run", help="run a benchmark scenario", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("scenario", metavar="SCENARIO", help="a name from `ratsim list`, or a path to a scenario .json")
+    parser.add_argument("scenario", metavar="SCENARIO", nargs="?",
+                        help="a name from `ratsim list`, or a path to a scenario .json (optional with --all-seeds)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (an existing run there is resumed)")
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", metavar="N", help="run seeds 0..N-1 instead of the scenario's seeds")
     seeds.add_argument("--seed", metavar="S", action="append", help="run this seed (repeatable)")
+    seeds.add_argument("--all-seeds", action="store_true",
+                       help="a sweep: every built-in scenario (or SCENARIO, or --tag's) over its own seeds into DIR/<scenario>/")
+    parser.add_argument("--tag", metavar="TAG", help="with --all-seeds: only the scenarios carrying this tag")
     parser.add_argument("--quick", action="store_true", help="the scenario's quick variant (what CI runs)")
     parser.add_argument("--executor", default="local", metavar="|".join(EXECUTORS), help="where episodes run (default: local)")
     parser.add_argument("--workers", metavar="K", help="episodes in parallel (process and ray; default: CPU count)")
@@ -60,6 +66,14 @@ def run(args: argparse.Namespace) -> int:
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
     if args.executor == "local" and workers not in (None, 1):
         raise UsageError("the local executor runs one episode at a time; use --executor process or ray", field="--workers", value=workers)
+    if args.all_seeds:
+        from benchmarks.cli import sweep
+
+        return sweep.run(args, workers)
+    if args.tag is not None:
+        raise UsageError("--tag selects a sweep's scenarios: add --all-seeds", field="--tag", value=args.tag)
+    if args.scenario is None:
+        raise UsageError("give a SCENARIO, or --all-seeds for a sweep of every scenario", field="SCENARIO")
     seeds = parse_seeds(args)
     scenario = registry.load(args.scenario, quick=args.quick)
     executor = make_executor(args.executor, workers)
