@@ -287,7 +287,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
 
 
 def _finite_or_none(x) -> float | None:
-    """A number for JSON: None where it is not finite (no declaration made)."""
+    """A number for JSON: None where there is none or it is not finite (no declaration made)."""
+    if x is None:
+        return None
     x = float(x)
     return x if np.isfinite(x) else None
 

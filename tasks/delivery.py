@@ -386,7 +386,7 @@ class DeliveryTask(Task):
         self._reward = 0.0
         self._arrived = False
         self.outcome = ""
-        self.declared_distance = math.nan
+        self.declared_distance: float | None = None  # geodesic distance (m) at the declaration; None before one
         self._speed = 0.0
         self._turn = 0.0
         self._route = None

@@ -1,5 +1,6 @@
 """ratsim/ gymnasium envs: check_env over the registry, AsyncVectorEnv (spawn), and the Delivery
-task's reward and termination against the simulator's ground truth on a scripted episode."""
+task's reward, declarations and termination against the simulator's ground truth on scripted
+episodes (the agent declares arrival; the env judges the declaration)."""
 
 import math
 
@@ -37,6 +38,10 @@ def _box_floor(tmp_path):
     return str(save_floorplan(plan, tmp_path / "delivery_box.json"))
 
 
+def _act(v=0.0, w=0.0, deliver=0):
+    return {"motion": np.array([v, w], np.float32), "deliver": deliver}
+
+
 def _make(floor, **kw):
     kw.setdefault("sensors", {"forward": {"width": 32, "height": 24}, "laser": {"beams": 61}})
     kw.setdefault("odometry_noise", "none")
@@ -44,40 +49,99 @@ def _make(floor, **kw):
 
 
 def test_scripted_episode_reward_and_termination_match_ground_truth(tmp_path):
+    """Drive to b and stop there: standing at the goal ends nothing; the declaration ends the
+    episode, judged a success, with the bonus on that step only."""
     env = _make(_box_floor(tmp_path), success_radius_m=0.5, time_limit_s=60.0)
     obs, info = env.reset(seed=3, options={"start": "a", "goal": "b"})
     assert env.observation_space.contains(obs)
+    assert env.action_space.contains(_act(0.1, 0.0, 1))
     assert obs["goal"].argmax() == env.unwrapped.place_names.index("b")
     # geodesic distance in an empty room is the straight-line distance (grid error only)
     assert info["geodesic_distance"] == pytest.approx(5.0, abs=0.1)
     rc = env.unwrapped.task.config.reward
-    total, prev_d = 0.0, info["geodesic_distance"]
-    terminated = truncated = False
-    steps = 0
-    while not (terminated or truncated):
+    prev_d = info["geodesic_distance"]
+    steps, still, declared = 0, 0, False
+    while True:
         x, y, th = info["pose"]
         err = math.atan2(2.0 - y, 6.5 - x + 1e-9) - th
         dist = 6.5 - x
         v = float(np.clip(0.8 * dist, 0.0, 0.5)) if dist > 0.1 else 0.0
-        obs, r, terminated, truncated, info = env.step(np.array([v, 2.0 * err], np.float32))
+        still = still + 1 if v == 0.0 else 0
+        declared = still >= 20  # 2 s standing at the goal before it says so
+        obs, r, terminated, truncated, info = env.step(_act(v, 2.0 * err if v else 0.0, int(declared)))
         steps += 1
-        # each reward is the geodesic progress minus the time cost (plus the bonus at the end)
+        # each reward is the geodesic progress minus the time cost (plus the bonus on a right declaration)
         expected = rc.progress_per_m * (prev_d - info["geodesic_distance"]) - rc.time_cost_per_s * 0.1
-        if terminated:
+        if declared:
             expected += rc.success_bonus
         assert r == pytest.approx(expected, abs=1e-9)
         assert info["geodesic_distance"] == pytest.approx(info["euclidean_distance"], abs=0.12)
         prev_d = info["geodesic_distance"]
-        total += r
-    assert terminated and not truncated and info["success"]
-    assert info["euclidean_distance"] <= 0.5
+        assert terminated == declared and not truncated, "only the declaration ends the episode"
+        if terminated:
+            break
+    assert info["success"] and info["outcome"] == "success"
+    assert info["declared_distance_m"] == pytest.approx(info["geodesic_distance"]) and info["euclidean_distance"] <= 0.5
     m = info["metrics"]
-    assert m["success"] == 1.0
+    assert m["success"] == 1.0 and m["declared"] == 1.0 and m["declared_elsewhere"] == 0.0
     assert m["path_length_m"] == pytest.approx(info["path_length"])
     assert m["spl"] == pytest.approx(m["shortest_path_m"] / max(m["path_length_m"], m["shortest_path_m"]))
     assert 0.85 < m["spl"] <= 1.0
     assert m["collisions"] == 0
     assert m["time_s"] == pytest.approx(steps * 0.1)
+    env.close()
+
+
+def test_a_declaration_elsewhere_or_while_turning_fails_with_its_reason(tmp_path):
+    """Declared at the start, 5 m from the goal: ``declared_elsewhere`` with that geodesic
+    distance, no bonus, SPL 0. Declared at the goal while turning on the spot (a robot spinning
+    within the radius used to count as arrived): ``declared_moving``."""
+    env = _make(_box_floor(tmp_path), success_radius_m=1.0, time_limit_s=60.0)
+    obs, info = env.reset(seed=0, options={"start": "a", "goal": "b"})
+    obs, r, terminated, truncated, info = env.step(_act(0.0, 0.0, 1))
+    assert terminated and not truncated and not info["success"]
+    assert info["outcome"] == "declared_elsewhere" and info["declared_distance_m"] == pytest.approx(5.0, abs=0.15)
+    m = info["metrics"]
+    assert m["success"] == 0.0 and m["spl"] == 0.0 and m["declared_elsewhere"] == 1.0 and r < 1.0
+    env.reset(seed=0, options={"start": "b", "goal": "b"})
+    for _ in range(5):
+        env.step(_act(0.0, 1.5))
+    obs, r, terminated, truncated, info = env.step(_act(0.0, 1.5, 1))
+    assert terminated and info["outcome"] == "declared_moving" and info["geodesic_distance"] < 0.2
+    env.close()
+
+
+def test_a_declaration_beside_the_goal_through_a_wall_is_elsewhere(tmp_path):
+    """0.8 m from the goal in a straight line but through the dividing wall (the doors far
+    off): the geodesic distance is what counts, and the declaration fails."""
+    floor = _two_doors_floor(tmp_path)
+    env = gym.make("ratsim/Delivery-v0", floor=floor, people=False, doors=False, odometry_noise="none",
+                   sensors={"forward": {"width": 32, "height": 24}, "laser": {"beams": 61}}, success_radius_m=1.0)
+    obs, info = env.reset(seed=0, options={"start": (3.55, 3.0, 0.0), "goal": "c"})
+    assert info["euclidean_distance"] < 1.0 < info["geodesic_distance"]
+    obs, r, terminated, truncated, info = env.step(_act(0.0, 0.0, 1))
+    assert terminated and info["outcome"] == "declared_elsewhere" and info["declared_distance_m"] > 1.0
+    env.close()
+
+
+def test_the_agent_sees_only_the_teachers_words(tmp_path):
+    """``AgentInfo`` hands an agent the allowed keys of ``info`` and refuses the rest by name;
+    the scorer still has the whole of it."""
+    from tasks.delivery import AGENT_INFO_KEYS
+    from tasks.wrappers import AgentInfo, OracleError
+
+    env = AgentInfo(_make(_box_floor(tmp_path), time_limit_s=30.0))
+    obs, info = env.reset(seed=0, options={"tour": True, "start": "a"})
+    assert set(info) <= set(AGENT_INFO_KEYS) and "guide_action" in info and "tour_place" in info
+    for key in ("pose", "success", "outcome", "geodesic_distance"):
+        with pytest.raises(OracleError, match=key):
+            info[key]
+        with pytest.raises(OracleError):
+            info.get(key)
+    obs, r, terminated, truncated, info = env.step(info["guide_action"])
+    assert env.truth["pose"].shape == (3,) and "outcome" in env.truth
+    with pytest.raises(OracleError):
+        info["pose"]
     env.close()
 
 
@@ -98,7 +162,7 @@ def test_a_walker_passing_through_the_standing_robot_counts_as_one_person_collis
     truncated = False
     touching = []
     while not truncated:
-        _, _, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        _, _, terminated, truncated, info = env.step(_act())
         touching.append(info["collision"])
         assert not terminated
     m = info["metrics"]
@@ -110,18 +174,26 @@ def test_a_walker_passing_through_the_standing_robot_counts_as_one_person_collis
 
 def test_truncation_continue_and_bad_input(tmp_path):
     env = _make(_box_floor(tmp_path), time_limit_s=1.0)
-    obs, info = env.reset(seed=0, options={"start": "a", "goal": "b"})
+    obs, info = env.reset(seed=0, options={"start": "b", "goal": "b"})
     for _ in range(10):
-        obs, r, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        # standing at the goal without declaring is no arrival: the time limit truncates it
+        obs, r, terminated, truncated, info = env.step(_act())
     assert truncated and not terminated and info["metrics"]["success"] == 0.0
+    assert info["outcome"] == "timed_out" and info["metrics"]["timed_out"] == 1.0
     t_end, pose = info["t"], info["pose"]
     # a continued episode starts where the last ended, the world's clock running on
     obs, info = env.reset(options={"goal": "dock", "continue": True})
     assert info["t"] == pytest.approx(t_end) and np.allclose(info["pose"], pose)
-    assert info["elapsed_s"] == 0.0 and info["goal"] == "dock"
-    with pytest.raises(TaskError) as e:
-        env.step(np.array([np.nan, 0.0]))
-    assert e.value.field == "action"
+    assert info["elapsed_s"] == 0.0 and info["goal"] == "dock" and info["outcome"] == ""
+    for bad, field in ((_act(np.nan, 0.0, 1), "action.motion"), (_act(0.0, math.inf), "action.motion"),
+                       ({"motion": np.zeros(3), "deliver": 0}, "action.motion"),
+                       ({"motion": "fast", "deliver": 0}, "action.motion"),
+                       (_act(deliver=2), "action.deliver"), (_act(deliver=0.5), "action.deliver"),
+                       ({"motion": np.zeros(2)}, "action"), ({**_act(), "pan": 1.0}, "action"),
+                       (np.array([0.2, 0.0]), "action"), (None, "action")):
+        with pytest.raises(TaskError) as e:
+            env.step(bad)
+        assert e.value.field == field, bad
     with pytest.raises(TaskError) as e:
         env.reset(options={"goal": "nowhere"})
     assert e.value.field == "options.goal"
@@ -181,7 +253,8 @@ def test_async_vector_env_spawn(tmp_path):
         obs, infos = envs.reset(seed=[0, 1])
         assert obs["laser"].shape == (2, 61)
         for _ in range(3):
-            obs, rew, term, trunc, infos = envs.step(np.tile(np.array([0.2, 0.0], np.float32), (2, 1)))
+            obs, rew, term, trunc, infos = envs.step({"motion": np.tile(np.array([0.2, 0.0], np.float32), (2, 1)),
+                                                      "deliver": np.zeros(2, np.int64)})
         assert rew.shape == (2,) and np.all(np.isfinite(rew))
         assert obs["forward"].shape == (2, 24, 32, 1)
     finally:
@@ -199,7 +272,8 @@ def _two_doors_floor(tmp_path):
         "doors": [{"id": "door_s", "wall": "mid", "center": [4.0, 1.2], "width": 1.0},
                   {"id": "door_n", "wall": "mid", "center": [4.0, 4.8], "width": 1.0}],
         "places": [{"name": "a", "pose": [1.5, 1.2, 0.0], "kind": "delivery"},
-                   {"name": "b", "pose": [6.5, 1.2, 0.0], "kind": "delivery"}],
+                   {"name": "b", "pose": [6.5, 1.2, 0.0], "kind": "delivery"},
+                   {"name": "c", "pose": [4.45, 3.0, 0.0], "kind": "delivery"}],
         "routes": [{"name": "tour", "waypoints": [[1.5, 1.2], [6.5, 1.2]]}]})
     return str(save_floorplan(plan, tmp_path / "two_doors.json"))
 
