@@ -58,11 +58,11 @@ def load_results(name: str | Path) -> dict[str, Any]:
 def load_side(name: str | Path) -> tuple[str, dict[str, dict[str, Any]]]:
     """("run" | "sweep", scenario name -> results) for a results file, a run folder or a sweep folder."""
     path = Path(name)
-    if path.is_file() or (path.is_dir() and (path / "results.json").is_file()) or not path.exists():
+    if not path.exists():
+        raise UsageError("no such results file, run folder or sweep folder", file=path)
+    if path.is_file() or (path / "results.json").is_file():
         results = load_results(path)
         return "run", {results["scenario"]["name"]: results}
-    if not path.is_dir():
-        raise UsageError("not a results file, run folder or sweep folder", file=path)
     if (path / "sweep.json").is_file():
         folders = [path / entry["folder"] for entry in read_sweep_index(path)["scenarios"]]
         folders = [f for f in folders if (f / "results.json").is_file()]  # a sweep cut short: what finished
