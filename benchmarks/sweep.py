@@ -83,7 +83,7 @@ def run_sweep(
         raise UsageError("no scenarios to sweep", field="--tag")
     out_dir.mkdir(parents=True, exist_ok=True)
     runs: dict[str, Any] = {}
-    index_path = out_dir / INDEX
+    index_path = write_json_atomic(out_dir / INDEX, _index(scenarios, folders, runs, quick))  # all pending
     for scenario in scenarios:
         outcome = run_scenario(scenario, out_dir / folders[scenario.name], executor=executor, progress=progress)
         runs[scenario.name] = outcome

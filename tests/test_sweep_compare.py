@@ -68,7 +68,10 @@ def test_a_sweep_runs_each_scenario_over_its_own_seeds_into_its_own_folder(tmp_p
     one = spec_file(tmp_path, "one")
     two = spec_file(tmp_path, "two", seeds=[3])
     out = tmp_path / "sweep"
-    outcome = run_sweep([str(one), str(two)], out, progress=False)
+    seen = []  # the index as each scenario finishes: those not run yet are pending
+    outcome = run_sweep([str(one), str(two)], out, progress=False,
+                        on_done=lambda name, _: seen.append([e["status"] for e in read_sweep_index(out)["scenarios"]]))
+    assert seen == [["passed", "pending"], ["passed", "failed"]]
     assert list(outcome.runs) == ["one", "two"]
     assert json.loads((out / "one" / "results.json").read_text())["seeds"] == [0, 1]
     assert json.loads((out / "two" / "results.json").read_text())["seeds"] == [3]
