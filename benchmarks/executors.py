@@ -1,7 +1,9 @@
 """Run the same episode code in-process, in a local process pool, or on Ray.
 
 Every executor runs :func:`execute` on an :class:`EpisodeTask`: the episode works in a
-private temporary folder and returns its metrics, wall time and artifact files as bytes,
+private scratch folder (inside the run's ``--out``, under ``.work/``, for the local and
+process executors; the system temp folder on Ray nodes), removed on any exit the process
+survives, and returns its metrics, wall time and artifact files as bytes,
 so nothing depends on a file system shared with the driver (true on a Ray cluster too).
 Each worker process imports the episode code itself and creates its own renderer lazily;
 nothing holding an OpenGL context is ever pickled. For the same seeds all three give
@@ -13,6 +15,8 @@ from __future__ import annotations
 import math
 import os
 import queue as queue_module
+import shutil
+import signal
 import tempfile
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -35,6 +39,7 @@ class EpisodeTask:
 
     scenario: Scenario
     seed: int
+    scratch_root: str | None = None  # where the scratch folder goes (None: the system temp folder)
 
 
 @dataclass(frozen=True)
@@ -54,7 +59,10 @@ def execute(task: EpisodeTask, progress: Callable[[int, int], None] | None = Non
     from benchmarks.episodes import EpisodeContext
 
     kind = registry.kind(task.scenario.kind, file=task.scenario.file)
-    with tempfile.TemporaryDirectory(prefix=f"ratsim-{task.scenario.name}-{task.seed}-") as scratch:
+    if task.scratch_root is not None:
+        Path(task.scratch_root).mkdir(parents=True, exist_ok=True)
+    prefix = f"{scratch_prefix()}{task.scenario.name}-{task.seed}-"
+    with tempfile.TemporaryDirectory(prefix=prefix, dir=task.scratch_root) as scratch:
         out_dir, work_dir = Path(scratch, "out"), Path(scratch, "work")
         out_dir.mkdir()
         work_dir.mkdir()
@@ -66,6 +74,35 @@ def execute(task: EpisodeTask, progress: Callable[[int, int], None] | None = Non
         metrics = kind.run(ctx)
         wall_s = time.perf_counter() - start
         return EpisodeOutcome(task.seed, _checked_metrics(task.scenario, metrics), wall_s, _collect(out_dir))
+
+
+def scratch_prefix(pid: int | None = None) -> str:
+    """``ratsim-<pid>-``: how every scratch folder's name starts, naming the process that owns it."""
+    return f"ratsim-{os.getpid() if pid is None else pid}-"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_scratch(root: str | os.PathLike) -> list[Path]:
+    """Remove the scratch folders under ``root`` whose owning process is gone (a killed run's)."""
+    root = Path(root)
+    removed = []
+    if not root.is_dir():
+        return removed
+    for path in root.iterdir():
+        parts = path.name.split("-")
+        if path.is_dir() and len(parts) > 2 and parts[0] == "ratsim" and parts[1].isdigit() and not _alive(int(parts[1])):
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
 
 
 def _checked_metrics(scenario: Scenario, metrics: Any) -> dict[str, float]:
@@ -133,6 +170,16 @@ def _execute_reporting(task: EpisodeTask, queue: Any) -> EpisodeOutcome:
     return execute(task, None if queue is None else _QueueProgress(queue, task.seed))
 
 
+def _worker_sigterm(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt("SIGTERM")  # unwinds the episode: its scratch folder is removed
+
+
+def _worker_init() -> None:
+    """Pool workers end on SIGTERM by unwinding (clean-up runs), not by dying on the spot."""
+    signal.signal(signal.SIGTERM, _worker_sigterm)
+
+
 class ProcessExecutor:
     """A local pool of ``workers`` spawned processes (spawn: no inherited EGL state)."""
 
@@ -145,12 +192,15 @@ class ProcessExecutor:
         self._context = multiprocessing.get_context("spawn")
         self._pool: ProcessPoolExecutor | None = None
         self._manager = None
+        self._unfinished = False  # a run() that did not reach its end (interrupted): stop the workers
 
     def run(self, tasks: list[EpisodeTask], on_progress: ProgressFn | None = None) -> Iterator[EpisodeOutcome]:
         if not tasks:
             return
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=self._context)
+            self._pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=self._context,
+                                             initializer=_worker_init)
+        self._unfinished = True
         queue = None
         if on_progress is not None:
             self._manager = self._manager or self._context.Manager()
@@ -162,11 +212,17 @@ class ProcessExecutor:
             for future in done:
                 yield future.result()
         _drain(queue, on_progress)
+        self._unfinished = False
 
     def close(self) -> None:
         if self._pool is not None:
+            if self._unfinished:  # interrupted: episodes still running are stopped, and clean up
+                for process in list(getattr(self._pool, "_processes", {}).values()):
+                    if process.is_alive():
+                        process.terminate()
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+            self._unfinished = False
         if self._manager is not None:
             self._manager.shutdown()
             self._manager = None

@@ -6,6 +6,12 @@ Layout of an output folder::
     DIR/report.md, DIR/plots/*.png         written by :mod:`benchmarks.report`
     DIR/episodes/seed-0003/episode.json    one finished episode (written last, atomically)
     DIR/episodes/seed-0003/...             its artifacts (trajectory, experience map, ...)
+    DIR/.work/ratsim-<pid>-...             scratch folders of running episodes (local and process
+                                           executors), removed when they end; a killed run's are
+                                           swept by the next run into DIR
+
+A DIR holds one scenario's run: a different scenario (or variant) there is refused unless
+``overwrite=True``, which removes the old run's outputs first.
 
 An episode counts as finished only when its ``episode.json`` exists and was produced by
 the same scenario (same digest), so a run killed half-way and started again with the same
@@ -27,7 +33,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from benchmarks.errors import UsageError
-from benchmarks.executors import EpisodeOutcome, EpisodeTask, LocalExecutor
+from benchmarks.executors import EpisodeOutcome, EpisodeTask, LocalExecutor, sweep_scratch
 from benchmarks.fileio import write_bytes_atomic, write_json_atomic
 from benchmarks.scenario import Scenario, Threshold
 
@@ -68,8 +74,12 @@ def run_scenario(
     executor: Any = None,
     progress: bool = True,
     report: bool = True,
+    overwrite: bool = False,
 ) -> RunOutcome:
-    """Run every missing episode of ``scenario`` for ``seeds`` (default: the scenario's), then aggregate."""
+    """Run every missing episode of ``scenario`` for ``seeds`` (default: the scenario's), then aggregate.
+
+    ``overwrite`` lets a different scenario replace the run already in ``out_dir``.
+    """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError("is not a folder", field="--out", value=str(out_dir))
@@ -78,21 +88,33 @@ def run_scenario(
         raise UsageError("no seeds to run", field="--seeds", value=seeds)
     if len(set(seeds)) != len(seeds) or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
         raise UsageError("seeds must be distinct non-negative integers", field="--seed", value=seeds)
+    _claim(out_dir, scenario, overwrite)
     out_dir.mkdir(parents=True, exist_ok=True)
+    executor = executor or LocalExecutor()
+    scratch = None if getattr(executor, "name", "") == "ray" else out_dir / WORK_DIR
+    if scratch is not None:
+        sweep_scratch(scratch)
     digest = scenario.digest()
     records = {seed: _finished_record(out_dir, seed, digest, scenario.metric_names) for seed in seeds}
     pending = [seed for seed in seeds if records[seed] is None]
     reused = [seed for seed in seeds if records[seed] is not None]
 
-    executor = executor or LocalExecutor()
     bars = _Bars(len(seeds), len(reused), scenario.name, enabled=progress)
     try:
-        tasks = [EpisodeTask(scenario, seed) for seed in pending]
+        tasks = [EpisodeTask(scenario, seed, None if scratch is None else str(scratch)) for seed in pending]
         for outcome in executor.run(tasks, bars.frames if progress else None):
             records[outcome.seed] = _store_episode(out_dir, outcome, scenario, digest)
             bars.episode_done(outcome.seed)
+    except BaseException:
+        executor.close()  # interrupted: stop the running episodes, so their scratch goes before ours
+        raise
     finally:
         bars.close()
+        if scratch is not None:
+            try:
+                scratch.rmdir()  # only when empty: nothing else is running there
+            except OSError:
+                pass
 
     results = build_results(scenario, [records[seed] for seed in seeds])
     results_path = write_json_atomic(out_dir / "results.json", results)
@@ -102,6 +124,32 @@ def run_scenario(
 
         report_path, plots = write_report(results, out_dir, scenario)
     return RunOutcome(results, results_path, report_path, plots, ran=pending, reused=reused)
+
+
+WORK_DIR = ".work"
+RUN_OUTPUTS = ("results.json", "report.md", "plots", "episodes", WORK_DIR)  # what overwrite removes
+
+
+def _claim(out_dir: Path, scenario: Scenario, overwrite: bool) -> None:
+    """Refuse to mix two scenarios' runs in one folder; with ``overwrite`` clear the old one."""
+    path = out_dir / "results.json"
+    try:
+        held = json.loads(path.read_text(encoding="utf-8"))["scenario"]
+        name, quick = held["name"], bool(held.get("quick_variant", False))
+    except (OSError, ValueError, KeyError, TypeError):
+        return  # no finished run here (or not a readable one): episodes are checked one by one
+    if name == scenario.name and quick == scenario.is_quick:
+        return
+    if not overwrite:
+        variant = lambda q: " (quick)" if q else ""  # noqa: E731
+        raise UsageError(f"holds a run of {name}{variant(quick)}, not {scenario.name}{variant(scenario.is_quick)}: "
+                         f"choose another --out, or pass --overwrite to replace it", field="--out", value=str(out_dir))
+    for entry in RUN_OUTPUTS:
+        target = out_dir / entry
+        if target.is_dir():
+            shutil.rmtree(target)
+        elif target.exists():
+            target.unlink()
 
 
 def _finished_record(out_dir: Path, seed: int, digest: str, metrics: tuple[str, ...] = ()) -> dict[str, Any] | None:

@@ -183,6 +183,34 @@ class LogWriter:
             self.abort()
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_partials(folder: str | os.PathLike) -> list[Path]:
+    """Remove ``<log>.partial-<pid>`` folders in ``folder`` whose writing process is gone.
+
+    A recording killed with SIGKILL cannot clean up after itself; the next one into the
+    same folder does. Partials of processes still running are left alone.
+    """
+    removed = []
+    folder = Path(folder)
+    if not folder.is_dir():
+        return removed
+    for p in folder.iterdir():
+        stem, sep, pid = p.name.rpartition(".partial-")
+        if sep and stem and pid.isdigit() and p.is_dir() and int(pid) != os.getpid() and not _alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
+
+
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:

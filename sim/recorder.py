@@ -11,7 +11,7 @@ from sim.config import SimConfig, to_dict
 from sim.errors import ConfigError
 from sim.floorplan import FloorPlan
 from sim.follower import FollowerConfig, RouteFollower
-from sim.logs import LogWriter, software_versions
+from sim.logs import LogWriter, software_versions, sweep_partials
 from sim.sensors import laser_angles
 from sim.simulator import Simulator
 from sim.world import tour_route
@@ -33,6 +33,11 @@ def record(floorplan: FloorPlan | str | os.PathLike, out_dir: str | os.PathLike,
     """
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
         raise ConfigError("duration must be a positive number of seconds", field="duration_s", value=duration_s)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("seed must be a non-negative integer", field="seed", value=seed)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("is a file, not a folder for the log directory", file=out, field="out_dir")
     config = config or SimConfig()
     with Simulator(floorplan, config, seed) as sim:
         plan = sim.plan
@@ -57,6 +62,7 @@ def record(floorplan: FloorPlan | str | os.PathLike, out_dir: str | os.PathLike,
         shapes = {n: sim.sensors.image_shape(n) for n in sim.camera_names}
         path = Path(out_dir) / (name or default_log_name(plan.name, seed, duration_s))
         path.parent.mkdir(parents=True, exist_ok=True)
+        sweep_partials(path.parent)
         with LogWriter(path, meta, shapes, laser.beams if laser else None,
                        len(config.sensors.sonar.angles_deg) if config.sensors.sonar else None, overwrite=overwrite) as log:
             frame = sim.reset()

@@ -4,6 +4,9 @@ Each module in ``SUBCOMMANDS`` defines ``add_parser(subparsers)`` (which must ca
 ``parser.set_defaults(run=run)``) and ``run(args) -> int``. Known errors (any
 :class:`ratslam.errors.RatsimError`) become one line on stderr and exit code 1; a reader
 that closes the pipe early ends the command quietly (exit code 141, as for shell tools).
+SIGTERM (what ``timeout``, containers and schedulers send) is treated like Ctrl-C: the work
+in progress is cleaned up (partial logs, scratch folders), a message is printed and the
+exit code is 143 (130 for Ctrl-C).
 """
 
 from __future__ import annotations
@@ -11,11 +14,27 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 
 from ratslam.errors import RatsimError
 
-SUBCOMMANDS = ("record", "slam", "list", "run", "compare", "trace")
+SUBCOMMANDS = ("record", "slam", "list", "run", "compare", "trace", "video", "floor")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: unwinds like Ctrl-C, so ``with`` blocks and ``finally`` clean up."""
+
+
+def _version() -> str:
+    """The installed ratsim distribution's version."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("ratsim")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -23,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ratsim",
         description="Simulation-driven evaluation of bio-inspired robot navigation.",
     )
+    parser.add_argument("--version", action="version", version=f"ratsim {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in SUBCOMMANDS:
         try:
@@ -47,10 +67,26 @@ def _single_threaded_blas() -> None:
         os.environ.setdefault(var, "1")
 
 
+def _on_sigterm(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: let the clean-up finish
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     _single_threaded_blas()
     parser = build_parser()
     args = parser.parse_args(argv)
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
+    try:
+        return _dispatch(args)
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the subcommand; known errors and interruptions become one line and an exit code."""
     try:
         code = int(args.run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
@@ -63,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     except RatsimError as exc:
         print(f"ratsim {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except Terminated:
+        print(f"ratsim {args.command}: terminated (SIGTERM); unfinished work was removed", file=sys.stderr)
+        return 143  # 128 + SIGTERM
     except KeyboardInterrupt:
         print(f"ratsim {args.command}: interrupted", file=sys.stderr)
         return 130

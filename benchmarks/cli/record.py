@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+from pathlib import Path
 
 from benchmarks.errors import UsageError
 
@@ -12,8 +14,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description="Drive FLOORPLAN's tour route (repeated as needed) and write a log directory.")
     p.add_argument("floorplan", help="built-in floor name (e.g. office_small) or a floor-plan JSON file")
     p.add_argument("--out", required=True, help="folder to put the log directory in")
-    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds to record (default 60)")
-    p.add_argument("--seed", type=int, default=0, help="episode seed (noise, furniture displacement)")
+    p.add_argument("--duration", default="60", help="simulated seconds to record (default 60)")
+    p.add_argument("--seed", default="0", help="episode seed, a non-negative integer (noise, furniture displacement)")
     p.add_argument("--sensors", default="forward,panorama,laser",
                    help="comma-separated sensors: forward, panorama, ptz, laser, sonar (default forward,panorama,laser)")
     p.add_argument("--name", default=None, help="log directory name (default <floor>_seed<N>_<duration>s)")
@@ -34,12 +36,39 @@ def run(args) -> int:
     names = [s.strip() for s in args.sensors.split(",") if s.strip()]
     if not names:
         raise UsageError("at least one sensor is needed", field="--sensors", value=args.sensors)
-    if args.duration <= 0:
-        raise UsageError("duration must be positive", field="--duration", value=args.duration)
+    duration = parse_duration(args.duration)
+    seed = parse_seed(args.seed)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError("is a file: --out names the folder the log directory goes into", field="--out", value=args.out)
     config = replace(SimConfig(), sensors=sensors_from_names(names))
-    total = int(round(args.duration / config.frame_dt))
+    total = int(round(duration / config.frame_dt))
+    if total < 1:
+        raise UsageError(f"shorter than one frame ({config.frame_dt:g} s)", field="--duration", value=args.duration)
     with tqdm(total=total, unit="frame", disable=args.no_progress, desc=f"record {args.floorplan}") as bar:
-        path = record(args.floorplan, args.out, args.duration, args.seed, config, name=args.name,
+        path = record(args.floorplan, args.out, duration, seed, config, name=args.name,
                       overwrite=args.overwrite, progress=lambda done, _total: bar.update(1))
     print(path)
     return 0
+
+
+def parse_duration(text: str) -> float:
+    """``--duration``: a finite positive number of seconds."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise UsageError("must be a number of seconds", field="--duration", value=text) from None
+    if not (math.isfinite(value) and value > 0):
+        raise UsageError("must be a finite positive number of seconds", field="--duration", value=text)
+    return value
+
+
+def parse_seed(text: str) -> int:
+    """``--seed``: a non-negative integer (numpy's seed sequences take no negatives)."""
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise UsageError("must be a non-negative integer", field="--seed", value=text) from None
+    if value < 0:
+        raise UsageError("must be a non-negative integer", field="--seed", value=value)
+    return value

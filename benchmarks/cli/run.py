@@ -33,6 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--quick", action="store_true", help="the scenario's quick variant (what CI runs)")
     parser.add_argument("--executor", default="local", metavar="|".join(EXECUTORS), help="where episodes run (default: local)")
     parser.add_argument("--workers", metavar="K", help="episodes in parallel (process and ray; default: CPU count)")
+    parser.add_argument("--overwrite", action="store_true", help="replace a run of another scenario already in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(run=run)
     return parser
@@ -79,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
     executor = make_executor(args.executor, workers)
     started = time.perf_counter()
     try:
-        outcome = run_scenario(scenario, args.out, seeds=seeds, executor=executor, progress=not args.no_progress)
+        outcome = run_scenario(scenario, args.out, seeds=seeds, executor=executor, progress=not args.no_progress,
+                               overwrite=args.overwrite)
     finally:
         executor.close()
     elapsed = time.perf_counter() - started
