@@ -107,16 +107,28 @@ def delivery_sequence(places: list[str], charger: str, n: int, dock_every: int, 
 
 def navigator_config(overrides: dict[str, Any]):
     """The navigator's config with ``overrides``; a mapping given for a nested config
-    (``driver``, ``local_map``, ``scan_tracker``) overrides fields of that config."""
-    from dataclasses import replace
+    (``driver``, ``local_map``, ``scan_tracker``) overrides fields of that config. An unknown
+    field is a ScenarioError naming it (``params.navigator.<field>``)."""
+    from dataclasses import fields, replace
 
+    from benchmarks.errors import ScenarioError
     from tasks.agents.ratslam_navigator import NavigatorConfig
 
     base = NavigatorConfig()
     o = dict(overrides or {})
+    for name, value in o.items():
+        known = {f.name for f in fields(base)}
+        if name not in known:
+            raise ScenarioError(f"unknown navigator setting (known: {', '.join(sorted(known))})",
+                                field=f"params.navigator.{name}", value=value)
     for name in ("driver", "local_map", "scan_tracker"):
         if name in o:
-            o[name] = replace(getattr(base, name), **dict(o[name]))
+            nested = getattr(base, name)
+            bad = sorted(set(o[name]) - {f.name for f in fields(nested)})
+            if bad:
+                raise ScenarioError(f"unknown {name} setting", field=f"params.navigator.{name}.{bad[0]}",
+                                    value=o[name][bad[0]])
+            o[name] = replace(nested, **dict(o[name]))
     return replace(base, **o)
 
 
@@ -229,7 +241,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
             "person_collisions": int(m["person_collisions"]),
             "replans": report.replans, "link_failures": report.link_failures,
-            "stalls_yielded": report.stalls_yielded, "start": start_xy,
+            "start": start_xy,
             "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
             "doors_shut": list(task.closed_doors(float(info["t"]))),   # at the end (a failure's door, say)
         })
@@ -273,14 +285,12 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "declared_moving": float(sum(r["outcome"] == "declared_moving" for r in records)),
         "timed_out": float(sum(r["outcome"] == "timed_out" for r in records)),
         "link_failures": float(sum(r["link_failures"] for r in records)),
-        "stalls_yielded": float(nav.stalls_yielded),
         "experiences": float(nav.slam.n_experiences),
         "templates": float(nav.slam.n_templates),
         "tour_places_taught": float(len(tour["taught"])),
         "tour_map_error_m": max((v for v in tour["map_error_m"].values() if v is not None), default=float("nan")),
         "tour_map_ate_m": tour["map_ate_m"],
         "false_links": float(links["false"]),
-        "slam_relocalisations": float(nav.slam_relocalisations),
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }

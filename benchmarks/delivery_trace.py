@@ -23,8 +23,8 @@ from benchmarks.fileio import write_bytes_atomic
 
 ROUTE_JUMP_M = 1.5  # a step moving the route's point 3 m ahead farther than this chose a new way (driving: 0.1 m)
 TRACE_COLUMNS = ("delivery", "t", "x", "y", "yaw", "collisions", "geodesic_m", "walker_m", "map_x", "map_y",
-                 "map_th", "track_valid", "track_anchor", "stalls", "yields", "link_failures", "replans",
-                 "blocked_zones", "holding", "laser_min")
+                 "map_th", "track_valid", "track_anchor", "stalls", "link_failures", "replans",
+                 "blocked_zones", "laser_min")
 
 
 class DeliveryTrace:
@@ -155,9 +155,9 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
             "track_err_m": round(float(err[last]), 2), "track": int(trace["track_valid"][last]),
             "walker_m": round(float(np.nanmin(trace["walker_m"][sel])), 2),
             "laser_min_m": round(float(np.nanmin(trace["laser_min"][sel])), 2),
-            "stalls": int(trace["stalls"][last]), "yields": int(trace["yields"][last]),
+            "stalls": int(trace["stalls"][last]),
             "link_failures": int(trace["link_failures"][last]), "zones": int(trace["blocked_zones"][last]),
-            "held": int(trace["holding"][sel].max()), "collisions": int(trace["collisions"][last] - c0),
+            "collisions": int(trace["collisions"][last] - c0),
         })
         if jumps is not None:
             out[-1]["route_jumps"] = int(jumps[bins == b].sum())
@@ -199,9 +199,7 @@ def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], in
         goal = plan.place(rec["goal"])
         ax.plot(goal.x, goal.y, "*", color="gold", mec="black", ms=14, label=f"goal ({rec['goal']})")
     stall = rows[1:][np.diff(trace["stalls"][rows]) > 0]
-    excused = rows[1:][np.diff(trace["yields"][rows]) > 0]
     ax.plot(trace["x"][stall], trace["y"][stall], "x", color="tab:red", ms=8, label="stall blamed")
-    ax.plot(trace["x"][excused], trace["y"][excused], "+", color="tab:purple", ms=9, label="stall excused")
     ax.set_aspect("equal")
     ax.legend(fontsize=8, loc="best")
     verdict = "delivered" if rec and rec["success"] else f"failed ({rec['reason']})" if rec else ""
@@ -212,8 +210,6 @@ def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], in
     ax2.plot(t, np.minimum(trace["walker_m"][rows], 10.0), color="tab:gray", lw=0.8, label="nearest walker (m, to 10)")
     for r in stall:
         ax2.axvline(trace["t"][r] - trace["t"][rows[0]], color="tab:red", lw=0.8, alpha=0.6)
-    for r in excused:
-        ax2.axvline(trace["t"][r] - trace["t"][rows[0]], color="tab:purple", lw=0.8, alpha=0.6, ls=":")
     ax2.set_xlabel("time into the delivery (s)")
     ax2.legend(fontsize=8, loc="upper right")
     ax2.grid(alpha=0.3)

@@ -7,6 +7,8 @@ scores it. The paper's robot: 1,088 of 1,089 deliveries.
 
 import json
 
+import pytest
+
 from benchmarks import registry
 from benchmarks.delivery import DELIVERY_PLACES, delivery_sequence, redundant_doors, run_office_delivery_episode
 
@@ -35,13 +37,13 @@ def test_redundant_doors_keep_every_place_reachable():
 
 
 def test_an_unknown_delivery_parameter_is_refused_by_name(tmp_path):
-    import pytest
-
     from benchmarks.delivery import main
     from benchmarks.errors import ScenarioError
 
     with pytest.raises(ScenarioError, match="params.tour_ordr"):
         run_office_delivery_episode(0, True, tmp_path, params={"tour_ordr": "cover"})
+    with pytest.raises(ScenarioError, match="params.navigator.keep_route"):
+        run_office_delivery_episode(0, True, tmp_path, params={"navigator": {"keep_route": True}})
     with pytest.raises(ScenarioError, match="inspect=10"):
         run_office_delivery_episode(0, True, tmp_path, inspect=10)  # the quick run has 0-9
     assert main(["--params", "[1", "--out", str(tmp_path)]) == 1
@@ -81,36 +83,72 @@ def test_the_covering_tour_drives_the_main_corridor_the_nearest_first_tour_skips
         assert driven(both, "charger", goal) > 0.9, goal
 
 
-def test_office_delivery_quick(tmp_path):
-    """About 2 minutes on 2 cores; measured 10/10 at seed 0 (SPL 0.82)."""
-    m = run_office_delivery_episode(0, True, tmp_path, trace=True, inspect=9)
-    assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
-    # the frozen tour map is straight around every place (pairwise tour closures: the worst
-    # place's median residual was 0.10 m; closing to the local map's fit it reached 0.6-0.7 m
-    # at some seeds' full tours)
-    assert m["tour_map_error_m"] < 0.25
-    # ... and straight as a whole (one rigid fit of every tour experience: 0.41 m at seed 0)
-    assert m["tour_map_ate_m"] < 0.8
-    failures = json.loads((tmp_path / "failures.json").read_text())
-    assert len(failures) == m["failures"]
-    record = json.loads((tmp_path / "deliveries.json").read_text())
-    assert record["complete"] is True and len(record["deliveries"]) == 10
-    assert sorted(record["tour"]["map_error_m"]) == sorted(record["tour"]["taught"])
-    # each delivery says which doors were shut at its end, from the schedules it ran under
-    doors = {d[0] for d in record["doors"]}
-    assert all(set(r["doors_shut"]) <= doors for r in record["deliveries"])
-    assert any(r["doors_shut"] for r in record["deliveries"])
-    # excused stalls are counted per delivery (none here: yield_to_movers is off by default)
-    assert sum(r["stalls_yielded"] for r in record["deliveries"]) == m["stalls_yielded"] == 0
-    assert m["success_rate"] >= 0.9, failures
-    assert m["dockings"] >= 1
-    assert (tmp_path / "delivery_routes.png").is_file() and (tmp_path / "delivery_success_time.png").is_file()
-    # the trace has a row per step of every delivery, in order, ending where the env scored it
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """``ratsim run office-delivery --quick`` as a user runs it: the scenario's own quick seeds,
+    the navigator behind the agent view (it is handed only the teacher's words of ``info``)."""
+    from benchmarks.cli import main
+
+    out = tmp_path_factory.mktemp("office-delivery-quick")
+    code = main(["run", "office-delivery", "--quick", "--out", str(out), "--no-progress",
+                 "--executor", "process", "--workers", "2"])
+    return code, out, json.loads((out / "results.json").read_text())
+
+
+def test_office_delivery_quick_passes_its_thresholds_on_every_seed(quick_run):
+    """Each quick seed: 10 deliveries the robot declares itself, each judged from ground truth;
+    every threshold of the quick variant (the full one's, SPL included, some relaxed) holds on
+    every seed it runs."""
+    code, out, results = quick_run
+    seeds = registry.load("office-delivery", quick=True).seeds
+    assert len(seeds) >= 2 and sorted(e["seed"] for e in results["episodes"]) == sorted(seeds)
+    assert {t["metric"] for t in results["aggregate"]["thresholds"]} >= {"success_rate", "spl", "declared_elsewhere"}
+    for episode in results["episodes"]:
+        m = episode["metrics"]
+        folder = out / "episodes" / f"seed-{episode['seed']:04d}"
+        assert m["deliveries"] == 10 and m["tour_places_taught"] == 7
+        # the frozen tour map is straight around every place (pairwise tour closures: the worst
+        # place's median residual was 0.10 m at seed 0) and as a whole (one rigid fit: 0.41 m)
+        assert m["tour_map_error_m"] < 0.25 and m["tour_map_ate_m"] < 0.8
+        failures = json.loads((folder / "failures.json").read_text())
+        assert len(failures) == m["failures"] == m["declared_elsewhere"] + m["declared_moving"] + m["timed_out"]
+        record = json.loads((folder / "deliveries.json").read_text())
+        assert record["complete"] is True and len(record["deliveries"]) == 10
+        assert sorted(record["tour"]["map_error_m"]) == sorted(record["tour"]["taught"]) and record["tour"]["completed"]
+        # each delivery says which doors were shut at its end, from the schedules it ran under
+        doors = {d[0] for d in record["doors"]}
+        assert all(set(r["doors_shut"]) <= doors for r in record["deliveries"])
+        # a success is a declaration the env judged right: within 1 m by the geodesic distance
+        for r in record["deliveries"]:
+            assert r["success"] == (r["outcome"] == "success")
+            if r["outcome"] != "timed_out":
+                assert r["reason"] == "declared" and r["declared_distance_m"] == r["final_distance_m"]
+            if r["success"]:
+                assert r["declared_distance_m"] <= 1.0
+        assert m["dockings"] >= 1
+        assert (folder / "delivery_routes.png").is_file() and (folder / "delivery_success_time.png").is_file()
+    assert code == 0 and results["aggregate"]["passed"], results["aggregate"]["thresholds"]
+
+
+def test_the_navigator_reads_nothing_but_the_teachers_words(quick_run, tmp_path):
+    """The same seed without the agent view (the raw env's whole ``info`` in reach) gives the
+    identical deliveries: the navigator reads nothing else. (A navigator that read any other
+    key behind the agent view would have raised OracleError in the quick run.) The run stops
+    after delivery 1 with its inspection (the schedules are the whole run's: an exact replay)."""
     import numpy as np
 
+    _, out, _ = quick_run
+    view = json.loads((out / "episodes" / "seed-0000" / "deliveries.json").read_text())["deliveries"]
+    m = run_office_delivery_episode(0, True, tmp_path, trace=True, inspect=1, agent_view=False)
+    record = json.loads((tmp_path / "deliveries.json").read_text())
+    keys = ("goal", "success", "outcome", "reason", "time_s", "path_length_m", "final_distance_m", "replans",
+            "link_failures", "collisions")
+    assert len(record["deliveries"]) == 2 and m["deliveries"] == 2
+    assert [[r[k] for k in keys] for r in record["deliveries"]] == [[r[k] for k in keys] for r in view[:2]]
+    # the trace has a row per step of every delivery, in order, ending where the env scored it
     trace = np.load(tmp_path / "trace.npz")
     k = trace["delivery"].astype(int)
-    assert np.all(np.diff(k) >= 0) and sorted(set(k.tolist())) == list(range(10))
+    assert np.all(np.diff(k) >= 0) and sorted(set(k.tolist())) == [0, 1]
     for r in record["deliveries"]:
         rows = np.flatnonzero(k == r["index"])
         assert abs(len(rows) * 0.2 - r["time_s"]) < 0.3
@@ -122,14 +160,14 @@ def test_office_delivery_quick(tmp_path):
     trace, record = load_run(tmp_path)
     _, err = track_error(trace, *map_to_world(trace, record))
     assert np.median(err) < 0.5 and record["floor"] == "office_large"
-    # the last delivery's local view, every step: the robot inside its grid, walls in the grid,
+    # delivery 1's local view, every step: the robot inside its grid, walls in the grid,
     # the map route starting where the robot stood when it last planned (plans come every 1 s)
     from benchmarks.cli import main
     from benchmarks.delivery_inspect import load_inspection
 
-    view = load_inspection(tmp_path / "inspect_9.npz")
-    rows = np.flatnonzero(trace["delivery"] == 9)
-    assert int(view["delivery"]) == 9 and len(view["t"]) == len(rows)
+    view = load_inspection(tmp_path / "inspect_1.npz")
+    rows = np.flatnonzero(trace["delivery"] == 1)
+    assert int(view["delivery"]) == 1 and len(view["t"]) == len(rows)
     assert np.allclose(view["t"], trace["t"][rows]) and np.allclose(view["truth"][:, :2], np.c_[trace["x"], trace["y"]][rows])
     n = view["evidence"].shape[1]
     inside = (view["pose"][:, :2] - view["origin"]) / view["resolution"]
@@ -150,7 +188,7 @@ def test_office_delivery_quick(tmp_path):
     links = record["tour"]["map_links"]
     assert links["judged"] == links["links"] > 1000 and links["false"] == m["false_links"]
     assert links["false"] < 0.01 * links["links"], links
-    assert main(["trace", str(tmp_path), "--delivery", "9", "--local", str(tmp_path / "local.png"), "--at", "0,5"]) == 0
+    assert main(["trace", str(tmp_path), "--delivery", "1", "--local", str(tmp_path / "local.png"), "--at", "0,5"]) == 0
     assert (tmp_path / "local.png").stat().st_size > 0
 
 
@@ -277,18 +315,3 @@ def test_local_planner_forgets_a_passer_by():
     assert (lp.ev > lp.cfg.occupied).sum() == 0
 
 
-def test_place_scan_check_tells_a_turned_view_from_another_aisle():
-    """The scan stored at a taught place matches itself turned by a few beams (error 0) and a
-    scan of a room 1 m wider fails (error near 1 m): the arrival check can tell aliased aisles."""
-    import numpy as np
-
-    from tasks.agents.ratslam_navigator import RatSLAMNavigator
-
-    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
-    nav = RatSLAMNavigator(("a",), angles, 0.1)
-    ref = np.clip(1.5 / np.maximum(np.abs(np.sin(angles)), 1e-3), 0.0, 8.0)  # a 3 m wide corridor
-    nav.place_scans["a"] = (ref, 0.0)
-    assert nav.scan_error("a", np.roll(ref, 3)) < 0.1
-    wider = np.clip(2.5 / np.maximum(np.abs(np.sin(angles)), 1e-3), 0.0, 8.0)
-    assert nav.scan_error("a", wider) > 0.5
-    assert nav.scan_error("b", ref) == float("inf")

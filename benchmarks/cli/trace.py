@@ -3,7 +3,7 @@
 The run folder is one written by ``python -m benchmarks.delivery --trace`` (``trace.npz``
 beside ``deliveries.json``). Prints a table, one row every ``--every`` seconds: where the
 robot truly was, how far its map pose was from there (a lost laser track shows as a
-growing error), the nearest walker, and the navigator's stalls, excused stalls, link
+growing error), the nearest walker, and the navigator's stalls, link
 failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
 ``--local FILE --at T1,T2,...`` draws the local planner's view T seconds into the delivery
 (its laser grid, local path, map route, blocked zones), from the ``inspect_N.npz`` that

@@ -31,13 +31,9 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ratslam.experience_map import wrap_angle
-from ratslam.planning import Route, segments_through
 from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig, relative
 from tasks.driving import DriverConfig, LocalMapConfig, LocalPlanner, PathDriver
 from tasks.errors import TaskError
-
-
-TRACK_JUMP_M = 1.0   # the laser track moving this far in one step jumped (a step drives 0.24 m at most)
 
 
 @dataclass(frozen=True)
@@ -48,7 +44,6 @@ class NavigatorConfig:
     camera: str = "forward"           # observation key of the camera fed to RatSLAM
     inject_energy: float = 0.05       # pose-cell view injection while delivering (the preset's; the laser track keeps the pose, and 0.2 closed false loops)
     tour_inject_energy: float = 0.05  # ... and on the tour (0.2 closed false loops in the cubicle aisle, bending the taught map)
-    plan_on_tour_links: bool = False  # plan only over the links the tour made (measured 15/20 against 17/20 over all links, seeds 0-1)
     replan_s: float = 1.0             # plan again this often (the map moves as it relaxes)
     arrive_m: float = 0.25            # stop when the map pose is this near the taught place
     arrive_stuck_m: float = 1.0       # ... or this near when the local planner can get no nearer
@@ -61,75 +56,21 @@ class NavigatorConfig:
     timeout_s: float = 290.0          # give up on a delivery after this long
     recover_s: float = 3.0            # after a stall: back off and turn for this long
     links_blamed: int = 3             # route links just ahead whose confidence a stall lowers
-    blame_off_route: bool = False     # a stall with no route experience within failure_reach_m blames the route's
-                                      # stretch nearest the robot (off: nothing is blamed; the local planner had held a
-                                      # robot 3 m off its route beside a shut door for 9 stalls, 110 s, seed 0 delivery 12)
-    yield_to_movers: bool = False     # a stall while something near the robot moves (a person walking past, seen as
-                                      # beams that reach past where it stood or stop short of where was free: movers.py)
-                                      # blames nothing and blocks nothing; the stall clock starts again (off: a person
-                                      # pacing the main corridor read as a shut way, its zones sent the robot round the
-                                      # floor into lab_2 and the delivery timed out, seed 1 delivery 14 of a
-                                      # nearest_cover run)
-    mover_window_s: float = 10.0      # ... comparing every two scans of this long (odometry carries them; stall_s: a
-                                      # robot spinning on the spot had the walker in view only 10 s before its stall)
-    mover_reach_m: float = 3.0        # ... hits within this of the laser only
-    mover_change_m: float = 0.4       # ... a hit counts when the other scan sees past it by this much
-    mover_beams: int = 4              # ... and this many hits must count
-    mover_heading_deg: float = 8.0    # ... whatever correction of the later scan's heading, in whole degrees up to
-                                      # this either way, is tried (odometry's drift while turning; 0: none tried. Not
-                                      # trying any, three stalls at a shut door with nobody within 7 m were excused,
-                                      # seed 0 delivery 10 of a nearest_cover run: turning among cubicle desks, edges
-                                      # looked moved)
-    mover_yields: int = 2             # ... at most this many stalls in one delivery are so excused (a shut door with
-                                      # people about still gets blamed)
-    mover_hold_s: float = 0.0         # ... and after each, the robot stands still this long before it drives on, so
-                                      # the person walks clear and the laser grid sees the way free again (0: off, it
-                                      # drives on at once; a walker pacing the gap between lab_2's tables met the
-                                      # robot six times in 230 s there, seed 1 delivery 29 of a nearest_cover run)
     drop_failed_links: bool = True    # ... down to removal for links made after the tour (tour links keep a floor:
                                       # doors reopen; off, a false closure through office_1's wall kept the robot
                                       # pushing at the wall for whole deliveries)
     block_radius_m: float = 0.6       # ... and the route points just ahead become blocked zones of this radius, which
     block_s: float = 180.0            # ... every link through them avoids (planner.blocked_cost_s) for this long
                                       # (a closed door: the map has many parallel links through it; 0: off)
-    block_at: str = "route"           # "route": the route points 0.6-2.5 m ahead; "obstacle": one zone where the route
-                                      # ahead meets an obstacle in the local laser grid (route points also block the
-                                      # far side of a door, where a detour comes back in). Full run, seed 0, with freezing
-                                      # and drop_failed_links: "route" 197/200, "obstacle" 192/200 (lost 141-147);
-                                      # "crossings": a zone wherever a map link near the robot passes through an obstacle
-                                      # the local laser grid holds now (every link through a shut door's leaf, none
-                                      # beside it), the route points when none does. Full runs stopped at 142, 94, 139
-                                      # and 118 deliveries at seeds 0-3: 2, 0, 0, 3 failures, against 2, 1, 0, 1 by then
-                                      # with "route"; so off
-    crossing_reach_m: float = 4.0     # "crossings": links passing this near the robot are checked ...
-    crossing_radius_m: float = 0.3    # ... and each crossing becomes a zone of this radius (links along a corridor keep
-                                      # clear of a door leaf's zones; through the doorway they cannot)
-    start_radius_m: float = 0.0       # plan from the experience this near that is quickest to the goal, counting the
-                                      # straight way to it, if that way is clear of the local laser grid (0: from the
-                                      # laser track's anchor, which can lie behind a wall). 2.0 with join_clear_m 0.1
-                                      # and "obstacle": quick seeds 0-3 10/10, but the seed-0 full run lost its place
-                                      # at delivery 170 (168/180) and seed 1 at delivery 11; with "route", seed 0 lost
-                                      # it at delivery 24 (31/50). So off
     join_window: int = 300            # route experiences searched for the point to join the route at
-    keep_route: bool = False          # plan also from the route being driven where it passes the robot in sight
-                                      # (_route_starts: the anchor can flip to a parallel pass whose links lead elsewhere;
-                                      # with tour_order="nearest_cover" it turned seed 1's delivery 8 from a timeout to
-                                      # 85 s. Off by default: not measured with the nearest-first tour's tree map)
     join_radius_m: float = 1.5        # ... within this of the robot's map pose
-    route_margin_s: float = 0.0       # keep driving the route being driven unless a fresh plan is quicker by more than
-                                      # this (its own links' cost now; 0: off, every plan may take another way: seed 0
-                                      # delivery 98's route switched way 129 times in 290 s, and seed 0's delivery 53,
-                                      # with slam_follows_track_m, 69 times)
     insist_after_stalls: int = 2      # from this many stalls in one delivery on (0: off), after each stall ...
     insist_weight: float = 12.0       # ... the local planner costs each metre it misses the route's carrot by this much
                                       # (LocalMapConfig.target_weight, 3: a robot in a room beside the corridor the route
                                       # runs along settles at the wall nearest the carrot rather than go round through
                                       # the door; seeds 0 and 1 sat so in lab_2 and office_1 for whole deliveries) ...
     insist_s: float = 30.0            # ... for this long
-    stall_target_m: float = 0.0       # after a stall, aim the local planner this far along the route (0: off; 8 m measured 7/10 at seed 0, 5/10 at seed 1, so off)
-    stall_target_s: float = 15.0      # ... for this long (a map route cutting a wall: the far point lies past it)
     driver: DriverConfig = field(default_factory=DriverConfig)
-    local_planner: str = "grid"       # "grid": laser evidence grid + Dijkstra (LocalPlanner); "pursuit": PathDriver
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
     scan_tracker: ScanTrackerConfig = field(default_factory=ScanTrackerConfig)  # laser fixes of the map pose
     join_in_sight: bool = True        # join the route only at points the laser map shows in sight: a robot the
@@ -137,21 +78,6 @@ class NavigatorConfig:
                                       # route in the corridor behind the wall, 1.3 m away, and drove into the corner
                                       # (off, with pairwise tour closures: the full runs failed from delivery 7 at
                                       # seed 0 and from delivery 1 at seed 1; on, both replays delivered)
-    join_clear_m: float = 0.0         # join only at route points the straight way to keeps this clear of the local laser
-                                      # grid's obstacles, where there are any (0: off; see start_radius_m: measured
-                                      # with it). It targets a robot that joined a route point past a wall and pushed at
-                                      # the wall while the door beside it was shut. 0.1 alone (route zones, before
-                                      # join_in_sight): seed-0 full run 195/200 against 197/200 off, so off
-    slam_follows_track_m: float = 0.0  # after the tour, while the laser track holds: when RatSLAM's own pose strays
-                                      # this far from it (a look-alike view recognised elsewhere: the parallel cubicle
-                                      # aisles), the loop closures just made are dropped and RatSLAM continues from the
-                                      # track (RatSLAM.relocalise). 0: off; its map then grows a copy of the robot's
-                                      # drive in the wrong aisle, and routes over it run through the desks (seed 0
-                                      # delivery 98: a closure 7.5 m long in 0.2 s, on the route for 182 of 1,450 steps)
-    slam_follow_hold_s: float = 30.0  # ... but not for this long after the track itself jumped (over 1 m in one step):
-                                      # with no hold, a track that jumped 2.4 m the wrong way took RatSLAM with it, and
-                                      # the relocalisation after the failed delivery, from RatSLAM's pose, went 23 m
-                                      # wrong (seed 0 deliveries 73 and 74)
     freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
                                       # relax against them (off, delivery-time view closures bent the meeting
                                       # room 0.8 m over 150 deliveries and it was refused from then on)
@@ -180,14 +106,11 @@ class NavigatorConfig:
         check_config_fields(
             self, "navigator",
             positive=("replan_s", "arrive_m", "arrive_stuck_m", "stall_s", "failure_reach_m", "timeout_s",
-                      "still_speed_mps", "still_turn_radps", "block_radius_m", "crossing_reach_m", "crossing_radius_m",
-                      "join_radius_m", "stall_target_s", "tour_closure_every_s", "tour_closure_m",
-                      "tour_closure_turn_rad", "mover_window_s", "mover_reach_m", "mover_change_m",
-                      "tour_closure_pair_radius_m", "tour_closure_pair_m"),
+                      "still_speed_mps", "still_turn_radps", "block_radius_m", "join_radius_m", "tour_closure_every_s",
+                      "tour_closure_m", "tour_closure_turn_rad", "tour_closure_pair_radius_m", "tour_closure_pair_m"),
             fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
                        "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
-            at_least_one=("join_window", "tour_closure_pair_tries", "mover_beams", "declare_still_steps"),
-            choices={"block_at": ("route", "obstacle", "crossings"), "local_planner": ("grid", "pursuit")})
+            at_least_one=("join_window", "tour_closure_pair_tries", "declare_still_steps"))
         if not self.camera:
             raise TaskError("must name a camera", field="navigator.camera", value=self.camera)
 
@@ -198,11 +121,10 @@ class DeliveryReport:
 
     goal: str
     success: bool
-    reason: str                       # "arrived", "timeout", "no route", "unknown place", "episode ended"
+    reason: str                       # "declared", "timeout", "no route", "unknown place", "episode ended"
     time_s: float
     replans: int
     link_failures: int
-    stalls_yielded: int = 0           # stalls excused because something near moved (yield_to_movers)
 
 
 class RatSLAMNavigator:
@@ -222,24 +144,19 @@ class RatSLAMNavigator:
         self.slam = RatSLAM(load_config(self.config.preset, overrides=merged))
         self._laser_angles = np.asarray(laser_angles, np.float64)
         self.driver = PathDriver(laser_angles, self.config.driver)  # holds the route in the map frame
-        self.local = LocalPlanner(laser_angles, self.config.local_map) if self.config.local_planner == "grid" else None
+        self.local = LocalPlanner(laser_angles, self.config.local_map)  # laser evidence grid: what it drives by
         self.odom = np.zeros(3)  # dead-reckoned pose (the local planner's frame)
         self.places: dict[str, tuple[int, np.ndarray]] = {}  # name -> (experience, offset x, y in its frame)
         self.time = 0.0
         self.reports: list[DeliveryReport] = []
         self.goal: str | None = None
         self._recover = 0.0
-        self._hold_until = -math.inf     # an excused stall's hold (mover_hold_s) lasts until then
-        self._far_until = -math.inf
         self._insist_until = -math.inf
         self._stalls = 0
         self._taught_experiences = 0
         self._tour_end_time: float | None = None
         self._history: list[tuple[float, float, float]] = []
         self._last_laser: np.ndarray | None = None
-        self._scans: list[tuple[float, np.ndarray, np.ndarray]] = []  # (time, odometry pose, laser) every 0.5 s
-        self.stalls_yielded = 0          # stalls excused because something near moved (all deliveries)
-        self._yields = 0                 # ... in this delivery
         self._last_odometry = (0.0, 0.0)  # (v, omega) its encoders read over the last step
         self.declared = False            # it declared arrival in the current delivery
         self._still_steps = 0
@@ -249,11 +166,6 @@ class RatSLAMNavigator:
         self._next_closure = 0.0
         self.tour_laser_closures = 0
         self.retaught = 0                # teacher's-word loop closures on the tour
-        self.slam_relocalisations = 0    # RatSLAM put back on the laser track (slam_follows_track_m)
-        self.closures_dropped = 0        # ... and the loop closures dropped then
-        self.routes_kept = 0             # plans that kept the route being driven (route_margin_s)
-        self._last_track: np.ndarray | None = None   # the track's map position at the last step
-        self._track_jumped_at = -math.inf            # ... and when it last jumped
         self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
                                                                          # when, radius) where a stall found the way shut
 
@@ -269,43 +181,11 @@ class RatSLAMNavigator:
         self.odom += (v * self.frame_dt * math.cos(th), v * self.frame_dt * math.sin(th), w * self.frame_dt)
         if obs.get("laser") is not None:
             self._last_laser = np.asarray(obs["laser"], np.float64)
-            if self.config.yield_to_movers and (not self._scans or self.time - self._scans[-1][0] >= 0.5 - 1e-9):
-                self._scans.append((self.time, self.odom.copy(), self._last_laser.copy()))
-                while self._scans and self._scans[0][0] < self.time - self.config.mover_window_s - 1e-9:
-                    self._scans.pop(0)
-        if self.local is not None and obs.get("laser") is not None:
+        if obs.get("laser") is not None:
             self.local.integrate(self.odom, obs["laser"], self.frame_dt)
         img = obs[self.config.camera]
-        closures = len(self.slam.experience_map.loop_closures)
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
         self._track(v, w)
-        self._follow_track(closures)
-
-    def _follow_track(self, closures_before: int) -> None:
-        """With ``slam_follows_track_m``, after the tour: where RatSLAM's pose has strayed that far
-        from the laser track, drop the loop closures made since ``closures_before`` (this
-        step's: the false recognition) and relocalise RatSLAM at the track; not within
-        ``slam_follow_hold_s`` of the track's own jump, when the track may be the one wrong."""
-        limit = self.config.slam_follows_track_m
-        tr = self.tracker
-        if limit <= 0 or self._touring or self._tour_end_time is None or tr is None or not tr.valid or tr.anchor < 0:
-            return
-        em = self.slam.experience_map
-        track = tr.pose(em.poses[: tr.n_refs])
-        if track is None:
-            return
-        last, self._last_track = self._last_track, track[:2].copy()
-        if last is not None and math.hypot(track[0] - last[0], track[1] - last[1]) > TRACK_JUMP_M:
-            self._track_jumped_at = self.time
-        if self.time - self._track_jumped_at < self.config.slam_follow_hold_s:
-            return  # the track itself just jumped (a fix elsewhere, a relocalisation): it may be the one wrong
-        own = self.slam.robot_map_pose
-        if math.hypot(own[0] - track[0], own[1] - track[1]) <= limit:
-            return
-        for lc in em.loop_closures[closures_before:]:
-            self.closures_dropped += em.drop_link(lc.source, lc.target)
-        self.slam.relocalise(tr.anchor, tr.rel)
-        self.slam_relocalisations += 1
 
     def _track(self, v: float, w: float) -> None:
         """Tour: new experiences keep the scan taken where they were made. After it: carry the
@@ -324,7 +204,7 @@ class RatSLAMNavigator:
         self.tracker.integrate(v, w, self.frame_dt)
         self.tracker.update(self.time, self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
                             fallback=self.slam.robot_map_pose,
-                            history=self._seen_around if self.local is not None else None)
+                            history=self._seen_around)
 
     def _seen_around(self, radius: float) -> np.ndarray:
         """The obstacles the local laser grid holds within ``radius`` of the robot, (M, 2) in
@@ -489,11 +369,8 @@ class RatSLAMNavigator:
         self.link_failures = 0
         self.reason = ""
         self._holding = False
-        self._far_until = -math.inf
         self._insist_until = -math.inf
         self._stalls = 0
-        self._yields = 0
-        self._hold_until = -math.inf
         self.declared = False
         self._still_steps = 0
         self._history.clear()
@@ -511,7 +388,7 @@ class RatSLAMNavigator:
         x, y, th = self.pose
         target = self.place_position(self.goal)
         to_goal = math.hypot(target[0] - x, target[1] - y)
-        if self.local is not None and self.local.stuck and to_goal < self.config.arrive_stuck_m:
+        if self.local.stuck and to_goal < self.config.arrive_stuck_m:
             self._holding = True  # as near as the local planner can get
         if to_goal < self.config.arrive_m or (self._holding and to_goal < self.config.arrive_stuck_m):
             # its own map pose says it is at the taught place: stop, and once its own odometry
@@ -525,11 +402,6 @@ class RatSLAMNavigator:
         if self.time >= self._next_plan:
             self._plan(target)
         laser = obs.get("laser")
-        if self.time < self._hold_until:
-            # an excused stall: stand still while the person walks clear (no stall is counted)
-            self._history.clear()
-            self._best_remaining, self._best_time = math.inf, self.time
-            return self._action(0.0, 0.0)
         if self._recover > 0:
             self._recover -= self.frame_dt
             turn = 0.8 if self._recover > 0.5 * self.config.recover_s else 0.0
@@ -545,14 +417,12 @@ class RatSLAMNavigator:
             self._best_remaining, self._best_time = remaining, self.time
         if not_moving or self.time - self._best_time > 4 * self.config.stall_s:
             self._stalled()
-        if self.local is not None and laser is not None:
+        if laser is not None:
             reach = self.local.cfg.target_m
-            if self.config.stall_target_m > 0 and self.time < self._far_until:
-                reach = self.config.stall_target_m
             weight = self.config.insist_weight if self.time < self._insist_until else None
             v, w = self.local.command(self.odom, laser, self._to_odom(self.driver.carrot(x, y, reach)), self.time,
                                       target_weight=weight)
-        else:
+        else:  # no laser: pure pursuit of the route
             v, w = self.driver.command((x, y, th), laser, False, self.frame_dt)
         return self._action(v, w)
 
@@ -581,15 +451,7 @@ class RatSLAMNavigator:
         self._next_plan = self.time + self.config.replan_s
         exp, _ = self.places[self.goal]
         x, y, _ = self.pose
-        core = self._tour_end_time if (self.config.plan_on_tour_links and self._tour_end_time is not None) else None
-        start = self._start_experience(x, y)
-        blocked = self._blocked_zones()
-        route = self.slam.planner.route(exp, start=start, made_until=core, blocked=blocked) \
-            if core is not None and start < self._taught_experiences else None
-        if route is None:
-            route = self._route_from_near(exp, start, x, y, blocked)
-            if route is not None:
-                route = self._keep_driven(route, exp, x, y, blocked)
+        route = self.slam.planner.route(exp, start=self._start_experience(), blocked=self._blocked_zones())
         if route is None:
             path = np.array([[x, y], target])
             self._route_exps = np.zeros(0, np.int64)
@@ -608,12 +470,6 @@ class RatSLAMNavigator:
             head = wp[i0: i0 + self.config.join_window]
             d = np.hypot(head[:, 0] - x, head[:, 1] - y)
             near = np.flatnonzero(d < self.config.join_radius_m)
-            if self.config.join_clear_m > 0 and near.size > 1 and self.local is not None:
-                # never join behind what the laser grid holds (the wall between the robot and a
-                # route point past a door): keep the points the straight way to is clear
-                clear = near[self._clear_way((x, y), head[near])]
-                if clear.size:
-                    near = clear
             if self.config.join_in_sight and near.size and self.tracker is not None and self.tracker.valid:
                 # never join the route behind a wall (the corridor beside the room being left);
                 # with nothing near in sight, start at the route's start (the experience in sight)
@@ -633,101 +489,6 @@ class RatSLAMNavigator:
             self._best_remaining, self._best_time = new, self.time
         self.replans += 1
 
-    def _route_from_near(self, goal: int, start: int, x: float, y: float, blocked: np.ndarray | None):
-        """The route from the experience within ``start_radius_m`` that is quickest to the goal,
-        counting the straight way to it, among those that way is clear of the local laser
-        grid's obstacles; from ``start`` (the laser track's anchor) when none is, or when off.
-        The anchor can lie behind a wall (the corridor beside the room), and a route from
-        there pushes the robot at that wall. With ``keep_route``, the current route's
-        experiences near the robot and in sight are starts too (see :meth:`_route_starts`)."""
-        planner = self.slam.planner
-        if self.config.start_radius_m <= 0 or self.local is None:
-            starts, costs = self._route_starts(start, x, y)
-            if len(starts) == 1:
-                return planner.route(goal, start=start, blocked=blocked)
-            return planner.route_from_best(goal, starts, costs, blocked=blocked)
-        p = self.slam.experience_map.poses
-        d = np.hypot(p[:, 0] - x, p[:, 1] - y)
-        near = np.flatnonzero(d < self.config.start_radius_m)
-        near = near[self._clear_way((x, y), p[near, :2])] if near.size else near
-        if not near.size:
-            return planner.route(goal, start=start, blocked=blocked)
-        return planner.route_from_best(goal, near, d[near] / self.local.cfg.speed, blocked=blocked)
-
-    def _route_starts(self, start: int, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
-        """Starts to plan from and what reaching each costs (s): ``start``, and with ``keep_route``
-        and a laser track that holds, the current route's experiences within ``join_radius_m``
-        of the robot and in sight, at their straight-line distance over the driving speed.
-
-        The anchor is the nearest experience in sight, and where two passes of the tour run
-        side by side it can flip to the other pass, whose links lead elsewhere: in a corridor
-        with a second way round, the plan from there turned the robot back halfway to a door
-        and sent it round the floor (a timeout). The route being driven is still drivable
-        from where the robot stands, so it stays a choice; a stall's blocked zones and failed
-        links make it cost more when it is shut."""
-        one = (np.array([start], np.int64), np.zeros(1))
-        if not self.config.keep_route:
-            return one
-        near, d = self._driven_near(x, y)
-        if not near.size:
-            return one
-        exps = self._route_exps
-        return np.r_[start, exps[near]].astype(np.int64), np.r_[0.0, d[near] / self._speed()]
-
-    def _speed(self) -> float:
-        return max(self.local.cfg.speed if self.local is not None else self.config.driver.speed, 1e-6)
-
-    def _driven_near(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
-        """The indices of the route being driven (its first ``join_window`` experiences) within
-        ``join_radius_m`` of the robot and in sight of the laser track, and every one's
-        distance; none when the track does not hold."""
-        exps = self._route_exps[: self.config.join_window]
-        if not len(exps) or self.tracker is None or not self.tracker.valid:
-            return np.zeros(0, np.int64), np.zeros(0)
-        p = self.slam.experience_map.poses[exps]
-        d = np.hypot(p[:, 0] - x, p[:, 1] - y)
-        near = np.flatnonzero(d < self.config.join_radius_m)
-        if near.size:
-            near = near[self.tracker.in_sight((x, y), p[near, :2])]
-        return near, d
-
-    def _keep_driven(self, fresh: Route, goal: int, x: float, y: float, blocked: np.ndarray | None) -> Route:
-        """With ``route_margin_s``: the route being driven, from its farthest point near the robot
-        and in sight, unless the fresh plan is quicker by more than that margin (the driven one's
-        cost over its own links now, blocked zones and dropped links counted). Near-equal ways
-        (two passes of an aisle, a map relaxing) otherwise trade places plan after plan and the
-        robot turns between them."""
-        exps = self._route_exps
-        if self.config.route_margin_s <= 0 or len(exps) < 2 or int(exps[-1]) != int(goal):
-            return fresh
-        near, d = self._driven_near(x, y)
-        if not near.size:
-            return fresh
-        j = int(near.max())
-        planner = self.slam.planner
-        kept = d[j] / self._speed() + planner.path_cost(exps[j:], blocked=blocked)
-        w0 = fresh.waypoints[0]
-        if kept > fresh.travel_time + math.hypot(w0[0] - x, w0[1] - y) / self._speed() + self.config.route_margin_s:
-            return fresh
-        poses = self.slam.experience_map.poses[exps[j:]]
-        self.routes_kept += 1
-        return Route(experiences=exps[j:].copy(), waypoints=poses[:, :2].copy(), headings=poses[:, 2].copy(),
-                     travel_time=float(kept))
-
-    def _clear_way(self, start, points: np.ndarray, step: float = 0.1, skip: float = 0.3) -> np.ndarray:
-        """For each map-frame point: is the straight way from ``start`` to it (past the first
-        ``skip`` m, where the robot itself stands) at least ``join_clear_m`` from every
-        obstacle the local laser grid holds? (The one threshold of both the join and the
-        choice of start; at 0 every way counts as clear.)"""
-        p0 = np.asarray(start, float)[:2]
-        d = points - p0
-        length = np.hypot(d[:, 0], d[:, 1])
-        s = np.arange(skip, max(float(length.max()), skip) + step, step)
-        frac = np.clip(s[None, :] / np.maximum(length[:, None], 1e-9), 0.0, 1.0)   # (K, S)
-        samples = p0 + frac[..., None] * d[:, None, :]
-        clear = self.local.clearance(self._to_odom(samples.reshape(-1, 2))).reshape(frac.shape)
-        return np.all((clear >= self.config.join_clear_m) | (s[None, :] > length[:, None]), axis=1)
-
     def _blocked_zones(self) -> np.ndarray | None:
         """The zones stalls found shut and not yet expired, (k, 3) map x, y, radius, placed by
         their experiences' current map poses."""
@@ -739,95 +500,7 @@ class RatSLAMNavigator:
         c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
         return np.column_stack([p[:, 0] + c * z[:, 1] - s * z[:, 2], p[:, 1] + s * z[:, 1] + c * z[:, 2], z[:, 4]])
 
-    def _block_the_obstacle(self, exps: np.ndarray) -> None:
-        """Where the route just ahead runs into an obstacle the local laser grid holds (a closed
-        door), a blocked zone, kept in the frame of the route experience nearest it (the map
-        relaxes), and replacing the zones it overlaps."""
-        if self.local is None or not len(exps):
-            return
-        x, y, _ = self.pose
-        pts = self.driver.ahead(x, y, 0.3, self.config.failure_reach_m)
-        if not len(pts):
-            return
-        clear = self.local.clearance(self._to_odom(pts))
-        hit = np.flatnonzero(clear < self.local.cfg.robot_radius)
-        if not hit.size:
-            return
-        cx, cy = pts[hit[0]]
-        p = self.slam.experience_map.poses[exps]
-        k = int(np.argmin(np.hypot(p[:, 0] - cx, p[:, 1] - cy)))
-        ox, oy, _ = relative(p[k], np.array([cx, cy, p[k, 2]]))
-        zones = self._blocked_zones()
-        if zones is not None:
-            apart = np.hypot(zones[:, 0] - cx, zones[:, 1] - cy) >= self.config.block_radius_m
-            self._blocked = [z for z, keep in zip(self._blocked, apart) if keep]
-        self._blocked.append((int(exps[k]), float(ox), float(oy), self.time + self.config.block_s,
-                              self.config.block_radius_m))
-
-    def _block_crossings(self) -> bool:
-        """A zone (``crossing_radius_m``) wherever a map link passing within ``crossing_reach_m``
-        of the robot runs into an obstacle the local laser grid holds now from free space (a
-        shut door's leaf, a wall a false link cuts through; the links of a pass through a
-        doorway mostly end in the doorway itself, on the leaf; a link with both ends inside an
-        obstacle is a misplaced pass, not evidence). Each zone is kept in the frame of its
-        link's nearer end, and replaces the zones it overlaps; none is placed over the goal.
-        False when no link runs into an obstacle."""
-        if self.local is None:
-            return False
-        em = self.slam.experience_map
-        links = em.links()
-        if not len(links["src"]):
-            return False
-        x, y, _ = self.pose
-        poses = em.poses
-        a, b = poses[links["src"], :2], poses[links["dst"], :2]
-        ab = b - a
-        length = np.hypot(ab[:, 0], ab[:, 1])
-        near = np.flatnonzero(segments_through(a, b, np.array([[x, y, self.config.crossing_reach_m]])) > 0)
-        near = near[length[near] > 1e-6]
-        if not near.size:
-            return False
-        step = 0.5 * self.local.cfg.resolution
-        s = np.arange(0.0, float(length[near].max()) + step, step)
-        on = s[None, :] <= length[near, None]                                    # (K, S) samples on each link
-        f = np.clip(s[None, :] / length[near, None], 0.0, 1.0)
-        pts = a[near, None, :] + f[..., None] * ab[near, None, :]
-        # one clearance query (one distance transform of the grid) for the samples and the ends
-        clear = self.local.clearance(self._to_odom(np.vstack([pts.reshape(-1, 2), a[near], b[near]])))
-        inside = (clear[: f.size].reshape(f.shape) < step) & on
-        ends = clear[f.size:].reshape(2, -1)
-        cross = np.flatnonzero(inside.any(axis=1) & (ends >= step).any(axis=0))
-        if not cross.size:
-            return False
-        first = np.argmax(inside[cross], axis=1)
-        hits = pts[cross, first]
-        target = self.place_position(self.goal) if self.goal in self.places else None
-        r = self.config.crossing_radius_m
-        added: list[tuple[int, float, float, float, float]] = []
-        at: list[tuple[float, float]] = []
-        for (hx, hy), j in zip(hits, near[cross]):
-            if any(math.hypot(hx - q[0], hy - q[1]) < 0.5 * r for q in at):
-                continue
-            if target is not None and math.hypot(hx - target[0], hy - target[1]) < r:
-                continue  # a zone over the goal would make every route pay, and steer none
-            end = int(links["src"][j]) if math.hypot(hx - a[j, 0], hy - a[j, 1]) <= math.hypot(hx - b[j, 0], hy - b[j, 1]) \
-                else int(links["dst"][j])
-            ox, oy, _ = relative(poses[end], np.array([hx, hy, poses[end, 2]]))
-            added.append((end, float(ox), float(oy), self.time + self.config.block_s, r))
-            at.append((float(hx), float(hy)))
-        if not added:
-            return False
-        zones = self._blocked_zones()
-        if zones is not None:
-            # the fresh zones replace the older ones they overlap (one expiry per place)
-            q = np.array(at)
-            apart = (np.hypot(zones[:, None, 0] - q[None, :, 0], zones[:, None, 1] - q[None, :, 1])
-                     >= zones[:, None, 2] + r).all(axis=1)
-            self._blocked = [z for z, keep in zip(self._blocked, apart) if keep]
-        self._blocked += added
-        return True
-
-    def _start_experience(self, x: float, y: float) -> int:
+    def _start_experience(self) -> int:
         """Where to plan from: the laser track's tour experience while it holds, else RatSLAM's
         active experience (its own localisation)."""
         if self.tracker is not None and self.tracker.valid and self.tracker.anchor >= 0:
@@ -835,16 +508,8 @@ class RatSLAMNavigator:
         return self.slam.experience_map.current
 
     def _stalled(self) -> None:
-        """No progress: the links just ahead on the route are reported as failed, then replan
-        (with ``yield_to_movers``, unless something near the robot is moving)."""
-        if self.config.yield_to_movers and self._yields < self.config.mover_yields and self._mover_near():
-            self._yields += 1
-            self.stalls_yielded += 1
-            self._hold_until = self.time + self.config.mover_hold_s
-            self._history.clear()
-            self._best_remaining, self._best_time = math.inf, self.time
-            self._next_plan = self.time
-            return
+        """No progress: the links just ahead on the route are reported as failed, the route points
+        just ahead become blocked zones for ``block_s``, then replan."""
         em = self.slam.experience_map
         x, y, _ = self.pose
         exps = self._route_exps
@@ -852,25 +517,13 @@ class RatSLAMNavigator:
             p = em.poses[exps]
             d_route = np.hypot(p[:, 0] - x, p[:, 1] - y)
             ahead = np.flatnonzero(d_route < self.config.failure_reach_m)
-            if not ahead.size and self.config.blame_off_route:
-                # the local planner has taken the robot off the route (round a shut door, say):
-                # the route's stretch nearest the robot, where it was trying to get, takes the blame
-                k0 = int(np.argmin(d_route))
-                ahead = k0 + np.flatnonzero(np.hypot(p[k0:, 0] - p[k0, 0], p[k0:, 1] - p[k0, 1])
-                                            < self.config.failure_reach_m)
             links = em.links()
             floor = 1.5 * em.config.link_min_confidence / max(em.config.link_failure_factor, 1e-9)
-            if self.config.block_s > 0 and self.config.block_at == "obstacle":
+            if self.config.block_s > 0:
                 # the way just ahead is shut (a closed door, a blocked passage): every link through
-                # it costs more for a while, not only the few the route took
-                self._block_the_obstacle(exps[ahead] if ahead.size else exps[:1])
-            elif self.config.block_s > 0 and not (self.config.block_at == "crossings" and self._block_crossings()):
-                d = np.hypot(p[ahead, 0] - x, p[ahead, 1] - y)
-                keep = d >= self.config.block_radius_m
-                if self.config.block_at == "crossings" and self.goal in self.places:
-                    # a zone over the goal would make every route pay, and steer none
-                    g = self.place_position(self.goal)
-                    keep &= np.hypot(p[ahead, 0] - g[0], p[ahead, 1] - g[1]) >= self.config.block_radius_m
+                # the route points 0.6-2.5 m ahead costs more for a while (the map has many
+                # parallel links through a door), not only the few the route took
+                keep = d_route[ahead] >= self.config.block_radius_m
                 fresh = {int(exps[i]) for i in ahead[keep]}
                 # one zone per experience, with the latest expiry (a zone counts once per link)
                 self._blocked = [z for z in self._blocked if z[0] not in fresh] + \
@@ -889,32 +542,12 @@ class RatSLAMNavigator:
                     em.report_traversal(a, b, False)
                     self.link_failures += 1
         self._recover = self.config.recover_s
-        self._far_until = self.time + self.config.stall_target_s
         self._stalls += 1
         if 0 < self.config.insist_after_stalls <= self._stalls:
             self._insist_until = self.time + self.config.insist_s
         self._history.clear()
         self._best_remaining, self._best_time = math.inf, self.time
         self._next_plan = self.time  # replan now
-
-    def _mover_near(self) -> bool:
-        """Whether any two scans of the last ``mover_window_s`` (the present one included)
-        differ near the robot by at least ``mover_beams`` hits, whatever correction of up to
-        ``mover_heading_deg`` the later one's heading gets (movers.any_pair_moved). Every pair,
-        not only against the present scan: a robot turning on the spot has the walker that
-        held it up in view in some scans only."""
-        if self._last_laser is None or not self._scans:
-            return False
-        from tasks.agents.movers import any_pair_moved
-
-        c, lm = self.config, self.config.local_map
-        scans = [(pose, laser) for t, pose, laser in self._scans if t < self.time - 0.25] + \
-            [(self.odom.copy(), self._last_laser)]
-        steps = np.arange(1.0, math.floor(c.mover_heading_deg) + 1.0)
-        headings = np.deg2rad(np.r_[0.0, np.ravel(np.column_stack([steps, -steps]))])
-        return any_pair_moved(scans, self._laser_angles, forward_m=lm.laser_forward_m, max_range=lm.max_range,
-                              reach_m=c.mover_reach_m, change_m=c.mover_change_m, beams=c.mover_beams,
-                              headings=headings)
 
     def local_view(self) -> dict[str, np.ndarray] | None:
         """What the local planner works on now, all in the odometry frame (for inspecting a
@@ -937,8 +570,8 @@ class RatSLAMNavigator:
 
     def diagnostics(self) -> dict[str, float]:
         """The navigator's state now, as numbers (a trace's columns): its map pose, the laser
-        track, this delivery's stalls, excused stalls, link failures and replans, the blocked
-        zones in force, whether it holds for a mover, the nearest laser range, and the route:
+        track, this delivery's stalls, link failures and replans, the blocked zones in force,
+        whether it has declared arrival, the nearest laser range, and the route:
         its travel time and its point 3 m ahead (a route flipping between two ways shows as
         that point jumping back and forth)."""
         x, y, th = (float(v) for v in self.pose)
@@ -947,14 +580,12 @@ class RatSLAMNavigator:
         ahead = self.driver.carrot(x, y, 3.0) if len(self.driver.path) else (math.nan, math.nan)
         return {"map_x": x, "map_y": y, "map_th": th,
                 "track_valid": float(tr is not None and tr.valid), "track_anchor": float(tr.anchor if tr else -1),
-                "stalls": float(self._stalls), "yields": float(self._yields),
+                "stalls": float(self._stalls), "declared": float(self.declared),
                 "link_failures": float(getattr(self, "link_failures", 0)), "replans": float(getattr(self, "replans", 0)),
                 "blocked_zones": float(sum(1 for z in self._blocked if z[3] > self.time)),
-                "holding": float(self.time < self._hold_until),
                 "laser_min": float(np.nanmin(laser)) if laser is not None and len(laser) else math.nan,
                 "route_s": float(getattr(self, "_route_s", math.nan)),
                 "slam_x": float(self.slam.robot_map_pose[0]), "slam_y": float(self.slam.robot_map_pose[1]),
-                "slam_relocalisations": float(self.slam_relocalisations), "routes_kept": float(self.routes_kept),
                 "route_ahead_x": float(ahead[0]), "route_ahead_y": float(ahead[1])}
 
     @property
@@ -971,7 +602,7 @@ class RatSLAMNavigator:
         env's verdict reaches it; the scorer compares the report with ground truth."""
         reason = "declared" if self.declared else (self.reason or "episode ended")
         r = DeliveryReport(self.goal or "", bool(self.declared), reason, self.time - self.started, self.replans,
-                           self.link_failures, self._yields)
+                           self.link_failures)
         self.reports.append(r)
         self.goal = None
         return r
