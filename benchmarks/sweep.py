@@ -64,9 +64,14 @@ def run_sweep(
     quick: bool = False,
     executor: Any = None,
     progress: bool = True,
+    overwrite: bool = False,
     on_done: Callable[[str, Any], None] | None = None,
 ) -> SweepOutcome:
-    """Run each scenario (its quick variant with ``quick``) over its own seeds into ``out_dir/<name>/``."""
+    """Run each scenario (its quick variant with ``quick``) over its own seeds into ``out_dir/<name>/``.
+
+    A sweep of the other variant already in ``out_dir`` is refused unless ``overwrite``
+    (each run folder is then replaced, as :func:`benchmarks.runner.run_scenario` does).
+    """
     from benchmarks import registry
     from benchmarks.runner import run_scenario
 
@@ -81,11 +86,17 @@ def run_sweep(
         folders[scenario.name] = scenario.name  # one folder per scenario, named after it
     if not scenarios:
         raise UsageError("no scenarios to sweep", field="--tag")
+    if (out_dir / INDEX).is_file() and not overwrite:
+        held = bool(read_sweep_index(out_dir).get("quick"))
+        if held != quick:
+            raise UsageError(f"holds a sweep of the {'quick' if held else 'full'} variants, not the {'quick' if quick else 'full'} ones: "
+                             "choose another --out, or pass --overwrite to replace its runs", field="--out", value=str(out_dir))
     out_dir.mkdir(parents=True, exist_ok=True)
     runs: dict[str, Any] = {}
     index_path = write_json_atomic(out_dir / INDEX, _index(scenarios, folders, runs, quick))  # all pending
     for scenario in scenarios:
-        outcome = run_scenario(scenario, out_dir / folders[scenario.name], executor=executor, progress=progress)
+        outcome = run_scenario(scenario, out_dir / folders[scenario.name], executor=executor, progress=progress,
+                               overwrite=overwrite)
         runs[scenario.name] = outcome
         write_json_atomic(index_path, _index(scenarios, folders, runs, quick))
         if on_done is not None:

@@ -12,6 +12,7 @@ import pytest
 from benchmarks import registry
 from benchmarks.cli import main
 from benchmarks.comparison import compare_paths
+from benchmarks.errors import UsageError
 from benchmarks.fileio import write_json_atomic
 from benchmarks.registry import EpisodeKind
 from benchmarks.runner import build_results
@@ -84,6 +85,18 @@ def test_a_sweep_runs_each_scenario_over_its_own_seeds_into_its_own_folder(tmp_p
     assert index["scenarios"][1]["failed_seeds"] == [3] and not outcome.passed
     again = run_sweep([str(one), str(two)], out, progress=False)  # resumed: nothing runs again
     assert [o.ran for o in again.runs.values()] == [[], []]
+
+
+def test_a_sweep_of_the_other_variant_is_refused_unless_overwritten(tmp_path, fake_kind):
+    spec = spec_file(tmp_path, "one", quick={"seeds": [4, 5]})
+    out = tmp_path / "sweep"
+    run_sweep([str(spec)], out, progress=False)
+    with pytest.raises(UsageError, match="holds a sweep of the full variants, not the quick ones") as info:
+        run_sweep([str(spec)], out, quick=True, progress=False)
+    assert info.value.field == "--out"
+    outcome = run_sweep([str(spec)], out, quick=True, progress=False, overwrite=True)
+    assert outcome.runs["one"].ran == [4, 5] and read_sweep_index(out)["quick"] is True
+    assert not (out / "one" / "episodes" / "seed-0000").exists()  # the full run's episodes went
 
 
 def test_a_bad_scenario_stops_the_sweep_before_any_episode(tmp_path, fake_kind):

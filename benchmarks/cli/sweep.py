@@ -30,7 +30,8 @@ def run(args: argparse.Namespace, workers: int | None) -> int:
         print(f"  results: {outcome.results_path}", flush=True)
 
     try:
-        outcome = run_sweep(names, args.out, quick=args.quick, executor=executor, progress=not args.no_progress, on_done=done)
+        outcome = run_sweep(names, args.out, quick=args.quick, executor=executor, progress=not args.no_progress,
+                            overwrite=getattr(args, "overwrite", False), on_done=done)
     finally:
         executor.close()
     failed = [name for name, run_outcome in outcome.runs.items() if not run_outcome.passed]
