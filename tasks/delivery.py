@@ -587,7 +587,8 @@ class DeliveryTask(Task):
     # -- rendering -----------------------------------------------------------------------
 
     def render(self, scale: int = 2) -> np.ndarray:
-        """Top-down RGB map: free space, walls, doors now, places, goal, planned route, robot."""
+        """Top-down RGB map: free space, walls, doors now, places, goal, planned route, robot; a
+        band below it labels them, with the episode's time, the goal's name and a scale bar."""
         import cv2
 
         g = self.grid
@@ -625,10 +626,45 @@ class DeliveryTask(Task):
         cv2.circle(img, c0, max(2, int(0.25 / g.resolution)), (0, 90, 255), -1)
         cv2.line(img, c0, tip, (0, 0, 0), 1)
         img = img[::-1]  # y up
+        factor = 1.0
         if scale != 1:
-            img = cv2.resize(img, None, fx=1.0 / max(1, int(0.1 / g.resolution)) * scale / 2,
-                             fy=1.0 / max(1, int(0.1 / g.resolution)) * scale / 2, interpolation=cv2.INTER_AREA)
-        return np.ascontiguousarray(img)
+            factor = 1.0 / max(1, int(0.1 / g.resolution)) * scale / 2
+            img = cv2.resize(img, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
+        return np.ascontiguousarray(self._legend(img, g.resolution / factor))
+
+    # the legend's entries: (label, RGB colour, "dot" | "ring" | "line")
+    LEGEND = (("robot", (0, 90, 255), "dot"), ("goal (success radius)", (220, 0, 0), "ring"),
+              ("place", (160, 0, 160), "dot"), ("charger", (230, 120, 0), "dot"),
+              ("shortest route", (40, 160, 40), "line"), ("driven", (40, 40, 220), "line"))
+
+    def _legend(self, img: np.ndarray, m_per_px: float) -> np.ndarray:
+        """``img`` with a band beneath: the legend, the time into the episode, the goal, a scale bar."""
+        import cv2
+
+        w = img.shape[1]
+        font, fs = cv2.FONT_HERSHEY_SIMPLEX, 0.35
+        rows = [list(self.LEGEND[i:i + 3]) for i in range(0, len(self.LEGEND), 3)]
+        band = np.full((14 * (len(rows) + 1) + 6, w, 3), 255, np.uint8)
+        for r, row in enumerate(rows):
+            y = 12 + 14 * r
+            for k, (label, colour, mark) in enumerate(row):
+                x = 6 + k * max(1, w // 3)
+                if mark == "dot":
+                    cv2.circle(band, (x + 4, y - 4), 4, colour, -1)
+                elif mark == "ring":
+                    cv2.circle(band, (x + 4, y - 4), 4, colour, 1)
+                else:
+                    cv2.line(band, (x, y - 4), (x + 9, y - 4), colour, 2)
+                cv2.putText(band, label, (x + 13, y), font, fs, (0, 0, 0), 1, cv2.LINE_AA)
+        y = 12 + 14 * len(rows)
+        cv2.putText(band, f"t = {self.elapsed_s:.1f} s   goal: {self.goal}", (6, y), font, fs, (0, 0, 0), 1, cv2.LINE_AA)
+        metres = next((m for m in (1, 2, 5, 10, 20, 50) if m / m_per_px >= 40), 50)
+        bar = int(round(metres / m_per_px))
+        x1 = w - 8
+        x0 = max(0, x1 - bar)
+        cv2.line(band, (x0, y - 3), (x1, y - 3), (0, 0, 0), 2)
+        cv2.putText(band, f"{metres} m", (max(0, x0 - 34), y), font, fs, (0, 0, 0), 1, cv2.LINE_AA)
+        return np.vstack([img, band])
 
     def close(self) -> None:
         if self.sim is not None:

@@ -11,7 +11,7 @@ wrapper (:attr:`AgentInfo.truth`) for the scorer that drives the episode.
 
 from __future__ import annotations
 
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 import gymnasium as gym
 
@@ -69,3 +69,10 @@ class AgentInfo(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.truth = info
         return obs, reward, terminated, truncated, AgentView(info, self.allowed)
+
+
+def scorer_info(env, info: Mapping[str, Any]) -> Mapping[str, Any]:
+    """The whole ``info`` of the last step, for a scorer driving an episode: the wrapper's copy
+    where ``env`` is an :class:`AgentInfo` (which hands the agent only its allowed keys)."""
+    truth = getattr(env, "truth", None)
+    return truth if isinstance(truth, Mapping) and truth else info

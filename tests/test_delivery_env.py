@@ -239,6 +239,10 @@ def test_render_shows_robot_goal_and_route(tmp_path):
     assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
     assert ((img[..., 0] < 60) & (img[..., 1] > 120)).any()      # the green planned route
     assert ((img[..., 2] > 200) & (img[..., 0] < 60)).any()      # the robot (blue-ish)
+    # a labelled band below the map: black legend text and scale bar on white
+    task = env.unwrapped.task
+    band = img[-(14 * (len(task.LEGEND) // 3 + 1) + 6):]
+    assert (band.min(axis=2) < 60).sum() > 100 and (band.min(axis=2) == 255).mean() > 0.7
     env.close()
 
 
