@@ -32,18 +32,11 @@ class DriverConfig:
     centre_span: float = 1.6         # m, side ranges beyond this do not count as a corridor wall
     goal_tolerance: float = 0.15     # m: within this of the last waypoint the driver stops
     backoff_s: float = 0.8           # after a collision, reverse this long
-    gap_seeking: bool = False        # steer to the free heading nearest the carrot's bearing (experimental)
-    gap_need: float = 0.9            # m of body-wide free corridor a heading needs
-    local_planner: str = "pursuit"   # "pursuit" (carrot + repulsion) or "gap" (free heading nearest a far target)
-    gap_target_m: float = 2.5        # gap planner: the target this far along the path sets the wanted bearing
-    gap_clearance: float = 0.08      # gap planner: margin beyond the half width a heading's corridor keeps
-    gap_hysteresis: float = 0.25     # gap planner: cost (per rad) of moving away from the last chosen heading
 
     def __post_init__(self) -> None:
         from tasks.errors import check_config_fields
 
-        check_config_fields(self, "driver", positive=("speed", "lookahead", "max_omega", "half_width", "gap_need", "gap_target_m"),
-                            choices={"local_planner": ("pursuit", "gap")})
+        check_config_fields(self, "driver", positive=("speed", "lookahead", "max_omega", "half_width"))
 
 
 class PathDriver:
@@ -57,10 +50,6 @@ class PathDriver:
         self.path = np.zeros((0, 2))
         self._seg = 0
         self._backoff = 0.0
-        self._last_heading = 0.0
-        if self.angles is not None:
-            self._cands = np.deg2rad(np.arange(-84.0, 84.1, 3.0))
-            self._cc, self._cs = np.cos(self._cands)[:, None], np.sin(self._cands)[:, None]
 
     def set_path(self, path: np.ndarray, keep_progress: bool = False) -> None:
         """A new path to follow (replanning); progress restarts at the segment nearest the robot."""
@@ -128,8 +117,6 @@ class PathDriver:
         x, y, th = (float(v) for v in pose)
         if len(self.path) == 0 or self.at_end(x, y):
             return 0.0, 0.0
-        if c.local_planner == "gap" and laser is not None and self.angles is not None:
-            return self._gap_command(x, y, th, np.asarray(laser, float), collision, dt)
         goal = self.path[-1]
         carrot = self._visible_carrot(x, y, th, laser)
         err = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
@@ -142,87 +129,12 @@ class PathDriver:
         speed = min(c.speed, 0.25 + 0.8 * dist_goal)  # ease into the goal
         omega = 2.2 * speed * math.sin(err) / max(math.hypot(carrot[0] - x, carrot[1] - y), 0.3)
         v = speed * max(0.0, math.cos(err)) ** 2
-        if laser is not None and self.angles is not None and c.gap_seeking and abs(err) <= math.radians(c.turn_in_place_deg):
-            free_err = self._free_heading(np.asarray(laser, float), err,
-                                          min(c.gap_need, math.hypot(carrot[0] - x, carrot[1] - y)))
-            if free_err is not None and abs(free_err - err) > 1e-6:
-                err = free_err
-                omega = 2.2 * speed * math.sin(err) / 0.6
-                v = speed * max(0.0, math.cos(err)) ** 2
         if abs(err) > math.radians(c.turn_in_place_deg):
             v = 0.0
             omega = math.copysign(min(c.max_omega, 0.4 + abs(err)), err)
         if laser is not None and self.angles is not None:
             v, omega = self._avoid(np.asarray(laser, float), v, omega, err, dist_goal)
         return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))
-
-    def _gap_command(self, x: float, y: float, th: float, r: np.ndarray, collision: bool,
-                     dt: float) -> tuple[float, float]:
-        """Gap following (a vector-field-histogram in one dimension): among headings whose
-        body-wide corridor is free, the one nearest the bearing of a target a few metres along
-        the path, kept near the last choice; clearance, not the path, decides where to pass, so
-        a doorway a map error puts beside the path is still found."""
-        c = self.cfg
-        goal = self.path[-1]
-        dist_goal = math.hypot(goal[0] - x, goal[1] - y)
-        target = self.carrot(x, y, c.gap_target_m)
-        dist_t = math.hypot(target[0] - x, target[1] - y)
-        bearing = _wrap(math.atan2(target[1] - y, target[0] - x) - th)
-        if collision and self._backoff <= 0:
-            self._backoff = c.backoff_s
-        if self._backoff > 0:
-            self._backoff -= dt
-            return -0.12, float(np.clip(-1.0 * bearing, -c.max_omega, c.max_omega))
-        if abs(bearing) > math.radians(max(c.turn_in_place_deg, 85.0)) and dist_t > 0.3:
-            self._last_heading = 0.0
-            return 0.0, float(math.copysign(min(c.max_omega, 0.4 + abs(bearing)), bearing))
-        free = self._corridor_free(r)
-        need = min(c.gap_need, max(dist_t - 0.1, 0.35))
-        cost = np.abs(self._cands - bearing) + c.gap_hysteresis * np.abs(self._cands - self._last_heading)
-        # a little preference for roomy headings (centring in corridors and doorways)
-        side = self._side_clearance(r)
-        cost += 0.3 * np.clip(0.35 - side, 0.0, None) / 0.35
-        ok = free >= need
-        speed = min(c.speed, 0.2 + 0.8 * dist_goal)
-        if not ok.any():
-            k = int(np.argmax(free))
-            if free[k] < 0.3:  # boxed in: turn toward the target side
-                self._last_heading = 0.0
-                return 0.0, float(math.copysign(0.8, bearing if abs(bearing) > 0.05 else 1.0))
-            speed *= 0.5
-        else:
-            k = int(np.argmin(np.where(ok, cost, np.inf)))
-        h = float(self._cands[k])
-        self._last_heading = h
-        ahead = float(free[np.argmin(np.abs(self._cands))])
-        v = speed * max(0.0, math.cos(h)) ** 2
-        if ahead < c.slow_clearance:
-            v *= float(np.clip((ahead - c.stop_clearance) / (c.slow_clearance - c.stop_clearance), 0.0, 1.0)) * 0.7 + 0.3
-        if ahead < c.stop_clearance:
-            v = 0.0
-        if abs(h) > math.radians(50):
-            v = min(v, 0.08)
-        omega = 1.6 * h
-        return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))
-
-    def _corridor_free(self, r: np.ndarray) -> np.ndarray:
-        """Free length (m, from the body front) of the body-wide corridor along each candidate heading."""
-        c = self.cfg
-        px, py = r * self._cos, r * self._sin
-        xr = px[None, :] * self._cc + py[None, :] * self._cs
-        yr = -px[None, :] * self._cs + py[None, :] * self._cc
-        blocking = (xr > -0.05) & (np.abs(yr) < c.half_width + c.gap_clearance)
-        return np.where(blocking, xr, np.inf).min(axis=1) - c.body_front
-
-    def _side_clearance(self, r: np.ndarray, reach: float = 1.0) -> np.ndarray:
-        """Smallest sideways gap (m, beyond the half width) within ``reach`` along each candidate heading."""
-        c = self.cfg
-        px, py = r * self._cos, r * self._sin
-        xr = px[None, :] * self._cc + py[None, :] * self._cs
-        yr = -px[None, :] * self._cs + py[None, :] * self._cc
-        near = (xr > 0) & (xr < reach)
-        gap = np.where(near, np.abs(yr) - c.half_width, np.inf).min(axis=1)
-        return np.clip(gap, 0.0, 1.0)
 
     def _visible_carrot(self, x: float, y: float, th: float, laser: np.ndarray | None) -> np.ndarray:
         """The carrot, pulled in along the path while the laser shows something in front of it
@@ -243,25 +155,6 @@ class PathDriver:
             look *= 0.5
             carrot = self.carrot(x, y, look)
         return carrot
-
-    def _free_heading(self, r: np.ndarray, bearing: float, need: float) -> float | None:
-        """The heading (robot frame) nearest ``bearing`` along which a body-wide corridor is free
-        for ``need`` metres; ``bearing`` itself when it is free, None when no heading is."""
-        c = self.cfg
-        cands = np.concatenate([[bearing], np.linspace(-1.4, 1.4, 29)])
-        px, py = r * self._cos, r * self._sin
-        cs, sn = np.cos(cands)[:, None], np.sin(cands)[:, None]
-        xr = px[None, :] * cs + py[None, :] * sn
-        yr = -px[None, :] * sn + py[None, :] * cs
-        blocking = (xr > 0) & (np.abs(yr) < c.half_width + 0.08)
-        free = np.where(blocking, xr, np.inf).min(axis=1) - c.body_front
-        ok = free >= need
-        if ok[0]:
-            return bearing
-        if not ok.any():
-            return None
-        k = int(np.argmin(np.where(ok, np.abs(cands - bearing), np.inf)))
-        return float(cands[k])
 
     def _avoid(self, r: np.ndarray, v: float, omega: float, err: float, dist_goal: float) -> tuple[float, float]:
         c = self.cfg
@@ -294,16 +187,6 @@ class PathDriver:
             elif front < c.slow_clearance:
                 v *= 0.3 + 0.7 * (front - c.stop_clearance) / (c.slow_clearance - c.stop_clearance)
         return v, omega
-
-    def blocked_ahead(self, laser: np.ndarray | None, within: float = 0.6) -> bool:
-        """True when the laser sees an obstacle across the body's width within ``within`` metres."""
-        if laser is None or self.angles is None:
-            return False
-        r = np.asarray(laser, float)
-        px, py = r * self._cos, r * self._sin
-        ahead = (px > 0) & (np.abs(py) < self.cfg.half_width + 0.05)
-        return bool(ahead.any() and float(px[ahead].min()) - self.cfg.body_front < within)
-
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi

@@ -21,7 +21,7 @@ from tasks.errors import TaskError
     (NavigatorConfig, "navigator", "still_turn_radps", -0.1),
     (NavigatorConfig, "navigator", "camera", ""),
     (DriverConfig, "driver", "speed", 0.0),
-    (DriverConfig, "driver", "local_planner", "carrot"),
+    (DriverConfig, "driver", "lookahead", -1.0),
     (DriverConfig, "driver", "avoid_gain", math.inf),
     (LocalMapConfig, "local_map", "resolution", -0.1),
     (LocalMapConfig, "local_map", "forget_per_s", 1.5),
