@@ -5,6 +5,15 @@ camera images, ground truth), a video file or an image folder (with an odometry 
 ``t,v,omega``, or visual odometry without one, and optionally a TUM ground truth).
 Outputs in ``out_dir``: ``metrics.json``, ``trajectory.tum`` (the active experience's final
 map pose at each frame), ``experience_map.json``, ``map.png``, all written atomically.
+
+Logs are checked against the SHA-256 sums in their ``meta.json`` (one extra read;
+``verify=False`` skips it). Videos and image folders are scaled to ``MEDIA_ROWS`` rows
+(aspect kept), the simulator camera's height on which the presets are calibrated, and
+without an odometry CSV they run the ``camera_only`` preset (visual odometry from the
+floor's flow). Its scale holds for a camera like the simulator's (57.8 degree horizontal
+field of view, level, 0.45 m above the floor); for another camera calibrate it from a known
+distance: drive ``D`` metres, read ``vo_distance_m`` in ``metrics.json`` and pass
+``vo_scale = D / vo_distance_m`` (``ratsim slam --vo-scale``).
 """
 
 from __future__ import annotations
@@ -31,6 +40,10 @@ VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpe
 REVISIT_RADIUS_M = 1.0     # a place is revisited when the robot comes within this of it ...
 REVISIT_GAP_S = 60.0       # ... after at least this long away
 FALSE_CLOSURE_M = 2.0      # a closure joining places further apart than this is false
+MEDIA_ROWS = 48            # videos and image folders are scaled to this height (the sim camera's)
+SPAN_TOLERANCE = 0.05      # odometry and images may disagree on their span by this fraction ...
+SPAN_TOLERANCE_S = 1.0     # ... or by this many seconds, whichever is larger
+LOG_MARKERS = ("frames.f64", "groundtruth.tum", "odometry.csv")  # files every ratsim log has
 
 
 @dataclass
@@ -96,21 +109,59 @@ def _gray(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
 
 
-def video_frames(path: Path, fps: float | None) -> Iterator[tuple[float, np.ndarray]]:
-    """(t, grayscale image) from a video file; t from the file's rate unless ``fps`` is given."""
+def _scaled(image: np.ndarray, rows: int | None) -> np.ndarray:
+    """``image`` scaled to ``rows`` rows, aspect kept (area averaging); None: unchanged."""
+    import cv2
+
+    if rows is None or image.shape[0] == rows:
+        return image
+    width = max(1, int(round(image.shape[1] * rows / image.shape[0])))
+    return cv2.resize(image, (width, rows), interpolation=cv2.INTER_AREA)
+
+
+def check_fps(fps: float | None) -> float | None:
+    """``--fps``: None or a finite positive frame rate."""
+    if fps is None:
+        return None
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+        raise UsageError("must be a finite positive frame rate (frames per second)", field="--fps", value=fps)
+    return float(fps)
+
+
+def image_files(path: Path) -> list[Path]:
+    """The images of a folder in file-name order."""
+    return sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def video_info(path: Path, fps: float | None) -> tuple[float, int]:
+    """(frame rate, frame count) of a video: the rate from ``fps`` or the file (10 if it has none)."""
     import cv2
 
     cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise UsageError("cannot open video", file=str(path))
-    rate = fps or cap.get(cv2.CAP_PROP_FPS) or 10.0
+    try:
+        if not cap.isOpened():
+            raise UsageError("cannot open video", file=str(path))
+        file_rate = cap.get(cv2.CAP_PROP_FPS)
+        count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    finally:
+        cap.release()
+    rate = fps or (file_rate if math.isfinite(file_rate) and file_rate > 0 else 10.0)
+    return float(rate), max(count, 0)
+
+
+def video_frames(path: Path, fps: float | None, rows: int | None = None) -> Iterator[tuple[float, np.ndarray]]:
+    """(t, grayscale image) from a video file; t from the file's rate unless ``fps`` is given."""
+    import cv2
+
+    rate, _ = video_info(path, check_fps(fps))
+    cap = cv2.VideoCapture(str(path))
     i = 0
     try:
         while True:
             ok, image = cap.read()
             if not ok:
                 break
-            yield i / rate, _gray(image)
+            yield i / rate, _scaled(_gray(image), rows)
             i += 1
     finally:
         cap.release()
@@ -118,19 +169,41 @@ def video_frames(path: Path, fps: float | None) -> Iterator[tuple[float, np.ndar
         raise UsageError("no frames could be read", file=str(path))
 
 
-def folder_frames(path: Path, fps: float | None) -> Iterator[tuple[float, np.ndarray]]:
+def folder_frames(path: Path, fps: float | None, rows: int | None = None) -> Iterator[tuple[float, np.ndarray]]:
     """(t, grayscale image) from an image folder in file-name order at ``fps`` (default 10)."""
     import cv2
 
-    files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    files = image_files(path)
     if not files:
         raise UsageError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in the folder", file=str(path))
-    rate = fps or 10.0
+    rate = check_fps(fps) or 10.0
     for i, f in enumerate(files):
         image = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise UsageError("unreadable image", file=str(f))
-        yield i / rate, image
+        yield i / rate, _scaled(image, rows)
+
+
+def check_odometry_span(odometry: np.ndarray, frames: int, rate: float, csv: str | os.PathLike,
+                        source: str | os.PathLike) -> None:
+    """The odometry must cover the images' time span (0 .. (frames - 1) / rate), within tolerance.
+
+    A CSV of another drive, or a wrong ``--fps``, shows as spans that disagree.
+    """
+    if frames < 2 or not len(odometry):
+        if not len(odometry):
+            raise UsageError("holds no odometry rows", file=str(csv))
+        return
+    span = (frames - 1) / rate
+    first, last = float(odometry[0, 0]), float(odometry[-1, 0])
+    tol = max(SPAN_TOLERANCE_S, SPAN_TOLERANCE * span)
+    if abs(last - span) > tol or first > tol:
+        matching = (frames - 1) / (last - first) if last > first else float("nan")
+        raise UsageError(
+            f"odometry covers t = {first:.2f} .. {last:.2f} s but the {frames} images at {rate:g} frames/s "
+            f"span 0 .. {span:.2f} s (source {source}); pass the right --fps"
+            + (f" (these spans match at about {matching:.3g})" if math.isfinite(matching) else "")
+            + " or the odometry of this recording", file=str(csv), field="t", value=[first, last])
 
 
 # ------------------------------------------------------------------ running
@@ -218,6 +291,13 @@ def _dead_reckoning_ate(odometry: np.ndarray, frame_t: np.ndarray, gt_xy: np.nda
     return ate_rmse(dr_xy[valid], gt_xy[valid])
 
 
+def visual_odometry_distance(samples: np.ndarray) -> float:
+    """Distance (m) visual odometry says was driven: sum of |v| dt over its (t, v, omega) samples."""
+    if len(samples) < 2:
+        return 0.0
+    return float(np.sum(np.abs(samples[1:, 1]) * np.diff(samples[:, 0])))
+
+
 def score(rec: RunRecord, gt: np.ndarray | None, odometry: np.ndarray | None,
           places: np.ndarray | None = None) -> dict[str, float]:
     """metrics.json: counts, ATE of the map and of dead reckoning under the same alignment,
@@ -234,10 +314,13 @@ def score(rec: RunRecord, gt: np.ndarray | None, odometry: np.ndarray | None,
     }
     for name in STAGES:
         m[f"ms_per_frame_{name}"] = float(np.median(stage[name])) if stage[name].size else 0.0
+    if s.config.system.odometry == "visual":
+        m["vo_distance_m"] = visual_odometry_distance(np.asarray(s.visual_odometry_samples, dtype=float).reshape(-1, 3))
     em = s.experience_map
     valid = rec.frame_experience >= 0
     if gt is None or not valid.any():
         return m
+    m["gt_distance_m"] = float(np.hypot(*np.diff(gt[:, :2], axis=0).T).sum()) if len(gt) > 1 else 0.0
     gt_xy = gt[:, :2]
     est = em.poses[rec.frame_experience[valid], :2]
     m["ate_rmse_m"] = ate_rmse(est, gt_xy[valid])
@@ -364,6 +447,25 @@ def _config(preset: str | None, config_file: str | os.PathLike | None,
     return load_config(preset or "indoor", config_file, overrides)
 
 
+def _with_vo_scale(config: RatSLAMConfig, vo_scale: float | None) -> RatSLAMConfig:
+    """Multiply visual odometry's translation scale (floor_scale or vtrans_scaling) by ``vo_scale``."""
+    import dataclasses
+
+    if vo_scale is None:
+        return config
+    if isinstance(vo_scale, bool) or not isinstance(vo_scale, (int, float)) or not math.isfinite(vo_scale) \
+            or vo_scale <= 0:
+        raise UsageError("must be a finite positive factor (known distance / vo_distance_m)", field="--vo-scale",
+                         value=vo_scale)
+    if config.system.odometry != "visual":
+        raise UsageError("scales visual odometry, which this run does not use (it has wheel odometry)",
+                         field="--vo-scale", value=vo_scale)
+    vo = config.visual_odometry
+    key = "floor_scale" if vo.translation == "floor_flow" else "vtrans_scaling"
+    vo = dataclasses.replace(vo, **{key: getattr(vo, key) * float(vo_scale)})
+    return dataclasses.replace(config, visual_odometry=vo)
+
+
 def _route_places(floor: str | None, route: str | None) -> np.ndarray | None:
     """The waypoints of the log's route, from its floor plan (for counting revisits)."""
     if not floor:
@@ -380,14 +482,34 @@ def _route_places(floor: str | None, route: str | None) -> np.ndarray | None:
     return None
 
 
+def check_out_dir(out_dir: str | os.PathLike) -> Path:
+    """``--out`` must be a folder, or creatable as one, checked before any work (created at the end)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError("is a file: --out names the folder for metrics.json, trajectory.tum, experience_map.json "
+                         "and map.png", field="--out", value=str(out))
+    above = out
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise UsageError(f"cannot be created: {above} is a file", field="--out", value=str(out))
+    if not os.access(above, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot be written: no permission in {above}", field="--out", value=str(out))
+    return out
+
+
 def run_slam_on_log(log_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: str | None = "indoor",
                     config_overrides: Mapping[str, Any] | None = None, config_file: str | os.PathLike | None = None,
-                    progress: bool = False) -> dict[str, float]:
-    """Run the stack over a simulator log, write the outputs to ``out_dir``, return the metrics."""
+                    progress: bool = False, verify: bool = True, vo_scale: float | None = None) -> dict[str, float]:
+    """Run the stack over a simulator log, write the outputs to ``out_dir``, return the metrics.
+
+    ``verify`` checks every file's SHA-256 against meta.json first (one extra read).
+    """
     from sim.logs import LogReader
 
-    config = _config(preset, config_file, config_overrides)
-    reader = LogReader(log_dir, verify=False)
+    config = _with_vo_scale(_config(preset, config_file, config_overrides), vo_scale)
+    out = check_out_dir(out_dir)
+    reader = LogReader(log_dir, verify=verify)
     gt_rows = reader.groundtruth()
     gt = np.column_stack([gt_rows[:, 1], gt_rows[:, 2], np.zeros(len(gt_rows))])
     odometry = reader.odometry()
@@ -397,45 +519,72 @@ def run_slam_on_log(log_dir: str | os.PathLike, out_dir: str | os.PathLike, pres
                      progress=progress, desc=f"slam {Path(log_dir).name}")
     places = _route_places(reader.meta.get("floor"), reader.meta.get("route"))
     metrics = score(rec, gt, odometry, places)
-    write_outputs(rec, metrics, gt, Path(out_dir), f"{Path(log_dir).name}: {config.local_view.matcher} matcher")
+    write_outputs(rec, metrics, gt, out, f"{Path(log_dir).name}: {config.local_view.matcher} matcher")
     return metrics
 
 
-def run_slam_on_media(source: str | os.PathLike, out_dir: str | os.PathLike, preset: str | None = "indoor",
+def media_preset(preset: str | None, odometry_csv: str | os.PathLike | None) -> str:
+    """The preset for a video or image folder: as given, else indoor with an odometry CSV and
+    camera_only (visual odometry from the floor's flow, calibrated scale) without one."""
+    if preset is not None:
+        return preset
+    return "indoor" if odometry_csv is not None else "camera_only"
+
+
+def run_slam_on_media(source: str | os.PathLike, out_dir: str | os.PathLike, preset: str | None = None,
                       config_overrides: Mapping[str, Any] | None = None, config_file: str | os.PathLike | None = None,
                       odometry_csv: str | os.PathLike | None = None, groundtruth: str | os.PathLike | None = None,
-                      fps: float | None = None, progress: bool = False) -> dict[str, float]:
+                      fps: float | None = None, progress: bool = False, vo_scale: float | None = None,
+                      rows: int | None = MEDIA_ROWS) -> dict[str, float]:
     """Run the stack over a video file or an image folder (data from outside the simulator).
 
-    With ``odometry_csv`` the wheel odometry drives path integration; without it the images
-    do (visual odometry). ``groundtruth`` (TUM) enables the accuracy metrics.
+    With ``odometry_csv`` the wheel odometry drives path integration (its time span must
+    match the images'); without it the images do (visual odometry, preset camera_only
+    unless ``preset`` is given). Frames are scaled to ``rows`` rows (None: as they are).
+    ``groundtruth`` (TUM) enables the accuracy metrics.
     """
     source = Path(source)
+    fps = check_fps(fps)
     overrides = dict(config_overrides or {})
     if odometry_csv is None:
         system_over = dict(overrides.get("system", {}))
         system_over["odometry"] = "visual"
         overrides["system"] = system_over
-    config = _config(preset, config_file, overrides)
-    odometry = read_odometry_csv(odometry_csv) if odometry_csv is not None else None
+    config = _with_vo_scale(_config(media_preset(preset, odometry_csv), config_file, overrides), vo_scale)
     if source.is_dir():
-        images = folder_frames(source, fps)
+        files = image_files(source)
+        if not files:
+            raise UsageError(describe_folder(source), file=str(source))
+        rate, count = fps or 10.0, len(files)
+        images = folder_frames(source, fps, rows)
     elif source.is_file() and source.suffix.lower() in VIDEO_SUFFIXES:
-        images = video_frames(source, fps)
+        rate, count = video_info(source, fps)
+        images = video_frames(source, fps, rows)
+    elif source.is_file():
+        raise UsageError(f"not a video file ({', '.join(VIDEO_SUFFIXES)}), image folder or log directory",
+                         file=str(source))
     else:
-        raise UsageError("not a log directory, image folder or video file", file=str(source))
+        raise UsageError("no such file or folder", file=str(source))
+    odometry = read_odometry_csv(odometry_csv) if odometry_csv is not None else None
+    if odometry is not None:
+        check_odometry_span(odometry, count, rate, odometry_csv, source)
+    gt_file = None
+    if groundtruth is not None:
+        gt_file = read_tum_planar(groundtruth)
+    out = check_out_dir(out_dir)
     system = RatSLAM(config)
     try:
-        rec = run_frames(system, _with_odometry(images, odometry), progress=progress, desc=f"slam {source.name}")
+        rec = run_frames(system, _with_odometry(images, odometry), total=count or None, progress=progress,
+                         desc=f"slam {source.name}")
     except InputError as exc:
         raise UsageError(exc.message, file=str(source), field=exc.field, value=exc.value) from None
     gt = None
-    if groundtruth is not None:
-        t_gt, pose_gt = read_tum_planar(groundtruth)
+    if gt_file is not None:
+        t_gt, pose_gt = gt_file
         k = np.clip(np.searchsorted(t_gt, rec.frame_t), 0, len(t_gt) - 1)
         gt = pose_gt[k]
     metrics = score(rec, gt, odometry)
-    write_outputs(rec, metrics, gt, Path(out_dir), f"{source.name}: {config.local_view.matcher} matcher")
+    write_outputs(rec, metrics, gt, out, f"{source.name}: {config.local_view.matcher} matcher")
     return metrics
 
 
@@ -444,13 +593,55 @@ def is_log_dir(path: str | os.PathLike) -> bool:
     return p.is_dir() and (p / "meta.json").is_file()
 
 
-def run_slam(source: str | os.PathLike, out_dir: str | os.PathLike, **kwargs: Any) -> dict[str, float]:
-    """Dispatch on the source: a log directory, else an image folder or a video file."""
-    if is_log_dir(source):
-        for k in ("odometry_csv", "groundtruth", "fps"):
-            if kwargs.pop(k, None) is not None:
-                raise UsageError(f"--{k.replace('_', '-')} is only for videos and image folders",
-                                 field=k, value=str(source))
-        return run_slam_on_log(source, out_dir, **kwargs)
-    return run_slam_on_media(source, out_dir, **kwargs)
+def describe_folder(path: Path) -> str:
+    """Why a folder is neither a log nor an image folder: what it holds and what was expected."""
+    entries = sorted(path.iterdir())
+    expected = (f"expected a ratsim log directory (with meta.json), a folder of images ({', '.join(IMAGE_SUFFIXES)}) "
+                f"or a video file")
+    markers = [m for m in LOG_MARKERS if (path / m).is_file()]
+    if markers or any(p.name.startswith("camera_") and p.suffix == ".u8" for p in entries):
+        why = ("an unfinished recording (never renamed into place)" if ".partial-" in path.name
+               else "a ratsim log whose meta.json is missing (an interrupted recording or a deleted file)")
+        return f"{why}: it has {', '.join(markers or ['camera_*.u8'])} but no meta.json; {expected}"
+    if not entries:
+        return f"the folder is empty; {expected}"
+    shown = ", ".join(p.name + ("/" if p.is_dir() else "") for p in entries[:6])
+    more = f" and {len(entries) - 6} more" if len(entries) > 6 else ""
+    return f"no log or images here (found {shown}{more}); {expected}"
 
+
+def resolve_source(source: str | os.PathLike) -> tuple[Path, str | None]:
+    """The log directory, video or image folder that ``source`` names, and a note when it was
+    inferred: a folder holding exactly one log (what ``ratsim record --out DIR`` writes) means that log."""
+    path = Path(source)
+    if not path.exists():
+        raise UsageError("no such file or folder", file=str(path))
+    if not path.is_dir() or is_log_dir(path) or image_files(path):
+        return path, None
+    logs = sorted(p for p in path.iterdir() if is_log_dir(p))
+    if len(logs) == 1:
+        return logs[0], f"using the log {logs[0]} (the only one in {path})"
+    if len(logs) > 1:
+        names = ", ".join(p.name for p in logs[:5]) + (f" and {len(logs) - 5} more" if len(logs) > 5 else "")
+        raise UsageError(f"holds {len(logs)} logs ({names}): name one of them", file=str(path))
+    raise UsageError(describe_folder(path), file=str(path))
+
+
+MEDIA_OPTIONS = {"odometry_csv": "--odometry", "groundtruth": "--groundtruth", "fps": "--fps"}
+
+
+def run_slam(source: str | os.PathLike, out_dir: str | os.PathLike, **kwargs: Any) -> dict[str, float]:
+    """Dispatch on the source: a log directory (or a folder with one log), else an image folder or a video."""
+    path, _ = resolve_source(source)
+    if is_log_dir(path):
+        for key, flag in MEDIA_OPTIONS.items():
+            value = kwargs.pop(key, None)
+            if value is not None:
+                raise UsageError(f"is only for videos and image folders: a log brings its own odometry, "
+                                 f"ground truth and frame times", field=flag, value=str(value))
+        kwargs.pop("rows", None)
+        if kwargs.get("preset") is None:
+            kwargs["preset"] = "indoor"
+        return run_slam_on_log(path, out_dir, **kwargs)
+    kwargs.pop("verify", None)
+    return run_slam_on_media(path, out_dir, **kwargs)

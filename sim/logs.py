@@ -261,15 +261,50 @@ class LogReader:
             if verify and _sha256(p) != info.get("sha256"):
                 raise LogFormatError("checksum mismatch: corrupt file", file=p, field="sha256")
         self._arrays: dict[str, np.ndarray] = {}
+        counts = {}
         for name, info in self.streams.items():
             p = self.path / name
-            shape = tuple(int(s) for s in info["shape"])
-            dtype = np.dtype(info["dtype"])
-            count = int(info["count"])
+            if not p.is_file():
+                raise LogFormatError("missing file", file=p)
+            try:
+                shape = tuple(int(s) for s in info["shape"])
+                dtype = np.dtype(info["dtype"])
+                count = int(info["count"])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise LogFormatError(f"bad stream description ({exc})", file=meta_path, field=f"streams.{name}",
+                                     value=info) from None
             expected = count * int(np.prod(shape)) * dtype.itemsize
-            if p.stat().st_size != expected or count != self.frame_count:
-                raise LogFormatError(f"size {p.stat().st_size} does not match {count} frames of {shape} {dtype}", file=p)
+            if p.stat().st_size != expected:
+                raise LogFormatError(f"size {p.stat().st_size} does not match {count} frames of {shape} {dtype}",
+                                     file=p, field="bytes", value=p.stat().st_size)
+            counts[name] = count
             self._arrays[name] = np.memmap(p, dtype, "r", shape=(count, *shape)) if count else np.zeros((0, *shape), dtype)
+        self._check_counts(counts, meta_path)
+        self._check_frames()
+
+    def _check_counts(self, counts: dict[str, int], meta_path: Path) -> None:
+        """Every stream holds ``frame_count`` frames; name the odd one out (or meta.json's count)."""
+        wrong = {name: c for name, c in counts.items() if c != self.frame_count}
+        if not wrong:
+            return
+        if len(set(counts.values())) == 1:  # the streams agree with each other: the count is wrong
+            raise LogFormatError(f"every stream holds {next(iter(counts.values()))} frames", file=meta_path,
+                                 field="frame_count", value=self.frame_count)
+        name, count = next(iter(wrong.items()))
+        raise LogFormatError(f"holds {count} frames, meta.json's frame_count is {self.frame_count}",
+                             file=self.path / name, field=f"streams.{name}.count", value=count)
+
+    def _check_frames(self) -> None:
+        """The per-frame scalars are finite (the PTZ columns may be NaN: no PTZ head)."""
+        frames = self._arrays.get(FRAMES)
+        if frames is None or not len(frames):
+            return
+        n = FRAME_COLUMNS.index("ptz_pan")
+        bad = ~np.isfinite(np.asarray(frames[:, :n]))
+        if bad.any():
+            i, j = (int(k) for k in np.argwhere(bad)[0])
+            raise LogFormatError(f"not a finite number at frame {i}", file=self.path / FRAMES, field=FRAME_COLUMNS[j],
+                                 value=float(frames[i, j]))
 
     def __len__(self) -> int:
         return self.frame_count
@@ -319,9 +354,12 @@ class LogReader:
                 if len(parts) != ncols:
                     raise LogFormatError(f"line {lineno}: expected {ncols} values", file=p, field=f"line {lineno}", value=line.strip())
                 try:
-                    yield [float(x) for x in parts]
+                    row = [float(x) for x in parts]
                 except ValueError:
                     raise LogFormatError(f"line {lineno}: not numbers", file=p, field=f"line {lineno}", value=line.strip()) from None
+                if not all(math.isfinite(x) for x in row):
+                    raise LogFormatError(f"line {lineno}: not finite numbers", file=p, field=f"line {lineno}", value=line.strip())
+                yield row
 
     def frame(self, i: int) -> SensorFrame:
         """Frame ``i`` (without its per-sample odometry rows; use ``iter`` for those)."""
