@@ -164,9 +164,13 @@ def _load_plan(cfg: DeliveryConfig):
 
         plan = generate_floorplan(int(cfg.floor_seed))
     else:
+        from sim.errors import FloorPlanError
         from sim.floorplan import load_floorplan
 
-        plan = load_floorplan(cfg.floor)
+        try:
+            plan = load_floorplan(cfg.floor)
+        except FloorPlanError as e:
+            raise TaskError(str(e), field="floor", value=cfg.floor) from e
     if cfg.door_schedules:
         doors = {d.id: d for d in plan.doors}
         for door_id, times, open_at_start in cfg.door_schedules:
@@ -260,8 +264,11 @@ class DeliveryTask(Task):
         names = tuple(cfg.places) or tuple(p.name for p in plan.places if p.kind in ("delivery", "charger"))
         if not names:
             raise TaskError("the floor has no delivery places or charger; give places", field="places", value=plan.name)
+        known = {p.name for p in plan.places}
         for n in names:
-            plan.place(n)  # raises FloorPlanError naming the unknown place
+            if n not in known:
+                raise TaskError(f"no place of that name on floor {plan.name!r} (known: {', '.join(sorted(known))})",
+                                field="places", value=n)
         self.plan = plan
         self.place_names = names
         self.grid = augment_grid(build_occupancy(plan, OccupancyConfig(

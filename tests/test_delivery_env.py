@@ -203,6 +203,15 @@ def test_truncation_continue_and_bad_input(tmp_path):
     env.close()
 
 
+def test_an_unknown_floor_or_place_is_a_task_error_naming_it():
+    with pytest.raises(TaskError) as e:
+        gym.make("ratsim/Delivery-v0", floor="nowhere")
+    assert e.value.field == "floor" and "nowhere" in str(e.value)
+    with pytest.raises(TaskError) as e:
+        gym.make("ratsim/Delivery-v0", places=("kitchen", "nowhere"), sensors=("laser",))
+    assert e.value.field == "places" and "nowhere" in str(e.value) and "kitchen" in str(e.value)
+
+
 def test_delivery_settings_out_of_range_are_refused_by_name():
     from tasks.delivery import DeliveryConfig
 
