@@ -90,6 +90,12 @@ class ExperienceMapConfig:
     #: the local view measured since the experience was made): a panorama seen facing the
     #: other way then re-enters the place's experiences instead of making new ones
     zone_view_rotation: bool = False
+    #: a loop closure made after the robot has driven this far (m, odometry) without entering an
+    #: experience it had made before is anchored on the view: the robot is placed at the
+    #: target's own position (its heading from the pose cells) instead of at the pose-cell
+    #: packet's offset, which by then carries the path-integration drift of the whole stretch,
+    #: and the packet is moved by that drift to agree (0 = off: always the packet's offset)
+    closure_anchor_distance_m: float = 0.0
     solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
     solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
     link_success_gain: float = 0.2       # confidence += gain * (1 - confidence) on a traversal
@@ -103,6 +109,9 @@ class ExperienceMapConfig:
         for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m", "solve_min_error_m"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v, "must be > 0")
+        _check(isinstance(self.closure_anchor_distance_m, (int, float)) and math.isfinite(self.closure_anchor_distance_m)
+               and self.closure_anchor_distance_m >= 0, "closure_anchor_distance_m", self.closure_anchor_distance_m,
+               "must be a finite number >= 0")
         for name in ("correction", "link_success_gain", "link_failure_factor", "link_min_confidence",
                      "time_average"):
             v = getattr(self, name)

@@ -112,6 +112,9 @@ class ExperienceMap:
         self.last_relax_iterations = 0
         self.solves = 0                      # sparse least-squares solves done on loop closures
         self.frozen = 0                      # experiences [0, frozen) keep their poses (see freeze)
+        self.unrecognised_m = 0.0            # odometry (m) since the robot last entered an experience it had made before
+        self.anchored_closures = 0           # loop closures placed on the view (closure_anchor_distance_m)
+        self._packet_correction: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ views of the state
     @property
@@ -162,6 +165,7 @@ class ExperienceMap:
         self.rel[1] += v * dt * math.sin(mid)
         self.rel[2] += omega * dt
         self.rel_time += dt
+        self.unrecognised_m += abs(v * dt)
 
     # ------------------------------------------------------------------ matching
     def activation(self, cell: tuple[float, float, float], template_id: int,
@@ -264,9 +268,30 @@ class ExperienceMap:
                 self._add_link(self.current, new, time, behaviour)
             self._move_to(new)
         elif match != self.current:
-            self._recognised(match, self._zone_offset(cell, match), time, behaviour)
+            offset = self._zone_offset(cell, match)
+            if self._anchors(match):
+                # the packet has path-integrated alone for a long way: its offset from the
+                # target is mostly drift. The view says the robot is where the target was seen.
+                n = np.array(self.pose_shape, dtype=float)
+                d = (self._exp["cell"][match] - np.asarray(cell, dtype=float) + n / 2) % n - n / 2
+                self._packet_correction = (float(d[0]), float(d[1]))
+                offset = np.array([0.0, 0.0, offset[2]])
+                self.anchored_closures += 1
+            self._recognised(match, offset, time, behaviour)
         self._relax_if_needed()
         return self.current
+
+    def _anchors(self, target: int) -> bool:
+        """Whether a recognition of ``target`` now is a loop closure to anchor on the view."""
+        limit = self.config.closure_anchor_distance_m
+        return limit > 0.0 and self.current >= 0 and self.unrecognised_m >= limit \
+            and self.find_link(self.current, target) < 0
+
+    def take_packet_correction(self) -> tuple[float, float] | None:
+        """(dx, dy) cells the pose-cell packet should move to agree with the last anchored
+        closure (once; None when there is none)."""
+        out, self._packet_correction = self._packet_correction, None
+        return out
 
     def _recognised(self, target: int, offset: np.ndarray, time: float, behaviour: int) -> None:
         """The robot is at ``offset`` in experience ``target``'s frame: count the link from the
@@ -282,6 +307,7 @@ class ExperienceMap:
                     self.solve()
         self._move_to(target)
         self.rel[:] = offset
+        self.unrecognised_m = 0.0
 
     def close_loop(self, target: int, offset, time: float, behaviour: int = 0) -> int:
         """Another sensor (a laser scan match, say) recognised experience ``target`` with the
@@ -311,6 +337,7 @@ class ExperienceMap:
             raise InputError("must be three finite numbers (x, y, theta)", field="offset", value=offset.tolist())
         self._move_to(int(target))
         self.rel[:] = offset
+        self.unrecognised_m = 0.0
 
     def cell_near(self, target: int, offset) -> tuple[float, float, float]:
         """The pose cell (x', y', theta' cells) of a robot at ``offset`` in experience
@@ -496,6 +523,8 @@ class ExperienceMap:
         d["converged_version"] = np.array(self._converged_version)
         d["solves"] = np.array(self.solves)
         d["frozen"] = np.array(self.frozen)
+        d["unrecognised_m"] = np.array(self.unrecognised_m)
+        d["anchored_closures"] = np.array(self.anchored_closures)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
         return d
@@ -518,6 +547,9 @@ class ExperienceMap:
         self._converged_version = int(d["converged_version"])
         self.solves = int(d["solves"])
         self.frozen = int(d.get("frozen", 0))   # maps saved before freezing existed froze nothing
+        self.unrecognised_m = float(d.get("unrecognised_m", 0.0))
+        self.anchored_closures = int(d.get("anchored_closures", 0))
+        self._packet_correction = None
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
         if self.current >= self._exp.n or self.rel.shape != (3,) or not 0 <= self.frozen <= self._exp.n:
             raise ValueError("experience map state is inconsistent")

@@ -91,6 +91,28 @@ class PoseCellNetwork:
         self._add(np.array([[x, y, th]]), np.array([1.0]), trilinear=False)
         self.best = (float(x) % self.shape[0], float(y) % self.shape[1], float(th) % self.shape[2])
 
+    def shift(self, dx: float, dy: float) -> None:
+        """Translate all activity by (dx, dy) cells (sub-cell parts by linear interpolation,
+        which keeps it non-negative and its sum), theta' unchanged; the best pose moves with it.
+        For a map that has decided where the robot is (a view-anchored loop closure)."""
+        if not (math.isfinite(dx) and math.isfinite(dy)):
+            raise InputError("shift must be finite", field="dx, dy", value=(dx, dy))
+        a = self.activity
+        for axis, d in ((0, float(dx)), (1, float(dy))):
+            base = math.floor(d)
+            frac = d - base
+            if base:
+                a = np.roll(a, base, axis=axis)
+            if frac > 0.0:
+                a = (1.0 - frac) * a + frac * np.roll(a, 1, axis=axis)
+        self.activity = np.ascontiguousarray(a)
+        nz = self.activity > 0.0
+        for axis in range(3):
+            others = tuple(i for i in range(3) if i != axis)
+            self._support[axis][:] = nz.any(axis=others)
+        bx, by, bt = self.best
+        self.best = ((bx + dx) % self.shape[0], (by + dy) % self.shape[1], bt)
+
     @property
     def n_templates(self) -> int:
         return int(self._decay.size)

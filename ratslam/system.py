@@ -152,6 +152,9 @@ class RatSLAM:
         if self.view_template >= 0:
             self.experience_map.update(self.pose_cells.best, self.view_template, self.time,
                                        view_angle=self.view_angle)
+            correction = self.experience_map.take_packet_correction()
+            if correction is not None:   # a view-anchored loop closure: the packet follows the map
+                self.pose_cells.shift(*correction)
 
     def _end_frame(self, t: float) -> None:
         self.frames += 1

@@ -307,3 +307,40 @@ def test_cell_near_inverts_the_zone_offset():
     cell = em.cell_near(0, offset)
     assert all(0 <= c < n for c, n in zip(cell, (30, 30, 36)))
     np.testing.assert_allclose(em._zone_offset(cell, 0), offset, atol=1e-9)
+
+
+def _closure_after(stretch_m: float, anchor_m: float) -> ExperienceMap:
+    """Experience 0 at cells (5, 5, 0); ``stretch_m`` of driving through two new places; then the
+    view of place 0 again with the pose-cell peak 0.8 cells ahead and 1 cell turned (drift)."""
+    em = ExperienceMap(ExperienceMapConfig(closure_anchor_distance_m=anchor_m), (30, 30, 36), cell_size_m=0.25)
+    em.update((5.0, 5.0, 0.0), 0, 0.0)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((9.0, 5.0, 0.0), 1, 1.0)
+    _drive(em, 1.0, 0.0, 0.1, int(round(stretch_m * 10)) - 12)
+    em.update((20.0, 5.0, 0.0), 2, 3.0)
+    _drive(em, 1.0, 0.0, 0.1, 2)
+    assert em.update((5.8, 5.0, 1.0), 0, 3.2) == 0
+    assert [(c.source, c.target) for c in em.loop_closures] == [(2, 0)]
+    return em
+
+
+def test_loop_closure_after_a_long_unrecognised_stretch_is_anchored_on_the_view():
+    """After driving further than closure_anchor_distance_m without re-entering a known
+    experience, the packet's offset from the recognised one is mostly drift: the robot is
+    placed at the experience's own position (its heading still from the pose cells), and the
+    packet is asked to move onto the experience's cells; a short stretch keeps the zone offset."""
+    th = 2 * math.pi / 36
+    em = _closure_after(3.0, anchor_m=2.0)
+    assert em.anchored_closures == 1 and em.unrecognised_m == 0.0
+    np.testing.assert_allclose(em.rel, [0.0, 0.0, th], atol=1e-12)
+    np.testing.assert_allclose(em.take_packet_correction(), (-0.8, 0.0), atol=1e-12)
+    assert em.take_packet_correction() is None               # once
+    d = em.state_dict()
+    assert float(d["unrecognised_m"]) == 0.0 and int(d["anchored_closures"]) == 1
+
+    for anchor_m in (0.0, 5.0):                               # off, or the stretch was too short
+        em = _closure_after(3.0, anchor_m=anchor_m)
+        assert em.anchored_closures == 0 and em.take_packet_correction() is None
+        np.testing.assert_allclose(em.rel, [0.8 * 0.25, 0.0, th], atol=1e-12)
+    with pytest.raises(Exception, match="closure_anchor_distance_m"):
+        ExperienceMapConfig(closure_anchor_distance_m=-1.0)

@@ -164,3 +164,37 @@ def test_relocalise_moves_the_map_and_the_pose_cells_to_the_named_experience():
     assert np.all(np.abs((np.array(system.packet) - want + n / 2) % n - n / 2) <= 0.5)
     system.on_view(int(em.templates[0]), 0.0, 1.0, t=100.0)
     assert system.active_experience == 0
+
+
+def test_view_anchored_loop_closures_give_a_better_map_than_the_drifted_packets_offset():
+    """Three laps of the biased circle: the first closure comes after a whole lap of path
+    integration, so the pose-cell packet's offset from the first experience is drift. With
+    closure_anchor_distance_m the closure places the robot on the recognised experience and
+    moves the packet there: the map's error is lower than with the packet's offset, at every
+    seed, and the packet sits on the experience's cells right after the closure."""
+    from ratslam.config import ExperienceMapConfig
+
+    anchored = dataclasses.replace(small_config(), experience_map=ExperienceMapConfig(closure_anchor_distance_m=1.0))
+    first_lap = int(2 * math.pi * RADIUS / SPEED / DT)
+    for seed in (0, 1, 2):
+        errors = []
+        for config in (small_config(), anchored):
+            system = RatSLAM(config)
+            gt, _ = circle_run(system, 3.0, np.random.default_rng(seed))
+            est = system.experience_map.poses[np.array(system.frame_experiences)][:, :2]
+            errors.append(ate_rmse(est, gt))
+        assert system.experience_map.anchored_closures >= 1
+        assert errors[1] < errors[0], (seed, errors)
+    # stop at the first closure: the packet was moved onto the recognised experience's cells
+    system = RatSLAM(anchored)
+    rng = np.random.default_rng(0)
+    em = system.experience_map
+    i = 0
+    while not em.loop_closures:
+        circle_run(system, 3.0, rng, start=i, frames=1)
+        i += 1
+    assert i > first_lap * 0.9 and em.anchored_closures == 1
+    target = em.loop_closures[0].target
+    n = np.array(system.pose_cells.shape, float)
+    delta = (np.array(system.packet) - em.cells[target] + n / 2) % n - n / 2
+    assert np.all(np.abs(delta[:2]) < 0.5)
