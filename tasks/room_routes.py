@@ -10,7 +10,10 @@ jittered by the seed (0.3 m),
 except in one room per section, drawn by the seed, where the second pass strays up to
 1.5 m from the first: a different path, as in the paper's room 1. Legs are
 clearance-weighted shortest paths on the floor's occupancy grid (doors open at t = 0
-passable), so the robot keeps to the middle of corridors and doorways.
+passable), so the robot keeps to the middle of corridors and doorways. The revisit's legs
+keep within ``detour_jitter_m`` of the first pass (``revisit_band``): a revisit, never
+ground the learning phase did not see (unbanded, a detour room's shortest path could
+leave the room by another door and drive 12 m of corridor that was never taught).
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ class RouteConfig:
     waypoint_spacing_m: float = 0.5     # legs are resampled to about this spacing
     grid_resolution_m: float = 0.1
     split: str = "auto"                 # "auto", "x" or "y": how the floor is halved
+    revisit_band: bool = True           # revisit legs stay within detour_jitter_m of the first pass
 
     def __post_init__(self) -> None:
         if self.split not in ("auto", "x", "y"):
@@ -277,7 +281,8 @@ def plan_protocol_route(plan: FloorPlan, rng: np.random.Generator, config: Route
         revisits = [p for n in order for p in
                     _jittered(cells[n], visits[n],
                               cfg.detour_jitter_m if n in detours else cfg.revisit_jitter_m, rng)]
-        recog = _chain(planner, [here] + revisits)
+        revisit_planner = ClearancePlanner(near_path_grid(grid, learn, cfg), cfg) if cfg.revisit_band else planner
+        recog = _chain(revisit_planner, [here] + revisits)
         here = recog[-1]
         phases.append(PhaseRoute(f"learning_{section}", section, LEARNING, learn, tuple(order)))
         phases.append(PhaseRoute(f"recognition_{section}", section, RECOGNITION, recog, tuple(order),
@@ -286,6 +291,18 @@ def plan_protocol_route(plan: FloorPlan, rng: np.random.Generator, config: Route
     heading = math.atan2(*(first_leg[1] - first_leg[0])[::-1]) if len(first_leg) > 1 else 0.0
     start = (float(first_leg[0][0]), float(first_leg[0][1]), float(heading))
     return ProtocolRoute(phases=tuple(phases), start=start, halves=halves)
+
+
+def near_path_grid(grid: OccupancyGrid, path: np.ndarray, config: RouteConfig) -> OccupancyGrid:
+    """``grid`` with every cell farther than ``detour_jitter_m`` (robot centre) from ``path`` blocked."""
+    mask = np.zeros(grid.shape, np.uint8)
+    pix = np.round((np.asarray(path, float) - np.asarray(grid.origin)) / grid.resolution - 0.5)
+    cv2.polylines(mask, [pix.astype(np.int32).reshape(-1, 1, 2)], False, 1)
+    dist = cv2.distanceTransform((mask == 0).astype(np.uint8), cv2.DIST_L2, 5) * grid.resolution
+    # blocked cells count as obstacles, so the centre's limit is the band less the robot radius
+    band = config.detour_jitter_m + grid.robot_radius + 2.0 * grid.resolution
+    return OccupancyGrid(origin=grid.origin, resolution=grid.resolution,
+                         obstacles=grid.obstacles | (dist > band), robot_radius=grid.robot_radius)
 
 
 def _chain(planner: ClearancePlanner, points: list[np.ndarray]) -> np.ndarray:

@@ -47,6 +47,25 @@ def test_protocol_route_visits_each_half_then_revisits_it(office):
         assert np.median(d) < 0.6
 
 
+def test_revisit_keeps_within_the_detour_band_of_the_first_pass(office):
+    # unbanded, a detour room's shortest path can leave by another door and drive
+    # corridor the learning phase never saw (the nearest label there is the room's)
+    from tasks.room_routes import _resample
+
+    worst = {True: [], False: []}
+    for band in (True, False):
+        config = RouteConfig(revisit_band=band)
+        for seed in range(10):
+            route = plan_protocol_route(office, np.random.default_rng(seed), config)
+            for section in (0, 1):
+                first = _resample(route.phases[2 * section].waypoints, 0.05)
+                revisit = route.phases[2 * section + 1].waypoints
+                d = np.min(np.linalg.norm(revisit[:, None] - first[None], axis=2), axis=1)
+                worst[band].append(float(d.max()))
+    assert max(worst[True]) <= RouteConfig().detour_jitter_m + 0.1
+    assert max(worst[False]) > 2.0     # the band is what keeps the revisit on taught ground
+
+
 def test_route_depends_on_the_seed_only(office):
     a = plan_protocol_route(office, np.random.default_rng(5))
     b = plan_protocol_route(office, np.random.default_rng(5))
