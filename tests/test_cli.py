@@ -124,3 +124,62 @@ def test_a_reader_that_closes_the_pipe_ends_the_command_quietly():
     proc.stderr.close()
     assert proc.wait(timeout=120) == 141, err
     assert err == "", err
+
+
+def test_version_prints_the_installed_version(capsys):
+    import importlib.metadata
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"ratsim {importlib.metadata.version('ratsim')}"
+
+
+def test_list_shows_each_scenarios_expected_run_time(capsys):
+    from benchmarks.cli.list import RUN_TIMES, format_duration
+
+    main(["list"])
+    out = capsys.readouterr().out
+    assert "TIME full/quick" in out.splitlines()[0]
+    for name, per_episode in RUN_TIMES.items():
+        if name not in registry.scenario_names():
+            continue
+        scenario = registry.load(name)
+        full = format_duration(per_episode["full"] * len(scenario.seeds)) if "full" in per_episode else "-"
+        quick = format_duration(per_episode["quick"] * len(scenario.variant(True).seeds)) if "quick" in per_episode else "-"
+        row = next(line for line in out.splitlines() if line.startswith(name + " "))
+        assert f" {full} / {quick} " in row, row
+    assert format_duration(45) == "45 s" and format_duration(594) == "9.9 min" and format_duration(9000) == "2.5 h"
+
+
+@pytest.mark.parametrize(
+    "extra,fragments",
+    [
+        (["--duration", "nan"], ["--duration='nan'", "finite positive"]),
+        (["--duration", "inf"], ["--duration='inf'", "finite positive"]),
+        (["--duration", "-4"], ["--duration='-4'"]),
+        (["--seed", "-1"], ["--seed=-1", "non-negative"]),
+        (["--seed", "x"], ["--seed='x'"]),
+        (["--sensors", ",,"], ["--sensors"]),
+    ],
+)
+def test_record_option_errors_are_one_line(capsys, tmp_path, extra, fragments):
+    one_line_error(capsys, ["record", "office_small", "--out", str(tmp_path / "o"), "--no-progress", *extra], *fragments)
+    assert not (tmp_path / "o").exists()
+
+
+def test_record_into_a_file_is_one_line(capsys, tmp_path):
+    target = tmp_path / "taken"
+    target.write_text("x")
+    one_line_error(capsys, ["record", "office_small", "--out", str(target), "--no-progress"], "--out=", "is a file")
+
+
+def test_run_into_another_scenarios_out_needs_overwrite(capsys, tmp_path):
+    first, second = drive_scenario(tmp_path, "first", duration_s=2), drive_scenario(tmp_path, "second", duration_s=2)
+    out = tmp_path / "out"
+    assert main(["run", str(first), "--out", str(out), "--no-progress", "--seed", "0"]) == 0
+    capsys.readouterr()
+    one_line_error(capsys, ["run", str(second), "--out", str(out), "--no-progress", "--seed", "0"],
+                   "holds a run of first, not second", "--overwrite")
+    assert main(["run", str(second), "--out", str(out), "--no-progress", "--seed", "0", "--overwrite"]) == 0
+    assert json.loads((out / "results.json").read_text())["scenario"]["name"] == "second"

@@ -1,4 +1,9 @@
-"""``ratsim list``: the built-in scenarios with their kind, tags and one-line descriptions."""
+"""``ratsim list``: the built-in scenarios with their kind, tags, expected run time and description.
+
+The expected time (full run / quick variant, ``-`` where not measured yet) is the measured
+wall time per episode on this project's machine class (``RUN_TIMES``: 2 cores, no GPU)
+times the scenario's seeds, on the local executor.
+"""
 
 from __future__ import annotations
 
@@ -16,9 +21,42 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return parser
 
 
+#: Measured wall seconds per episode on the project's machine class (2 CPU cores, no GPU,
+#: software EGL; one run alone, local executor), from ``results.json``'s ``episodes[].wall_s``
+#: of ``ratsim run SCENARIO [--quick]``. A run takes this times its seeds. Add a scenario's
+#: figures here when it has been measured; ``-`` is printed until then.
+RUN_TIMES: dict[str, dict[str, float]] = {
+    "sim-drive-smoke": {"full": 2.7, "quick": 1.5},   # 2026-12-23: 5.5 s for 2 episodes; quick 0.7-2.0 s
+    "office-loop": {"full": 198.0, "quick": 50.0},    # full seed 0: 198 s (README); quick: 44.8, 54.9 s
+    "office-loop-random": {"quick": 60.0},            # quick: 59.1, 61.0 s
+    "object-recognition": {"quick": 114.0},           # quick: 113.9 s (seed 1)
+}
+
+
+def format_duration(seconds: float | None) -> str:
+    """``45 s``, ``3.3 min``, ``2.1 h``; ``-`` for unknown."""
+    if seconds is None:
+        return "-"
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def expected_time(scenario, per_episode: dict[str, float], quick: bool) -> float | None:
+    """Wall seconds of a whole run (every seed, one after another), or None if not measured."""
+    variant = "quick" if quick else "full"
+    if variant not in per_episode:
+        return None
+    seeds = scenario.variant(True).seeds if quick else scenario.seeds
+    return per_episode[variant] * len(seeds)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.tag is not None and args.tag not in TAGS:
         raise ScenarioError(f"unknown tag; choose from {', '.join(TAGS)}", field="--tag", value=args.tag)
+    times = RUN_TIMES
     rows, broken = [], []
     for name in registry.scenario_names():
         try:
@@ -28,11 +66,17 @@ def run(args: argparse.Namespace) -> int:
             continue
         if args.tag is None or args.tag in scenario.tags:
             quick = " (+quick)" if scenario.has_quick else ""
-            rows.append((name, scenario.kind, ",".join(scenario.tags) + quick, scenario.description))
-    header = ("SCENARIO", "KIND", "TAGS", "DESCRIPTION")
-    widths = [max(len(r[i]) for r in rows + [header]) for i in range(3)]
+            measured = times.get(name, {})
+            full_s = expected_time(scenario, measured, quick=False)
+            quick_s = expected_time(scenario, measured, quick=True) if scenario.has_quick else None
+            rows.append((name, scenario.kind, ",".join(scenario.tags) + quick,
+                         f"{format_duration(full_s)} / {format_duration(quick_s)}", scenario.description))
+    header = ("SCENARIO", "KIND", "TAGS", "TIME full/quick", "DESCRIPTION")
+    widths = [max(len(r[i]) for r in rows + [header]) for i in range(4)]
     for row in [header] + rows:
-        print("  ".join(cell.ljust(widths[i]) for i, cell in enumerate(row[:3])) + "  " + row[3])
+        print("  ".join(cell.ljust(widths[i]) for i, cell in enumerate(row[:4])) + "  " + row[4])
+    print("TIME: expected wall time of the whole run on 2 cores without a GPU, seeds one after another "
+          "(- : not measured yet)")
     for line in broken:
         print(line)
     return 1 if broken else 0
