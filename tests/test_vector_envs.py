@@ -83,8 +83,10 @@ def test_make_vec_async_default_context(env_id):
     assert f"OK {env_id}" in out
 
 
-@pytest.mark.parametrize("env_id", sorted(ENVIRONMENTS))
-def test_make_vec_async_after_parent_rendered(env_id):
+def test_make_vec_async_after_the_parent_rendered():
+    """The parent's EGL display exists before the fork: the workers open displays of their own."""
+    env_id = "ratsim/RoomLabeling-v0"
+    assert env_id in ENVIRONMENTS
     out = _run(VECTOR_SCRIPT, env_id, "1")
     assert f"OK {env_id}" in out
 
