@@ -59,7 +59,7 @@ def load_side(name: str | Path) -> tuple[str, dict[str, dict[str, Any]]]:
     """("run" | "sweep", scenario name -> results) for a results file, a run folder or a sweep folder."""
     path = Path(name)
     if not path.exists():
-        raise UsageError("no such results file, run folder or sweep folder", file=path)
+        raise UsageError("results file, run folder or sweep folder not found", file=path)
     if path.is_file() or (path / "results.json").is_file():
         results = load_results(path)
         return "run", {results["scenario"]["name"]: results}
