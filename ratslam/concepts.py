@@ -29,8 +29,21 @@ full weight), and recall ignores input columns that no training step ever activa
 random initial weights, which are noise. A step with no trained experience in its zone
 is uncertain (the network has no input there, only its biases).
 
-The module takes experience positions (an ``N x 2`` array indexed by experience id)
-and active experience ids as plain arrays, so it depends on no map internals.
+Closeness along the map's links (``zone_distance="links"``, off in the paper's preset):
+``d_ij`` is the shortest path from the active experience along the map's links, each as
+long as the map distance between its ends, instead of the straight line. Where the map
+lays two places side by side that the robot never drove between (drift laid a room of
+section 2 within 1 m of a corridor of section 1, across a wall), the straight line joins
+them and training pulls both towards each other's label; the links keep them apart. A
+recall step whose active experience no training step saw (a revisit RatSLAM did not
+recognise: its new experiences reach taught ones only along their own chain, at its far
+ends) takes the straight-line zone over the trained experiences instead. With ``zone_from_nearest_trained`` a recall zone is
+measured from the nearest trained experience (activation ``1 - (d_ij - d_min) / radius``):
+a revisit that strays more than the radius from the taught path still gets an answer.
+
+The module takes experience positions (an ``N x 2`` array indexed by experience id),
+active experience ids and, for link distances, the links as an ``L x 2`` array of
+experience ids, all as plain arrays, so it depends on no map internals.
 """
 
 from __future__ import annotations
@@ -38,16 +51,18 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from ratslam.atomic import atomic_open
 from ratslam.errors import ConfigError, InputError, StateFileError
 
 STATE_VERSION = 1
+ZONE_DISTANCES = ("map", "links")
 
 
 @dataclass(frozen=True)
@@ -65,6 +80,8 @@ class ConceptConfig:
     uncertainty_ratio: float = 2.0 / 3.0  # uncertain if second > ratio * first
     normalise_zone: bool = True       # scale each step's zone activations to sum to 1
     ignore_untrained_inputs: bool = True  # recall ignores experiences no training step saw
+    zone_distance: str = "map"        # "map": straight line in the map (paper); "links": along its links
+    zone_from_nearest_trained: bool = False  # recall zones measured from the nearest trained experience
 
     def __post_init__(self) -> None:
         positive = ("zone_radius_m", "learning_rate", "lr_increase", "lr_decrease",
@@ -82,7 +99,10 @@ class ConceptConfig:
         if self.max_error_increase < 1.0:
             raise ConfigError("must be at least 1", field="max_error_increase",
                               value=self.max_error_increase)
-        for name in ("normalise_zone", "ignore_untrained_inputs"):
+        if self.zone_distance not in ZONE_DISTANCES:
+            raise ConfigError(f"must be one of {', '.join(ZONE_DISTANCES)}", field="zone_distance",
+                              value=self.zone_distance)
+        for name in ("normalise_zone", "ignore_untrained_inputs", "zone_from_nearest_trained"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError("must be true or false", field=name, value=getattr(self, name))
         if self.uncertainty_ratio > 1.0:
@@ -97,6 +117,21 @@ class ConceptConfig:
             if key not in known:
                 raise ConfigError("unknown concept parameter", file=file, field=key, value=data[key])
         return cls(**data)
+
+
+#: Named concept-learner settings (overrides of ConceptConfig): the paper's method and ours.
+CONCEPT_PRESETS: dict[str, dict] = {
+    "paper": {},
+    "links": {"zone_distance": "links", "zone_from_nearest_trained": True},
+}
+
+
+def concept_preset(name: str) -> ConceptConfig:
+    """The ConceptConfig of a named preset (``paper``: straight-line zones; ``links``: ours)."""
+    if name not in CONCEPT_PRESETS:
+        raise ConfigError(f"unknown concept preset (known: {', '.join(CONCEPT_PRESETS)})",
+                          field="preset", value=name)
+    return ConceptConfig.from_dict(CONCEPT_PRESETS[name])
 
 
 # --------------------------------------------------------------------------- inputs
@@ -155,6 +190,108 @@ def activation_zone(positions: np.ndarray, active_ids, radius: float = 1.0) -> s
     zone = sp.csr_matrix((values[keep], (rows[keep], cols[keep])),
                          shape=(unique_ids.size, len(pos)))
     return zone[inverse]
+
+
+def _check_links(links, n_experiences: int) -> np.ndarray:
+    arr = np.asarray(links)
+    if arr.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if arr.ndim != 2 or arr.shape[1] != 2 or not np.issubdtype(arr.dtype, np.integer):
+        raise InputError("links must be an L x 2 integer array of experience ids", field="links",
+                         value=getattr(arr, "shape", None))
+    arr = arr.astype(np.int64)
+    bad = (arr < 0) | (arr >= n_experiences)
+    if np.any(bad):
+        raise InputError(f"link end out of range [0, {n_experiences})", field="links",
+                         value=int(arr[bad][0]))
+    return arr
+
+
+def link_graph(positions: np.ndarray, links) -> sp.csr_matrix:
+    """The map's links as an undirected graph, each edge as long as its ends' map distance."""
+    pos = _check_positions(positions)
+    arr = _check_links(links, len(pos))
+    length = np.linalg.norm(pos[arr[:, 0]] - pos[arr[:, 1]], axis=1) + 1e-9  # 0 would drop the edge
+    graph = sp.coo_matrix((length, (arr[:, 0], arr[:, 1])), shape=(len(pos), len(pos))).tocsr()
+    return graph.maximum(graph.T).tocsr()
+
+
+def _zone_from_distances(dist: np.ndarray, columns: np.ndarray, radius: float,
+                         from_nearest: bool, n: int) -> sp.csr_matrix:
+    """Rows of ``1 - d / radius`` over ``columns`` (dense distances, inf = unreachable)."""
+    if from_nearest and dist.shape[1]:
+        nearest = dist.min(axis=1, keepdims=True)
+        dist = dist - np.where(np.isfinite(nearest), nearest, 0.0)
+    values = 1.0 - dist / radius
+    rows, cols = np.nonzero(values > 0.0)
+    return sp.csr_matrix((values[rows, cols], (rows, columns[cols])), shape=(dist.shape[0], n))
+
+
+def link_zone(positions: np.ndarray, links, active_ids, radius: float = 1.0, *,
+              columns=None, from_nearest: bool = False, graph: sp.csr_matrix | None = None
+              ) -> sp.csr_matrix:
+    """Like :func:`activation_zone`, with ``d_ij`` the shortest path along the map's links.
+
+    ``columns``: the experiences that may be active (default all); ``from_nearest``: distances
+    counted from the nearest of them (``d_ij - d_min``), reaching past ``radius``.
+    """
+    pos = _check_positions(positions)
+    ids = _check_ids(active_ids, len(pos))
+    if radius <= 0:
+        raise ConfigError("must be positive", field="zone_radius_m", value=radius)
+    graph = link_graph(pos, links) if graph is None else graph
+    columns = np.arange(len(pos)) if columns is None else np.asarray(columns, dtype=np.int64)
+    unique_ids, inverse = np.unique(ids, return_inverse=True)
+    if unique_ids.size == 0:
+        return sp.csr_matrix((0, len(pos)))
+    rows = []
+    for start in range(0, unique_ids.size, 256):   # bounded dense blocks
+        block = unique_ids[start:start + 256]
+        dist = dijkstra(graph, directed=False, indices=block, limit=np.inf if from_nearest else radius)
+        rows.append(_zone_from_distances(dist[:, columns], columns, radius, from_nearest, len(pos)))
+    return sp.vstack(rows).tocsr()[inverse]
+
+
+def map_zone_from_nearest(positions: np.ndarray, active_ids, columns, radius: float = 1.0
+                          ) -> sp.csr_matrix:
+    """Straight-line zone over ``columns`` measured from the nearest of them (``d_ij - d_min``)."""
+    pos = _check_positions(positions)
+    ids = _check_ids(active_ids, len(pos))
+    columns = np.asarray(columns, dtype=np.int64)
+    if ids.size == 0 or columns.size == 0:
+        return sp.csr_matrix((ids.size, len(pos)))
+    tree = cKDTree(pos[columns])
+    nearest, _ = tree.query(pos[ids])
+    rows, cols, vals = [], [], []
+    for k, (q, d0) in enumerate(zip(pos[ids], nearest)):
+        hits = np.asarray(tree.query_ball_point(q, r=d0 + radius), dtype=np.int64)
+        values = 1.0 - (np.linalg.norm(pos[columns[hits]] - q, axis=1) - d0) / radius
+        keep = values > 0.0
+        rows.append(np.full(int(keep.sum()), k))
+        cols.append(columns[hits[keep]])
+        vals.append(values[keep])
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(ids.size, len(pos)))
+
+
+def zone_inputs(config: ConceptConfig, positions: np.ndarray, active_ids, links=None, columns=None,
+                from_nearest: bool = False) -> sp.csr_matrix:
+    """Zone activations by ``config.zone_distance`` (``columns``: the experiences that may be active)."""
+    pos = _check_positions(positions)
+    r = config.zone_radius_m
+    if config.zone_distance == "links":
+        if links is None:
+            raise InputError("zone_distance 'links' needs the map's links", field="links", value=None)
+        return link_zone(pos, links, active_ids, r, columns=columns, from_nearest=from_nearest)
+    if from_nearest:
+        return map_zone_from_nearest(pos, active_ids, np.arange(len(pos)) if columns is None else columns, r)
+    X = activation_zone(pos, active_ids, r)
+    if columns is not None:
+        keep = np.zeros(len(pos))
+        keep[np.asarray(columns, dtype=np.int64)] = 1.0
+        X = (X @ sp.diags(keep)).tocsr()
+        X.eliminate_zeros()
+    return X
 
 
 # ------------------------------------------------------------------------ optimiser
@@ -304,6 +441,7 @@ class ConceptLearner:
         self._example_ids = np.zeros(0, dtype=np.int64)
         self._example_labels = np.zeros(0, dtype=np.int64)
         self.trained_inputs = np.zeros(0, dtype=bool)
+        self.taught_inputs = np.zeros(0, dtype=bool)   # experiences active in a training step
         self.last_report: TrainingReport | None = None
         self._init_range = self.config.init_range
         self.add_concepts(concepts)
@@ -338,6 +476,7 @@ class ConceptLearner:
             new = self.rng.uniform(-r, r, (len(self._concepts), extra))
             self.weights = np.hstack([self.weights, new])
             self.trained_inputs = np.concatenate([self.trained_inputs, np.zeros(extra, dtype=bool)])
+            self.taught_inputs = np.concatenate([self.taught_inputs, np.zeros(extra, dtype=bool)])
 
     def concept_index(self, labels: Sequence[str]) -> np.ndarray:
         """Indices of known concept names; unknown names raise InputError."""
@@ -360,16 +499,17 @@ class ConceptLearner:
     def n_examples(self) -> int:
         return int(self._example_ids.size)
 
-    def train(self, positions: np.ndarray, epochs: int | None = None) -> TrainingReport:
+    def train(self, positions: np.ndarray, epochs: int | None = None, *, links=None) -> TrainingReport:
         """Train on every example taught so far, with inputs from the current map.
 
         Training continues from the current weights (incremental teaching); each call
-        is one training segment with a fresh learning rate and momentum.
+        is one training segment with a fresh learning rate and momentum. ``links``
+        (``L x 2`` experience ids) is needed when ``zone_distance`` is ``"links"``.
         """
-        return self.fit(positions, self._example_ids, self._example_labels, epochs=epochs)
+        return self.fit(positions, self._example_ids, self._example_labels, epochs=epochs, links=links)
 
-    def fit(self, positions: np.ndarray, active_ids, label_indices, epochs: int | None = None
-            ) -> TrainingReport:
+    def fit(self, positions: np.ndarray, active_ids, label_indices, epochs: int | None = None, *,
+            links=None) -> TrainingReport:
         """One training segment on explicit examples (concept indices as targets)."""
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
@@ -382,10 +522,11 @@ class ConceptLearner:
                              value=int(targets_idx.max()))
         epochs = self.config.epochs if epochs is None else int(epochs)
         self.grow_inputs(len(pos))
-        X = activation_zone(pos, ids, self.config.zone_radius_m)
+        X = zone_inputs(self.config, pos, ids, links)
         if self.config.normalise_zone:
             X = _normalise_rows(X)
         self.trained_inputs[:X.shape[1]] |= X.getnnz(axis=0) > 0
+        self.taught_inputs[ids] = True
         K, D = self.weights.shape
         T = np.zeros((ids.size, K))
         T[np.arange(ids.size), targets_idx] = 1.0
@@ -399,28 +540,50 @@ class ConceptLearner:
         return report
 
     # -- recall ----------------------------------------------------------------------
-    def inputs(self, positions: np.ndarray, active_ids) -> sp.csr_matrix:
+    def inputs(self, positions: np.ndarray, active_ids, *, links=None) -> sp.csr_matrix:
         """The input pattern of each step as the network sees it (steps x n_inputs).
 
         Experiences the network has no column for yet count 0; with
-        ``ignore_untrained_inputs`` so do columns no training step activated.
+        ``ignore_untrained_inputs`` so do columns no training step activated. With link
+        distances, a step with no trained experience within the radius along the links
+        takes the straight-line zone (see the module docstring).
         """
+        cfg = self.config
         pos = _check_positions(positions)
-        X = activation_zone(pos, active_ids, self.config.zone_radius_m)
+        ids = _check_ids(active_ids, len(pos))
         D = self.n_inputs
+        columns = np.flatnonzero(self.trained_inputs) if cfg.ignore_untrained_inputs else \
+            np.arange(min(D, len(pos)))
+        columns = columns[columns < len(pos)]
+        nearest = cfg.zone_from_nearest_trained
+        if cfg.zone_distance == "links":
+            X = zone_inputs(cfg, pos, ids, links, columns)
+            taught = np.zeros(len(pos), dtype=bool)
+            taught[:self.taught_inputs.size] = self.taught_inputs[:len(pos)]
+            # an experience no training step had active (RatSLAM did not recognise the
+            # place) reaches taught ones only along its own chain: straight line instead,
+            # over the taught experiences (weights fitted as a zone's centre)
+            empty = np.flatnonzero((X.getnnz(axis=1) == 0) | ~taught[ids])
+            if empty.size:
+                X = sp.csr_matrix(sp.diags(np.isin(np.arange(ids.size), empty, invert=True).astype(float)) @ X)
+                X_map = zone_inputs(replace(cfg, zone_distance="map"), pos, ids[empty], None,
+                                    np.flatnonzero(taught), nearest)
+                place = sp.csr_matrix((np.ones(empty.size), (empty, np.arange(empty.size))),
+                                      shape=(ids.size, empty.size))
+                X = (X + place @ X_map).tocsr()
+        else:
+            X = zone_inputs(cfg, pos, ids, links, columns, nearest)
         X = X[:, :D] if X.shape[1] >= D else sp.hstack([X, sp.csr_matrix((X.shape[0], D - X.shape[1]))]).tocsr()
-        if self.config.ignore_untrained_inputs:
-            X = (X @ sp.diags(self.trained_inputs.astype(float))).tocsr()
-            X.eliminate_zeros()
-        return _normalise_rows(X) if self.config.normalise_zone else X
+        X.eliminate_zeros()
+        return _normalise_rows(X) if cfg.normalise_zone else X
 
-    def outputs(self, positions: np.ndarray, active_ids) -> np.ndarray:
+    def outputs(self, positions: np.ndarray, active_ids, *, links=None) -> np.ndarray:
         """Network outputs (steps x concepts)."""
-        return np.asarray(self.inputs(positions, active_ids) @ self.weights.T) + self.bias
+        return np.asarray(self.inputs(positions, active_ids, links=links) @ self.weights.T) + self.bias
 
-    def recall(self, positions: np.ndarray, active_ids) -> Recall:
+    def recall(self, positions: np.ndarray, active_ids, *, links=None) -> Recall:
         """Concept of the most active output per step, or uncertain by the 2/3 rule."""
-        X = self.inputs(positions, active_ids)
+        X = self.inputs(positions, active_ids, links=links)
         out = np.asarray(X @ self.weights.T) + self.bias
         uncertain = uncertain_mask(out, self.config.uncertainty_ratio)
         if self.config.ignore_untrained_inputs:
@@ -448,6 +611,7 @@ class ConceptLearner:
             "example_ids": self._example_ids.copy(),
             "example_labels": self._example_labels.copy(),
             "trained_inputs": self.trained_inputs.copy(),
+            "taught_inputs": self.taught_inputs.copy(),
             "rng_state": np.array(json.dumps(self.rng.bit_generator.state)),
         }
 
@@ -465,6 +629,11 @@ class ConceptLearner:
             ids = np.asarray(state["example_ids"], dtype=np.int64).ravel()
             labels = np.asarray(state["example_labels"], dtype=np.int64).ravel()
             trained = np.asarray(state["trained_inputs"], dtype=bool).ravel()
+            if "taught_inputs" in state:
+                taught = np.asarray(state["taught_inputs"], dtype=bool).ravel()
+            else:   # written before taught flags were kept: the examples were all trained
+                taught = np.zeros(trained.shape, dtype=bool)
+                taught[ids[(ids >= 0) & (ids < trained.size)]] = True
             rng_state = json.loads(str(np.asarray(state["rng_state"])))
         except KeyError as exc:
             raise StateFileError("missing entry", file=file, field=str(exc.args[0])) from None
@@ -473,7 +642,7 @@ class ConceptLearner:
         if weights.ndim != 2 or weights.shape[0] != len(concepts):
             raise StateFileError("weights must be concepts x inputs", file=file, field="weights",
                                  value=weights.shape)
-        if trained.shape != (weights.shape[1],):
+        if trained.shape != (weights.shape[1],) or taught.shape != trained.shape:
             raise StateFileError("one trained flag per input", file=file, field="trained_inputs",
                                  value=trained.shape)
         if bias.shape != (len(concepts),):
@@ -494,6 +663,7 @@ class ConceptLearner:
         self.weights, self.bias = weights, bias
         self._example_ids, self._example_labels = ids, labels
         self.trained_inputs = trained
+        self.taught_inputs = taught
         self._init_range = config.init_range
         self.rng = rng
 

@@ -11,7 +11,8 @@ sections 1 and 2). In recognition phases the action is the network's recall (or
 Beside its own answers it keeps what the plain baseline (the label of the nearest
 labelled experience) would have answered, and after each training the network's and
 the baseline's labels for every step of the learning phase just taught, so a benchmark
-can score the paper's learning-phase accuracy.
+can score the paper's learning-phase accuracy. The map's links go to the learner with
+the positions (used when its zones are measured along the links).
 """
 
 from __future__ import annotations
@@ -72,6 +73,11 @@ class RatChatAgent:
         """Map (x, y) of every experience, indexed by experience id."""
         return np.asarray(self.slam.experience_map.poses, float)[:, :2]
 
+    def links(self) -> np.ndarray:
+        """The map's active links as an ``L x 2`` array of experience ids."""
+        links = self.slam.experience_map.links()
+        return np.column_stack([links["src"], links["dst"]]).astype(np.int64)
+
     def _perceive(self, observation: Mapping[str, np.ndarray]) -> int:
         v, omega, dt = (float(x) for x in np.asarray(observation["odometry"], float))
         if dt > 0:
@@ -86,13 +92,14 @@ class RatChatAgent:
     # -- teaching ----------------------------------------------------------------------
     def _train_and_relabel(self) -> None:
         """Train on every label so far; relabel the learning phase that just ended."""
-        positions = self.positions()
-        report = self.learner.train(positions)
+        positions, links = self.positions(), self.links()
+        report = self.learner.train(positions, links=links)
         self.training_reports.append(report)
         learned_phase = self.phase - 1
         steps = [k for k, p in enumerate(self.phases) if p == learned_phase]
         ids = np.asarray([self.experiences[k] for k in steps], dtype=np.int64)
-        self.learning_labels[learned_phase] = list(self.learner.recall(positions, ids).labels) if ids.size else []
+        self.learning_labels[learned_phase] = list(self.learner.recall(positions, ids, links=links).labels) \
+            if ids.size else []
         self.learning_baseline_labels[learned_phase] = list(self.baseline.predict(positions, ids)) \
             if ids.size else []
         self.trained_sections.append(learned_phase // 2 + 1)
@@ -119,7 +126,7 @@ class RatChatAgent:
             self.baseline_labels.append(name)
             return label_index
         positions = self.positions()
-        recall = self.learner.recall(positions, [experience])
+        recall = self.learner.recall(positions, [experience], links=self.links())
         answer = recall.labels[0] if self.learner.n_examples else None
         self.labels.append(answer)
         self.baseline_labels.append(self.baseline.predict(positions, [experience])[0])
