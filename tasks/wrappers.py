@@ -43,8 +43,8 @@ class AgentView(dict):
         return super().get(key, default)
 
     def __contains__(self, key: object) -> bool:
-        self._check(key)
-        return super().__contains__(key)
+        # an agent asking whether ground truth is there learns nothing: it never is
+        return key in self.allowed and super().__contains__(key)
 
 
 class AgentInfo(gym.Wrapper):
