@@ -64,8 +64,11 @@ def test_missing_scenario_file_and_missing_quick_variant(capsys, tmp_path):
 def two_runs(tmp_path_factory):
     """A clean-odometry run and a default-noise run of the same drive (real episodes)."""
     folder = tmp_path_factory.mktemp("cli")
-    clean = drive_scenario(folder, "clean", odometry_noise="none", duration_s=6)
-    noisy = drive_scenario(folder, "noisy", duration_s=6,
+    (folder / "clean").mkdir()
+    (folder / "noisy").mkdir()
+    # one scenario ("drive") in two versions: compare refuses two different scenarios
+    clean = drive_scenario(folder / "clean", "drive", odometry_noise="none", duration_s=6)
+    noisy = drive_scenario(folder / "noisy", "drive", duration_s=6,
                            thresholds=[{"metric": "drift_pct", "op": "<=", "value": 0.5}])
     return folder, clean, noisy
 
@@ -92,10 +95,10 @@ def test_compare_flags_regressions_by_each_metrics_better_direction(capsys, two_
     out = capsys.readouterr().out
     row = next(line for line in out.splitlines() if line.startswith("drift_pct "))
     assert "REGRESSION" in row
-    assert "REGRESSION odom_ate_rmse_m:" in out
+    assert "REGRESSION odom_ate_rmse_m" in out
     assert "REGRESSION distance_m" not in out and "REGRESSION collisions" not in out  # unchanged ones
     # the other way round the noisy run is the baseline: drift got better, nothing regressed
-    code = main(["compare", str(folder / "b"), str(folder / "a"), "--timing-tolerance", "1000"])
+    code = main(["compare", str(folder / "b"), str(folder / "a")])
     out = capsys.readouterr().out
     assert "better" in next(line for line in out.splitlines() if line.startswith("drift_pct "))
     assert code == 0, out
