@@ -8,10 +8,15 @@ accuracy is the trained network's labelling of the learning phase it was trained
 (the paper's Fig. 8 a, c). The plain baseline (label of the nearest labelled experience)
 is scored on the same steps. Paper: 98.26 / 90.45 / 98.43 / 89.84 % correct.
 
-Two readings are reported. The unprefixed metrics follow the paper exactly: it trained
+Two readings are reported. The unprefixed metrics follow the paper's protocol: it trained
 and tested offline on the finished experience map (section 5.3). The ``online_`` metrics
 are what the agent answered while playing the env, with the map as it stood at each
 step and trained when each recognition phase began (the env's rewards score these).
+
+The agent's concept learner is the ``links`` preset (zones measured along the map's links,
+:mod:`ratslam.concepts`); the paper's straight-line zones (preset ``paper``) are trained
+and tested on the same finished map and reported as ``paper_*``. RatSLAM runs the
+``indoor`` preset with ``SLAM_OVERRIDES`` (see ``docs/room-labelling.md``).
 
 ``python -m benchmarks.room_labeling --seeds 5 [--quick] [--random] --out DIR`` prints the
 table; :func:`run_office_rooms_episode` is what the harness calls.
@@ -36,6 +41,19 @@ PAPER = {"learning_accuracy_1": 0.9826, "recognition_accuracy_1": 0.9045,
 THRESHOLDS = {"learning_accuracy_1": 0.98, "recognition_accuracy_1": 0.90,
               "learning_accuracy_2": 0.98, "recognition_accuracy_2": 0.90}
 PHASE_NAMES = ("learning_1", "recognition_1", "learning_2", "recognition_2")
+CONCEPT_PRESET = "links"          # the agent's concept learner (ours); "paper" is reported beside it
+#: RatSLAM for this scenario: the indoor preset's view injection (0.05) seldom pulls the pose
+#: cells back onto a taught place after a section's drift (0.5-2.4 m, 2-10 cells: the zone is
+#: 2), so revisits made new experiences; 0.15 is the pose cells' own default.
+SLAM_OVERRIDES: dict[str, Any] = {"pose_cells": {"inject_energy": 0.15}}
+
+
+def scenario_agent_config(concept_preset: str = CONCEPT_PRESET):
+    """The scenario's RatChat agent: the indoor RatSLAM preset with SLAM_OVERRIDES, and a concept preset."""
+    from ratslam.concepts import concept_preset as preset
+    from tasks.agents.ratchat_agent import RatChatAgentConfig
+
+    return RatChatAgentConfig(slam_overrides=dict(SLAM_OVERRIDES) or None, concepts=preset(concept_preset))
 
 
 def env_options(quick: bool) -> dict[str, Any]:
@@ -58,7 +76,7 @@ def play_episode(env_kwargs: dict[str, Any], seed: int, agent_config=None) -> di
         t0 = time.perf_counter()
         obs, info = env.reset(seed=seed)
         concepts = tuple(info["concepts"])
-        agent = RatChatAgent(concepts, agent_config)
+        agent = RatChatAgent(concepts, agent_config or scenario_agent_config())
         infos, rewards = [info], []
         final_info = info
         while True:
@@ -77,7 +95,7 @@ def play_episode(env_kwargs: dict[str, Any], seed: int, agent_config=None) -> di
         env.close()
 
 
-def paper_protocol(record: dict[str, Any]) -> dict[str, Any]:
+def paper_protocol(record: dict[str, Any], concept_config=None) -> dict[str, Any]:
     """The paper's offline protocol on the finished map (its section 5.3).
 
     The paper trained and tested after the whole run, on the final experience map: a
@@ -85,25 +103,28 @@ def paper_protocol(record: dict[str, Any]) -> dict[str, Any]:
     and tested on recognition phase 1, then trained on learning phases 1 and 2 and tested
     on recognition phase 2; the nearest-label baseline gets the same labels. Returns, per
     phase, the labels of the network and of the baseline for that phase's steps.
+    ``concept_config``: the learner's config (default: the agent's own).
     """
     from ratslam.concepts import ConceptLearner, NearestLabelBaseline
 
     agent = record["agent"]
-    positions = agent.positions()
+    positions, links = agent.positions(), agent.links()
     phases = np.asarray(agent.phases)
     ids = np.asarray(agent.experiences, dtype=np.int64)
     teacher = np.asarray(agent.teacher_labels, dtype=object)
-    learner = ConceptLearner(agent.config.concepts, concepts=agent.concepts, seed=agent.config.seed)
+    config = agent.config.concepts if concept_config is None else concept_config
+    learner = ConceptLearner(config, concepts=agent.concepts, seed=agent.config.seed)
     baseline = NearestLabelBaseline()
     out: dict[str, Any] = {"network": {}, "baseline": {}, "reports": []}
     for learn_phase, test_phase in ((0, 1), (2, 3)):
         taught = np.flatnonzero((phases == learn_phase) & (teacher != None))  # noqa: E711
         learner.add_examples(ids[taught], list(teacher[taught]))
         baseline.add_examples(ids[taught], list(teacher[taught]))
-        out["reports"].append(learner.train(positions))
+        out["reports"].append(learner.train(positions, links=links))
         for phase in (learn_phase, test_phase):
             steps = np.flatnonzero(phases == phase)
-            out["network"][phase] = list(learner.recall(positions, ids[steps]).labels) if steps.size else []
+            out["network"][phase] = list(learner.recall(positions, ids[steps], links=links).labels) \
+                if steps.size else []
             out["baseline"][phase] = list(baseline.predict(positions, ids[steps])) if steps.size else []
     return out
 
@@ -118,8 +139,11 @@ def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, A
     truth = [i["room"] for i in infos[:n]]
     phase = [i["phase"] for i in infos[:n]]
     concepts = record["concepts"]
+    from ratslam.concepts import concept_preset
+
     offline = paper_protocol(record)
     record["offline"] = offline
+    paper = paper_protocol(record, concept_preset("paper"))
     metrics: dict[str, float] = {}
     confusions: dict[str, Any] = {"concepts": list(concepts)}
     for k, name in enumerate(PHASE_NAMES):
@@ -135,6 +159,9 @@ def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, A
         metrics[f"{kind}_steps_{section}"] = float(ours["steps"])
         metrics[f"baseline_{kind}_accuracy_{section}"] = theirs["accuracy"]
         metrics[f"baseline_{kind}_wrong_{section}"] = theirs["wrong_rate"]
+        theirs_paper = outcome_rates(gt, paper["network"][k])
+        metrics[f"paper_{kind}_accuracy_{section}"] = theirs_paper["accuracy"]
+        metrics[f"paper_{kind}_uncertain_{section}"] = theirs_paper["uncertain_rate"]
         confusions[name] = confusion_matrix(gt, labels, concepts).tolist()
         confusions[f"baseline_{name}"] = confusion_matrix(gt, base, concepts).tolist()
         # online: what the agent answered in the env, with the map as it was then
@@ -291,16 +318,15 @@ def run_office_rooms_random_episode(seed: int, quick: bool, out_dir: str | os.Pa
 # ---------------------------------------------------------------------------------- CLI
 
 def summarise(per_seed: list[dict[str, float]]) -> str:
-    """A Markdown table: mean, min and max over seeds beside the paper and the threshold."""
-    keys = [k for k in ("learning_accuracy_1", "recognition_accuracy_1", "learning_accuracy_2",
-                        "recognition_accuracy_2")]
-    lines = ["| metric | mean | min | max | paper | threshold | baseline mean |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
-    for k in keys:
+    """A Markdown table: min, mean and max over seeds of ours, the paper's preset and the baseline."""
+    lines = ["| metric | ours min | ours mean | ours max | paper's method min | baseline min | paper | threshold |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for k in THRESHOLDS:
         v = np.array([m[k] for m in per_seed])
+        p = np.array([m[f"paper_{k}"] for m in per_seed])
         b = np.array([m[f"baseline_{k}"] for m in per_seed])
-        lines.append(f"| {k} | {v.mean():.4f} | {v.min():.4f} | {v.max():.4f} | {PAPER[k]:.4f} | "
-                     f">= {THRESHOLDS[k]:.2f} | {b.mean():.4f} |")
+        lines.append(f"| {k} | {v.min():.4f} | {v.mean():.4f} | {v.max():.4f} | {p.min():.4f} | {b.min():.4f} | "
+                     f"{PAPER[k]:.4f} | >= {THRESHOLDS[k]:.2f} |")
     for k in ("learning_uncertain_1", "learning_wrong_1", "recognition_uncertain_1", "recognition_wrong_1",
               "learning_uncertain_2", "learning_wrong_2", "recognition_uncertain_2", "recognition_wrong_2",
               "online_learning_accuracy_1", "online_recognition_accuracy_1", "online_learning_accuracy_2",
@@ -308,8 +334,16 @@ def summarise(per_seed: list[dict[str, float]]) -> str:
               "online_baseline_recognition_accuracy_1", "online_baseline_recognition_accuracy_2",
               "experiences", "loop_closures", "steps", "episode_wall_s"):
         v = np.array([m[k] for m in per_seed])
-        lines.append(f"| {k} | {v.mean():.4g} | {v.min():.4g} | {v.max():.4g} | | | |")
+        lines.append(f"| {k} | {v.min():.4g} | {v.mean():.4g} | {v.max():.4g} | | | | |")
     return "\n".join(lines)
+
+
+def shortfalls(metrics: dict[str, float]) -> list[str]:
+    """What one seed misses: a threshold, or ours below the nearest-label baseline."""
+    out = [f"{k} {metrics[k]:.4f} < {t:.2f}" for k, t in THRESHOLDS.items() if not metrics[k] >= t]
+    out += [f"{k} {metrics[k]:.4f} < baseline {metrics['baseline_' + k]:.4f}" for k in THRESHOLDS
+            if not metrics[k] >= metrics[f"baseline_{k}"]]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -326,14 +360,16 @@ def main(argv: list[str] | None = None) -> int:
         run = run_office_rooms_random_episode if args.random else run_office_rooms_episode
         metrics = run(seed, args.quick, out)
         per_seed.append(metrics)
-        print(f"seed {seed}: " + ", ".join(f"{k}={metrics[k]:.4f}" for k in THRESHOLDS)
-              + f", steps={metrics['steps']:.0f}, wall={metrics['episode_wall_s']:.0f}s", flush=True)
+        missed = shortfalls(metrics)
+        print(f"seed {seed}: ours " + " ".join(f"{metrics[k]:.4f}" for k in THRESHOLDS)
+              + " | paper's method " + " ".join(f"{metrics['paper_' + k]:.4f}" for k in THRESHOLDS)
+              + " | baseline " + " ".join(f"{metrics['baseline_' + k]:.4f}" for k in THRESHOLDS)
+              + f" | steps={metrics['steps']:.0f}, wall={metrics['episode_wall_s']:.0f}s"
+              + (" | MISSED: " + "; ".join(missed) if missed else ""), flush=True)
     print(summarise(per_seed))
-    mean_ok = all(np.mean([m[k] for m in per_seed]) >= t for k, t in THRESHOLDS.items())
-    every_ok = all(min(m[k] for m in per_seed) >= t for k, t in THRESHOLDS.items())
-    print("thresholds on the mean over seeds:", "pass" if mean_ok else "FAIL",
-          "| on every seed:", "pass" if every_ok else "FAIL")
-    return 0 if mean_ok else 1
+    every_ok = all(not shortfalls(m) for m in per_seed)
+    print("thresholds and the baseline on every seed:", "pass" if every_ok else "FAIL")
+    return 0 if every_ok else 1
 
 
 if __name__ == "__main__":

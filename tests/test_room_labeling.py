@@ -160,25 +160,36 @@ def test_async_vector_env_with_spawn():
 
 # -------------------------------------------------------------------------- the protocol
 
-def test_quick_office_rooms_meets_thresholds(tmp_path):
-    # One seed CI can afford (~30 s). Seeds differ: the map RatSLAM builds decides the
-    # recognition results; `python -m benchmarks.room_labeling --seeds 5 --quick` prints all.
-    from benchmarks.room_labeling import THRESHOLDS, run_office_rooms_episode
+def test_quick_office_rooms_passes_its_thresholds_on_every_seed(tmp_path, capsys):
+    # the scenario's own quick variant, exactly as `ratsim run office-rooms --quick` runs it
+    from benchmarks.cli import main
+    from benchmarks.scenario import load_scenario
 
-    metrics = run_office_rooms_episode(1, True, tmp_path)
-    for name, threshold in THRESHOLDS.items():
-        assert metrics[name] >= threshold, (name, metrics[name])
-    # the env's own scoring of the agent's live answers agrees with the benchmark's
-    for section in ("1", "2"):
-        assert metrics[f"env_recognition_accuracy_{section}"] == pytest.approx(
-            metrics[f"online_recognition_accuracy_{section}"])
-    for prefix in ("", "online_"):
-        for phase in ("learning", "recognition"):
-            for section in ("1", "2"):
-                total = sum(metrics[f"{prefix}{phase}_{what}_{section}"]
-                            for what in ("accuracy", "uncertain", "wrong"))
-                assert total == pytest.approx(1.0)
-    saved = json.loads((tmp_path / "room_labeling.json").read_text())
-    assert len(saved["confusion"]["recognition_1"]) == 6
-    assert (tmp_path / "room_labels_map.png").stat().st_size > 0
-    assert (tmp_path / "room_labels_confusion.png").stat().st_size > 0
+    scenario = load_scenario("benchmarks/scenarios/office-rooms.json")
+    quick = scenario.variant(True)
+    assert len(quick.seeds) >= 2
+    assert {t.metric for t in scenario.thresholds} <= {t.metric for t in quick.thresholds}
+    assert all(t.over == "every" for t in quick.thresholds)
+    out = tmp_path / "results"
+    code = main(["run", "office-rooms", "--quick", "--out", str(out), "--no-progress"])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    results = json.loads((out / "results.json").read_text())
+    assert results["scenario"]["quick_variant"] and results["aggregate"]["passed"]
+    assert sorted(e["seed"] for e in results["episodes"]) == list(quick.seeds)
+    for episode in results["episodes"]:
+        metrics = episode["metrics"]
+        # the env's own scoring of the agent's live answers agrees with the benchmark's
+        for section in ("1", "2"):
+            assert metrics[f"env_recognition_accuracy_{section}"] == pytest.approx(
+                metrics[f"online_recognition_accuracy_{section}"])
+        for prefix in ("", "online_"):
+            for phase in ("learning", "recognition"):
+                for section in ("1", "2"):
+                    total = sum(metrics[f"{prefix}{phase}_{what}_{section}"]
+                                for what in ("accuracy", "uncertain", "wrong"))
+                    assert total == pytest.approx(1.0)
+        assert 0.0 <= metrics["paper_recognition_accuracy_1"] <= 1.0   # the paper's method, beside
+        saved = json.loads((out / "episodes" / f"seed-{episode['seed']:04d}" / "room_labeling.json").read_text())
+        assert len(saved["confusion"]["recognition_1"]) == 6
+    assert list((out / "plots").glob("room_labels_map_seed-*.png"))
