@@ -1,0 +1,127 @@
+"""Suburbs (``ratsim-suburb/1``): the generator, the built-in suburb, the covering route and
+the validation of malformed files, against closed-form counts and networkx."""
+
+import copy
+import json
+import math
+
+import pytest
+
+from sim.suburb import (SuburbError, SuburbGenConfig, covering_route, generate_suburb, load_suburb, route_length_m,
+                        save_suburb, suburb_from_dict, suburb_to_dict)
+
+
+@pytest.fixture(scope="module")
+def town():
+    return generate_suburb(0)
+
+
+def test_a_generated_suburb_is_a_town_with_many_loops_and_every_kind_of_street(town):
+    kinds = {j.kind for j in town.junctions}
+    assert town.length_m >= 20_000 and town.inner_loops >= 30
+    assert {"intersection", "roundabout", "dead_end"} <= kinds
+    assert {s.kind for s in town.streets} == {"main", "boulevard", "back", "shops", "houses", "lane"}
+    # the same seed is the same suburb, another seed another
+    assert suburb_to_dict(generate_suburb(0)) == suburb_to_dict(town)
+    assert suburb_to_dict(generate_suburb(1))["junctions"] != suburb_to_dict(town)["junctions"]
+    # degrees agree with networkx's view of the same graph, and it is one piece
+    import networkx as nx
+
+    g = nx.MultiGraph()
+    g.add_edges_from((s.a, s.b) for s in town.streets)
+    assert nx.is_connected(g) and dict(g.degree()) == town.degree()
+    assert town.inner_loops == g.number_of_edges() - g.number_of_nodes() + 1
+
+
+def test_the_built_in_suburb_loads_and_round_trips(tmp_path, town):
+    s = load_suburb("suburb")
+    assert s.name == "suburb" and s.length_m >= 20_000
+    out = save_suburb(s, tmp_path / "copy.json")
+    again = load_suburb(out)
+    assert suburb_to_dict(again) == suburb_to_dict(s)
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_the_covering_route_drives_every_street_and_comes_back(town):
+    route = covering_route(town)
+    assert route[0] == route[-1] == town.junctions[0].id
+    pairs = {frozenset(p) for p in zip(route, route[1:])}
+    assert all(frozenset((s.a, s.b)) in pairs for s in town.streets)
+    length = route_length_m(town, route)
+    # at least every street once; the repeats are the shortest ways between paired odd junctions
+    assert town.length_m - 1e-6 <= length <= 1.5 * town.length_m
+
+
+def _base(town):
+    return copy.deepcopy(suburb_to_dict(town))
+
+
+def _kinds_by_degree(data):
+    """Junction kinds that fit the streets now (after an edit added or removed some)."""
+    for j in data["junctions"]:
+        deg = sum(s["from"] == j["id"] or s["to"] == j["id"] for s in data["streets"])
+        if j["kind"] != "roundabout" or deg < 3:
+            j["kind"] = "dead_end" if deg == 1 else "bend" if deg == 2 else "intersection"
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d.update(format="ratsim-suburb/0"), "format"),
+    (lambda d: d["junctions"][3].update(xy=[math.nan, 1.0]), "junctions[3].xy"),
+    (lambda d: d["junctions"][4].update(id=d["junctions"][2]["id"]), "junctions[4].id"),
+    (lambda d: d["junctions"][0].update(kind="plaza"), "junctions[0].kind"),
+    (lambda d: d["streets"][5].update(to="nowhere"), "streets[5].to"),
+    (lambda d: d["streets"][6].update(kind="motorway"), "streets[6].kind"),
+    (lambda d: d["streets"][7].update(points=[d["streets"][7]["points"][0]]), "streets[7].points"),
+    (lambda d: d["streets"][8]["points"].__setitem__(-1, [1e5, 1e5]), "streets[8].points"),
+])
+def test_a_malformed_suburb_is_refused_naming_the_field(town, edit, field):
+    data = _base(town)
+    edit(data)
+    with pytest.raises(SuburbError) as e:
+        suburb_from_dict(data, "bad.json")
+    assert e.value.field == field and "bad.json" in str(e.value)
+
+
+def test_crossing_streets_wrong_degrees_and_a_broken_network_are_refused(town):
+    data = _base(town)
+    # a street from one corner junction straight across the town crosses others with no junction
+    js = data["junctions"]
+    a, b = js[0], max(js, key=lambda j: j["xy"][0] + j["xy"][1])
+    data["streets"].append({"id": "x", "from": a["id"], "to": b["id"], "kind": "main", "points": [a["xy"], b["xy"]]})
+    _kinds_by_degree(data)
+    with pytest.raises(SuburbError, match="cross"):
+        suburb_from_dict(data, "bad.json")
+    data = _base(town)
+    end = next(j for j in data["junctions"] if j["kind"] == "dead_end")
+    end["kind"] = "bend"
+    with pytest.raises(SuburbError, match="streets"):
+        suburb_from_dict(data, "bad.json")
+    data = _base(town)
+    spur = next(s for s in data["streets"] if any(j["id"] == s["to"] and j["kind"] == "dead_end"
+                                                   for j in data["junctions"]) and s["to"].startswith("end"))
+    data["streets"].remove(spur)
+    far = next(j for j in data["junctions"] if j["id"] == spur["to"])
+    data["junctions"].remove(far)
+    data["junctions"].append({"id": "island_a", "xy": [-500.0, -500.0], "kind": "dead_end"})
+    data["junctions"].append({"id": "island_b", "xy": [-500.0, -400.0], "kind": "dead_end"})
+    data["streets"].append({"id": "island", "from": "island_a", "to": "island_b", "kind": "lane",
+                            "points": [[-500.0, -500.0], [-500.0, -400.0]]})
+    _kinds_by_degree(data)
+    with pytest.raises(SuburbError, match="pieces"):
+        suburb_from_dict(data, "bad.json")
+
+
+def test_bad_generator_settings_and_unknown_suburbs_are_refused():
+    for field, bad in (("cols", 1), ("block_m", math.inf), ("remove_fraction", 0.7), ("jitter_m", 90.0)):
+        with pytest.raises(SuburbError) as e:
+            SuburbGenConfig(**{field: bad})
+        assert field in str(e.value)
+    with pytest.raises(SuburbError, match="seed"):
+        generate_suburb(-1)
+    with pytest.raises(SuburbError, match="unknown suburb"):
+        load_suburb("atlantis")
+    with pytest.raises(SuburbError, match="start"):
+        covering_route(generate_suburb(0, SuburbGenConfig(cols=3, rows=3, dead_ends=0)), start="nowhere")
+    with pytest.raises(SuburbError) as e:
+        suburb_from_dict(json.loads('{"format": "ratsim-suburb/1", "name": "x"}'), "x.json")
+    assert e.value.field == "junctions"
