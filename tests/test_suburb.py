@@ -5,6 +5,7 @@ import copy
 import json
 import math
 
+import numpy as np
 import pytest
 
 from sim.suburb import (SuburbError, SuburbGenConfig, covering_route, generate_suburb, load_suburb, route_length_m,
@@ -125,3 +126,51 @@ def test_bad_generator_settings_and_unknown_suburbs_are_refused():
     with pytest.raises(SuburbError) as e:
         suburb_from_dict(json.loads('{"format": "ratsim-suburb/1", "name": "x"}'), "x.json")
     assert e.value.field == "junctions"
+
+
+def _street_town(points_ab, points_bc=None):
+    """A tiny suburb: one or two houses streets (50 km/h), dead ends at the far ends."""
+    js = [{"id": "a", "xy": points_ab[0], "kind": "dead_end"}]
+    streets = [{"id": "ab", "from": "a", "to": "b", "kind": "houses", "points": points_ab}]
+    if points_bc is None:
+        js.append({"id": "b", "xy": points_ab[-1], "kind": "dead_end"})
+    else:
+        js += [{"id": "b", "xy": points_ab[-1], "kind": "bend"}, {"id": "c", "xy": points_bc[-1], "kind": "dead_end"}]
+        streets.append({"id": "bc", "from": "b", "to": "c", "kind": "houses", "points": points_bc})
+    return suburb_from_dict({"format": "ratsim-suburb/1", "name": "t", "junctions": js, "streets": streets})
+
+
+def test_a_straight_drive_takes_the_closed_form_time_and_keeps_its_lane():
+    """500 m at 50 km/h from rest to rest at 1.5 m/s^2 up and 2.5 down: 9.26 s accelerating
+    (64.3 m), 5.56 s braking (38.6 m), the rest cruising: 43.4 s; 2 m left of the centre."""
+    from sim.car import CarConfig, drive, drive_path
+
+    town = _street_town([[0.0, 0.0], [500.0, 0.0]])
+    cfg = CarConfig()
+    path = drive_path(town, ("a", "b"), cfg)
+    t, poses, speed = drive(path, cfg, dt=0.1)
+    v = 50 / 3.6
+    expected = v / 1.5 + v / 2.5 + (500 - v * v / 3.0 - v * v / 5.0) / v
+    assert t[-1] == pytest.approx(expected, rel=0.02)
+    assert np.allclose(poses[len(t) // 2, 1:], [2.0, 0.0], atol=1e-6) and speed.max() <= v + 1e-9
+    accel = np.diff(speed) / 0.1
+    assert accel.max() <= 1.5 + 1e-6 and accel.min() >= -2.5 - 1e-6
+
+
+def test_the_car_slows_for_a_corner_and_drives_the_whole_covering_route(town):
+    from sim.car import CarConfig, curvature, drive, drive_path, speed_profile
+
+    corner = _street_town([[0.0, 0.0], [300.0, 0.0]], [[300.0, 0.0], [300.0, 300.0]])
+    path = drive_path(corner, ("a", "b", "c"))
+    v = speed_profile(path)
+    at = int(np.argmin(np.hypot(*(path.points - (300.0, 0.0)).T)))
+    assert v[at] < 6.0 and v.max() == pytest.approx(50 / 3.6)
+    # around town: every street driven, at most the streets' limits, turning circles at dead ends
+    cfg = CarConfig()
+    whole = drive_path(town, covering_route(town), cfg)
+    assert set(whole.street[whole.street >= 0].tolist()) == set(range(len(town.streets)))
+    assert whole.length_m >= town.length_m
+    t, poses, speed = drive(whole, cfg, dt=0.1)
+    assert np.all(np.isfinite(poses)) and speed.max() <= 60 / 3.6 + 1e-9
+    assert 20.0 < whole.length_m / t[-1] * 3.6 < 60.0  # km/h on average
+    assert np.all(curvature(whole.points) >= 0)
