@@ -124,7 +124,7 @@ class MultiViewRenderer:
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, hidden_groups: tuple[int, ...] = (),
-                 cull_groups: tuple[int, ...] = ()) -> None:
+                 cull_groups: tuple[int, ...] = (), cull_distance_m: float | None = None) -> None:
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise RenderError(
                 f"buffer {width}x{height} exceeds the model's offscreen size "
@@ -152,6 +152,12 @@ class MultiViewRenderer:
         self._cull_group = model.geom_group[self._cull].copy()
         self._cull_radius = model.geom_rbound[self._cull].copy()
         self._hidden = hidden_groups[0] if hidden_groups else 5
+        # ... and (with cull_distance_m) those whose bounding sphere lies wholly beyond that
+        # distance: at city scale MuJoCo would otherwise draw every building of the town
+        if cull_distance_m is not None and not (np.isfinite(cull_distance_m) and cull_distance_m > 0):
+            raise RenderError("must be a finite distance > 0 (m) or None", field="cull_distance_m", value=cull_distance_m)
+        self._cull_distance = cull_distance_m
+        self.drawn_geoms = 0  # geoms in the last view's scene (what the pass drew)
         for g in hidden_groups:
             self._option.geomgroup[g] = 0
 
@@ -208,6 +214,7 @@ class MultiViewRenderer:
                     m.geom_group[self._cull] = np.where(self._in_view(data, view), self._cull_group, self._hidden)
                 # the scene per view (a few us): culled geoms drop out, the headlight follows the camera
                 mujoco.mjv_updateScene(m, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+                self.drawn_geoms = int(self._scene.ngeom)
                 mujoco.mjr_render(mujoco.MjrRect(view.left, view.bottom, view.width, view.height), self._scene, self._con)
         finally:
             if len(self._cull):
@@ -224,8 +231,11 @@ class MultiViewRenderer:
         ty = np.tan(np.radians(self.model.cam_fovy[cid]) / 2)
         tx = ty * view.width / view.height
         r = self._cull_radius
-        return ((depth > -r) & (np.abs(rel[:, 0]) <= depth * tx + r * np.sqrt(1 + tx * tx))
-                & (np.abs(rel[:, 1]) <= depth * ty + r * np.sqrt(1 + ty * ty)))
+        inside = ((depth > -r) & (np.abs(rel[:, 0]) <= depth * tx + r * np.sqrt(1 + tx * tx))
+                  & (np.abs(rel[:, 1]) <= depth * ty + r * np.sqrt(1 + ty * ty)))
+        if self._cull_distance is not None:
+            inside &= np.einsum("ij,ij->i", rel, rel) <= (self._cull_distance + r) ** 2
+        return inside
 
     def close(self) -> None:
         """Free the GL resources (also done at garbage collection)."""

@@ -174,3 +174,25 @@ def test_the_car_slows_for_a_corner_and_drives_the_whole_covering_route(town):
     assert np.all(np.isfinite(poses)) and speed.max() <= 60 / 3.6 + 1e-9
     assert 20.0 < whole.length_m / t[-1] * 3.6 < 60.0  # km/h on average
     assert np.all(curvature(whole.points) >= 0)
+
+
+def test_the_roof_camera_sees_the_street_and_draws_only_what_is_near():
+    """A small generated town in MuJoCo, the car on a street: the grayscale image has the sky
+    above the road; culling by frustum and distance draws a small part of the town's geoms and
+    the image is the same but for what lies past the draw distance."""
+    from sim.suburb_world import RoofCameraConfig, SuburbCamera
+
+    small = generate_suburb(3, SuburbGenConfig(cols=4, rows=3, dead_ends=1))
+    st = max(small.streets, key=lambda s: s.length_m)
+    a, b = np.asarray(st.points[0]), np.asarray(st.points[-1])
+    pose = (*(a + 0.3 * (b - a)), math.atan2(*(b - a)[::-1]))
+    cfg = RoofCameraConfig(width=64, height=48)
+    with SuburbCamera(small, cfg, seed=3, cull=True) as culled, SuburbCamera(small, cfg, seed=3, cull=False) as full:
+        img = culled.image(pose).copy()
+        ref = full.image(pose).copy()
+        assert img.shape == (48, 64) and img.dtype == np.uint8
+        assert img[:8].mean() > img[-8:].mean() + 20          # bright sky over the darker road
+        assert culled.renderer.drawn_geoms < 0.5 * full.renderer.drawn_geoms
+        assert np.abs(img.astype(int) - ref).mean() < 3.0
+        with pytest.raises(Exception, match="pose"):
+            culled.image((math.nan, 0.0, 0.0))

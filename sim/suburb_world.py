@@ -1,0 +1,224 @@
+"""A suburb as a MuJoCo world and the roof camera of a car driving it, drawn at city scale.
+
+Each street is an asphalt strip with a kerb-side row of what that kind of street has:
+rows of look-alike houses with gardens and trees, shop fronts close to the road in bright
+colours, big blocks along main roads, campus buildings set back behind an avenue of trees on
+the boulevard, dense trees along lanes, fences along back streets, and parked cars. Colours
+come from the seed. The car is a mocap body carrying the camera (its pose is the drive's
+ground truth, :mod:`sim.car`): no physics is needed to look.
+
+MuJoCo draws every geom of a scene, and a town has thousands; the renderer leaves out the
+geoms outside the camera's frustum and beyond ``draw_distance_m``
+(:class:`sim.rendering.MultiViewRenderer`), so a frame costs what the nearby street costs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.errors import SimError
+from sim.suburb import Suburb
+
+CITY_GROUP = 1       # streets' surroundings: culled by frustum and distance
+GROUND_GROUP = 0     # the ground plane and the car's own geoms
+
+
+@dataclass(frozen=True)
+class RoofCameraConfig:
+    """The car's one camera (grayscale by default, as the paper's)."""
+
+    width: int = 64
+    height: int = 48
+    fovy_deg: float = 50.0
+    height_m: float = 1.5
+    pitch_deg: float = -3.0          # a little down, toward the road ahead
+    grayscale: bool = True
+    draw_distance_m: float = 150.0   # geoms farther than this are not drawn
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 8 <= v <= 1024:
+                raise SimError("must be an integer from 8 to 1024", field=f"roof_camera.{name}", value=v)
+        for name in ("fovy_deg", "height_m", "draw_distance_m"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise SimError("must be a finite number > 0", field=f"roof_camera.{name}", value=v)
+
+
+def _yaw_quat(yaw: float) -> list[float]:
+    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+
+def _frontage(spec, rng, st, side: float, palette: dict) -> None:
+    """The buildings, trees, fences and parked cars along one side of one street."""
+    import mujoco
+
+    box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
+    p = np.asarray(st.points, float)
+    half_road = st.width_m / 2
+    kind = st.kind
+    spacing = {"houses": 16.0, "shops": 9.0, "main": 26.0, "boulevard": 30.0, "lane": 9.0, "back": 14.0}[kind]
+    for a, b in zip(p[:-1], p[1:]):
+        d = b - a
+        length = float(np.hypot(*d))
+        if length < 1e-6:
+            continue
+        u = d / length
+        n = side * np.array([-u[1], u[0]])
+        yaw = math.atan2(u[1], u[0])
+        s = 14.0  # keep the junctions clear
+        while s < length - 14.0:
+            c = a + s * u
+            if kind == "houses":
+                # look-alike houses: one of two colours, a tree in every garden
+                shade = palette["house"][int(rng.integers(2))]
+                w, depth, h = 10.0, 8.0, 5.5
+                pos = c + n * (half_road + 7.0 + depth / 2)
+                spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[w / 2, depth / 2, h / 2], quat=_yaw_quat(yaw),
+                                        rgba=shade, group=CITY_GROUP, contype=0, conaffinity=0)
+                tree = c + n * (half_road + 3.0) + u * 4.0
+                spec.worldbody.add_geom(type=sph, pos=[*tree, 3.5], size=[2.2, 0, 0], rgba=palette["leaf"],
+                                        group=CITY_GROUP, contype=0, conaffinity=0)
+            elif kind == "shops":
+                shade = palette["shop"][int(rng.integers(len(palette["shop"])))]
+                pos = c + n * (half_road + 2.5 + 4.0)
+                spec.worldbody.add_geom(type=box, pos=[*pos, 2.5], size=[spacing / 2 - 0.3, 4.0, 2.5], quat=_yaw_quat(yaw),
+                                        rgba=shade, group=CITY_GROUP, contype=0, conaffinity=0)
+            elif kind == "main":
+                h = float(rng.uniform(8.0, 16.0))
+                pos = c + n * (half_road + 4.0 + 8.0)
+                spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[11.0, 8.0, h / 2], quat=_yaw_quat(yaw),
+                                        rgba=palette["block"][int(rng.integers(3))], group=CITY_GROUP, contype=0, conaffinity=0)
+            elif kind == "boulevard":
+                for k in (-0.25, 0.25):   # an avenue of trees, the campus set back behind it
+                    tree = c + u * (k * spacing) + n * (half_road + 2.0)
+                    spec.worldbody.add_geom(type=cyl, pos=[*tree, 2.0], size=[0.25, 2.0, 0], rgba=palette["trunk"],
+                                            group=CITY_GROUP, contype=0, conaffinity=0)
+                    spec.worldbody.add_geom(type=sph, pos=[*tree, 5.0], size=[3.0, 0, 0], rgba=palette["leaf"],
+                                            group=CITY_GROUP, contype=0, conaffinity=0)
+                pos = c + n * (half_road + 25.0)
+                spec.worldbody.add_geom(type=box, pos=[*pos, 6.0], size=[12.0, 10.0, 6.0], quat=_yaw_quat(yaw),
+                                        rgba=palette["campus"], group=CITY_GROUP, contype=0, conaffinity=0)
+            elif kind == "lane":
+                tree = c + n * (half_road + float(rng.uniform(1.5, 5.0)))
+                spec.worldbody.add_geom(type=sph, pos=[*tree, float(rng.uniform(3.0, 5.0))], size=[float(rng.uniform(2.0, 3.5)), 0, 0],
+                                        rgba=palette["leaf"], group=CITY_GROUP, contype=0, conaffinity=0)
+            else:  # back streets: fences and sheds
+                pos = c + n * (half_road + 1.5)
+                spec.worldbody.add_geom(type=box, pos=[*pos, 0.9], size=[spacing / 2 - 0.5, 0.05, 0.9], quat=_yaw_quat(yaw),
+                                        rgba=palette["fence"], group=CITY_GROUP, contype=0, conaffinity=0)
+            if kind in ("houses", "shops", "back") and rng.random() < 0.25:   # a parked car
+                car = c + u * 5.0 + n * (half_road - 1.2)
+                spec.worldbody.add_geom(type=box, pos=[*car, 0.75], size=[2.2, 0.9, 0.75], quat=_yaw_quat(yaw),
+                                        rgba=palette["car"][int(rng.integers(3))], group=CITY_GROUP, contype=0, conaffinity=0)
+            s += spacing
+
+
+def build_suburb_spec(suburb: Suburb, camera: RoofCameraConfig | None = None, seed: int = 0):
+    """The MjSpec of ``suburb`` with a camera car (mocap body ``car``, camera ``roof``)."""
+    import mujoco
+
+    from sim.rendering import apply_render_settings
+
+    cam = camera or RoofCameraConfig()
+    rng = np.random.default_rng([int(seed), 27])
+    spec = mujoco.MjSpec()
+    spec.modelname = suburb.name
+    apply_render_settings(spec, cam.width, cam.height)
+    spec.stat.extent = 1.0              # znear and zfar are in units of the extent: metres here
+    spec.visual.map.znear = 0.1
+    spec.visual.map.zfar = cam.draw_distance_m + 50.0
+    spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    spec.visual.headlight.diffuse = [0.2, 0.2, 0.2]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.62, 0.72, 0.86], rgb2=[0.92, 0.93, 0.96], width=64, height=64)
+    xy = np.array([[j.x, j.y] for j in suburb.junctions])
+    lo, hi = xy.min(axis=0) - 200.0, xy.max(axis=0) + 200.0
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    spec.worldbody.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, 0.0],
+                            size=[half[0], half[1], 50.0], rgba=[0.42, 0.5, 0.36, 1], group=GROUND_GROUP)
+    spec.worldbody.add_light(name="sun", pos=[*centre, 500.0], dir=[0.3, 0.2, -1.0],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False,
+                             diffuse=[0.6, 0.6, 0.6], specular=[0, 0, 0])
+
+    def tone(v):
+        return [v, v, v, 1.0]
+    palette = {
+        "house": [tone(float(rng.uniform(0.75, 0.85))), tone(float(rng.uniform(0.55, 0.65)))],
+        "shop": [[0.9, 0.3, 0.25, 1], [0.95, 0.85, 0.3, 1], [0.3, 0.5, 0.9, 1], [0.95, 0.95, 0.95, 1], [0.2, 0.2, 0.25, 1]],
+        "block": [tone(0.5), tone(0.68), tone(0.35)], "campus": [0.78, 0.7, 0.6, 1], "leaf": [0.2, 0.42, 0.18, 1],
+        "trunk": [0.35, 0.25, 0.15, 1], "fence": [0.55, 0.45, 0.35, 1],
+        "car": [[0.8, 0.1, 0.1, 1], [0.1, 0.1, 0.12, 1], [0.85, 0.85, 0.88, 1]],
+    }
+    asphalt = {"main": 0.22, "boulevard": 0.26, "back": 0.33, "shops": 0.24, "houses": 0.3, "lane": 0.36}
+    for st in suburb.streets:
+        p = np.asarray(st.points, float)
+        for a, b in zip(p[:-1], p[1:]):
+            d = b - a
+            length = float(np.hypot(*d))
+            mid = (a + b) / 2
+            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=[*mid, 0.01],
+                                    size=[length / 2 + st.width_m / 2, st.width_m / 2, 0.01],
+                                    quat=_yaw_quat(math.atan2(d[1], d[0])), rgba=tone(asphalt[st.kind]),
+                                    group=CITY_GROUP, contype=0, conaffinity=0)
+        for side in (1.0, -1.0):
+            _frontage(spec, rng, st, side, palette)
+    car = spec.worldbody.add_body(name="car", mocap=True, pos=[float(xy[0, 0]), float(xy[0, 1]), 0.0])
+    pitch = math.radians(cam.pitch_deg)
+    # a MuJoCo camera looks along its -z with +y up: this one looks along the car's +x, pitched
+    car.add_camera(name="roof", pos=[0.0, 0.0, cam.height_m], fovy=cam.fovy_deg,
+                   xyaxes=[0.0, -1.0, 0.0, -math.sin(pitch), 0.0, math.cos(pitch)])
+    return spec
+
+
+class SuburbCamera:
+    """A compiled suburb and its roof camera: ``image(pose)`` renders what the car sees there."""
+
+    def __init__(self, suburb: Suburb, camera: RoofCameraConfig | None = None, seed: int = 0,
+                 cull: bool = True) -> None:
+        import mujoco  # sim/__init__ has made MUJOCO_GL egl where there is no display
+
+        from sim.rendering import MultiViewRenderer, View
+
+        self.config = camera or RoofCameraConfig()
+        self.suburb = suburb
+        self.model = build_suburb_spec(suburb, self.config, seed).compile()
+        self.data = mujoco.MjData(self.model)
+        self._mujoco = mujoco
+        self._mocap = int(self.model.body_mocapid[self.model.body("car").id])
+        c = self.config
+        self._view = View(self.model.camera("roof").id, 0, 0, c.width, c.height)
+        self.renderer = MultiViewRenderer(self.model, c.width, c.height, cull_groups=(CITY_GROUP,) if cull else (),
+                                          cull_distance_m=c.draw_distance_m if cull else None)
+
+    @property
+    def n_geoms(self) -> int:
+        return int(self.model.ngeom)
+
+    def image(self, pose) -> np.ndarray:
+        """The roof camera's image (H, W) uint8 (grayscale) or (H, W, 3) with the car at pose (x, y, heading)."""
+        x, y, th = (float(v) for v in pose)
+        if not all(math.isfinite(v) for v in (x, y, th)):
+            raise SimError("pose must be finite", field="pose", value=[x, y, th])
+        self.data.mocap_pos[self._mocap] = (x, y, 0.0)
+        self.data.mocap_quat[self._mocap] = _yaw_quat(th)
+        self._mujoco.mj_kinematics(self.model, self.data)
+        self._mujoco.mj_camlight(self.model, self.data)
+        rgb = self.renderer.render(self.data, [self._view])
+        if not self.config.grayscale:
+            return rgb.copy()
+        return (rgb @ np.array([0.299, 0.587, 0.114])).round().clip(0, 255).astype(np.uint8)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def __enter__(self) -> "SuburbCamera":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
