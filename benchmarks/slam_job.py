@@ -43,7 +43,7 @@ FALSE_CLOSURE_M = 2.0      # a closure joining places further apart than this is
 MEDIA_ROWS = 48            # videos and image folders are scaled to this height (the sim camera's)
 SPAN_TOLERANCE = 0.05      # odometry and images may disagree on their span by this fraction ...
 SPAN_TOLERANCE_S = 1.0     # ... or by this many seconds, whichever is larger
-LOG_MARKERS = ("frames.f64", "groundtruth.tum", "odometry.csv")  # files every ratsim log has
+LOG_MARKERS = ("frames.f64", "groundtruth.tum", "odometry.csv")  # files ratsim logs have (odometry.csv: with wheels)
 
 
 @dataclass
@@ -512,9 +512,13 @@ def run_slam_on_log(log_dir: str | os.PathLike, out_dir: str | os.PathLike, pres
     reader = LogReader(log_dir, verify=verify)
     gt_rows = reader.groundtruth()
     gt = np.column_stack([gt_rows[:, 1], gt_rows[:, 2], np.zeros(len(gt_rows))])
-    odometry = reader.odometry()
-    system = RatSLAM(config)
     wheel = config.system.odometry == "wheel"
+    if wheel and not reader.has_odometry:
+        raise UsageError("this log has no wheel odometry (a camera-only recording, such as the suburb's car); "
+                         "run it with --preset camera_only (visual odometry from the images)",
+                         file=str(log_dir), field="--preset", value=preset)
+    odometry = reader.odometry() if reader.has_odometry else None
+    system = RatSLAM(config)
     rec = run_frames(system, log_frames(reader, config.system.camera, wheel), total=len(reader),
                      progress=progress, desc=f"slam {Path(log_dir).name}")
     places = _route_places(reader.meta.get("floor"), reader.meta.get("route"))

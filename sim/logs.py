@@ -5,7 +5,8 @@ Layout of a log directory (format ``ratsim-log/1``)::
     meta.json          floor, seed, config (sensors, rates, noise), versions, frame count,
                        and for every file below its size and SHA-256
     groundtruth.tum    one line per frame: ``t x y z qx qy qz qw`` (TUM; z = 0, yaw-only quaternion)
-    odometry.csv       header ``t,v,omega``: every noisy encoder sample
+    odometry.csv       header ``t,v,omega``: every noisy encoder sample (absent where the
+                       vehicle has no wheel odometry, as the suburb's car: meta["odometry"] false)
     frames.f64         per-frame scalars, float64 little-endian, columns FRAME_COLUMNS
     camera_<name>.u8   raw uint8 images, frame after frame, each of meta["streams"][...]["shape"]
     laser.f32          float32 little-endian ranges, ``beams`` per frame (if a laser is fitted)
@@ -88,7 +89,8 @@ class LogWriter:
     """
 
     def __init__(self, path: str | os.PathLike, meta: dict[str, Any], image_shapes: dict[str, tuple[int, ...]],
-                 laser_beams: int | None = None, sonar_count: int | None = None, overwrite: bool = False) -> None:
+                 laser_beams: int | None = None, sonar_count: int | None = None, overwrite: bool = False,
+                 odometry: bool = True) -> None:
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise SimError("log directory already exists (choose another --out or overwrite)", file=self.path)
@@ -98,6 +100,8 @@ class LogWriter:
             shutil.rmtree(self.tmp)
         self.tmp.mkdir(parents=True)
         self.meta = dict(meta)
+        if not odometry:
+            self.meta["odometry"] = False  # no odometry.csv (nothing is faked); logs with odometry omit the key
         self.streams: dict[str, _Stream] = {FRAMES: _Stream(self.tmp / FRAMES, "<f8", (len(FRAME_COLUMNS),))}
         self.cameras = dict(image_shapes)
         for name, shape in self.cameras.items():
@@ -106,9 +110,10 @@ class LogWriter:
             self.streams["laser.f32"] = _Stream(self.tmp / "laser.f32", "<f4", (laser_beams,))
         if sonar_count:
             self.streams["sonar.f32"] = _Stream(self.tmp / "sonar.f32", "<f4", (sonar_count,))
-        self._text = {GROUNDTRUTH: open(self.tmp / GROUNDTRUTH, "w", newline="\n"),
-                      ODOMETRY: open(self.tmp / ODOMETRY, "w", newline="\n")}
-        self._text[ODOMETRY].write("t,v,omega\n")
+        self._text = {GROUNDTRUTH: open(self.tmp / GROUNDTRUTH, "w", newline="\n")}
+        if odometry:
+            self._text[ODOMETRY] = open(self.tmp / ODOMETRY, "w", newline="\n")
+            self._text[ODOMETRY].write("t,v,omega\n")
         self.frames = 0
         self.odometry_samples = 0
         self.closed = False
@@ -129,7 +134,10 @@ class LogWriter:
             self.streams["sonar.f32"].write(frame.sonar)
         qz, qw = math.sin(frame.theta / 2) + 0.0, math.cos(frame.theta / 2) + 0.0  # + 0.0: no '-0'
         self._text[GROUNDTRUTH].write(f"{frame.t:.6f} {frame.x:.6f} {frame.y:.6f} 0.000000 0.000000 0.000000 {qz:.9f} {qw:.9f}\n")
-        odo = self._text[ODOMETRY]
+        odo = self._text.get(ODOMETRY)
+        if odo is None and len(frame.odometry):
+            raise SimError("this log has no odometry, but the frame carries odometry samples", file=self.path,
+                           field="odometry", value=len(frame.odometry))
         for t, v, w in frame.odometry:
             odo.write(f"{t:.6f},{v:.9f},{w:.9f}\n")
         self.odometry_samples += len(frame.odometry)
@@ -295,12 +303,15 @@ class LogReader:
                              file=self.path / name, field=f"streams.{name}.count", value=count)
 
     def _check_frames(self) -> None:
-        """The per-frame scalars are finite (the PTZ columns may be NaN: no PTZ head)."""
+        """The per-frame scalars are finite (the PTZ columns may be NaN: no PTZ head; so may v and
+        omega in a log without odometry: nothing measured them)."""
         frames = self._arrays.get(FRAMES)
         if frames is None or not len(frames):
             return
         n = FRAME_COLUMNS.index("ptz_pan")
         bad = ~np.isfinite(np.asarray(frames[:, :n]))
+        if not self.has_odometry:
+            bad[:, [FRAME_COLUMNS.index("v"), FRAME_COLUMNS.index("omega")]] = False
         if bad.any():
             i, j = (int(k) for k in np.argwhere(bad)[0])
             raise LogFormatError(f"not a finite number at frame {i}", file=self.path / FRAMES, field=FRAME_COLUMNS[j],
@@ -333,8 +344,15 @@ class LogReader:
         """Ground-truth trajectory (N, 8) ``t x y z qx qy qz qw`` from groundtruth.tum."""
         return self._read_table(GROUNDTRUTH, 8, header=None)
 
+    @property
+    def has_odometry(self) -> bool:
+        """Whether the log holds wheel odometry (older logs always do)."""
+        return bool(self.meta.get("odometry", True))
+
     def odometry(self) -> np.ndarray:
-        """All odometry samples (M, 3) ``t, v, omega`` from odometry.csv."""
+        """All odometry samples (M, 3) ``t, v, omega`` from odometry.csv; none in a log without odometry."""
+        if not self.has_odometry:
+            return np.zeros((0, 3))
         return self._read_table(ODOMETRY, 3, header="t,v,omega")
 
     def _read_table(self, name: str, ncols: int, header: str | None) -> np.ndarray:
@@ -381,7 +399,7 @@ class LogReader:
 
     def __iter__(self) -> Iterator[SensorFrame]:
         """Frames in order, each with its odometry samples; memory stays constant."""
-        odo_rows = self._iter_table(ODOMETRY, 3, header="t,v,omega")
+        odo_rows = self._iter_table(ODOMETRY, 3, header="t,v,omega") if self.has_odometry else iter(())
         counts = self._arrays[FRAMES][:, FRAME_COLUMNS.index("n_odometry")]
         for i in range(self.frame_count):
             n = int(counts[i])

@@ -196,3 +196,29 @@ def test_the_roof_camera_sees_the_street_and_draws_only_what_is_near():
         assert np.abs(img.astype(int) - ref).mean() < 3.0
         with pytest.raises(Exception, match="pose"):
             culled.image((math.nan, 0.0, 0.0))
+
+
+def test_a_suburb_drive_is_recorded_camera_only_and_mapped_from_its_images(tmp_path, capsys):
+    """20 s of a small town's drive: a ratsim-log/1 log with the roof camera and ground truth
+    and no odometry.csv (nothing faked: v and omega are NaN); ``ratsim slam`` on it refuses a
+    wheel-odometry preset in one line and maps it with camera_only (visual odometry)."""
+    import os
+
+    from benchmarks.cli import main
+    from sim.logs import LogReader
+    from sim.suburb_recorder import record_suburb
+
+    small = generate_suburb(3, SuburbGenConfig(cols=4, rows=3, dead_ends=1))
+    log = record_suburb(small, tmp_path, duration_s=20.0, seed=3)
+    assert "odometry.csv" not in os.listdir(log)
+    reader = LogReader(log)
+    assert len(reader) == 200 and not reader.has_odometry and reader.odometry().shape == (0, 3)
+    assert reader.images("forward").shape == (200, 48, 64)
+    gt = reader.groundtruth()
+    assert np.hypot(*np.diff(gt[:, 1:3], axis=0).T).sum() > 100.0  # the car drove more than 100 m
+    assert main(["slam", str(log), "--out", str(tmp_path / "wheel")]) == 1
+    assert "--preset" in capsys.readouterr().err
+    assert main(["slam", str(log), "--out", str(tmp_path / "cam"), "--preset", "camera_only", "--no-progress"]) == 0
+    metrics = json.loads((tmp_path / "cam" / "metrics.json").read_text())
+    assert metrics["frames"] == 200 and metrics["experiences"] > 0
+    assert main(["record", "suburb", "--out", str(tmp_path / "rec"), "--duration", "1", "--no-progress"]) == 0

@@ -12,7 +12,9 @@ from benchmarks.errors import UsageError
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("record", help="drive a floor's guided tour and write a sensor log",
                               description="Drive FLOORPLAN's tour route (repeated as needed) and write a log directory.")
-    p.add_argument("floorplan", help="built-in floor name (e.g. office_small) or a floor-plan JSON file")
+    p.add_argument("floorplan", help="built-in floor name (e.g. office_small) or a floor-plan JSON file; or a suburb "
+                                     "(built-in 'suburb' or a ratsim-suburb/1 file): a car drives its covering route "
+                                     "with one roof camera and no wheel odometry")
     p.add_argument("--out", required=True, help="folder to put the log directory in")
     p.add_argument("--duration", default="60", help="simulated seconds to record (default 60)")
     p.add_argument("--seed", default="0", help="episode seed, a non-negative integer (noise, furniture displacement)")
@@ -41,6 +43,8 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError("is a file: --out names the folder the log directory goes into", field="--out", value=args.out)
+    if _is_suburb(args.floorplan):
+        return _record_suburb(args, duration, seed)
     config = replace(SimConfig(), sensors=sensors_from_names(names))
     total = int(round(duration / config.frame_dt))
     if total < 1:
@@ -48,6 +52,38 @@ def run(args) -> int:
     with tqdm(total=total, unit="frame", disable=args.no_progress, desc=f"record {args.floorplan}") as bar:
         path = record(args.floorplan, args.out, duration, seed, config, name=args.name,
                       overwrite=args.overwrite, progress=lambda done, _total: bar.update(1))
+    print(path)
+    return 0
+
+
+def _is_suburb(source: str) -> bool:
+    """A built-in suburb's name, or a JSON file in the suburb format."""
+    import json
+
+    from sim.suburb import SUBURB_FORMAT, builtin_suburbs
+
+    if source in builtin_suburbs():
+        return True
+    path = Path(source)
+    if path.suffix.lower() != ".json" or not path.is_file():
+        return False
+    try:
+        return json.loads(path.read_text()).get("format") == SUBURB_FORMAT
+    except (ValueError, AttributeError, OSError):
+        return False
+
+
+def _record_suburb(args, duration: float, seed: int) -> int:
+    from tqdm import tqdm
+
+    from sim.suburb_recorder import record_suburb
+
+    total = int(round(duration / 0.1))
+    if total < 1:
+        raise UsageError("shorter than one frame (0.1 s)", field="--duration", value=args.duration)
+    with tqdm(total=total, unit="frame", disable=args.no_progress, desc=f"record {args.floorplan}") as bar:
+        path = record_suburb(args.floorplan, args.out, duration, seed, name=args.name, overwrite=args.overwrite,
+                             progress=lambda done, _total: bar.update(1))
     print(path)
     return 0
 
