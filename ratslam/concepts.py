@@ -122,7 +122,9 @@ class ConceptConfig:
 #: Named concept-learner settings (overrides of ConceptConfig): the paper's method and ours.
 CONCEPT_PRESETS: dict[str, dict] = {
     "paper": {},
-    "links": {"zone_distance": "links", "zone_from_nearest_trained": True},
+    # 8000 epochs: at 2000 the error is still falling (7 % from epoch 1000 to 2000 on
+    # office-rooms seed 9), and the narrow corridor's boundary steps are not yet fitted
+    "links": {"zone_distance": "links", "zone_from_nearest_trained": True, "epochs": 8000},
 }
 
 
