@@ -3,8 +3,8 @@
 It plays ``ratsim/RoomLabeling-v0`` through the public env API only: each observation's
 odometry and camera image go to :class:`ratslam.system.RatSLAM`; during learning phases
 the teacher's label is stored with the active experience; when a recognition phase
-begins the concept network is trained (2000 epochs, eq. 7) on every label taught so far,
-with inputs from the current map (the paper's incremental teaching: section 1, then
+begins the concept network is trained (eq. 7, the config's epochs) on every label taught
+so far, with inputs from the current map (the paper's incremental teaching: section 1, then
 sections 1 and 2). In recognition phases the action is the network's recall (or
 'uncertain' by the 2/3 rule). In learning phases it repeats the teacher's label.
 
