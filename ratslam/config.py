@@ -98,6 +98,9 @@ class ExperienceMapConfig:
     closure_anchor_distance_m: float = 0.0
     solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
     solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
+    #: also solve eq. 8's fixed point after every this many new links (0 = off): the sweeps
+    #: alone leave a long map short of it (office_large, 2,600 links: 0.72 m vs 0.66 m ATE)
+    solve_every_links: int = 0
     link_success_gain: float = 0.2       # confidence += gain * (1 - confidence) on a traversal
     link_failure_factor: float = 0.5     # confidence *= factor on a failed traversal
     link_min_confidence: float = 0.1     # links below this are removed from the map
@@ -116,6 +119,8 @@ class ExperienceMapConfig:
                      "time_average"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and 0 <= v <= 1, name, v, "must be in [0, 1]")
+        _check(isinstance(self.solve_every_links, int) and not isinstance(self.solve_every_links, bool)
+               and self.solve_every_links >= 0, "solve_every_links", self.solve_every_links, "must be an integer >= 0")
         _check(isinstance(self.relax_iterations, int) and 0 <= self.relax_iterations <= 10000,
                "relax_iterations", self.relax_iterations, "must be an integer in [0, 10000]")
 

@@ -111,6 +111,7 @@ class ExperienceMap:
         self._converged_version = -1         # the version at which relaxation last converged
         self.last_relax_iterations = 0
         self.solves = 0                      # sparse least-squares solves done on loop closures
+        self._links_since_solve = 0          # links made since the last solve (solve_every_links)
         self.frozen = 0                      # experiences [0, frozen) keep their poses (see freeze)
         self.unrecognised_m = 0.0            # odometry (m) since the robot last entered an experience it had made before
         self.anchored_closures = 0           # loop closures placed on the view (closure_anchor_distance_m)
@@ -234,6 +235,7 @@ class ExperienceMap:
                               dt=self.rel_time, behaviour=int(behaviour), confidence=1.0, active=True, time=time)
         self._link_index[(src, dst)] = k
         self.version += 1
+        self._links_since_solve += 1
         return k
 
     def find_link(self, a: int, b: int) -> int:
@@ -440,6 +442,7 @@ class ExperienceMap:
         from scipy.sparse import coo_matrix, identity
         from scipy.sparse.linalg import splu
 
+        self._links_since_solve = 0
         act = self._link["active"]
         a, b = self._link["src"][act], self._link["dst"][act]
         n, m, f = self._exp.n, a.size, self.frozen
@@ -464,7 +467,11 @@ class ExperienceMap:
         self.solves += 1
 
     def _relax_if_needed(self) -> None:
-        """Per-frame relaxation; a converged map is not swept again until it changes."""
+        """Per-frame relaxation; a converged map is not swept again until it changes. Every
+        ``solve_every_links`` new links the fixed point is solved for directly first."""
+        every = self.config.solve_every_links
+        if every and self._links_since_solve >= every:
+            self.solve()
         if self._converged_version != self.version:
             self.relax()
 
@@ -524,6 +531,7 @@ class ExperienceMap:
         d["solves"] = np.array(self.solves)
         d["frozen"] = np.array(self.frozen)
         d["unrecognised_m"] = np.array(self.unrecognised_m)
+        d["links_since_solve"] = np.array(self._links_since_solve)
         d["anchored_closures"] = np.array(self.anchored_closures)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
@@ -548,6 +556,7 @@ class ExperienceMap:
         self.solves = int(d["solves"])
         self.frozen = int(d.get("frozen", 0))   # maps saved before freezing existed froze nothing
         self.unrecognised_m = float(d.get("unrecognised_m", 0.0))
+        self._links_since_solve = int(d.get("links_since_solve", 0))
         self.anchored_closures = int(d.get("anchored_closures", 0))
         self._packet_correction = None
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]

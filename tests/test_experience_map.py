@@ -344,3 +344,28 @@ def test_loop_closure_after_a_long_unrecognised_stretch_is_anchored_on_the_view(
         np.testing.assert_allclose(em.rel, [0.8 * 0.25, 0.0, th], atol=1e-12)
     with pytest.raises(Exception, match="closure_anchor_distance_m"):
         ExperienceMapConfig(closure_anchor_distance_m=-1.0)
+
+
+def test_solve_every_links_solves_the_fixed_point_as_links_accumulate():
+    """solve_every_links=N solves eq. 8's fixed point directly once N links have been made
+    since the last solve (the sweeps alone fall short on long maps); off by default."""
+    def square(every: int) -> ExperienceMap:
+        """A 1 m square whose odometry turns 95 degrees at each corner, closed on place 0."""
+        em = ExperienceMap(ExperienceMapConfig(solve_every_links=every, relax_iterations=0), (30, 30, 36))
+        cells = [(5.0, 5.0, 0.0), (9.0, 5.0, 9.0), (9.0, 9.0, 18.0), (5.0, 9.0, 27.0), (5.0, 5.0, 0.0)]
+        em.update(cells[0], 0, 0.0)
+        for k in range(1, 5):
+            _drive(em, 1.0, 0.0, 0.1, 10)
+            if k < 4:
+                _drive(em, 0.0, math.radians(95.0), 0.1, 10)
+            em.update(cells[k], k % 4, float(k))
+        return em
+
+    off, on = square(0), square(2)
+    assert off.n_links == on.n_links == 4 and len(off.loop_closures) == len(on.loop_closures) == 1
+    assert off.solves == 0 and on.solves == 2 and int(on.state_dict()["links_since_solve"]) == 0
+    assert np.max(np.abs(on.poses - off.poses)) > 0.05        # the loop's error was spread
+    off.solve()                                               # the same fixed point
+    np.testing.assert_allclose(on.poses, off.poses, atol=1e-9)
+    with pytest.raises(Exception, match="solve_every_links"):
+        ExperienceMapConfig(solve_every_links=-1)
