@@ -136,7 +136,9 @@ def test_report_and_plots_are_written(three_seed_run):
     _, outcome, out = three_seed_run
     text = outcome.report_path.read_text()
     assert text.startswith("# drive: FAIL")
-    assert "| `drift_pct <= 0.001` | **FAIL** |" in text and "## Episodes" in text
+    # the thresholds table says on what each must hold and its verdict; the per-seed table shows each seed's
+    assert "| `drift_pct <= 0.001` | every seed | **FAIL** |" in text and "## Episodes" in text
+    assert "Thresholds per seed" in text
     names = {p.name for p in outcome.plots}
     assert {"map_seed-0000.png", "trajectory_error.png", "odometry_drift.png"} <= names
     for plot in outcome.plots:
