@@ -30,6 +30,14 @@ RUN_TIMES: dict[str, dict[str, float]] = {
     "office-loop": {"full": 198.0, "quick": 50.0},    # full seed 0: 198 s (README); quick: 44.8, 54.9 s
     "office-loop-random": {"quick": 60.0},            # quick: 59.1, 61.0 s
     "object-recognition": {"quick": 114.0},           # quick: 113.9 s (seed 1)
+    # 2026-12-23, from runs on a shared machine scaled to one run alone (so rounded up):
+    # office-rooms 40-80 s full and 15-35 s quick per seed; office-delivery's quick seed about
+    # 2 min alone (the CI test's figure), a 200-delivery seed about 30 min alone (60 min each
+    # with four runs sharing the 2 cores); the generated floors' tours are shorter
+    "office-rooms": {"full": 80.0, "quick": 35.0},
+    "office-delivery": {"full": 1800.0, "quick": 150.0},
+    "office-delivery-paper": {"full": 1800.0, "quick": 150.0},
+    "office-delivery-random": {"full": 900.0, "quick": 120.0},
 }
 
 
