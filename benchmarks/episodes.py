@@ -71,7 +71,18 @@ def sim_config_for(scenario: Scenario, extra: dict[str, Any] | None = None):
     elif isinstance(scenario.odometry_noise, dict):
         data["odometry"] = scenario.odometry_noise
     data.update(extra or {})
-    return from_dict(SimConfig, data)
+    from ratslam.errors import ConfigError
+
+    try:
+        return from_dict(SimConfig, data)
+    except ConfigError as e:
+        from benchmarks.errors import ScenarioError
+
+        # name the scenario file and the field as the file spells it (sensors.laser.beams, sim.timestep)
+        field = e.field or ""
+        where = field if field.startswith(("sensors", "odometry")) or not field else f"sim.{field}"
+        raise ScenarioError(e.message, file=scenario.file, field=where,
+                            **({"value": e.value} if e.has_value else {})) from None
 
 
 # -- sim_drive: the small kind -------------------------------------------------------

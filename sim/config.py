@@ -237,8 +237,47 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, where: str = "") -> Any
             value = None if value is None else from_dict(sub, value, f"{where}.{key}" if where else key)
         elif isinstance(value, list):
             value = tuple(value)
+        if sub is None:
+            _check_value(fields[key], value, f"{where}{'.' if where else ''}{key}")
         kwargs[key] = value
     return cls(**kwargs)
+
+
+# fields that must be > 0 (sizes, ranges, rates, steps) and >= 0 (noise levels)
+_POSITIVE = ("width", "height", "beams", "rays_per_sonar", "fov_deg", "fovy_deg", "fovy_wide_deg", "max_range",
+             "min_range", "cone_deg", "timestep", "frame_dt", "max_speed", "max_omega", "max_accel", "cruise_speed",
+             "zoom_min", "zoom_max", "zoom_time_s", "pan_rate_deg", "tilt_rate_deg", "oversample")
+
+
+def _check_value(f: dataclasses.Field, value: Any, name: str) -> None:
+    """A value given for a config field has the default's kind (a bool, an integer, a finite
+    number, a tuple of finite numbers) and, for sizes, ranges and rates, is positive."""
+    import numbers
+
+    default = f.default if f.default is not dataclasses.MISSING else None
+    leaf = name.rsplit(".", 1)[-1]
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError("must be true or false", field=name, value=value)
+        return
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ConfigError("must be an integer", field=name, value=value)
+    elif isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
+            raise ConfigError("must be a finite number", field=name, value=value)
+    elif isinstance(default, tuple) and default and all(isinstance(v, (int, float)) for v in default):
+        if not isinstance(value, tuple) or not all(isinstance(v, numbers.Real) and not isinstance(v, bool)
+                                                   and math.isfinite(float(v)) for v in value):
+            raise ConfigError("must be a list of finite numbers", field=name, value=list(value)
+                              if isinstance(value, tuple) else value)
+        return
+    else:
+        return
+    if leaf in _POSITIVE and not value > 0:
+        raise ConfigError("must be > 0", field=name, value=value)
+    if leaf.endswith("_sigma") and not value >= 0:
+        raise ConfigError("must be >= 0", field=name, value=value)
 
 
 _OPTIONAL_SENSORS = set(SENSOR_PRESETS)

@@ -186,3 +186,13 @@ def test_run_into_another_scenarios_out_needs_overwrite(capsys, tmp_path):
                    "holds a run of first, not second", "--overwrite")
     assert main(["run", str(second), "--out", str(out), "--no-progress", "--seed", "0", "--overwrite"]) == 0
     assert json.loads((out / "results.json").read_text())["scenario"]["name"] == "second"
+
+
+@pytest.mark.parametrize("change, fragments", [
+    ({"sensors": {"forward": None, "laser": {"beams": -3}}}, ["sensors.laser.beams=-3", "must be > 0"]),
+    ({"sim": {"timestep": "fast"}}, ["sim.timestep='fast'", "finite number"]),
+    ({"sim": {"tymestep": 0.002}}, ["sim.tymestep", "unknown field"]),
+])
+def test_bad_sensor_and_sim_settings_in_a_scenario_name_the_file(capsys, tmp_path, change, fragments):
+    spec = drive_scenario(tmp_path, "broken", **change)
+    one_line_error(capsys, ["run", str(spec), "--out", str(tmp_path / "o"), "--no-progress"], "broken.json", *fragments)
