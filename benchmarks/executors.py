@@ -81,25 +81,17 @@ def scratch_prefix(pid: int | None = None) -> str:
     return f"ratsim-{os.getpid() if pid is None else pid}-"
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def sweep_scratch(root: str | os.PathLike) -> list[Path]:
     """Remove the scratch folders under ``root`` whose owning process is gone (a killed run's)."""
     root = Path(root)
+    from sim.logs import process_alive
+
     removed = []
     if not root.is_dir():
         return removed
     for path in root.iterdir():
         parts = path.name.split("-")
-        if path.is_dir() and len(parts) > 2 and parts[0] == "ratsim" and parts[1].isdigit() and not _alive(int(parts[1])):
+        if path.is_dir() and len(parts) > 2 and parts[0] == "ratsim" and parts[1].isdigit() and not process_alive(int(parts[1])):
             shutil.rmtree(path, ignore_errors=True)
             removed.append(path)
     return removed

@@ -191,7 +191,8 @@ class LogWriter:
             self.abort()
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether a process of that id exists (one of another user counts as alive)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -213,7 +214,7 @@ def sweep_partials(folder: str | os.PathLike) -> list[Path]:
         return removed
     for p in folder.iterdir():
         stem, sep, pid = p.name.rpartition(".partial-")
-        if sep and stem and pid.isdigit() and p.is_dir() and int(pid) != os.getpid() and not _alive(int(pid)):
+        if sep and stem and pid.isdigit() and p.is_dir() and int(pid) != os.getpid() and not process_alive(int(pid)):
             shutil.rmtree(p, ignore_errors=True)
             removed.append(p)
     return removed

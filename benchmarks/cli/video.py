@@ -22,6 +22,7 @@ from typing import Iterator
 
 import numpy as np
 
+from benchmarks.cli.record import parse_seed
 from benchmarks.errors import UsageError
 
 PANEL_HEIGHT = 360          # pixels: both panels are drawn this tall
@@ -66,16 +67,6 @@ def _positive_int(text: str, option: str) -> int:
         raise UsageError("must be a positive integer", field=option, value=text) from None
     if value < 1:
         raise UsageError("must be a positive integer", field=option, value=value)
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except (TypeError, ValueError):
-        raise UsageError("must be a non-negative integer", field="--seed", value=text) from None
-    if value < 0:
-        raise UsageError("must be a non-negative integer", field="--seed", value=value)
     return value
 
 
@@ -212,7 +203,7 @@ def resolve(source: str, seed: str | None, slam: str | None, camera: str | None)
         raise UsageError("not a run folder (no episodes/), an episode folder (no episode.json) or a log directory "
                          "(no meta.json)", file=str(path))
     if seed is not None:
-        folder = episodes / f"seed-{_seed(seed):04d}"
+        folder = episodes / f"seed-{parse_seed(seed):04d}"
         if not (folder / "episode.json").is_file():
             have = sorted(p.name for p in episodes.glob("seed-*") if (p / "episode.json").is_file())
             raise UsageError(f"no finished episode of this seed (have {', '.join(have) or 'none'})",
