@@ -117,6 +117,19 @@ def _finite_pair(file, field: str, v: Any) -> tuple[float, float]:
     return x, y
 
 
+def _item_id(file, where: str, item: Any, seen: set[str], shape: str) -> str:
+    """The ``id`` of one list item (an object with a unique, non-empty string id)."""
+    if not isinstance(item, Mapping):
+        _fail(file, where, item, f"must be an object {shape}")
+    iid = item.get("id")
+    if not isinstance(iid, str) or not iid:
+        _fail(file, f"{where}.id", iid, "must be a non-empty string")
+    if iid in seen:
+        _fail(file, f"{where}.id", iid, "is used twice")
+    seen.add(iid)
+    return iid
+
+
 def suburb_from_dict(data: Mapping[str, Any], file: str | None = None) -> Suburb:
     """A validated :class:`Suburb` from its file form."""
     if not isinstance(data, Mapping):
@@ -133,14 +146,7 @@ def suburb_from_dict(data: Mapping[str, Any], file: str | None = None) -> Suburb
         _fail(file, "junctions", raw_j, "must be a list of at least two junctions")
     for i, j in enumerate(raw_j):
         where = f"junctions[{i}]"
-        if not isinstance(j, Mapping):
-            _fail(file, where, j, "must be an object {id, xy, kind}")
-        jid = j.get("id")
-        if not isinstance(jid, str) or not jid:
-            _fail(file, f"{where}.id", jid, "must be a non-empty string")
-        if jid in seen:
-            _fail(file, f"{where}.id", jid, "is used twice")
-        seen.add(jid)
+        jid = _item_id(file, where, j, seen, "{id, xy, kind}")
         x, y = _finite_pair(file, f"{where}.xy", j.get("xy"))
         kind = j.get("kind")
         if kind not in JUNCTION_KINDS:
@@ -154,14 +160,7 @@ def suburb_from_dict(data: Mapping[str, Any], file: str | None = None) -> Suburb
     sid_seen: set[str] = set()
     for i, s in enumerate(raw_s):
         where = f"streets[{i}]"
-        if not isinstance(s, Mapping):
-            _fail(file, where, s, "must be an object {id, from, to, kind, points}")
-        sid = s.get("id")
-        if not isinstance(sid, str) or not sid:
-            _fail(file, f"{where}.id", sid, "must be a non-empty string")
-        if sid in sid_seen:
-            _fail(file, f"{where}.id", sid, "is used twice")
-        sid_seen.add(sid)
+        sid = _item_id(file, where, s, sid_seen, "{id, from, to, kind, points}")
         a, b = s.get("from"), s.get("to")
         for key, v in (("from", a), ("to", b)):
             if v not in at:
