@@ -99,7 +99,9 @@ class ExperienceMapConfig:
     solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
     solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
     #: also solve eq. 8's fixed point after every this many new links (0 = off): the sweeps
-    #: alone leave a long map short of it (office_large, 2,600 links: 0.72 m vs 0.66 m ATE)
+    #: alone leave a long map short of it (office_large, 2,600 links: 0.72 m vs 0.65 m ATE).
+    #: Not for the delivery navigator as it is: at 100 its quick run (seed 0) delivered 0 of 10
+    #: (tour map 0.53 m against 0.41 m, 3 false links)
     solve_every_links: int = 0
     link_success_gain: float = 0.2       # confidence += gain * (1 - confidence) on a traversal
     link_failure_factor: float = 0.5     # confidence *= factor on a failed traversal
