@@ -20,13 +20,13 @@ Rules:
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from benchmarks.errors import UsageError
+from benchmarks.fileio import read_json_document
 from benchmarks.runner import RESULTS_FORMAT
 from benchmarks.sweep import read_sweep_index
 
@@ -38,15 +38,7 @@ def load_results(name: str | Path) -> dict[str, Any]:
     path = Path(name)
     if path.is_dir():
         path = path / "results.json"
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError("results file not found", file=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UsageError(f"not valid JSON: {exc}", file=path) from None
-    if not isinstance(data, dict) or data.get("format") != RESULTS_FORMAT:
-        raise UsageError(f"not a ratsim results file (expected format {RESULTS_FORMAT!r})", file=path, field="format",
-                         value=data.get("format") if isinstance(data, dict) else None)
+    data = read_json_document(path, RESULTS_FORMAT, "results file")
     try:
         data["aggregate"]["metrics"], data["aggregate"]["thresholds"], data["scenario"]["metrics"], data["scenario"]["name"]
         [(e["seed"], e["metrics"]) for e in data["episodes"]]

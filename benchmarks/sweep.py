@@ -13,13 +13,12 @@ scenario (:mod:`benchmarks.comparison`).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from benchmarks.errors import UsageError
-from benchmarks.fileio import write_json_atomic
+from benchmarks.fileio import read_json_document, write_json_atomic
 
 SWEEP_FORMAT = "ratsim-sweep/1"
 INDEX = "sweep.json"
@@ -119,15 +118,7 @@ def _index(scenarios: list, folders: dict[str, str], runs: dict[str, Any], quick
 def read_sweep_index(folder: str | Path) -> dict[str, Any]:
     """``folder/sweep.json``, checked (UsageError naming the file otherwise)."""
     path = Path(folder) / INDEX
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError("sweep index not found", file=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UsageError(f"not valid JSON: {exc}", file=path) from None
-    if not isinstance(data, dict) or data.get("format") != SWEEP_FORMAT:
-        raise UsageError(f"not a ratsim sweep index (expected format {SWEEP_FORMAT!r})", file=path, field="format",
-                         value=data.get("format") if isinstance(data, dict) else None)
+    data = read_json_document(path, SWEEP_FORMAT, "sweep index")
     scenarios = data.get("scenarios")
     if not isinstance(scenarios, list) or not all(isinstance(e, dict) and isinstance(e.get("folder"), str) for e in scenarios):
         raise UsageError("needs a list of {name, folder, ...}", file=path, field="scenarios")

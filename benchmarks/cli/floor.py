@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
 from benchmarks.errors import UsageError
 
@@ -34,17 +33,11 @@ def run(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from benchmarks.fileio import save_figure_atomic
+    from benchmarks.fileio import check_output_file, save_figure_atomic
     from sim.floorplan import load_floorplan
     from sim.floorplot import plot_floorplan
 
-    out = Path(args.out)
-    if out.suffix.lower() != ".png":
-        raise UsageError("must name a .png file", field="--out", value=args.out)
-    if out.is_dir():
-        raise UsageError("is a folder: name the .png file to write", field="--out", value=args.out)
-    if not out.parent.is_dir():
-        raise UsageError("its folder does not exist", field="--out", value=args.out)
+    out = check_output_file(args.out, ".png", "a .png file")
     try:
         t = float(args.t)
     except ValueError:

@@ -24,6 +24,7 @@ import numpy as np
 
 from benchmarks.cli.record import parse_seed
 from benchmarks.errors import UsageError
+from benchmarks.fileio import check_output_file
 
 PANEL_HEIGHT = 360          # pixels: both panels are drawn this tall
 MAX_MAP_WIDTH = 1280        # pixels: a long floor is drawn smaller than PANEL_HEIGHT allows
@@ -288,13 +289,7 @@ def compose(episode: Episode, out: Path, every: int = 1, fps: float | None = Non
 
 
 def run(args) -> int:
-    out = Path(args.out)
-    if out.suffix.lower() != ".mp4":
-        raise UsageError("must name an .mp4 file", field="--out", value=args.out)
-    if out.is_dir():
-        raise UsageError("is a folder: name the .mp4 file to write", field="--out", value=args.out)
-    if not out.parent.is_dir():
-        raise UsageError("its folder does not exist", field="--out", value=args.out)
+    out = check_output_file(args.out, ".mp4", "an .mp4 file")
     every = _positive_int(args.every, "--every")
     fps = None if args.fps is None else _positive_float(args.fps, "--fps")
     episode = resolve(args.source, args.seed, args.slam, args.camera)
