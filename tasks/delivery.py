@@ -26,7 +26,6 @@ and ``info["tour_place"]`` names the place the robot stands at.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field, replace
 from numbers import Integral
 from typing import Any, Mapping
@@ -42,12 +41,19 @@ from tasks.task import Task
 
 CAMERAS = ("forward", "panorama", "ptz")
 
-# The keys of ``info`` an agent may read: the teacher's words on a guided tour. Everything
-# else in ``info`` is ground truth and verdicts, for scorers only.
-AGENT_INFO_KEYS = ("tour_place", "guide_action", "tour_done")
+# The keys of ``info`` an agent may read: the teacher's words on a guided tour (the place it
+# names, the guide's command, whose ``deliver`` says the tour is over). Everything else in
+# ``info`` is ground truth and verdicts, for scorers only (``tour_done`` among them).
+AGENT_INFO_KEYS = ("tour_place", "guide_action")
 
-# How an episode ended, judged by the env from ground truth ("" while it runs).
+# How an episode ended, judged by the env from ground truth ("" while it runs): the first
+# three follow a declaration (and terminate the episode), the last the time limit.
 OUTCOMES = ("success", "declared_elsewhere", "declared_moving", "timed_out")
+DECLARED = OUTCOMES[:3]
+
+# The top-down render's colours (RGB), drawn on the map and in its legend
+COLOURS = {"robot": (0, 90, 255), "goal": (220, 0, 0), "place": (160, 0, 160), "charger": (230, 120, 0),
+           "route": (40, 160, 40), "driven": (40, 40, 220)}
 
 
 @dataclass(frozen=True)
@@ -139,7 +145,7 @@ def config_with(config: DeliveryConfig, overrides: Mapping[str, Any], where: str
 
 
 def _sim_config(cfg: DeliveryConfig):
-    from sim.config import LightingConfig, OdometryNoise, SensorsConfig, SimConfig, from_dict, sensors_from_names
+    from sim.config import OdometryNoise, SensorsConfig, SimConfig, from_dict, sensors_from_names
 
     if isinstance(cfg.sensors, SensorsConfig):
         sensors = cfg.sensors
@@ -391,7 +397,6 @@ class DeliveryTask(Task):
         self.steps = 0
         self.trajectory = [frame.pose[:2]]
         self._reward = 0.0
-        self._arrived = False
         self.outcome = ""
         self.declared_distance: float | None = None  # geodesic distance (m) at the declaration; None before one
         self._speed = 0.0
@@ -465,7 +470,7 @@ class DeliveryTask(Task):
         self.distance = d
         if declared:
             self._judge()
-            if self._arrived:
+            if self.success:
                 reward += rc.success_bonus
         elif self.elapsed_s >= self.episode_config.time_limit_s - 1e-9:
             self.outcome = "timed_out"
@@ -478,9 +483,13 @@ class DeliveryTask(Task):
         cfg = self.episode_config
         near = self.distance <= cfg.success_radius_m
         still = self._speed <= cfg.stop_speed_mps and self._turn <= cfg.stop_turn_radps
-        self._arrived = near and still
         self.declared_distance = float(self.distance)
-        self.outcome = "success" if self._arrived else ("declared_moving" if near else "declared_elsewhere")
+        self.outcome = "success" if near and still else ("declared_moving" if near else "declared_elsewhere")
+
+    @property
+    def success(self) -> bool:
+        """The agent declared arrival and the env judged it right."""
+        return self.outcome == "success"
 
     def get_observation(self) -> dict[str, np.ndarray]:
         f = self._frame
@@ -507,7 +516,7 @@ class DeliveryTask(Task):
         return self._frame.t - self.t0
 
     def get_termination(self) -> tuple[bool, bool]:
-        terminated = self.outcome in ("success", "declared_elsewhere", "declared_moving")
+        terminated = self.outcome in DECLARED
         truncated = (not terminated) and self.elapsed_s >= self.episode_config.time_limit_s - 1e-9
         return terminated, truncated
 
@@ -527,7 +536,7 @@ class DeliveryTask(Task):
             "collision": bool(f.collision),
             "collisions": self.collisions,
             "person_collisions": self.person_collisions,
-            "success": self._arrived,
+            "success": self.success,
             "outcome": self.outcome,
             "declared_distance_m": self.declared_distance,
         }
@@ -539,10 +548,10 @@ class DeliveryTask(Task):
         return info
 
     def get_metrics(self) -> dict[str, float]:
-        out = episode_metrics(EpisodeOutcome(bool(self._arrived), float(self.start_distance), float(self.path_length),
+        out = episode_metrics(EpisodeOutcome(self.success, float(self.start_distance), float(self.path_length),
                                              float(self.distance)))
         out.update({"time_s": self.elapsed_s, "collisions": float(self.collisions),
-                    "declared": float(self.outcome in ("success", "declared_elsewhere", "declared_moving")),
+                    "declared": float(self.outcome in DECLARED),
                     "declared_elsewhere": float(self.outcome == "declared_elsewhere"),
                     "declared_moving": float(self.outcome == "declared_moving"),
                     "timed_out": float(self.outcome == "timed_out"),
@@ -616,21 +625,21 @@ class DeliveryTask(Task):
             r, c = g.world_to_cell(xy[:, 0], xy[:, 1])
             return np.stack([c, r], axis=1).astype(np.int32)
 
-        cv2.polylines(img, [px(self._route[2]).reshape(-1, 1, 2)], False, (40, 160, 40), 2)
+        cv2.polylines(img, [px(self._route[2]).reshape(-1, 1, 2)], False, COLOURS["route"], 2)
         traj = np.asarray(self.trajectory, float)
         if len(traj) > 1:
-            cv2.polylines(img, [px(traj).reshape(-1, 1, 2)], False, (40, 40, 220), 1)
+            cv2.polylines(img, [px(traj).reshape(-1, 1, 2)], False, COLOURS["driven"], 1)
         for n in self.place_names:
             p = self.plan.place(n)
-            colour = (230, 120, 0) if p.kind == "charger" else (160, 0, 160)
+            colour = COLOURS["charger"] if p.kind == "charger" else COLOURS["place"]
             cv2.circle(img, tuple(int(v) for v in px((p.x, p.y))[0]), 4, colour, -1)
         gp = self.plan.place(self.goal)
         rad = max(2, int(round(self.episode_config.success_radius_m / g.resolution)))
-        cv2.circle(img, tuple(int(v) for v in px((gp.x, gp.y))[0]), rad, (220, 0, 0), 1)
+        cv2.circle(img, tuple(int(v) for v in px((gp.x, gp.y))[0]), rad, COLOURS["goal"], 1)
         x, y, th = self._frame.pose
         c0 = tuple(int(v) for v in px((x, y))[0])
         tip = tuple(int(v) for v in px((x + 0.5 * math.cos(th), y + 0.5 * math.sin(th)))[0])
-        cv2.circle(img, c0, max(2, int(0.25 / g.resolution)), (0, 90, 255), -1)
+        cv2.circle(img, c0, max(2, int(0.25 / g.resolution)), COLOURS["robot"], -1)
         cv2.line(img, c0, tip, (0, 0, 0), 1)
         img = img[::-1]  # y up
         factor = 1.0
@@ -640,9 +649,9 @@ class DeliveryTask(Task):
         return np.ascontiguousarray(self._legend(img, g.resolution / factor))
 
     # the legend's entries: (label, RGB colour, "dot" | "ring" | "line")
-    LEGEND = (("robot", (0, 90, 255), "dot"), ("goal (success radius)", (220, 0, 0), "ring"),
-              ("place", (160, 0, 160), "dot"), ("charger", (230, 120, 0), "dot"),
-              ("shortest route", (40, 160, 40), "line"), ("driven", (40, 40, 220), "line"))
+    LEGEND = (("robot", COLOURS["robot"], "dot"), ("goal (success radius)", COLOURS["goal"], "ring"),
+              ("place", COLOURS["place"], "dot"), ("charger", COLOURS["charger"], "dot"),
+              ("shortest route", COLOURS["route"], "line"), ("driven", COLOURS["driven"], "line"))
 
     def _legend(self, img: np.ndarray, m_per_px: float) -> np.ndarray:
         """``img`` with a band beneath: the legend, the time into the episode, the goal, a scale bar."""

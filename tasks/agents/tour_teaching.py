@@ -123,7 +123,8 @@ class TourTeaching:
             on_step(scorer_info(env, info))
         steps = 0
         while True:
-            obs, _, terminated, truncated, info = env.step(info["guide_action"])
+            command = info["guide_action"]
+            obs, _, terminated, truncated, info = env.step(command)
             self.observe(obs)
             steps += 1
             if info.get("tour_place"):
@@ -132,7 +133,7 @@ class TourTeaching:
                 on_step(scorer_info(env, info))
             if terminated or truncated:  # the guide declared the tour over, or its time ran out
                 break
-        completed = bool(info.get("tour_done"))  # the teacher's word, not the env's verdict
+        completed = bool(command["deliver"])  # the guide said the tour is over (not the env's verdict)
         self._taught_experiences = self.slam.n_experiences
         self._tour_end_time = float(self.slam.time)
         self._touring = False
