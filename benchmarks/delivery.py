@@ -114,20 +114,20 @@ def navigator_config(overrides: dict[str, Any]):
     from benchmarks.errors import ScenarioError
     from tasks.agents.ratslam_navigator import NavigatorConfig
 
+    def check(config, values, where: str) -> None:
+        known = {f.name for f in fields(config)}
+        bad = sorted(set(values) - known)
+        if bad:
+            raise ScenarioError(f"unknown setting (known: {', '.join(sorted(known))})", field=f"{where}.{bad[0]}",
+                                value=values[bad[0]])
+
     base = NavigatorConfig()
     o = dict(overrides or {})
-    for name, value in o.items():
-        known = {f.name for f in fields(base)}
-        if name not in known:
-            raise ScenarioError(f"unknown navigator setting (known: {', '.join(sorted(known))})",
-                                field=f"params.navigator.{name}", value=value)
+    check(base, o, "params.navigator")
     for name in ("driver", "local_map", "scan_tracker"):
         if name in o:
             nested = getattr(base, name)
-            bad = sorted(set(o[name]) - {f.name for f in fields(nested)})
-            if bad:
-                raise ScenarioError(f"unknown {name} setting", field=f"params.navigator.{name}.{bad[0]}",
-                                    value=o[name][bad[0]])
+            check(nested, o[name], f"params.navigator.{name}")
             o[name] = replace(nested, **dict(o[name]))
     return replace(base, **o)
 
@@ -149,7 +149,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     import gymnasium as gym
 
     from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
-    from tasks.delivery import DeliveryTask
+    from tasks.delivery import OUTCOMES, DeliveryTask
     from tasks.registration import register_envs
     from tasks.wrappers import AgentInfo
     from sim.floorplan import load_floorplan
@@ -233,8 +233,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         steps += int(m["steps"])
         records.append({
             "index": i, "goal": goal, "docking": goal == charger, "success": bool(m["success"]),
-            "outcome": str(info["outcome"] or "abandoned"),            # the env's verdict (ground truth)
-            "declared_distance_m": _finite_or_none(info["declared_distance_m"]),
+            "outcome": info["outcome"],                                # the env's verdict (ground truth)
+            "declared_distance_m": info["declared_distance_m"],        # None without a declaration
             "reason": report.reason,                                   # the navigator's own account
             "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
             "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
@@ -281,9 +281,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "person_collisions": float(sum(r["person_collisions"] for r in records)),
         "dockings": float(sum(1 for r in ok if r["docking"])),
         "failures": float(len(failures)),
-        "declared_elsewhere": float(sum(r["outcome"] == "declared_elsewhere" for r in records)),
-        "declared_moving": float(sum(r["outcome"] == "declared_moving" for r in records)),
-        "timed_out": float(sum(r["outcome"] == "timed_out" for r in records)),
+        **{kind: float(sum(r["outcome"] == kind for r in records)) for kind in OUTCOMES if kind != "success"},
         "link_failures": float(sum(r["link_failures"] for r in records)),
         "experiences": float(nav.slam.n_experiences),
         "templates": float(nav.slam.n_templates),
@@ -294,14 +292,6 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
     }
-
-
-def _finite_or_none(x) -> float | None:
-    """A number for JSON: None where there is none or it is not finite (no declaration made)."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if np.isfinite(x) else None
 
 
 def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:

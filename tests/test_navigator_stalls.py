@@ -125,4 +125,4 @@ def test_at_the_taught_place_it_stops_and_then_declares_arrival_itself():
         out.append(nav.act(still)["deliver"])
     assert out == [0] * (nav.config.declare_still_steps - 1) + [1]
     report = nav.end()
-    assert report.success and report.reason == "declared" and report.goal == "room"
+    assert report.declared and report.reason == "declared" and report.goal == "room"

@@ -93,7 +93,7 @@ class DeliveryReport:
     """What the navigator says about one delivery."""
 
     goal: str
-    success: bool
+    declared: bool                    # it declared arrival (whether rightly is the env's verdict, not known here)
     reason: str                       # "declared", "timeout", "no route", "unknown place", "episode ended"
     time_s: float
     replans: int

@@ -45,8 +45,6 @@ from tasks.wrappers import scorer_info
 __all__ = ["DeliveryReport", "NavigatorConfig", "RatSLAMNavigator", "deliver", "scorer_info"]
 
 
-
-
 class RatSLAMNavigator(TourTeaching, RouteFollowing):
     """The baseline agent. ``laser_angles``: bearings of the laser beams (rad, right to left).
     Its tour (:mod:`tasks.agents.tour_teaching`) and its way to a goal
@@ -65,7 +63,6 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
         for section, values in (overrides or {}).items():
             merged[section] = {**merged.get(section, {}), **dict(values)}
         self.slam = RatSLAM(load_config(self.config.preset, overrides=merged))
-        self._laser_angles = np.asarray(laser_angles, np.float64)
         self.driver = PathDriver(laser_angles, self.config.driver)  # holds the route in the map frame
         self.local = LocalPlanner(laser_angles, self.config.local_map)  # laser evidence grid: what it drives by
         self.odom = np.zeros(3)  # dead-reckoned pose (the local planner's frame)
@@ -104,7 +101,6 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
         self.odom += (v * self.frame_dt * math.cos(th), v * self.frame_dt * math.sin(th), w * self.frame_dt)
         if obs.get("laser") is not None:
             self._last_laser = np.asarray(obs["laser"], np.float64)
-        if obs.get("laser") is not None:
             self.local.integrate(self.odom, obs["laser"], self.frame_dt)
         img = obs[self.config.camera]
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
@@ -256,15 +252,12 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
         """The map time the guided tour ended at (links made later were made while delivering); None before."""
         return self._tour_end_time
 
-    def gave_up(self) -> bool:
-        return self.reason in ("timeout", "unknown place")
-
     def end(self) -> DeliveryReport:
         """Close the current delivery and report it as the robot saw it: it declared arrival,
         or it gave up (timeout, unknown place), or the episode ended first. Nothing of the
         env's verdict reaches it; the scorer compares the report with ground truth."""
         reason = "declared" if self.declared else (self.reason or "episode ended")
-        r = DeliveryReport(self.goal or "", bool(self.declared), reason, self.time - self.started, self.replans,
+        r = DeliveryReport(self.goal or "", self.declared, reason, self.time - self.started, self.replans,
                            self.link_failures)
         self.reports.append(r)
         self.goal = None
@@ -274,7 +267,8 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
 def deliver(env, navigator: RatSLAMNavigator, goal: str, obs, *, continue_episode: bool = True,
             time_limit_s: float | None = None,
             on_step: Callable[[Mapping[str, Any]], None] | None = None) -> tuple[Any, dict, DeliveryReport]:
-    """One delivery through the public env API: reset (continuing), drive until done or given up.
+    """One delivery through the public env API: reset (continuing), then drive until the env ends
+    the episode (the navigator's declaration judged, or the time limit).
 
     ``on_step`` is handed each step's ``info`` after the navigator has seen the step (a
     scorer's hook, as in :meth:`RatSLAMNavigator.run_tour`). Returns the last observation,

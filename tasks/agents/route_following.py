@@ -134,10 +134,10 @@ class RouteFollowing:
         """What the local planner works on now, all in the odometry frame (for inspecting a
         delivery step by step): the robot's pose, the laser evidence grid and its corner, the
         local path, the map route and the blocked zones carried into that frame. None before
-        the grid has its first scan (or with no grid planner). ``route_experiences``: the
+        the grid has its first scan. ``route_experiences``: the
         experiences of the route's points after the first (the robot) and before the last (the goal)."""
         lp = self.local
-        if lp is None or lp.origin is None:
+        if lp.origin is None:
             return None
         route = np.asarray(self.driver.path, float).reshape(-1, 2)
         zones = self._blocked_zones()
