@@ -5,7 +5,8 @@ with one ``mjr_readPixels`` (software EGL pays per pass and per read-back). The 
 comes from four 90 degree cameras, unwrapped by a precomputed ``cv2.remap`` into columns
 equiangular in azimuth and rows equiangular in elevation, so rotating the robot by 90
 degrees shifts the strip by exactly ``width / 4`` columns. Laser and sonar cast all their
-rays with one ``mj_multiRay`` each.
+rays with one ``mj_multiRay`` each. The pan-tilt-zoom head slews at finite rates and then
+needs a settle and focus time (:class:`PTZTiming`); its frames are blurred until then.
 """
 
 from __future__ import annotations
@@ -148,15 +149,52 @@ class PTZState:
         return np.array([self.pan, self.tilt, self.zoom, float(self.moving)])
 
 
-class PTZHead:
-    """Pan-tilt-zoom kinematics with finite slew and zoom rates (Canon VC-C4-like)."""
+@dataclass(frozen=True)
+class PTZTiming:
+    """Focus and settle of the pan-tilt-zoom head, and the image blur until it has settled.
 
-    def __init__(self, cfg: PTZConfig) -> None:
+    After the head reaches its targets it needs ``settle_s`` (a pan or tilt move: the head
+    rings) and, after a zoom change, the autofocus time ``focus_base_s + focus_per_zoom_s *
+    zoom`` (longer at long focal lengths; the paper: "the camera sometimes needed several
+    seconds to focus"); the longer of the two applies. Blur model: a Gaussian of sigma
+    ``blur_sigma_px`` (pixels of a 640-wide image, scaled to the image width) while the head
+    moves, decaying linearly to 0 over the settle time, so a frame grabbed right after a
+    move is blurred and one grabbed once settled is sharp.
+    """
+
+    settle_s: float = 0.3
+    focus_base_s: float = 0.6
+    focus_per_zoom_s: float = 0.1  # 16x: 2.2 s
+    blur_sigma_px: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("settle_s", "focus_base_s", "focus_per_zoom_s", "blur_sigma_px"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ConfigError("must be a finite number >= 0", field=f"ptz_timing.{name}", value=v)
+
+    def focus_s(self, zoom: float) -> float:
+        """Autofocus time (s) after a zoom change ending at ``zoom``."""
+        return self.focus_base_s + self.focus_per_zoom_s * float(zoom)
+
+
+class PTZHead:
+    """Pan-tilt-zoom kinematics with finite slew and zoom rates (Canon VC-C4-like), the settle
+    and focus time after a move (:class:`PTZTiming`) and the blur of unsettled frames."""
+
+    def __init__(self, cfg: PTZConfig, timing: PTZTiming | None = None) -> None:
         self.cfg = cfg
+        self.timing = timing or PTZTiming()
         self.state = PTZState()
+        self._settle_total = 0.0   # settle time the last move needs (s)
+        self._settle_left = 0.0    # of it, still to go (s); 0: settled
+        self._moved_pt = False     # pan or tilt moved since the head last settled
+        self._moved_zoom = False   # zoom moved since the head last settled
 
     def reset(self) -> None:
         self.state = PTZState()
+        self._settle_total = self._settle_left = 0.0
+        self._moved_pt = self._moved_zoom = False
 
     def command(self, pan: float | None = None, tilt: float | None = None, zoom: float | None = None) -> bool:
         """Set targets (degrees; zoom factor); out-of-range values are clipped (returns True)."""
@@ -178,14 +216,81 @@ class PTZHead:
             setattr(s, f"target_{name}", v)
         return clipped
 
-    def advance(self, dt: float) -> None:
-        """Move toward the targets at the slew and zoom rates for ``dt`` seconds."""
+    def _zoom_rate(self) -> float:
+        """Log-zoom per second."""
+        c = self.cfg
+        return math.log(c.zoom_max / c.zoom_min) / c.zoom_time_s
+
+    def travel_s(self) -> float:
+        """Time (s) the head needs from where it is to its targets (the slowest axis)."""
         c, s = self.cfg, self.state
+        return max(abs(s.target_pan - s.pan) / c.pan_rate_deg, abs(s.target_tilt - s.tilt) / c.tilt_rate_deg,
+                   abs(math.log(s.target_zoom) - math.log(s.zoom)) / self._zoom_rate())
+
+    def _settle_need(self) -> float:
+        t = self.timing
+        need = t.settle_s if self._moved_pt else 0.0
+        if self._moved_zoom:
+            need = max(need, t.focus_s(self.state.target_zoom))
+        return need
+
+    def time_to_settle(self) -> float:
+        """Closed form: seconds until the head has reached its targets and settled (travel of
+        the slowest axis, then the longer of the settle and the focus time)."""
+        s = self.state
+        travel = self.travel_s()
+        if travel <= 0:
+            return self._settle_left
+        pt = self._moved_pt or not (math.isclose(s.pan, s.target_pan, abs_tol=1e-6) and math.isclose(s.tilt, s.target_tilt, abs_tol=1e-6))
+        zm = self._moved_zoom or not math.isclose(s.zoom, s.target_zoom, rel_tol=1e-6)
+        t = self.timing
+        return travel + max(t.settle_s if pt else 0.0, t.focus_s(s.target_zoom) if zm else 0.0)
+
+    @property
+    def settled(self) -> bool:
+        """At its targets with focus and settle time over: frames are sharp."""
+        return not self.state.moving and self._settle_left <= 1e-9
+
+    def advance(self, dt: float) -> None:
+        """Move toward the targets at the slew and zoom rates for ``dt`` seconds; the part of
+        ``dt`` after the targets are reached counts toward the settle time."""
+        c, s = self.cfg, self.state
+        travel = self.travel_s()
+        if travel > 0:
+            self._moved_pt |= not (math.isclose(s.pan, s.target_pan, abs_tol=1e-6) and math.isclose(s.tilt, s.target_tilt, abs_tol=1e-6))
+            self._moved_zoom |= not math.isclose(s.zoom, s.target_zoom, rel_tol=1e-6)
         s.pan += float(np.clip(s.target_pan - s.pan, -c.pan_rate_deg * dt, c.pan_rate_deg * dt))
         s.tilt += float(np.clip(s.target_tilt - s.tilt, -c.tilt_rate_deg * dt, c.tilt_rate_deg * dt))
-        rate = math.log(c.zoom_max / c.zoom_min) / c.zoom_time_s * dt  # log-zoom per step
+        rate = self._zoom_rate() * dt  # log-zoom per step
         lz = math.log(s.zoom) + float(np.clip(math.log(s.target_zoom) - math.log(s.zoom), -rate, rate))
         s.zoom = math.exp(lz)
+        if travel > 0:
+            if travel > dt:
+                self._settle_total = self._settle_left = self._settle_need()
+                return
+            self._settle_total = self._settle_need()
+            self._settle_left = self._settle_total
+            dt -= travel
+        self._settle_left = max(0.0, self._settle_left - dt)
+        if self._settle_left <= 1e-9:
+            self._settle_left = 0.0
+            self._moved_pt = self._moved_zoom = False
+
+    def blur_sigma(self, width: int) -> float:
+        """Gaussian sigma (pixels of an image ``width`` wide) of a frame grabbed now."""
+        base = self.timing.blur_sigma_px * width / 640.0
+        if self.state.moving:
+            return base
+        if self._settle_left <= 0 or self._settle_total <= 0:
+            return 0.0
+        return base * self._settle_left / self._settle_total
+
+    def blur(self, image: np.ndarray) -> np.ndarray:
+        """The image as the camera gives it now: blurred while moving or settling, else as is."""
+        sigma = self.blur_sigma(image.shape[1])
+        if sigma < 0.05:
+            return image
+        return cv2.GaussianBlur(image, (0, 0), sigma)
 
     def apply(self, model: mujoco.MjModel, cam_id: int) -> None:
         """Write the head's pose and field of view into the model camera."""
@@ -300,6 +405,8 @@ class SensorSuite:
                 continue
             x, w, h = self._layout[name]
             images[name] = _colour(buf[:h, x : x + w], cfg.grayscale)
+            if name == PTZ:  # focus and settle: blurred until the head has settled
+                images[name] = self.ptz.blur(images[name])
         if self._pano_maps is not None:
             cfg = self.config.panorama
             src = _colour(buf, cfg.grayscale)
