@@ -336,6 +336,110 @@ def load_catalogue(path: str | os.PathLike | None = None) -> list[dict]:
     return objects
 
 
+@dataclass(frozen=True)
+class PlacementConfig:
+    """Where objects may be left: on the tops of these furniture types, at any yaw.
+
+    ``edge_margin_m``: the object's footprint stays this far inside the top's edge;
+    ``spacing_m``: objects keep this far apart; ``wall_clearance_m``: and from walls;
+    ``max_top_m``: supports higher than this are skipped; ``tries``: draws per object.
+    """
+
+    supports: tuple[str, ...] = ("desk", "table", "counter", "lab_bench", "shelf", "cabinet")
+    edge_margin_m: float = 0.03
+    spacing_m: float = 0.15
+    wall_clearance_m: float = 0.05
+    max_top_m: float = 2.0
+    tries: int = 400
+
+
+def _footprint(x: float, y: float, yaw: float, sx: float, sy: float) -> np.ndarray:
+    """(4, 2) corners of a rectangle of size (sx, sy) centred at (x, y) turned by ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2
+    return np.column_stack([x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]])
+
+
+def _inside_box(points: np.ndarray, x: float, y: float, yaw: float, hx: float, hy: float) -> np.ndarray:
+    """Which points lie inside the box of half sizes (hx, hy) at (x, y), yaw."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = points[:, 0] - x, points[:, 1] - y
+    return (np.abs(c * dx + s * dy) <= hx) & (np.abs(-s * dx + c * dy) <= hy)
+
+
+def _rects_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test of two convex quads (4, 2)."""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for nx, ny in np.column_stack([-edges[:, 1], edges[:, 0]]):
+            pa, pb = a @ (nx, ny), b @ (nx, ny)
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+def placement_footprint(plan, placement, size_m) -> np.ndarray:
+    """(4, 2) world corners of a placed object's footprint (its x, y size; cylinders as boxes)."""
+    x, y, _, yaw = plan.object_pose(placement)
+    return _footprint(x, y, yaw, float(size_m[0]), float(size_m[1]))
+
+
+def placement_problem(plan, placement, size_m, others=(), config: PlacementConfig = PlacementConfig()) -> str | None:
+    """Why an object cannot stand there (None: it can): it must stand wholly on its support's
+    top, clear of walls, of any other furniture and of the ``others`` (footprints)."""
+    f = plan.furniture_item(placement.furniture)
+    foot = placement_footprint(plan, placement, size_m)
+    m = config.edge_margin_m
+    if not _inside_box(foot, f.x, f.y, f.theta, f.size[0] / 2 - m, f.size[1] / 2 - m).all():
+        return f"off the top of {f.id}"
+    for g in plan.furniture:
+        if g.id != f.id and _rects_overlap(foot, g.corners()):
+            return f"touches {g.id}"
+    grown = _footprint(*foot.mean(axis=0), plan.object_pose(placement)[3], float(size_m[0]) + 2 * config.wall_clearance_m,
+                       float(size_m[1]) + 2 * config.wall_clearance_m)
+    for w in plan.wall_segments_with_gaps("all"):
+        box = _footprint(w.center[0], w.center[1], w.yaw, 2 * w.half_size[0], 2 * w.half_size[1])
+        if w.center[2] - w.half_size[2] < f.size[2] + float(size_m[2]) and _rects_overlap(grown, box):
+            return f"touches wall {w.wall}"
+    for other in others:
+        centre = foot.mean(axis=0)
+        if _rects_overlap(foot, other) or np.hypot(*(other.mean(axis=0) - centre)) < config.spacing_m:
+            return "too near another object"
+    return None
+
+
+def place_objects(plan, names, rng: np.random.Generator, rooms=None, config: PlacementConfig = PlacementConfig(),
+                  catalogue: list[dict] | None = None) -> tuple:
+    """Objects left where a person would leave them: each on the top of a desk, table,
+    counter or shelf (``config.supports``) of ``rooms`` (default: anywhere), at a uniform
+    offset and any yaw, drawn from ``rng`` (deterministic from its seed); never in furniture
+    or walls, never on top of one another. Returns ``ObjectPlacement``s in ``names`` order."""
+    from sim.floorplan import ObjectPlacement
+
+    entries = {e["name"]: e for e in (catalogue if catalogue is not None else load_catalogue())}
+    supports = [f for f in plan.furniture if f.type in config.supports and f.size[2] <= config.max_top_m
+                and (rooms is None or plan.room_at(f.x, f.y) in rooms)]
+    if not supports:
+        raise SimError("no furniture to put objects on", field="placement.rooms", value=list(rooms or []))
+    placed, feet = [], []
+    for name in names:
+        if name not in entries:
+            raise SimError("unknown object", field="placement.objects", value=name)
+        size = entries[name]["size_m"]
+        for _ in range(config.tries):
+            f = supports[int(rng.integers(len(supports)))]
+            hx, hy = f.size[0] / 2, f.size[1] / 2
+            p = ObjectPlacement(name, f.id, (float(rng.uniform(-hx, hx)), float(rng.uniform(-hy, hy))),
+                                float(rng.uniform(-math.pi, math.pi)))
+            if placement_problem(plan, p, size, feet, config) is None:
+                placed.append(p)
+                feet.append(placement_footprint(plan, p, size))
+                break
+        else:
+            raise SimError(f"no free place found in {config.tries} tries", field="placement.objects", value=name)
+    return tuple(placed)
+
+
 def main() -> int:
     """Rewrite the shipped assets (``python -m sim.object_assets``; no options)."""
     import assets
