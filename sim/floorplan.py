@@ -22,6 +22,8 @@ import numpy as np
 import assets
 from ratslam.atomic import write_text_atomic
 from sim.errors import FloorPlanError
+from sim.geometry import box_corners, points_in_polygon
+from sim.occupancy import check_drivable
 
 FORMAT = "ratsim-floorplan/1"
 
@@ -129,7 +131,7 @@ class Room:
         if self.is_rectangle or not box.any():
             return box
         out = np.zeros(xs.shape, bool)
-        out[box] = _points_in_polygon(xs[box], ys[box], v)
+        out[box] = points_in_polygon(xs[box], ys[box], v)
         return out
 
 
@@ -240,7 +242,7 @@ class Furniture:
 
     def corners(self) -> np.ndarray:
         """The footprint's four corners (4, 2), counter-clockwise."""
-        return _box_corners(self.x, self.y, self.theta, self.size[0], self.size[1])
+        return box_corners(self.x, self.y, self.theta, self.size[0], self.size[1])
 
 
 @dataclass(frozen=True)
@@ -459,7 +461,7 @@ class FloorPlan:
         """(xmin, ymin, xmax, ymax) of the rooms and the outer faces of the walls."""
         pts = [r.vertices for r in self.rooms]
         for w in self.walls:
-            pts.append(_box_corners(*_mid(w.start, w.end), w.yaw, w.length + w.thickness, w.thickness))
+            pts.append(box_corners(*_mid(w.start, w.end), w.yaw, w.length + w.thickness, w.thickness))
         allp = np.vstack(pts) if pts else np.zeros((1, 2))
         lo, hi = allp.min(axis=0), allp.max(axis=0)
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
@@ -584,34 +586,6 @@ class FloorPlan:
 
 def _mid(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
     return ((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)
-
-
-def _box_corners(x: float, y: float, yaw: float, sx: float, sy: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    local = np.array([[-sx / 2, -sy / 2], [sx / 2, -sy / 2], [sx / 2, sy / 2], [-sx / 2, sy / 2]])
-    rot = np.array([[c, -s], [s, c]])
-    return local @ rot.T + np.array([x, y])
-
-
-def _points_in_polygon(xs: np.ndarray, ys: np.ndarray, poly: np.ndarray, eps: float = 1e-9) -> np.ndarray:
-    """Even-odd crossing test vectorised over points; points on an edge count as inside."""
-    xs, ys = np.broadcast_arrays(xs, ys)
-    px = xs[..., None]
-    py = ys[..., None]
-    x0, y0 = poly[:, 0], poly[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    cond = (y0 > py) != (y1 > py)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xint = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
-    inside = (np.count_nonzero(cond & (px < xint), axis=-1) % 2) == 1
-    # on-edge points
-    ex, ey = x1 - x0, y1 - y0
-    l2 = ex * ex + ey * ey
-    tpar = np.clip(((px - x0) * ex + (py - y0) * ey) / np.where(l2 > 0, l2, 1), 0, 1)
-    dx = x0 + tpar * ex - px
-    dy = y0 + tpar * ey - py
-    on_edge = np.any(dx * dx + dy * dy <= eps * eps, axis=-1)
-    return inside | on_edge
 
 
 def point_segment_distance(px: Any, py: Any, a: Sequence[float], b: Sequence[float]) -> np.ndarray:
@@ -1072,8 +1046,6 @@ def validate_floorplan(plan: FloorPlan, config: ValidationConfig | None = None) 
                                  file=file, field=f"objects[{i}].offset", value=list(o.offset))
 
     if cfg.check_reachability:
-        from sim.occupancy import check_drivable  # local import: occupancy depends on this module
-
         check_drivable(plan, cfg)
 
 

@@ -11,7 +11,8 @@ from typing import Any, Iterable, Sequence
 import cv2
 import numpy as np
 
-from sim.floorplan import FloorPlan, _box_corners
+from sim.floorplan import FloorPlan
+from sim.geometry import box_corners
 
 ROOM_COLORS: dict[str, tuple[int, int, int]] = {
     "room": (235, 225, 200),
@@ -65,7 +66,7 @@ class WorldToPixel:
 
 def _wall_polys(plan: FloorPlan, which: str, t: float) -> list[np.ndarray]:
     boxes = [b for b in plan.wall_segments_with_gaps(which=which, t=t) if b.center[2] - b.half_size[2] <= 1e-9]
-    return [_box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1]) for b in boxes]
+    return [box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1]) for b in boxes]
 
 
 def render_topdown(plan: FloorPlan, px_per_m: float = 20.0, *, t: float = 0.0, margin: float = 0.5,
@@ -94,7 +95,7 @@ def render_topdown(plan: FloorPlan, px_per_m: float = 20.0, *, t: float = 0.0, m
     cv2.fillPoly(img, [tf.points(p, sh) for p in _wall_polys(plan, "all", t)], WALL, cv2.LINE_8, sh)
     for door, box in plan.door_gaps():
         color = DOOR_OPEN if door.is_open_at(t) else DOOR_CLOSED
-        poly = _box_corners(box.center[0], box.center[1], box.yaw, 2 * box.half_size[0], 2 * box.half_size[1])
+        poly = box_corners(box.center[0], box.center[1], box.yaw, 2 * box.half_size[0], 2 * box.half_size[1])
         cv2.fillPoly(img, [tf.points(poly, sh)], color, cv2.LINE_8, sh)
     lw = max(1, int(round(px_per_m * 0.06)))
     for name in routes:
@@ -163,7 +164,7 @@ def plot_floorplan(plan: FloorPlan, ax: Any = None, *, t: float = 0.0, routes: I
     ax.add_collection(PolyCollection(_wall_polys(plan, "all", t), facecolors=rgb(WALL), edgecolors="none", zorder=2))
     gaps = plan.door_gaps()
     if gaps:
-        polys = [_box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1]) for _, b in gaps]
+        polys = [box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1]) for _, b in gaps]
         cols = [rgb(DOOR_OPEN if d.is_open_at(t) else DOOR_CLOSED) for d, _ in gaps]
         ax.add_collection(PolyCollection(polys, facecolors=cols, edgecolors="none", zorder=2))
     if routes is True:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import cv2
 import numpy as np
@@ -21,7 +21,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from sim.errors import FloorPlanError
-from sim.floorplan import FloorPlan, ValidationConfig, _box_corners
+from sim.geometry import box_corners, points_in_polygon
+
+if TYPE_CHECKING:
+    from sim.floorplan import FloorPlan, ValidationConfig
 
 _SHIFT = 4  # cv2.fillPoly sub-pixel bits
 
@@ -386,16 +389,15 @@ def nearest_wall(plan: FloorPlan, wall_rects: np.ndarray, xs: np.ndarray, ys: np
 
 def _what_is_at(plan: FloorPlan, x: float, y: float) -> str:
     """Describe what solid thing (if any) contains the point, for error messages."""
-    from sim.floorplan import _points_in_polygon
 
     for b in plan.wall_segments_with_gaps(which="all"):
         if b.center[2] - b.half_size[2] > 1e-9:
             continue
-        poly = _box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1])
-        if bool(_points_in_polygon(np.array(x), np.array(y), poly)):
+        poly = box_corners(b.center[0], b.center[1], b.yaw, 2 * b.half_size[0], 2 * b.half_size[1])
+        if bool(points_in_polygon(np.array(x), np.array(y), poly)):
             return f"inside wall {b.wall!r}"
     for f in plan.furniture:
-        if bool(_points_in_polygon(np.array(x), np.array(y), f.corners())):
+        if bool(points_in_polygon(np.array(x), np.array(y), f.corners())):
             return f"inside furniture {f.id!r}"
     if plan.room_at(x, y) is None:
         return "outside every room"
@@ -412,13 +414,13 @@ def _route_samples(route: Any, step: float) -> tuple[np.ndarray, np.ndarray]:
     return seg[seg_id, 0] * (1 - t) + seg[seg_id, 1] * t, seg_id
 
 
-def check_drivable(plan: FloorPlan, config: ValidationConfig | None = None) -> OccupancyGrid:
+def check_drivable(plan: FloorPlan, config: ValidationConfig) -> OccupancyGrid:
     """Raise FloorPlanError unless every place and route waypoint is clear and reachable
     and every route segment is drivable by the robot; returns the grid it checked with.
 
     Doors that are ever open count as passable.
     """
-    cfg = config or ValidationConfig()
+    cfg = config
     grid = build_occupancy(plan, OccupancyConfig(resolution=cfg.resolution, robot_radius=cfg.robot_radius))
     file = plan.file
     pair = rooms_overlap(plan, grid)

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from benchmarks import registry
+from benchmarks.harness import registry
 from benchmarks.cli import main
 from test_runner import drive_scenario
 

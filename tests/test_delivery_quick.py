@@ -9,8 +9,8 @@ import json
 
 import pytest
 
-from benchmarks import registry
-from benchmarks.delivery import DELIVERY_PLACES, delivery_sequence, redundant_doors, run_office_delivery_episode
+from benchmarks.harness import registry
+from benchmarks.kinds.delivery import DELIVERY_PLACES, delivery_sequence, redundant_doors, run_office_delivery_episode
 
 
 def test_delivery_scenarios_load_with_their_kind():
@@ -37,8 +37,8 @@ def test_redundant_doors_keep_every_place_reachable():
 
 
 def test_an_unknown_delivery_parameter_is_refused_by_name(tmp_path):
-    from benchmarks.delivery import main
-    from benchmarks.errors import ScenarioError
+    from benchmarks.kinds.delivery import main
+    from benchmarks.harness.errors import ScenarioError
 
     with pytest.raises(ScenarioError, match="params.tour_ordr"):
         run_office_delivery_episode(0, True, tmp_path, params={"tour_ordr": "cover"})
@@ -155,7 +155,7 @@ def test_the_navigator_reads_nothing_but_the_teachers_words(quick_run, tmp_path)
         assert abs(trace["geodesic_m"][rows[-1]] - r["final_distance_m"]) < 1e-6
     assert np.all(np.diff(trace["t"]) > 0) and np.all(trace["walker_m"] > 0)
     # the navigator's map pose, put into world coordinates, follows the truth (its laser track)
-    from benchmarks.delivery_trace import load_run, map_to_world, track_error
+    from benchmarks.diagnostics.delivery_trace import load_run, map_to_world, track_error
 
     trace, record = load_run(tmp_path)
     _, err = track_error(trace, *map_to_world(trace, record))
@@ -163,7 +163,7 @@ def test_the_navigator_reads_nothing_but_the_teachers_words(quick_run, tmp_path)
     # delivery 1's local view, every step: the robot inside its grid, walls in the grid,
     # the map route starting where the robot stood when it last planned (plans come every 1 s)
     from benchmarks.cli import main
-    from benchmarks.delivery_inspect import load_inspection
+    from benchmarks.diagnostics.delivery_inspect import load_inspection
 
     view = load_inspection(tmp_path / "inspect_1.npz")
     rows = np.flatnonzero(trace["delivery"] == 1)

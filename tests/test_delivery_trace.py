@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from benchmarks.cli import main
-from benchmarks.delivery_trace import TRACE_COLUMNS, load_run, map_to_world, summarise, track_error
-from benchmarks.errors import UsageError
+from benchmarks.diagnostics.delivery_trace import TRACE_COLUMNS, load_run, map_to_world, summarise, track_error
+from benchmarks.harness.errors import UsageError
 
 
 def _run(tmp_path, lost_from: float | None = None):
@@ -100,7 +100,7 @@ def test_bad_trace_files_are_refused_by_name(tmp_path):
 def test_local_views_are_drawn_at_the_asked_times_and_bad_inspections_are_refused(tmp_path):
     """An inspection's snapshots are picked nearest each time asked; a time outside the
     delivery, a missing or corrupt file are refused by name."""
-    from benchmarks.delivery_inspect import load_inspection, plot_local_views, steps_at
+    from benchmarks.diagnostics.delivery_inspect import load_inspection, plot_local_views, steps_at
 
     k, n = 20, 40
     ev = np.zeros((k, n, n), np.int8)
@@ -131,7 +131,7 @@ def test_the_odometry_frame_is_carried_onto_the_floor_through_the_map_pose():
     """Odometry frame = the map turned 90 degrees and shifted, the map = the world shifted by
     (1, 2): each snapshot's frame takes the robot's odometry pose, and any point with it, to
     its world pose."""
-    from benchmarks.delivery_inspect import _moved, odometry_to_world
+    from benchmarks.diagnostics.delivery_inspect import _moved, odometry_to_world
 
     t = np.array([0.0, 0.2, 0.4])
     odom = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.3], [2.0, 1.0, 0.6]])

@@ -2,9 +2,10 @@
 
 import pytest
 
-from benchmarks import registry
-from benchmarks.executors import RayExecutor, make_executor
-from benchmarks.runner import episode_dir, run_scenario
+from benchmarks.harness import registry
+from benchmarks.harness.executors import RayExecutor, make_executor
+from benchmarks.harness.fileio import episode_dir
+from benchmarks.harness.runner import run_scenario
 from test_runner import deterministic, drive_scenario
 
 ray = pytest.importorskip("ray", reason="ray is not installed: pip install -e '.[cluster]' (CI installs it)")

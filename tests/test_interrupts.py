@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import registry
-from benchmarks.errors import UsageError
-from benchmarks.executors import sweep_scratch
-from benchmarks.runner import run_scenario
+from benchmarks.harness import registry
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.executors import sweep_scratch
+from benchmarks.harness.runner import run_scenario
 from sim.logs import sweep_partials
 from tests.test_runner import drive_scenario
 

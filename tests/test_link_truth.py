@@ -1,8 +1,8 @@
-"""benchmarks.link_truth: links judged against their ends' true places, closed-form cases."""
+"""benchmarks.diagnostics.link_truth: links judged against their ends' true places, closed-form cases."""
 
 import numpy as np
 
-from benchmarks.link_truth import CLAIM_SLACK_M, link_summary, link_truth
+from benchmarks.diagnostics.link_truth import CLAIM_SLACK_M, link_summary, link_truth
 
 
 def _room_with_wall():

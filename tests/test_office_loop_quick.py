@@ -7,7 +7,7 @@ scores the map against the simulator's ground truth, exactly as a user's run doe
 
 import json
 
-from benchmarks import registry
+from benchmarks.harness import registry
 from benchmarks.cli import main
 
 

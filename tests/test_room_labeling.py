@@ -163,7 +163,7 @@ def test_async_vector_env_with_spawn():
 def test_quick_office_rooms_passes_its_thresholds_on_every_seed(tmp_path, capsys):
     # the scenario's own quick variant, exactly as `ratsim run office-rooms --quick` runs it
     from benchmarks.cli import main
-    from benchmarks.scenario import load_scenario
+    from benchmarks.harness.scenario import load_scenario
 
     scenario = load_scenario("benchmarks/scenarios/office-rooms.json")
     quick = scenario.variant(True)

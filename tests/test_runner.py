@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import registry
-from benchmarks.executors import ProcessExecutor
-from benchmarks.runner import episode_dir, failing_lines, run_scenario
-from benchmarks.trajectory import read_tum
+from benchmarks.harness import registry
+from benchmarks.harness.executors import ProcessExecutor
+from benchmarks.harness.fileio import episode_dir
+from benchmarks.harness.runner import failing_lines, run_scenario
+from benchmarks.harness.trajectory import read_tum
 
 
 def loop_floor(folder: Path) -> Path:
@@ -178,7 +179,7 @@ def test_local_and_process_pool_give_identical_results(three_seed_run, tmp_path)
 def test_new_thresholds_rescore_finished_episodes_without_rerunning(three_seed_run):
     import dataclasses
 
-    from benchmarks.scenario import Threshold
+    from benchmarks.harness.scenario import Threshold
 
     scenario, outcome, out = three_seed_run
     stricter = dataclasses.replace(scenario, thresholds=(Threshold("collisions", "<", 0.0),))
@@ -233,7 +234,7 @@ def _write_artifacts(folder: Path, recognise: bool) -> None:
     Experiences every 2 m on the way out; on the way back the map either re-activates the
     outgoing experience of each place (recognised) or makes new ones (not recognised).
     """
-    from benchmarks.trajectory import tum_text
+    from benchmarks.harness.trajectory import tum_text
 
     t = np.arange(0.0, 200.01, 0.5)
     x = np.where(t <= 100, 0.2 * t, 0.2 * (200 - t))
@@ -252,7 +253,7 @@ def _write_artifacts(folder: Path, recognise: bool) -> None:
 
 @pytest.mark.parametrize("recognise,expected", [(True, 1), (False, 0)])
 def test_revisit_recognition_from_artifacts(tmp_path, recognise, expected):
-    from benchmarks.episodes import revisit_recognition
+    from benchmarks.kinds.episodes import revisit_recognition
 
     _write_artifacts(tmp_path, recognise)
     places = np.array([[4.0, 0.0], [19.0, 0.0]])  # the far end is never left for a minute: no revisit
@@ -263,7 +264,7 @@ def test_revisit_recognition_from_artifacts(tmp_path, recognise, expected):
 def test_camera_video_has_every_frame_of_the_log(tmp_path):
     import cv2
 
-    from benchmarks.episodes import write_camera_videos
+    from benchmarks.kinds.episodes import write_camera_videos
     from sim.config import SimConfig
     from sim.recorder import record
 

@@ -5,11 +5,11 @@ import json
 
 import pytest
 
-from benchmarks import registry
-from benchmarks.errors import ScenarioError
-from benchmarks.runner import build_results
-from benchmarks.report import render_markdown, threshold_lines
-from benchmarks.scenario import MIN_QUICK_SEEDS, load_scenario, merge, parse_scenario
+from benchmarks.harness import registry
+from benchmarks.harness.errors import ScenarioError
+from benchmarks.harness.runner import build_results
+from benchmarks.harness.report import render_markdown, threshold_lines
+from benchmarks.harness.scenario import MIN_QUICK_SEEDS, load_scenario, merge, parse_scenario
 
 BASE = {
     "description": "a drive",
@@ -46,7 +46,7 @@ def test_every_builtin_scenario_and_its_quick_variant_validates():
     for name in names:
         scenario = registry.load(name)
         assert scenario.name == name and scenario.description and "\n" not in scenario.description
-        assert scenario.kind in registry.KINDS
+        assert scenario.kind in registry.kinds()
         for threshold in scenario.thresholds:
             assert threshold.metric in scenario.metric_names
         if scenario.has_quick:

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from benchmarks.cli import main
-from benchmarks.errors import UsageError
-from benchmarks.slam_job import read_odometry_csv, run_slam
+from benchmarks.harness.errors import UsageError
+from benchmarks.kinds.slam_job import read_odometry_csv, run_slam
 from ratslam.tum import write_tum
 
 PLACES, RADIUS, SPEED, DT = 40, 2.0, 0.4, 0.1
@@ -90,7 +90,7 @@ def test_bad_sources_and_files(tmp_path, capsys):
 
 
 def test_revisits_count_each_return_to_a_repeated_waypoint_once():
-    from benchmarks.slam_job import distinct_places, place_revisits
+    from benchmarks.kinds.slam_job import distinct_places, place_revisits
 
     # out along x to (10, 0) and back, twice; the route lists (5, 0) twice (out and back)
     t = np.arange(0.0, 400.0, 0.5)

@@ -9,15 +9,15 @@ import json
 
 import pytest
 
-from benchmarks import registry
+from benchmarks.harness import registry
 from benchmarks.cli import main
-from benchmarks.comparison import compare_paths
-from benchmarks.errors import UsageError
-from benchmarks.fileio import write_json_atomic
-from benchmarks.registry import EpisodeKind
-from benchmarks.runner import build_results
-from benchmarks.scenario import parse_scenario
-from benchmarks.sweep import SWEEP_FORMAT, read_sweep_index, run_sweep, sweep_names
+from benchmarks.harness.comparison import compare_paths
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.fileio import write_json_atomic
+from benchmarks.harness.registry import EpisodeKind
+from benchmarks.harness.runner import build_results
+from benchmarks.harness.scenario import parse_scenario
+from benchmarks.harness.sweep import SWEEP_FORMAT, read_sweep_index, run_sweep, sweep_names
 
 SPEC = {
     "description": "a stand-in episode",
@@ -41,7 +41,7 @@ def fake_episode(ctx):
 
 @pytest.fixture
 def fake_kind(monkeypatch):
-    monkeypatch.setitem(registry.KINDS, "fake", EpisodeKind("fake", fake_episode, "a stand-in", params={"offset": 0.0}))
+    monkeypatch.setitem(registry.kinds(), "fake", EpisodeKind("fake", fake_episode, "a stand-in", params={"offset": 0.0}))
 
 
 def spec_file(folder, name, **changes):
@@ -102,7 +102,7 @@ def test_a_sweep_of_the_other_variant_is_refused_unless_overwritten(tmp_path, fa
 def test_a_bad_scenario_stops_the_sweep_before_any_episode(tmp_path, fake_kind):
     good = spec_file(tmp_path, "good")
     bad = spec_file(tmp_path, "bad", seeds=[])
-    from benchmarks.errors import ScenarioError
+    from benchmarks.harness.errors import ScenarioError
 
     with pytest.raises(ScenarioError) as info:
         run_sweep([str(good), str(bad)], tmp_path / "out", progress=False)

@@ -7,10 +7,10 @@ import cv2
 import numpy as np
 import pytest
 
-from benchmarks import registry
+from benchmarks.harness import registry
 from benchmarks.cli import main
 from benchmarks.cli.video import PANEL_HEIGHT
-from benchmarks.runner import run_scenario
+from benchmarks.harness.runner import run_scenario
 from sim.floorplan import resolve_floorplan_path
 from sim.recorder import record
 

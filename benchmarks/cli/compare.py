@@ -15,8 +15,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from benchmarks.comparison import compare_paths, render
-from benchmarks.errors import UsageError
+from benchmarks.harness.comparison import compare_paths, render
+from benchmarks.harness.errors import UsageError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

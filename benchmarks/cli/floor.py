@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from benchmarks.errors import UsageError
+from benchmarks.harness.errors import UsageError
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -33,7 +33,7 @@ def run(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from benchmarks.fileio import check_output_file, save_figure_atomic
+    from benchmarks.harness.fileio import check_output_file, save_figure_atomic
     from sim.floorplan import load_floorplan
     from sim.floorplot import plot_floorplan
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import argparse
 
-from benchmarks import registry
-from benchmarks.errors import ScenarioError
-from benchmarks.scenario import TAGS
+from benchmarks.harness import registry
+from benchmarks.harness.errors import ScenarioError
+from benchmarks.harness.scenario import TAGS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

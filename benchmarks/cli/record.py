@@ -6,7 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
-from benchmarks.errors import UsageError
+from benchmarks.harness.errors import UsageError
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

@@ -10,10 +10,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from benchmarks import registry
-from benchmarks.errors import UsageError
-from benchmarks.executors import EXECUTORS, make_executor
-from benchmarks.runner import failing_lines, run_scenario
+from benchmarks.harness import registry
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.executors import EXECUTORS, make_executor
+from benchmarks.harness.runner import failing_lines, run_scenario
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

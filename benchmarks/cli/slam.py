@@ -43,7 +43,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from benchmarks.slam_job import MEDIA_ROWS, check_fps, resolve_source, run_slam
+    from benchmarks.kinds.slam_job import MEDIA_ROWS, check_fps, resolve_source, run_slam
 
     from ratslam.config import load_config
 

@@ -1,4 +1,4 @@
-"""``ratsim run --all-seeds --out DIR [SCENARIO] [--tag TAG] [--quick]``: a sweep (see :mod:`benchmarks.sweep`).
+"""``ratsim run --all-seeds --out DIR [SCENARIO] [--tag TAG] [--quick]``: a sweep (see :mod:`benchmarks.harness.sweep`).
 
 Every built-in scenario (or SCENARIO, or those tagged TAG) over its own seeds, each into
 ``DIR/<scenario>/``, with ``DIR/sweep.json`` indexing them. It prints each threshold's
@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from benchmarks.executors import make_executor
-from benchmarks.report import threshold_lines
-from benchmarks.sweep import run_sweep, sweep_names
+from benchmarks.harness.executors import make_executor
+from benchmarks.harness.report import threshold_lines
+from benchmarks.harness.sweep import run_sweep, sweep_names
 
 
 def run(args: argparse.Namespace, workers: int | None) -> int:

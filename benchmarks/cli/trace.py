@@ -1,13 +1,13 @@
 """``ratsim trace RUN_DIR --delivery N``: what happened in one delivery of a traced delivery run.
 
-The run folder is one written by ``python -m benchmarks.delivery --trace`` (``trace.npz``
+The run folder is one written by ``python -m benchmarks.kinds.delivery --trace`` (``trace.npz``
 beside ``deliveries.json``). Prints a table, one row every ``--every`` seconds: where the
 robot truly was, how far its map pose was from there (a lost laser track shows as a
 growing error), the nearest walker, and the navigator's stalls, link
 failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
 ``--local FILE --at T1,T2,...`` draws the local planner's view T seconds into the delivery
 (its laser grid, local path, map route, blocked zones), from the ``inspect_N.npz`` that
-``python -m benchmarks.delivery --inspect N`` wrote. Without ``--delivery``, lists the run's
+``python -m benchmarks.kinds.delivery --inspect N`` wrote. Without ``--delivery``, lists the run's
 failed deliveries.
 """
 
@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 
-from benchmarks.errors import UsageError
+from benchmarks.harness.errors import UsageError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     parser = subparsers.add_parser("trace", help="explain one delivery of a traced delivery run", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_dir", metavar="RUN_DIR", help="folder of a run made with python -m benchmarks.delivery --trace")
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="folder of a run made with python -m benchmarks.kinds.delivery --trace")
     parser.add_argument("--delivery", type=int, default=None, metavar="N", help="the delivery's index (0-based)")
     parser.add_argument("--every", type=float, default=5.0, metavar="S", help="seconds per table row (default 5)")
     parser.add_argument("--plot", default=None, metavar="FILE", help="also draw the delivery into this PNG")
@@ -35,7 +35,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from benchmarks.delivery_trace import delivery_rows, load_run, plot_delivery_trace, summarise
+    from benchmarks.diagnostics.delivery_trace import delivery_rows, load_run, plot_delivery_trace, summarise
 
     trace, record = load_run(args.run_dir)
     deliveries = record["deliveries"]
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.local:  # refused before anything is printed: no such file, no such times
         from pathlib import Path
 
-        from benchmarks.delivery_inspect import load_inspection, steps_at
+        from benchmarks.diagnostics.delivery_inspect import load_inspection, steps_at
 
         times = _times(args.at)
         inspection = load_inspection(Path(args.run_dir) / f"inspect_{args.delivery}.npz")
@@ -71,8 +71,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"plot: {plot_delivery_trace(trace, record, args.delivery, args.plot, _plan(args, record))}")
     if inspection is not None:
-        from benchmarks.delivery_inspect import odometry_to_world, plot_local_views
-        from benchmarks.delivery_trace import map_to_world
+        from benchmarks.diagnostics.delivery_inspect import odometry_to_world, plot_local_views
+        from benchmarks.diagnostics.delivery_trace import map_to_world
 
         frames = odometry_to_world(inspection, trace, *map_to_world(trace, record))
         print(f"local views: {plot_local_views(inspection, times, args.local, frames=frames, plan=_plan(args, record))}")

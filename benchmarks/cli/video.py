@@ -23,8 +23,8 @@ from typing import Iterator
 import numpy as np
 
 from benchmarks.cli.record import parse_seed
-from benchmarks.errors import UsageError
-from benchmarks.fileio import check_output_file
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.fileio import check_output_file
 
 PANEL_HEIGHT = 360          # pixels: both panels are drawn this tall
 MAX_MAP_WIDTH = 1280        # pixels: a long floor is drawn smaller than PANEL_HEIGHT allows

@@ -13,7 +13,7 @@ vote-matrix cell of its first pixel with one ``np.bincount``, and per-window his
 all windows at once come from an un-normalised separable box filter over the cell grid. A
 window's histogram is normalised by *all* its pixel pairs (a geometric count), so pairs
 touching unlabelled (rejected) pixels lower the vote. Five objects on a 320x240 image:
-about 31 ms (``benchmarks/rfch_speed.py``).
+about 31 ms (``benchmarks/speed/rfch_speed.py``).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class RFCHConfig:
     ``use_colour``: append normalised chromaticity (r, g) to each descriptor (on: measured on
     rendered office views, the best window on the object beat the best one elsewhere in
     76 % of views with colour, 45 % without, with 124 against 217 false hypotheses per image
-    at equal rejection; see benchmarks/object_recognition.py ``rfch_study``).
+    at equal rejection; see benchmarks/kinds/object_recognition.py ``rfch_study``).
     ``n_clusters``: k-means codebook size per object.
     ``d_max``: pixel pairs strictly closer than this (px) are counted.
     ``cell_px``: vote-matrix cell size (px); windows move one cell at a time.

@@ -1,30 +1,30 @@
 """Where scenarios and episode kinds are found.
 
 Scenario names map to the JSON files in ``benchmarks/scenarios/`` (a path to any scenario
-file works too); tags group them into suites. Episode *kinds* map to the functions in
-:mod:`benchmarks.episodes` that run one episode of a scenario, with the scenario fields
-and ``params`` each kind needs, and an optional function drawing its per-task plots.
+file works too); tags group them into suites. Episode *kinds* map to the functions
+that run one episode of a scenario, with the scenario fields and ``params`` each kind needs
+and an optional function drawing its per-task plots; they live above the harness (the
+built-in ones in :mod:`benchmarks.kinds`, registered by :mod:`benchmarks.kinds.builtin`) with :func:`register`.
 """
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from benchmarks import delivery, episodes
-from benchmarks.object_recognition import OBJECT_RECOGNITION_PARAMS
-from benchmarks.errors import ScenarioError
-from benchmarks.scenario import TAGS, Scenario, load_scenario
+from benchmarks.harness.errors import ScenarioError
+from benchmarks.harness.scenario import TAGS, Scenario, load_scenario
 
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 
 @dataclass(frozen=True)
 class EpisodeKind:
     """An episode kind: its function, the scenario fields it needs, its ``params`` defaults.
 
-    ``run(ctx) -> dict`` gets an :class:`benchmarks.episodes.EpisodeContext` and returns
+    ``run(ctx) -> dict`` gets an :class:`benchmarks.harness.context.EpisodeContext` and returns
     the episode's metrics, writing any artifacts into ``ctx.out_dir``.
     ``plot(records, scenario, plot_dir) -> list[Path]`` draws per-task plots (optional).
     """
@@ -37,57 +37,40 @@ class EpisodeKind:
     plot: Callable[..., list] | None = None
 
 
-KINDS: dict[str, EpisodeKind] = {
-    kind.name: kind
-    for kind in (
-        EpisodeKind(
-            name="sim_drive",
-            run=episodes.sim_drive,
-            description="drive the robot's route in MuJoCo; dead-reckoning drift of its odometry against ground truth",
-            requires=("world", "duration_s"),
-            params=dict(episodes.SIM_DRIVE_PARAMS),
-            plot=episodes.plot_sim_drive,
-        ),
-        EpisodeKind(
-            name="slam_mapping",
-            run=episodes.slam_mapping,
-            description="record a tour with the simulator, run the RatSLAM stack over the log, score it against ground truth",
-            requires=("world", "duration_s", "preset"),
-            params=dict(episodes.SLAM_MAPPING_PARAMS),
-        ),
-        EpisodeKind(
-            name="room_labeling",
-            run=episodes.room_labeling,
-            description="the RatChat protocol: learn room and corridor names on a tour, recognise them on the revisit",
-            params=dict(episodes.ROOM_LABELING_PARAMS),
-            plot=episodes.plot_room_labeling,
-        ),
-        EpisodeKind(
-            name="delivery",
-            run=delivery.delivery_episode,
-            description="the paper's delivery experiment: guided tour, then deliveries and dockings by the RatSLAM navigator in a changing office",
-            requires=("world",),
-            params=dict(delivery.DELIVERY_PARAMS),
-            plot=delivery.plot_delivery,
-        ),
-        EpisodeKind(
-            name="object_recognition",
-            run=episodes.object_recognition,
-            description="active object recognition on rendered pan-tilt-zoom views: hypotheses, zoom cover, SIFT, triangulation",
-            requires=("world",),
-            params=dict(OBJECT_RECOGNITION_PARAMS),
-            plot=episodes.plot_object_recognition,
-        ),
-    )
-}
+KIND_PACKAGES = ("benchmarks.kinds.builtin",)  # imported on first use; each registers its kinds with register()
+_KINDS: dict[str, EpisodeKind] = {}
+_loaded = False
+
+
+def register(episode_kind: EpisodeKind) -> EpisodeKind:
+    """Make ``episode_kind`` runnable by name (a second kind of the same name is an error)."""
+    known = _KINDS.get(episode_kind.name)
+    if known is not None and known is not episode_kind:
+        raise ScenarioError("an episode kind of this name is registered already", field="kind", value=episode_kind.name)
+    _KINDS[episode_kind.name] = episode_kind
+    return episode_kind
+
+
+def kinds() -> dict[str, EpisodeKind]:
+    """Every registered episode kind by name, the built-in ones (``KIND_PACKAGES``) loaded first.
+
+    The harness names the packages of kinds rather than importing them, so the kinds
+    (which use the harness) sit above it and nothing here imports them at module level."""
+    global _loaded
+    if not _loaded:
+        _loaded = True
+        for package in KIND_PACKAGES:
+            importlib.import_module(package)
+    return _KINDS
 
 
 def kind(name: str, *, file: str | None = None) -> EpisodeKind:
     """The episode kind called ``name`` (ScenarioError listing the known kinds otherwise)."""
+    known = kinds()
     try:
-        return KINDS[name]
+        return known[name]
     except KeyError:
-        raise ScenarioError(f"unknown episode kind; known: {', '.join(sorted(KINDS))}", file=file, field="kind", value=name) from None
+        raise ScenarioError(f"unknown episode kind; known: {', '.join(sorted(known))}", file=file, field="kind", value=name) from None
 
 
 def scenario_names() -> list[str]:

@@ -11,31 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from benchmarks.fileio import save_figure_atomic, write_json_atomic, write_text_atomic
-from benchmarks.scenario import Scenario
-from benchmarks.trajectory import Trajectory, aligned_errors, read_tum, tum_text
-
-
-@dataclass(frozen=True)
-class EpisodeContext:
-    """Everything one episode gets: the scenario as run, its seed, folders, params, progress."""
-
-    scenario: Scenario
-    seed: int
-    out_dir: Path  # artifacts kept in the run's episode folder
-    work_dir: Path  # scratch, deleted after the episode
-    params: dict[str, Any]
-    progress: Callable[[int, int], None] | None = None  # (frames done, frames total)
-
-    def report(self, done: int, total: int) -> None:
-        if self.progress is not None:
-            self.progress(done, total)
+from benchmarks.harness.context import EpisodeContext
+from benchmarks.harness.fileio import save_figure_atomic, write_json_atomic, write_text_atomic
+from benchmarks.harness.scenario import Scenario
+from benchmarks.harness.trajectory import Trajectory, aligned_errors, read_tum, tum_text
 
 
 # -- shared pieces ------------------------------------------------------------------
@@ -61,7 +45,7 @@ def sim_config_for(scenario: Scenario, extra: dict[str, Any] | None = None):
         data["sensors"] = {name: scenario.sensors.get(name) for name in ("forward", "panorama", "ptz", "laser", "sonar")}
         unknown = set(scenario.sensors) - set(data["sensors"])
         if unknown:
-            from benchmarks.errors import ScenarioError
+            from benchmarks.harness.errors import ScenarioError
 
             key = sorted(unknown)[0]
             raise ScenarioError("unknown sensor; choose from forward, panorama, ptz, laser, sonar", file=scenario.file,
@@ -76,7 +60,7 @@ def sim_config_for(scenario: Scenario, extra: dict[str, Any] | None = None):
     try:
         return from_dict(SimConfig, data)
     except ConfigError as e:
-        from benchmarks.errors import ScenarioError
+        from benchmarks.harness.errors import ScenarioError
 
         # name the scenario file and the field as the file spells it (sensors.laser.beams, sim.timestep)
         field = e.field or ""
@@ -94,7 +78,7 @@ SIM_DRIVE_PARAMS: dict[str, Any] = {
 
 def route_for(scenario: Scenario, plan: Any):
     """The route the scenario names, else the floor's tour."""
-    from benchmarks.errors import ScenarioError
+    from benchmarks.harness.errors import ScenarioError
     from sim.errors import FloorPlanError
     from sim.world import tour_route
 
@@ -189,9 +173,9 @@ def sim_drive(ctx: EpisodeContext) -> dict[str, float]:
 
 def plot_sim_drive(records: list[dict[str, Any]], scenario: Scenario, plot_dir: Path) -> list[Path]:
     """Dead-reckoning drift over time, per seed."""
-    from benchmarks.report import _pyplot
+    from benchmarks.harness.plotting import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3))
     drawn = 0
     for record in records:
@@ -234,7 +218,7 @@ def slam_mapping(ctx: EpisodeContext) -> dict[str, float]:
     the map closed onto its older experiences of the place, ...). Artifacts: the stack's
     outputs plus ``groundtruth.tum`` and ``floorplan.json`` for the report's plots.
     """
-    from benchmarks.slam_job import run_slam_on_log
+    from benchmarks.kinds.slam_job import run_slam_on_log
     from sim.floorplan import floorplan_to_dict
     from sim.recorder import record
     from sim.world import tour_route
@@ -292,15 +276,15 @@ def revisit_recognition(episode_dir: Path, places: np.ndarray) -> dict[str, int]
     """``revisits`` and ``revisits_recognised`` from an episode's artifacts, as the stack's scoring counts them.
 
     A revisit is a return within ``REVISIT_RADIUS_M`` of a tour waypoint after at least
-    ``REVISIT_GAP_S`` away (:func:`benchmarks.slam_job.place_revisits`); it is recognised when
+    ``REVISIT_GAP_S`` away (:func:`benchmarks.kinds.slam_job.place_revisits`); it is recognised when
     an experience made at least that long before, within ``FALSE_CLOSURE_M`` in ground truth,
     becomes active during it. The active experience of each frame is the node whose map pose
     ``trajectory.tum`` records.
     """
     from scipy.spatial import cKDTree
 
-    from benchmarks.slam_job import FALSE_CLOSURE_M, REVISIT_GAP_S, REVISIT_RADIUS_M, place_revisits
-    from benchmarks.trajectory import associate
+    from benchmarks.kinds.slam_job import FALSE_CLOSURE_M, REVISIT_GAP_S, REVISIT_RADIUS_M, place_revisits
+    from benchmarks.harness.trajectory import associate
 
     truth = read_tum(episode_dir / "groundtruth.tum")
     trajectory = read_tum(episode_dir / "trajectory.tum")
@@ -325,7 +309,7 @@ def revisit_recognition(episode_dir: Path, places: np.ndarray) -> dict[str, int]
     return {"revisits": len(events), "revisits_recognised": recognised}
 
 
-# -- room_labeling: the RatChat protocol (delegated to benchmarks.room_labeling) -----
+# -- room_labeling: the RatChat protocol (delegated to benchmarks.kinds.room_labeling) -----
 
 ROOM_LABELING_PARAMS: dict[str, Any] = {}
 
@@ -337,7 +321,7 @@ def room_labeling(ctx: EpisodeContext) -> dict[str, float]:
     runs the protocol's quick (CI) settings. Metrics: learning and recognition accuracy per
     section, uncertain and wrong rates, the nearest-label baseline, map size.
     """
-    from benchmarks.room_labeling import run_office_rooms_episode, run_office_rooms_random_episode
+    from benchmarks.kinds.room_labeling import run_office_rooms_episode, run_office_rooms_random_episode
 
     run = run_office_rooms_random_episode if ctx.scenario.generated_world else run_office_rooms_episode
     return dict(run(ctx.seed, ctx.scenario.is_quick, ctx.out_dir))
@@ -345,7 +329,7 @@ def room_labeling(ctx: EpisodeContext) -> dict[str, float]:
 
 def copy_episode_plots(records: list[dict[str, Any]], plot_dir: Path, names: tuple[str, ...]) -> list[Path]:
     """The first episode's own PNG figures (``names``), copied beside the run's other plots."""
-    from benchmarks.fileio import write_bytes_atomic
+    from benchmarks.harness.fileio import write_bytes_atomic
 
     out = []
     for record in records[:1]:
@@ -365,8 +349,8 @@ def plot_room_labeling(records: list[dict[str, Any]], scenario: Scenario, plot_d
 
 def object_recognition(ctx: EpisodeContext) -> dict[str, float]:
     """RFCH hypotheses, zoom cover, SIFT verification and triangulation on rendered PTZ views
-    (:mod:`benchmarks.object_recognition`); ``params`` are that module's."""
-    from benchmarks.object_recognition import object_recognition as run
+    (:mod:`benchmarks.kinds.object_recognition`); ``params`` are that module's."""
+    from benchmarks.kinds.object_recognition import object_recognition as run
 
     return dict(run(ctx))
 

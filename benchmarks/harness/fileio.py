@@ -1,4 +1,4 @@
-"""Atomic file writes for the harness: a temporary name in the same folder, then a rename.
+"""The harness's files: atomic writes (a temporary name in the same folder, then a rename), the run folder's layout.
 
 A run killed at any moment therefore never leaves a half-written ``results.json``,
 episode record or plot that looks finished.
@@ -13,7 +13,8 @@ from typing import Any
 
 from ratslam.atomic import write_bytes_atomic, write_text_atomic
 
-__all__ = ["write_bytes_atomic", "write_text_atomic", "dumps_json", "write_json_atomic", "save_figure_atomic"]
+__all__ = ["write_bytes_atomic", "write_text_atomic", "dumps_json", "write_json_atomic", "save_figure_atomic",
+           "read_json_document", "check_output_file", "episode_dir"]
 
 
 
@@ -40,7 +41,7 @@ def save_figure_atomic(figure: Any, path: str | os.PathLike, dpi: int = 110) -> 
 def read_json_document(path: Path, fmt: str, what: str) -> dict[str, Any]:
     """A JSON object whose ``format`` is ``fmt`` (``what`` names the kind of file in the errors:
     "results file", "sweep index"); a UsageError naming the file when missing or malformed."""
-    from benchmarks.errors import UsageError
+    from benchmarks.harness.errors import UsageError
 
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -57,7 +58,7 @@ def read_json_document(path: Path, fmt: str, what: str) -> dict[str, Any]:
 def check_output_file(text: str, suffix: str, what: str, option: str = "--out") -> Path:
     """The path a command will write (a ``suffix`` file, ``what`` in the errors: "a .png file",
     in a folder that exists), checked before any work; a UsageError naming ``option`` otherwise."""
-    from benchmarks.errors import UsageError
+    from benchmarks.harness.errors import UsageError
 
     out = Path(text)
     if out.suffix.lower() != suffix:
@@ -67,3 +68,8 @@ def check_output_file(text: str, suffix: str, what: str, option: str = "--out") 
     if not out.parent.is_dir():
         raise UsageError("its folder does not exist", field=option, value=text)
     return out
+
+
+def episode_dir(out_dir: str | Path, seed: int) -> Path:
+    """Where a run keeps one seed's episode: ``OUT/episodes/seed-0007``."""
+    return Path(out_dir) / "episodes" / f"seed-{seed:04d}"

@@ -1,6 +1,6 @@
 """Simulator throughput: frames/s per camera mode and resolution, panorama cost, recording speed.
 
-    python -m benchmarks.sim_throughput [--floor office_small] [--record-minutes 10] [--threads 1]
+    python -m benchmarks.speed.sim_throughput [--floor office_small] [--record-minutes 10] [--threads 1]
 
 Prints, on the given floor with software EGL (or whatever MUJOCO_GL selects):
 
@@ -36,10 +36,8 @@ def _parse(argv):
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     os.environ.setdefault("LP_NUM_THREADS", str(args.threads))
-    import sim  # noqa: F401  (headless GL default)
+    import sim  # noqa: F401  (importing sim sets the headless GL default)
     from dataclasses import replace
-
-    import numpy as np
 
     from sim.config import CameraConfig, PanoramaConfig, SensorsConfig, SimConfig
     from sim.floorplan import load_floorplan

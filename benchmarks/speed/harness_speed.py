@@ -5,7 +5,7 @@ Runs the same real episodes (``sim_drive`` in MuJoCo by default) in-process, in 
 in-process run's wall time minus the episodes' own compute time, divided by the number of
 episodes (result collection, atomic writes, aggregation); the report is timed apart.
 
-    python -m benchmarks.harness_speed [--scenario sim-drive-smoke] [--episodes 4] [--duration 60]
+    python -m benchmarks.speed.harness_speed [--scenario sim-drive-smoke] [--episodes 4] [--duration 60]
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import registry
-from benchmarks.executors import LocalExecutor, ProcessExecutor
-from benchmarks.report import write_report
-from benchmarks.runner import run_scenario
+from benchmarks.harness import registry
+from benchmarks.harness.executors import LocalExecutor, ProcessExecutor
+from benchmarks.harness.report import write_report
+from benchmarks.harness.runner import run_scenario
 
 
 def timed_run(scenario, out: Path, seeds: list[int], executor) -> tuple[float, float]:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.fileio import save_figure_atomic, write_json_atomic
+from benchmarks.harness.fileio import save_figure_atomic, write_json_atomic
 
 DELIVERY_PLACES = ("cubicles_1_desk", "lab_1_bench", "kitchen", "office_1", "meeting_room", "lab_2_bench")
 
@@ -111,7 +111,7 @@ def navigator_config(overrides: dict[str, Any]):
     field is a ScenarioError naming it (``params.navigator.<field>``)."""
     from dataclasses import fields, replace
 
-    from benchmarks.errors import ScenarioError
+    from benchmarks.harness.errors import ScenarioError
     from tasks.agents.ratslam_navigator import NavigatorConfig
 
     def check(config, values, where: str) -> None:
@@ -139,9 +139,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
                                 agent_view: bool = True) -> dict[str, float]:
     """Run the delivery experiment once; write its records and plots into ``out_dir``; return its metrics.
     ``trace`` also writes ``trace.npz``: every delivery step's ground truth beside the
-    navigator's state (:class:`benchmarks.delivery_trace.DeliveryTrace`), for finding out why a
+    navigator's state (:class:`benchmarks.diagnostics.delivery_trace.DeliveryTrace`), for finding out why a
     delivery failed. ``inspect`` (a delivery's index) also writes ``inspect_N.npz``, that
-    delivery's local view at every step (:mod:`benchmarks.delivery_inspect`), and ends the
+    delivery's local view at every step (:mod:`benchmarks.diagnostics.delivery_inspect`), and ends the
     run after it (the schedules stay those of the whole run, so it replays it exactly).
     ``agent_view`` (on) hands the navigator only the info keys an agent may read
     (:class:`tasks.wrappers.AgentInfo`; the scorer here reads the whole of it); off, the
@@ -156,14 +156,14 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
 
     unknown = sorted(set(params or {}) - set(DELIVERY_PARAMS))
     if unknown:
-        from benchmarks.errors import ScenarioError
+        from benchmarks.harness.errors import ScenarioError
 
         raise ScenarioError(f"unknown delivery parameter (known: {', '.join(DELIVERY_PARAMS)})",
                             field=f"params.{unknown[0]}", value=(params or {})[unknown[0]])
     p = {**DELIVERY_PARAMS, **(params or {})}
     n = int(n_deliveries if n_deliveries is not None else (p["quick_deliveries"] if quick else p["n_deliveries"]))
     if inspect is not None and not 0 <= int(inspect) < n:
-        from benchmarks.errors import ScenarioError
+        from benchmarks.harness.errors import ScenarioError
 
         raise ScenarioError(f"no such delivery (0 to {n - 1})", field="inspect", value=inspect)
     out_dir = Path(out_dir)
@@ -211,7 +211,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     world = {"floor": floor if floor_seed is None else None, "floor_seed": floor_seed}
     tracer = None
     if trace:
-        from benchmarks.delivery_trace import DeliveryTrace
+        from benchmarks.diagnostics.delivery_trace import DeliveryTrace
 
         tracer = DeliveryTrace(task, nav)
     inspector = None
@@ -223,7 +223,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         if tracer is not None:
             tracer.delivery = i
         if inspect is not None and i == int(inspect):
-            from benchmarks.delivery_inspect import DeliveryInspector
+            from benchmarks.diagnostics.delivery_inspect import DeliveryInspector
 
             inspector = DeliveryInspector(nav, i)
         hooks = [record_truth] + [h.record for h in (tracer, inspector) if h is not None]
@@ -311,9 +311,9 @@ def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:
 
 def map_links(task, nav, made_at: np.ndarray) -> dict[str, int]:
     """The map's links checked against where their experiences were truly made
-    (:mod:`benchmarks.link_truth`): how many are false, and how many of those were made
+    (:mod:`benchmarks.diagnostics.link_truth`): how many are false, and how many of those were made
     after the tour (while delivering)."""
-    from benchmarks.link_truth import link_summary, link_truth
+    from benchmarks.diagnostics.link_truth import link_summary, link_truth
     from sim.occupancy import OccupancyConfig, build_occupancy
 
     grid = build_occupancy(task.plan, OccupancyConfig(resolution=0.05, robot_radius=0.0, doors="all"))
@@ -343,9 +343,9 @@ def _deliveries_record(tour: dict, records: list[dict], schedules: tuple, comple
 
 def plot_routes(task, records: list[dict], routes: list[np.ndarray], path: Path) -> Path:
     """Every delivery's driven route over the floor plan (failures in red)."""
-    from benchmarks.report import _pyplot
+    from benchmarks.harness.plotting import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     g = task.grid
     h, w = g.shape
     extent = (g.origin[0], g.origin[0] + w * g.resolution, g.origin[1], g.origin[1] + h * g.resolution)
@@ -368,9 +368,9 @@ def plot_routes(task, records: list[dict], routes: list[np.ndarray], path: Path)
 
 def plot_per_delivery(records: list[dict], path: Path) -> Path:
     """Success and time of each delivery, in order."""
-    from benchmarks.report import _pyplot
+    from benchmarks.harness.plotting import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     idx = np.arange(len(records))
     ok = np.array([bool(r["success"]) for r in records], bool)

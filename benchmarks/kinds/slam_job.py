@@ -27,8 +27,8 @@ from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
-from benchmarks.errors import UsageError
-from benchmarks.fileio import save_figure_atomic, write_json_atomic
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.fileio import save_figure_atomic, write_json_atomic
 from ratslam.config import RatSLAMConfig, load_config
 from ratslam.errors import InputError
 from ratslam.evaluation import ate_rmse, dead_reckoning, false_loop_closures, umeyama
@@ -641,8 +641,8 @@ def run_slam(source: str | os.PathLike, out_dir: str | os.PathLike, **kwargs: An
         for key, flag in MEDIA_OPTIONS.items():
             value = kwargs.pop(key, None)
             if value is not None:
-                raise UsageError(f"is only for videos and image folders: a log brings its own odometry, "
-                                 f"ground truth and frame times", field=flag, value=str(value))
+                raise UsageError("is only for videos and image folders: a log brings its own odometry, "
+                                 "ground truth and frame times", field=flag, value=str(value))
         kwargs.pop("rows", None)
         if kwargs.get("preset") is None:
             kwargs["preset"] = "indoor"

@@ -8,7 +8,7 @@ Layout (what ``ratsim run --all-seeds --out DIR`` writes)::
 Every scenario is loaded and validated before the first episode runs. Each run folder
 resumes like a single run, so a sweep killed half-way and started again with the same DIR
 runs only the missing episodes. ``ratsim compare A B`` compares two sweeps scenario by
-scenario (:mod:`benchmarks.comparison`).
+scenario (:mod:`benchmarks.harness.comparison`).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from benchmarks.errors import UsageError
-from benchmarks.fileio import read_json_document, write_json_atomic
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.fileio import read_json_document, write_json_atomic
 
 SWEEP_FORMAT = "ratsim-sweep/1"
 INDEX = "sweep.json"
@@ -26,7 +26,7 @@ INDEX = "sweep.json"
 
 @dataclass
 class SweepOutcome:
-    """Each scenario's run outcome (:class:`benchmarks.runner.RunOutcome`), in sweep order, and the index path."""
+    """Each scenario's run outcome (:class:`benchmarks.harness.runner.RunOutcome`), in sweep order, and the index path."""
 
     runs: dict[str, Any]
     index_path: Path
@@ -38,7 +38,7 @@ class SweepOutcome:
 
 def sweep_names(names: Iterable[str] | None = None, tag: str | None = None) -> list[str]:
     """The scenarios to sweep: ``names`` as given, else the built-in ones (those with ``tag``)."""
-    from benchmarks import registry
+    from benchmarks.harness import registry
 
     if names:
         names = list(names)
@@ -49,7 +49,7 @@ def sweep_names(names: Iterable[str] | None = None, tag: str | None = None) -> l
         return names
     if tag is None:
         return registry.scenario_names()
-    from benchmarks.scenario import TAGS
+    from benchmarks.harness.scenario import TAGS
 
     if tag not in TAGS:
         raise UsageError(f"unknown tag; choose from {', '.join(TAGS)}", field="--tag", value=tag)
@@ -69,10 +69,10 @@ def run_sweep(
     """Run each scenario (its quick variant with ``quick``) over its own seeds into ``out_dir/<name>/``.
 
     A sweep of the other variant already in ``out_dir`` is refused unless ``overwrite``
-    (each run folder is then replaced, as :func:`benchmarks.runner.run_scenario` does).
+    (each run folder is then replaced, as :func:`benchmarks.harness.runner.run_scenario` does).
     """
-    from benchmarks import registry
-    from benchmarks.runner import run_scenario
+    from benchmarks.harness import registry
+    from benchmarks.harness.runner import run_scenario
 
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():

@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from benchmarks.errors import UsageError
-from benchmarks.fileio import read_json_document
-from benchmarks.runner import RESULTS_FORMAT
-from benchmarks.sweep import read_sweep_index
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.fileio import read_json_document
+from benchmarks.harness.runner import RESULTS_FORMAT
+from benchmarks.harness.sweep import read_sweep_index
 
 WALL = "wall_s"  # each episode's compute wall time, reported as a timing row
 

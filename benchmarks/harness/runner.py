@@ -3,7 +3,7 @@
 Layout of an output folder::
 
     DIR/results.json                       the scenario as run, versions, episodes, aggregate
-    DIR/report.md, DIR/plots/*.png         written by :mod:`benchmarks.report`
+    DIR/report.md, DIR/plots/*.png         written by :mod:`benchmarks.harness.report`
     DIR/episodes/seed-0003/episode.json    one finished episode (written last, atomically)
     DIR/episodes/seed-0003/...             its artifacts (trajectory, experience map, ...)
     DIR/.work/ratsim-<pid>-...             scratch folders of running episodes (local and process
@@ -32,10 +32,10 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from benchmarks.errors import UsageError
-from benchmarks.executors import EpisodeOutcome, EpisodeTask, LocalExecutor, sweep_scratch
-from benchmarks.fileio import write_bytes_atomic, write_json_atomic
-from benchmarks.scenario import Scenario, Threshold
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.executors import EpisodeOutcome, EpisodeTask, LocalExecutor, sweep_scratch
+from benchmarks.harness.fileio import episode_dir, write_bytes_atomic, write_json_atomic
+from benchmarks.harness.scenario import Scenario, Threshold
 
 RESULTS_FORMAT = "ratsim-results/1"
 EPISODE_FORMAT = "ratsim-episode/1"
@@ -60,10 +60,6 @@ class RunOutcome:
     @property
     def failures(self) -> list[dict[str, Any]]:
         return [t for t in self.results["aggregate"]["thresholds"] if not t["passed"]]
-
-
-def episode_dir(out_dir: Path, seed: int) -> Path:
-    return Path(out_dir) / "episodes" / f"seed-{seed:04d}"
 
 
 def run_scenario(
@@ -120,7 +116,7 @@ def run_scenario(
     results_path = write_json_atomic(out_dir / "results.json", results)
     report_path, plots = None, []
     if report:
-        from benchmarks.report import write_report
+        from benchmarks.harness.report import write_report
 
         report_path, plots = write_report(results, out_dir, scenario)
     return RunOutcome(results, results_path, report_path, plots, ran=pending, reused=reused)
@@ -330,4 +326,4 @@ def _num(x: float) -> str:
     return f"{x:.4g}" if isinstance(x, float) and math.isfinite(x) else str(x)
 
 
-__all__ = ["RunOutcome", "run_scenario", "build_results", "failing_lines", "episode_dir"]
+__all__ = ["RunOutcome", "run_scenario", "build_results", "failing_lines"]

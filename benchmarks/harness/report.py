@@ -19,22 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.fileio import save_figure_atomic, write_text_atomic
-from benchmarks.runner import episode_dir
-from benchmarks.scenario import Scenario
-from benchmarks.trajectory import Trajectory, aligned_errors, apply, associate, read_tum, similarity_align
+from benchmarks.harness.fileio import episode_dir, save_figure_atomic, write_text_atomic
+from benchmarks.harness.plotting import pyplot
+from benchmarks.harness.scenario import Scenario
+from benchmarks.harness.trajectory import Trajectory, aligned_errors, apply, associate, read_tum, similarity_align
 
 MAX_MAP_PLOTS = 2  # experience-map figures per run (the first seeds)
 MAX_ERROR_LINES = 8
 
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def write_report(results: dict[str, Any], out_dir: str | Path, scenario: Scenario) -> tuple[Path, list[Path]]:
@@ -60,7 +52,7 @@ def make_plots(results: dict[str, Any], out_dir: Path, scenario: Scenario, plot_
                                  plot_dir / "trajectory_error.png", scenario.name)
     if path is not None:
         plots.append(path)
-    from benchmarks import registry
+    from benchmarks.harness import registry
 
     kind = registry.kind(scenario.kind)
     if kind.plot is not None:
@@ -79,7 +71,7 @@ def plot_map(folder: Path, path: Path, title: str) -> Path | None:
     truth = _optional_tum(folder, "groundtruth.tum")
     if truth is None or len(truth.t) == 0:
         return None
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 6))
     floor = folder / "floorplan.json"
     if floor.is_file():
@@ -165,7 +157,7 @@ def plot_trajectory_error(folders: list[Path], seeds: list[int], path: Path, tit
                 series.append((seed, name, style, t, err))
     if not series:
         return None
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.5))
     colours = {seed: f"C{i % 10}" for i, seed in enumerate(seeds)}
     for seed, name, style, t, err in series:

@@ -1,6 +1,6 @@
 """Visual odometry against ground truth on a recorded log (prints figures).
 
-    python -m benchmarks.vo_accuracy LOG_DIR [--frames N] [--preset camera_only] [--translation residual]
+    python -m benchmarks.speed.vo_accuracy LOG_DIR [--frames N] [--preset camera_only] [--translation residual]
 
 Per frame: the VO speed and turn rate against the ground-truth speed |d(x, y)| / dt and
 turn rate d(theta) / dt: correlation, sum ratio (estimated / true distance and turning), and

@@ -18,7 +18,7 @@ The agent's concept learner is the ``links`` preset (zones measured along the ma
 and tested on the same finished map and reported as ``paper_*``. RatSLAM runs the
 ``indoor`` preset with ``SLAM_OVERRIDES`` (see ``docs/room-labelling.md``).
 
-``python -m benchmarks.room_labeling --seeds 5 [--quick] [--random] --out DIR`` prints the
+``python -m benchmarks.kinds.room_labeling --seeds 5 [--quick] [--random] --out DIR`` prints the
 table; :func:`run_office_rooms_episode` is what the harness calls.
 """
 
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.fileio import save_figure_atomic, write_text_atomic
+from benchmarks.harness.fileio import save_figure_atomic, write_text_atomic
 
 PAPER = {"learning_accuracy_1": 0.9826, "recognition_accuracy_1": 0.9045,
          "learning_accuracy_2": 0.9843, "recognition_accuracy_2": 0.8984}
@@ -198,7 +198,7 @@ def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, A
 
 def map_to_world(record: dict[str, Any]) -> tuple[float, np.ndarray, np.ndarray]:
     """Similarity transform from the experience map to the floor (active experience <-> pose)."""
-    from benchmarks.trajectory import similarity_align
+    from benchmarks.harness.trajectory import similarity_align
 
     agent = record["agent"]
     n = len(agent.experiences)
@@ -217,7 +217,7 @@ def plot_fig8(record: dict[str, Any], path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from benchmarks.trajectory import apply
+    from benchmarks.harness.trajectory import apply
     from sim.floorplot import plot_floorplan
     from tasks.room_labeling import label_colours
 
@@ -347,7 +347,7 @@ def shortfalls(metrics: dict[str, float]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.room_labeling", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.kinds.room_labeling", description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0..N-1)")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="the CI variant (shorter route)")

@@ -1,6 +1,6 @@
 """Why did a delivery fail? A delivery run's ``trace.npz``, written and read beside its ``deliveries.json``.
 
-``python -m benchmarks.delivery --trace`` writes a row per step: the ground truth (pose,
+``python -m benchmarks.kinds.delivery --trace`` writes a row per step: the ground truth (pose,
 collisions, geodesic distance to the goal, the nearest walker) and the navigator's own
 state (map pose, laser track, stalls, excused stalls, link failures, blocked zones). This
 module puts the navigator's map pose into world coordinates (one rigid fit over the run's
@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.errors import UsageError
-from benchmarks.fileio import write_bytes_atomic
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.fileio import write_bytes_atomic
 
 ROUTE_JUMP_M = 1.5  # a step moving the route's point 3 m ahead farther than this chose a new way (driving: 0.1 m)
 TRACE_COLUMNS = ("delivery", "t", "x", "y", "yaw", "collisions", "geodesic_m", "walker_m", "map_x", "map_y",
@@ -85,7 +85,7 @@ def load_run(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]
         raise UsageError("no deliveries.json: not a delivery run folder", file=record_path) from None
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise UsageError(f"not a delivery record: {exc}", file=record_path) from None
-    trace = load_arrays(trace_path, TRACE_COLUMNS, "trace", "columns", "no trace.npz (run python -m benchmarks.delivery"
+    trace = load_arrays(trace_path, TRACE_COLUMNS, "trace", "columns", "no trace.npz (run python -m benchmarks.kinds.delivery"
                         " with --trace)", dtype=float)
     lengths = {len(v) for v in trace.values()}
     if len(lengths) != 1:
@@ -180,10 +180,10 @@ def plot_delivery_trace(trace: dict[str, np.ndarray], record: dict[str, Any], in
     """Delivery ``index`` over the floor plan (``plan``, if given): the true path, the
     navigator's map path in world coordinates, where it stalled; below, the goal's geodesic
     distance, the track error and the nearest walker against time."""
-    from benchmarks.fileio import save_figure_atomic
-    from benchmarks.report import _pyplot
+    from benchmarks.harness.fileio import save_figure_atomic
+    from benchmarks.harness.plotting import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     rot, trans = map_to_world(trace, record)
     world, err = track_error(trace, rot, trans)
     rows = delivery_rows(trace, index)

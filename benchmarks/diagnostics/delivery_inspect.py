@@ -1,9 +1,9 @@
 """Step-by-step snapshots of one delivery's local view, and a plot of them.
 
-A trace (:mod:`benchmarks.delivery_trace`) says when a delivery went wrong; an inspection
+A trace (:mod:`benchmarks.diagnostics.delivery_trace`) says when a delivery went wrong; an inspection
 says why the local planner did what it did then: every step of one delivery keeps the laser
 evidence grid, the local path, the map route and the blocked zones, all in the odometry
-frame (:meth:`RatSLAMNavigator.local_view`). ``python -m benchmarks.delivery --inspect N``
+frame (:meth:`RatSLAMNavigator.local_view`). ``python -m benchmarks.kinds.delivery --inspect N``
 writes ``inspect_N.npz`` and stops after delivery N; ``ratsim trace RUN --delivery N --local
 FILE --at T,...`` draws the views T seconds into it.
 """
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.errors import UsageError
-from benchmarks.fileio import write_bytes_atomic
+from benchmarks.harness.errors import UsageError
+from benchmarks.harness.fileio import write_bytes_atomic
 
 ROUTE_POINTS = 120   # the route's first points kept per step (the rest lies beyond the grid)
 PATH_POINTS = 200    # the local path's points kept per step (a 16 m grid at 0.1 m: fewer)
@@ -59,7 +59,7 @@ class DeliveryInspector:
         """Write the snapshots as stacked arrays (``np.load``), atomically and compressed, with
         the experience map as it ends the delivery (poses, links) and, given ``made_at``, each
         experience's true place when made (ground truth, to judge the route's links with
-        :mod:`benchmarks.link_truth`)."""
+        :mod:`benchmarks.diagnostics.link_truth`)."""
         if not self.rows:
             raise UsageError("no step of the delivery was recorded", field="delivery", value=self.index)
         em = self.nav.slam.experience_map
@@ -81,10 +81,10 @@ INSPECT_ARRAYS = ("delivery", "resolution", "occupied", "t", "truth", "pose", "o
 def load_inspection(path: str | Path) -> dict[str, np.ndarray]:
     """The arrays of an ``inspect_N.npz``; UsageError naming the file when it is missing,
     corrupt or lacks an array."""
-    from benchmarks.delivery_trace import load_arrays
+    from benchmarks.diagnostics.delivery_trace import load_arrays
 
     return load_arrays(Path(path), INSPECT_ARRAYS, "inspection", "arrays",
-                       "no inspection (run python -m benchmarks.delivery with --inspect N)")
+                       "no inspection (run python -m benchmarks.kinds.delivery with --inspect N)")
 
 
 def steps_at(data: dict[str, np.ndarray], times_s) -> np.ndarray:
@@ -135,12 +135,12 @@ def plot_local_views(data: dict[str, np.ndarray], times_s, path: str | Path, hal
     beneath."""
     from matplotlib.transforms import Affine2D
 
-    from benchmarks.fileio import save_figure_atomic
-    from benchmarks.report import _pyplot
+    from benchmarks.harness.fileio import save_figure_atomic
+    from benchmarks.harness.plotting import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     steps = steps_at(data, times_s)
-    from benchmarks.delivery_trace import floor_obstacles
+    from benchmarks.diagnostics.delivery_trace import floor_obstacles
 
     walls = floor_obstacles(plan) if plan is not None and frames is not None else None
     res, occ = float(data["resolution"]), float(data["occupied"])

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from benchmarks.errors import ScenarioError, UsageError
-from benchmarks.scenario import Scenario
+from benchmarks.harness.context import EpisodeContext
+from benchmarks.harness.errors import ScenarioError, UsageError
+from benchmarks.harness.scenario import Scenario
 
 EXECUTORS = ("local", "process", "ray")
 MAX_ARTIFACT_BYTES = 64 * 1024 * 1024  # per episode; logs and images stay in the scratch folder
@@ -55,8 +56,7 @@ class EpisodeOutcome:
 def execute(task: EpisodeTask, progress: Callable[[int, int], None] | None = None) -> EpisodeOutcome:
     """Run one episode in a private scratch folder and collect its metrics and artifacts."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from benchmarks import registry
-    from benchmarks.episodes import EpisodeContext
+    from benchmarks.harness import registry
 
     kind = registry.kind(task.scenario.kind, file=task.scenario.file)
     if task.scratch_root is not None:

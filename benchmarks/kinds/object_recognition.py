@@ -652,7 +652,7 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
         metrics["false_recognitions_hidden"] = float(sum(f["hidden"] for f in false_log))
         metrics["searches"] = float(sum(len(v) for v in per.values()))
         if out_dir is not None:
-            from benchmarks.fileio import write_json_atomic
+            from benchmarks.harness.fileio import write_json_atomic
 
             Path(out_dir).mkdir(parents=True, exist_ok=True)
             write_json_atomic(Path(out_dir) / "false_recognitions.json", false_log)
@@ -813,7 +813,7 @@ def main(argv: list[str] | None = None) -> int:
     for k, v in metrics.items():
         print(f"{k:40s} {v:.4g}")
     if args.out:
-        from benchmarks.fileio import write_json_atomic
+        from benchmarks.harness.fileio import write_json_atomic
 
         write_json_atomic(Path(args.out) / "metrics.json", metrics)
     return 0

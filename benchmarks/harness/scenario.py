@@ -1,6 +1,6 @@
 """Benchmark scenarios: one JSON data file each under ``benchmarks/scenarios/``.
 
-A scenario names the episode *kind* that runs it (see :mod:`benchmarks.registry`), the
+A scenario names the episode *kind* that runs it (see :mod:`benchmarks.harness.registry`), the
 world (a built-in floor name, or ``{"generated": true}`` for a floor generated from each
 episode's seed), the route or task, sensors, odometry noise, duration, the stack's preset,
 the seeds to run, the metrics it reports (with their better direction) and the
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from benchmarks.errors import ScenarioError
+from benchmarks.harness.errors import ScenarioError
 
 TAGS = ("smoke", "paper", "long")
 DIRECTIONS = ("lower", "higher", "none")

@@ -1,6 +1,6 @@
 """Local view matching speed against the number of stored templates (prints figures).
 
-    python -m benchmarks.local_view_speed [--max-templates 10000] [--queries 60]
+    python -m benchmarks.speed.local_view_speed [--max-templates 10000] [--queries 60]
         [--agreement 200] [--threads 1] [--plot FILE.png]
 
 For each matcher (SAD 24x18 with +-4 column shifts and its prefilter, the same SAD
@@ -102,7 +102,7 @@ def time_frames(cells: LocalViewCells, queries: list[np.ndarray]) -> tuple[float
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.local_view_speed", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.speed.local_view_speed", description=__doc__.split("\n")[0])
     parser.add_argument("--max-templates", type=int, default=10_000)
     parser.add_argument("--queries", type=int, default=60, help="timed frames per store size")
     parser.add_argument("--agreement", type=int, default=200, help="revisits checked against exhaustive search")
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     if any(os.environ.get(v) != wanted for v in THREAD_VARS):
         env = {**os.environ, **{v: wanted for v in THREAD_VARS}}
         argv = sys.argv[1:] if argv is None else argv
-        os.execve(sys.executable, [sys.executable, "-m", "benchmarks.local_view_speed", *argv], env)
+        os.execve(sys.executable, [sys.executable, "-m", "benchmarks.speed.local_view_speed", *argv], env)
 
     rng = np.random.default_rng(args.seed)
     n_max = args.max_templates

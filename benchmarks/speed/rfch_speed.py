@@ -1,6 +1,6 @@
 """Milliseconds per RFCH scan of a 320x240 image for five objects (target: <= 50 ms).
 
-    python benchmarks/rfch_speed.py [--repeats 50]
+    python benchmarks/speed/rfch_speed.py [--repeats 50]
 
 Models are taught from the shipped label textures; the scene is clutter with two of the
 labels pasted in. Prints the median and best wall time and the thread's CPU time of the whole scan (descriptors once, five

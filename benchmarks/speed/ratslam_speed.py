@@ -1,6 +1,6 @@
 """RatSLAM speed figures (prints them; plots per-frame cost against map size).
 
-    python -m benchmarks.ratslam_speed [--log LOG_DIR] [--frames 3000] [--out DIR]
+    python -m benchmarks.speed.ratslam_speed [--log LOG_DIR] [--frames 3000] [--out DIR]
 
 1. Per-frame time by stage at 30x30x36 pose cells (target <= 1 ms; C++ OpenRatSLAM 1.0-1.4 ms,
    its Python ports 46-60 ms) on a recorded log (``--log``) or, without one, on a synthetic
@@ -43,7 +43,7 @@ PEERS = {
 
 def synthetic_frames(n: int, seed: int = 0):
     """(t, image, (v, omega)) along a looping route through a textured synthetic world."""
-    from benchmarks.local_view_speed import camera_view, textured_world
+    from benchmarks.speed.local_view_speed import camera_view, textured_world
 
     rng = np.random.default_rng(seed)
     world = textured_world(rng, 48, 4000)
@@ -98,7 +98,7 @@ def report_stack(label: str, system: RatSLAM) -> dict[str, float]:
 
 
 def time_local_view(n_templates: int, queries: int = 60) -> float:
-    from benchmarks.local_view_speed import filled, route_frames, textured_world
+    from benchmarks.speed.local_view_speed import filled, route_frames, textured_world
     from ratslam.local_view import LocalViewConfig
 
     rng = np.random.default_rng(1)
@@ -171,7 +171,7 @@ def cost_plot(system: RatSLAM, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from benchmarks.fileio import save_figure_atomic
+    from benchmarks.harness.fileio import save_figure_atomic
 
     frame = system.frame_ms()
     exps = np.array([e for e in system.frame_experiences])

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.errors import UsageError
+from benchmarks.harness.errors import UsageError
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Env throughput: ``ratsim/Delivery-v0`` steps per second, one env and AsyncVectorEnv with 2 workers.
 
-    python -m benchmarks.env_speed [--steps 300] [--floor office_large] [--sensors panorama laser] [--context fork]
+    python -m benchmarks.speed.env_speed [--steps 300] [--floor office_large] [--sensors panorama laser] [--context fork]
 
 ``--context`` is the workers' start method (default: the platform's, ``fork`` on Linux).
 

@@ -1,0 +1,25 @@
+"""What the harness hands an episode kind: the scenario as run, its seed, folders, params, progress."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from benchmarks.harness.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class EpisodeContext:
+    """Everything one episode gets: the scenario as run, its seed, folders, params, progress."""
+
+    scenario: Scenario
+    seed: int
+    out_dir: Path  # artifacts kept in the run's episode folder
+    work_dir: Path  # scratch, deleted after the episode
+    params: dict[str, Any]
+    progress: Callable[[int, int], None] | None = None  # (frames done, frames total)
+
+    def report(self, done: int, total: int) -> None:
+        if self.progress is not None:
+            self.progress(done, total)

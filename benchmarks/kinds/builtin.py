@@ -1,0 +1,52 @@
+"""The built-in episode kinds, registered with the harness when this module is imported.
+
+The harness loads this module by name (``registry.KIND_PACKAGES``) and never imports the
+kinds itself, so imports point one way: kinds -> harness.
+"""
+
+
+from __future__ import annotations
+
+from benchmarks.harness.registry import EpisodeKind, register
+from benchmarks.kinds import delivery, episodes, object_recognition
+
+BUILTIN_KINDS = tuple(register(kind) for kind in (
+    EpisodeKind(
+        name="sim_drive",
+        run=episodes.sim_drive,
+        description="drive the robot's route in MuJoCo; dead-reckoning drift of its odometry against ground truth",
+        requires=("world", "duration_s"),
+        params=dict(episodes.SIM_DRIVE_PARAMS),
+        plot=episodes.plot_sim_drive,
+    ),
+    EpisodeKind(
+        name="slam_mapping",
+        run=episodes.slam_mapping,
+        description="record a tour with the simulator, run the RatSLAM stack over the log, score it against ground truth",
+        requires=("world", "duration_s", "preset"),
+        params=dict(episodes.SLAM_MAPPING_PARAMS),
+    ),
+    EpisodeKind(
+        name="room_labeling",
+        run=episodes.room_labeling,
+        description="the RatChat protocol: learn room and corridor names on a tour, recognise them on the revisit",
+        params=dict(episodes.ROOM_LABELING_PARAMS),
+        plot=episodes.plot_room_labeling,
+    ),
+    EpisodeKind(
+        name="delivery",
+        run=delivery.delivery_episode,
+        description="the paper's delivery experiment: guided tour, then deliveries and dockings by the RatSLAM navigator in a changing office",
+        requires=("world",),
+        params=dict(delivery.DELIVERY_PARAMS),
+        plot=delivery.plot_delivery,
+    ),
+    EpisodeKind(
+        name="object_recognition",
+        run=episodes.object_recognition,
+        description="active object recognition on rendered pan-tilt-zoom views: hypotheses, zoom cover, SIFT, triangulation",
+        requires=("world",),
+        params=dict(object_recognition.OBJECT_RECOGNITION_PARAMS),
+        plot=episodes.plot_object_recognition,
+    ),
+))
