@@ -107,13 +107,25 @@ class ExperienceMapConfig:
     link_failure_factor: float = 0.5     # confidence *= factor on a failed traversal
     link_min_confidence: float = 0.1     # links below this are removed from the map
     time_average: float = 0.3            # weight of a new traversal time in the link's running mean
+    #: lifelong operation (IJRR 2010): at most one experience per this map radius (m; 0 = off,
+    #: the map grows as papers 000 and 001 describe). When no experience matches and an
+    #: existing one lies within the radius of the robot's map position, the robot continues
+    #: from that one (a traversal when linked, else a link by map proximity) instead of making
+    #: a new one; ExperienceMap.prune() merges a grown map down to the same density
+    prune_radius_m: float = 0.0
+    #: relax only the experiences a change reached (new links' ends, then whoever their moves
+    #: disturb) instead of sweeping every link: the cost per step follows the change, not the
+    #: map's size (equal to the full sweeps within a few relax_tolerance_m; see relax())
+    relax_local: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("solve_on_closure", "zone_offset_correction", "zone_view_rotation"):
+        for name in ("solve_on_closure", "zone_offset_correction", "zone_view_rotation", "relax_local"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
         for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m", "solve_min_error_m"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, name, v, "must be > 0")
+        _check(isinstance(self.prune_radius_m, (int, float)) and math.isfinite(self.prune_radius_m)
+               and self.prune_radius_m >= 0, "prune_radius_m", self.prune_radius_m, "must be a finite number >= 0")
         _check(isinstance(self.closure_anchor_distance_m, (int, float)) and math.isfinite(self.closure_anchor_distance_m)
                and self.closure_anchor_distance_m >= 0, "closure_anchor_distance_m", self.closure_anchor_distance_m,
                "must be a finite number >= 0")

@@ -103,6 +103,9 @@ class ExperienceMap:
         })
         self._by_template: dict[int, list[int]] = {}
         self._link_index: dict[tuple[int, int], int] = {}
+        self._adj: list[list[int]] = []      # per experience: the ids of its links (relax_local)
+        self._dirty: set[int] = set()        # experiences whose links changed since relax_local converged
+        self._dirty_all = False              # every pose may be off its fixed point (solve, load, prune)
         self.current = -1
         self.rel = np.zeros(3)               # odometry since the current experience, in its frame
         self.rel_time = 0.0
@@ -115,6 +118,8 @@ class ExperienceMap:
         self.frozen = 0                      # experiences [0, frozen) keep their poses (see freeze)
         self.unrecognised_m = 0.0            # odometry (m) since the robot last entered an experience it had made before
         self.anchored_closures = 0           # loop closures placed on the view (closure_anchor_distance_m)
+        self.proximity_links = 0             # links made by map proximity (prune_radius_m)
+        self.pruned = 0                      # experiences merged away by prune()
         self._packet_correction: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ views of the state
@@ -148,6 +153,11 @@ class ExperienceMap:
         act = self._link["active"]
         return {k: self._link[k][act] for k in ("src", "dst", "d", "heading", "facing", "dt",
                                                  "behaviour", "confidence", "time")}
+
+    def link_columns(self, *names: str) -> dict[str, np.ndarray]:
+        """Only the named columns of the active links (cheaper than :meth:`links` for a planner)."""
+        act = self._link["active"]
+        return {k: self._link[k][act] for k in names}
 
     def robot_pose(self) -> np.ndarray:
         """The robot's map pose: the active experience composed with the odometry since it."""
@@ -202,6 +212,7 @@ class ExperienceMap:
         i = self._exp.append(pose=pose, cell=np.asarray(cell, dtype=float), template=int(template_id), time=time,
                              view_angle=view_angle if self.config.zone_view_rotation else 0.0)
         self._by_template.setdefault(int(template_id), []).append(i)
+        self._adj.append([])
         self.version += 1
         return i
 
@@ -234,6 +245,9 @@ class ExperienceMap:
         k = self._link.append(src=src, dst=dst, d=d, heading=heading, facing=float(wrap_angle(t[2])),
                               dt=self.rel_time, behaviour=int(behaviour), confidence=1.0, active=True, time=time)
         self._link_index[(src, dst)] = k
+        self._adj[src].append(k)
+        self._adj[dst].append(k)
+        self._dirty.update((src, dst))
         self.version += 1
         self._links_since_solve += 1
         return k
@@ -263,7 +277,16 @@ class ExperienceMap:
             return self.current
         inzone = e > 0.0
         match = int(ids[np.flatnonzero(inzone)[np.argmax(e[inzone])]]) if inzone.any() else -1
-        if match < 0:
+        near = self._near(self.robot_pose()) if match < 0 and self.current >= 0 else -1
+        if near == self.current >= 0:
+            pass    # within the density radius of the active experience: it stays active
+        elif near >= 0:
+            # the robot is back within the radius of an experience it made before: continue
+            # from it (where the map says the robot is in its frame) rather than make another
+            if self.find_link(self.current, near) < 0:
+                self.proximity_links += 1
+            self._recognised(near, self._in_frame(near, self.robot_pose()), time, behaviour)
+        elif match < 0:
             pose = self.robot_pose() if self.current >= 0 else np.zeros(3)
             new = self._add_experience(pose, cell, template_id, time, view_angle)
             if self.current >= 0:
@@ -282,6 +305,23 @@ class ExperienceMap:
             self._recognised(match, offset, time, behaviour)
         self._relax_if_needed()
         return self.current
+
+    def _near(self, pose: np.ndarray) -> int:
+        """The experience nearest the map position ``pose`` within ``prune_radius_m`` (-1: none, or off)."""
+        r = self.config.prune_radius_m
+        if r <= 0.0 or self._exp.n == 0:
+            return -1
+        xy = self._exp["pose"][:, :2]
+        d2 = (xy[:, 0] - pose[0]) ** 2 + (xy[:, 1] - pose[1]) ** 2
+        i = int(np.argmin(d2))
+        return i if d2[i] < r * r else -1
+
+    def _in_frame(self, target: int, pose: np.ndarray) -> np.ndarray:
+        """Map pose ``pose`` in experience ``target``'s frame (x, y m, theta rad)."""
+        x, y, th = self._exp["pose"][target]
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = pose[0] - x, pose[1] - y
+        return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(pose[2] - th))])
 
     def _anchors(self, target: int) -> bool:
         """Whether a recognition of ``target`` now is a loop closure to anchor on the view."""
@@ -359,6 +399,7 @@ class ExperienceMap:
         if k < 0:
             return False
         self._link["active"][k] = False
+        self._dirty.update((src, dst))
         self.version += 1
         return True
 
@@ -390,8 +431,67 @@ class ExperienceMap:
         self._link["confidence"][k] = conf
         if conf < c.link_min_confidence:
             self._link["active"][k] = False
+            self._dirty.update((src, dst))
         self.version += 1
         return float(conf)
+
+    # ------------------------------------------------------------------ maintenance (IJRR 2010)
+    def prune(self, radius_m: float | None = None) -> "PruneResult":
+        """Merge the map down to at most one experience per ``radius_m`` (default
+        ``prune_radius_m``) of map distance, oldest first (frozen experiences all survive), and
+        re-attach the merged experiences' links to the survivors (see
+        :func:`ratslam.map_maintenance.merge_links`: paths are kept, no link between two
+        survivors is lost). Experience ids are renumbered: ``result.survivor[old]`` is the new
+        id of an old one. The robot keeps its map pose, now relative to its experience's survivor."""
+        from ratslam.map_maintenance import PruneResult, density_survivors, merge_links
+
+        r = self.config.prune_radius_m if radius_m is None else float(radius_m)
+        if not (math.isfinite(r) and r > 0):
+            raise InputError("must be a finite number > 0 (or set prune_radius_m)", field="radius_m", value=radius_m)
+        n = self._exp.n
+        links = {k: self._link[k][self._link["active"]] for k in ("src", "dst", "d", "heading", "facing", "dt",
+                                                                   "behaviour", "confidence", "time")}
+        owner = density_survivors(self._exp["pose"][:, :2], r, keep=self.frozen)
+        survivors = np.flatnonzero(owner == np.arange(n))
+        new_id = np.full(n, -1, dtype=np.int64)
+        new_id[survivors] = np.arange(survivors.size)
+        survivor = new_id[owner]
+        merged, _ = merge_links(self._exp["pose"], owner, links)
+        robot = self.robot_pose()
+        old_templates = np.unique(self._exp["template"])
+        exp_state = {f"exp_{k}": self._exp[k][survivors] for k in self._exp._cols}
+        self._exp.load("exp_", exp_state)
+        m = merged["src"].size
+        link_state = {f"link_{k}": (survivor[v] if k in ("src", "dst") else v) for k, v in merged.items()}
+        link_state["link_active"] = np.ones(m, dtype=bool)
+        self._link.load("link_", link_state)
+        self._rebuild_indexes()
+        if self.current >= 0:
+            self.current = int(survivor[self.current])
+            self.rel = self._in_frame(self.current, robot)
+        self.loop_closures = [LoopClosure(x.time, int(survivor[x.source]), int(survivor[x.target]))
+                              for x in self.loop_closures if survivor[x.source] != survivor[x.target]]
+        removed = n - survivors.size
+        self.pruned += removed
+        self.version += 1
+        self._converged_version = -1
+        self._dirty_all = True
+        retired = np.setdiff1d(old_templates, self._exp["template"])
+        return PruneResult(survivor=survivor, kept=survivors, removed=int(removed), links_before=int(links["src"].size),
+                           links_after=int(m), retired_templates=retired)
+
+    def _rebuild_indexes(self) -> None:
+        """The template, link and adjacency indexes from the arrays (after a load or a prune)."""
+        self._by_template = {}
+        for i, t in enumerate(self._exp["template"].tolist()):
+            self._by_template.setdefault(int(t), []).append(i)
+        src, dst = self._link["src"].tolist(), self._link["dst"].tolist()
+        self._link_index = {(s, t): k for k, (s, t) in enumerate(zip(src, dst))}
+        self._adj = [[] for _ in range(self._exp.n)]
+        for k, (s, t) in enumerate(zip(src, dst)):
+            self._adj[s].append(k)
+            self._adj[t].append(k)
+        self._dirty = set()
 
     # ------------------------------------------------------------------ relaxation (eq. 8)
     def freeze(self, n: int | None = None) -> None:
@@ -404,6 +504,7 @@ class ExperienceMap:
             raise InputError("must be in [0, number of experiences]", field="frozen", value=n)
         self.frozen = n
         self._converged_version = -1
+        self._dirty_all = True
 
     def link_errors(self) -> tuple[np.ndarray, np.ndarray]:
         """(position error (m), heading error (rad)) of every active link under the current poses."""
@@ -465,6 +566,7 @@ class ExperienceMap:
         rhs = free.T @ target + 1e-6 * pose[f:, :2]
         pose[f:, :2] = lu.solve(rhs)
         self.solves += 1
+        self._dirty_all = True
 
     def _relax_if_needed(self) -> None:
         """Per-frame relaxation; a converged map is not swept again until it changes. Every
@@ -484,10 +586,14 @@ class ExperienceMap:
         """
         c = self.config
         iterations = c.relax_iterations if iterations is None else iterations
+        if c.relax_local and not self._dirty_all:
+            return self._relax_local(iterations)
         n = self._exp.n
         done = 0
         if n < 2 or not self._link["active"].any():
             self.last_relax_iterations = 0
+            self._dirty.clear()
+            self._dirty_all = False
             return 0
         pose = self._exp["pose"]
         # the links do not change during the sweeps: gather them (and the gains) once
@@ -510,11 +616,68 @@ class ExperienceMap:
             if max(np.max(np.abs(cx)), np.max(np.abs(cy))) < c.relax_tolerance_m and \
                     np.max(np.abs(cth)) < c.relax_tolerance_m:
                 self._converged_version = self.version
+                self._dirty.clear()
+                self._dirty_all = False
                 break
             pose[:, 0] += cx
             pose[:, 1] += cy
             pose[:, 2] = wrap_angle(pose[:, 2] + cth)
             done += 1
+        self.last_relax_iterations = done
+        return done
+
+    def _relax_local(self, iterations: int) -> int:
+        """Eq. 8 on the experiences a change reached, not on the whole map (``relax_local``).
+
+        Starts from the ends of the links made or removed since the map last converged; each
+        sweep computes, from all their links, the corrections of those experiences (the
+        same corrections the all-links sweep gives them), moves them, and carries on with the
+        ones that moved by the tolerance or more and their neighbours. Experiences it never
+        reaches stay put, where the all-links sweep would move them by less than the tolerance
+        per sweep. When the change reaches a quarter of the map, the all-links sweep takes over."""
+        c = self.config
+        n = self._exp.n
+        act = self._link["active"]
+        pose = self._exp["pose"]
+        f = self.frozen
+        nodes = np.fromiter((i for i in self._dirty if i >= f), dtype=np.int64)
+        done = 0
+        while nodes.size and done < iterations:
+            if nodes.size > max(256, n // 4):
+                self._dirty_all = True
+                return done + self.relax(iterations - done)
+            ks = np.unique(np.concatenate([np.asarray(self._adj[i], dtype=np.int64) for i in nodes.tolist()]))
+            ks = ks[act[ks]]
+            if not ks.size:
+                nodes = nodes[:0]
+                break
+            links = tuple(self._link[name][ks] for name in ("src", "dst", "heading", "d", "facing"))
+            a, b = links[0], links[1]
+            ex, ey, eth = self._errors(links)
+            ends, inv = np.unique(np.concatenate([a, b]), return_inverse=True)
+            la, lb = inv[: a.size], inv[a.size:]
+            m = ends.size
+            deg = np.bincount(la, minlength=m) + np.bincount(lb, minlength=m)
+            gain = c.correction / np.maximum(deg, 1)
+            here = np.searchsorted(ends, nodes)       # the nodes' rows among the link ends
+            cx = (gain * (np.bincount(la, ex, m) - np.bincount(lb, ex, m)))[here]
+            cy = (gain * (np.bincount(la, ey, m) - np.bincount(lb, ey, m)))[here]
+            cth = (gain * (np.bincount(la, eth, m) - np.bincount(lb, eth, m)))[here]
+            big = (np.maximum(np.abs(cx), np.abs(cy)) >= c.relax_tolerance_m) | (np.abs(cth) >= c.relax_tolerance_m)
+            if not big.any():
+                nodes = nodes[:0]
+                break
+            pose[nodes, 0] += cx
+            pose[nodes, 1] += cy
+            pose[nodes, 2] = wrap_angle(pose[nodes, 2] + cth)
+            done += 1
+            moved = nodes[big]
+            touch = np.isin(a, moved) | np.isin(b, moved)
+            nodes = np.union1d(moved, np.concatenate([a[touch], b[touch]]))
+            nodes = nodes[nodes >= f]
+        self._dirty = set(nodes.tolist())
+        if not self._dirty:
+            self._converged_version = self.version
         self.last_relax_iterations = done
         return done
 
@@ -533,6 +696,8 @@ class ExperienceMap:
         d["unrecognised_m"] = np.array(self.unrecognised_m)
         d["links_since_solve"] = np.array(self._links_since_solve)
         d["anchored_closures"] = np.array(self.anchored_closures)
+        d["proximity_links"] = np.array(self.proximity_links)
+        d["pruned"] = np.array(self.pruned)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
         return d
@@ -542,11 +707,8 @@ class ExperienceMap:
             d = dict(d, exp_view_angle=np.zeros(len(np.asarray(d["exp_time"]))))
         self._exp.load("exp_", d)
         self._link.load("link_", d)
-        self._by_template = {}
-        for i, t in enumerate(self._exp["template"].tolist()):
-            self._by_template.setdefault(int(t), []).append(i)
-        self._link_index = {(int(s), int(t)): k for k, (s, t) in
-                            enumerate(zip(self._link["src"].tolist(), self._link["dst"].tolist()))}
+        self._rebuild_indexes()
+        self._dirty_all = True
         self.current = int(d["current"])
         self.rel = np.asarray(d["rel"], dtype=float).copy()
         self.rel_time = float(d["rel_time"])
@@ -558,6 +720,8 @@ class ExperienceMap:
         self.unrecognised_m = float(d.get("unrecognised_m", 0.0))
         self._links_since_solve = int(d.get("links_since_solve", 0))
         self.anchored_closures = int(d.get("anchored_closures", 0))
+        self.proximity_links = int(d.get("proximity_links", 0))
+        self.pruned = int(d.get("pruned", 0))
         self._packet_correction = None
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
         if self.current >= self._exp.n or self.rel.shape != (3,) or not 0 <= self.frozen <= self._exp.n:

@@ -35,18 +35,28 @@ class Route:
 
 def link_graph(src: np.ndarray, dst: np.ndarray, cost: np.ndarray, n: int) -> csr_matrix:
     """Symmetric sparse graph with the cheapest cost per node pair (duplicates and both
-    directions collapse to one edge)."""
+    directions collapse to one edge). Built as CSR arrays directly (no COO conversion and
+    duplicate summing), with sorted column indices, so Dijkstra can run on it as directed."""
     a = np.minimum(src, dst)
     b = np.maximum(src, dst)
     keep = a != b
     a, b, w = a[keep], b[keep], np.maximum(cost[keep], _MIN_COST)
     key = a * n + b
-    order = np.lexsort((w, key))
-    key, a, b, w = key[order], a[order], b[order], w[order]
+    order = np.argsort(key, kind="stable")
+    key, w = key[order], w[order]
     first = np.ones(key.size, dtype=bool)
     first[1:] = key[1:] != key[:-1]
-    a, b, w = a[first], b[first], w[first]
-    return csr_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(n, n))
+    if not first.all():                  # several links join one pair: the cheapest counts
+        w = np.minimum.reduceat(w, np.flatnonzero(first))
+        key = key[first]
+    a, b = np.divmod(key, n)
+    rows, cols = np.concatenate([a, b]), np.concatenate([b, a])
+    order = np.argsort(rows * n + cols, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    g = csr_matrix((np.concatenate([w, w])[order], cols[order].astype(np.int32), indptr), shape=(n, n))
+    g.has_sorted_indices = True
+    return g
 
 
 def _zones(blocked: np.ndarray | None) -> np.ndarray:
@@ -107,7 +117,7 @@ class Planner:
         blocked = _zones(blocked)
         key = (self.map.version, self.map.n_experiences, made_until, blocked.tobytes())
         if self._graph is None or self._graph_key != key:
-            links = self.map.links()
+            links = self.map.link_columns("src", "dst", "dt", "confidence", "time")
             ok = links["confidence"] >= self.config.min_confidence
             if made_until is not None:
                 ok &= links["time"] <= made_until
@@ -138,7 +148,10 @@ class Planner:
         blocked = _zones(blocked)
         key = (self.map.version, self.map.n_experiences, start, self.map.n_links, made_until, blocked.tobytes())
         if self._cache_key != key:
-            times, pred = dijkstra(self.graph(made_until, blocked), directed=False, indices=start, return_predecessors=True)
+            # the graph is symmetric (link_graph), so the directed search gives the undirected answer
+            # without scipy symmetrising the matrix again (half the time)
+            times, pred = dijkstra(self.graph(made_until, blocked), directed=True, indices=start,
+                                   return_predecessors=True)
             self._times, self._pred, self._cache_key = times, pred, key
         return self._times, self._pred
 
