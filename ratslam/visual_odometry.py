@@ -9,8 +9,10 @@ as OpenRatSLAM does. That residual measures how much the view changed, not how f
 robot moved (on the simulator's images it was anti-correlated with speed), so
 ``translation="floor_flow"`` measures the vertical flow of the floor instead: for a level
 pinhole camera at height h with focal length f (pixels), a floor point u rows below the
-horizon moves to ``u + u^2 * D / (f h)`` when the robot advances D. The row-mean profile of
-the region below the horizon is warped by ``u -> u - k u^2`` for a range of k, the best k
+horizon moves to ``u + u^2 * D / (f h)`` when the robot advances D (exactly: a floor point
+now at row u was at ``u / (1 + k u)``, k = D / (f h); ``floor_warp`` chooses). The row-mean
+profile of the region below the horizon (``floor_columns`` of it) is warped by
+``u -> u - k u^2`` (or the exact form) for a range of k, the best k
 (sub-step by a parabola) gives ``v = k * floor_scale / dt`` with ``floor_scale = f h``.
 Row means cover the whole width, so a turn (a horizontal shift) barely changes them.
 
@@ -74,6 +76,13 @@ class VisualOdometryConfig:
     floor_k_min: float = -0.004
     floor_k_max: float = 0.008
     floor_k_steps: int = 41
+    #: floor_flow: the warp's form, "quadratic" (``u -> u - k u^2``, first order in the
+    #: distance) or "exact" (``u -> u / (1 + k u)``, the pinhole's own: a car covers so much
+    #: road per frame that the first-order form reads high speeds short)
+    floor_warp: str = "quadratic"
+    #: floor_flow: the columns (left, right fractions) whose row means are compared: the road
+    #: ahead, not the verges and the kerbside trees beside it
+    floor_columns: tuple[float, float] = (0.0, 1.0)
 
     def __post_init__(self) -> None:
         fov = self.fov_deg
@@ -118,6 +127,15 @@ class VisualOdometryConfig:
             raise ConfigError(f"must exceed floor_k_min={self.floor_k_min}", field="floor_k_max", value=self.floor_k_max)
         if isinstance(self.floor_k_steps, bool) or not isinstance(self.floor_k_steps, int) or self.floor_k_steps < 3:
             raise ConfigError("must be an integer >= 3", field="floor_k_steps", value=self.floor_k_steps)
+        if self.floor_warp not in ("quadratic", "exact"):
+            raise ConfigError("must be 'quadratic' or 'exact'", field="floor_warp", value=self.floor_warp)
+        cols = self.floor_columns
+        if not (isinstance(cols, (tuple, list)) and len(cols) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in cols)
+                and 0.0 <= cols[0] < cols[1] <= 1.0):
+            raise ConfigError("must be [left, right] fractions with 0 <= left < right <= 1", field="floor_columns",
+                              value=cols)
+        object.__setattr__(self, "floor_columns", (float(cols[0]), float(cols[1])))
         if self.pinhole and self.fov_deg >= 180.0:
             raise ConfigError("a pinhole camera needs fov_deg < 180", field="fov_deg", value=self.fov_deg)
 
@@ -212,14 +230,22 @@ class VisualOdometry:
         """Row means of the floor region (float64, one per image row below ``floor_top``)."""
         gray = image_ops.to_gray(image)
         y0, _ = self._floor_rows(gray.shape[0])
-        return gray[y0:].mean(axis=1, dtype=np.float64)
+        left, right = self.config.floor_columns
+        width = gray.shape[1]
+        x0 = min(int(round(left * width)), width - 1)
+        x1 = max(int(round(right * width)), x0 + 1)
+        return gray[y0:, x0:x1].mean(axis=1, dtype=np.float64)
 
     def _floor_warp(self, previous: np.ndarray, current: np.ndarray, height: int) -> float:
         """The k (1/px) whose warp u -> u - k u^2 of ``previous`` best matches ``current``."""
         c = self.config
         _, u = self._floor_rows(height)
         ks = np.linspace(c.floor_k_min, c.floor_k_max, c.floor_k_steps)
-        source = np.clip(u[None, :] - ks[:, None] * (u * u)[None, :] - u[0], 0.0, u.size - 1.0)
+        if c.floor_warp == "exact":    # where the floor now at row u was a frame ago
+            source = u[None, :] / np.maximum(1.0 + ks[:, None] * u[None, :], 1e-6)
+        else:
+            source = u[None, :] - ks[:, None] * (u * u)[None, :]
+        source = np.clip(source - u[0], 0.0, u.size - 1.0)
         i0 = np.minimum(source.astype(np.int64), u.size - 2)
         frac = source - i0
         predicted = previous[i0] * (1.0 - frac) + previous[i0 + 1] * frac          # (K, rows)

@@ -1,7 +1,9 @@
 """A car driving a suburb's route: the path along the streets and a speed profile a driver keeps.
 
 The route's streets become one centre line, kept to the left-hand lane (``lane_offset_m``
-from the centre, as on St Lucia's roads), with a turning circle at each dead end. The
+from the centre, as on St Lucia's roads), with a turnaround loop wherever it turns back (dead ends);
+the car follows that line by pure pursuit (a kinematic bicycle steering for a point a few
+metres ahead, no tighter than its turning circle), so corners are arcs, not kinks. The
 speed at every metre is the least of the street's limit and what the curvature allows
 (``max_lateral_mps2``: a driver slows for corners and roundabouts), then limited forward by
 the acceleration and backward by the braking it can do. :func:`drive` samples the drive
@@ -27,13 +29,15 @@ class CarConfig:
     max_brake_mps2: float = 2.5
     max_lateral_mps2: float = 2.0    # cornering: v^2 * curvature stays below this
     lane_offset_m: float = 2.0       # left of the centre line (drives on the left)
-    turn_radius_m: float = 6.0       # the turning circle at a dead end
+    turn_radius_m: float = 6.0       # the turnaround loop where the route turns back
     step_m: float = 1.0              # the path is sampled this finely
     camera_height_m: float = 1.5     # the roof camera
+    lookahead_m: float = 6.0         # pure pursuit: the driver steers for the lane this far ahead
+    min_turn_radius_m: float = 5.0   # the tightest turn the car makes (wheelbase 2.7 m, 28 deg lock)
 
     def __post_init__(self) -> None:
         for name in ("max_accel_mps2", "max_brake_mps2", "max_lateral_mps2", "turn_radius_m", "step_m",
-                     "camera_height_m"):
+                     "camera_height_m", "lookahead_m", "min_turn_radius_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise SuburbError("must be a finite number > 0", field=f"car.{name}", value=v)
@@ -71,6 +75,66 @@ def _resample(p: np.ndarray, step: float) -> np.ndarray:
     return np.column_stack([np.interp(s, d, p[:, 0]), np.interp(s, d, p[:, 1])])
 
 
+def turnaround(end: np.ndarray, direction: np.ndarray, radius: float, step: float) -> np.ndarray:
+    """Points of a turnaround loop beginning and ending at ``end``: left ``radius`` arc 60 deg,
+    right arc 300 deg round a centre ahead, left arc 60 deg; the car leaves heading back the
+    way it came, its heading turned smoothly through 180 deg (no reversal on the spot)."""
+    u = np.asarray(direction, float) / max(float(np.hypot(*direction)), 1e-12)
+    left = np.array([-u[1], u[0]])
+    heading = math.atan2(u[1], u[0])
+    c1 = end + radius * left
+    c2 = end + math.sqrt(3.0) * radius * u
+    c3 = end - radius * left
+
+    def arc(centre, a0, sweep):
+        n = max(2, int(math.ceil(abs(sweep) * radius / step)))
+        ang = heading + a0 + np.linspace(0.0, sweep, n, endpoint=False)
+        return centre + radius * np.column_stack([np.cos(ang), np.sin(ang)])
+
+    third = math.pi / 3
+    return np.vstack([arc(c1, -math.pi / 2, third),                 # from end, turning left
+                      arc(c2, math.pi - math.pi / 6, -5 * third),    # round the bulb, turning right
+                      arc(c3, math.pi / 6, third)])[1:]              # back onto the street
+
+
+def pursue(line: np.ndarray, lookahead: float, min_radius: float, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """The path of a kinematic bicycle steering by pure pursuit along ``line``: every ``step``
+    metres it turns towards the line's point ``lookahead`` ahead, no tighter than
+    ``min_radius``. Returns its points and, for each, the index of the line's nearest point."""
+    line = np.asarray(line, float)
+    n = len(line)
+    if n < 3:
+        return line.copy(), np.arange(n)
+    x, y = line[0]
+    d = line[min(2, n - 1)] - line[0]
+    th = math.atan2(d[1], d[0])
+    k_max = 1.0 / min_radius
+    idx, out, near = 0, [(x, y)], [0]
+    window = int(max(8, 4 * lookahead / step))
+    max_steps = int(4 * n + 100)
+    for _ in range(max_steps):
+        # progress: the nearest line point a little ahead of the last one
+        ahead = line[idx: idx + window]
+        idx += int(np.argmin((ahead[:, 0] - x) ** 2 + (ahead[:, 1] - y) ** 2))
+        if idx >= n - 1 or (idx >= n - 3 and math.hypot(line[-1, 0] - x, line[-1, 1] - y) < step):
+            break
+        part = line[idx: idx + window]
+        dist = np.hypot(part[:, 0] - x, part[:, 1] - y)
+        far = np.flatnonzero(dist >= lookahead)
+        j = idx + (int(far[0]) if far.size else len(part) - 1)
+        alpha = math.atan2(line[j, 1] - y, line[j, 0] - x) - th
+        alpha = (alpha + math.pi) % (2 * math.pi) - math.pi
+        kappa = max(-k_max, min(k_max, 2.0 * math.sin(alpha) / max(dist[j - idx], 1e-6)))
+        th += kappa * step
+        x += step * math.cos(th - 0.5 * kappa * step)
+        y += step * math.sin(th - 0.5 * kappa * step)
+        out.append((x, y))
+        near.append(idx)
+    out.append(tuple(line[-1]))
+    near.append(n - 1)
+    return np.asarray(out), np.asarray(near, dtype=np.int64)
+
+
 def drive_path(s: Suburb, route: tuple[str, ...], config: CarConfig | None = None) -> DrivePath:
     """The centre line of driving ``route`` (junction ids joined by streets), in its lane."""
     c = config or CarConfig()
@@ -86,18 +150,12 @@ def drive_path(s: Suburb, route: tuple[str, ...], config: CarConfig | None = Non
         pieces.append(p[:-1])
         limits.append(np.full(len(p) - 1, st.speed_kmh / 3.6))
         owners.append(np.full(len(p) - 1, k))
-        if kinds.get(b) == "dead_end" and i + 2 < len(route):
-            # a turning circle round the end of the cul-de-sac
-            end = p[-1]
-            heading = math.atan2(*(p[-1] - p[-2])[::-1])
-            centre = end + c.turn_radius_m * np.array([-math.sin(heading), math.cos(heading)])
-            start = math.atan2(end[1] - centre[1], end[0] - centre[0])
-            n = max(8, int(2 * math.pi * c.turn_radius_m / c.step_m))
-            ang = start - np.linspace(0.0, 2 * math.pi, n, endpoint=False)
-            circle = centre + c.turn_radius_m * np.column_stack([np.cos(ang), np.sin(ang)])
-            pieces.append(circle)
-            limits.append(np.full(n, 25.0 / 3.6))
-            owners.append(np.full(n, -1))
+        if i + 2 < len(route) and (kinds.get(b) == "dead_end" or route[i + 2] == a):
+            # the route turns back here: a turnaround loop (the light-bulb shape of a cul-de-sac)
+            loop = turnaround(p[-1], p[-1] - p[-2], c.turn_radius_m, c.step_m)
+            pieces.append(loop)
+            limits.append(np.full(len(loop), 25.0 / 3.6))
+            owners.append(np.full(len(loop), -1))
     last = s.junction(route[-1])
     pts = np.vstack(pieces + [np.array([[last.x, last.y]])])
     limit = np.r_[np.concatenate(limits), limits[-1][-1]]
@@ -108,7 +166,9 @@ def drive_path(s: Suburb, route: tuple[str, ...], config: CarConfig | None = Non
         t = np.gradient(pts, axis=0)
         t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-9)[:, None]
         pts = pts + c.lane_offset_m * np.column_stack([-t[:, 1], t[:, 0]])
-    return DrivePath(points=pts, limit_mps=limit, street=street.astype(np.int64))
+    # the car steers along that line (corners and the offset's folds are cut along arcs)
+    pts, nearest = pursue(pts, c.lookahead_m, c.min_turn_radius_m, c.step_m)
+    return DrivePath(points=pts, limit_mps=limit[nearest], street=street[nearest].astype(np.int64))
 
 
 def curvature(points: np.ndarray) -> np.ndarray:

@@ -49,6 +49,42 @@ class RoofCameraConfig:
                 raise SimError("must be a finite number > 0", field=f"roof_camera.{name}", value=v)
 
 
+@dataclass(frozen=True)
+class RoadConfig:
+    """How the roads look: what scanline visual odometry reads the car's speed from.
+
+    A plain grey strip has nothing that moves as the car drives; these roads have a
+    tileable asphalt texture (``tile_m`` metres a tile), dashed centre and lane lines (Australian
+    urban: 3 m dash, 9 m gap), kerbs and footpaths, give-way lines before junctions and zebra
+    crossings on shopping streets. Everything is placed from the seed."""
+
+    textured: bool = True
+    tile_m: float = 6.0
+    dash_m: float = 3.0
+    gap_m: float = 9.0
+    line_width_m: float = 0.18
+    kerb_width_m: float = 0.3
+    kerb_height_m: float = 0.15
+    footpath_m: float = 1.8
+    junction_clear_m: float = 9.0     # kerbs and markings stop this far from a junction
+    give_way_lines: bool = True
+    zebra_crossings: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("tile_m", "dash_m", "gap_m", "line_width_m", "kerb_width_m", "kerb_height_m", "footpath_m",
+                     "junction_clear_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise SimError("must be a finite number > 0", field=f"roads.{name}", value=v)
+        for name in ("textured", "give_way_lines", "zebra_crossings"):
+            if not isinstance(getattr(self, name), bool):
+                raise SimError("must be true or false", field=f"roads.{name}", value=getattr(self, name))
+
+
+ASPHALT = {"main": 0.22, "boulevard": 0.26, "back": 0.33, "shops": 0.24, "houses": 0.3, "lane": 0.36}
+PAINT = [0.9, 0.9, 0.86, 1.0]
+
+
 def _yaw_quat(yaw: float) -> list[float]:
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
@@ -118,7 +154,110 @@ def _frontage(spec, rng, st, side: float, palette: dict) -> None:
             s += spacing
 
 
-def build_suburb_spec(suburb: Suburb, camera: RoofCameraConfig | None = None, seed: int = 0):
+def _road_materials(spec, road: RoadConfig, rng) -> dict[str, str | None]:
+    """One asphalt material per street kind (None: untextured roads)."""
+    import mujoco
+
+    from sim.textures import asphalt_texture
+
+    out: dict[str, str | None] = {}
+    for kind, shade in ASPHALT.items():
+        if not road.textured:
+            out[kind] = None
+            continue
+        image = asphalt_texture(int(rng.integers(2**31)), min(1.0, shade * 1.15))
+        tex = spec.add_texture(name=f"tex:asphalt:{kind}", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                               width=image.shape[1], height=image.shape[0], nchannel=3)
+        tex.data = np.ascontiguousarray(image).tobytes()
+        mat = spec.add_material(name=f"asphalt:{kind}")
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex:asphalt:{kind}"
+        mat.texuniform = True
+        mat.texrepeat = [1.0 / road.tile_m, 1.0 / road.tile_m]
+        mat.specular = 0.0
+        mat.shininess = 0.0
+        out[kind] = mat.name
+    return out
+
+
+def _flat(spec, centre, along: float, across: float, yaw: float, top: float, rgba, thick: float = 0.005,
+          material: str | None = None) -> None:
+    """A flat box on the ground: ``along`` x ``across`` metres, its top at ``top``."""
+    import mujoco
+
+    kw = {"material": material} if material else {"rgba": rgba}
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=[float(centre[0]), float(centre[1]), top - thick / 2],
+                            size=[along / 2, across / 2, thick / 2], quat=_yaw_quat(yaw), group=CITY_GROUP,
+                            contype=0, conaffinity=0, **kw)
+
+
+def _road(spec, road: RoadConfig, st, k: int, material: str | None, rng, ends: tuple[bool, bool]) -> None:
+    """One street's asphalt, kerbs, footpaths and markings. ``ends``: whether each end meets
+    other streets (a give-way line before it)."""
+    p = np.asarray(st.points, float)
+    w = st.width_m
+    top = 0.02 + 0.0015 * (k % 7)          # streets overlapping at a junction do not z-fight
+    seg = np.diff(p, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    start = np.r_[0.0, np.cumsum(lengths)]
+    total = float(start[-1])
+    clear = min(road.junction_clear_m, 0.3 * total)
+    for i, (a, d, length) in enumerate(zip(p[:-1], seg, lengths)):
+        if length < 1e-6:
+            continue
+        u = d / length
+        yaw = math.atan2(u[1], u[0])
+        n = np.array([-u[1], u[0]])
+        # the asphalt runs half a width past each end, filling the junction
+        _flat(spec, a + d / 2, length + w, w, yaw, top, [ASPHALT[st.kind]] * 3 + [1.0], thick=0.02, material=material)
+        lo = max(0.0, clear - start[i])
+        hi = min(length, total - clear - start[i])
+        if hi - lo < 1.0:
+            continue
+        mid, span = a + u * (lo + hi) / 2, hi - lo
+        for side in (1.0, -1.0):   # kerb and footpath, kept clear of the junctions
+            off = side * (w / 2 + road.kerb_width_m / 2)
+            _flat(spec, mid + n * off, span, road.kerb_width_m, yaw, road.kerb_height_m, [0.72, 0.72, 0.7, 1.0],
+                  thick=road.kerb_height_m)
+            off = side * (w / 2 + road.kerb_width_m + road.footpath_m / 2)
+            _flat(spec, mid + n * off, span, road.footpath_m, yaw, 0.03, [0.62, 0.61, 0.58, 1.0], thick=0.02)
+    # markings along the whole centre line: dashes at a random phase, lane lines on wide roads
+    offsets = [0.0] if w >= 7.0 else []
+    if w >= 12.0:
+        offsets += [-w / 4, w / 4]
+    period = road.dash_m + road.gap_m
+    if offsets:
+        s0 = clear + float(rng.uniform(0.0, period))
+        centres = np.arange(s0, total - clear - road.dash_m, period) + road.dash_m / 2
+        for s in centres:
+            i = int(np.clip(np.searchsorted(start, s, side="right") - 1, 0, len(seg) - 1))
+            if lengths[i] < 1e-6:
+                continue
+            u = seg[i] / lengths[i]
+            c = p[i] + u * (s - start[i])
+            n = np.array([-u[1], u[0]])
+            for off in offsets:
+                _flat(spec, c + n * off, road.dash_m, road.line_width_m, math.atan2(u[1], u[0]), top + 0.002, PAINT)
+    if road.give_way_lines and total > 2 * clear + 2.0:
+        # across the left lane (cars keep left) just before each junction that other streets meet
+        for end, (at, u_seg) in enumerate(((p[0], seg[0]), (p[-1], -seg[-1]))):
+            if not ends[end]:
+                continue
+            u = u_seg / max(float(np.hypot(*u_seg)), 1e-9)   # pointing away from the junction
+            n = np.array([-u[1], u[0]])
+            c = at + u * (clear - 0.5) - n * (w / 4)          # the lane arriving at the junction
+            _flat(spec, c, 0.4, w / 2 - 0.3, math.atan2(u[1], u[0]), top + 0.002, PAINT)
+    if road.zebra_crossings and st.kind == "shops" and total > 40.0:
+        s = total * float(rng.uniform(0.35, 0.65))
+        i = int(np.clip(np.searchsorted(start, s, side="right") - 1, 0, len(seg) - 1))
+        u = seg[i] / lengths[i]
+        n = np.array([-u[1], u[0]])
+        c = p[i] + u * (s - start[i])
+        for q in np.arange(-w / 2 + 0.6, w / 2 - 0.5, 1.0):   # stripes along the road, across its width
+            _flat(spec, c + n * q, 3.0, 0.5, math.atan2(u[1], u[0]), top + 0.002, PAINT)
+
+
+def build_suburb_spec(suburb: Suburb, camera: RoofCameraConfig | None = None, seed: int = 0,
+                      roads: RoadConfig | None = None):
     """The MjSpec of ``suburb`` with a camera car (mocap body ``car``, camera ``roof``)."""
     import mujoco
 
@@ -155,17 +294,12 @@ def build_suburb_spec(suburb: Suburb, camera: RoofCameraConfig | None = None, se
         "trunk": [0.35, 0.25, 0.15, 1], "fence": [0.55, 0.45, 0.35, 1],
         "car": [[0.8, 0.1, 0.1, 1], [0.1, 0.1, 0.12, 1], [0.85, 0.85, 0.88, 1]],
     }
-    asphalt = {"main": 0.22, "boulevard": 0.26, "back": 0.33, "shops": 0.24, "houses": 0.3, "lane": 0.36}
-    for st in suburb.streets:
-        p = np.asarray(st.points, float)
-        for a, b in zip(p[:-1], p[1:]):
-            d = b - a
-            length = float(np.hypot(*d))
-            mid = (a + b) / 2
-            spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=[*mid, 0.01],
-                                    size=[length / 2 + st.width_m / 2, st.width_m / 2, 0.01],
-                                    quat=_yaw_quat(math.atan2(d[1], d[0])), rgba=tone(asphalt[st.kind]),
-                                    group=CITY_GROUP, contype=0, conaffinity=0)
+    road = roads or RoadConfig()
+    road_rng = np.random.default_rng([int(seed), 28])   # its own stream: the frontage stays as it was
+    materials = _road_materials(spec, road, road_rng)
+    degree = suburb.degree()
+    for k, st in enumerate(suburb.streets):
+        _road(spec, road, st, k, materials[st.kind], road_rng, (degree[st.a] >= 3, degree[st.b] >= 3))
         for side in (1.0, -1.0):
             _frontage(spec, rng, st, side, palette)
     car = spec.worldbody.add_body(name="car", mocap=True, pos=[float(xy[0, 0]), float(xy[0, 1]), 0.0])
@@ -180,14 +314,14 @@ class SuburbCamera:
     """A compiled suburb and its roof camera: ``image(pose)`` renders what the car sees there."""
 
     def __init__(self, suburb: Suburb, camera: RoofCameraConfig | None = None, seed: int = 0,
-                 cull: bool = True) -> None:
+                 cull: bool = True, roads: RoadConfig | None = None) -> None:
         import mujoco  # sim/__init__ has made MUJOCO_GL egl where there is no display
 
         from sim.rendering import MultiViewRenderer, View
 
         self.config = camera or RoofCameraConfig()
         self.suburb = suburb
-        self.model = build_suburb_spec(suburb, self.config, seed).compile()
+        self.model = build_suburb_spec(suburb, self.config, seed, roads).compile()
         self.data = mujoco.MjData(self.model)
         self._mujoco = mujoco
         self._mocap = int(self.model.body_mocapid[self.model.body("car").id])

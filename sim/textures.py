@@ -220,5 +220,21 @@ def write_textures(plan: FloorPlan, directory: str | os.PathLike, size: int = DE
     return out
 
 
-__all__ = ["DEFAULT_SIZE", "generate_texture", "material_texture", "decoration_texture", "texture_for_key",
+def asphalt_texture(seed: int, shade: float, size: int = 128) -> np.ndarray:
+    """A (size, size, 3) uint8 tileable road surface: grey ``shade`` (0-1) with blotches of
+    wear and repair a few per tile, finer grain and speckle. Scanline visual odometry reads
+    the road's flow from this texture (a plain road has nothing that moves)."""
+    if size < 8 or size & (size - 1):
+        raise RenderError("texture size must be a power of two >= 8", field="size", value=size)
+    if not (isinstance(shade, (int, float)) and 0.0 <= shade <= 1.0):
+        raise RenderError("must be a grey level in [0, 1]", field="shade", value=shade)
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 101])
+    t = (0.55 * _periodic_noise(rng, size, 3.0) + 0.3 * _periodic_noise(rng, size, 9.0)
+         + 0.15 * rng.random((size, size)))
+    t = (t - t.mean()) / max(float(t.std()), 1e-9)
+    grey = 255.0 * shade * (1.0 + 0.22 * np.clip(t, -2.5, 2.5))
+    return np.repeat(np.clip(np.rint(grey), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+__all__ = ["DEFAULT_SIZE", "generate_texture", "material_texture", "decoration_texture", "asphalt_texture", "texture_for_key",
            "plan_texture_keys", "write_png", "write_textures"]
