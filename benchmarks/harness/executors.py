@@ -167,21 +167,46 @@ def _worker_sigterm(signum, frame) -> None:
     raise KeyboardInterrupt("SIGTERM")  # unwinds the episode: its scratch folder is removed
 
 
-def _worker_init() -> None:
-    """Pool workers end on SIGTERM by unwinding (clean-up runs), not by dying on the spot."""
+# Imported once by the fork server, so each worker forks with them loaded instead of importing
+# them anew (about 0.9 s a worker with spawn); none of them opens an OpenGL context at import.
+WORKER_PRELOAD = ("sim",  # first: it sets the headless MUJOCO_GL default, which mujoco reads at import
+                  "numpy", "scipy.ndimage", "scipy.spatial", "cv2", "mujoco", "gymnasium",
+                  "ratslam", "tasks", "benchmarks.kinds.builtin")
+
+
+def render_threads(workers: int, cpus: int | None = None) -> int:
+    """llvmpipe threads per worker: the machine's cores shared out among the workers (at least 1),
+    so that ``workers`` software renderers do not each start a thread per core."""
+    return max(1, (cpus or os.cpu_count() or 1) // max(1, workers))
+
+
+def _worker_init(lp_threads: str | None = None) -> None:
+    """Pool workers end on SIGTERM by unwinding (clean-up runs), not by dying on the spot; their
+    software renderer gets its share of the cores unless the user set LP_NUM_THREADS."""
     signal.signal(signal.SIGTERM, _worker_sigterm)
+    if lp_threads is not None:
+        os.environ.setdefault("LP_NUM_THREADS", lp_threads)
 
 
 class ProcessExecutor:
-    """A local pool of ``workers`` spawned processes (spawn: no inherited EGL state)."""
+    """A local pool of ``workers`` processes forked from a fork server that has the episode code
+    imported (``WORKER_PRELOAD``); the server itself never renders, so no EGL state is inherited.
+    Where there is no fork server (Windows), or with ``start_method="spawn"``, the workers are
+    spawned and import everything themselves."""
 
     name = "process"
 
-    def __init__(self, workers: int = 2) -> None:
+    def __init__(self, workers: int = 2, start_method: str | None = None) -> None:
         import multiprocessing
 
         self.workers = workers
-        self._context = multiprocessing.get_context("spawn")
+        methods = multiprocessing.get_all_start_methods()
+        method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
+        if method not in ("forkserver", "spawn") or method not in methods:
+            raise UsageError(f"choose from {', '.join(m for m in methods if m != 'fork')}", field="start_method", value=method)
+        self._context = multiprocessing.get_context(method)
+        if method == "forkserver":
+            self._context.set_forkserver_preload(list(WORKER_PRELOAD))
         self._pool: ProcessPoolExecutor | None = None
         self._manager = None
         self._unfinished = False  # a run() that did not reach its end (interrupted): stop the workers
@@ -190,8 +215,9 @@ class ProcessExecutor:
         if not tasks:
             return
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=self._context,
-                                             initializer=_worker_init)
+            n = min(self.workers, len(tasks))
+            self._pool = ProcessPoolExecutor(max_workers=n, mp_context=self._context, initializer=_worker_init,
+                                             initargs=(str(render_threads(n)),))
         self._unfinished = True
         queue = None
         if on_progress is not None:
