@@ -1,0 +1,354 @@
+"""The object-search behaviour of paper 004, acting only on its own observations and map.
+
+During the guide's tour the robot integrates its odometry into a pose estimate and builds a
+:class:`ratslam.navgraph.NavigationGraph` from the estimate and the laser. Then, at every
+search node (not a door, not next to one), it turns to two headings 180 degrees apart and
+looks at four pan angles each; per view: RFCH vote matrices of all taught objects at 1x ->
+hypotheses -> the greedy zoom cover with levels from the laser range in each hypothesis'
+direction (intermediate level, RFCH again, far level) -> SIFT verification with the 1/20
+rule. Every recognition is stored at its node (:class:`ratslam.objects.object_map.ObjectMap`)
+with the camera pose from the estimate and the bearing; objects seen from several nodes are
+triangulated from those estimated poses.
+
+Time: the world's clock runs through every motion and slew; after the head reports it has
+stopped the searcher waits its camera's data-sheet settle time (``settle_wait_s``) or, after a
+zoom, focus time (``focus_wait_*``) before grabbing, and each RFCH scan and each SIFT pass is
+charged at the documented constants ``rfch_pass_s`` and ``sift_pass_s`` (measured on this
+machine: see docs/object-search.md).
+
+It never reads ground truth: only ``SearchWorld``'s motions, laser, PTZ reading and frames.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ratslam.navgraph import NavGraphConfig, NavigationGraph
+from ratslam.objects.object_map import ObjectMap, Recognition
+from tasks.errors import check_config_fields
+
+
+@dataclass(frozen=True)
+class SearcherConfig:
+    """How the searcher looks: views per node, waits, processing charges, zoom search caps."""
+
+    pan_angles_deg: tuple[float, ...] = (-67.5, -22.5, 22.5, 67.5)  # 4 x 52 deg of 1x view: 180 deg
+    tilt_deg: float = -8.0           # onto table and counter tops from the 1 m camera
+    headings: int = 2                # robot headings per node, 360 / headings apart
+    settle_wait_s: float = 0.3       # after the head stops (pan / tilt only)
+    focus_wait_base_s: float = 0.6   # after a zoom change: base + per_zoom * zoom
+    focus_wait_per_zoom_s: float = 0.1
+    rfch_pass_s: float = 0.5         # charged per RFCH scan of one 320x240 image (all objects)
+    sift_pass_s: float = 0.5         # charged per SIFT extraction and verification of one frame
+    rfch_reference_m: float = 2.0    # range of the RFCH teaching view
+    far_skip_m: float = 1.0
+    occluded_range_m: float = 2.5    # a near laser reading that yields nothing: zoom as if this far
+    far_retry: bool = True
+    max_views_per_level: int = 6
+    max_views_per_search: int = 16   # frames per pan view, all levels
+    camera_forward_m: float = 0.1    # the PTZ mount ahead of the axle
+    max_nodes: int = 0               # search at most this many nodes (0: all search nodes)
+    fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
+
+    def __post_init__(self) -> None:
+        check_config_fields(self, "searcher", positive=("rfch_reference_m",), signed=("tilt_deg",),
+                            at_least_one=("headings", "max_views_per_level", "max_views_per_search"))
+
+
+@dataclass
+class SearchLog:
+    """What the searcher did: views, frames, processing charged, wall time per pass."""
+
+    views: int = 0
+    frames: int = 0
+    rfch_passes: int = 0
+    sift_passes: int = 0
+    rfch_wall_s: float = 0.0
+    sift_wall_s: float = 0.0
+    search_start_t: float = 0.0
+    search_end_t: float = 0.0
+    nodes_searched: list[int] = field(default_factory=list)
+    blocked: int = 0                 # drives to a node the bumper stopped
+
+
+def _small(image: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.resize(image, (image.shape[1] // 2, image.shape[0] // 2), interpolation=cv2.INTER_AREA)
+
+
+class ObjectSearcher:
+    """Builds its map on the guide's tour, then searches; see the module docstring.
+
+    ``models``: object name -> list of taught :class:`ObjectModel` views (the first one's RFCH
+    model gives hypotheses; a hypothesis is verified against every view's SIFT features).
+    ``start_pose``: where the robot is told it starts (its map frame's anchor)."""
+
+    def __init__(self, models: dict, start_pose, config: SearcherConfig | None = None,
+                 graph_config: NavGraphConfig | None = None) -> None:
+        self.config = config or SearcherConfig()
+        self.models = {n: list(v) for n, v in models.items()}
+        self.estimate = np.array(start_pose, float)
+        self.graph = NavigationGraph(graph_config or NavGraphConfig())
+        self.map = ObjectMap()
+        self.log = SearchLog()
+
+    # -- pose and map ----------------------------------------------------------------
+    def _integrate(self, motion, world) -> None:
+        for odo, scan in zip(motion.odometry, motion.scans):
+            x, y, th = self.estimate
+            mid = th + odo.turn_rad / 2
+            self.estimate = np.array([x + odo.forward_m * math.cos(mid), y + odo.forward_m * math.sin(mid),
+                                      math.remainder(th + odo.turn_rad, 2 * math.pi)])
+            self.graph.update(self.estimate, scan, world.laser_angles)
+
+    def follow_tour(self, world, waypoints, room_name: str | None = None) -> None:
+        """Follow the guide along the tour, building the graph; the guide names the room."""
+        self._integrate(world.tour(waypoints), world)
+        if room_name:
+            self.graph.name_room(room_name)
+
+    def _go_to(self, world, xy) -> bool:
+        """Turn toward ``xy`` (map frame) and drive there; False when the bumper stopped it."""
+        x, y, th = self.estimate
+        dx, dy = xy[0] - x, xy[1] - y
+        d = math.hypot(dx, dy)
+        if d < 0.05:
+            return True
+        self._integrate(world.turn(math.remainder(math.atan2(dy, dx) - th, 2 * math.pi)), world)
+        motion = world.forward(d)
+        self._integrate(motion, world)
+        return not motion.blocked
+
+    def _turn_to(self, world, heading: float) -> None:
+        self._integrate(world.turn(math.remainder(heading - self.estimate[2], 2 * math.pi)), world)
+
+    def search_nodes(self) -> list[int]:
+        """The graph's search nodes; with ``max_nodes``, that many spread over the map (the
+        first, then each time the one farthest from those chosen: the paper's four nodes)."""
+        nodes = [int(k) for k in self.graph.search_nodes()]
+        k_max = self.config.max_nodes
+        if not k_max or len(nodes) <= k_max:
+            return nodes
+        xy = self.graph.positions[nodes]
+        chosen = [0]
+        gap = np.hypot(*(xy - xy[0]).T)
+        while len(chosen) < k_max:
+            nxt = int(np.argmax(gap))
+            chosen.append(nxt)
+            gap = np.minimum(gap, np.hypot(*(xy - xy[nxt]).T))
+        return sorted(nodes[i] for i in chosen)
+
+    # -- the search ---------------------------------------------------------------------
+    def search(self, world, names: list[str] | None = None) -> ObjectMap:
+        """Visit every search node (nearest next over the graph) and look around at each."""
+        c = self.config
+        names = sorted(names or self.models)
+        self.log.search_start_t = world.clock
+        todo = self.search_nodes()
+        current = self.graph.current
+        while todo:
+            lengths = [self.graph.path_length(self.graph.plan(current, k)) if current >= 0 else 0.0 for k in todo]
+            node = todo.pop(int(np.argmin(lengths)))
+            path = self.graph.plan(current, node) if current >= 0 else np.array([node])
+            blocked = False
+            for k in path[1:] if len(path) > 1 else path:
+                if not self._go_to(world, self.graph.positions[int(k)]):
+                    blocked = True
+                    break
+            if blocked:  # stopped short: search from where it stands, counted in the log
+                self.log.blocked += 1
+            current = node
+            self.log.nodes_searched.append(node)
+            found_here: set[str] = set()
+            for h in range(c.headings):
+                self._turn_to(world, 2 * math.pi * h / c.headings)
+                laser = world.laser()
+                for pan in c.pan_angles_deg:
+                    left = [n for n in names if n not in found_here]
+                    if not left:
+                        break
+                    found_here |= self._search_view(world, node, pan, laser, left)
+        world.ptz(0.0, 0.0, 1.0)
+        self.log.search_end_t = world.clock
+        return self.map
+
+    # -- one view -----------------------------------------------------------------------
+    def _look(self, world, pan: float, tilt: float, zoom: float) -> tuple[np.ndarray, int, np.ndarray]:
+        """Aim, wait until stopped and settled (by the data sheet), grab."""
+        c = self.config
+        before = world.ptz_reading()
+        world.ptz(pan, tilt, zoom)
+        target_zoom = float(np.clip(zoom, 1.0, 16.0))
+        world.wait_stopped()
+        wait = c.settle_wait_s
+        if not math.isclose(before[2], target_zoom, rel_tol=1e-6):
+            wait = max(wait, c.focus_wait_base_s + c.focus_wait_per_zoom_s * target_zoom)
+        world.wait(wait)
+        image, frame_id = world.grab()
+        self.log.frames += 1
+        return image, frame_id, world.ptz_reading()
+
+    def _focal_px(self, height: int, zoom: float) -> float:
+        half = math.atan(math.tan(math.radians(self.config.fovy_wide_deg) / 2) / zoom)
+        return (height / 2) / math.tan(half)
+
+    def _relative_bearing(self, u: float, v: float, shape, reading) -> float:
+        """Bearing (rad, robot frame) of the ray through pixel (u, v) at the head's reading."""
+        h, w = shape[:2]
+        pan, tilt, zoom = (math.radians(reading[0]), math.radians(reading[1]), reading[2])
+        f = self._focal_px(h, zoom)
+        xr, yu = (u - w / 2) / f, -(v - h / 2) / f
+        forward = math.cos(tilt) - yu * math.sin(tilt)
+        return pan + math.atan2(-xr, forward)
+
+    def _laser_range(self, world, laser: np.ndarray, rel_bearing: float) -> float:
+        if abs(math.remainder(rel_bearing, 2 * math.pi)) > math.pi / 2:
+            return float("inf")
+        return float(laser[int(np.argmin(np.abs(world.laser_angles - rel_bearing)))])
+
+    def _rfch(self, world, image, names, scale, multiscale):
+        from ratslam.objects import rfch
+
+        small = _small(image)
+        chosen = [self.models[n][0] for n in names]
+        factors = (1.0, 0.7, 0.5) if multiscale else (1.0,)
+        votes = None
+        for f in factors:
+            t0 = time.perf_counter()
+            more = rfch.scan(small, chosen, window_scale=max(scale * f, 0.5))
+            self.log.rfch_wall_s += time.perf_counter() - t0
+            self.log.rfch_passes += 1
+            world.charge(self.config.rfch_pass_s)
+            votes = more if votes is None else {n: replace(vm, votes=np.maximum(vm.votes, more[n].votes)) for n, vm in votes.items()}
+        cells, objs, strength = [], [], []
+        for n, vm in votes.items():
+            hyps = vm.hypotheses()
+            cells.append(hyps)
+            objs += [n] * len(hyps)
+            strength.append(vm.votes[hyps[:, 0], hyps[:, 1]] - vm.threshold if len(hyps) else np.zeros(0))
+        return votes, np.concatenate(cells) if cells else np.zeros((0, 2), np.int64), objs, \
+            np.concatenate(strength) if strength else np.zeros(0)
+
+    def _verify(self, world, image, names, node, reading, frame_id) -> set[str]:
+        import cv2
+
+        from ratslam.objects.verify import extract_sift, verify
+
+        t0 = time.perf_counter()
+        features = extract_sift(image)
+        results = {}
+        for n in names:
+            best = None
+            for m in self.models[n]:
+                r = verify(m, image, scene_features=features)
+                if r.recognised and (best is None or r.n_matches > best[0].n_matches):
+                    best = (r, m)
+            results[n] = best
+        self.log.sift_wall_s += time.perf_counter() - t0
+        self.log.sift_passes += 1
+        world.charge(self.config.sift_pass_s)
+        found = set()
+        x, y, th = self.estimate
+        fwd = self.config.camera_forward_m
+        cam_x, cam_y = x + fwd * math.cos(th), y + fwd * math.sin(th)
+        for n, best in results.items():
+            if best is None:
+                continue
+            r, m = best
+            centre = r.centre_px()
+            if r.homography is not None:
+                h, w = m.sift_image.shape[:2]
+                centre = cv2.perspectiveTransform(np.array([[[w / 2, h / 2]]], np.float64), r.homography)[0, 0]
+            rel = self._relative_bearing(float(centre[0]), float(centre[1]), image.shape, reading)
+            self.map.add(Recognition(n, node, cam_x, cam_y, math.remainder(th + math.radians(reading[0]), 2 * math.pi),
+                                     math.remainder(th + rel, 2 * math.pi), world.clock, int(r.n_matches),
+                                     float(reading[2]), frame_id))
+            found.add(n)
+        return found
+
+    def _search_view(self, world, node: int, pan0: float, laser: np.ndarray, names: list[str]) -> set[str]:
+        """The paper's search from one pan angle: RFCH at 1x, zoom cover by level, SIFT."""
+        from ratslam.objects.zoom import ZoomConfig, cell_to_angles, plan_zoom_views
+
+        c = self.config
+        zoom_cfg = ZoomConfig(far_skip_m=c.far_skip_m)
+        self.log.views += 1
+        found: set[str] = set()
+        frames = [0]
+
+        def explore(pan, tilt, zoom, names, depth, range_m, range_floor_m=0.0) -> list:
+            image, frame_id, reading = self._look(world, pan, tilt, zoom)
+            frames[0] += 1
+            names = [n for n in names if n not in found]
+            if not names:
+                return []
+            if depth >= 2:
+                got = self._verify(world, image, names, node, reading, frame_id)
+                found.update(got)
+                missed = [n for n in names if n not in got]
+                ladder = [z for z in zoom_cfg.zoom_ladder if z > zoom * (1 + 1e-9)]
+                if depth == 2 and missed and ladder and c.far_retry:
+                    return [(0.0, pan, tilt, ladder[0], missed, range_m, range_floor_m)]
+                return []
+            scale = zoom * c.rfch_reference_m / float(np.clip(range_m, 1.0, 8.0))
+            votes, cells, objs, strength = self._rfch(world, image, names, scale, multiscale=depth > 0)
+            if len(cells) == 0:
+                return []
+            first = next(iter(votes.values()))
+            grid, cell_px = first.votes.shape, 2.0 * first.cell_px
+            rel = [self._relative_bearing((cc[1] + 0.5) * cell_px, (cc[0] + 0.5) * cell_px, image.shape, reading) for cc in cells]
+            ranges = np.maximum([self._laser_range(world, laser, b) for b in rel], range_floor_m)
+            refs = np.array([self.models[o][0].sift_reference_range_m for o in objs])
+            views = plan_zoom_views(cells, objs, ranges, grid, current_zoom=zoom, config=zoom_cfg, reference_ranges_m=refs)
+            here = sorted({n for v in views if v.level == "none" for n in v.objects})
+            got = self._verify(world, image, here, node, reading, frame_id) if here else set()
+            found.update(got)
+            vfov = 2 * math.atan(math.tan(math.radians(c.fovy_wide_deg) / 2) / reading[2])
+            hfov = 2 * math.atan(math.tan(vfov / 2) * image.shape[1] / image.shape[0])
+            out = []
+            for v in views:
+                missed = [n for n in v.objects if n not in found]
+                if not missed:
+                    continue
+                if v.level == "none" and not (zoom < zoom_cfg.intermediate_zoom and c.occluded_range_m > 0):
+                    continue
+                dpan, dtilt = cell_to_angles(v.centre_cell, grid, hfov, vfov)
+                priority = float(strength[v.hypotheses].max())
+                target = (reading[0] + math.degrees(dpan), reading[1] + math.degrees(dtilt))
+                if v.level == "none":
+                    out.append((priority, *target, zoom_cfg.intermediate_zoom, missed, c.occluded_range_m, c.occluded_range_m))
+                    continue
+                out.append((priority, *target, v.zoom, missed, float(np.median(ranges[v.hypotheses])), range_floor_m))
+            return out
+
+        def schedule(items: list, limit: int) -> list:
+            """Round robin over objects, each object's views by vote above its threshold."""
+            per_object: dict[str, list] = {}
+            for it in sorted(items, key=lambda q: -q[0]):
+                for o in it[4]:
+                    per_object.setdefault(o, []).append(it)
+            order: list = []
+            rank = 0
+            while len(order) < limit and any(rank < len(v) for v in per_object.values()):
+                for o in sorted(per_object):
+                    if rank < len(per_object[o]) and not any(per_object[o][rank] is x for x in order):
+                        order.append(per_object[o][rank])
+                rank += 1
+            return order[:limit]
+
+        queue = [(1.0, pan0, c.tilt_deg, 1.0, list(names), c.rfch_reference_m)]
+        for depth in range(4):
+            upcoming = []
+            for item in schedule(queue, c.max_views_per_level if depth else 1):
+                if frames[0] >= c.max_views_per_search:
+                    break
+                upcoming += explore(*item[1:5], depth, *item[5:])
+            queue = upcoming
+            if not queue:
+                break
+        return found
