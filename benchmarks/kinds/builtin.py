@@ -8,7 +8,7 @@ kinds itself, so imports point one way: kinds -> harness.
 from __future__ import annotations
 
 from benchmarks.harness.registry import EpisodeKind, register
-from benchmarks.kinds import delivery, episodes, object_recognition
+from benchmarks.kinds import delivery, episodes, object_recognition, object_search
 
 BUILTIN_KINDS = tuple(register(kind) for kind in (
     EpisodeKind(
@@ -48,5 +48,13 @@ BUILTIN_KINDS = tuple(register(kind) for kind in (
         requires=("world",),
         params=dict(object_recognition.OBJECT_RECOGNITION_PARAMS),
         plot=episodes.plot_object_recognition,
+    ),
+    EpisodeKind(
+        name="object_search",
+        run=object_search.object_search,
+        description="the object-search paper's Table I: guided tour, navigation graph, search at four nodes with RFCH, zoom cover and SIFT; judged from ground truth",
+        requires=("world",),
+        params=dict(object_search.OBJECT_SEARCH_PARAMS),
+        plot=object_search.plot_object_search,
     ),
 ))

@@ -40,6 +40,7 @@ OBJECT_SEARCH_PARAMS: dict[str, Any] = {
     "node_spacing_m": 1.0,
     "max_nodes": 4,               # the paper's four nodes, spread over the graph
     "teaching": "paper",          # or "views": several close-ups (ours)
+    "teachings": [],              # several, compared side by side (empty: just ``teaching``)
     "teaching_views": 4,
     "bearing_tolerance_deg": 4.0,
     "searcher": {},               # SearcherConfig overrides
@@ -157,31 +158,14 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
                              "position_error_m": err}
         return {"objects": per_object, "false": false, "total_s": agent.log.search_end_t - agent.log.search_start_t,
                 "log": agent.log, "agent": agent, "placed": placed, "centres": centres, "judged": judged,
-                "path_m": world.path_m}
+                "path_m": world.path_m, "blurred": sum(f.blur_sigma_px > 0.05 for f in world.frames)}
     finally:
         world.close()
 
 
-def run_object_search(world_name, seed: int, out_dir=None, params: dict | None = None) -> dict[str, float]:
-    """Teach, then run every configuration; flat metrics (see the module docstring)."""
-    import time
-
-    from sim.floorplan import FloorPlan, load_floorplan
-
-    p = dict(OBJECT_SEARCH_PARAMS)
-    p.update(params or {})
-    if p["teaching"] not in ("paper", "views"):
-        from benchmarks.harness.errors import ScenarioError
-
-        raise ScenarioError("must be 'paper' or 'views'", field="params.teaching", value=p["teaching"])
-    plan = world_name if isinstance(world_name, FloorPlan) else load_floorplan(world_name)
-    t0 = time.perf_counter()
-    models = teach_models(plan, p, seed)
-    teach_s = time.perf_counter() - t0
-    results = [run_configuration(plan, models, p, seed, k) for k in range(int(p["configurations"]))]
-    names = list(p["objects"])
-    m: dict[str, float] = {"objects_taught": float(len(models)), "configurations": float(len(results)),
-                           "teach_runtime_s": teach_s}
+def _scores(results: list[dict], names: list[str]) -> dict[str, float]:
+    """Per-object and overall figures of one teaching's configurations."""
+    m: dict[str, float] = {}
     detections = 0
     errors = []
     for n in names:
@@ -196,23 +180,59 @@ def run_object_search(world_name, seed: int, out_dir=None, params: dict | None =
         m[f"nodes_seen_mean_{n}"] = float(np.mean([row["nodes_seen"] for row in rows]))
     m["detections"] = float(detections)
     m["detections_possible"] = float(len(names) * len(results))
+    m["detection_rate"] = detections / max(len(names) * len(results), 1)
     m["false_recognitions"] = float(sum(r["false"] for r in results))
     m["total_search_time_min"] = float(np.mean([r["total_s"] for r in results])) / 60
-    times = [m[f"time_to_detection_min_{n}"] for n in names]
+    times = np.array([m[f"time_to_detection_min_{n}"] for n in names])
     m["time_to_detection_min_max"] = float(np.nanmax(times)) if np.isfinite(times).any() else float("nan")
     m["position_error_m"] = float(np.median(errors)) if errors else float("nan")
     m["position_error_m_max"] = float(np.max(errors)) if errors else float("nan")
     m["triangulated"] = float(len(errors))
-    logs = [r["log"] for r in results]
-    rfch_passes = sum(lg.rfch_passes for lg in logs)
-    sift_passes = sum(lg.sift_passes for lg in logs)
-    m["rfch_pass_wall_s"] = sum(lg.rfch_wall_s for lg in logs) / max(rfch_passes, 1)
-    m["sift_pass_wall_s"] = sum(lg.sift_wall_s for lg in logs) / max(sift_passes, 1)
-    m["frames_per_search"] = float(np.mean([lg.frames for lg in logs]))
-    m["nodes_searched_mean"] = float(np.mean([len(lg.nodes_searched) for lg in logs]))
+    return m
+
+
+def run_object_search(world_name, seed: int, out_dir=None, params: dict | None = None) -> dict[str, float]:
+    """Teach, then run every configuration, for each teaching of ``params["teachings"]``: the
+    first gives the headline metrics, the others the same names suffixed ``_<teaching>_teaching``."""
+    import time
+
+    from benchmarks.harness.errors import ScenarioError
+    from sim.floorplan import FloorPlan, load_floorplan
+
+    p = dict(OBJECT_SEARCH_PARAMS)
+    p.update(params or {})
+    teachings = list(p.get("teachings") or [p["teaching"]])
+    for t in teachings:
+        if t not in ("paper", "views"):
+            raise ScenarioError("must be 'paper' or 'views'", field="params.teachings", value=t)
+    plan = world_name if isinstance(world_name, FloorPlan) else load_floorplan(world_name)
+    t0 = time.perf_counter()
+    names = list(p["objects"])
+    m: dict[str, float] = {}
+    for i, teaching in enumerate(teachings):
+        q = dict(p, teaching=teaching)
+        t_teach = time.perf_counter()
+        models = teach_models(plan, q, seed)
+        teach_s = time.perf_counter() - t_teach
+        results = [run_configuration(plan, models, q, seed, k) for k in range(int(p["configurations"]))]
+        scores = _scores(results, names)
+        if i == 0:
+            m.update(scores)
+            m.update({"objects_taught": float(len(models)), "configurations": float(len(results)), "teach_runtime_s": teach_s})
+            logs = [r["log"] for r in results]
+            rfch_passes = sum(lg.rfch_passes for lg in logs)
+            sift_passes = sum(lg.sift_passes for lg in logs)
+            m["rfch_pass_wall_s"] = sum(lg.rfch_wall_s for lg in logs) / max(rfch_passes, 1)
+            m["sift_pass_wall_s"] = sum(lg.sift_wall_s for lg in logs) / max(sift_passes, 1)
+            m["frames_per_search"] = float(np.mean([lg.frames for lg in logs]))
+            m["nodes_searched_mean"] = float(np.mean([len(lg.nodes_searched) for lg in logs]))
+            m["blocked_drives"] = float(sum(lg.blocked for lg in logs))
+            m["blurred_frames"] = float(sum(r["blurred"] for r in results))
+            if out_dir is not None and p.get("plots") and results:
+                plot_search(plan, results[0], p, Path(out_dir) / "search_map.png")
+        else:
+            m.update({f"{k}_{teaching}_teaching": v for k, v in scores.items()})
     m["runtime_s"] = time.perf_counter() - t0
-    if out_dir is not None and p.get("plots") and results:
-        plot_search(plan, results[0], p, Path(out_dir) / "search_map.png")
     return m
 
 
