@@ -52,7 +52,8 @@ class DrivePath:
 
     points: np.ndarray
     limit_mps: np.ndarray
-    street: np.ndarray           # index into suburb.streets (-1: a turning circle)
+    street: np.ndarray           # index into suburb.streets (-1: a turnaround loop)
+    leg: np.ndarray | None = None  # index of the route step (route[leg] -> route[leg + 1]) each lies on
 
     @property
     def length_m(self) -> float:
@@ -141,7 +142,7 @@ def drive_path(s: Suburb, route: tuple[str, ...], config: CarConfig | None = Non
     if len(route) < 2:
         raise SuburbError("a route needs at least two junctions", file=s.file, field="route", value=list(route))
     kinds = {j.id: j.kind for j in s.junctions}
-    pieces, limits, owners = [], [], []
+    pieces, limits, owners, legs = [], [], [], []
     for i, (a, b) in enumerate(zip(route, route[1:])):
         k, rev = _street_between(s, a, b)
         st = s.streets[k]
@@ -150,25 +151,29 @@ def drive_path(s: Suburb, route: tuple[str, ...], config: CarConfig | None = Non
         pieces.append(p[:-1])
         limits.append(np.full(len(p) - 1, st.speed_kmh / 3.6))
         owners.append(np.full(len(p) - 1, k))
+        legs.append(np.full(len(p) - 1, i))
         if i + 2 < len(route) and (kinds.get(b) == "dead_end" or route[i + 2] == a):
             # the route turns back here: a turnaround loop (the light-bulb shape of a cul-de-sac)
             loop = turnaround(p[-1], p[-1] - p[-2], c.turn_radius_m, c.step_m)
             pieces.append(loop)
             limits.append(np.full(len(loop), 25.0 / 3.6))
             owners.append(np.full(len(loop), -1))
+            legs.append(np.full(len(loop), i))
     last = s.junction(route[-1])
     pts = np.vstack(pieces + [np.array([[last.x, last.y]])])
     limit = np.r_[np.concatenate(limits), limits[-1][-1]]
     street = np.r_[np.concatenate(owners), owners[-1][-1]]
+    leg = np.r_[np.concatenate(legs), legs[-1][-1]]
     keep = np.r_[True, np.hypot(*np.diff(pts, axis=0).T) > 1e-6]
-    pts, limit, street = pts[keep], limit[keep], street[keep]
+    pts, limit, street, leg = pts[keep], limit[keep], street[keep], leg[keep]
     if c.lane_offset_m:
         t = np.gradient(pts, axis=0)
         t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-9)[:, None]
         pts = pts + c.lane_offset_m * np.column_stack([-t[:, 1], t[:, 0]])
     # the car steers along that line (corners and the offset's folds are cut along arcs)
     pts, nearest = pursue(pts, c.lookahead_m, c.min_turn_radius_m, c.step_m)
-    return DrivePath(points=pts, limit_mps=limit[nearest], street=street[nearest].astype(np.int64))
+    return DrivePath(points=pts, limit_mps=limit[nearest], street=street[nearest].astype(np.int64),
+                     leg=leg[nearest].astype(np.int64))
 
 
 def curvature(points: np.ndarray) -> np.ndarray:
@@ -200,18 +205,32 @@ def speed_profile(path: DrivePath, config: CarConfig | None = None) -> np.ndarra
     return v
 
 
-def drive(path: DrivePath, config: CarConfig | None = None, dt: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The drive sampled every ``dt`` s: times (T,), poses (T, 3: x, y, heading) and speeds (T,)."""
+def _timing(path: DrivePath, config: CarConfig | None, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Speeds at the path points, arc length at each, the frame times and the arc length at each frame."""
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise SuburbError("must be a finite number > 0", field="dt", value=dt)
     v = speed_profile(path, config)
-    p = path.points
-    ds = np.hypot(*np.diff(p, axis=0).T)
+    ds = np.hypot(*np.diff(path.points, axis=0).T)
     s = np.r_[0.0, np.cumsum(ds)]
     # time to each point: ds over the mean speed of the segment (a floor keeps a start at rest finite)
     seg_v = np.maximum(0.5 * (v[1:] + v[:-1]), 0.05)
     t_at = np.r_[0.0, np.cumsum(ds / seg_v)]
     t = np.arange(0.0, t_at[-1], dt)
+    return v, s, t_at, t
+
+
+def frame_points(path: DrivePath, config: CarConfig | None = None, dt: float = 0.1) -> np.ndarray:
+    """For each frame of :func:`drive`, the index of the path point the car has just passed
+    (so ``path.street[i]`` and ``path.leg[i]`` say where each frame was taken)."""
+    _, s, t_at, t = _timing(path, config, dt)
+    along = np.interp(t, t_at, s)
+    return np.clip(np.searchsorted(s, along, side="right") - 1, 0, len(s) - 1)
+
+
+def drive(path: DrivePath, config: CarConfig | None = None, dt: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The drive sampled every ``dt`` s: times (T,), poses (T, 3: x, y, heading) and speeds (T,)."""
+    v, s, t_at, t = _timing(path, config, dt)
+    p = path.points
     along = np.interp(t, t_at, s)
     x, y = np.interp(along, s, p[:, 0]), np.interp(along, s, p[:, 1])
     heading_pts = np.unwrap(np.arctan2(np.gradient(p[:, 1]), np.gradient(p[:, 0])))

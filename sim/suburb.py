@@ -286,13 +286,14 @@ class SuburbGenConfig:
     dead_end_m: tuple[float, float] = (70.0, 140.0)
     roundabout_fraction: float = 0.08  # of the four-way crossings
     bend_m: float = 12.0              # lanes bow out by up to this at their middle
+    shops_radius_blocks: float = 1.6  # streets whose middle is this many blocks from the centre are shops
 
     def __post_init__(self) -> None:
         for name in ("cols", "rows"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 2:
                 raise SuburbError("must be an integer >= 2", field=f"suburb_gen.{name}", value=v)
-        for name in ("block_m", "jitter_m", "bend_m"):
+        for name in ("block_m", "jitter_m", "bend_m", "shops_radius_blocks"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (name == "block_m" and v < 50):
                 raise SuburbError("must be a finite number (block_m >= 50, others >= 0)", field=f"suburb_gen.{name}",
@@ -374,7 +375,7 @@ def generate_suburb(seed: int, config: SuburbGenConfig | None = None) -> Suburb:
             kind = "main"
         elif k0 == k1 == boulevard_row:
             kind = "boulevard"
-        elif np.hypot(*(mid - centre)) < 1.6 * c.block_m:
+        elif np.hypot(*(mid - centre)) < c.shops_radius_blocks * c.block_m:
             kind = "shops"
         elif min(i0, i1) == 0 or max(i0, i1) == cols - 1 or min(k0, k1) == 0 or max(k0, k1) == rows - 1:
             kind = "lane" if rng.random() < 0.6 else "houses"

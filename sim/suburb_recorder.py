@@ -21,9 +21,11 @@ from sim.errors import ConfigError
 
 def record_suburb(suburb, out_dir: str | os.PathLike, duration_s: float | None = None, seed: int = 0,
                   camera=None, car=None, frame_dt: float = 0.1, name: str | None = None, overwrite: bool = False,
-                  progress: Callable[[int, int], None] | None = None) -> Path:
-    """Drive ``suburb`` (a :class:`sim.suburb.Suburb` or a built-in name) for ``duration_s``
-    simulated seconds (None: the whole covering route once) and write the log; returns its path."""
+                  progress: Callable[[int, int], None] | None = None, route: tuple[str, ...] | None = None,
+                  roads=None) -> Path:
+    """Drive ``suburb`` (a :class:`sim.suburb.Suburb` or a built-in name) along ``route``
+    (junction ids; None: the covering route) for ``duration_s`` simulated seconds (None: the
+    route once) and write the log; returns its path."""
     from sim.car import CarConfig, drive, drive_path
     from sim.frame import SensorFrame
     from sim.logs import LogWriter, software_versions, sweep_partials
@@ -41,7 +43,7 @@ def record_suburb(suburb, out_dir: str | os.PathLike, duration_s: float | None =
         suburb = load_suburb(suburb)
     camera = camera or RoofCameraConfig()
     car = car or CarConfig()
-    route = covering_route(suburb)
+    route = covering_route(suburb) if route is None else tuple(route)
     path = drive_path(suburb, route, car)
     t, poses, _speed = drive(path, car, frame_dt)
     if duration_s is not None:
@@ -58,13 +60,13 @@ def record_suburb(suburb, out_dir: str | os.PathLike, duration_s: float | None =
     log_path = out / (name or f"{suburb.name}_seed{seed}_{seconds}s")
     out.mkdir(parents=True, exist_ok=True)
     sweep_partials(out)
-    meta = {"suburb": suburb.name, "route": "covering", "seed": int(seed), "duration_s": float(len(t) * frame_dt),
+    meta = {"suburb": suburb.name, "route": "covering" if route == covering_route(suburb) else list(route), "seed": int(seed), "duration_s": float(len(t) * frame_dt),
             "frame_dt": float(frame_dt), "rates_hz": {"frames": 1.0 / frame_dt},
             "config": {"camera": {k: getattr(camera, k) for k in camera.__dataclass_fields__},
                        "car": {k: getattr(car, k) for k in car.__dataclass_fields__}},
             "route_length_m": float(path.length_m), "software": software_versions()}
     shape = (camera.height, camera.width) if camera.grayscale else (camera.height, camera.width, 3)
-    with SuburbCamera(suburb, camera, seed) as cam, LogWriter(log_path, meta, {"forward": shape}, overwrite=overwrite,
+    with SuburbCamera(suburb, camera, seed, roads=roads) as cam, LogWriter(log_path, meta, {"forward": shape}, overwrite=overwrite,
                                                                odometry=False) as log:
         for i in range(len(t)):
             x, y, th = poses[i]

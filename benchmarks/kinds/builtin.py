@@ -8,7 +8,7 @@ kinds itself, so imports point one way: kinds -> harness.
 from __future__ import annotations
 
 from benchmarks.harness.registry import EpisodeKind, register
-from benchmarks.kinds import delivery, episodes, object_recognition, object_search
+from benchmarks.kinds import delivery, episodes, object_recognition, object_search, suburb
 
 BUILTIN_KINDS = tuple(register(kind) for kind in (
     EpisodeKind(
@@ -56,5 +56,13 @@ BUILTIN_KINDS = tuple(register(kind) for kind in (
         requires=("world",),
         params=dict(object_search.OBJECT_SEARCH_PARAMS),
         plot=object_search.plot_object_search,
+    ),
+    EpisodeKind(
+        name="suburb",
+        run=suburb.suburb_episode,
+        description="a car drives a town with one roof camera; camera-only RatSLAM maps it (the paper's St Lucia experiment)",
+        requires=("preset",),
+        params=dict(suburb.SUBURB_PARAMS),
+        plot=suburb.plot_suburb,
     ),
 ))
