@@ -222,3 +222,44 @@ def test_a_suburb_drive_is_recorded_camera_only_and_mapped_from_its_images(tmp_p
     metrics = json.loads((tmp_path / "cam" / "metrics.json").read_text())
     assert metrics["frames"] == 200 and metrics["experiences"] > 0
     assert main(["record", "suburb", "--out", str(tmp_path / "rec"), "--duration", "1", "--no-progress"]) == 0
+
+
+def test_the_car_turns_no_faster_than_its_turning_circle_allows_and_turns_back_smoothly(town):
+    """Pure pursuit with a 5 m turning circle: the heading changes at most v / 5 m per second
+    everywhere on the built-in-sized town's covering route, turnarounds included."""
+    from sim.car import CarConfig, drive, drive_path, frame_points
+
+    cfg = CarConfig()
+    path = drive_path(town, covering_route(town), cfg)
+    t, poses, speed = drive(path, cfg, dt=0.1)
+    rate = np.abs(np.diff(np.unwrap(poses[:, 2]))) / 0.1
+    assert np.all(rate <= 1.1 * np.maximum(speed[1:], speed[:-1]) / cfg.min_turn_radius_m + 0.05)
+    # every frame knows its route step, and the steps come in order
+    legs = path.leg[frame_points(path, cfg, 0.1)]
+    assert len(legs) == len(t) and legs[0] == 0 and np.all(np.diff(legs) >= 0)
+
+
+def test_textured_roads_let_visual_odometry_read_the_distance_driven():
+    """400 m along a houses street at 50 km/h: the roof camera sees asphalt texture and dashed
+    lines, and the suburb preset's visual odometry reads the distance within 10% (a plain
+    grey road gives it nothing that moves: it reads far less)."""
+    from ratslam.config import load_config
+    from ratslam.visual_odometry import VisualOdometry
+    from sim.car import CarConfig, drive, drive_path
+    from sim.suburb_world import RoadConfig, SuburbCamera
+
+    street = _street_town([[0.0, 0.0], [450.0, 0.0]])
+    cfg = CarConfig()
+    t, poses, _ = drive(drive_path(street, ("a", "b"), cfg), cfg, dt=0.1)
+    truth = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
+    read = {}
+    for textured in (True, False):
+        vo = VisualOdometry(load_config("suburb").visual_odometry)
+        with SuburbCamera(street, seed=1, roads=RoadConfig(textured=textured, give_way_lines=textured)) as cam:
+            images = [cam.image(p).copy() for p in poses[::1]]
+        read[textured] = sum(abs(vo.on_image(im, 0.1)[0]) * 0.1 for im in images)
+        if textured:
+            with SuburbCamera(street, seed=1) as again:   # the same seed draws the same road
+                assert np.array_equal(again.image(poses[200]), images[200])
+    assert read[True] == pytest.approx(truth, rel=0.1), (read, truth)
+    assert read[False] < read[True]

@@ -232,3 +232,54 @@ def test_floor_flow_measures_the_distance_advanced():
     other = VisualOdometry(cfg)
     other.load_state_dict(vo.state_dict())
     assert other.on_image(_floor_image(1.04), 0.1) == vo.on_image(_floor_image(1.04), 0.1)
+
+
+def _road_image(position_m: float, f_px: float = 51.5, height_m: float = 1.5, rows: int = 48, cols: int = 64,
+                supersample: int = 32) -> np.ndarray:
+    """A level roof camera over a road whose shade varies along it (seeded random knots 0.6 m
+    apart, no period a shift could alias with), the car at ``position_m``."""
+    y = (np.arange(rows * supersample) + 0.5) / supersample
+    u = y - rows / 2.0
+    x = np.where(u > 0, f_px * height_m / np.maximum(u, 1e-9), 1e6) + position_m
+    knots = np.random.default_rng(3).uniform(0.3, 0.6, 700)
+    bands = np.interp(x, np.arange(700) * 0.6, knots)
+    value = np.where(u > 0, bands, 0.8).reshape(rows, supersample).mean(axis=1)
+    return np.repeat(value[:, None], cols, axis=1).astype(np.float32)
+
+
+def test_the_exact_floor_warp_reads_a_cars_speed_where_the_quadratic_one_falls_short():
+    """At traffic speed the car covers 1-2 m a frame: u -> u / (1 + k u) is the pinhole's own
+    map and recovers the advance; the first-order u -> u - k u^2 reads it short."""
+    common = dict(translation="floor_flow", floor_scale=51.5 * 1.5, vtrans_max=30.0, floor_top=0.6,
+                  floor_k_min=-0.004, floor_k_max=0.04, floor_k_steps=89)
+    exact = VisualOdometryConfig(floor_warp="exact", **common)
+    quadratic = VisualOdometryConfig(**common)
+    for advance in (0.5, 1.0, 1.5):
+        read = {}
+        for name, cfg in (("exact", exact), ("quadratic", quadratic)):
+            vo = VisualOdometry(cfg)
+            vo.on_image(_road_image(5.0), 0.1)
+            read[name] = vo.on_image(_road_image(5.0 + advance), 0.1)[0] * 0.1
+        assert read["exact"] == pytest.approx(advance, rel=0.06), read
+        if advance >= 1.0:
+            assert read["quadratic"] < 0.9 * advance, read
+    # floor_columns keeps the middle of the image: a verge that changes at the sides is not read
+    cfg = VisualOdometryConfig(floor_warp="exact", floor_columns=(0.25, 0.75), **common)
+    vo = VisualOdometry(cfg)
+    first = _road_image(5.0)
+    first[:, :10] = 0.0
+    vo.on_image(first, 0.1)
+    second = _road_image(6.0)
+    second[:, :10] = 1.0
+    assert vo.on_image(second, 0.1)[0] * 0.1 == pytest.approx(1.0, rel=0.06)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"floor_warp": "cubic"}, "floor_warp"),
+    ({"floor_columns": (0.8, 0.2)}, "floor_columns"),
+    ({"floor_columns": (0.0, 1.5)}, "floor_columns"),
+])
+def test_bad_floor_settings_are_config_errors(kwargs, field):
+    with pytest.raises(ConfigError) as err:
+        VisualOdometryConfig(**kwargs)
+    assert err.value.field == field
