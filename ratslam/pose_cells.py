@@ -25,6 +25,7 @@ _DECAY_CUTOFF = 30.0  # injection = energy * (30 - exp(1.2 * decay)) / 30 (OpenR
 _DECAY_GAIN = 1.2
 _RING_MARGIN = 1      # extra cells around a shifted packet for the spectral shift's tails
 _RINGING_FLOOR = 1.0   # a shift alone zeroes values below floor * global inhibition
+_CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])   # a cell's 8 trilinear corners
 
 
 def gaussian_kernel(size: int, var: float) -> np.ndarray:
@@ -32,6 +33,58 @@ def gaussian_kernel(size: int, var: float) -> np.ndarray:
     half = size // 2
     k = np.exp(-(np.arange(-half, half + 1, dtype=float) ** 2) / (2.0 * var))
     return k / k.sum()
+
+
+def _direct_transforms():
+    """scipy.fft's pocketfft entry points, called without the scipy.fft wrappers (whose argument
+    handling costs more than the transforms themselves at packet sizes): (r2c, c2r, c2c), or
+    None when this scipy lacks them or they do not give scipy.fft's results bit for bit."""
+    try:
+        from scipy.fft._pocketfft import pypocketfft as pf
+
+        x = np.random.default_rng(0).random((7, 6, 5)).astype(np.float32)
+        a = pf.r2c(x, (1, 0), True, 0, None, 1)
+        b = pf.c2c(a, (2,), True, 0, None, 1)
+        c = pf.c2c(b, (2,), False, 2, None, 1)
+        y = pf.c2r(c, (1, 0), 7, False, 2, None, 1)
+        want_a = sp_fft.rfft2(x, axes=(1, 0))
+        want_b = sp_fft.fft(want_a, axis=2)
+        want_c = sp_fft.ifft(want_b, axis=2)
+        want_y = sp_fft.irfft2(want_c, s=(6, 7), axes=(1, 0))
+        if all(u.dtype == v.dtype and np.array_equal(u, v)
+               for u, v in ((a, want_a), (b, want_b), (c, want_c), (y, want_y))):
+            return pf.r2c, pf.c2r, pf.c2c
+    except Exception:   # noqa: BLE001 - any failure means: use the public wrappers
+        pass
+    return None
+
+
+_DIRECT = _direct_transforms()
+
+
+def _rfft_yx(block: np.ndarray) -> np.ndarray:
+    """Real FFT along x' (axis 0), full along y' (axis 1): ``rfft2(block, axes=(1, 0))``."""
+    return _DIRECT[0](block, (1, 0), True, 0, None, 1) if _DIRECT else sp_fft.rfft2(block, axes=(1, 0))
+
+
+def _irfft_yx(a: np.ndarray, ny: int, nx: int) -> np.ndarray:
+    """``irfft2(a, s=(ny, nx), axes=(1, 0))``."""
+    return _DIRECT[1](a, (1, 0), nx, False, 2, None, 1) if _DIRECT else sp_fft.irfft2(a, s=(ny, nx), axes=(1, 0))
+
+
+def _fft_th(a: np.ndarray, forward: bool) -> np.ndarray:
+    """``fft`` / ``ifft`` along theta' (axis 2)."""
+    if _DIRECT:
+        return _DIRECT[2](a, (2,), forward, 0 if forward else 2, None, 1)
+    return sp_fft.fft(a, axis=2) if forward else sp_fft.ifft(a, axis=2)
+
+
+def _block_index(xs: np.ndarray, ys: np.ndarray, ts: np.ndarray) -> tuple:
+    """Index of the product of three sorted index sets: slices (a view, no gather) when none
+    of them wraps round the network, else broadcast index arrays."""
+    if all(int(v[-1]) - int(v[0]) + 1 == v.size for v in (xs, ys, ts)):
+        return tuple(slice(int(v[0]), int(v[-1]) + 1) for v in (xs, ys, ts))
+    return xs[:, None, None], ys[None, :, None], ts[None, None, :]
 
 
 def _dilate(mask: np.ndarray, margin: int) -> np.ndarray:
@@ -69,6 +122,7 @@ class PoseCellNetwork:
         self.activity = np.zeros(self.shape)
         self._spectra: dict[tuple, np.ndarray] = {}
         self._support = [np.zeros(n, dtype=bool) for n in self.shape]
+        self._dilate_cache: list[tuple | None] = [None, None, None]
         # view associations: per template up to A (x', y', theta') poses with strengths
         a = c.max_associations
         self._assoc_pose = np.zeros((0, a, 3))
@@ -127,10 +181,10 @@ class PoseCellNetwork:
 
     def _refresh_support(self, block: np.ndarray, xs: np.ndarray, ys: np.ndarray, ts: np.ndarray) -> None:
         nz = block > 0.0
-        for axis, idx in enumerate((xs, ys, ts)):
-            others = tuple(i for i in range(3) if i != axis)
+        xy = nz.any(axis=2)
+        for axis, idx, m in ((0, xs, xy.any(axis=1)), (1, ys, xy.any(axis=0)), (2, ts, nz.any(axis=(0, 1)))):
             self._support[axis][:] = False
-            self._support[axis][idx[nz.any(axis=others)]] = True
+            self._support[axis][idx[m]] = True
 
     def _add(self, poses: np.ndarray, amounts: np.ndarray, trilinear: bool = True) -> None:
         """Add ``amounts`` at continuous cell ``poses`` (N, 3), split trilinearly over 8 cells."""
@@ -140,7 +194,7 @@ class PoseCellNetwork:
         if trilinear:
             base = np.floor(poses)
             frac = poses - base
-            corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+            corners = _CORNERS
             w = np.prod(np.where(corners[None, :, :] == 1, frac[:, None, :], 1.0 - frac[:, None, :]), axis=2)
             cells = (base[:, None, :].astype(np.int64) + corners[None, :, :]) % n
             cells = cells.reshape(-1, 3)
@@ -188,6 +242,18 @@ class PoseCellNetwork:
             self._spectra[key] = f
         return f
 
+    def _dilated(self, axis: int, margin: int) -> np.ndarray:
+        """:func:`_dilate` of one axis's support, remembered while the support and margin stay
+        the same (the packet changes its support every few steps, not every step)."""
+        mask = self._support[axis]
+        key = (mask.tobytes(), margin)
+        hit = self._dilate_cache[axis]
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        out = _dilate(mask, margin)
+        self._dilate_cache[axis] = (key, out)
+        return out
+
     def _update(self, attract: bool, v: float, omega: float, dt: float) -> None:
         """Fused step on the active block: eq. 1 and path integration.
 
@@ -211,17 +277,19 @@ class PoseCellNetwork:
         spread = self._spread if attract else 0
         m_xy = spread + (int(math.ceil(abs(d))) + _RING_MARGIN if d != 0.0 else 0)
         m_th = spread + (int(math.ceil(abs(r))) + _RING_MARGIN if r != 0.0 else 0)
-        xs = _dilate(self._support[0], m_xy)
-        ys = _dilate(self._support[1], m_xy)
-        ts = _dilate(self._support[2], m_th)
-        ix = np.ix_(xs, ys, ts)
+        xs = self._dilated(0, m_xy)
+        ys = self._dilated(1, m_xy)
+        ts = self._dilated(2, m_th)
+        ix = _block_index(xs, ys, ts)
         block = self.activity[ix]
+        if isinstance(ix[0], slice):       # a view: copy, so sums run in the gathered block's order
+            block = block.copy()
         nx, ny, nt = block.shape
         total_in = block.sum()
-        a = sp_fft.rfft2(block.astype(np.float32), axes=(1, 0))   # real FFT along x', full along y'
+        a = _rfft_yx(block.astype(np.float32))   # real FFT along x', full along y'
         kx_n = a.shape[0]
         if attract or r != 0.0:                        # theta' operations in its Fourier domain
-            a = sp_fft.fft(a, axis=2)
+            a = _fft_th(a, True)
             theta = np.ones(nt, dtype=np.complex64)
             if r != 0.0:
                 theta = np.exp(-2j * np.pi * self._freqs("full", nt) * r).astype(np.complex64)
@@ -231,14 +299,14 @@ class PoseCellNetwork:
                 a *= exy[:, :, None] * (theta * et)[None, None, :] - exy_ixy[:, :, None] * (theta * et_it)[None, None, :]
             else:
                 a *= theta[None, None, :]
-            a = sp_fft.ifft(a, axis=2)
+            a = _fft_th(a, False)
         a = a.reshape(kx_n * ny, nt)
         if d != 0.0:
             heading = ts * c.th_size_rad
             px = np.exp(-2j * np.pi * np.outer(self._freqs("real", nx), d * np.cos(heading))).astype(np.complex64)
             py = np.exp(-2j * np.pi * np.outer(self._freqs("full", ny), d * np.sin(heading))).astype(np.complex64)
             a = a * (px[:, None, :] * py[None, :, :]).reshape(kx_n * ny, nt)
-        block = sp_fft.irfft2(a.reshape(kx_n, ny, nt), s=(ny, nx), axes=(1, 0)).astype(np.float64)
+        block = _irfft_yx(a.reshape(kx_n, ny, nt), ny, nx).astype(np.float64)
         if attract:
             block -= c.global_inhibition
             np.maximum(block, 0.0, out=block)
@@ -280,7 +348,7 @@ class PoseCellNetwork:
         nx, ny, nt = self.shape
         offs, offt = self._decode_offsets
         gx, gy, gt = (cx + offs) % nx, (cy + offs) % ny, (ct + offt) % nt
-        nb = self.activity[np.ix_(gx, gy, gt)]
+        nb = self.activity[gx[:, None, None], gy[None, :, None], gt[None, None, :]]
         x = circular_mean(nb.sum(axis=(1, 2)), cx + offs, nx)
         y = circular_mean(nb.sum(axis=(0, 2)), cy + offs, ny)
         th = circular_mean(nb.sum(axis=(0, 1)), ct + offt, nt)
@@ -341,21 +409,27 @@ class PoseCellNetwork:
         value = c.association_rate * activation
         if value <= 0.0:
             return
-        here = np.array(self.best)
-        n = np.array(self.shape, dtype=float)
-        d = np.abs(poses - here)
-        d = np.minimum(d, n - d)
-        dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2)
-        used = strength > 0
-        near = used & (dist <= c.association_radius)
-        if near.any():
-            slot = int(np.flatnonzero(near)[np.argmin(dist[near])])
+        # a few slots per template: plain floats (the same IEEE operations as numpy's, a tenth of the cost)
+        here = self.best
+        slot, slot_dist, free = -1, math.inf, -1
+        for i, (p, st) in enumerate(zip(poses.tolist(), strength.tolist())):
+            if st <= 0:
+                free = i if free < 0 else free
+                continue
+            d2 = 0.0
+            for k in range(3):
+                d = abs(p[k] - here[k])
+                d = min(d, self.shape[k] - d)
+                d2 += d * d
+            dist = math.sqrt(d2)
+            if dist <= c.association_radius and dist < slot_dist:
+                slot, slot_dist = i, dist
+        if slot >= 0:
             strength[slot] = max(strength[slot], value)
             return
-        free = np.flatnonzero(~used)
-        if free.size:  # eq. 2 never forgets: a new association only takes a free slot
-            poses[free[0]] = here
-            strength[free[0]] = value
+        if free >= 0:  # eq. 2 never forgets: a new association only takes a free slot
+            poses[free] = here
+            strength[free] = value
 
     def association(self, template_id: int) -> tuple[np.ndarray, np.ndarray]:
         """(poses (A, 3) in cells, strengths (A,)) stored for a template."""
