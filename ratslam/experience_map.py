@@ -588,6 +588,14 @@ class ExperienceMap:
         iterations = c.relax_iterations if iterations is None else iterations
         if c.relax_local and not self._dirty_all:
             return self._relax_local(iterations)
+        if iterations > 0 and not self._dirty_all and self._settled():
+            # only links made, removed or re-timed since the map converged, and the experiences
+            # they touch still move less than the tolerance: the sweep below would stop at once
+            # (every other experience's correction is what it was when the map converged)
+            self._converged_version = self.version
+            self._dirty.clear()
+            self.last_relax_iterations = 0
+            return 0
         n = self._exp.n
         done = 0
         if n < 2 or not self._link["active"].any():
@@ -623,8 +631,47 @@ class ExperienceMap:
             pose[:, 1] += cy
             pose[:, 2] = wrap_angle(pose[:, 2] + cth)
             done += 1
+        else:
+            if iterations > 0:
+                self._dirty_all = True     # stopped short of converging: every experience may move
         self.last_relax_iterations = done
         return done
+
+    def _corrections(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple]:
+        """Eq. 8's corrections (x, y, theta) of experiences ``nodes`` from all their active links,
+        computed exactly as the all-links sweep computes them (same links in the same order);
+        also the links' ids and columns."""
+        c = self.config
+        act = self._link["active"]
+        ks = np.unique(np.concatenate([np.asarray(self._adj[i], dtype=np.int64) for i in nodes.tolist()]))
+        ks = ks[act[ks]]
+        links = tuple(self._link[name][ks] for name in ("src", "dst", "heading", "d", "facing"))
+        a, b = links[0], links[1]
+        ex, ey, eth = self._errors(links)
+        ends, inv = np.unique(np.concatenate([a, b]), return_inverse=True)
+        la, lb = inv[: a.size], inv[a.size:]
+        m = ends.size
+        deg = np.bincount(la, minlength=m) + np.bincount(lb, minlength=m)
+        gain = c.correction / np.maximum(deg, 1)
+        here = np.searchsorted(ends, nodes)       # the nodes' rows among the link ends
+        cx = (gain * (np.bincount(la, ex, m) - np.bincount(lb, ex, m)))[here]
+        cy = (gain * (np.bincount(la, ey, m) - np.bincount(lb, ey, m)))[here]
+        cth = (gain * (np.bincount(la, eth, m) - np.bincount(lb, eth, m)))[here]
+        return cx, cy, cth, ks, links
+
+    def _settled(self) -> bool:
+        """Whether every experience whose links changed since the map converged still moves
+        less than the tolerance (then the whole map does)."""
+        nodes = np.fromiter((i for i in self._dirty if i >= self.frozen), dtype=np.int64)
+        if not nodes.size:
+            return True
+        if not self._link["active"].any():
+            return False
+        tol = self.config.relax_tolerance_m
+        cx, cy, cth, ks, _ = self._corrections(nodes)
+        if not ks.size:
+            return True
+        return bool(max(np.max(np.abs(cx)), np.max(np.abs(cy))) < tol and np.max(np.abs(cth)) < tol)
 
     def _relax_local(self, iterations: int) -> int:
         """Eq. 8 on the experiences a change reached, not on the whole map (``relax_local``).
@@ -637,7 +684,6 @@ class ExperienceMap:
         per sweep. When the change reaches a quarter of the map, the all-links sweep takes over."""
         c = self.config
         n = self._exp.n
-        act = self._link["active"]
         pose = self._exp["pose"]
         f = self.frozen
         nodes = np.fromiter((i for i in self._dirty if i >= f), dtype=np.int64)
@@ -646,23 +692,11 @@ class ExperienceMap:
             if nodes.size > max(256, n // 4):
                 self._dirty_all = True
                 return done + self.relax(iterations - done)
-            ks = np.unique(np.concatenate([np.asarray(self._adj[i], dtype=np.int64) for i in nodes.tolist()]))
-            ks = ks[act[ks]]
+            cx, cy, cth, ks, links = self._corrections(nodes)
             if not ks.size:
                 nodes = nodes[:0]
                 break
-            links = tuple(self._link[name][ks] for name in ("src", "dst", "heading", "d", "facing"))
             a, b = links[0], links[1]
-            ex, ey, eth = self._errors(links)
-            ends, inv = np.unique(np.concatenate([a, b]), return_inverse=True)
-            la, lb = inv[: a.size], inv[a.size:]
-            m = ends.size
-            deg = np.bincount(la, minlength=m) + np.bincount(lb, minlength=m)
-            gain = c.correction / np.maximum(deg, 1)
-            here = np.searchsorted(ends, nodes)       # the nodes' rows among the link ends
-            cx = (gain * (np.bincount(la, ex, m) - np.bincount(lb, ex, m)))[here]
-            cy = (gain * (np.bincount(la, ey, m) - np.bincount(lb, ey, m)))[here]
-            cth = (gain * (np.bincount(la, eth, m) - np.bincount(lb, eth, m)))[here]
             big = (np.maximum(np.abs(cx), np.abs(cy)) >= c.relax_tolerance_m) | (np.abs(cth) >= c.relax_tolerance_m)
             if not big.any():
                 nodes = nodes[:0]

@@ -236,6 +236,32 @@ class RatSLAM:
     def plan_to(self, goal_experience: int) -> Route | None:
         return self.planner.route(goal_experience)
 
+    # ------------------------------------------------------------------ maintenance
+    def prune_map(self, radius_m: float | None = None):
+        """Merge the experience map down to one experience per ``radius_m`` (default the
+        config's ``prune_radius_m``; see :meth:`ExperienceMap.prune`), and renumber the
+        per-frame records so that :meth:`frame_map_poses` still gives the same poses. Returns the
+        :class:`~ratslam.map_maintenance.PruneResult` (its ``survivor`` remaps experience ids held
+        elsewhere; its ``retired_templates`` no experience refers to any more)."""
+        em = self.experience_map
+        old_poses = em.poses.copy()
+        result = em.prune(radius_m)
+        if self.frame_experiences:
+            exps = np.asarray(self.frame_experiences, dtype=np.int64)
+            off = np.asarray(self.frame_offsets, dtype=float).reshape(-1, 3)
+            ok = exps >= 0
+            new = np.where(ok, result.survivor[np.maximum(exps, 0)], -1)
+            a, b = old_poses[exps[ok]], em.poses[new[ok]]
+            # the frame's pose (old experience (+) offset), then in the survivor's frame
+            c, s_ = np.cos(a[:, 2]), np.sin(a[:, 2])
+            wx, wy = a[:, 0] + c * off[ok, 0] - s_ * off[ok, 1], a[:, 1] + s_ * off[ok, 0] + c * off[ok, 1]
+            c, s_ = np.cos(b[:, 2]), np.sin(b[:, 2])
+            dx, dy = wx - b[:, 0], wy - b[:, 1]
+            off[ok] = np.column_stack([c * dx + s_ * dy, -s_ * dx + c * dy, a[:, 2] + off[ok, 2] - b[:, 2]])
+            self.frame_experiences = [int(x) for x in new]
+            self.frame_offsets = [tuple(float(v) for v in row) for row in off]
+        return result
+
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, object]:
         """Everything that determines future outputs (see :mod:`ratslam.state_io`)."""

@@ -237,3 +237,20 @@ def test_prune_radius_and_relax_local_are_checked_and_off_by_default():
     assert lifelong.experience_map.prune_radius_m > 0 and lifelong.experience_map.relax_local
     with pytest.raises(InputError):
         ExperienceMap().prune()                           # no radius given and none configured
+
+
+def test_the_system_prunes_its_map_and_its_frames_keep_their_map_poses():
+    from ratslam.config import RatSLAMConfig
+    from ratslam.system import RatSLAM
+
+    system = RatSLAM(RatSLAMConfig())
+    rng = np.random.default_rng(11)
+    for i in range(400):
+        system.on_odometry(0.4, 0.3 * math.sin(i / 30.0), 0.1)
+        system.on_view(int(rng.integers(0, 40)) if i > 200 else i, t=0.1 * i)
+    before = system.frame_map_poses()
+    n = system.n_experiences
+    res = system.prune_map(0.6)
+    assert system.n_experiences == n - res.removed < n
+    assert np.allclose(system.frame_map_poses(), before, atol=1e-9)
+    assert max(system.frame_experiences) < system.n_experiences
