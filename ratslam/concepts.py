@@ -41,6 +41,21 @@ ends) takes the straight-line zone over the trained experiences instead. With ``
 measured from the nearest trained experience (activation ``1 - (d_ij - d_min) / radius``):
 a revisit that strays more than the radius from the taught path still gets an answer.
 
+Two further choices of ours (preset ``trajectory``; the paper's preset keeps both off):
+
+- ``untaught_zone="nearest"``: a recall step whose active experience no training step had
+  active takes the zone of the taught experience nearest to it in the map, i.e. the input
+  pattern the network was trained on there, instead of a straight-line zone over the taught
+  experiences. An unrecognised revisit lies a few centimetres from the first pass
+  (office-rooms: 0.06-0.10 m); the straight-line zone around it also holds the far side of a
+  door 1 m away, whose votes the nearest taught place's own zone does not hold.
+- ``boundary_answer="trajectory"``: where the 2/3 rule finds a step uncertain (a room
+  boundary), the learner answers instead of abstaining, with the concept most active in its
+  outputs accumulated along its own trajectory, ``s_t = y_t + trajectory_decay * s_{t-1}``
+  (the steps of one recall, in order, continued from ``carry``). Scored by accuracy, an
+  abstention is never correct; the recent steps say which side of the door the robot came
+  from. Steps the rule does not flag keep their own most active output.
+
 The module takes experience positions (an ``N x 2`` array indexed by experience id),
 active experience ids and, for link distances, the links as an ``L x 2`` array of
 experience ids, all as plain arrays, so it depends on no map internals.
@@ -56,6 +71,7 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
+from scipy.signal import lfilter
 from scipy.spatial import cKDTree
 
 from ratslam.atomic import atomic_open
@@ -63,6 +79,8 @@ from ratslam.errors import ConfigError, InputError, StateFileError
 
 STATE_VERSION = 1
 ZONE_DISTANCES = ("map", "links")
+UNTAUGHT_ZONES = ("map", "nearest")
+BOUNDARY_ANSWERS = ("abstain", "trajectory")
 
 
 @dataclass(frozen=True)
@@ -82,6 +100,9 @@ class ConceptConfig:
     ignore_untrained_inputs: bool = True  # recall ignores experiences no training step saw
     zone_distance: str = "map"        # "map": straight line in the map (paper); "links": along its links
     zone_from_nearest_trained: bool = False  # recall zones measured from the nearest trained experience
+    untaught_zone: str = "map"        # "map": straight-line zone (links) / usual zone; "nearest": nearest taught's zone
+    boundary_answer: str = "abstain"  # 2/3-uncertain steps: "abstain" (paper) or "trajectory" (answer along the path)
+    trajectory_decay: float = 0.3     # weight of the previous step's accumulated outputs (boundary_answer)
 
     def __post_init__(self) -> None:
         positive = ("zone_radius_m", "learning_rate", "lr_increase", "lr_decrease",
@@ -102,6 +123,12 @@ class ConceptConfig:
         if self.zone_distance not in ZONE_DISTANCES:
             raise ConfigError(f"must be one of {', '.join(ZONE_DISTANCES)}", field="zone_distance",
                               value=self.zone_distance)
+        for name, choices in (("untaught_zone", UNTAUGHT_ZONES), ("boundary_answer", BOUNDARY_ANSWERS)):
+            if getattr(self, name) not in choices:
+                raise ConfigError(f"must be one of {', '.join(choices)}", field=name, value=getattr(self, name))
+        decay = self.trajectory_decay
+        if isinstance(decay, bool) or not isinstance(decay, (int, float)) or not 0.0 <= decay < 1.0:
+            raise ConfigError("must be a number in [0, 1)", field="trajectory_decay", value=decay)
         for name in ("normalise_zone", "ignore_untrained_inputs", "zone_from_nearest_trained"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError("must be true or false", field=name, value=getattr(self, name))
@@ -125,11 +152,15 @@ CONCEPT_PRESETS: dict[str, dict] = {
     # 8000 epochs: at 2000 the error is still falling (7 % from epoch 1000 to 2000 on
     # office-rooms seed 9), and the narrow corridor's boundary steps are not yet fitted
     "links": {"zone_distance": "links", "zone_from_nearest_trained": True, "epochs": 8000},
+    # ours: links, an unrecognised revisit takes its nearest taught place's zone, and a step
+    # the 2/3 rule would leave uncertain is answered from the outputs along the trajectory
+    "trajectory": {"zone_distance": "links", "zone_from_nearest_trained": True, "epochs": 8000,
+                   "untaught_zone": "nearest", "boundary_answer": "trajectory", "trajectory_decay": 0.3},
 }
 
 
 def concept_preset(name: str) -> ConceptConfig:
-    """The ConceptConfig of a named preset (``paper``: straight-line zones; ``links``: ours)."""
+    """The ConceptConfig of a named preset (``paper``: straight-line zones; ``links``; ``trajectory``: ours)."""
     if name not in CONCEPT_PRESETS:
         raise ConfigError(f"unknown concept preset (known: {', '.join(CONCEPT_PRESETS)})",
                           field="preset", value=name)
@@ -415,6 +446,18 @@ def uncertain_mask(outputs: np.ndarray, ratio: float = 2.0 / 3.0) -> np.ndarray:
     return (second > ratio * first) | (first <= 0.0)
 
 
+def accumulate(outputs: np.ndarray, decay: float, carry=None) -> tuple[np.ndarray, np.ndarray]:
+    """``s_t = y_t + decay * s_{t-1}`` down the rows (``s_{-1}`` = ``carry``, default 0); returns s and its last row."""
+    y = np.atleast_2d(np.asarray(outputs, dtype=float))
+    prev = np.zeros(y.shape[1]) if carry is None else np.asarray(carry, dtype=float).reshape(-1)
+    if prev.shape != (y.shape[1],):
+        raise InputError("carry must hold one value per concept", field="carry", value=prev.shape)
+    if y.shape[0] == 0:
+        return y.copy(), prev.copy()
+    s, _ = lfilter([1.0], [1.0, -float(decay)], y, axis=0, zi=(decay * prev)[None, :])
+    return s, s[-1].copy()
+
+
 @dataclass(frozen=True)
 class Recall:
     """Recall of a batch of time steps: index -1 and label None mean 'uncertain'."""
@@ -424,6 +467,8 @@ class Recall:
     uncertain: np.ndarray      # bool per step
     winner: np.ndarray         # index of the most active output (even when uncertain)
     outputs: np.ndarray        # network outputs, steps x concepts
+    boundary: np.ndarray | None = None  # bool per step: 2/3-uncertain, answered along the trajectory
+    carry: np.ndarray | None = None     # accumulated outputs after the last step (next recall's carry)
 
 
 # ---------------------------------------------------------------------------- learner
@@ -548,11 +593,14 @@ class ConceptLearner:
         Experiences the network has no column for yet count 0; with
         ``ignore_untrained_inputs`` so do columns no training step activated. With link
         distances, a step with no trained experience within the radius along the links
-        takes the straight-line zone (see the module docstring).
+        takes the straight-line zone; with ``untaught_zone="nearest"`` an untaught active
+        experience takes the zone of its nearest taught one (see the module docstring).
         """
         cfg = self.config
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
+        if cfg.untaught_zone == "nearest":
+            ids = self.nearest_taught(pos, ids)
         D = self.n_inputs
         columns = np.flatnonzero(self.trained_inputs) if cfg.ignore_untrained_inputs else \
             np.arange(min(D, len(pos)))
@@ -583,18 +631,50 @@ class ConceptLearner:
         """Network outputs (steps x concepts)."""
         return np.asarray(self.inputs(positions, active_ids, links=links) @ self.weights.T) + self.bias
 
-    def recall(self, positions: np.ndarray, active_ids, *, links=None) -> Recall:
-        """Concept of the most active output per step, or uncertain by the 2/3 rule."""
+    def nearest_taught(self, positions: np.ndarray, active_ids) -> np.ndarray:
+        """Each id, or where no training step had it active, the taught experience nearest in the map."""
+        pos = _check_positions(positions)
+        ids = _check_ids(active_ids, len(pos))
+        taught = np.flatnonzero(self.taught_inputs[:len(pos)])
+        new = np.flatnonzero(~np.isin(ids, taught))
+        if taught.size == 0 or new.size == 0:
+            return ids
+        out = ids.copy()
+        if taught.size * new.size <= 4096:
+            d2 = ((pos[taught][None, :, :] - pos[ids[new]][:, None, :]) ** 2).sum(axis=2)
+            out[new] = taught[d2.argmin(axis=1)]
+        else:
+            out[new] = taught[cKDTree(pos[taught]).query(pos[ids[new]])[1]]
+        return out
+
+    def recall(self, positions: np.ndarray, active_ids, *, links=None, carry=None) -> Recall:
+        """Concept of the most active output per step, or uncertain by the 2/3 rule.
+
+        With ``boundary_answer="trajectory"`` the ids are consecutive steps of one trajectory
+        and a 2/3-uncertain step is answered with the most active of the outputs accumulated
+        along it; ``carry`` (the previous recall's :attr:`Recall.carry`) continues a
+        trajectory recalled one step at a time.
+        """
+        cfg = self.config
         X = self.inputs(positions, active_ids, links=links)
         out = np.asarray(X @ self.weights.T) + self.bias
-        uncertain = uncertain_mask(out, self.config.uncertainty_ratio)
-        if self.config.ignore_untrained_inputs:
-            uncertain |= X.getnnz(axis=1) == 0
+        uncertain = uncertain_mask(out, cfg.uncertainty_ratio)
+        no_input = X.getnnz(axis=1) == 0 if cfg.ignore_untrained_inputs else np.zeros(out.shape[0], bool)
+        uncertain |= no_input
         winner = out.argmax(axis=1) if out.shape[1] else np.full(out.shape[0], -1)
         indices = np.where(uncertain, -1, winner)
+        boundary = new_carry = None
+        if cfg.boundary_answer == "trajectory" and out.shape[1]:
+            evidence = np.where(no_input[:, None], 0.0, out)   # a step with no input adds nothing
+            accumulated, new_carry = accumulate(evidence, cfg.trajectory_decay, carry)
+            best = accumulated.argmax(axis=1)
+            positive = accumulated[np.arange(out.shape[0]), best] > 0.0
+            boundary = uncertain & ~no_input & positive
+            indices = np.where(boundary, best, indices)
+            uncertain = uncertain & ~boundary
         labels = tuple(None if k < 0 else self._concepts[k] for k in indices)
         return Recall(indices=indices, labels=labels, uncertain=uncertain, winner=winner,
-                      outputs=out)
+                      outputs=out, boundary=boundary, carry=new_carry)
 
     # -- persistence -----------------------------------------------------------------
     def state_dict(self) -> dict:

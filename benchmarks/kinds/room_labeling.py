@@ -13,7 +13,9 @@ and tested offline on the finished experience map (section 5.3). The ``online_``
 are what the agent answered while playing the env, with the map as it stood at each
 step and trained when each recognition phase began (the env's rewards score these).
 
-The agent's concept learner is the ``links`` preset (zones measured along the map's links,
+The agent's concept learner is the ``trajectory`` preset (zones measured along the map's
+links, an unrecognised revisit takes its nearest taught place's zone, and a step the 2/3
+rule would leave uncertain is answered from the outputs along the trajectory;
 :mod:`ratslam.concepts`); the paper's straight-line zones (preset ``paper``) are trained
 and tested on the same finished map and reported as ``paper_*``. RatSLAM runs the
 ``indoor`` preset with ``SLAM_OVERRIDES`` (see ``docs/room-labelling.md``).
@@ -41,7 +43,7 @@ PAPER = {"learning_accuracy_1": 0.9826, "recognition_accuracy_1": 0.9045,
 THRESHOLDS = {"learning_accuracy_1": 0.98, "recognition_accuracy_1": 0.90,
               "learning_accuracy_2": 0.98, "recognition_accuracy_2": 0.90}
 PHASE_NAMES = ("learning_1", "recognition_1", "learning_2", "recognition_2")
-CONCEPT_PRESET = "links"          # the agent's concept learner (ours); "paper" is reported beside it
+CONCEPT_PRESET = "trajectory"     # the agent's concept learner (ours); "paper" is reported beside it
 #: RatSLAM for this scenario: the indoor preset's view injection (0.05) seldom pulls the pose
 #: cells back onto a taught place after a section's drift (0.5-2.4 m, 2-10 cells: the zone is
 #: 2), so revisits made new experiences; 0.15 is the pose cells' own default.
@@ -115,7 +117,7 @@ def paper_protocol(record: dict[str, Any], concept_config=None) -> dict[str, Any
     config = agent.config.concepts if concept_config is None else concept_config
     learner = ConceptLearner(config, concepts=agent.concepts, seed=agent.config.seed)
     baseline = NearestLabelBaseline()
-    out: dict[str, Any] = {"network": {}, "baseline": {}, "reports": []}
+    out: dict[str, Any] = {"network": {}, "baseline": {}, "boundary": {}, "reports": []}
     for learn_phase, test_phase in ((0, 1), (2, 3)):
         taught = np.flatnonzero((phases == learn_phase) & (teacher != None))  # noqa: E711
         learner.add_examples(ids[taught], list(teacher[taught]))
@@ -123,8 +125,9 @@ def paper_protocol(record: dict[str, Any], concept_config=None) -> dict[str, Any
         out["reports"].append(learner.train(positions, links=links))
         for phase in (learn_phase, test_phase):
             steps = np.flatnonzero(phases == phase)
-            out["network"][phase] = list(learner.recall(positions, ids[steps], links=links).labels) \
-                if steps.size else []
+            recall = learner.recall(positions, ids[steps], links=links)
+            out["network"][phase] = list(recall.labels)
+            out["boundary"][phase] = np.zeros(steps.size, bool) if recall.boundary is None else recall.boundary
             out["baseline"][phase] = list(baseline.predict(positions, ids[steps])) if steps.size else []
     return out
 
@@ -157,6 +160,8 @@ def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, A
         metrics[f"{kind}_uncertain_{section}"] = ours["uncertain_rate"]
         metrics[f"{kind}_wrong_{section}"] = ours["wrong_rate"]
         metrics[f"{kind}_steps_{section}"] = float(ours["steps"])
+        scored = np.asarray([t is not None for t in gt], bool)
+        metrics[f"{kind}_boundary_{section}"] = float(np.mean(offline["boundary"][k][scored])) if scored.any() else 0.0
         metrics[f"baseline_{kind}_accuracy_{section}"] = theirs["accuracy"]
         metrics[f"baseline_{kind}_wrong_{section}"] = theirs["wrong_rate"]
         theirs_paper = outcome_rates(gt, paper["network"][k])

@@ -6,7 +6,9 @@ the teacher's label is stored with the active experience; when a recognition pha
 begins the concept network is trained (eq. 7, the config's epochs) on every label taught
 so far, with inputs from the current map (the paper's incremental teaching: section 1, then
 sections 1 and 2). In recognition phases the action is the network's recall (or
-'uncertain' by the 2/3 rule). In learning phases it repeats the teacher's label.
+'uncertain' by the 2/3 rule; a learner that answers such steps along its trajectory gets
+the phase's steps so far through the recall's ``carry``, restarted each phase). In learning
+phases it repeats the teacher's label.
 
 Beside its own answers it keeps what the plain baseline (the label of the nearest
 labelled experience) would have answered, and after each training the network's and
@@ -67,6 +69,7 @@ class RatChatAgent:
         self.learning_labels: dict[int, list[str | None]] = {}        # phase -> network relabel
         self.learning_baseline_labels: dict[int, list[str | None]] = {}
         self.training_reports: list = []
+        self.carry = None                     # the learner's outputs accumulated along this phase
 
     # -- the map -----------------------------------------------------------------------
     def positions(self) -> np.ndarray:
@@ -110,6 +113,7 @@ class RatChatAgent:
         phase = int(observation["phase"])
         if phase != self.phase:
             self.phase = phase
+            self.carry = None
             if PHASE_KINDS[phase] == "recognition" and self.learner.n_examples:
                 self._train_and_relabel()
         label_index = int(observation["label"])
@@ -126,7 +130,8 @@ class RatChatAgent:
             self.baseline_labels.append(name)
             return label_index
         positions = self.positions()
-        recall = self.learner.recall(positions, [experience], links=self.links())
+        recall = self.learner.recall(positions, [experience], links=self.links(), carry=self.carry)
+        self.carry = recall.carry
         answer = recall.labels[0] if self.learner.n_examples else None
         self.labels.append(answer)
         self.baseline_labels.append(self.baseline.predict(positions, [experience])[0])
