@@ -8,7 +8,7 @@ kinds itself, so imports point one way: kinds -> harness.
 from __future__ import annotations
 
 from benchmarks.harness.registry import EpisodeKind, register
-from benchmarks.kinds import delivery, episodes, object_recognition, object_search, suburb
+from benchmarks.kinds import delivery, delivery_days, episodes, object_recognition, object_search, suburb
 
 BUILTIN_KINDS = tuple(register(kind) for kind in (
     EpisodeKind(
@@ -40,6 +40,14 @@ BUILTIN_KINDS = tuple(register(kind) for kind in (
         requires=("world",),
         params=dict(delivery.DELIVERY_PARAMS),
         plot=delivery.plot_delivery,
+    ),
+    EpisodeKind(
+        name="delivery_days",
+        run=delivery_days.delivery_days_episode,
+        description="days of delivery: a working day a process, the robot's map saved at night and loaded in the morning",
+        requires=("world",),
+        params=dict(delivery_days.DAYS_PARAMS),
+        plot=delivery_days.plot_delivery_days,
     ),
     EpisodeKind(
         name="object_recognition",

@@ -132,6 +132,18 @@ def navigator_config(overrides: dict[str, Any]):
     return replace(base, **o)
 
 
+def env_options(p: dict[str, Any], floor: str, floor_seed: int | None, places: tuple[str, ...], schedules: tuple,
+                camera: str, dynamics_seed: int, horizon_s: float, **extra: Any) -> dict[str, Any]:
+    """``ratsim/Delivery-v0``'s options for the experiment's params ``p``: the world, its doors'
+    ``schedules``, the walkers drawn from ``dynamics_seed``, a lighting cycle over ``horizon_s``."""
+    return dict(floor=floor, floor_seed=floor_seed, places=places, sensors=(camera, "laser"),
+                frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
+                people_yield_s=float(p["people_yield_s"]), people_sidestep_m=float(p["people_sidestep_m"]),
+                dynamics_seed=int(dynamics_seed), day_night_period_s=horizon_s if p["day_night"] else 0.0,
+                success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
+                tour_both_ways=bool(p["tour_both_ways"]), tour_order=str(p["tour_order"]), **extra)
+
+
 def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_deliveries: int | None = None,
                                 floor: str = "office_large", floor_seed: int | None = None,
                                 params: dict[str, Any] | None = None, progress=None,
@@ -182,12 +194,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     horizon = 450.0 + n * 90.0  # tour plus deliveries of 1-2 minutes
     schedules = door_schedules(plan, horizon, rng, p["door_closed_s"], p["door_open_s"]) if p["door_changes"] else ()
     nav_config = navigator_config(p["navigator"])
-    env_kwargs = dict(floor=floor, floor_seed=floor_seed, places=places, sensors=(nav_config.camera, "laser"),
-                      frame_dt=float(p["frame_dt"]), door_schedules=schedules, extra_people=int(p["extra_people"]),
-                      people_yield_s=float(p["people_yield_s"]), people_sidestep_m=float(p["people_sidestep_m"]),
-                      dynamics_seed=int(seed), day_night_period_s=horizon if p["day_night"] else 0.0,
-                      success_radius_m=float(p["success_radius_m"]), time_limit_s=float(p["time_limit_s"]),
-                      tour_both_ways=bool(p["tour_both_ways"]), tour_order=str(p["tour_order"]))
+    env_kwargs = env_options(p, floor, floor_seed, places, schedules, nav_config.camera, int(seed), horizon)
     register_envs()
     raw_env = gym.make("ratsim/Delivery-v0", **env_kwargs)
     env = AgentInfo(raw_env) if agent_view else raw_env
@@ -229,22 +236,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         hooks = [record_truth] + [h.record for h in (tracer, inspector) if h is not None]
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]),
                                     on_step=lambda step: [h(step) for h in hooks])
-        m = info.get("metrics") or task.get_metrics()
-        steps += int(m["steps"])
-        records.append({
-            "index": i, "goal": goal, "docking": goal == charger, "success": bool(m["success"]),
-            "outcome": info["outcome"],                                # the env's verdict (ground truth)
-            "declared_distance_m": info["declared_distance_m"],        # None without a declaration
-            "reason": report.reason,                                   # the navigator's own account
-            "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
-            "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
-            "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
-            "person_collisions": int(m["person_collisions"]),
-            "replans": report.replans, "link_failures": report.link_failures,
-            "start": start_xy,
-            "sim_time_s": float(info["t"]), "wall_s": time.perf_counter() - t_wall,
-            "doors_shut": list(task.closed_doors(float(info["t"]))),   # at the end (a failure's door, say)
-        })
+        record = delivery_record(i, goal, charger, task, info, report, start_xy, time.perf_counter() - t_wall)
+        steps += record["steps"]
+        records.append(record)
         routes.append(np.asarray(task.trajectory, float))
         if (i + 1) % 10 == 0 and i + 1 < n:
             # a long run keeps what it has measured so far (atomically replaced; "complete": false)
@@ -291,6 +285,26 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "false_links": float(links["false"]),
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
         "tour_wall_s": tour_wall,
+    }
+
+
+def delivery_record(index: int, goal: str, charger: str, task, info: dict, report, start_xy, wall_s: float) -> dict:
+    """One delivery as ``deliveries.json`` keeps it: the env's verdict and metrics (ground truth,
+    for the scorer), the navigator's own account, where it started, the world's time."""
+    m = info.get("metrics") or task.get_metrics()
+    return {
+        "index": index, "goal": goal, "docking": goal == charger, "success": bool(m["success"]),
+        "outcome": info["outcome"],                                # the env's verdict (ground truth)
+        "declared_distance_m": info["declared_distance_m"],        # None without a declaration
+        "reason": report.reason,                                   # the navigator's own account
+        "time_s": float(m["time_s"]), "spl": float(m["spl"]), "soft_spl": float(m["soft_spl"]),
+        "shortest_path_m": float(m["shortest_path_m"]), "path_length_m": float(m["path_length_m"]),
+        "final_distance_m": float(m["final_distance_m"]), "collisions": int(m["collisions"]),
+        "person_collisions": int(m["person_collisions"]),
+        "replans": report.replans, "link_failures": report.link_failures,
+        "start": start_xy, "steps": int(m["steps"]),
+        "sim_time_s": float(info["t"]), "wall_s": float(wall_s),
+        "doors_shut": list(task.closed_doors(float(info["t"]))),   # at the end (a failure's door, say)
     }
 
 

@@ -106,6 +106,14 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
         self.slam.on_image(img[..., 0] if img.ndim == 3 and img.shape[2] == 1 else img, self.time)
         self._track(v, w)
 
+    def wake(self, obs: Mapping[str, np.ndarray]) -> None:
+        """Switched on (a state loaded, :mod:`tasks.agents.navigator_state`): the first scan starts
+        the laser evidence grid, which a reboot lost; the map and the map pose are as saved."""
+        if obs.get("laser") is not None:
+            self._last_laser = np.asarray(obs["laser"], np.float64)
+            self.local.integrate(self.odom, obs["laser"], 0.0)
+        self._last_odometry = tuple(float(x) for x in obs["odometry"])
+
     def _track(self, v: float, w: float) -> None:
         """Tour: new experiences keep the scan taken where they were made. After it: carry the
         laser track by odometry and fix it against those scans."""

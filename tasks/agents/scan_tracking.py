@@ -282,6 +282,27 @@ class ScanTracker:
         self._ref = None
         self._tree = None
 
+    def reference_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every reference scan's points (M, 2, in its experience's frame) and their experiences (M,): what a
+        saved state keeps (:mod:`tasks.agents.navigator_state`)."""
+        ref, owner = self._flat()
+        return ref.copy(), owner.copy()
+
+    def load_references(self, points: np.ndarray, owners: np.ndarray, n_refs: int) -> None:
+        """Replace the reference scans with saved ones (:meth:`reference_arrays`) of ``n_refs`` experiences."""
+        points = np.asarray(points, np.float64).reshape(-1, 2)
+        owners = np.asarray(owners, np.int64).reshape(-1)
+        if len(points) != len(owners) or (len(owners) and (owners.min() < 0 or owners.max() >= n_refs)
+                                          or np.any(np.diff(owners) < 0)):
+            raise TaskError("reference scans do not fit their experiences", field="tracker_owners",
+                            value={"points": len(points), "owners": len(owners), "n_refs": int(n_refs)})
+        cuts = np.searchsorted(owners, np.arange(1, n_refs))
+        self._ref_chunks = list(np.split(points, cuts))
+        self._ref_owner_chunks = list(np.split(owners, cuts))
+        self.n_refs = int(n_refs)
+        self._ref = None
+        self._tree = None
+
     def _submap(self, poses: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, cKDTree] | None:
         """The scans of the ``near`` experiences composed into one cloud (map frame) and its
         index; None when they hold too few points."""

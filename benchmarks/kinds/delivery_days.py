@@ -1,0 +1,372 @@
+"""Days of delivery: the robot is switched off every night and wakes with yesterday's map.
+
+Episode kind ``delivery_days`` (scenario ``office-delivery-days``). Each day is a working day
+of random deliveries with docking, doors that close and reopen, walkers and a lighting cycle,
+run in a **fresh process** (``python -m benchmarks.kinds.delivery_days day SPEC``), as a robot
+that is switched off at night: day 0 starts with the guided tour; every later day builds a
+new navigator and loads what the robot saved (:mod:`tasks.agents.navigator_state`). Between
+days the furniture moves (a new simulator seed jitters every movable piece) and the day's
+doors and walkers are drawn anew. A day ends with a docking at the charger once its
+``day_hours`` of world time are over (the quick variant: after ``quick_day_deliveries``).
+
+After every delivery the robot's state is saved (a complete folder, then a pointer to it),
+and the day's records are written naming that state. A day process killed at any moment
+(SIGKILL included) is run again by the episode and resumes from the last delivery both
+name: the delivery in progress is lost and driven again; the world of a resumed day restarts
+its clock (doors, walkers and light from the day's start), with the robot where it stood.
+Where the robot stands is the harness's ground truth, kept beside the records and handed to
+the env to place the robot, never to the navigator (which believes what it saved).
+
+Metrics: success over all deliveries and the worst day's, dockings, the map's size at the
+end, the step time (ms) over the run's first and last tenth of deliveries and their ratio,
+the run's speed against real time (simulated seconds per wall second), and how many day
+processes had to be resumed. Plots: map size, step time and memory (RSS) against
+simulated hours; the final map over the floor plan.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.harness.fileio import save_figure_atomic, write_json_atomic
+from benchmarks.kinds.delivery import (DELIVERY_PARAMS, delivery_record, delivery_sequence, door_schedules,
+                                       env_options, navigator_config)
+
+DAYS_PARAMS: dict[str, Any] = {
+    **{k: v for k, v in DELIVERY_PARAMS.items() if k not in ("n_deliveries", "quick_deliveries")},
+    "days": 8,                      # working days (the paper's robot: 8 days, 32 active hours, 1,089 deliveries)
+    "day_hours": 4.0,               # world hours of deliveries a day (then it docks for the night)
+    "quick_days": 2,
+    "quick_day_deliveries": 4,      # the quick variant's deliveries a day (the last one docks)
+    "furniture_jitter_m": 0.25,     # how far the movable furniture moves overnight
+    "day_timeout_s": 0.0,           # wall seconds a day process may run before it is killed and resumed (0: no limit)
+    "kill_after": [],               # [day, deliveries]: that day's process SIGKILLs itself once, right after saving
+                                    # that many deliveries (a test of the resume; off by default)
+}
+
+DAY_FILE = "day.json"
+STATE_DIR = "state"
+
+
+# -- one day, in its own process ------------------------------------------------------------
+
+def run_day(spec: dict[str, Any]) -> dict[str, Any]:
+    """Run (or resume) day ``spec["day"]`` of a run; returns the day's record, also written to its folder.
+
+    ``spec``: seed, day, params, world (a built-in floor's name), run_dir (the run's folder:
+    ``state/`` and ``day-NN/`` live there), quick, and first_label (how many deliveries the
+    days before made: the label of the state this day starts from)."""
+    import gymnasium as gym
+
+    from sim.floorplan import load_floorplan
+    from tasks.agents.navigator_state import keep_only, load_navigator, save_navigator, state_folder
+    from tasks.agents.ratslam_navigator import RatSLAMNavigator, deliver
+    from tasks.registration import register_envs
+    from tasks.wrappers import AgentInfo
+
+    seed, day, p = int(spec["seed"]), int(spec["day"]), dict(spec["params"])
+    run_dir = Path(spec["run_dir"])
+    state_dir = run_dir / STATE_DIR
+    day_dir = run_dir / f"day-{day:02d}"
+    day_dir.mkdir(parents=True, exist_ok=True)
+    done = _read_day(day_dir)
+    if done is not None and done.get("complete"):
+        return done
+    floor = str(spec["world"])
+    plan = load_floorplan(floor)
+    delivery, charger = list(p["places"]), str(p["charger"])
+    places = tuple([charger] + delivery)
+    rng = np.random.default_rng([seed, 11, day])
+    day_s = float(p["day_hours"]) * 3600.0
+    horizon = day_s + (600.0 if day == 0 else 0.0)
+    schedules = door_schedules(plan, horizon, rng, p["door_closed_s"], p["door_open_s"]) if p["door_changes"] else ()
+    quick = bool(spec["quick"])
+    n_planned = int(p["quick_day_deliveries"]) if quick else max(2, int(day_s / 20.0))
+    goals = delivery_sequence(delivery, charger, n_planned, int(p["dock_every"]), rng, charger)
+    if quick and goals[-1] != charger:
+        goals[-1] = charger if goals[-2] != charger else goals[-1]  # the quick day docks at its end too
+    nav_config = navigator_config(p["navigator"])
+    world_seed = seed * 1000 + day  # the furniture stands where this seed puts it today
+    register_envs()
+    env = AgentInfo(gym.make("ratsim/Delivery-v0", **env_options(
+        p, floor, None, places, schedules, nav_config.camera, world_seed, horizon,
+        sim={"furniture_jitter_m": float(p["furniture_jitter_m"])})))
+    task = env.unwrapped.task
+    nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]),
+                           config=nav_config, overrides=p["ratslam"] or None)
+    records = list(done["deliveries"]) if done else []
+    label = int(done["state"]) if done else int(spec["first_label"])
+    tour: dict[str, Any] | None = done.get("tour") if done else None
+    resumes = int(done.get("resumes", 0)) + 1 if done else 0
+    wall0 = time.perf_counter()
+    if day == 0 and tour is None:
+        tour = nav.run_tour(env, start=charger, seed=world_seed, time_limit_s=3600.0)
+        save_navigator(nav, state_dir, label)
+        _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False)
+        keep_only(state_dir, label)
+    else:
+        load_navigator(nav, state_folder(state_dir, label))
+        pose = (done or {}).get("pose") or spec.get("pose")
+        obs, info = env.reset(seed=world_seed, options={"start": tuple(pose) if pose else charger})
+        nav.wake(obs)
+    obs = None
+    world_t0 = float(task._frame.t)
+    for i in range(len(records), len(goals)):
+        goal = goals[i]
+        last = quick and i == len(goals) - 1
+        if not quick and float(task._frame.t) - world_t0 >= day_s and goal != charger:
+            goal, last = charger, True  # the day's hours are over: dock for the night
+        t_wall = time.perf_counter()
+        start_xy = tuple(float(v) for v in task._frame.pose[:2])
+        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
+        record = delivery_record(label, goal, charger, task, info, report, start_xy, time.perf_counter() - t_wall)
+        record.update(day=day, experiences=int(nav.slam.n_experiences), templates=int(nav.slam.n_templates),
+                      rss_mb=_rss_mb(), ms_per_step=1000.0 * record["wall_s"] / max(1, record["steps"]),
+                      world_t=float(info["t"]))
+        label += 1
+        save_navigator(nav, state_dir, label)
+        records.append(record)
+        _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False)
+        keep_only(state_dir, label)
+        if list(p["kill_after"]) == [day, len(records)] and resumes == 0:
+            os.kill(os.getpid(), signal.SIGKILL)  # the robot's power cut mid-day (a test of the resume)
+        if last or goal == charger and float(task._frame.t) - world_t0 >= day_s:
+            break
+    env.close()
+    wall = time.perf_counter() - wall0
+    out = _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes,
+                     complete=True, wall_s=wall)
+    if spec.get("final_map"):
+        np.savez_compressed(day_dir / "final_map.npz", poses=nav.slam.experience_map.poses,
+                            src=nav.slam.experience_map.links()["src"], dst=nav.slam.experience_map.links()["dst"])
+    return out
+
+
+def _rss_mb() -> float:
+    """This process's resident memory now (MB), from /proc (NaN where there is none)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return math.nan
+
+
+def _read_day(day_dir: Path) -> dict[str, Any] | None:
+    path = day_dir / DAY_FILE
+    if not path.is_file():
+        return None
+    from benchmarks.harness.fileio import read_json_document
+
+    return read_json_document(path, "ratsim-delivery-day/1", "a day's delivery records")
+
+
+def _write_day(day_dir: Path, spec: dict, records: list, label: int, tour, *, pose, resumes: int, complete: bool,
+               wall_s: float | None = None) -> dict[str, Any]:
+    """The day's records, the state they pair with (``state``: its label) and where the robot
+    stands (ground truth, the harness's; the navigator is never given it), written atomically."""
+    doc = {"format": "ratsim-delivery-day/1", "day": int(spec["day"]), "complete": bool(complete), "state": int(label),
+           "pose": [float(v) for v in pose], "resumes": int(resumes), "tour": tour, "deliveries": records,
+           "wall_s": wall_s}
+    write_json_atomic(day_dir / DAY_FILE, doc)
+    return doc
+
+
+# -- the run: one process a day -------------------------------------------------------------
+
+def run_days(seed: int, quick: bool, out_dir: str | Path, work_dir: str | Path, world: str,
+             params: dict[str, Any] | None = None, progress=None) -> dict[str, float]:
+    """Every day of the run, each in a fresh process (a day killed is run again and resumes);
+    the records and plots into ``out_dir``; returns the metrics."""
+    unknown = sorted(set(params or {}) - set(DAYS_PARAMS))
+    if unknown:
+        from benchmarks.harness.errors import ScenarioError
+
+        raise ScenarioError(f"unknown parameter of delivery_days (known: {', '.join(DAYS_PARAMS)})",
+                            field=f"params.{unknown[0]}", value=(params or {})[unknown[0]])
+    p = {**DAYS_PARAMS, **(params or {})}
+    days = int(p["quick_days"] if quick else p["days"])
+    out_dir, run_dir = Path(out_dir), Path(work_dir) / "days"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    label, pose, day_records, resumed = 0, None, [], 0
+    for day in range(days):
+        spec = {"seed": int(seed), "day": day, "params": p, "world": world, "run_dir": str(run_dir), "quick": quick,
+                "first_label": label, "pose": pose, "final_map": day == days - 1}
+        record = _day_process(spec, run_dir, float(p["day_timeout_s"]), out_dir / f"day-{day:02d}.log")
+        resumed += int(record.get("resumes", 0))
+        label, pose = int(record["state"]), record["pose"]
+        day_records.append(record)
+        if progress is not None:
+            progress(day + 1, days)
+    wall = time.perf_counter() - started
+    final = run_dir / f"day-{days - 1:02d}" / "final_map.npz"
+    doc = {"complete": True, "days": [{k: v for k, v in r.items() if k != "format"} for r in day_records]}
+    write_json_atomic(out_dir / "days.json", doc)
+    if final.is_file():
+        (out_dir / "final_map.npz").write_bytes(final.read_bytes())
+    plot_days(day_records, out_dir / "days_map_size.png")
+    if final.is_file():
+        plot_final_map(world, final, out_dir / "days_final_map.png")
+    return days_metrics(day_records, wall, resumed, float(p["frame_dt"]))
+
+
+def _day_process(spec: dict[str, Any], run_dir: Path, timeout_s: float, log: Path) -> dict[str, Any]:
+    """Run one day in a fresh Python process until its records say it is complete; a process that
+    dies (or runs past ``timeout_s``) is started again and resumes. What each process wrote to
+    stderr is appended to ``log``."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    spec_path = run_dir / f"day-{spec['day']:02d}.spec.json"
+    write_json_atomic(spec_path, spec)
+    day_dir = run_dir / f"day-{spec['day']:02d}"
+    for attempt in range(20):
+        cmd = [sys.executable, "-m", "benchmarks.kinds.delivery_days", "day", str(spec_path)]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ))
+        try:
+            _, err = proc.communicate(timeout=timeout_s if timeout_s > 0 else None)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+        with open(log, "ab") as fh:
+            fh.write(f"-- day {spec['day']}, process {attempt + 1}: exit code {proc.returncode}\n".encode() + (err or b""))
+        record = _read_day(day_dir)
+        if record is not None and record.get("complete"):
+            return record
+        if proc.returncode is not None and proc.returncode > 0:  # an error, not a kill: say what it was
+            from benchmarks.harness.errors import ScenarioError
+
+            tail = (err or b"").decode(errors="replace").strip().splitlines()[-1:] or ["(no message)"]
+            raise ScenarioError(f"day {spec['day']} failed: {tail[0]}", field="day", value=spec["day"])
+    from benchmarks.harness.errors import ScenarioError
+
+    raise ScenarioError("a day's process was restarted 20 times without finishing", field="day", value=spec["day"])
+
+
+def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int, frame_dt: float) -> dict[str, float]:
+    """The run's metrics from its days' records (``frame_dt``: the env step, to time the tour)."""
+    records = [r for d in day_records for r in d["deliveries"]]
+    ok = [bool(r["success"]) for r in records]
+    per_day = [float(np.mean([r["success"] for r in d["deliveries"]])) for d in day_records if d["deliveries"]]
+    tenth = max(1, len(records) // 10)
+    ms = np.array([r["ms_per_step"] for r in records], float)
+    first, last = float(np.median(ms[:tenth])) if len(ms) else math.nan, float(np.median(ms[-tenth:])) if len(ms) else math.nan
+    sim_s = sum(r["time_s"] for r in records) + sum(float((d.get("tour") or {}).get("steps", 0)) * frame_dt
+                                                    for d in day_records)
+    end = records[-1] if records else {}
+    return {
+        "deliveries": float(len(records)),
+        "success_rate": float(np.mean(ok)) if ok else 0.0,
+        "worst_day_success": float(min(per_day)) if per_day else 0.0,
+        "spl": float(np.mean([r["spl"] for r in records])) if records else 0.0,
+        "dockings": float(sum(1 for r in records if r["docking"] and r["success"])),
+        "declared_elsewhere": float(sum(r["outcome"] == "declared_elsewhere" for r in records)),
+        "timed_out": float(sum(r["outcome"] == "timed_out" for r in records)),
+        "days": float(len(day_records)),
+        "experiences": float(end.get("experiences", 0)),
+        "templates": float(end.get("templates", 0)),
+        "ms_per_step_first": first,
+        "ms_per_step_last": last,
+        "step_time_growth": last / first if first > 0 else math.nan,
+        "x_real_time": sim_s / wall_s if wall_s > 0 else 0.0,
+        "resumed_days": float(resumed),
+    }
+
+
+# -- plots ------------------------------------------------------------------------------------
+
+def plot_days(day_records: list[dict[str, Any]], path: Path) -> Path:
+    """Map size, step time and memory against simulated hours of delivering, days marked."""
+    from benchmarks.harness.plotting import pyplot
+
+    plt = pyplot()
+    records = [r for d in day_records for r in d["deliveries"]]
+    hours = np.cumsum([r["time_s"] for r in records]) / 3600.0
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    axes[0].plot(hours, [r["experiences"] for r in records], label="experiences")
+    axes[0].plot(hours, [r["templates"] for r in records], label="templates")
+    axes[0].legend(fontsize=8)
+    axes[0].set_ylabel("map size")
+    axes[1].plot(hours, [r["ms_per_step"] for r in records], ".", ms=3)
+    axes[1].set_ylabel("ms per step")
+    axes[2].plot(hours, [r["rss_mb"] for r in records])
+    axes[2].set_ylabel("RSS (MB)")
+    axes[2].set_xlabel("simulated hours of delivering")
+    ends = np.cumsum([len(d["deliveries"]) for d in day_records])[:-1]
+    for ax in axes:
+        for e in ends:
+            if 0 < e <= len(hours):
+                ax.axvline(hours[e - 1], color="grey", lw=0.6, ls="--")
+        ax.grid(alpha=0.3)
+    ok = sum(r["success"] for r in records)
+    axes[0].set_title(f"{len(day_records)} days, {ok} / {len(records)} delivered (dashed: nights, the process restarted)")
+    out = save_figure_atomic(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_final_map(world: str, map_file: Path, path: Path) -> Path:
+    """The final experience map (its own frame, aligned by its first pose) over the floor plan."""
+    from benchmarks.harness.plotting import pyplot
+    from sim.floorplan import load_floorplan
+    from sim.floorplot import plot_floorplan
+
+    plt = pyplot()
+    plan = load_floorplan(world)
+    with np.load(map_file) as m:
+        poses, src, dst = m["poses"], m["src"], m["dst"]
+    fig, ax = plt.subplots(figsize=(11, 6))
+    plot_floorplan(plan, ax=ax)
+    charger = plan.charger
+    x0, y0, th0 = (charger.x, charger.y, charger.theta) if charger is not None else (0.0, 0.0, 0.0)
+    c, s = math.cos(th0 - poses[0, 2]), math.sin(th0 - poses[0, 2])
+    px = x0 + c * (poses[:, 0] - poses[0, 0]) - s * (poses[:, 1] - poses[0, 1])
+    py = y0 + s * (poses[:, 0] - poses[0, 0]) + c * (poses[:, 1] - poses[0, 1])
+    from matplotlib.collections import LineCollection
+
+    ax.add_collection(LineCollection(np.stack([np.column_stack([px[src], py[src]]), np.column_stack([px[dst], py[dst]])], 1),
+                                     colors="tab:blue", linewidths=0.4, alpha=0.5))
+    ax.set_title(f"final experience map: {len(poses)} experiences, {len(src)} links (drawn from the charger)")
+    out = save_figure_atomic(fig, path)
+    plt.close(fig)
+    return out
+
+
+# -- the harness's entry and the day process's --------------------------------------------------
+
+def delivery_days_episode(ctx) -> dict[str, float]:
+    """Episode kind ``delivery_days``: the scenario's built-in floor."""
+    world = ctx.scenario.world if isinstance(ctx.scenario.world, str) else "office_large"
+    return run_days(ctx.seed, bool(ctx.scenario.is_quick), ctx.out_dir, ctx.work_dir, world, dict(ctx.params),
+                    progress=ctx.report)
+
+
+def plot_delivery_days(records: list[dict[str, Any]], scenario, plot_dir: Path) -> list[Path]:
+    """The first seed's day plots, beside the run's other plots."""
+    from benchmarks.kinds.episodes import copy_episode_plots
+
+    return copy_episode_plots(records, plot_dir, ("days_map_size.png", "days_final_map.png"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.kinds.delivery_days day SPEC.json``: run one day (the harness starts it)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if len(args) != 2 or args[0] != "day":
+        print("usage: python -m benchmarks.kinds.delivery_days day SPEC.json", file=sys.stderr)
+        return 2
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    spec = json.loads(Path(args[1]).read_text())
+    run_day(spec)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
