@@ -48,7 +48,10 @@ OBJECT_SEARCH_PARAMS: dict[str, Any] = {
     "ptz_height_m": 1.0,
     "teach_sift": [1.0, 0.7],
     "teach_rfch": [2.0, 1.0],
-    "rfch_threshold": "calibrated",
+    # the paper's T (0.2 small, 0.25 large objects); "calibrated" (raised above the votes on the
+    # empty teaching view, the object-recognition benchmark's) left the cup no hypothesis at
+    # 2-5 m: seed 0, configurations 0-1, ours' teaching: 6 / 8 detected, with T 8 / 8
+    "rfch_threshold": "paper",
     "plots": True,
 }
 
@@ -158,7 +161,7 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
                              "position_error_m": err}
         return {"objects": per_object, "false": false, "total_s": agent.log.search_end_t - agent.log.search_start_t,
                 "log": agent.log, "agent": agent, "placed": placed, "centres": centres, "judged": judged,
-                "path_m": world.path_m, "blurred": sum(f.blur_sigma_px > 0.05 for f in world.frames)}
+                "path_m": world.path_m, "blurred": sum(f.blur_sigma_px > 0.05 for f in world.frames), "frames": list(world.frames)}
     finally:
         world.close()
 
@@ -173,7 +176,10 @@ def _scores(results: list[dict], names: list[str]) -> dict[str, float]:
         found = [row for row in rows if row["detected"]]
         detections += len(found)
         m[f"detected_{n}"] = float(len(found))
-        m[f"time_to_detection_min_{n}"] = float(np.mean([row["time_s"] for row in found])) / 60 if found else float("nan")
+        # the paper's average time to detection: over the configurations it was found in; found in
+        # none, the whole search's mean time (a lower bound, so that a miss never reads as fast)
+        m[f"time_to_detection_min_{n}"] = float(np.mean([row["time_s"] for row in found] if found else
+                                                        [r["total_s"] for r in results])) / 60
         errs = [row["position_error_m"] for row in rows if np.isfinite(row["position_error_m"])]
         errors += errs
         m[f"position_error_m_{n}"] = float(np.median(errs)) if errs else float("nan")

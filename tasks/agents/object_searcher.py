@@ -42,9 +42,11 @@ class SearcherConfig:
     settle_wait_s: float = 0.3       # after the head stops (pan / tilt only)
     focus_wait_base_s: float = 0.6   # after a zoom change: base + per_zoom * zoom
     focus_wait_per_zoom_s: float = 0.1
-    rfch_pass_s: float = 0.5         # charged per RFCH scan of one 320x240 image (all objects)
-    sift_pass_s: float = 0.5         # charged per SIFT extraction and verification of one frame
+    rfch_pass_s: float = 0.1         # charged per RFCH scan of one 320x240 image (four objects; 0.07 s measured)
+    sift_pass_s: float = 0.35        # charged per SIFT extraction and verification of one frame (0.32 s measured)
     rfch_reference_m: float = 2.0    # range of the RFCH teaching view
+    scales_1x: tuple[float, ...] = (1.0, 0.7, 0.5)  # RFCH window scales at 1x (objects up to 2x the taught range)
+    scales_zoomed: tuple[float, ...] = (1.0, 0.7, 0.5)  # and in zoomed views (the laser range is a hint)
     far_skip_m: float = 1.0
     occluded_range_m: float = 2.5    # a near laser reading that yields nothing: zoom as if this far
     far_retry: bool = True
@@ -73,6 +75,8 @@ class SearchLog:
     search_end_t: float = 0.0
     nodes_searched: list[int] = field(default_factory=list)
     blocked: int = 0                 # drives to a node the bumper stopped
+    verifications: list = field(default_factory=list)  # (frame id, object, best matches, needed)
+    hypotheses: list = field(default_factory=list)     # (frame id, depth, {object: hypotheses})
 
 
 def _small(image: np.ndarray) -> np.ndarray:
@@ -96,6 +100,7 @@ class ObjectSearcher:
         self.graph = NavigationGraph(graph_config or NavGraphConfig())
         self.map = ObjectMap()
         self.log = SearchLog()
+        self.debug_frames: dict | None = None  # frame id -> image, when a caller wants them
 
     # -- pose and map ----------------------------------------------------------------
     def _integrate(self, motion, world) -> None:
@@ -211,12 +216,11 @@ class ObjectSearcher:
             return float("inf")
         return float(laser[int(np.argmin(np.abs(world.laser_angles - rel_bearing)))])
 
-    def _rfch(self, world, image, names, scale, multiscale):
+    def _rfch(self, world, image, names, scale, factors):
         from ratslam.objects import rfch
 
         small = _small(image)
         chosen = [self.models[n][0] for n in names]
-        factors = (1.0, 0.7, 0.5) if multiscale else (1.0,)
         votes = None
         for f in factors:
             t0 = time.perf_counter()
@@ -243,12 +247,14 @@ class ObjectSearcher:
         features = extract_sift(image)
         results = {}
         for n in names:
-            best = None
+            best, most = None, (0, 0.0)
             for m in self.models[n]:
                 r = verify(m, image, scene_features=features)
+                most = max(most, (r.n_matches, round(r.threshold, 1)))
                 if r.recognised and (best is None or r.n_matches > best[0].n_matches):
                     best = (r, m)
             results[n] = best
+            self.log.verifications.append((frame_id, n, *most))
         self.log.sift_wall_s += time.perf_counter() - t0
         self.log.sift_passes += 1
         world.charge(self.config.sift_pass_s)
@@ -284,6 +290,8 @@ class ObjectSearcher:
         def explore(pan, tilt, zoom, names, depth, range_m, range_floor_m=0.0) -> list:
             image, frame_id, reading = self._look(world, pan, tilt, zoom)
             frames[0] += 1
+            if self.debug_frames is not None:
+                self.debug_frames[frame_id] = image
             names = [n for n in names if n not in found]
             if not names:
                 return []
@@ -296,7 +304,8 @@ class ObjectSearcher:
                     return [(0.0, pan, tilt, ladder[0], missed, range_m, range_floor_m)]
                 return []
             scale = zoom * c.rfch_reference_m / float(np.clip(range_m, 1.0, 8.0))
-            votes, cells, objs, strength = self._rfch(world, image, names, scale, multiscale=depth > 0)
+            votes, cells, objs, strength = self._rfch(world, image, names, scale, c.scales_zoomed if depth else c.scales_1x)
+            self.log.hypotheses.append((frame_id, depth, {n: int(objs.count(n)) for n in names}))
             if len(cells) == 0:
                 return []
             first = next(iter(votes.values()))
