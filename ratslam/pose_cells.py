@@ -79,12 +79,54 @@ def _fft_th(a: np.ndarray, forward: bool) -> np.ndarray:
     return sp_fft.fft(a, axis=2) if forward else sp_fft.ifft(a, axis=2)
 
 
-def _block_index(xs: np.ndarray, ys: np.ndarray, ts: np.ndarray) -> tuple:
-    """Index of the product of three sorted index sets: slices (a view, no gather) when none
-    of them wraps round the network, else broadcast index arrays."""
-    if all(int(v[-1]) - int(v[0]) + 1 == v.size for v in (xs, ys, ts)):
-        return tuple(slice(int(v[0]), int(v[-1]) + 1) for v in (xs, ys, ts))
-    return xs[:, None, None], ys[None, :, None], ts[None, None, :]
+def _runs(idx: np.ndarray) -> tuple[tuple[int, int, int], ...]:
+    """An index sequence as runs of consecutive indices: (first, end, position in the sequence)."""
+    if idx.size == 0:
+        return ()
+    breaks = np.flatnonzero(np.diff(idx) != 1) + 1
+    starts = np.r_[0, breaks].tolist()
+    ends = np.r_[breaks, idx.size].tolist()
+    return tuple((int(idx[a]), int(idx[b - 1]) + 1, a) for a, b in zip(starts, ends))
+
+
+_MAX_PIECES = 8   # beyond this many runs' products, broadcast index arrays are quicker
+
+
+class _Block:
+    """The product of three index sequences of the network (each usually one or two runs,
+    as the packet wraps round an edge), copied out and in by runs of slices rather than by
+    broadcast index arrays (a tenth of the cost); the same values in the same C order."""
+
+    __slots__ = ("idx", "shape", "pieces")
+
+    def __init__(self, xs: np.ndarray, ys: np.ndarray, ts: np.ndarray,
+                 runs: tuple | None = None):
+        self.idx = (xs, ys, ts)
+        self.shape = (xs.size, ys.size, ts.size)
+        rx, ry, rt = runs if runs is not None else (_runs(xs), _runs(ys), _runs(ts))
+        if len(rx) * len(ry) * len(rt) > _MAX_PIECES:
+            self.pieces = None
+        else:
+            self.pieces = [((slice(x0, x1), slice(y0, y1), slice(t0, t1)),
+                            (slice(bx, bx + x1 - x0), slice(by, by + y1 - y0), slice(bt, bt + t1 - t0)))
+                           for x0, x1, bx in rx for y0, y1, by in ry for t0, t1, bt in rt]
+
+    def get(self, arr: np.ndarray) -> np.ndarray:
+        if self.pieces is None:
+            xs, ys, ts = self.idx
+            return arr[xs[:, None, None], ys[None, :, None], ts[None, None, :]]
+        out = np.empty(self.shape, dtype=arr.dtype)
+        for src, dst in self.pieces:
+            out[dst] = arr[src]
+        return out
+
+    def put(self, arr: np.ndarray, block: np.ndarray) -> None:
+        if self.pieces is None:
+            xs, ys, ts = self.idx
+            arr[xs[:, None, None], ys[None, :, None], ts[None, None, :]] = block
+            return
+        for src, dst in self.pieces:
+            arr[src] = block[dst]
 
 
 def _dilate(mask: np.ndarray, margin: int) -> np.ndarray:
@@ -242,15 +284,16 @@ class PoseCellNetwork:
             self._spectra[key] = f
         return f
 
-    def _dilated(self, axis: int, margin: int) -> np.ndarray:
-        """:func:`_dilate` of one axis's support, remembered while the support and margin stay
-        the same (the packet changes its support every few steps, not every step)."""
+    def _dilated(self, axis: int, margin: int) -> tuple[np.ndarray, tuple]:
+        """:func:`_dilate` of one axis's support and its runs, remembered while the support and
+        margin stay the same (the packet changes its support every few steps, not every step)."""
         mask = self._support[axis]
         key = (mask.tobytes(), margin)
         hit = self._dilate_cache[axis]
         if hit is not None and hit[0] == key:
             return hit[1]
-        out = _dilate(mask, margin)
+        idx = _dilate(mask, margin)
+        out = (idx, _runs(idx))
         self._dilate_cache[axis] = (key, out)
         return out
 
@@ -277,13 +320,9 @@ class PoseCellNetwork:
         spread = self._spread if attract else 0
         m_xy = spread + (int(math.ceil(abs(d))) + _RING_MARGIN if d != 0.0 else 0)
         m_th = spread + (int(math.ceil(abs(r))) + _RING_MARGIN if r != 0.0 else 0)
-        xs = self._dilated(0, m_xy)
-        ys = self._dilated(1, m_xy)
-        ts = self._dilated(2, m_th)
-        ix = _block_index(xs, ys, ts)
-        block = self.activity[ix]
-        if isinstance(ix[0], slice):       # a view: copy, so sums run in the gathered block's order
-            block = block.copy()
+        (xs, rx), (ys, ry), (ts, rt) = self._dilated(0, m_xy), self._dilated(1, m_xy), self._dilated(2, m_th)
+        where = _Block(xs, ys, ts, (rx, ry, rt))
+        block = where.get(self.activity)
         nx, ny, nt = block.shape
         total_in = block.sum()
         a = _rfft_yx(block.astype(np.float32))   # real FFT along x', full along y'
@@ -317,7 +356,7 @@ class PoseCellNetwork:
             self.reset(*self.best)
             return
         block *= (1.0 if attract else total_in) / total
-        self.activity[ix] = block
+        where.put(self.activity, block)
         self._refresh_support(block, xs, ys, ts)
         self._last_block = (block, xs, ys, ts)
 
@@ -348,7 +387,7 @@ class PoseCellNetwork:
         nx, ny, nt = self.shape
         offs, offt = self._decode_offsets
         gx, gy, gt = (cx + offs) % nx, (cy + offs) % ny, (ct + offt) % nt
-        nb = self.activity[gx[:, None, None], gy[None, :, None], gt[None, None, :]]
+        nb = _Block(gx, gy, gt).get(self.activity)
         x = circular_mean(nb.sum(axis=(1, 2)), cx + offs, nx)
         y = circular_mean(nb.sum(axis=(0, 2)), cy + offs, ny)
         th = circular_mean(nb.sum(axis=(0, 1)), ct + offt, nt)
