@@ -50,6 +50,7 @@ class SearcherConfig:
     far_skip_m: float = 1.0
     occluded_range_m: float = 2.5    # a near laser reading that yields nothing: zoom as if this far
     far_retry: bool = True
+    verify_intermediate: bool = False  # SIFT at the intermediate level too, before zooming further
     max_views_per_level: int = 6
     max_views_per_search: int = 16   # frames per pan view, all levels
     camera_forward_m: float = 0.1    # the PTZ mount ahead of the axle
@@ -315,6 +316,8 @@ class ObjectSearcher:
             refs = np.array([self.models[o][0].sift_reference_range_m for o in objs])
             views = plan_zoom_views(cells, objs, ranges, grid, current_zoom=zoom, config=zoom_cfg, reference_ranges_m=refs)
             here = sorted({n for v in views if v.level == "none" for n in v.objects})
+            if depth == 1 and c.verify_intermediate:  # large objects often verify here: no far zoom
+                here = sorted(set(objs))
             got = self._verify(world, image, here, node, reading, frame_id) if here else set()
             found.update(got)
             vfov = 2 * math.atan(math.tan(math.radians(c.fovy_wide_deg) / 2) / reading[2])
