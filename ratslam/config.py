@@ -108,10 +108,11 @@ class ExperienceMapConfig:
     link_min_confidence: float = 0.1     # links below this are removed from the map
     time_average: float = 0.3            # weight of a new traversal time in the link's running mean
     #: lifelong operation (IJRR 2010): at most one experience per this map radius (m; 0 = off,
-    #: the map grows as papers 000 and 001 describe). When no experience matches and an
-    #: existing one lies within the radius of the robot's map position, the robot continues
-    #: from that one (a traversal when linked, else a link by map proximity) instead of making
-    #: a new one; ExperienceMap.prune() merges a grown map down to the same density
+    #: the map grows as papers 000 and 001 describe). When no experience matches and the
+    #: active one, or one up to two links from it, lies within the radius of the robot's map
+    #: position, the robot stays in (or moves to) that one instead of making a new one, and the
+    #: view becomes a further view of it (it re-activates the experience later, as its own view
+    #: would); ExperienceMap.prune() merges a grown map down to the same density
     prune_radius_m: float = 0.0
     #: relax only the experiences a change reached (new links' ends, then whoever their moves
     #: disturb) instead of sweeping every link: the cost per step follows the change, not the

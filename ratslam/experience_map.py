@@ -102,6 +102,17 @@ class ExperienceMap:
             "time": (np.float64, ()),        # when the link was made
         })
         self._by_template: dict[int, list[int]] = {}
+        # further views of experiences (prune_radius_m): a view seen while the robot stayed in
+        # or re-entered an experience by map proximity, where the pose cells then were, and the
+        # robot's offset in the experience's frame, so that the view re-activates it later
+        self._alias = _Growable({
+            "template": (np.int64, ()),
+            "exp": (np.int64, ()),
+            "cell": (np.float64, (3,)),
+            "view_angle": (np.float64, ()),
+            "rel": (np.float64, (3,)),
+        })
+        self._alias_by_template: dict[int, list[int]] = {}
         self._link_index: dict[tuple[int, int], int] = {}
         self._adj: list[list[int]] = []      # per experience: the ids of its links (relax_local)
         self._dirty: set[int] = set()        # experiences whose links changed since relax_local converged
@@ -185,18 +196,34 @@ class ExperienceMap:
 
         ``view_angle`` (rad): the view's rotation relative to the template; with
         ``zone_view_rotation`` each experience's theta' zone turns by how much the view has
-        rotated since that experience was made.
+        rotated since that experience was made. With ``prune_radius_m`` an experience may also
+        be active through a further view of it (its zone then centred where that view was seen).
         """
-        ids = np.asarray(self._by_template.get(int(template_id), ()), dtype=np.int64)
+        ids, e, _ = self._activation(cell, template_id, view_angle)
+        return ids, e
+
+    def _activation(self, cell, template_id: int, view_angle: float):
+        """(experience ids, activations, alias rows (-1: the experience's own view)) of a view."""
+        t = int(template_id)
+        ids = np.asarray(self._by_template.get(t, ()), dtype=np.int64)
+        cells = self._exp["cell"][ids]
+        angles = self._exp["view_angle"][ids]
+        rows = None
+        alias = self._alias_by_template.get(t)
+        if alias:
+            a = np.asarray(alias, dtype=np.int64)
+            rows = np.r_[np.full(ids.size, -1, dtype=np.int64), a]
+            ids = np.r_[ids, self._alias["exp"][a]]
+            cells = np.concatenate([cells, self._alias["cell"][a]])
+            angles = np.r_[angles, self._alias["view_angle"][a]]
         if ids.size == 0:
-            return ids, np.zeros(0)
+            return ids, np.zeros(0), rows
         c = self.config
         nx, ny, nt = self.pose_shape
-        cells = self._exp["cell"][ids]
         dx = np.abs(cells[:, 0] - cell[0])
         dy = np.abs(cells[:, 1] - cell[1])
         if c.zone_view_rotation:
-            turn = (view_angle - self._exp["view_angle"][ids]) * (nt / (2.0 * math.pi))
+            turn = (view_angle - angles) * (nt / (2.0 * math.pi))
             dth = np.abs((cells[:, 2] + turn - cell[2]) % nt)
         else:
             dth = np.abs(cells[:, 2] - cell[2])
@@ -204,7 +231,20 @@ class ExperienceMap:
         rr = np.hypot(dx, dy) / c.zone_radius_cells
         tr = dth / c.zone_theta_cells
         e = np.where((rr <= 1.0) & (tr <= 1.0), 2.0 - rr - tr, 0.0)
-        return ids, e
+        return ids, e, rows
+
+    def _add_alias(self, template_id: int, exp: int, cell, view_angle: float, rel: np.ndarray) -> None:
+        """Remember view ``template_id`` (seen at pose cell ``cell``, the robot at ``rel`` in the
+        experience's frame) as a further view of experience ``exp``, once per view and experience."""
+        t = int(template_id)
+        if exp in self._by_template.get(t, ()):
+            return
+        rows = self._alias_by_template.setdefault(t, [])
+        if any(int(self._alias["exp"][r]) == exp for r in rows):
+            return
+        rows.append(self._alias.append(template=t, exp=exp, cell=np.asarray(cell, dtype=float),
+                                       view_angle=view_angle if self.config.zone_view_rotation else 0.0,
+                                       rel=np.asarray(rel, dtype=float)))
 
     # ------------------------------------------------------------------ growth
     def _add_experience(self, pose: np.ndarray, cell: tuple[float, float, float], template_id: int,
@@ -216,19 +256,28 @@ class ExperienceMap:
         self.version += 1
         return i
 
-    def _zone_offset(self, cell: tuple[float, float, float], target: int) -> np.ndarray:
+    def _zone_offset(self, cell: tuple[float, float, float], target: int,
+                     centre: np.ndarray | None = None) -> np.ndarray:
         """Where the robot is relative to experience ``target`` when its zone becomes active:
-        the pose-cell peak's offset from the target's cells, in metres and radians in the
-        target's own frame (zero when the correction is off)."""
+        the pose-cell peak's offset from the target's cells (or from ``centre``, a further
+        view's cells), in metres and radians in the target's own frame (zero when the
+        correction is off)."""
         if not self.config.zone_offset_correction:
             return np.zeros(3)
+        centre = self._exp["cell"][target] if centre is None else centre
         n = np.array(self.pose_shape, dtype=float)
-        d = (np.asarray(cell, dtype=float) - self._exp["cell"][target] + n / 2) % n - n / 2
+        d = (np.asarray(cell, dtype=float) - centre + n / 2) % n - n / 2
         th_cell = 2.0 * math.pi / self.pose_shape[2]
-        th_t = self._exp["cell"][target][2] * th_cell
+        th_t = centre[2] * th_cell
         c, s = math.cos(th_t), math.sin(th_t)
         dx, dy = d[0] * self.cell_size_m, d[1] * self.cell_size_m
         return np.array([c * dx + s * dy, -s * dx + c * dy, d[2] * th_cell])
+
+    @staticmethod
+    def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """a (+) b for planar poses (x, y, theta)."""
+        c, s = math.cos(a[2]), math.sin(a[2])
+        return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
 
     @staticmethod
     def _compose_inverse(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -271,21 +320,39 @@ class ExperienceMap:
         """
         if template_id < 0:
             raise InputError("template id must be >= 0", field="template_id", value=template_id)
-        ids, e = self.activation(cell, template_id, view_angle)
+        ids, e, rows = self._activation(cell, template_id, view_angle)
         if self.current >= 0 and np.any((ids == self.current) & (e > 0.0)):
             self._relax_if_needed()  # the active experience stays active while the peak is in its zone
             return self.current
         inzone = e > 0.0
-        match = int(ids[np.flatnonzero(inzone)[np.argmax(e[inzone])]]) if inzone.any() else -1
+        best = int(np.flatnonzero(inzone)[np.argmax(e[inzone])]) if inzone.any() else -1
+        match = int(ids[best]) if best >= 0 else -1
+        alias = int(rows[best]) if rows is not None and best >= 0 else -1
         near = self._near(self.robot_pose()) if match < 0 and self.current >= 0 else -1
         if near == self.current >= 0:
-            pass    # within the density radius of the active experience: it stays active
+            # within the density radius of the active experience: it stays active, and this
+            # view becomes one of its views
+            self._add_alias(template_id, self.current, cell, view_angle, self.rel)
         elif near >= 0:
             # the robot is back within the radius of an experience it made before: continue
             # from it (where the map says the robot is in its frame) rather than make another
             if self.find_link(self.current, near) < 0:
                 self.proximity_links += 1
-            self._recognised(near, self._in_frame(near, self.robot_pose()), time, behaviour)
+            offset = self._in_frame(near, self.robot_pose())
+            self._recognised(near, offset, time, behaviour)
+            self._add_alias(template_id, near, cell, view_angle, offset)
+        elif alias >= 0 and match != self.current:
+            # a further view of ``match``: the robot is where that view was seen, shifted by the
+            # pose-cell peak's offset from where the cells were then
+            centre = self._alias["cell"][alias]
+            within = self._zone_offset(cell, match, centre)
+            if self._anchors(match):      # as below: the view places the robot, the packet follows
+                n = np.array(self.pose_shape, dtype=float)
+                d = (centre - np.asarray(cell, dtype=float) + n / 2) % n - n / 2
+                self._packet_correction = (float(d[0]), float(d[1]))
+                within = np.array([0.0, 0.0, within[2]])
+                self.anchored_closures += 1
+            self._recognised(match, self._compose(self._alias["rel"][alias], within), time, behaviour)
         elif match < 0:
             pose = self.robot_pose() if self.current >= 0 else np.zeros(3)
             new = self._add_experience(pose, cell, template_id, time, view_angle)
@@ -307,14 +374,25 @@ class ExperienceMap:
         return self.current
 
     def _near(self, pose: np.ndarray) -> int:
-        """The experience nearest the map position ``pose`` within ``prune_radius_m`` (-1: none, or off)."""
+        """The experience nearest the map position ``pose`` within ``prune_radius_m`` among the
+        active experience and those up to two links from it (-1: none, or off). Only the
+        graph's neighbourhood: an experience elsewhere that drift has brought near in the map
+        is not the same place (a view or a loop closure says when it is)."""
         r = self.config.prune_radius_m
-        if r <= 0.0 or self._exp.n == 0:
+        if r <= 0.0 or self.current < 0:
             return -1
-        xy = self._exp["pose"][:, :2]
+        act = self._link["active"]
+        src, dst = self._link["src"], self._link["dst"]
+        near = {self.current}
+        for _ in range(2):
+            ks = [k for i in near for k in self._adj[i] if act[k]]
+            near.update(int(x) for x in src[ks])
+            near.update(int(x) for x in dst[ks])
+        ids = np.fromiter(near, dtype=np.int64)
+        xy = self._exp["pose"][ids, :2]
         d2 = (xy[:, 0] - pose[0]) ** 2 + (xy[:, 1] - pose[1]) ** 2
         i = int(np.argmin(d2))
-        return i if d2[i] < r * r else -1
+        return int(ids[i]) if d2[i] < r * r else -1
 
     def _in_frame(self, target: int, pose: np.ndarray) -> np.ndarray:
         """Map pose ``pose`` in experience ``target``'s frame (x, y m, theta rad)."""
@@ -458,6 +536,7 @@ class ExperienceMap:
         survivor = new_id[owner]
         merged, _ = merge_links(self._exp["pose"], owner, links)
         robot = self.robot_pose()
+        exp_pose_before = self._exp["pose"].copy()
         old_templates = np.unique(self._exp["template"])
         exp_state = {f"exp_{k}": self._exp[k][survivors] for k in self._exp._cols}
         self._exp.load("exp_", exp_state)
@@ -465,6 +544,19 @@ class ExperienceMap:
         link_state = {f"link_{k}": (survivor[v] if k in ("src", "dst") else v) for k, v in merged.items()}
         link_state["link_active"] = np.ones(m, dtype=bool)
         self._link.load("link_", link_state)
+        alias = {f"alias_{k}": self._alias[k].copy() for k in self._alias._cols}
+        if alias["alias_exp"].size:
+            # a pruned experience's views become its survivor's, where the robot then was in its frame
+            old_exp = alias["alias_exp"]
+            moved = owner[old_exp] != old_exp
+            if moved.any():
+                from ratslam.map_maintenance import _between, _compose
+
+                src_pose = np.asarray(exp_pose_before)[old_exp[moved]]
+                dst_pose = np.asarray(exp_pose_before)[owner[old_exp[moved]]]
+                alias["alias_rel"][moved] = _compose(_between(dst_pose, src_pose), alias["alias_rel"][moved])
+            alias["alias_exp"] = survivor[old_exp]
+        self._alias.load("alias_", alias)
         self._rebuild_indexes()
         if self.current >= 0:
             self.current = int(survivor[self.current])
@@ -476,7 +568,7 @@ class ExperienceMap:
         self.version += 1
         self._converged_version = -1
         self._dirty_all = True
-        retired = np.setdiff1d(old_templates, self._exp["template"])
+        retired = np.setdiff1d(old_templates, np.r_[self._exp["template"], self._alias["template"]])
         return PruneResult(survivor=survivor, kept=survivors, removed=int(removed), links_before=int(links["src"].size),
                            links_after=int(m), retired_templates=retired)
 
@@ -487,6 +579,9 @@ class ExperienceMap:
             self._by_template.setdefault(int(t), []).append(i)
         src, dst = self._link["src"].tolist(), self._link["dst"].tolist()
         self._link_index = {(s, t): k for k, (s, t) in enumerate(zip(src, dst))}
+        self._alias_by_template = {}
+        for r, t in enumerate(self._alias["template"].tolist()):
+            self._alias_by_template.setdefault(int(t), []).append(r)
         self._adj = [[] for _ in range(self._exp.n)]
         for k, (s, t) in enumerate(zip(src, dst)):
             self._adj[s].append(k)
@@ -719,6 +814,8 @@ class ExperienceMap:
     def state_dict(self) -> dict[str, np.ndarray]:
         d = self._exp.state("exp_")
         d.update(self._link.state("link_"))
+        if self._alias.n:                    # only maps with further views (prune_radius_m) carry them
+            d.update(self._alias.state("alias_"))
         d["current"] = np.array(self.current)
         d["rel"] = self.rel.copy()
         d["rel_time"] = np.array(self.rel_time)
@@ -741,6 +838,11 @@ class ExperienceMap:
             d = dict(d, exp_view_angle=np.zeros(len(np.asarray(d["exp_time"]))))
         self._exp.load("exp_", d)
         self._link.load("link_", d)
+        if "alias_exp" in d:
+            self._alias.load("alias_", d)
+        else:
+            self._alias.load("alias_", {f"alias_{k}": np.zeros((0,) + a.shape[1:], dtype=a.dtype)
+                                        for k, a in self._alias._cols.items()})
         self._rebuild_indexes()
         self._dirty_all = True
         self.current = int(d["current"])
@@ -758,5 +860,7 @@ class ExperienceMap:
         self.pruned = int(d.get("pruned", 0))
         self._packet_correction = None
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
+        if self._alias.n and not (0 <= self._alias["exp"].min() and self._alias["exp"].max() < self._exp.n):
+            raise ValueError("a further view refers to no experience")
         if self.current >= self._exp.n or self.rel.shape != (3,) or not 0 <= self.frozen <= self._exp.n:
             raise ValueError("experience map state is inconsistent")

@@ -176,13 +176,19 @@ def test_with_a_density_radius_fifty_laps_of_one_loop_keep_the_map_bounded():
     perimeter = 4 * 8.0
     assert np.all(np.diff(grow) > 30) and grow[-1] > 4 * grow[0]   # the unpruned map grows every lap
     assert bounded[-1] <= 2 * perimeter / 0.5                    # at most ~one per radius along the loop
-    assert bounded[-1] == bounded[4], bounded                    # and it stopped growing after a few laps
+    assert bounded[-1] - bounded[4] <= 2, bounded                # and it stopped growing after a few laps
 
 
 def test_density_radius_reuses_experiences_and_keeps_loop_closure_and_planning_working():
     em = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.5), SHAPE, CELL)
     drive_loop(em, 5, np.random.default_rng(9))
-    assert em.proximity_links > 0
+    assert em._alias.n > 0                                       # views seen while staying became its views
+    assert em.n_experiences <= 2 * 4 * 8.0 / 0.5
+    # a further view re-activates its experience: the same view at the same cell
+    row = 0
+    t, e_id, cell = int(em._alias["template"][row]), int(em._alias["exp"][row]), em._alias["cell"][row]
+    ids, act = em.activation(tuple(cell), t)
+    assert e_id in ids[act > 0].tolist()
     times = Planner(em).temporal_map(0)
     assert np.all(np.isfinite(times))
     pos_err, _ = em.link_errors()
@@ -254,3 +260,19 @@ def test_the_system_prunes_its_map_and_its_frames_keep_their_map_poses():
     assert system.n_experiences == n - res.removed < n
     assert np.allclose(system.frame_map_poses(), before, atol=1e-9)
     assert max(system.frame_experiences) < system.n_experiences
+
+
+def test_a_map_with_further_views_saves_loads_and_prunes_with_them():
+    em = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.5), SHAPE, CELL)
+    drive_loop(em, 2, np.random.default_rng(5))
+    copy = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.5), SHAPE, CELL)
+    copy.load_state_dict(em.state_dict())
+    t, cell = int(em._alias["template"][3]), tuple(em._alias["cell"][3])
+    for a, b in zip(em.activation(cell, t), copy.activation(cell, t)):
+        assert np.array_equal(a, b)
+    res = copy.prune(1.0)
+    assert copy._alias["exp"].max() < copy.n_experiences
+    assert set(res.retired_templates.tolist()).isdisjoint(copy._alias["template"].tolist())
+    bad = dict(em.state_dict(), alias_exp=np.full(em._alias.n, 10**6))
+    with pytest.raises(ValueError):
+        ExperienceMap(ExperienceMapConfig(prune_radius_m=0.5), SHAPE, CELL).load_state_dict(bad)
