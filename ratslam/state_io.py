@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -85,7 +86,7 @@ def _open(path: Path):
         return np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise StateFileError("no such file", file=str(path)) from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, zlib.error, EOFError) as exc:
         raise StateFileError(f"not a RatSLAM state file ({exc})", file=str(path)) from None
 
 
@@ -94,7 +95,7 @@ def _header(data, path: Path) -> dict:
         raise StateFileError("not a RatSLAM state file (no header)", file=str(path), field=_HEADER)
     try:
         header = json.loads(str(data[_HEADER]))
-    except (ValueError, zipfile.BadZipFile, OSError, EOFError) as exc:
+    except (ValueError, zipfile.BadZipFile, zlib.error, OSError, EOFError) as exc:
         raise StateFileError(f"unreadable header ({exc})", file=str(path), field=_HEADER) from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise StateFileError(f"not a RatSLAM state file (format is not {FORMAT!r})", file=str(path),
@@ -123,7 +124,7 @@ def load_state(path: str | os.PathLike) -> RatSLAM:
             raise
         except KeyError as exc:
             raise StateFileError("entry missing from the state file", file=str(path), field=str(exc)) from None
-        except (ValueError, zipfile.BadZipFile, OSError, EOFError) as exc:
+        except (ValueError, zipfile.BadZipFile, zlib.error, OSError, EOFError) as exc:
             raise StateFileError(f"corrupt state file ({exc})", file=str(path)) from None
     system = RatSLAM(config)
     try:
