@@ -267,6 +267,8 @@ def plot_search(plan, result: dict, params: dict, path: Path) -> Path:
     for a, b in g.edges:
         ax.plot(xy[[a, b], 0], xy[[a, b], 1], "-", color="0.5", lw=1)
     ax.plot(xy[~g.is_door, 0], xy[~g.is_door, 1], "k*", ms=10, label="nodes")
+    searched = agent.log.nodes_searched
+    ax.plot(xy[searched, 0], xy[searched, 1], "s", mfc="none", color="k", ms=14, label="searched")
     if g.is_door.any():
         ax.plot(xy[g.is_door, 0], xy[g.is_door, 1], "*", color="orange", ms=16, label="doors")
     colours = dict(zip(params["objects"], ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:brown")))
