@@ -81,6 +81,7 @@ class ExperienceMap:
                  pose_shape: tuple[int, int, int] = (30, 30, 36), cell_size_m: float = 0.25):
         self.config = config or ExperienceMapConfig()
         self.pose_shape = tuple(int(n) for n in pose_shape)
+        self._shape_f = np.array(self.pose_shape, dtype=np.float64)
         self.cell_size_m = float(cell_size_m)
         self._exp = _Growable({
             "pose": (np.float64, (3,)),      # map x, y (m), theta (rad)
@@ -219,17 +220,16 @@ class ExperienceMap:
         if ids.size == 0:
             return ids, np.zeros(0), rows
         c = self.config
-        nx, ny, nt = self.pose_shape
-        dx = np.abs(cells[:, 0] - cell[0])
-        dy = np.abs(cells[:, 1] - cell[1])
+        nt = self.pose_shape[2]
         if c.zone_view_rotation:
             turn = (view_angle - angles) * (nt / (2.0 * math.pi))
-            dth = np.abs((cells[:, 2] + turn - cell[2]) % nt)
+            d = np.column_stack([np.abs(cells[:, 0] - cell[0]), np.abs(cells[:, 1] - cell[1]),
+                                 np.abs((cells[:, 2] + turn - cell[2]) % nt)])
         else:
-            dth = np.abs(cells[:, 2] - cell[2])
-        dx, dy, dth = np.minimum(dx, nx - dx), np.minimum(dy, ny - dy), np.minimum(dth, nt - dth)
-        rr = np.hypot(dx, dy) / c.zone_radius_cells
-        tr = dth / c.zone_theta_cells
+            d = np.abs(cells - np.asarray(cell, dtype=np.float64))   # the same per-axis differences, at once
+        d = np.minimum(d, self._shape_f - d)
+        rr = np.hypot(d[:, 0], d[:, 1]) / c.zone_radius_cells
+        tr = d[:, 2] / c.zone_theta_cells
         e = np.where((rr <= 1.0) & (tr <= 1.0), 2.0 - rr - tr, 0.0)
         return ids, e, rows
 
@@ -738,7 +738,8 @@ class ExperienceMap:
         also the links' ids and columns."""
         c = self.config
         act = self._link["active"]
-        ks = np.unique(np.concatenate([np.asarray(self._adj[i], dtype=np.int64) for i in nodes.tolist()]))
+        adj = self._adj
+        ks = np.array(sorted({k for i in nodes.tolist() for k in adj[i]}), dtype=np.int64)
         ks = ks[act[ks]]
         links = tuple(self._link[name][ks] for name in ("src", "dst", "heading", "d", "facing"))
         a, b = links[0], links[1]
