@@ -24,13 +24,14 @@ PLACES = ("charger", "kitchen", "lab")
 ANGLES = np.linspace(-math.pi / 2, math.pi / 2, 61)
 
 
-def _observation(rng: np.random.Generator, k: int) -> dict[str, np.ndarray]:
+def _observation(rng: np.random.Generator, k: int, scene: int = 0) -> dict[str, np.ndarray]:
     """Frame ``k`` of a drive round a 4 m square: forward 0.3 m/s with a turn every 40 frames;
-    the image is a fixed pattern per side (so sides are recognised again on the next lap)."""
+    the image is a fixed pattern per side (so sides are recognised again on the next lap);
+    another ``scene`` shows other patterns (the same places looking new)."""
     side = (k // 40) % 4
     turning = k % 40 >= 35
     v, w = (0.0, (math.pi / 2) / (5 * 0.1)) if turning else (0.3, 0.0)
-    pattern = np.random.default_rng(side).integers(0, 255, (48, 64, 1), dtype=np.uint8)
+    pattern = np.random.default_rng([side, scene]).integers(0, 255, (48, 64, 1), dtype=np.uint8)
     img = np.clip(pattern.astype(int) + rng.integers(-3, 4, pattern.shape), 0, 255).astype(np.uint8)
     laser = (2.0 + 0.5 * np.cos(3 * ANGLES + side)).astype(np.float32)
     return {"forward": img, "odometry": np.array([v, w], np.float32), "laser": laser}
@@ -112,3 +113,23 @@ def test_bad_state_folders_are_refused_naming_file_and_field(tmp_path):
     with pytest.raises(StateFileError) as err:
         current_state(tmp_path)
     assert err.value.field == "CURRENT"
+
+
+def test_maintenance_bounds_what_delivering_added_and_keeps_the_taught_places(tmp_path):
+    nav = _toured(330)
+    frozen = nav.slam.experience_map.frozen
+    where = {n: nav.place_position(n).copy() for n in nav.places}
+    rng = np.random.default_rng(9)
+    for k in range(330, 1130):  # five more laps after the tour, each looking new: the map grows where it is dense
+        nav.observe(_observation(rng, k, scene=1 + k // 160))
+    grown = nav.slam.n_experiences
+    assert grown > frozen
+    removed = nav.maintain(0.5)
+    assert removed > 0 and nav.slam.n_experiences == grown - removed
+    assert nav.slam.experience_map.frozen == frozen
+    for name, xy in where.items():
+        np.testing.assert_allclose(nav.place_position(name), xy, atol=1e-9)
+    save_navigator(nav, tmp_path, 0)
+    other = _navigator()
+    load_navigator(other, state_folder(tmp_path, 0))
+    assert other.slam.n_experiences == nav.slam.n_experiences

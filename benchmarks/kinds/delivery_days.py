@@ -50,6 +50,8 @@ DAYS_PARAMS: dict[str, Any] = {
     "quick_day_deliveries": 4,      # the quick variant's deliveries a day (the last one docks)
     "furniture_jitter_m": 0.25,     # how far the movable furniture moves overnight
     "day_timeout_s": 0.0,           # wall seconds a day process may run before it is killed and resumed (0: no limit)
+    "prune_radius_m": 0.0,          # > 0: each time the robot is switched on (a morning, a resume) the map is merged to
+                                    # one experience per this radius (RatSLAMNavigator.maintain; the tour's map stands); 0: off
     "kill_after": [],               # [day, deliveries]: that day's process SIGKILLs itself once, right after saving
                                     # that many deliveries (a test of the resume; off by default)
 }
@@ -119,6 +121,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         pose = (done or {}).get("pose") or spec.get("pose")
         obs, info = env.reset(seed=world_seed, options={"start": tuple(pose) if pose else charger})
         nav.wake(obs)
+        if float(p["prune_radius_m"]) > 0:
+            nav.maintain(float(p["prune_radius_m"]))  # switched on, docked: maintenance before it drives
     obs = None
     world_t0 = float(task._frame.t)
     for i in range(len(records), len(goals)):
