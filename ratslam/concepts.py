@@ -41,20 +41,29 @@ ends) takes the straight-line zone over the trained experiences instead. With ``
 measured from the nearest trained experience (activation ``1 - (d_ij - d_min) / radius``):
 a revisit that strays more than the radius from the taught path still gets an answer.
 
-Two further choices of ours (preset ``trajectory``; the paper's preset keeps both off):
+Further choices of ours (presets ``trajectory`` and ``robot``; the paper's preset keeps them off):
 
 - ``untaught_zone="nearest"``: a recall step whose active experience no training step had
-  active takes the zone of the taught experience nearest to it in the map, i.e. the input
-  pattern the network was trained on there, instead of a straight-line zone over the taught
-  experiences. An unrecognised revisit lies a few centimetres from the first pass
+  active takes the zone of the taught experience nearest to it in the map, centred on that
+  experience (offset 0 with ``zone_centre="robot"``), i.e. the input pattern the network was
+  trained on there, instead of a straight-line zone over the taught experiences. An unrecognised revisit lies a few centimetres from the first pass
   (office-rooms: 0.06-0.10 m); the straight-line zone around it also holds the far side of a
   door 1 m away, whose votes the nearest taught place's own zone does not hold.
-- ``boundary_answer="trajectory"``: where the 2/3 rule finds a step uncertain (a room
-  boundary), the learner answers instead of abstaining, with the concept most active in its
+- ``zone_centre="robot"``: a step's zone is centred on the robot's map position, the active
+  experience plus the odometry since the robot entered it (``offsets``, map frame), not on the
+  experience itself: ``1 - |p - x_j| / radius``; with link distances only experiences within
+  ``radius + |offset|`` of the active one along the links may be active, so a fold stays
+  apart. An experience spans several steps (0.25 m in the quick variant), and where a door
+  runs through one, the teacher's labels change between its steps: the zone tells its two
+  sides apart, the active experience alone cannot. The offset is kept in the map frame of
+  the step; relaxation later turns the experience by a degree or two, well under 1 cm here.
+- ``boundary_answer``: where the 2/3 rule finds a step uncertain (a room boundary), the
+  learner answers instead of abstaining. Scored by accuracy, an abstention is never correct.
+  ``"winner"``: the most active output. ``"trajectory"``: the concept most active in the
   outputs accumulated along its own trajectory, ``s_t = y_t + trajectory_decay * s_{t-1}``
-  (the steps of one recall, in order, continued from ``carry``). Scored by accuracy, an
-  abstention is never correct; the recent steps say which side of the door the robot came
-  from. Steps the rule does not flag keep their own most active output.
+  (the steps of one recall, in order, continued from ``carry``): with zones centred on the
+  experience, the recent steps say which side of the door the robot came from. Steps the
+  rule does not flag keep their own most active output.
 
 The module takes experience positions (an ``N x 2`` array indexed by experience id),
 active experience ids and, for link distances, the links as an ``L x 2`` array of
@@ -80,7 +89,8 @@ from ratslam.errors import ConfigError, InputError, StateFileError
 STATE_VERSION = 1
 ZONE_DISTANCES = ("map", "links")
 UNTAUGHT_ZONES = ("map", "nearest")
-BOUNDARY_ANSWERS = ("abstain", "trajectory")
+ZONE_CENTRES = ("experience", "robot")
+BOUNDARY_ANSWERS = ("abstain", "winner", "trajectory")
 
 
 @dataclass(frozen=True)
@@ -100,8 +110,9 @@ class ConceptConfig:
     ignore_untrained_inputs: bool = True  # recall ignores experiences no training step saw
     zone_distance: str = "map"        # "map": straight line in the map (paper); "links": along its links
     zone_from_nearest_trained: bool = False  # recall zones measured from the nearest trained experience
+    zone_centre: str = "experience"   # "experience": the active one (paper); "robot": its map point (+ odometry)
     untaught_zone: str = "map"        # "map": straight-line zone (links) / usual zone; "nearest": nearest taught's zone
-    boundary_answer: str = "abstain"  # 2/3-uncertain steps: "abstain" (paper) or "trajectory" (answer along the path)
+    boundary_answer: str = "abstain"  # 2/3-uncertain steps: "abstain" (paper), "winner", "trajectory" (along the path)
     trajectory_decay: float = 0.3     # weight of the previous step's accumulated outputs (boundary_answer)
 
     def __post_init__(self) -> None:
@@ -123,7 +134,8 @@ class ConceptConfig:
         if self.zone_distance not in ZONE_DISTANCES:
             raise ConfigError(f"must be one of {', '.join(ZONE_DISTANCES)}", field="zone_distance",
                               value=self.zone_distance)
-        for name, choices in (("untaught_zone", UNTAUGHT_ZONES), ("boundary_answer", BOUNDARY_ANSWERS)):
+        for name, choices in (("untaught_zone", UNTAUGHT_ZONES), ("boundary_answer", BOUNDARY_ANSWERS),
+                              ("zone_centre", ZONE_CENTRES)):
             if getattr(self, name) not in choices:
                 raise ConfigError(f"must be one of {', '.join(choices)}", field=name, value=getattr(self, name))
         decay = self.trajectory_decay
@@ -156,11 +168,16 @@ CONCEPT_PRESETS: dict[str, dict] = {
     # the 2/3 rule would leave uncertain is answered from the outputs along the trajectory
     "trajectory": {"zone_distance": "links", "zone_from_nearest_trained": True, "epochs": 8000,
                    "untaught_zone": "nearest", "boundary_answer": "trajectory", "trajectory_decay": 0.3},
+    # ours: each step's zone centred on the robot's map position (along the links), an
+    # unrecognised revisit on its nearest taught place, a 2/3-uncertain step answered with the
+    # most active output (with zones centred on the robot the accumulation no longer helps)
+    "robot": {"zone_distance": "links", "zone_from_nearest_trained": True, "epochs": 8000,
+              "zone_centre": "robot", "untaught_zone": "nearest", "boundary_answer": "winner"},
 }
 
 
 def concept_preset(name: str) -> ConceptConfig:
-    """The ConceptConfig of a named preset (``paper``: straight-line zones; ``links``; ``trajectory``: ours)."""
+    """The ConceptConfig of a named preset (``paper``: straight-line zones; ``links``; ``trajectory``; ``robot``: ours)."""
     if name not in CONCEPT_PRESETS:
         raise ConfigError(f"unknown concept preset (known: {', '.join(CONCEPT_PRESETS)})",
                           field="preset", value=name)
@@ -305,6 +322,83 @@ def map_zone_from_nearest(positions: np.ndarray, active_ids, columns, radius: fl
         vals.append(values[keep])
     return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(ids.size, len(pos)))
+
+
+def _check_offsets(offsets, n_steps: int) -> np.ndarray:
+    if offsets is None:
+        return np.zeros((n_steps, 2))
+    off = np.asarray(offsets, dtype=float)
+    if off.ndim != 2 or off.shape[0] != n_steps or off.shape[1] < 2:
+        raise InputError("offsets must be one (dx, dy) per step", field="offsets", value=off.shape)
+    off = off[:, :2]
+    if not np.all(np.isfinite(off)):
+        raise InputError("offsets must be finite", field="offsets", value="non-finite")
+    return off
+
+
+def points_zone_from_nearest(positions: np.ndarray, points: np.ndarray, columns, radius: float = 1.0
+                             ) -> sp.csr_matrix:
+    """Straight-line zone around map ``points`` over ``columns``, measured from the nearest of them."""
+    pos = _check_positions(positions)
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    columns = np.asarray(columns, dtype=np.int64)
+    if points.shape[0] == 0 or columns.size == 0:
+        return sp.csr_matrix((points.shape[0], len(pos)))
+    tree = cKDTree(pos[columns])
+    nearest, _ = tree.query(points)
+    hits = tree.query_ball_point(points, r=nearest + radius)
+    lengths = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+    cols = np.fromiter((j for h in hits for j in h), dtype=np.int64, count=int(lengths.sum()))
+    rows = np.repeat(np.arange(points.shape[0]), lengths)
+    values = 1.0 - (np.linalg.norm(pos[columns[cols]] - points[rows], axis=1) - nearest[rows]) / radius
+    keep = values > 0.0
+    return sp.csr_matrix((values[keep], (rows[keep], columns[cols[keep]])), shape=(points.shape[0], len(pos)))
+
+
+def robot_zone(positions: np.ndarray, active_ids, offsets, radius: float = 1.0, *, links=None,
+               columns=None) -> sp.csr_matrix:
+    """Zone centred on the robot's map point ``x_e + offset`` (``e`` the step's active experience).
+
+    Experience ``j`` is active with ``1 - |x_e + offset - x_j| / radius``. With ``links``, only
+    experiences within ``radius + |offset|`` of ``e`` along the links may be active (the
+    straight line decides how much, the links whether). ``columns``: those that may be active.
+    """
+    pos = _check_positions(positions)
+    ids = _check_ids(active_ids, len(pos))
+    off = _check_offsets(offsets, ids.size)
+    if radius <= 0:
+        raise ConfigError("must be positive", field="zone_radius_m", value=radius)
+    n = len(pos)
+    if ids.size == 0:
+        return sp.csr_matrix((0, n))
+    points = pos[ids] + off
+    reach = radius + np.linalg.norm(off, axis=1)
+    if links is None:
+        hits = cKDTree(pos).query_ball_point(points, r=radius)
+        lengths = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+        cols = np.fromiter((j for h in hits for j in h), dtype=np.int64, count=int(lengths.sum()))
+        rows = np.repeat(np.arange(ids.size), lengths)
+    else:
+        graph = link_graph(pos, links)
+        unique_ids, inverse = np.unique(ids, return_inverse=True)
+        limit = float(reach.max())
+        blocks = []
+        for start in range(0, unique_ids.size, 256):   # bounded dense blocks
+            dist = dijkstra(graph, directed=False, indices=unique_ids[start:start + 256], limit=limit)
+            r_, c_ = np.nonzero(np.isfinite(dist))
+            blocks.append(sp.csr_matrix((dist[r_, c_] + 1e-9, (r_, c_)), shape=(dist.shape[0], n)))
+        along = sp.vstack(blocks).tocsr()[inverse]          # link distance from each step's e
+        rows = np.repeat(np.arange(ids.size), np.diff(along.indptr))
+        cols = along.indices.astype(np.int64)
+        inside = along.data <= reach[rows] + 1e-9
+        rows, cols = rows[inside], cols[inside]
+    values = 1.0 - np.linalg.norm(pos[cols] - points[rows], axis=1) / radius
+    keep = values > 0.0
+    if columns is not None:
+        allowed = np.zeros(n, dtype=bool)
+        allowed[np.asarray(columns, dtype=np.int64)] = True
+        keep &= allowed[cols]
+    return sp.csr_matrix((values[keep], (rows[keep], cols[keep])), shape=(ids.size, n))
 
 
 def zone_inputs(config: ConceptConfig, positions: np.ndarray, active_ids, links=None, columns=None,
@@ -487,6 +581,7 @@ class ConceptLearner:
         self.bias = np.zeros(0)
         self._example_ids = np.zeros(0, dtype=np.int64)
         self._example_labels = np.zeros(0, dtype=np.int64)
+        self._example_offsets = np.zeros((0, 2))
         self.trained_inputs = np.zeros(0, dtype=bool)
         self.taught_inputs = np.zeros(0, dtype=bool)   # experiences active in a training step
         self.last_report: TrainingReport | None = None
@@ -535,12 +630,18 @@ class ConceptLearner:
             raise InputError("unknown concept", field="labels", value=exc.args[0]) from None
 
     # -- teaching --------------------------------------------------------------------
-    def add_examples(self, active_ids, labels: Sequence[str]) -> None:
-        """Remember the teacher's labels for these time steps (active experience ids)."""
+    def add_examples(self, active_ids, labels: Sequence[str], offsets=None) -> None:
+        """Remember the teacher's labels for these time steps (active experience ids).
+
+        ``offsets``: the robot's map (dx, dy) from the active experience at each step (used
+        with ``zone_centre="robot"``; default 0).
+        """
         ids, labels = _taught_examples(active_ids, labels)
+        off = _check_offsets(offsets, ids.size)
         self.add_concepts([label for label in dict.fromkeys(labels)])
         self._example_ids = np.concatenate([self._example_ids, ids.astype(np.int64)])
         self._example_labels = np.concatenate([self._example_labels, self.concept_index(labels)])
+        self._example_offsets = np.vstack([self._example_offsets, off])
 
     @property
     def n_examples(self) -> int:
@@ -553,10 +654,11 @@ class ConceptLearner:
         is one training segment with a fresh learning rate and momentum. ``links``
         (``L x 2`` experience ids) is needed when ``zone_distance`` is ``"links"``.
         """
-        return self.fit(positions, self._example_ids, self._example_labels, epochs=epochs, links=links)
+        return self.fit(positions, self._example_ids, self._example_labels, epochs=epochs, links=links,
+                        offsets=self._example_offsets)
 
     def fit(self, positions: np.ndarray, active_ids, label_indices, epochs: int | None = None, *,
-            links=None) -> TrainingReport:
+            links=None, offsets=None) -> TrainingReport:
         """One training segment on explicit examples (concept indices as targets)."""
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
@@ -569,7 +671,13 @@ class ConceptLearner:
                              value=int(targets_idx.max()))
         epochs = self.config.epochs if epochs is None else int(epochs)
         self.grow_inputs(len(pos))
-        X = zone_inputs(self.config, pos, ids, links)
+        if self.config.zone_centre == "robot":
+            if self.config.zone_distance == "links" and links is None:
+                raise InputError("zone_distance 'links' needs the map's links", field="links", value=None)
+            X = robot_zone(pos, ids, offsets, self.config.zone_radius_m,
+                           links=links if self.config.zone_distance == "links" else None)
+        else:
+            X = zone_inputs(self.config, pos, ids, links)
         if self.config.normalise_zone:
             X = _normalise_rows(X)
         self.trained_inputs[:X.shape[1]] |= X.getnnz(axis=0) > 0
@@ -587,7 +695,7 @@ class ConceptLearner:
         return report
 
     # -- recall ----------------------------------------------------------------------
-    def inputs(self, positions: np.ndarray, active_ids, *, links=None) -> sp.csr_matrix:
+    def inputs(self, positions: np.ndarray, active_ids, *, links=None, offsets=None) -> sp.csr_matrix:
         """The input pattern of each step as the network sees it (steps x n_inputs).
 
         Experiences the network has no column for yet count 0; with
@@ -599,14 +707,28 @@ class ConceptLearner:
         cfg = self.config
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
-        if cfg.untaught_zone == "nearest":
-            ids = self.nearest_taught(pos, ids)
+        off = _check_offsets(offsets, ids.size)
+        if cfg.untaught_zone == "nearest":     # centred on the taught place itself, as trained
+            snapped = self.nearest_taught(pos, ids)
+            off = np.where((snapped != ids)[:, None], 0.0, off)
+            ids = snapped
         D = self.n_inputs
         columns = np.flatnonzero(self.trained_inputs) if cfg.ignore_untrained_inputs else \
             np.arange(min(D, len(pos)))
         columns = columns[columns < len(pos)]
         nearest = cfg.zone_from_nearest_trained
-        if cfg.zone_distance == "links":
+        if cfg.zone_centre == "robot":
+            if cfg.zone_distance == "links" and links is None:
+                raise InputError("zone_distance 'links' needs the map's links", field="links", value=None)
+            X = robot_zone(pos, ids, off, cfg.zone_radius_m,
+                           links=links if cfg.zone_distance == "links" else None, columns=columns)
+            empty = np.flatnonzero(X.getnnz(axis=1) == 0)
+            if nearest and empty.size:   # the robot strayed from every trained experience
+                place = sp.csr_matrix((np.ones(empty.size), (empty, np.arange(empty.size))),
+                                      shape=(ids.size, empty.size))
+                X = (X + place @ points_zone_from_nearest(pos, pos[ids[empty]] + off[empty], columns,
+                                                          cfg.zone_radius_m)).tocsr()
+        elif cfg.zone_distance == "links":
             X = zone_inputs(cfg, pos, ids, links, columns)
             taught = np.zeros(len(pos), dtype=bool)
             taught[:self.taught_inputs.size] = self.taught_inputs[:len(pos)]
@@ -627,9 +749,9 @@ class ConceptLearner:
         X.eliminate_zeros()
         return _normalise_rows(X) if cfg.normalise_zone else X
 
-    def outputs(self, positions: np.ndarray, active_ids, *, links=None) -> np.ndarray:
+    def outputs(self, positions: np.ndarray, active_ids, *, links=None, offsets=None) -> np.ndarray:
         """Network outputs (steps x concepts)."""
-        return np.asarray(self.inputs(positions, active_ids, links=links) @ self.weights.T) + self.bias
+        return np.asarray(self.inputs(positions, active_ids, links=links, offsets=offsets) @ self.weights.T) + self.bias
 
     def nearest_taught(self, positions: np.ndarray, active_ids) -> np.ndarray:
         """Each id, or where no training step had it active, the taught experience nearest in the map."""
@@ -647,16 +769,16 @@ class ConceptLearner:
             out[new] = taught[cKDTree(pos[taught]).query(pos[ids[new]])[1]]
         return out
 
-    def recall(self, positions: np.ndarray, active_ids, *, links=None, carry=None) -> Recall:
+    def recall(self, positions: np.ndarray, active_ids, *, links=None, offsets=None, carry=None) -> Recall:
         """Concept of the most active output per step, or uncertain by the 2/3 rule.
 
         With ``boundary_answer="trajectory"`` the ids are consecutive steps of one trajectory
         and a 2/3-uncertain step is answered with the most active of the outputs accumulated
         along it; ``carry`` (the previous recall's :attr:`Recall.carry`) continues a
-        trajectory recalled one step at a time.
+        trajectory recalled one step at a time. ``offsets``: see :meth:`add_examples`.
         """
         cfg = self.config
-        X = self.inputs(positions, active_ids, links=links)
+        X = self.inputs(positions, active_ids, links=links, offsets=offsets)
         out = np.asarray(X @ self.weights.T) + self.bias
         uncertain = uncertain_mask(out, cfg.uncertainty_ratio)
         no_input = X.getnnz(axis=1) == 0 if cfg.ignore_untrained_inputs else np.zeros(out.shape[0], bool)
@@ -664,9 +786,10 @@ class ConceptLearner:
         winner = out.argmax(axis=1) if out.shape[1] else np.full(out.shape[0], -1)
         indices = np.where(uncertain, -1, winner)
         boundary = new_carry = None
-        if cfg.boundary_answer == "trajectory" and out.shape[1]:
+        if cfg.boundary_answer != "abstain" and out.shape[1]:
             evidence = np.where(no_input[:, None], 0.0, out)   # a step with no input adds nothing
-            accumulated, new_carry = accumulate(evidence, cfg.trajectory_decay, carry)
+            decay = cfg.trajectory_decay if cfg.boundary_answer == "trajectory" else 0.0
+            accumulated, new_carry = accumulate(evidence, decay, carry)
             best = accumulated.argmax(axis=1)
             positive = accumulated[np.arange(out.shape[0]), best] > 0.0
             boundary = uncertain & ~no_input & positive
@@ -692,6 +815,7 @@ class ConceptLearner:
             "bias": self.bias.copy(),
             "example_ids": self._example_ids.copy(),
             "example_labels": self._example_labels.copy(),
+            "example_offsets": self._example_offsets.copy(),
             "trained_inputs": self.trained_inputs.copy(),
             "taught_inputs": self.taught_inputs.copy(),
             "rng_state": np.array(json.dumps(self.rng.bit_generator.state)),
@@ -710,6 +834,8 @@ class ConceptLearner:
             bias = np.asarray(state["bias"], dtype=float).ravel()
             ids = np.asarray(state["example_ids"], dtype=np.int64).ravel()
             labels = np.asarray(state["example_labels"], dtype=np.int64).ravel()
+            offsets = np.asarray(state["example_offsets"], dtype=float) if "example_offsets" in state \
+                else np.zeros((ids.size, 2))          # written before offsets were kept
             trained = np.asarray(state["trained_inputs"], dtype=bool).ravel()
             if "taught_inputs" in state:
                 taught = np.asarray(state["taught_inputs"], dtype=bool).ravel()
@@ -733,6 +859,9 @@ class ConceptLearner:
                                                           or labels.max() >= len(concepts))):
             raise StateFileError("examples do not match the concepts", file=file,
                                  field="example_labels", value=labels.shape)
+        if offsets.shape != (ids.size, 2) or not np.all(np.isfinite(offsets)):
+            raise StateFileError("one finite (dx, dy) per example", file=file, field="example_offsets",
+                                 value=offsets.shape)
         if not (np.all(np.isfinite(weights)) and np.all(np.isfinite(bias))):
             raise StateFileError("weights must be finite", file=file, field="weights",
                                  value="non-finite")
@@ -744,6 +873,7 @@ class ConceptLearner:
         self.config, self._concepts = config, concepts
         self.weights, self.bias = weights, bias
         self._example_ids, self._example_labels = ids, labels
+        self._example_offsets = offsets
         self.trained_inputs = trained
         self.taught_inputs = taught
         self._init_range = config.init_range

@@ -13,9 +13,10 @@ and tested offline on the finished experience map (section 5.3). The ``online_``
 are what the agent answered while playing the env, with the map as it stood at each
 step and trained when each recognition phase began (the env's rewards score these).
 
-The agent's concept learner is the ``trajectory`` preset (zones measured along the map's
-links, an unrecognised revisit takes its nearest taught place's zone, and a step the 2/3
-rule would leave uncertain is answered from the outputs along the trajectory;
+The agent's concept learner is the ``robot`` preset (zones centred on the robot's map
+position and measured along the map's links, an unrecognised revisit takes its nearest
+taught place's zone, and a step the 2/3 rule would leave uncertain is answered from the
+outputs along the trajectory;
 :mod:`ratslam.concepts`); the paper's straight-line zones (preset ``paper``) are trained
 and tested on the same finished map and reported as ``paper_*``. RatSLAM runs the
 ``indoor`` preset with ``SLAM_OVERRIDES`` (see ``docs/room-labelling.md``).
@@ -43,7 +44,7 @@ PAPER = {"learning_accuracy_1": 0.9826, "recognition_accuracy_1": 0.9045,
 THRESHOLDS = {"learning_accuracy_1": 0.98, "recognition_accuracy_1": 0.90,
               "learning_accuracy_2": 0.98, "recognition_accuracy_2": 0.90}
 PHASE_NAMES = ("learning_1", "recognition_1", "learning_2", "recognition_2")
-CONCEPT_PRESET = "trajectory"     # the agent's concept learner (ours); "paper" is reported beside it
+CONCEPT_PRESET = "robot"          # the agent's concept learner (ours); "paper" is reported beside it
 #: RatSLAM for this scenario: the indoor preset's view injection (0.05) seldom pulls the pose
 #: cells back onto a taught place after a section's drift (0.5-2.4 m, 2-10 cells: the zone is
 #: 2), so revisits made new experiences; 0.15 is the pose cells' own default.
@@ -113,6 +114,7 @@ def paper_protocol(record: dict[str, Any], concept_config=None) -> dict[str, Any
     positions, links = agent.positions(), agent.links()
     phases = np.asarray(agent.phases)
     ids = np.asarray(agent.experiences, dtype=np.int64)
+    offsets = np.asarray(agent.offsets, float).reshape(-1, 2)
     teacher = np.asarray(agent.teacher_labels, dtype=object)
     config = agent.config.concepts if concept_config is None else concept_config
     learner = ConceptLearner(config, concepts=agent.concepts, seed=agent.config.seed)
@@ -120,12 +122,12 @@ def paper_protocol(record: dict[str, Any], concept_config=None) -> dict[str, Any
     out: dict[str, Any] = {"network": {}, "baseline": {}, "boundary": {}, "reports": []}
     for learn_phase, test_phase in ((0, 1), (2, 3)):
         taught = np.flatnonzero((phases == learn_phase) & (teacher != None))  # noqa: E711
-        learner.add_examples(ids[taught], list(teacher[taught]))
+        learner.add_examples(ids[taught], list(teacher[taught]), offsets=offsets[taught])
         baseline.add_examples(ids[taught], list(teacher[taught]))
         out["reports"].append(learner.train(positions, links=links))
         for phase in (learn_phase, test_phase):
             steps = np.flatnonzero(phases == phase)
-            recall = learner.recall(positions, ids[steps], links=links)
+            recall = learner.recall(positions, ids[steps], links=links, offsets=offsets[steps])
             out["network"][phase] = list(recall.labels)
             out["boundary"][phase] = np.zeros(steps.size, bool) if recall.boundary is None else recall.boundary
             out["baseline"][phase] = list(baseline.predict(positions, ids[steps])) if steps.size else []

@@ -14,7 +14,9 @@ Beside its own answers it keeps what the plain baseline (the label of the neares
 labelled experience) would have answered, and after each training the network's and
 the baseline's labels for every step of the learning phase just taught, so a benchmark
 can score the paper's learning-phase accuracy. The map's links go to the learner with
-the positions (used when its zones are measured along the links).
+the positions (used when its zones are measured along the links), and with each step the
+robot's map offset from its active experience (its odometry since entering it; used when
+the learner centres zones on the robot).
 """
 
 from __future__ import annotations
@@ -62,6 +64,9 @@ class RatChatAgent:
         self.phase = 0
         self.trained_sections: list[int] = []
         self.experiences: list[int] = []      # active experience per step
+        self.offsets: list[np.ndarray] = []   # map (dx, dy) from the active experience to the robot, per step
+        self._seen: set[int] = set()          # experiences active at an earlier step
+        self._entered, self._made_here = -1, False
         self.phases: list[int] = []           # phase index per step
         self.labels: list[str | None] = []    # the agent's answer per step (None = uncertain)
         self.teacher_labels: list[str | None] = []  # the teacher's label per step (None: none)
@@ -80,6 +85,23 @@ class RatChatAgent:
         """The map's active links as an ``L x 2`` array of experience ids."""
         links = self.slam.experience_map.links()
         return np.column_stack([links["src"], links["dst"]]).astype(np.int64)
+
+    def offset(self, experience: int) -> np.ndarray:
+        """Map (dx, dy) from the active experience to the robot, where the robot made that experience.
+
+        On the pass that made an experience the robot entered it at its own position, so its
+        odometry since then places it inside the experience. An experience re-entered later
+        was entered wherever the pose cells reached its zone: there the offset is 0 (the robot
+        is taken to be at the experience); measured on office-rooms, the re-entry offsets
+        (0.3-0.5 m, from the pose cells) lost more steps than they won.
+        """
+        emap = self.slam.experience_map
+        if experience != self._entered:
+            self._entered, self._made_here = experience, experience not in self._seen
+            self._seen.add(experience)
+        if emap.current < 0 or not self._made_here:
+            return np.zeros(2)
+        return emap.robot_pose()[:2] - np.asarray(emap.poses, float)[emap.current, :2]
 
     def _perceive(self, observation: Mapping[str, np.ndarray]) -> int:
         v, omega, dt = (float(x) for x in np.asarray(observation["odometry"], float))
@@ -101,7 +123,9 @@ class RatChatAgent:
         learned_phase = self.phase - 1
         steps = [k for k, p in enumerate(self.phases) if p == learned_phase]
         ids = np.asarray([self.experiences[k] for k in steps], dtype=np.int64)
-        self.learning_labels[learned_phase] = list(self.learner.recall(positions, ids, links=links).labels) \
+        offsets = np.asarray([self.offsets[k] for k in steps], float).reshape(-1, 2)
+        self.learning_labels[learned_phase] = list(self.learner.recall(positions, ids, links=links,
+                                                                       offsets=offsets).labels) \
             if ids.size else []
         self.learning_baseline_labels[learned_phase] = list(self.baseline.predict(positions, ids)) \
             if ids.size else []
@@ -118,19 +142,21 @@ class RatChatAgent:
                 self._train_and_relabel()
         label_index = int(observation["label"])
         self.experiences.append(experience)
+        self.offsets.append(self.offset(experience))
         self.phases.append(phase)
         self.step += 1
         taught = PHASE_KINDS[phase] == "learning" and 0 <= label_index < len(self.concepts)
         self.teacher_labels.append(self.concepts[label_index] if taught else None)
         if taught:
             name = self.concepts[label_index]
-            self.learner.add_examples([experience], [name])
+            self.learner.add_examples([experience], [name], offsets=[self.offsets[-1]])
             self.baseline.add_examples([experience], [name])
             self.labels.append(name)
             self.baseline_labels.append(name)
             return label_index
         positions = self.positions()
-        recall = self.learner.recall(positions, [experience], links=self.links(), carry=self.carry)
+        recall = self.learner.recall(positions, [experience], links=self.links(), offsets=[self.offsets[-1]],
+                                     carry=self.carry)
         self.carry = recall.carry
         answer = recall.labels[0] if self.learner.n_examples else None
         self.labels.append(answer)
