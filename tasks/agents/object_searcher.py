@@ -50,9 +50,9 @@ class SearcherConfig:
     far_skip_m: float = 1.0
     occluded_range_m: float = 2.5    # a near laser reading that yields nothing: zoom as if this far
     far_retry: bool = True
-    verify_intermediate: bool = False  # SIFT at the intermediate level too, before zooming further
-    max_views_per_level: int = 6
-    max_views_per_search: int = 16   # frames per pan view, all levels
+    verify_intermediate: bool = True   # SIFT at the intermediate level too, before zooming further
+    max_views_per_level: int = 4
+    max_views_per_search: int = 8    # frames per pan view, all levels
     camera_forward_m: float = 0.1    # the PTZ mount ahead of the axle
     max_nodes: int = 0               # search at most this many nodes (0: all search nodes)
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
