@@ -167,9 +167,7 @@ class PoseCellNetwork:
         self._dilate_cache: list[tuple | None] = [None, None, None]
         # view associations: per template up to A (x', y', theta') poses with strengths
         a = c.max_associations
-        self._assoc_pose = np.zeros((0, a, 3))
-        self._assoc_strength = np.zeros((0, a))
-        self._decay = np.zeros(0)
+        self._set_templates(np.zeros((0, a, 3)), np.zeros((0, a)), np.zeros(0))
         self.best = (0.0, 0.0, 0.0)
         self._last_block = None
         r = c.decode_radius
@@ -395,13 +393,29 @@ class PoseCellNetwork:
 
     # ------------------------------------------------------------------ views (eqs. 2-3)
     def _grow_templates(self, n: int) -> None:
-        extra = n - self._decay.size
-        if extra <= 0:
+        old = self._decay.size
+        if n <= old:
             return
+        if n > self._decay_buf.size:     # capacity doubling: a new template costs O(1), not O(templates)
+            self._set_templates(self._assoc_pose, self._assoc_strength, self._decay, capacity=max(n, 2 * old))
+        self._assoc_pose = self._pose_buf[:n]
+        self._assoc_strength = self._strength_buf[:n]
+        self._decay = self._decay_buf[:n]
+
+    def _set_templates(self, pose: np.ndarray, strength: np.ndarray, decay: np.ndarray,
+                       capacity: int | None = None) -> None:
+        """Association arrays for ``len(decay)`` templates, in buffers with room for ``capacity``
+        (rows past the templates: no association, decay at its floor). Templates whose decay is
+        above its floor are the only ones a view event changes (``_hot``)."""
+        n = decay.size
+        cap = max(16, n if capacity is None else capacity)
         a = self.config.max_associations
-        self._assoc_pose = np.concatenate([self._assoc_pose, np.zeros((extra, a, 3))])
-        self._assoc_strength = np.concatenate([self._assoc_strength, np.zeros((extra, a))])
-        self._decay = np.concatenate([self._decay, np.full(extra, self.config.view_decay_step)])
+        self._pose_buf = np.zeros((cap, a, 3))
+        self._strength_buf = np.zeros((cap, a))
+        self._decay_buf = np.full(cap, float(self.config.view_decay_step))
+        self._pose_buf[:n], self._strength_buf[:n], self._decay_buf[:n] = pose, strength, decay
+        self._assoc_pose, self._assoc_strength, self._decay = self._pose_buf[:n], self._strength_buf[:n], self._decay_buf[:n]
+        self._hot = set(np.flatnonzero(self._decay != self.config.view_decay_step).tolist())
 
     def on_view(self, template_id: int, activation: float = 1.0, relative_angle: float = 0.0,
                 learn: bool = True) -> float:
@@ -426,6 +440,7 @@ class PoseCellNetwork:
             # past the cutoff a template injects nothing; capping there keeps its recovery bounded
             self._decay[template_id] = min(self._decay[template_id] + c.view_decay_step,
                                            math.log(_DECAY_CUTOFF) / _DECAY_GAIN + c.view_decay_step)
+            self._hot.add(int(template_id))
             gain = (_DECAY_CUTOFF - math.exp(_DECAY_GAIN * self._decay[template_id])) / _DECAY_CUTOFF
             strength = self._assoc_strength[template_id]
             if gain > 0.0 and strength.max() > 0.0:
@@ -437,7 +452,13 @@ class PoseCellNetwork:
                 injected = float(amounts[keep].sum())
         if learn:
             self._associate(template_id, activation)
-        np.maximum(self._decay - c.view_decay_restore, c.view_decay_step, out=self._decay)
+        # every decay relaxes towards its floor; one at the floor stays there exactly
+        # (max(floor - restore, floor) = floor), so only the templates above it are touched
+        if self._hot:
+            hot = np.fromiter(self._hot, dtype=np.int64, count=len(self._hot))
+            d = np.maximum(self._decay[hot] - c.view_decay_restore, c.view_decay_step)
+            self._decay[hot] = d
+            self._hot = set(hot[d != c.view_decay_step].tolist())
         return injected
 
     def _associate(self, template_id: int, activation: float) -> None:
@@ -502,5 +523,5 @@ class PoseCellNetwork:
         self._support = [np.asarray(d[k], dtype=bool).copy() for k in ("support_x", "support_y", "support_th")]
         if [s.size for s in self._support] != list(self.shape):
             raise ValueError("support masks do not match the network shape")
-        self._assoc_pose, self._assoc_strength, self._decay = pose.copy(), strength.copy(), decay.copy()
+        self._set_templates(pose, strength, decay)
         self.best = tuple(float(v) for v in np.asarray(d["best"], dtype=float))
