@@ -276,3 +276,25 @@ def test_a_map_with_further_views_saves_loads_and_prunes_with_them():
     bad = dict(em.state_dict(), alias_exp=np.full(em._alias.n, 10**6))
     with pytest.raises(ValueError):
         ExperienceMap(ExperienceMapConfig(prune_radius_m=0.5), SHAPE, CELL).load_state_dict(bad)
+
+
+def test_skipping_the_sweep_of_a_settled_map_gives_exactly_the_all_links_relaxation():
+    """The default path's shortcut (no sweep when the experiences new links touch are settled)
+    must not change the map: the same drive with the shortcut disabled gives the same poses."""
+    maps = []
+    for shortcut in (True, False):
+        em = ExperienceMap(ExperienceMapConfig(), SHAPE, CELL)
+        if not shortcut:
+            em._settled = lambda: False
+        rng = np.random.default_rng(21)
+        drive_loop(em, 3, rng, p_new_view=0.4)
+        for _ in range(40):                      # loop closures that disagree with the map
+            a, b = (int(x) for x in rng.choice(em.n_experiences, 2, replace=False))
+            em._move_to(a)
+            em.integrate(0.3, rng.normal(0, 0.3), 1.0)
+            em.close_loop(b, rng.normal(0, 0.2, 3), 1e4)
+            em.update(tuple(em.cells[em.current]), int(em.templates[em.current]), 1e4)
+        maps.append((em.poses.copy(), em.links()))
+    assert np.array_equal(maps[0][0], maps[1][0])
+    for k in maps[0][1]:
+        assert np.array_equal(maps[0][1][k], maps[1][1][k])
