@@ -110,14 +110,17 @@ def _frontage(spec, rng, st, side: float, palette: dict) -> None:
         while s < length - 14.0:
             c = a + s * u
             if kind == "houses":
-                # look-alike houses: one of two colours, a tree in every garden
+                # look-alike houses: one of two colours, a tree in every garden; lots, houses and
+                # setbacks differ a little (clones at a fixed pitch would make every house the same place)
+                lot = float(rng.uniform(13.0, 20.0))
                 shade = palette["house"][int(rng.integers(2))]
-                w, depth, h = 10.0, 8.0, 5.5
-                pos = c + n * (half_road + 7.0 + depth / 2)
+                w, depth, h = min(float(rng.uniform(8.5, 12.0)), lot - 2.0), 8.0, float(rng.uniform(5.0, 6.5))
+                pos = c + n * (half_road + 7.0 + float(rng.uniform(-1.5, 1.5)) + depth / 2)
                 spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[w / 2, depth / 2, h / 2], quat=_yaw_quat(yaw),
                                         rgba=shade, group=CITY_GROUP, contype=0, conaffinity=0)
-                tree = c + n * (half_road + 3.0) + u * 4.0
-                spec.worldbody.add_geom(type=sph, pos=[*tree, 3.5], size=[2.2, 0, 0], rgba=palette["leaf"],
+                tree = c + n * (half_road + 3.0) + u * float(rng.uniform(-lot / 3, lot / 3))
+                r = float(rng.uniform(1.8, 2.6))
+                spec.worldbody.add_geom(type=sph, pos=[*tree, 1.3 + r], size=[r, 0, 0], rgba=palette["leaf"],
                                         group=CITY_GROUP, contype=0, conaffinity=0)
             elif kind == "shops":
                 shade = palette["shop"][int(rng.integers(len(palette["shop"])))]
@@ -151,7 +154,7 @@ def _frontage(spec, rng, st, side: float, palette: dict) -> None:
                 car = c + u * 5.0 + n * (half_road - 1.2)
                 spec.worldbody.add_geom(type=box, pos=[*car, 0.75], size=[2.2, 0.9, 0.75], quat=_yaw_quat(yaw),
                                         rgba=palette["car"][int(rng.integers(3))], group=CITY_GROUP, contype=0, conaffinity=0)
-            s += spacing
+            s += lot if kind == "houses" else spacing
 
 
 def _road_materials(spec, road: RoadConfig, rng) -> dict[str, str | None]:

@@ -9,9 +9,9 @@ ground truth:
 - ``gt_loops``: returns to a road segment driven before, after at least ``LOOP_AWAY_M`` of
   driving away from it. A segment is one street driven in one direction (the forward camera
   sees a street driven the other way as another place); each later drive of it counts once.
-- ``gt_loops_closed``: those during which the active experience became one made on an
+- ``gt_loops_closed``: those during which the map recognised an experience made on an
   earlier drive (at least ``LOOP_AWAY_M`` of driving before) within ``CLOSURE_M`` of where the
-  car really was.
+  car really was: it became active, or a loop closure linked to it.
 - ``false_loop_closures``: closures joining places more than ``CLOSURE_M`` apart.
 - ``ate_rmse_m`` of the map against ``odom_ate_rmse_m``, the visual odometry alone (both
   similarity-aligned).
@@ -76,16 +76,19 @@ def gt_loops(leg: np.ndarray, route: tuple[str, ...], along: np.ndarray,
 
 
 def loops_closed(events: list[tuple[int, int]], frame_experience: np.ndarray, experience_frame: np.ndarray,
-                 gt_xy: np.ndarray, along: np.ndarray, away_m: float = LOOP_AWAY_M,
-                 radius_m: float = CLOSURE_M) -> np.ndarray:
-    """For each event, whether an old experience of the place (made at least ``away_m`` of
-    driving earlier, within ``radius_m`` of where the car was) became active during it."""
+                 gt_xy: np.ndarray, along: np.ndarray, closures: tuple[np.ndarray, np.ndarray] | None = None,
+                 away_m: float = LOOP_AWAY_M, radius_m: float = CLOSURE_M) -> np.ndarray:
+    """For each event, whether the map recognised an old experience of the place (made at
+    least ``away_m`` of driving earlier, within ``radius_m`` of where the car was) during it:
+    one was active at the end of a frame, or a loop closure (frame, target experience) in
+    ``closures`` linked to one (a closure may move on to a new experience in the same frame)."""
     out = np.zeros(len(events), bool)
+    c_frame, c_target = closures if closures is not None else (np.zeros(0, np.int64), np.zeros(0, np.int64))
     for k, (a, b) in enumerate(events):
         exps = frame_experience[a: b + 1]
         ok = exps >= 0
-        frames = np.arange(a, b + 1)[ok]
-        made = experience_frame[exps[ok]]
+        frames = np.r_[np.arange(a, b + 1)[ok], c_frame[(c_frame >= a) & (c_frame <= b)]].astype(np.int64)
+        made = experience_frame[np.r_[exps[ok], c_target[(c_frame >= a) & (c_frame <= b)]].astype(np.int64)]
         old = along[frames] - along[made] >= away_m
         near = np.hypot(*(gt_xy[frames] - gt_xy[made]).T) <= radius_m
         out[k] = bool(np.any(old & near))
@@ -112,13 +115,14 @@ def suburb_metrics(rec, gt_pose: np.ndarray, leg: np.ndarray, route: tuple[str, 
     along = driven_m(gt_xy)
     km = max(along[-1] / 1000.0, 1e-9)
     events = gt_loops(leg, route, along)
-    closed = loops_closed(events, rec.frame_experience, rec.experience_frame, gt_xy, along)
+    lc = s.experience_map.loop_closures
+    now = rec.closure_frame[: len(lc)]
+    then_exp = np.array([c.target for c in lc], dtype=np.int64)
+    closed = loops_closed(events, rec.frame_experience, rec.experience_frame, gt_xy, along, (now, then_exp))
     m: dict[str, float] = {"distance_km": float(along[-1] / 1000.0), "gt_loops": len(events),
                            "gt_loops_closed": int(closed.sum()),
                            "experiences_per_km": s.n_experiences / km, "links_per_km": s.n_links / km}
-    lc = s.experience_map.loop_closures
-    now = rec.closure_frame[: len(lc)]
-    then = rec.experience_frame[[c.target for c in lc]] if lc else np.zeros(0, np.int64)
+    then = rec.experience_frame[then_exp] if lc else np.zeros(0, np.int64)
     gap = np.hypot(*(gt_xy[now] - gt_xy[then]).T) if lc else np.zeros(0)
     m["loop_closures"] = len(lc)
     m["false_loop_closures"] = int(np.count_nonzero(gap > CLOSURE_M))
