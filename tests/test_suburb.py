@@ -263,3 +263,30 @@ def test_textured_roads_let_visual_odometry_read_the_distance_driven():
                 assert np.array_equal(again.image(poses[200]), images[200])
     assert read[True] == pytest.approx(truth, rel=0.1), (read, truth)
     assert read[False] < read[True]
+
+
+def test_a_dashcam_like_video_maps_with_the_suburb_preset(tmp_path):
+    """A colour 160x120 mp4 at 15 frames/s of 300 m of street (no odometry CSV) runs through
+    ``ratsim slam VIDEO --preset suburb``: frames are scaled to the preset's 48 rows and the
+    visual odometry reads the distance within 10%."""
+    import cv2
+
+    from benchmarks.cli import main
+    from sim.car import CarConfig, drive, drive_path
+    from sim.suburb_world import RoofCameraConfig, SuburbCamera
+
+    street = _street_town([[0.0, 0.0], [330.0, 0.0]])
+    cfg = CarConfig()
+    fps = 15.0
+    _, poses, _ = drive(drive_path(street, ("a", "b"), cfg), cfg, dt=1.0 / fps)
+    truth = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
+    video = tmp_path / "dashcam.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), fps, (160, 120), True)
+    with SuburbCamera(street, RoofCameraConfig(width=160, height=120, grayscale=False), seed=2) as cam:
+        for pose in poses:
+            writer.write(cv2.cvtColor(cam.image(pose), cv2.COLOR_RGB2BGR))
+    writer.release()
+    assert main(["slam", str(video), "--preset", "suburb", "--out", str(tmp_path / "map"), "--no-progress"]) == 0
+    metrics = json.loads((tmp_path / "map" / "metrics.json").read_text())
+    assert metrics["frames"] == len(poses) and metrics["experiences"] > 0
+    assert metrics["vo_distance_m"] == pytest.approx(truth, rel=0.1), (metrics["vo_distance_m"], truth)
