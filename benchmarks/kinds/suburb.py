@@ -42,6 +42,7 @@ SUBURB_PARAMS: dict[str, Any] = {
     "suburb": "generated",   # a built-in suburb's name, or "generated" (from the episode's seed)
     "town": {},              # generated: overrides of sim.suburb.SuburbGenConfig
     "route": None,           # junction ids to drive (None: the covering route)
+    "laps": 1,               # drive the (closed) route this many times over, without stopping
     "distance_km": None,     # drive at most this far (None: the whole route once)
     "camera": {},            # overrides of sim.suburb_world.RoofCameraConfig
     "car": {},               # overrides of sim.car.CarConfig
@@ -161,6 +162,7 @@ def suburb_episode(ctx) -> dict[str, float]:
     """Record the car's drive, run camera-only RatSLAM on it, score it (see the module doc)."""
     import time
 
+    from benchmarks.harness.errors import ScenarioError
     from benchmarks.kinds.slam_job import log_frames, run_frames, score, write_outputs
     from ratslam.config import load_config
     from ratslam.system import RatSLAM
@@ -174,6 +176,14 @@ def suburb_episode(ctx) -> dict[str, float]:
     scenario, params = ctx.scenario, ctx.params
     town = _suburb_for(ctx)
     route = tuple(params["route"]) if params.get("route") else covering_route(town)
+    laps = params.get("laps", 1)
+    if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
+        raise ScenarioError("must be an integer >= 1", file=scenario.file, field="params.laps", value=laps)
+    if laps > 1:
+        if route[0] != route[-1]:
+            raise ScenarioError("laps > 1 needs a closed route (its first junction again at the end)",
+                                file=scenario.file, field="params.route", value=list(route))
+        route = route + route[1:] * (laps - 1)
     camera = from_dict(RoofCameraConfig, params.get("camera") or {}, "params.camera")
     car = from_dict(CarConfig, params.get("car") or {}, "params.car")
     path = drive_path(town, route, car)
