@@ -290,3 +290,38 @@ def test_a_dashcam_like_video_maps_with_the_suburb_preset(tmp_path):
     metrics = json.loads((tmp_path / "map" / "metrics.json").read_text())
     assert metrics["frames"] == len(poses) and metrics["experiences"] > 0
     assert metrics["vo_distance_m"] == pytest.approx(truth, rel=0.1), (metrics["vo_distance_m"], truth)
+
+
+def test_ground_truth_loops_and_their_scoring_in_closed_form():
+    """Route a-b-c-a-b: the second drive of a->b is a loop when at least 200 m were driven
+    since the first ended; a closure onto an experience made then, within 10 m, closes it; VO
+    error over a loop is frame-independent and grows with a wrong scale."""
+    from benchmarks.kinds.suburb import gt_loops, loop_vo_error, loops_closed
+
+    route = ("a", "b", "c", "a", "b")
+    leg = np.repeat([0, 1, 2, 3], 10)
+    for step, expected in ((10.0, 1), (5.0, 0)):       # 21 frames x step between the drives
+        along = np.arange(leg.size) * step
+        assert len(gt_loops(leg, route, along)) == expected
+    along = np.arange(leg.size) * 10.0
+    (a, b), = gt_loops(leg, route, along)
+    assert (a, b) == (30, 39)
+    xy = np.zeros((leg.size, 2))
+    xy[:, 0] = np.r_[np.arange(10), np.arange(10) + 100, np.arange(10) + 200, np.arange(10)] * 10.0
+    made = np.arange(leg.size)                           # experience k made at frame k
+    active = np.arange(leg.size)                         # ... and never recognised again
+    assert not loops_closed([(a, b)], active, made, xy, along)[0]
+    active[33] = 3                                       # back on the experience of frame 3: 0 m away
+    assert loops_closed([(a, b)], active, made, xy, along)[0]
+    active[33] = 33
+    assert loops_closed([(a, b)], active, made, xy, along, (np.array([34]), np.array([4])))[0]
+    assert not loops_closed([(a, b)], active, made, xy, along, (np.array([34]), np.array([8])))[0]  # 40 m off
+    gt = np.column_stack([np.cos(np.linspace(0, 6, 50)) * 100, np.sin(np.linspace(0, 6, 50)) * 100,
+                          np.linspace(0, 6, 50) + math.pi / 2])
+    c, s = math.cos(0.7), math.sin(0.7)
+    moved = np.column_stack([gt[:, :2] @ np.array([[c, s], [-s, c]]) + [30.0, -5.0], gt[:, 2] + 0.7])
+    assert loop_vo_error(49, 0, moved, gt) == pytest.approx(0.0, abs=1e-9)
+    half = moved.copy()
+    half[:, :2] *= 0.5
+    gap = float(np.hypot(*(gt[49, :2] - gt[0, :2])))
+    assert loop_vo_error(49, 0, half, gt) == pytest.approx(0.5 * gap, rel=1e-6)
