@@ -7,8 +7,8 @@ The whole RatSLAM stack (local view, pose cells, experience map) runs on one syn
 driving one 24 m loop through a textured world again and again at 0.4 m/s, 10 frames a
 second, with seeded odometry noise (a 1 % scale error per reading and 0.01 rad/s of turn-rate
 noise) and sensor noise on every frame: the setting in which a map should stop growing (issue
-27; the paper's robot ended eight days with about 1,000 templates and 1,500 experiences). For
-each preset, every tenth of the run it prints the simulated hours, templates, experiences,
+27; the paper's robot ended eight days with about 1,000 templates and 1,500 experiences). Each
+preset runs in a fresh process (its memory figures are its own); every tenth of the run it prints the simulated hours, templates, experiences,
 links, the median CPU ms per step over that tenth (thread CPU time, so other processes on a
 shared machine do not count) and the process's resident memory (RSS), and
 at the end the cost ratio of the last tenth to the first (goal: at most 1.2). Runs on one core
@@ -96,16 +96,32 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--presets", default="indoor,lifelong", help="comma-separated presets (default indoor,lifelong)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    p.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)   # a child run: JSON only
     args = p.parse_args(argv)
     if not (math.isfinite(args.hours) and args.hours > 0):
         p.error(f"--hours must be > 0 (got {args.hours})")
-    views = lap_views(args.seed)
-    results = []
+    presets = [name.strip() for name in args.presets.split(",") if name.strip()]
+    if len(presets) == 1:
+        results = [run(presets[0], args.hours, args.seed, lap_views(args.seed))]
+    else:
+        # one fresh process per preset, so each one's memory figures are its own
+        import subprocess
+        import tempfile
+
+        results = []
+        with tempfile.TemporaryDirectory(prefix="map_growth_") as tmp:
+            for name in presets:
+                out = Path(tmp) / f"{name}.json"
+                subprocess.run([sys.executable, "-m", "benchmarks.speed.map_growth", "--hours", str(args.hours),
+                                "--presets", name, "--seed", str(args.seed), "--json", str(out), "--quiet"],
+                               check=True)
+                results.extend(json.loads(out.read_text())["results"])
+    if args.quiet:
+        _write(args, results)
+        return 0
     print(f"map growth: one 24 m loop at {SPEED} m/s, {1 / FRAME_DT:.0f} frames/s, {args.hours} h per preset, "
-          f"seed {args.seed}, one core")
-    for preset in args.presets.split(","):
-        r = run(preset.strip(), args.hours, args.seed, views)
-        results.append(r)
+          f"seed {args.seed}, one core, one process per preset")
+    for r in results:
         print(f"\npreset {r['preset']}: {r['frames']} frames, {r['loop_closures']} loop closures")
         print(f"  {'hours':>6} {'templates':>9} {'experiences':>11} {'links':>7} {'CPU ms':>8} {'RSS MB':>7}")
         for row in r["rows"]:
@@ -115,12 +131,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  CPU ms per step, last tenth / first tenth: {r['last_tenth_ms']:.3f} / {r['first_tenth_ms']:.3f} = "
               f"{r['ratio']:.2f} (goal <= 1.2: {verdict})")
     print(f"  machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    _write(args, results)
+    return 0
+
+
+def _write(args, results: list[dict]) -> None:
     if args.json:
         from ratslam.atomic import atomic_open
 
         with atomic_open(Path(args.json), "w") as fh:
             json.dump({"hours": args.hours, "seed": args.seed, "results": results}, fh, indent=1)
-    return 0
 
 
 if __name__ == "__main__":
