@@ -28,7 +28,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 RUN_TIMES: dict[str, dict[str, float]] = {
     "sim-drive-smoke": {"full": 2.7, "quick": 1.5},   # 2026-12-23: 5.5 s for 2 episodes; quick 0.7-2.0 s
     "office-loop": {"full": 198.0, "quick": 50.0},    # full seed 0: 198 s (README); quick: 44.8, 54.9 s
-    "office-loop-random": {"quick": 60.0},            # quick: 59.1, 61.0 s
     "object-recognition": {"quick": 114.0},           # quick: 113.9 s (seed 1)
     # 2026-12-23, from runs on a shared machine scaled to one run alone (so rounded up):
     # office-rooms 40-80 s full and 15-35 s quick per seed; office-delivery's quick seed about
@@ -38,6 +37,13 @@ RUN_TIMES: dict[str, dict[str, float]] = {
     "office-delivery": {"full": 1800.0, "quick": 150.0},
     "office-delivery-paper": {"full": 1800.0, "quick": 150.0},
     "office-delivery-random": {"full": 900.0, "quick": 120.0},
+    # office-loop-random's quick variant now drives 1000 s (one tour): about 100 s alone
+    "office-loop-random": {"quick": 100.0},
+    # suburb-loop: 90 s full, 42 s quick per seed; suburb-random quick about 67 s (shared machine)
+    "suburb-loop": {"full": 90.0, "quick": 42.0},
+    "suburb-random": {"quick": 67.0},
+    # office-delivery-days quick: 511 s for seed 0 at load 14 (two days on office_small), about 150 s alone
+    "office-delivery-days": {"quick": 150.0},
 }
 
 
