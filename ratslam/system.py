@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from array import array
 
 import numpy as np
 
@@ -48,11 +49,13 @@ class RatSLAM:
         self.view_activation = 0.0
         self.view_angle = 0.0
         self.last_image_time: float | None = None
-        self.frame_times: list[float] = []    # per frame: time stamp
-        self.frame_experiences: list[int] = []  # per frame: active experience after the frame
-        self.frame_offsets: list[tuple[float, float, float]] = []  # per frame: odometry since it
+        # per-frame records as packed arrays (8 bytes a value, not a Python object each: a
+        # lifelong run keeps every frame's, and lists of floats cost ~4x the memory)
+        self.frame_times = array("d")         # per frame: time stamp
+        self.frame_experiences = array("q")   # per frame: active experience after the frame
+        self._frame_offsets = array("d")      # per frame: odometry since it (x, y, theta), flat
         self.visual_odometry_samples: list[tuple[float, float, float]] = []  # (t, v, omega) from images
-        self._stage_ms = {s: [] for s in STAGES}   # per frame, per stage (ms)
+        self._stage_ms = {s: array("d") for s in STAGES}   # per frame, per stage (ms)
         self._pending_ms = dict.fromkeys(STAGES, 0.0)
 
     # ------------------------------------------------------------------ components (lazy)
@@ -160,12 +163,17 @@ class RatSLAM:
         self.frames += 1
         self.frame_times.append(t)
         self.frame_experiences.append(self.experience_map.current)
-        self.frame_offsets.append(tuple(float(v) for v in self.experience_map.rel))
+        self._frame_offsets.extend(self.experience_map.rel.tolist())
         for s in STAGES:
             self._stage_ms[s].append(self._pending_ms[s])
             self._pending_ms[s] = 0.0
 
     # ------------------------------------------------------------------ state
+    @property
+    def frame_offsets(self) -> np.ndarray:
+        """(frames, 3) the odometry (x m, y m, theta rad) since the active experience at every frame (a copy)."""
+        return np.array(self._frame_offsets, dtype=float).reshape(-1, 3)
+
     @property
     def active_experience(self) -> int:
         return self.experience_map.current
@@ -258,8 +266,8 @@ class RatSLAM:
             c, s_ = np.cos(b[:, 2]), np.sin(b[:, 2])
             dx, dy = wx - b[:, 0], wy - b[:, 1]
             off[ok] = np.column_stack([c * dx + s_ * dy, -s_ * dx + c * dy, a[:, 2] + off[ok, 2] - b[:, 2]])
-            self.frame_experiences = [int(x) for x in new]
-            self.frame_offsets = [tuple(float(v) for v in row) for row in off]
+            self.frame_experiences = array("q", new.tolist())
+            self._frame_offsets = array("d", off.ravel().tolist())
         return result
 
     # ------------------------------------------------------------------ persistence
@@ -306,12 +314,15 @@ class RatSLAM:
         self.view_template, self.view_activation, self.view_angle = int(view[0]), float(view[1]), float(view[2])
         lit = float(np.asarray(d["system/last_image_time"]))
         self.last_image_time = None if math.isnan(lit) else lit
-        self.frame_times = [float(x) for x in np.asarray(d["system/frame_times"])]
-        self.frame_experiences = [int(x) for x in np.asarray(d["system/frame_experiences"])]
-        self.frame_offsets = [tuple(float(v) for v in row) for row in np.asarray(d["system/frame_offsets"])]
+        self.frame_times = array("d", np.asarray(d["system/frame_times"], dtype=float).ravel().tolist())
+        self.frame_experiences = array("q", np.asarray(d["system/frame_experiences"], dtype=np.int64).ravel().tolist())
+        offsets = np.asarray(d["system/frame_offsets"], dtype=float)
+        if offsets.shape != (len(self.frame_times), 3):
+            raise ValueError(f"frame offsets have shape {offsets.shape}")
+        self._frame_offsets = array("d", offsets.ravel().tolist())
         self.visual_odometry_samples = [tuple(float(v) for v in row)
                                         for row in np.asarray(d["system/visual_odometry_samples"])]
         if len(self.frame_times) != self.frames or len(self.frame_experiences) != self.frames \
-                or len(self.frame_offsets) != self.frames:
+                or len(self._frame_offsets) != 3 * self.frames:
             raise ValueError("frame records do not match the frame count")
-        self._stage_ms = {s: [0.0] * self.frames for s in STAGES}
+        self._stage_ms = {s: array("d", bytes(8 * self.frames)) for s in STAGES}
