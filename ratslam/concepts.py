@@ -46,9 +46,10 @@ Further choices of ours (presets ``trajectory`` and ``robot``; the paper's prese
 - ``untaught_zone="nearest"``: a recall step whose active experience no training step had
   active takes the zone of the taught experience nearest to it in the map, centred on that
   experience (offset 0 with ``zone_centre="robot"``), i.e. the input pattern the network was
-  trained on there, instead of a straight-line zone over the taught experiences. An unrecognised revisit lies a few centimetres from the first pass
-  (office-rooms: 0.06-0.10 m); the straight-line zone around it also holds the far side of a
-  door 1 m away, whose votes the nearest taught place's own zone does not hold.
+  trained on there, instead of a straight-line zone over the taught experiences. An
+  unrecognised revisit lies a few centimetres from the first pass (office-rooms: 0.06-0.10
+  m); the straight-line zone around it also holds the far side of a door 1 m away, whose
+  votes the nearest taught place's own zone does not hold.
 - ``zone_centre="robot"``: a step's zone is centred on the robot's map position, the active
   experience plus the odometry since the robot entered it (``offsets``, map frame), not on the
   experience itself: ``1 - |p - x_j| / radius``; with link distances only experiences within
@@ -57,6 +58,9 @@ Further choices of ours (presets ``trajectory`` and ``robot``; the paper's prese
   runs through one, the teacher's labels change between its steps: the zone tells its two
   sides apart, the active experience alone cannot. The offset is kept in the map frame of
   the step; relaxation later turns the experience by a degree or two, well under 1 cm here.
+  The caller passes 0 where its odometry does not place the robot inside the experience
+  (the RatChat agent: an experience re-entered on a revisit, entered wherever the pose cells
+  reached its zone).
 - ``boundary_answer``: where the 2/3 rule finds a step uncertain (a room boundary), the
   learner answers instead of abstaining. Scored by accuracy, an abstention is never correct.
   ``"winner"``: the most active output. ``"trajectory"``: the concept most active in the

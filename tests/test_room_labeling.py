@@ -170,6 +170,10 @@ def test_quick_office_rooms_passes_its_thresholds_on_every_seed(tmp_path, capsys
     assert len(quick.seeds) >= 2
     assert {t.metric for t in scenario.thresholds} <= {t.metric for t in quick.thresholds}
     assert all(t.over == "every" for t in quick.thresholds)
+    # ours at least as accurate as the nearest-labelled-experience baseline, on every seed
+    assert {(t.metric, t.ref) for t in quick.thresholds if t.ref} == {
+        (f"{kind}_accuracy_{section}", f"baseline_{kind}_accuracy_{section}")
+        for kind in ("learning", "recognition") for section in ("1", "2")}
     out = tmp_path / "results"
     code = main(["run", "office-rooms", "--quick", "--out", str(out), "--no-progress"])
     printed = capsys.readouterr().out
@@ -193,3 +197,14 @@ def test_quick_office_rooms_passes_its_thresholds_on_every_seed(tmp_path, capsys
         saved = json.loads((out / "episodes" / f"seed-{episode['seed']:04d}" / "room_labeling.json").read_text())
         assert len(saved["confusion"]["recognition_1"]) == 6
     assert list((out / "plots").glob("room_labels_map_seed-*.png"))
+
+
+def test_generated_floors_hold_the_same_thresholds_on_every_seed():
+    from benchmarks.harness.scenario import load_scenario
+
+    fixed = load_scenario("benchmarks/scenarios/office-rooms.json")
+    generated = load_scenario("benchmarks/scenarios/office-rooms-random.json")
+    for quick in (False, True):
+        thresholds = generated.variant(quick).thresholds
+        assert all(t.over == "every" for t in thresholds)
+        assert {t.key for t in thresholds} == {t.key for t in fixed.thresholds}

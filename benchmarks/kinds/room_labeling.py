@@ -15,8 +15,8 @@ step and trained when each recognition phase began (the env's rewards score thes
 
 The agent's concept learner is the ``robot`` preset (zones centred on the robot's map
 position and measured along the map's links, an unrecognised revisit takes its nearest
-taught place's zone, and a step the 2/3 rule would leave uncertain is answered from the
-outputs along the trajectory;
+taught place's zone, and a step the 2/3 rule would leave uncertain is answered with its
+most active output;
 :mod:`ratslam.concepts`); the paper's straight-line zones (preset ``paper``) are trained
 and tested on the same finished map and reported as ``paper_*``. RatSLAM runs the
 ``indoor`` preset with ``SLAM_OVERRIDES`` (see ``docs/room-labelling.md``).
@@ -336,6 +336,7 @@ def summarise(per_seed: list[dict[str, float]]) -> str:
                      f"{PAPER[k]:.4f} | >= {THRESHOLDS[k]:.2f} |")
     for k in ("learning_uncertain_1", "learning_wrong_1", "recognition_uncertain_1", "recognition_wrong_1",
               "learning_uncertain_2", "learning_wrong_2", "recognition_uncertain_2", "recognition_wrong_2",
+              "learning_boundary_1", "recognition_boundary_1", "learning_boundary_2", "recognition_boundary_2",
               "online_learning_accuracy_1", "online_recognition_accuracy_1", "online_learning_accuracy_2",
               "online_recognition_accuracy_2", "online_recognition_uncertain_1", "online_recognition_uncertain_2",
               "online_baseline_recognition_accuracy_1", "online_baseline_recognition_accuracy_2",
