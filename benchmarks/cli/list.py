@@ -44,6 +44,8 @@ RUN_TIMES: dict[str, dict[str, float]] = {
     "suburb-random": {"quick": 67.0},
     # office-delivery-days quick: 511 s for seed 0 at load 14 (two days on office_small), about 150 s alone
     "office-delivery-days": {"quick": 150.0},
+    # office-object-search: about 31 min per full seed (six configurations) and 4-9 min quick at load ~20
+    "office-object-search": {"full": 1200.0, "quick": 240.0},
 }
 
 
