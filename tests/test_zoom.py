@@ -120,3 +120,16 @@ def test_cell_to_angles_centre_and_sign():
     pan, tilt = cell_to_angles((0, 39), (30, 40), math.radians(60), math.radians(45))
     assert pan < 0 and tilt > 0  # right of centre pans clockwise, top tilts up
     assert abs(pan) < math.radians(30) and abs(tilt) < math.radians(22.5)
+
+
+def test_round_robin_views_share_the_views_out_among_objects_by_priority():
+    from ratslam.objects.zoom import round_robin_views
+
+    cup = [(0.9, 0, 0, 1, ["cup"]), (0.8, 1, 0, 1, ["cup"]), (0.7, 2, 0, 1, ["cup"])]
+    book = [(0.3, 3, 0, 1, ["book"])]
+    both = (0.5, 4, 0, 1, ["book", "cup"])
+    # each object's best view first (objects in name order: the view of both is the book's
+    # best), then each one's second best
+    assert round_robin_views(cup + book + [both], 3) == [both, cup[0], book[0]]
+    assert round_robin_views(cup + book, 10) == [book[0], cup[0], cup[1], cup[2]]
+    assert round_robin_views([], 4) == []

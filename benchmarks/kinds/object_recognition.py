@@ -389,7 +389,7 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
     (for ``names``, default all models; hypotheses of all of them combined)."""
     from ratslam.objects import rfch
     from ratslam.objects.verify import extract_sift, verify
-    from ratslam.objects.zoom import ZoomConfig, cell_to_angles, coverage, exact_cover, plan_zoom_views
+    from ratslam.objects.zoom import ZoomConfig, cell_to_angles, coverage, exact_cover, plan_zoom_views, round_robin_views
 
     zoom_cfg = ZoomConfig(far_skip_m=float(params["far_skip_m"]))
     x, y, th, tilt = pose
@@ -521,27 +521,11 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
                         float(np.median(ranges[v.hypotheses])), range_floor_m))
         return out
 
-    def schedule(items: list, limit: int) -> list:
-        """Round robin over objects, each object's views by vote above its threshold: one
-        object's look-alikes (a package the colour of the desks) cannot use up the views."""
-        per_object: dict[str, list] = {}
-        for it in sorted(items, key=lambda q: -q[0]):
-            for o in it[4]:
-                per_object.setdefault(o, []).append(it)
-        order: list = []
-        rank = 0
-        while len(order) < limit and any(rank < len(v) for v in per_object.values()):
-            for o in sorted(per_object):
-                if rank < len(per_object[o]) and not any(per_object[o][rank] is x for x in order):
-                    order.append(per_object[o][rank])
-            rank += 1
-        return order[:limit]
-
     # breadth first, level by level
     queue = [(1.0, 0.0, tilt, 1.0, sorted(names or models), rfch_distance)]
     for depth in range(4):
         upcoming = []
-        for item in schedule(queue, cap if depth else 1):
+        for item in round_robin_views(queue, cap if depth else 1):
             if log.views_rendered >= int(params["max_views_per_search"]):
                 break
             upcoming += explore(*item[1:5], depth, *item[5:])

@@ -211,3 +211,22 @@ def cell_to_angles(
     pan = -np.arctan(u * np.tan(hfov_rad / 2.0))
     tilt = -np.arctan(v * np.tan(vfov_rad / 2.0))
     return float(pan), float(tilt)
+
+
+def round_robin_views(items: list, limit: int) -> list:
+    """At most ``limit`` of the planned views ``items`` (tuples: priority first, the objects they
+    look for fifth), round robin over the objects, each object's views by priority: one
+    object's look-alikes (a package the colour of the desks) cannot use up the views."""
+    per_object: dict[str, list] = {}
+    for it in sorted(items, key=lambda q: -q[0]):
+        for o in it[4]:
+            per_object.setdefault(o, []).append(it)
+    order: list = []
+    rank = 0
+    while len(order) < limit and any(rank < len(v) for v in per_object.values()):
+        for o in sorted(per_object):
+            if rank < len(per_object[o]) and not any(per_object[o][rank] is x for x in order):
+                order.append(per_object[o][rank])
+        rank += 1
+    return order[:limit]
+

@@ -280,7 +280,7 @@ class ObjectSearcher:
 
     def _search_view(self, world, node: int, pan0: float, laser: np.ndarray, names: list[str]) -> set[str]:
         """The paper's search from one pan angle: RFCH at 1x, zoom cover by level, SIFT."""
-        from ratslam.objects.zoom import ZoomConfig, cell_to_angles, plan_zoom_views
+        from ratslam.objects.zoom import ZoomConfig, cell_to_angles, plan_zoom_views, round_robin_views
 
         c = self.config
         zoom_cfg = ZoomConfig(far_skip_m=c.far_skip_m)
@@ -338,25 +338,10 @@ class ObjectSearcher:
                 out.append((priority, *target, v.zoom, missed, float(np.median(ranges[v.hypotheses])), range_floor_m))
             return out
 
-        def schedule(items: list, limit: int) -> list:
-            """Round robin over objects, each object's views by vote above its threshold."""
-            per_object: dict[str, list] = {}
-            for it in sorted(items, key=lambda q: -q[0]):
-                for o in it[4]:
-                    per_object.setdefault(o, []).append(it)
-            order: list = []
-            rank = 0
-            while len(order) < limit and any(rank < len(v) for v in per_object.values()):
-                for o in sorted(per_object):
-                    if rank < len(per_object[o]) and not any(per_object[o][rank] is x for x in order):
-                        order.append(per_object[o][rank])
-                rank += 1
-            return order[:limit]
-
         queue = [(1.0, pan0, c.tilt_deg, 1.0, list(names), c.rfch_reference_m)]
         for depth in range(4):
             upcoming = []
-            for item in schedule(queue, c.max_views_per_level if depth else 1):
+            for item in round_robin_views(queue, c.max_views_per_level if depth else 1):
                 if frames[0] >= c.max_views_per_search:
                     break
                 upcoming += explore(*item[1:5], depth, *item[5:])
