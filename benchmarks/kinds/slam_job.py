@@ -470,11 +470,12 @@ def _route_places(floor: str | None, route: str | None) -> np.ndarray | None:
     """The waypoints of the log's route, from its floor plan (for counting revisits)."""
     if not floor:
         return None
-    try:
-        from sim.floorplan import resolve_floorplan_path
+    from sim.errors import FloorPlanError
+    from sim.floorplan import resolve_floorplan_path
 
+    try:
         data = json.loads(Path(resolve_floorplan_path(floor)).read_text())
-    except Exception:  # noqa: BLE001 - an unknown floor only means no revisit counts
+    except (FloorPlanError, OSError, ValueError):  # a floor not found here (generated, elsewhere): no revisit counts
         return None
     for r in data.get("routes", []):
         if route is None or r.get("name") == route:
