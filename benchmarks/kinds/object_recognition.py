@@ -31,7 +31,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -404,16 +404,8 @@ def search_view(world: PTZWorld, models: dict, pose, hidden: set[str], params: d
         if multiscale:  # the laser range is only a hint of the object's range: try smaller windows too
             for factor in (0.7, 0.5):
                 more = rfch.scan(small, chosen, window_scale=max(zoom * factor, 0.5))
-                votes = {n: replace(vm, votes=np.maximum(vm.votes, more[n].votes)) for n, vm in votes.items()}
-        cells, objs, strength = [], [], []
-        for n, vm in votes.items():
-            hyps = vm.hypotheses()
-            cells.append(hyps)
-            objs += [n] * len(hyps)
-            strength.append(vm.votes[hyps[:, 0], hyps[:, 1]] - vm.threshold if len(hyps) else np.zeros(0))
-        cells = np.concatenate(cells) if cells else np.zeros((0, 2), np.int64)
-        strength = np.concatenate(strength) if strength else np.zeros(0)
-        return votes, cells, objs, strength
+                votes = rfch.merge_votes(votes, more)
+        return (votes, *rfch.pooled_hypotheses(votes))
 
     def verify_here(image, names) -> set[str]:
         features = extract_sift(image)

@@ -18,7 +18,7 @@ about 31 ms (``benchmarks/speed/rfch_speed.py``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -190,6 +190,24 @@ class VoteMatrix:
         x = np.minimum((cells[:, 1] + 0.5) * self.cell_px, self.image_shape[1] - 0.5)
         y = np.minimum((cells[:, 0] + 0.5) * self.cell_px, self.image_shape[0] - 0.5)
         return np.stack([x, y], axis=1)
+
+
+def merge_votes(a: dict, b: dict) -> dict:
+    """Two scans of the same image (other window scales) as one: each cell keeps its higher vote."""
+    return {n: replace(vm, votes=np.maximum(vm.votes, b[n].votes)) for n, vm in a.items()}
+
+
+def pooled_hypotheses(votes: dict) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """Every object's hypotheses in one list: cells (n, 2) (row, col), the object each is of, and
+    by how much its vote exceeds that object's threshold."""
+    cells, objs, strength = [], [], []
+    for n, vm in votes.items():
+        hyps = vm.hypotheses()
+        cells.append(hyps)
+        objs += [n] * len(hyps)
+        strength.append(vm.votes[hyps[:, 0], hyps[:, 1]] - vm.threshold if len(hyps) else np.zeros(0))
+    return (np.concatenate(cells) if cells else np.zeros((0, 2), np.int64), objs,
+            np.concatenate(strength) if strength else np.zeros(0))
 
 
 def _check_image(image: np.ndarray, name: str = "image") -> np.ndarray:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -229,15 +229,8 @@ class ObjectSearcher:
             self.log.rfch_wall_s += time.perf_counter() - t0
             self.log.rfch_passes += 1
             world.charge(self.config.rfch_pass_s)
-            votes = more if votes is None else {n: replace(vm, votes=np.maximum(vm.votes, more[n].votes)) for n, vm in votes.items()}
-        cells, objs, strength = [], [], []
-        for n, vm in votes.items():
-            hyps = vm.hypotheses()
-            cells.append(hyps)
-            objs += [n] * len(hyps)
-            strength.append(vm.votes[hyps[:, 0], hyps[:, 1]] - vm.threshold if len(hyps) else np.zeros(0))
-        return votes, np.concatenate(cells) if cells else np.zeros((0, 2), np.int64), objs, \
-            np.concatenate(strength) if strength else np.zeros(0)
+            votes = more if votes is None else rfch.merge_votes(votes, more)
+        return (votes, *rfch.pooled_hypotheses(votes))
 
     def _verify(self, world, image, names, node, reading, frame_id) -> set[str]:
         import cv2
