@@ -39,7 +39,6 @@ class EpisodeKind:
 
 KIND_PACKAGES = ("benchmarks.kinds.builtin",)  # imported on first use; each registers its kinds with register()
 _KINDS: dict[str, EpisodeKind] = {}
-_loaded = False
 
 
 def register(episode_kind: EpisodeKind) -> EpisodeKind:
@@ -55,12 +54,10 @@ def kinds() -> dict[str, EpisodeKind]:
     """Every registered episode kind by name, the built-in ones (``KIND_PACKAGES``) loaded first.
 
     The harness names the packages of kinds rather than importing them, so the kinds
-    (which use the harness) sit above it and nothing here imports them at module level."""
-    global _loaded
-    if not _loaded:
-        _loaded = True
-        for package in KIND_PACKAGES:
-            importlib.import_module(package)
+    (which use the harness) sit above it and nothing here imports them at module level
+    (a package imported already is only looked up)."""
+    for package in KIND_PACKAGES:
+        importlib.import_module(package)
     return _KINDS
 
 

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.harness.fileio import save_figure_atomic, write_json_atomic
+from benchmarks.harness.memory import rss_mb
 from benchmarks.kinds.delivery import (DELIVERY_PARAMS, delivery_record, delivery_sequence, door_schedules,
                                        env_options, navigator_config)
 
@@ -60,6 +61,11 @@ DAY_FILE = "day.json"
 STATE_DIR = "state"
 
 
+def _day_dir(run_dir: Path, day: int) -> Path:
+    """Where a run keeps day ``day``'s records (and, for the last day, its final map)."""
+    return Path(run_dir) / f"day-{day:02d}"
+
+
 # -- one day, in its own process ------------------------------------------------------------
 
 def run_day(spec: dict[str, Any]) -> dict[str, Any]:
@@ -79,7 +85,7 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     seed, day, p = int(spec["seed"]), int(spec["day"]), dict(spec["params"])
     run_dir = Path(spec["run_dir"])
     state_dir = run_dir / STATE_DIR
-    day_dir = run_dir / f"day-{day:02d}"
+    day_dir = _day_dir(run_dir, day)
     day_dir.mkdir(parents=True, exist_ok=True)
     done = _read_day(day_dir)
     if done is not None and done.get("complete"):
@@ -95,8 +101,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     quick = bool(spec["quick"])
     n_planned = int(p["quick_day_deliveries"]) if quick else max(2, int(day_s / 20.0))
     goals = delivery_sequence(delivery, charger, n_planned, int(p["dock_every"]), rng, charger)
-    if quick and goals[-1] != charger:
-        goals[-1] = charger if goals[-2] != charger else goals[-1]  # the quick day docks at its end too
+    if quick and charger not in goals[-2:]:
+        goals[-1] = charger  # the quick day docks at its end too
     nav_config = navigator_config(p["navigator"])
     world_seed = seed * 1000 + day  # the furniture stands where this seed puts it today
     register_envs()
@@ -110,16 +116,21 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     label = int(done["state"]) if done else int(spec["first_label"])
     tour: dict[str, Any] | None = done.get("tour") if done else None
     resumes = int(done.get("resumes", 0)) + 1 if done else 0
-    wall0 = time.perf_counter()
-    if day == 0 and tour is None:
-        tour = nav.run_tour(env, start=charger, seed=world_seed, time_limit_s=3600.0)
+
+    def checkpoint() -> None:
+        """The robot's state saved as ``label``, then the records naming it, then older states gone."""
         save_navigator(nav, state_dir, label)
         _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False)
         keep_only(state_dir, label)
+
+    wall0 = time.perf_counter()
+    if day == 0 and tour is None:
+        tour = nav.run_tour(env, start=charger, seed=world_seed, time_limit_s=3600.0)
+        checkpoint()
     else:
         load_navigator(nav, state_folder(state_dir, label))
         pose = (done or {}).get("pose") or spec.get("pose")
-        obs, info = env.reset(seed=world_seed, options={"start": tuple(pose) if pose else charger})
+        obs, _ = env.reset(seed=world_seed, options={"start": tuple(pose) if pose else charger})
         nav.wake(obs)
         if float(p["prune_radius_m"]) > 0:
             nav.maintain(float(p["prune_radius_m"]))  # switched on, docked: maintenance before it drives
@@ -135,13 +146,11 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
         record = delivery_record(label, goal, charger, task, info, report, start_xy, time.perf_counter() - t_wall)
         record.update(day=day, experiences=int(nav.slam.n_experiences), templates=int(nav.slam.n_templates),
-                      rss_mb=_rss_mb(), ms_per_step=1000.0 * record["wall_s"] / max(1, record["steps"]),
+                      rss_mb=rss_mb(), ms_per_step=1000.0 * record["wall_s"] / max(1, record["steps"]),
                       world_t=float(info["t"]))
         label += 1
-        save_navigator(nav, state_dir, label)
         records.append(record)
-        _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False)
-        keep_only(state_dir, label)
+        checkpoint()
         if list(p["kill_after"]) == [day, len(records)] and resumes == 0:
             os.kill(os.getpid(), signal.SIGKILL)  # the robot's power cut mid-day (a test of the resume)
         if last or goal == charger and float(task._frame.t) - world_t0 >= day_s:
@@ -151,18 +160,10 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     out = _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes,
                      complete=True, wall_s=wall)
     if spec.get("final_map"):
-        np.savez_compressed(day_dir / "final_map.npz", poses=nav.slam.experience_map.poses,
-                            src=nav.slam.experience_map.links()["src"], dst=nav.slam.experience_map.links()["dst"])
+        links = nav.slam.experience_map.links()
+        np.savez_compressed(day_dir / "final_map.npz", poses=nav.slam.experience_map.poses, src=links["src"],
+                            dst=links["dst"])
     return out
-
-
-def _rss_mb() -> float:
-    """This process's resident memory now (MB), from /proc (NaN where there is none)."""
-    try:
-        with open("/proc/self/statm") as fh:
-            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except (OSError, ValueError, IndexError):
-        return math.nan
 
 
 def _read_day(day_dir: Path) -> dict[str, Any] | None:
@@ -213,13 +214,12 @@ def run_days(seed: int, quick: bool, out_dir: str | Path, work_dir: str | Path, 
         if progress is not None:
             progress(day + 1, days)
     wall = time.perf_counter() - started
-    final = run_dir / f"day-{days - 1:02d}" / "final_map.npz"
+    final = _day_dir(run_dir, days - 1) / "final_map.npz"
     doc = {"complete": True, "days": [{k: v for k, v in r.items() if k != "format"} for r in day_records]}
     write_json_atomic(out_dir / "days.json", doc)
-    if final.is_file():
-        (out_dir / "final_map.npz").write_bytes(final.read_bytes())
     plot_days(day_records, out_dir / "days_map_size.png")
     if final.is_file():
+        (out_dir / "final_map.npz").write_bytes(final.read_bytes())
         plot_final_map(world, final, out_dir / "days_final_map.png")
     return days_metrics(day_records, wall, resumed, float(p["frame_dt"]))
 
@@ -228,13 +228,15 @@ def _day_process(spec: dict[str, Any], run_dir: Path, timeout_s: float, log: Pat
     """Run one day in a fresh Python process until its records say it is complete; a process that
     dies (or runs past ``timeout_s``) is started again and resumes. What each process wrote to
     stderr is appended to ``log``."""
+    from benchmarks.harness.errors import ScenarioError
+
     run_dir.mkdir(parents=True, exist_ok=True)
-    spec_path = run_dir / f"day-{spec['day']:02d}.spec.json"
+    day_dir = _day_dir(run_dir, spec["day"])
+    spec_path = day_dir.with_name(day_dir.name + ".spec.json")
     write_json_atomic(spec_path, spec)
-    day_dir = run_dir / f"day-{spec['day']:02d}"
     for attempt in range(20):
         cmd = [sys.executable, "-m", "benchmarks.kinds.delivery_days", "day", str(spec_path)]
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=dict(os.environ))
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         try:
             _, err = proc.communicate(timeout=timeout_s if timeout_s > 0 else None)
         except subprocess.TimeoutExpired:
@@ -246,12 +248,8 @@ def _day_process(spec: dict[str, Any], run_dir: Path, timeout_s: float, log: Pat
         if record is not None and record.get("complete"):
             return record
         if proc.returncode is not None and proc.returncode > 0:  # an error, not a kill: say what it was
-            from benchmarks.harness.errors import ScenarioError
-
             tail = (err or b"").decode(errors="replace").strip().splitlines()[-1:] or ["(no message)"]
             raise ScenarioError(f"day {spec['day']} failed: {tail[0]}", field="day", value=spec["day"])
-    from benchmarks.harness.errors import ScenarioError
-
     raise ScenarioError("a day's process was restarted 20 times without finishing", field="day", value=spec["day"])
 
 

@@ -32,6 +32,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from benchmarks.harness.memory import rss_mb  # noqa: E402
 from benchmarks.speed.local_view_speed import camera_view, textured_world  # noqa: E402
 from ratslam.config import load_config  # noqa: E402
 from ratslam.system import RatSLAM  # noqa: E402
@@ -40,17 +41,6 @@ FRAME_DT = 0.1          # s between frames
 SPEED = 0.4             # m/s
 LAP_FRAMES = 600        # frames per lap: a 24 m loop
 WIDTH = 64              # camera columns
-
-
-def rss_mb() -> float:
-    """The process's resident memory now (MB); the peak where /proc is missing."""
-    try:
-        with open("/proc/self/statm", encoding="ascii") as fh:
-            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except (OSError, ValueError, IndexError):
-        import resource
-
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def lap_views(seed: int) -> np.ndarray:
