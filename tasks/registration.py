@@ -11,6 +11,7 @@ from __future__ import annotations
 ENVIRONMENTS: dict[str, str] = {
     "ratsim/RoomLabeling-v0": "tasks.envs.room_labeling_env:RoomLabelingEnv",
     "ratsim/Delivery-v0": "tasks.envs.delivery_env:DeliveryEnv",
+    "ratsim/Fetch-v0": "tasks.envs.fetch_env:FetchEnv",
 }
 
 
