@@ -118,8 +118,26 @@ class ExperienceMapConfig:
     #: disturb) instead of sweeping every link: the cost per step follows the change, not the
     #: map's size (equal to the full sweeps within a few relax_tolerance_m; see relax())
     relax_local: bool = False
+    #: view-anchored re-entry (0 = off): when this many frames in a row each match a template
+    #: of an experience made at least reentry_min_age_s earlier, with activation at least
+    #: reentry_min_activation and margin (ViewMatch.margin) at least reentry_min_margin, and
+    #: each frame's experience lies within the odometry driven since the last plus
+    #: reentry_tolerance_m of it in the map, the robot re-enters the last one at once (placed
+    #: on it, heading from the view's rotation) and the pose-cell packet is moved there,
+    #: instead of waiting for the injected views to drag the packet across the drift
+    reentry_frames: int = 0
+    reentry_min_activation: float = 0.85
+    reentry_min_margin: float = 0.1
+    reentry_min_age_s: float = 60.0
+    reentry_tolerance_m: float = 1.0
 
     def __post_init__(self) -> None:
+        _check(isinstance(self.reentry_frames, int) and not isinstance(self.reentry_frames, bool)
+               and self.reentry_frames >= 0, "reentry_frames", self.reentry_frames, "must be an integer >= 0")
+        for name in ("reentry_min_activation", "reentry_min_margin", "reentry_min_age_s", "reentry_tolerance_m"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0,
+                   name, v, "must be a finite number >= 0")
         for name in ("solve_on_closure", "zone_offset_correction", "zone_view_rotation", "relax_local"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
         for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m", "solve_min_error_m"):

@@ -132,7 +132,11 @@ class ExperienceMap:
         self.anchored_closures = 0           # loop closures placed on the view (closure_anchor_distance_m)
         self.proximity_links = 0             # links made by map proximity (prune_radius_m)
         self.pruned = 0                      # experiences merged away by prune()
-        self._packet_correction: tuple[float, float] | None = None
+        self._packet_correction: tuple[float, ...] | None = None
+        self.odometer_m = 0.0                # odometry driven in all (m)
+        self.reentries = 0                   # view-anchored re-entries (reentry_frames)
+        self._reentry: list[tuple[int, float]] = []   # the last frames' (candidate, odometer)
+        self._pending_reentry: tuple[int, float] | None = None
 
     # ------------------------------------------------------------------ views of the state
     @property
@@ -189,6 +193,7 @@ class ExperienceMap:
         self.rel[2] += omega * dt
         self.rel_time += dt
         self.unrecognised_m += abs(v * dt)
+        self.odometer_m += abs(v * dt)
 
     # ------------------------------------------------------------------ matching
     def activation(self, cell: tuple[float, float, float], template_id: int,
@@ -309,6 +314,48 @@ class ExperienceMap:
                 return k
         return -1
 
+    def note_view(self, template_id: int, time: float, activation: float, margin: float,
+                  view_angle: float = 0.0) -> None:
+        """One frame's view for the view-anchored re-entry (``reentry_frames``; once a frame,
+        before :meth:`update`): remember the experience it points at when the match is strong,
+        unambiguous and old; after enough consistent frames the next update re-enters it."""
+        c = self.config
+        if c.reentry_frames <= 0:
+            return
+        ids = list(self._by_template.get(int(template_id), ()))
+        ids += [int(self._alias["exp"][r]) for r in self._alias_by_template.get(int(template_id), ())]
+        times = self._exp["time"]
+        old = [i for i in ids if times[i] <= time - c.reentry_min_age_s]
+        if not old or not activation >= c.reentry_min_activation or not margin >= c.reentry_min_margin:
+            self._reentry.clear()
+            return
+        self._reentry.append((max(old), self.odometer_m))
+        del self._reentry[:-c.reentry_frames]
+        if len(self._reentry) < c.reentry_frames:
+            return
+        xy = self._exp["pose"][[e for e, _ in self._reentry], :2]
+        step = np.hypot(*np.diff(xy, axis=0).T)
+        driven = np.diff([o for _, o in self._reentry])
+        if np.all(step <= driven + c.reentry_tolerance_m):
+            self._pending_reentry = (self._reentry[-1][0], float(view_angle))
+
+    def _reenter(self, cell, ids: np.ndarray, e: np.ndarray, time: float, behaviour: int) -> bool:
+        """The pending view-anchored re-entry, unless its experience is active or in the zone."""
+        target, view_angle = self._pending_reentry
+        self._pending_reentry = None
+        if target == self.current or np.any((ids == target) & (e > 0.0)):
+            return False
+        nt = self.pose_shape[2]
+        turn = float(wrap_angle(view_angle - self._exp["view_angle"][target]))
+        n = self._shape_f
+        want = self._exp["cell"][target] + np.array([0.0, 0.0, turn * nt / (2.0 * math.pi)])
+        d = (want - np.asarray(cell, dtype=float) + n / 2) % n - n / 2
+        self._packet_correction = (float(d[0]), float(d[1]), float(d[2]))
+        self.reentries += 1
+        self._reentry.clear()
+        self._recognised(target, np.array([0.0, 0.0, turn]), time, behaviour)
+        return True
+
     def update(self, cell: tuple[float, float, float], template_id: int, time: float,
                behaviour: int = 0, view_angle: float = 0.0) -> int:
         """One map step for the current pose-cell peak ``cell`` and view ``template_id`` (seen
@@ -321,6 +368,9 @@ class ExperienceMap:
         if template_id < 0:
             raise InputError("template id must be >= 0", field="template_id", value=template_id)
         ids, e, rows = self._activation(cell, template_id, view_angle)
+        if self._pending_reentry is not None and self._reenter(cell, ids, e, time, behaviour):
+            self._relax_if_needed()
+            return self.current
         if self.current >= 0 and np.any((ids == self.current) & (e > 0.0)):
             self._relax_if_needed()  # the active experience stays active while the peak is in its zone
             return self.current
@@ -407,9 +457,9 @@ class ExperienceMap:
         return limit > 0.0 and self.current >= 0 and self.unrecognised_m >= limit \
             and self.find_link(self.current, target) < 0
 
-    def take_packet_correction(self) -> tuple[float, float] | None:
-        """(dx, dy) cells the pose-cell packet should move to agree with the last anchored
-        closure (once; None when there is none)."""
+    def take_packet_correction(self) -> tuple[float, ...] | None:
+        """(dx, dy) cells, or (dx, dy, dth) after a view-anchored re-entry, the pose-cell packet
+        should move to agree with the last anchored closure (once; None when there is none)."""
         out, self._packet_correction = self._packet_correction, None
         return out
 
@@ -830,6 +880,9 @@ class ExperienceMap:
         d["anchored_closures"] = np.array(self.anchored_closures)
         d["proximity_links"] = np.array(self.proximity_links)
         d["pruned"] = np.array(self.pruned)
+        d["odometer_m"] = np.array(self.odometer_m)
+        d["reentries"] = np.array(self.reentries)
+        d["reentry_history"] = np.array(self._reentry, dtype=float).reshape(-1, 2)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
         return d
@@ -859,6 +912,10 @@ class ExperienceMap:
         self.anchored_closures = int(d.get("anchored_closures", 0))
         self.proximity_links = int(d.get("proximity_links", 0))
         self.pruned = int(d.get("pruned", 0))
+        self.odometer_m = float(d.get("odometer_m", 0.0))
+        self.reentries = int(d.get("reentries", 0))
+        self._reentry = [(int(e), float(o)) for e, o in np.asarray(d.get("reentry_history", np.zeros((0, 2)))).reshape(-1, 2)]
+        self._pending_reentry = None
         self._packet_correction = None
         self.loop_closures = [LoopClosure(float(t), int(s), int(g)) for t, s, g in np.asarray(d["loop_closures"])]
         if self._alias.n and not (0 <= self._alias["exp"].min() and self._alias["exp"].max() < self._exp.n):

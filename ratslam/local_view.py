@@ -90,6 +90,9 @@ class LocalViewConfig:
     initial_capacity: int = 1024
     #: most matching cells reported in ViewMatch.active_ids (strongest first)
     max_active: int = 8
+    #: fft: report ViewMatch.margin, the best m minus the best m among templates learnt more
+    #: than this many templates away from the best (another stretch of the route); 0 = off
+    margin_window: int = 0
 
     def __post_init__(self) -> None:
         if self.matcher not in MATCHERS:
@@ -97,7 +100,8 @@ class LocalViewConfig:
         for name, low in (("template_width", 2), ("template_height", 1), ("shift_step", 1),
                           ("initial_capacity", 1), ("max_active", 1), ("prefilter_pool", 1)):
             _check_int(self, name, low)
-        for name in ("shift_max", "patch_radius", "prefilter_candidates", "fft_prefilter_frequencies"):
+        for name in ("shift_max", "patch_radius", "prefilter_candidates", "fft_prefilter_frequencies",
+                     "margin_window"):
             _check_int(self, name, 0)
         object.__setattr__(self, "crop", image_ops.validate_crop(self.crop, "crop"))
         _check_float(self, "fov_deg", 0.0, 360.0, low_open=True)
@@ -177,7 +181,10 @@ class ViewMatch:
     matcher's raw quality (m for fft, the error for sad/scanline), ``n_compared``: how
     many templates were compared exactly. ``active_ids`` / ``active_levels``: every
     matching cell (at most ``max_active``, strongest first, ``template_id`` among them),
-    as the papers activate all templates within the threshold.
+    as the papers activate all templates within the threshold. ``margin``: with
+    ``margin_window`` (fft), ``score`` minus the best score among the compared templates
+    more than ``margin_window`` templates from the best (nan when off; ``score`` when there
+    is none): how unambiguous the match is.
     """
 
     template_id: int
@@ -190,6 +197,7 @@ class ViewMatch:
     n_compared: int = 0
     active_ids: tuple[int, ...] = ()
     active_levels: tuple[float, ...] = ()
+    margin: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -557,7 +565,16 @@ class LocalViewCells:
                          activation=float(chosen), shift=result.shift, score=score,
                          n_compared=n_compared,
                          active_ids=tuple(int(i) for i in result.compared_ids[order]),
-                         active_levels=tuple(float(a) for a in levels[order]))
+                         active_levels=tuple(float(a) for a in levels[order]),
+                         margin=self._margin(result))
+
+    def _margin(self, result: _EngineResult) -> float:
+        """The best score over the best among templates of another stretch (see ViewMatch)."""
+        w = self.config.margin_window
+        if w <= 0 or self.config.matcher != "fft":
+            return math.nan
+        far = np.abs(result.compared_ids - result.index) > w
+        return float(result.score - (result.compared_scores[far].max() if far.any() else 0.0))
 
     def _activations(self, scores: np.ndarray) -> np.ndarray:
         """Cell activations from matcher scores; 0 where the template does not match.

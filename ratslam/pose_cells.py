@@ -185,14 +185,15 @@ class PoseCellNetwork:
         self._add(np.array([[x, y, th]]), np.array([1.0]), trilinear=False)
         self.best = (float(x) % self.shape[0], float(y) % self.shape[1], float(th) % self.shape[2])
 
-    def shift(self, dx: float, dy: float) -> None:
-        """Translate all activity by (dx, dy) cells (sub-cell parts by linear interpolation,
-        which keeps it non-negative and its sum), theta' unchanged; the best pose moves with it.
-        For a map that has decided where the robot is (a view-anchored loop closure)."""
-        if not (math.isfinite(dx) and math.isfinite(dy)):
-            raise InputError("shift must be finite", field="dx, dy", value=(dx, dy))
+    def shift(self, dx: float, dy: float, dth: float = 0.0) -> None:
+        """Translate all activity by (dx, dy) cells and turn it by dth cells (sub-cell parts by
+        linear interpolation, which keeps it non-negative and its sum); the best pose moves
+        with it. For a map that has decided where the robot is (a view-anchored loop closure)."""
+        if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dth)):
+            raise InputError("shift must be finite", field="dx, dy, dth", value=(dx, dy, dth))
         a = self.activity
-        for axis, d in ((0, float(dx)), (1, float(dy))):
+        moves = ((0, float(dx)), (1, float(dy))) + (((2, float(dth)),) if dth else ())
+        for axis, d in moves:
             base = math.floor(d)
             frac = d - base
             if base:
@@ -205,7 +206,7 @@ class PoseCellNetwork:
             others = tuple(i for i in range(3) if i != axis)
             self._support[axis][:] = nz.any(axis=others)
         bx, by, bt = self.best
-        self.best = ((bx + dx) % self.shape[0], (by + dy) % self.shape[1], bt)
+        self.best = ((bx + dx) % self.shape[0], (by + dy) % self.shape[1], (bt + dth) % self.shape[2] if dth else bt)
 
     @property
     def n_templates(self) -> int:

@@ -93,19 +93,24 @@ class RatSLAM:
         self._pending_ms["experience_map"] += (t2 - t1) * 1e3
 
     def on_view(self, template_id: int, relative_angle: float = 0.0, activation: float = 1.0,
-                t: float | None = None) -> int:
+                t: float | None = None, margin: float = math.nan) -> int:
         """A view match (from :class:`LocalViewCells` or elsewhere): inject and learn (eqs. 2-3).
 
-        Counts as one frame; returns the active experience after it.
+        ``margin``: how far the match stands above other stretches' templates (ViewMatch.margin;
+        used by the experience map's view-anchored re-entry). Counts as one frame; returns the
+        active experience after it.
         """
         if isinstance(template_id, bool) or not isinstance(template_id, (int, np.integer)) or template_id < 0:
             raise InputError("must be an integer >= 0", field="template_id", value=template_id)
         relative_angle = _finite("relative_angle", relative_angle)
         activation = _finite("activation", activation)
+        if isinstance(margin, bool) or not isinstance(margin, (int, float, np.integer, np.floating)):
+            raise InputError("must be a number (nan: unknown)", field="margin", value=margin)
         t0 = _time.perf_counter()
         self.pose_cells.on_view(int(template_id), activation, relative_angle)
         t1 = _time.perf_counter()
         self.view_template, self.view_activation, self.view_angle = int(template_id), activation, relative_angle
+        self.experience_map.note_view(self.view_template, self.time, activation, float(margin), relative_angle)
         self._map_step()
         t2 = _time.perf_counter()
         self._pending_ms["pose_cells"] += (t1 - t0) * 1e3
@@ -139,7 +144,7 @@ class RatSLAM:
                 self.visual_odometry.on_image(image, 1.0)   # first frame: sets the reference
                 self._pending_ms["visual_odometry"] += (_time.perf_counter() - t2) * 1e3
         self.last_image_time = t
-        self.on_view(match.template_id, match.relative_angle, match.activation, t)
+        self.on_view(match.template_id, match.relative_angle, match.activation, t, match.margin)
         return match
 
     def relocalise(self, experience: int, offset) -> None:
