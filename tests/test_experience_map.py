@@ -369,3 +369,54 @@ def test_solve_every_links_solves_the_fixed_point_as_links_accumulate():
     np.testing.assert_allclose(on.poses, off.poses, atol=1e-9)
     with pytest.raises(Exception, match="solve_every_links"):
         ExperienceMapConfig(solve_every_links=-1)
+
+
+def _revisit_reversed(margins, templates=(9, 8, 7), **config) -> ExperienceMap:
+    """Ten places 0.25 m apart along x (templates 0-9), a long stretch elsewhere, then back
+    over them facing the other way while the packet has drifted far off (cells (40, 20, 16)):
+    each view matches an old template with the panorama's rotation of pi."""
+    em = ExperienceMap(ExperienceMapConfig(**{"zone_view_rotation": True, "reentry_min_age_s": 10.0, **config}),
+                       (60, 30, 36))
+    for k in range(10):
+        em.note_view(k, 0.5 * k, 1.0, 1.0)
+        em.update((5.0 + k, 5.0, 0.0), k, 0.5 * k)
+        _drive(em, 0.5, 0.0, 0.1, 5)
+    for k in range(20):                                        # elsewhere, 20 s
+        em.note_view(100 + k, 5.0 + k, 1.0, 1.0)
+        em.update((30.0 + k, 20.0, 16.0), 100 + k, 5.0 + k)
+        _drive(em, 1.0, 0.0, 0.1, 10)
+    for i, (k, margin) in enumerate(zip(templates, margins)):
+        _drive(em, 0.5, 0.0, 0.1, 5)                           # 0.25 m between views
+        em.note_view(k, 30.0 + i, 0.9, margin, math.pi)
+        em.update((40.0 + i, 20.0, 16.0), k, 30.0 + i, view_angle=math.pi)
+    return em
+
+
+def test_view_anchored_reentry_after_consecutive_unambiguous_old_matches():
+    """reentry_frames: three strong, unambiguous matches in a row to experiences made long
+    before, consistent with the odometry, re-enter the last at once (a loop closure), placed
+    on it with the heading from the view's rotation, and move the packet onto its cells,
+    turned by that rotation; without the rule the far-off packet makes new experiences."""
+    em = _revisit_reversed([0.3, 0.3, 0.3], reentry_frames=3)
+    assert em.reentries == 1 and em.current == 7
+    assert em.loop_closures[-1].target == 7
+    np.testing.assert_allclose(em.rel, [0.0, 0.0, -math.pi], atol=1e-12)
+    # packet (42, 20, 16) -> experience 7's cells (12, 5, 0) turned by pi (18 cells): (12, 5, 18)
+    np.testing.assert_allclose(em.take_packet_correction(), (-30.0, -15.0, 2.0), atol=1e-9)
+    d = em.state_dict()
+    assert int(d["reentries"]) == 1 and d["reentry_history"].shape == (0, 2)
+
+    two = _revisit_reversed([0.3, 0.3], templates=(9, 8), reentry_frames=3)   # one frame short
+    assert two.reentries == 0 and two.current == two.n_experiences - 1 and two.current >= 30
+    for bad in (dict(margins=[0.3, 0.05, 0.3]),                               # an ambiguous match
+                dict(margins=[0.3, 0.3, 0.3], templates=(9, 1, 8)),           # 2 m jumps in 0.25 m
+                dict(margins=[0.3, 0.3, 0.3], reentry_min_age_s=100.0)):      # not old enough
+        config = {"reentry_frames": 3, **{k: v for k, v in bad.items() if k.startswith("reentry")}}
+        em = _revisit_reversed(bad["margins"], bad.get("templates", (9, 8, 7)), **config)
+        assert em.reentries == 0 and em.current >= 30, bad
+    off = _revisit_reversed([0.3, 0.3, 0.3])
+    assert off.reentries == 0 and off.current >= 30
+    with pytest.raises(Exception, match="reentry_frames"):
+        ExperienceMapConfig(reentry_frames=-1)
+    with pytest.raises(Exception, match="reentry_min_margin"):
+        ExperienceMapConfig(reentry_min_margin=math.nan)

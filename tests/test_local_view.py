@@ -436,3 +436,31 @@ def test_sad_recognises_rendered_places_on_a_second_lap(office):
         good += near
         wrong += not near
     assert good >= 0.6 * len(poses) and wrong <= 0.1 * len(poses), (good, wrong)
+
+
+def test_fft_margin_is_the_best_over_the_best_of_other_stretches(panoramas):
+    """margin = best m minus the best m among templates more than margin_window templates
+    from the best; template 9, a near copy of template 8 (the same stretch), does not count."""
+    rng = np.random.default_rng(8)
+    stored = panoramas[:9] + [noisy(rng, panoramas[8], 0.03)] + panoramas[9:12]
+    view = np.roll(panoramas[8], 32, axis=1)            # 8 template columns
+    matches = {}
+    for window in (0, 2):
+        lv = LocalViewCells(LocalViewConfig(matcher="fft", template_width=64, template_height=16,
+                                            margin_window=window, fft_threshold=0.999))
+        for pano in stored:
+            lv.on_image(pano)
+        assert lv.n_templates == len(stored)
+        matches[window] = lv.on_image(view, learn=False)
+    match = matches[2]
+    assert match.template_id == 8
+    eng = lv._engine
+    spec = eng._spectrum(lv.preprocess(view))
+    scores = [np.fft.irfft((np.conj(eng._spectrum(t)) * spec).sum(axis=1), n=64).max() for t in lv.templates]
+    assert scores[9] > max(s for k, s in enumerate(scores) if k not in (8, 9))   # the copy is the runner-up
+    far = max(s for k, s in enumerate(scores) if abs(k - 8) > 2)
+    assert match.margin == pytest.approx(match.score - far, abs=1e-5)
+    assert match.margin > match.score - scores[9] + 0.1
+    assert math.isnan(matches[0].margin)
+    with pytest.raises(ConfigError, match="margin_window"):
+        LocalViewConfig(matcher="fft", margin_window=-1)

@@ -177,19 +177,24 @@ def test_active_region_update_matches_the_whole_network_update():
     assert np.allclose(sparse.best, dense.best, atol=1e-2)
 
 
-@pytest.mark.parametrize("shift", [(2.5, -1.25), (-0.4, 3.0)])
+@pytest.mark.parametrize("shift", [(2.5, -1.25), (-0.4, 3.0), (1.0, 0.5, 30.5), (0.0, 0.0, -12.25)])
 def test_shift_moves_the_whole_packet_across_the_wrap_keeping_its_mass(shift):
     """PoseCellNetwork.shift (a view-anchored loop closure moving the packet onto the place):
-    the decoded pose moves by the shift across the wrap, mass and sign kept, theta untouched,
-    and the attractor keeps the packet there."""
+    the decoded pose moves by the shift across the wrap (theta too when a turn is given, as a
+    view-anchored re-entry does), mass and sign kept, and the attractor keeps the packet there;
+    a zero turn is the plain translation, bit for bit."""
     cfg = PoseCellConfig(dim_x=21, dim_y=21, dim_th=36)
     pc = _settled(cfg, (20.0, 1.0, 9.0))
     before = np.array(pc.best)
     pc.shift(*shift)
-    want = (before + np.array([shift[0], shift[1], 0.0])) % np.array(pc.shape)
+    want = (before + np.array([shift[0], shift[1], shift[2] if len(shift) > 2 else 0.0])) % np.array(pc.shape)
     assert np.allclose(_wrapped_delta(pc.best, want, pc.shape), 0.0, atol=1e-9)
     assert np.allclose(_wrapped_delta(pc.decode(), want, pc.shape), 0.0, atol=0.05)
     assert pc.activity.sum() == pytest.approx(1.0) and pc.activity.min() >= 0.0
     for _ in range(20):
         pc.step(0.0, 0.0, 0.1)
     assert np.allclose(_wrapped_delta(pc.best, want, pc.shape), 0.0, atol=0.05)
+    a, b = _settled(cfg, (20.0, 1.0, 9.0)), _settled(cfg, (20.0, 1.0, 9.0))
+    a.shift(shift[0], shift[1])
+    b.shift(shift[0], shift[1], 0.0)
+    assert np.array_equal(a.activity, b.activity) and a.best == b.best
