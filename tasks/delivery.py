@@ -105,7 +105,9 @@ class DeliveryConfig:
     tour_order: str = "nearest"         # "nearest": nearest place next; "cover": the order whose legs drive
                                         # most of the shortest ways between every two places (tour_cover_order);
                                         # "nearest_cover": nearest-first, then out and back from the start along
-                                        # the shortest ways it left undriven (tour_nearest_cover_order)
+                                        # the shortest ways it left undriven (tour_nearest_cover_order); "doors":
+                                        # nearest-first through every door of every multi-door room holding a
+                                        # place, then as nearest_cover (tour_doors_order)
     reward: RewardConfig = field(default_factory=RewardConfig)
     guide: DriverConfig = field(default_factory=DriverConfig)
     sim: Mapping[str, Any] | None = None  # further SimConfig overrides
@@ -596,7 +598,8 @@ class DeliveryTask(Task):
     def _init_tour(self, frame, goal: str | None) -> None:
         here = self._nearest_place(frame.x, frame.y)
         cfg = self.episode_config
-        order = {"nearest": tour_order, "cover": tour_cover_order, "nearest_cover": tour_nearest_cover_order}
+        order = {"nearest": tour_order, "cover": tour_cover_order, "nearest_cover": tour_nearest_cover_order,
+                 "doors": tour_doors_order}
         stops = order[cfg.tour_order](self, here, cfg.tour_both_ways)
         self.tour_plan = TourPlan(self, stops, frame)
 
@@ -769,13 +772,20 @@ def tour_nearest_cover_order(task: DeliveryTask, start: str, both_ways: bool = T
     These legs come last, when both their ends are mapped, so the laser closes them onto the
     rooms at either end (the covering order drove the corridor first, with nothing to close
     onto, and its map bent)."""
+    return _cover_legs(task, start, tour_order(task, start, both_ways))
+
+
+def _cover_legs(task: DeliveryTask, start: str, stops: tuple) -> tuple:
+    """``stops`` (places and door passes), back at ``start``, then the out-and-back legs of
+    :func:`tour_nearest_cover_order`."""
     from sim.routes import densify
 
-    stops = list(tour_order(task, start, both_ways))
+    stops = list(stops)
     if stops[-1] != start:
         stops.append(start)
     xy = {n: _place_xy(task, n) for n in task.place_names}
-    driven = [densify(task.guide_path(xy[a], xy[b]), TOUR_COVER_STEP_M) for a, b in zip(stops, stops[1:])]
+    pts = [w for s in stops for w in _waypoints(s, task)]
+    driven = [densify(task.guide_path(a, b), TOUR_COVER_STEP_M) for a, b in zip(pts, pts[1:])]
     rest = [n for n in task.place_names if n != start]
     ways = [densify(task.shortest_path(xy[start], xy[n])[0], TOUR_COVER_STEP_M) for n in rest]
     legs = {n: [densify(task.guide_path(xy[start], xy[n]), TOUR_COVER_STEP_M),
@@ -791,29 +801,198 @@ def tour_nearest_cover_order(task: DeliveryTask, start: str, both_ways: bool = T
         left = after[best]
 
 
-TOUR_ORDERS = ("nearest", "cover", "nearest_cover")
+def tour_doors_order(task: DeliveryTask, start: str, both_ways: bool = True) -> tuple:
+    """The nearest-first tour with door passes (:func:`tour_door_passes`: through every door of
+    every room with two or more that holds a place), then the out-and-back legs of
+    :func:`tour_nearest_cover_order` along the ways from ``start`` still undriven. The passes
+    go in first, so the corridor legs measure what they left undriven (a pass inserted into
+    a corridor leg would take it through a room instead)."""
+    return _cover_legs(task, start, tour_door_passes(task, tour_order(task, start, both_ways), both_ways))
+
+
+TOUR_ORDERS = ("nearest", "cover", "nearest_cover", "doors")
+
+
+TOUR_DOOR_SIDE_M = 1.0  # a door pass runs from this far before a door to this far beyond it
+
+
+@dataclass(frozen=True)
+class DoorPass:
+    """A tour's drive through a door, from ``entry`` (TOUR_DOOR_SIDE_M before it) to ``exit``
+    (as far beyond). Not a place: the guide drives through it without stopping and names nothing."""
+
+    door: str
+    entry: tuple[float, float]
+    exit: tuple[float, float]
+
+    def reversed(self) -> "DoorPass":
+        return DoorPass(self.door, self.exit, self.entry)
+
+
+def _door_frame(door) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A door's centre, its wall's unit direction and the unit normal (the wall's left)."""
+    c, s = math.cos(door.yaw), math.sin(door.yaw)
+    return np.asarray(door.center, float), np.array([c, s]), np.array([-s, c])
+
+
+def door_crossings(path: np.ndarray, door, margin: float = 0.0) -> np.ndarray:
+    """The polyline ``path`` (N, 2)'s crossings of ``door``'s opening (widened by ``margin``
+    each side), in order: +1 where it crosses towards the door's normal (its wall's left),
+    -1 the other way."""
+    centre, along, normal = _door_frame(door)
+    p = np.asarray(path, float).reshape(-1, 2) - centre
+    s = p @ normal
+    a, b = s[:-1], s[1:]
+    cross = ((a < 0) & (b >= 0)) | ((a >= 0) & (b < 0))
+    t = np.where(cross, a / np.where(cross, a - b, 1.0), 0.0)
+    u = (p[:-1] + t[:, None] * (p[1:] - p[:-1])) @ along
+    hit = cross & (np.abs(u) <= 0.5 * door.width + margin)
+    return np.where(b[hit] >= 0, 1, -1)
+
+
+def door_rooms(plan, door) -> tuple[str | None, str | None]:
+    """The rooms on a door's two sides: (its normal's side, the other)."""
+    centre, _, normal = _door_frame(door)
+    ahead, behind = centre + 0.5 * TOUR_DOOR_SIDE_M * normal, centre - 0.5 * TOUR_DOOR_SIDE_M * normal
+    return plan.room_at(*ahead), plan.room_at(*behind)
+
+
+def tour_doors(task: DeliveryTask) -> tuple[str, ...]:
+    """The doors a tour drives through to leave no room a dead end on its map: every door
+    that ever opens of every room (not a corridor) that holds one of the task's places and
+    has two or more such doors. A door shut on the one way the map knows into such a room
+    sends the robot round through other rooms; with a link through each door there is
+    always a known way round."""
+    plan = task.plan
+    doors = [d for d in plan.doors if d.ever_open]
+    sides = {d.id: door_rooms(plan, d) for d in doors}
+    held = {plan.room_at(*_place_xy(task, n)) for n in task.place_names}
+    count: dict[str, int] = {}
+    for rooms in sides.values():
+        for r in set(rooms) - {None}:
+            count[r] = count.get(r, 0) + 1
+    multi = {r for r, k in count.items() if k >= 2 and r in held and plan.room(r).kind != "corridor"}
+    return tuple(d.id for d in doors if multi & set(sides[d.id]))
+
+
+def _waypoints(stop, task: DeliveryTask) -> list[tuple[float, float]]:
+    if isinstance(stop, DoorPass):
+        return [stop.entry, stop.exit]
+    return [_place_xy(task, stop)]
+
+
+def tour_door_passes(task: DeliveryTask, stops: tuple, both_ways: bool = True) -> tuple:
+    """``stops`` with door passes inserted so the guide's legs drive through every door of
+    :func:`tour_doors`, each way when ``both_ways`` (a forward camera sees it both ways), else once.
+
+    Greedy and deterministic: while a crossing is missing, each missing (door, direction) is
+    tried between every two consecutive stops, costed by the guide's geodesic distances
+    (to the pass's entry, through it, from its exit to the next stop, less the leg it
+    replaces); the cheapest whose legs to and from it do not cross that door (no spur: the
+    next stop is reached through the room, so the map links the door to it) is inserted.
+    The crossings are then measured again from the guide's legs (one pass can drive another
+    door); an insertion never loses a crossing its leg drove, so each adds one. A crossing no
+    insertion can drive is left out."""
+    plan = task.plan
+    doors = {d.id: d for d in plan.doors}
+    wanted = tour_doors(task)
+    grid = task.guide_grid()
+    stops = list(stops)
+    paths: dict[tuple, np.ndarray] = {}
+    fields: dict[tuple, GeodesicField] = {}
+
+    def path(a, b) -> np.ndarray:
+        key = (tuple(a), tuple(b))
+        if key not in paths:
+            paths[key] = task.guide_path(a, b)
+        return paths[key]
+
+    def field(p) -> GeodesicField:
+        key = tuple(p)
+        if key not in fields:
+            fields[key] = GeodesicField(grid, _free_point(grid, p))
+        return fields[key]
+
+    def side(door, sign: float) -> tuple[float, float]:
+        centre, _, normal = _door_frame(door)
+        return _free_point(grid, centre + sign * TOUR_DOOR_SIDE_M * normal)
+
+    def crossed(*legs) -> set[tuple[str, int]]:
+        return {(d, int(k)) for a, b in legs for d in wanted for k in door_crossings(path(a, b), doors[d])}
+
+    def crossings() -> set[tuple[str, int]]:
+        pts = [w for s in stops for w in _waypoints(s, task)]
+        return crossed(*zip(pts, pts[1:]))
+
+    dropped: set[tuple[str, int]] = set()
+    while True:
+        have = crossings()
+        missing = [(d, k) for d in wanted for k in (1, -1)
+                   if (d, k) not in have and (d, k) not in dropped and (both_ways or (d, -k) not in have)]
+        if not missing:
+            return tuple(stops)
+        options = []
+        for d, k in missing:
+            dp = DoorPass(d, side(doors[d], -k), side(doors[d], k))
+            for i in range(len(stops) - 1):
+                a, b = _waypoints(stops[i], task)[-1], _waypoints(stops[i + 1], task)[0]
+                cost = field(dp.entry)(*a) + field(dp.exit)(*dp.entry) + field(dp.exit)(*b) - field(b)(*a)
+                options.append((cost, wanted.index(d), -k, i, k, dp, a, b))
+        options.sort(key=lambda o: o[:4])
+        for _, _, _, i, k, dp, a, b in options:
+            door = doors[dp.door]
+            through = crossed((dp.entry, dp.exit)) == {(dp.door, k)}
+            spur = len(door_crossings(path(a, dp.entry), door)) or len(door_crossings(path(dp.exit, b), door))
+            if through and not spur and crossed((a, b)) <= crossed((a, dp.entry), (dp.entry, dp.exit), (dp.exit, b)):
+                stops.insert(i + 1, dp)
+                break
+        else:
+            dropped.update(missing)
 
 
 class TourPlan:
-    """The guide of a tour: drives to each stop in turn, pauses there and names the place."""
+    """The guide of a tour: drives to each place in turn (through the door passes before it,
+    without stopping), pauses there and names the place. A door pass is never named."""
 
     PAUSE_S = 1.0
+    PASS_MARGIN_M = 0.5  # a pass is driven once the robot crosses its door's line this near the opening, or its exit
 
-    def __init__(self, task: DeliveryTask, stops: tuple[str, ...], frame) -> None:
+    def __init__(self, task: DeliveryTask, stops: tuple, frame) -> None:
         self.task = task
-        self.stops = stops
-        self.index = 1  # the stop being driven to (stop 0 is where the tour starts)
+        self.stops = tuple(stops)
+        self.index = 0  # the place being driven to is stops[index] (stop 0 is where the tour starts)
         self.driver = PathDriver(task.laser_angles, task.episode_config.guide)
         self.place_here = stops[0]
         self._pause = self.PAUSE_S
         self.done = False
+        self.passed: list[DoorPass] = []   # the door passes driven through, in order
+        self.skipped: list[DoorPass] = []  # those left out: their door was shut when the guide came to it
+        self._xy = (frame.x, frame.y)
+        self._next_place(frame)
+
+    def _next_place(self, frame) -> None:
+        """Head for the next place, through the door passes before it."""
+        self.index += 1
+        self._passes: list[DoorPass] = []
+        while isinstance(self.stops[self.index], DoorPass):
+            self._passes.append(self.stops[self.index])
+            self.index += 1
         self._set_leg(frame)
 
     def _set_leg(self, frame) -> None:
-        p = self.task.plan.place(self.stops[self.index])
+        """Plan the way to the next pending pass whose door is open now, through it to its
+        exit, or else to the place. One pass at a time: a leg through a door and back along
+        the same corridor would let the driver's projection skip the pass."""
         self._closed = self.task.closed_doors(frame.t)
-        path = self.task.guide_path((frame.x, frame.y), (p.x, p.y), self._closed)
-        path[-1] = (p.x, p.y)
+        self.skipped += [d for d in self._passes if d.door in self._closed]
+        self._passes = [d for d in self._passes if d.door not in self._closed]
+        if self._passes:
+            d = self._passes[0]
+            path = np.vstack([self.task.guide_path((frame.x, frame.y), d.entry, self._closed), [d.exit]])
+        else:
+            p = self.task.plan.place(self.stops[self.index])
+            path = self.task.guide_path((frame.x, frame.y), (p.x, p.y), self._closed)
+            path[-1] = (p.x, p.y)
         self.driver.set_path(path)
 
     def _path_shut(self, frame) -> bool:
@@ -831,16 +1010,27 @@ class TourPlan:
         return bool(np.any(was & ~now))
 
     def advance(self, frame) -> None:
-        """Update after a step: arrive at a stop, pause, name it, then head for the next. A
-        door that shuts across the way ahead sends the guide round it (a teacher would not
-        push the robot at a closed door for minutes)."""
+        """Update after a step: cross the next door pass's door, arrive at a place, pause, name
+        it, then head for the next. A door that shuts across the way ahead sends the guide
+        round it (a teacher would not push the robot at a closed door for minutes), leaving
+        out a pass through it."""
         self.place_here = ""
         if self.done:
             return
+        step = np.array([self._xy, (frame.x, frame.y)])
+        self._xy = (frame.x, frame.y)
+        if self._passes:
+            d = self._passes[0]
+            door = self.task.plan.door(d.door)
+            want = door_crossings(np.array([d.entry, d.exit]), door)
+            crossed = np.array_equal(door_crossings(step, door, self.PASS_MARGIN_M), want)
+            if crossed or math.hypot(frame.x - d.exit[0], frame.y - d.exit[1]) < self.PASS_MARGIN_M:
+                self.passed.append(self._passes.pop(0))
+                self._set_leg(frame)
         if self._pause >= self.PAUSE_S and self._path_shut(frame):
             self._set_leg(frame)
         p = self.task.plan.place(self.stops[self.index])
-        if math.hypot(frame.x - p.x, frame.y - p.y) < max(0.3, self.driver.cfg.goal_tolerance * 2):
+        if not self._passes and math.hypot(frame.x - p.x, frame.y - p.y) < max(0.3, self.driver.cfg.goal_tolerance * 2):
             self._pause -= frame.dt
             if self._pause <= 0:
                 self.place_here = self.stops[self.index]
@@ -848,8 +1038,7 @@ class TourPlan:
                 if self.index + 1 >= len(self.stops):
                     self.done = True
                 else:
-                    self.index += 1
-                    self._set_leg(frame)
+                    self._next_place(frame)
 
     def command(self, frame) -> tuple[float, float]:
         if self.done or self._pause < self.PAUSE_S:

@@ -50,7 +50,9 @@ DELIVERY_PARAMS: dict[str, Any] = {
                                    # (the tour's 41 m corridor leg bent the map 2 m against the rooms), seed 2 too (not bent: veered
                                    # into office_2's doorway); seed 0 49 / 49, seed 3 59 / 60, SPL no better (README).
                                    # "nearest_cover" (nearest-first, then the main corridor out and back; with
-                                   # navigator.keep_route): seed 0 79 of 86, seeds 1-3 see README, so nearest stays
+                                   # navigator.keep_route): seed 0 79 of 86, seeds 1-3 see README, so nearest stays.
+                                   # "doors": nearest-first through every door of cubicles_1 and lab_1 both ways, then
+                                   # nearest_cover's corridor legs (tasks.delivery.tour_doors_order; docs/delivery-history.md)
     "navigator": {},               # NavigatorConfig overrides (driver, local_map: their configs' overrides)
     "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
@@ -210,6 +212,8 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
 
     tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0, on_step=record_truth)
     tour_wall = time.perf_counter() - started
+    guide = task.tour_plan  # the guide's account of its door passes (scoring only)
+    tour["door_passes"] = {"driven": [d.door for d in guide.passed], "skipped": [d.door for d in guide.skipped]}
     made = np.asarray(made_at).reshape(-1, 2)
     tour["map_error_m"] = tour_map_error(task, nav, made)
     tour["map_ate_m"] = tour_map_ate(nav, made)
