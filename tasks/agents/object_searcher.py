@@ -150,14 +150,27 @@ class ObjectSearcher:
         return sorted(nodes[i] for i in chosen)
 
     # -- the search ---------------------------------------------------------------------
-    def search(self, world, names: list[str] | None = None) -> ObjectMap:
-        """Visit every search node (nearest next over the graph) and look around at each."""
+    def observe(self, motion, world) -> None:
+        """Integrate a motion's odometry into the estimate and feed its scans to the graph
+        (for a caller that drives the robot itself)."""
+        self._integrate(motion, world)
+
+    def search(self, world, names: list[str] | None = None, nodes=None, until_found: bool = False,
+               park: bool = True) -> ObjectMap:
+        """Visit every search node (nearest next over the graph) and look around at each.
+
+        Optional: ``nodes`` searches those instead of :meth:`search_nodes`; ``until_found``
+        stops once every one of ``names`` has been recognised in this search; ``park=False``
+        leaves the head where it last looked (default: back to 0, 0, 1x)."""
         c = self.config
         names = sorted(names or self.models)
         self.log.search_start_t = world.clock
-        todo = self.search_nodes()
+        todo = self.search_nodes() if nodes is None else [int(k) for k in nodes]
         current = self.graph.current
+        first = len(self.map.recognitions)
         while todo:
+            if until_found and set(names) <= {r.name for r in self.map.recognitions[first:]}:
+                break
             lengths = [self.graph.path_length(self.graph.plan(current, k)) if current >= 0 else 0.0 for k in todo]
             node = todo.pop(int(np.argmin(lengths)))
             path = self.graph.plan(current, node) if current >= 0 else np.array([node])
@@ -179,7 +192,10 @@ class ObjectSearcher:
                     if not left:
                         break
                     found_here |= self._search_view(world, node, pan, laser, left)
-        world.ptz(0.0, 0.0, 1.0)
+                if until_found and set(names) <= found_here:
+                    break
+        if park:
+            world.ptz(0.0, 0.0, 1.0)
         self.log.search_end_t = world.clock
         return self.map
 

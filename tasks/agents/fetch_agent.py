@@ -1,0 +1,465 @@
+"""A baseline fetch agent for ``ratsim/Fetch-v0`` that uses only the public env API.
+
+It sees what the observation gives (PTZ image and state, odometry, laser, the instruction)
+and, in ``info``, only the guide's words (:data:`tasks.fetch.AGENT_INFO_KEYS`); it never
+reads ``reward``, ``terminated`` or any verdict to choose what to do.
+
+* **Tour** (the first episode): it follows the guide's commands, integrates its odometry
+  into a pose estimate, builds the object searcher's navigation graph
+  (:class:`tasks.agents.object_searcher.ObjectSearcher`) from the estimate and the laser,
+  names rooms as the guide names them, and keeps a laser scan every ``reference_every_m``
+  as its map for relocalising (:class:`tasks.agents.scan_tracking.ScanTracker`).
+* **Fetch** ("the rice from room_2"): where its object map has the object in that room, it
+  drives to the node it saw it from, looks again with the head as it was, and declares if
+  SIFT verifies it; else (moved, removed, never seen) it searches the room's search nodes,
+  nearest first, with the searcher's per-view search (RFCH, zoom cover, SIFT 1/20), until
+  it recognises the object. Then it aims the head back at the frame it was recognised in,
+  verifies again, and declares its position in the robot's frame: the bearing of the match
+  centre and the range from the SIFT matches' scale against the taught close-up (the
+  close-up's ``sift_reference_range_m``). A room searched through without a recognition
+  is declared "absent".
+
+Driving: between graph nodes, turn then straight, closed loop on odometry, stopping when
+the laser sees something within ``stop_m`` ahead; after every leg the estimate is
+registered to the tour's scans (ICP) and corrected when the fit is good and near.
+Processing time (RFCH, SIFT passes) is spent standing still, so the env's clock counts it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ratslam.navgraph import NavGraphConfig
+from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig
+from tasks.errors import TaskError, check_config_fields
+from tasks.object_search import MotionResult, Odometry
+
+
+@dataclass(frozen=True)
+class FetchAgentConfig:
+    """How the fetch agent drives, relocalises, looks again and declares."""
+
+    frame_dt: float = 0.1            # the env's control step (s): its clock, as the agent counts it
+    cruise_mps: float = 0.4          # straight driving speed
+    turn_radps: float = 0.8          # turning in place
+    gain: float = 2.0                # proportional gain of the closed-loop motions (1/s)
+    heading_gain: float = 1.5        # heading hold while driving straight (1/s)
+    stop_m: float = 0.35             # a forward drive stops when the laser sees something this near ahead ...
+    stop_cone_deg: float = 25.0      # ... within this half-angle
+    laser_fov_deg: float = 180.0
+    laser_forward_m: float = 0.16
+    laser_max_m: float = 8.0
+    camera_forward_m: float = 0.1    # the PTZ mount ahead of the axle
+    reference_every_m: float = 0.5   # the tour keeps a scan this often for relocalising
+    relocalise: bool = True
+    relocalise_every_s: float = 2.0  # while standing still (waits), at most this often
+    fix_inliers: float = 0.6         # a fix needs this fraction of the scan explained ...
+    fix_jump_m: float = 1.0          # ... and to lie this near the estimate ...
+    fix_turn_rad: float = 0.3        # ... and turn it at most this much
+    fallback_range_m: float = 2.0    # range along the ray when the matches give no scale and the laser none
+    table_depth_m: float = 0.3       # the laser sees the furniture's front: the object stands about this behind it
+    max_steps_per_motion: int = 600
+    searcher: SearcherConfig = field(default_factory=SearcherConfig)
+    graph: NavGraphConfig = field(default_factory=NavGraphConfig)
+
+    def __post_init__(self) -> None:
+        check_config_fields(self, "fetch_agent", positive=("frame_dt", "cruise_mps", "turn_radps", "gain",
+                                                           "reference_every_m", "fallback_range_m", "laser_max_m"),
+                            at_least_one=("max_steps_per_motion",))
+
+
+class EpisodeOver(Exception):
+    """The env ended the episode (its time limit) while the agent was acting."""
+
+
+@dataclass
+class FetchLog:
+    """What the agent did in its episodes."""
+
+    declarations: list = field(default_factory=list)   # (object, room, "here" | "absent", (x, y) robot frame, how)
+    relocalisations: int = 0
+    fixes_rejected: int = 0
+    blocked: int = 0
+    steps: int = 0
+
+
+class EnvWorld:
+    """The object searcher's world (turn, forward, laser, PTZ, wait, grab, charge) over the
+    Fetch env's public API: every call steps the env; time is the agent's count of steps."""
+
+    def __init__(self, env, obs, agent: "FetchAgent") -> None:
+        from sim.sensors import laser_angles
+
+        self.env = env
+        self.obs = obs
+        self.agent = agent
+        c = agent.config
+        self.laser_angles = laser_angles(int(obs["laser"].shape[0]), c.laser_fov_deg)
+        self.laser_forward_m = c.laser_forward_m
+        space = env.action_space["ptz"]
+        self._ptz_low, self._ptz_high = np.asarray(space.low, float), np.asarray(space.high, float)
+        self.target = np.asarray(obs["ptz_state"][:3], float).copy()
+        self.frames = agent.frames  # frame id -> (head reading, pose estimate) when grabbed, over all episodes
+        self.ended = False
+        self.info: dict = {}
+
+    @property
+    def clock(self) -> float:
+        """The agent's count of time (s) over all its episodes."""
+        return self.agent.clock
+
+    def step(self, v: float = 0.0, w: float = 0.0, declare: int = 0, position=(0.0, 0.0)):
+        if self.ended:
+            raise EpisodeOver()
+        act = {"motion": np.array([v, w], np.float32), "ptz": self.target.astype(np.float32), "declare": int(declare),
+               "position": np.asarray(position, np.float32)}
+        obs, _, terminated, truncated, info = self.env.step(act)
+        self.obs, self.info = obs, info
+        self.agent.clock += self.agent.config.frame_dt
+        self.agent.log.steps += 1
+        # the episode is over (declared, or the env's time limit): stop acting, decide nothing from it
+        self.ended = bool(terminated or truncated)
+        return obs
+
+    def _slice(self, out: MotionResult) -> None:
+        dt = self.agent.config.frame_dt
+        v, w = (float(x) for x in self.obs["odometry"])
+        out.odometry.append(Odometry(v * dt, w * dt))
+        out.scans.append(np.asarray(self.obs["laser"], float))
+
+    def _settle_base(self, out: MotionResult) -> None:
+        for _ in range(20):
+            self.step(0.0, 0.0)
+            self._slice(out)
+            v, w = self.obs["odometry"]
+            if abs(v) < 0.01 and abs(w) < 0.02:
+                break
+
+    def turn(self, angle_rad: float) -> MotionResult:
+        c = self.agent.config
+        out = MotionResult()
+        left = float(angle_rad)
+        for _ in range(c.max_steps_per_motion):
+            if abs(left) < 0.01:
+                break
+            w = float(np.clip(c.gain * left, -c.turn_radps, c.turn_radps))
+            w = math.copysign(max(abs(w), 0.1), w)
+            self.step(0.0, w)
+            self._slice(out)
+            left -= out.odometry[-1].turn_rad
+        self._settle_base(out)
+        return out
+
+    def _ahead_m(self) -> float:
+        c = self.agent.config
+        r = np.asarray(self.obs["laser"], float)
+        cone = np.abs(self.laser_angles) <= math.radians(c.stop_cone_deg)
+        return float(r[cone].min()) if cone.any() else math.inf
+
+    def forward(self, distance_m: float) -> MotionResult:
+        c = self.agent.config
+        out = MotionResult()
+        left, heading = float(distance_m), 0.0
+        for _ in range(c.max_steps_per_motion):
+            if left < 0.02:
+                break
+            if self._ahead_m() < c.stop_m:
+                out.blocked = True
+                break
+            v = float(np.clip(c.gain * left, 0.08, c.cruise_mps))
+            self.step(v, float(np.clip(-c.heading_gain * heading, -0.5, 0.5)))
+            self._slice(out)
+            left -= out.odometry[-1].forward_m
+            heading += out.odometry[-1].turn_rad
+        self._settle_base(out)
+        return out
+
+    def laser(self) -> np.ndarray:
+        return np.asarray(self.obs["laser"], float)
+
+    def ptz(self, pan_deg=None, tilt_deg=None, zoom=None) -> bool:
+        want = self.target.copy()
+        for k, v in enumerate((pan_deg, tilt_deg, zoom)):
+            if v is not None:
+                if not math.isfinite(float(v)):
+                    raise TaskError("PTZ command is not finite", field=f"fetch_agent.ptz[{k}]", value=v)
+                want[k] = float(v)
+        clipped = np.clip(want, self._ptz_low, self._ptz_high)
+        self.target = clipped
+        return bool(np.any(clipped != want))
+
+    def ptz_reading(self) -> np.ndarray:
+        return np.asarray(self.obs["ptz_state"], float)
+
+    def wait(self, seconds: float) -> None:
+        """Stand still (the head goes on slewing and settling); a still robot's scan is a good
+        moment to relocalise (the searcher reads the estimate only after such waits)."""
+        for _ in range(int(math.ceil(float(seconds) / self.agent.config.frame_dt - 1e-9))):
+            self.step(0.0, 0.0)
+        if self.agent.clock - self.agent.last_fix_t >= self.agent.config.relocalise_every_s:
+            self.agent.relocalise(self)
+
+    charge = wait  # processing time: the robot stands still while it computes
+
+    def wait_stopped(self, step_s: float = 0.05) -> None:
+        for _ in range(400):
+            if not self.obs["ptz_state"][3]:
+                return
+            self.step(0.0, 0.0)
+
+    def grab(self) -> tuple[np.ndarray, int]:
+        k = len(self.frames)
+        self.frames[k] = (self.ptz_reading().copy(), self.agent.searcher.estimate.copy())
+        return np.asarray(self.obs["ptz"]).copy(), k
+
+
+def match_scale(model, image: np.ndarray, points: np.ndarray) -> float | None:
+    """Scale (scene px per close-up px) of a verified match: the median ratio of distances
+    between matched points (scene / close-up) among the verification's inliers ``points``."""
+    from ratslam.objects.verify import extract_sift, ratio_matches
+
+    scene_xy, scene_desc = extract_sift(image)
+    m = ratio_matches(model.sift_descriptors, scene_desc)
+    if m.size == 0 or len(points) < 4:
+        return None
+    src, dst = model.sift_keypoints[m[:, 0]].astype(float), scene_xy[m[:, 1]].astype(float)
+    near = np.min(np.hypot(*(dst[:, None, :] - np.asarray(points, float)[None]).transpose(2, 0, 1)), axis=1) < 2.0
+    src, dst = src[near], dst[near]
+    if len(src) < 4:
+        return None
+    i, j = np.triu_indices(len(src), 1)
+    dm = np.hypot(*(src[i] - src[j]).T)
+    ok = dm > 15.0
+    if ok.sum() < 3:
+        return None
+    return float(np.median(np.hypot(*(dst[i] - dst[j]).T)[ok] / dm[ok]))
+
+
+class FetchAgent:
+    """Tour, then fetch: see the module docstring. ``models``: object name -> taught views."""
+
+    def __init__(self, models: dict, config: FetchAgentConfig | None = None) -> None:
+        self.config = c = config or FetchAgentConfig()
+        self.models = {n: list(v) for n, v in models.items()}
+        self.searcher = ObjectSearcher(self.models, (0.0, 0.0, 0.0), c.searcher,
+                                       replace(c.graph, laser_forward_m=c.laser_forward_m))
+        self.clock = 0.0
+        self.last_fix_t = -math.inf
+        self.frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.log = FetchLog()
+        self._ref_poses: list[np.ndarray] = []
+        self._tracker = None
+        self._last_ref: np.ndarray | None = None
+
+    # -- the map -----------------------------------------------------------------------
+    def _observe(self, motion: MotionResult, world: EnvWorld) -> None:
+        self.searcher.observe(motion, world)
+
+    def _keep_reference(self, scan: np.ndarray) -> None:
+        from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig
+
+        c = self.config
+        est = self.searcher.estimate
+        if self._last_ref is not None and math.hypot(*(est[:2] - self._last_ref[:2])) < c.reference_every_m \
+                and abs(math.remainder(est[2] - self._last_ref[2], 2 * math.pi)) < 0.5:
+            return
+        if self._tracker is None:
+            from sim.sensors import laser_angles
+
+            self._tracker = ScanTracker(laser_angles(len(scan), c.laser_fov_deg),
+                                        ScanTrackerConfig(forward_m=c.laser_forward_m, max_range=c.laser_max_m))
+        self._tracker.add_reference(len(self._ref_poses), scan)
+        self._ref_poses.append(est.copy())
+        self._last_ref = est.copy()
+
+    def relocalise(self, world: EnvWorld) -> bool:
+        """Register the scan now to the tour's scans near the estimate; take the fix when good and near."""
+        c = self.config
+        if not c.relocalise or self._tracker is None:
+            return False
+        self.last_fix_t = self.clock
+        poses = np.array(self._ref_poses)
+        est = self.searcher.estimate
+        got = self._tracker.locate(world.laser(), poses, est, np.ones(len(poses), bool))
+        if got is None:
+            return False
+        pose, frac, _ = got
+        jump = math.hypot(pose[0] - est[0], pose[1] - est[1])
+        turn = abs(math.remainder(pose[2] - est[2], 2 * math.pi))
+        if frac < c.fix_inliers or jump > c.fix_jump_m or turn > c.fix_turn_rad:
+            self.log.fixes_rejected += 1
+            return False
+        self.searcher.estimate = np.array([pose[0], pose[1], math.remainder(pose[2], 2 * math.pi)])
+        self.log.relocalisations += 1
+        return True
+
+    # -- the tour --------------------------------------------------------------------
+    def tour(self, env, obs, info) -> None:
+        """Follow the guide until it says the tour is over; declare then (ends the tour episode)."""
+        world = EnvWorld(env, obs, self)
+        self._keep_reference(world.laser())
+        while True:
+            act = info["guide_action"]
+            if int(act["declare"]):
+                world.step(0.0, 0.0, declare=1)
+                return
+            world.target = np.asarray(act["ptz"], float)
+            world.step(*np.asarray(act["motion"], float))
+            info = world.info
+            out = MotionResult()
+            world._slice(out)
+            self._observe(out, world)
+            self._keep_reference(world.laser())
+            room = info.get("tour_room")
+            if room:
+                self.searcher.graph.name_room(room)
+            if world.ended:
+                return
+
+    # -- driving ----------------------------------------------------------------------
+    def _go_to(self, world: EnvWorld, xy) -> bool:
+        x, y, th = self.searcher.estimate
+        dx, dy = xy[0] - x, xy[1] - y
+        d = math.hypot(dx, dy)
+        if d < 0.05:
+            return True
+        self._observe(world.turn(math.remainder(math.atan2(dy, dx) - th, 2 * math.pi)), world)
+        motion = world.forward(d)
+        self._observe(motion, world)
+        self.relocalise(world)
+        if motion.blocked:
+            self.log.blocked += 1
+        return not motion.blocked
+
+    def drive_to(self, world: EnvWorld, node: int) -> None:
+        g = self.searcher.graph
+        path = g.plan(g.current, node) if g.current >= 0 else np.array([node])
+        for k in (path[1:] if len(path) > 1 else path):
+            if not self._go_to(world, g.positions[int(k)]):
+                return
+
+    def _turn_to(self, world: EnvWorld, heading: float) -> None:
+        self._observe(world.turn(math.remainder(heading - self.searcher.estimate[2], 2 * math.pi)), world)
+
+    # -- fetching ----------------------------------------------------------------------
+    def _room_nodes(self, room: str) -> list[int]:
+        """The search nodes of the room the guide named ``room``. Where a missed door left two
+        named rooms in one part of the graph, each of its nodes goes to the nearest node the
+        guide named a room at; no such name at all: every search node."""
+        g = self.searcher.graph
+        comp = g.rooms()
+        named = {int(k): n for k, n in g.names.items() if k < len(comp) and comp[k] >= 0}
+        mine = [k for k, n in named.items() if n == room]
+        if not mine:
+            return [int(k) for k in g.search_nodes()]
+        xy = g.positions
+        inside = []
+        for c in sorted({int(comp[k]) for k in mine}):
+            marks = [k for k in named if comp[k] == c]
+            for k in np.flatnonzero(comp == c):
+                near = min(marks, key=lambda m: float(np.hypot(*(xy[m] - xy[k]))))
+                if named[near] == room:
+                    inside.append(int(k))
+        search = set(int(k) for k in g.search_nodes())
+        return [k for k in inside if k in search] or inside
+
+    def _look_again(self, world: EnvWorld, name: str, frame_id: int):
+        """Aim the head as it was for ``frame_id``, grab and verify ``name``; (verification, view, image, reading)."""
+        from ratslam.objects.verify import extract_sift, verify
+
+        reading, est = world.frames[frame_id]
+        if abs(math.remainder(est[2] - self.searcher.estimate[2], 2 * math.pi)) > math.radians(2):
+            self._turn_to(world, est[2])
+        world.ptz(*reading[:3])
+        world.wait_stopped()
+        s = self.config.searcher
+        world.wait(max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * float(reading[2])))
+        image, _ = world.grab()
+        reading = world.ptz_reading()
+        features = extract_sift(image)
+        world.charge(s.sift_pass_s)
+        best = None
+        for m in self.models[name]:
+            r = verify(m, image, scene_features=features)
+            if r.recognised and (best is None or r.n_matches > best[0].n_matches):
+                best = (r, m)
+        return (best[0], best[1], image, reading) if best else None
+
+    def _position(self, world: EnvWorld, name: str, seen) -> tuple[np.ndarray, str]:
+        """The object's (x, y) in the robot frame from a verification in the current view."""
+        r, model, image, reading = seen
+        h, w = image.shape[:2]
+        u, v = (float(t) for t in r.centre_px())
+        fovy = math.radians(self.config.searcher.fovy_wide_deg)
+        f = (h / 2) / math.tan(math.atan(math.tan(fovy / 2) / reading[2]))
+        pan, tilt = math.radians(reading[0]), math.radians(reading[1])
+        xr, yu = (u - w / 2) / f, -(v - h / 2) / f
+        rel = pan + math.atan2(-xr, math.cos(tilt) - yu * math.sin(tilt))
+        elev = tilt + math.atan2(yu, math.hypot(1.0, xr))
+        scale = match_scale(model, image, r.scene_points)
+        how = "scale"
+        if scale and math.isfinite(model.sift_reference_range_m) and scale > 0:
+            rng = float(reading[2]) * model.sift_reference_range_m / scale * math.cos(elev)
+        else:
+            laser = world.laser()
+            k = int(np.argmin(np.abs(world.laser_angles - rel)))
+            rng, how = (float(laser[k]) + self.config.table_depth_m, "laser") if abs(rel) < math.pi / 2 \
+                else (self.config.fallback_range_m, "fallback")
+        c = self.config.camera_forward_m
+        return np.array([c + rng * math.cos(rel), rng * math.sin(rel)]), how
+
+    def _declare_here(self, world: EnvWorld, name: str, room: str, seen) -> None:
+        xy, how = self._position(world, name, seen)
+        self.log.declarations.append((name, room, "here", tuple(float(v) for v in xy), how))
+        world.step(0.0, 0.0, declare=1, position=xy)
+
+    def _declare_absent(self, world: EnvWorld, name: str, room: str) -> None:
+        self.log.declarations.append((name, room, "absent", (0.0, 0.0), "searched"))
+        world.step(0.0, 0.0, declare=2)
+
+    def fetch(self, env, obs) -> None:
+        """One fetch episode: find the instructed object in the named room and declare."""
+        world = EnvWorld(env, obs, self)
+        names = env.unwrapped.object_names
+        rooms = env.unwrapped.room_names
+        name, room = names[int(obs["instruction"]["object"])], rooms[int(obs["instruction"]["room"])]
+        try:
+            self._fetch(world, name, room)
+        except EpisodeOver:
+            pass
+
+    def _fetch(self, world: EnvWorld, name: str, room: str) -> None:
+        self.relocalise(world)
+        nodes = self._room_nodes(room)
+        if name not in self.models:
+            self._declare_absent(world, name, room)  # never taught: it cannot recognise it
+            return
+        # where it was seen before in this room: look again from there, as then
+        g = self.searcher.graph
+        before = [r for r in self.searcher.map.recognitions if r.name == name and r.node in nodes]
+        if before:
+            last = before[-1]
+            self.drive_to(world, last.node)
+            seen = self._look_again(world, name, last.frame_id)
+            if seen is not None:
+                self._declare_here(world, name, room, seen)
+                return
+        todo = list(nodes)
+        current = g.current
+        while todo:
+            lengths = [g.path_length(g.plan(current, k)) if current >= 0 else 0.0 for k in todo]
+            node = todo.pop(int(np.argmin(lengths)))
+            self.drive_to(world, node)
+            current = node
+            first = len(self.searcher.map.recognitions)
+            self.searcher.search(world, [name], nodes=[node], until_found=True, park=False)
+            new = [r for r in self.searcher.map.recognitions[first:] if r.name == name]
+            if new:
+                seen = self._look_again(world, name, new[-1].frame_id)
+                if seen is not None:
+                    self._declare_here(world, name, room, seen)
+                    return
+        self._declare_absent(world, name, room)
