@@ -8,7 +8,7 @@ kinds itself, so imports point one way: kinds -> harness.
 from __future__ import annotations
 
 from benchmarks.harness.registry import EpisodeKind, register
-from benchmarks.kinds import delivery, delivery_days, episodes, object_recognition, object_search, suburb
+from benchmarks.kinds import delivery, delivery_days, episodes, fetch, object_recognition, object_search, suburb
 
 BUILTIN_KINDS = tuple(register(kind) for kind in (
     EpisodeKind(
@@ -65,6 +65,7 @@ BUILTIN_KINDS = tuple(register(kind) for kind in (
         params=dict(object_search.OBJECT_SEARCH_PARAMS),
         plot=object_search.plot_object_search,
     ),
+    EpisodeKind(name="fetch", run=fetch.fetch_episode, requires=("world",), params=dict(fetch.FETCH_PARAMS), description="ratsim/Fetch-v0: tour, then fetch instructions (object, room) declared by the baseline agent, judged from ground truth"),
     EpisodeKind(
         name="suburb",
         run=suburb.suburb_episode,
