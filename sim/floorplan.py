@@ -68,6 +68,7 @@ class ValidationConfig:
     movable_margin: float = 0.15  # movable furniture keeps robot_radius + this from routes (it may be displaced)
     resolution: float = 0.05  # occupancy grid cell, metres
     check_reachability: bool = True
+    max_extent_m: float = 200.0  # walls span at most this many metres each way (the occupancy grid must fit in memory)
 
 
 @dataclass(frozen=True)
@@ -1008,6 +1009,19 @@ def validate_floorplan(plan: FloorPlan, config: ValidationConfig | None = None) 
     file = plan.file
     walls = plan.walls
 
+    # the plan's extent (rooms and walls, as ``bounds``): the occupancy grid of the checks
+    # below, and the simulator's, must fit in memory
+    xmin, ymin, xmax, ymax = plan.bounds
+    if not (max(xmax - xmin, ymax - ymin) <= cfg.max_extent_m):
+        parts = [(f"rooms[{i}].polygon", r.vertices) for i, r in enumerate(plan.rooms)]
+        parts += [(f"walls[{i}]", box_corners(*_mid(w.start, w.end), w.yaw, w.length + w.thickness, w.thickness))
+                  for i, w in enumerate(walls)]
+        centre = np.median(np.vstack([pts for _, pts in parts]), axis=0)
+        field, pts = max(parts, key=lambda fp: float(np.nan_to_num(np.abs(fp[1] - centre), nan=np.inf).max()))
+        raise FloorPlanError(f"the plan spans {xmax - xmin:.4g} x {ymax - ymin:.4g} m, more than "
+                             f"{cfg.max_extent_m:g} m", file=file, field=field,
+                             value=[[round(float(v), 3) for v in q] for q in np.asarray(pts)[:4]])
+
     # overlapping walls (pairwise over parallel walls; plans have ~100 walls)
     for i in range(len(walls)):
         for j in range(i + 1, len(walls)):
@@ -1081,6 +1095,8 @@ def load_floorplan(name_or_path: str | os.PathLike, *, validate: bool = True,
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise FloorPlanError(f"cannot read: {e}", file=path) from None
+    except UnicodeDecodeError as e:
+        raise FloorPlanError(f"not UTF-8 text (byte {e.start}: {e.reason})", file=path) from None
     try:
         data = json.loads(text, parse_constant=lambda c: float(c))
     except json.JSONDecodeError as e:

@@ -250,16 +250,7 @@ class LogReader:
         if not isinstance(self.meta, dict) or self.meta.get("format") != FORMAT:
             raise LogFormatError(f"not a {FORMAT} log", file=meta_path, field="format",
                                  value=self.meta.get("format") if isinstance(self.meta, dict) else None)
-        try:
-            self.frame_count = int(self.meta["frame_count"])
-            self.files = dict(self.meta["files"])
-            self.streams = dict(self.meta["streams"])
-            self.cameras = {k: tuple(v) for k, v in self.meta["cameras"].items()}
-            columns = tuple(self.meta["frame_columns"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise LogFormatError(f"meta.json lacks a required field ({exc})", file=meta_path) from None
-        if columns != FRAME_COLUMNS:
-            raise LogFormatError("unknown frame columns", file=meta_path, field="frame_columns", value=list(columns))
+        self._check_meta(meta_path)
         for name, info in self.files.items():
             p = self.path / name
             if not p.is_file():
@@ -275,13 +266,7 @@ class LogReader:
             p = self.path / name
             if not p.is_file():
                 raise LogFormatError("missing file", file=p)
-            try:
-                shape = tuple(int(s) for s in info["shape"])
-                dtype = np.dtype(info["dtype"])
-                count = int(info["count"])
-            except (KeyError, TypeError, ValueError) as exc:
-                raise LogFormatError(f"bad stream description ({exc})", file=meta_path, field=f"streams.{name}",
-                                     value=info) from None
+            shape, dtype, count = tuple(info["shape"]), np.dtype(info["dtype"]), info["count"]
             expected = count * int(np.prod(shape)) * dtype.itemsize
             if p.stat().st_size != expected:
                 raise LogFormatError(f"size {p.stat().st_size} does not match {count} frames of {shape} {dtype}",
@@ -290,6 +275,68 @@ class LogReader:
             self._arrays[name] = np.memmap(p, dtype, "r", shape=(count, *shape)) if count else np.zeros((0, *shape), dtype)
         self._check_counts(counts, meta_path)
         self._check_frames()
+
+    def _check_meta(self, meta_path: Path) -> None:
+        """meta.json's fields have the types and names the reader relies on; sets frame_count,
+        files, streams and cameras, or raises LogFormatError naming the field."""
+        meta = self.meta
+
+        def fail(field: str, value: Any, why: str) -> None:
+            raise LogFormatError(why, file=meta_path, field=field, value=value)
+
+        def count(field: str, value: Any) -> int:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                fail(field, value, "must be a whole number >= 0")
+            return value
+
+        def table(field: str) -> dict:
+            value = meta.get(field)
+            if not isinstance(value, dict):
+                fail(field, value, "missing or not an object: meta.json lacks a required field")
+            for name in value:
+                if name in ("", ".", "..") or "/" in name or "\\" in name:
+                    fail(f"{field}.{name}", name, "must name a file inside the log directory")
+            return value
+
+        self.frame_count = count("frame_count", meta.get("frame_count"))
+        self.files = table("files")
+        for name, info in self.files.items():
+            if not isinstance(info, dict):
+                fail(f"files.{name}", info, "must be an object {bytes, sha256}")
+            count(f"files.{name}.bytes", info.get("bytes"))
+            if not isinstance(info.get("sha256"), str):
+                fail(f"files.{name}.sha256", info.get("sha256"), "must be a hex string")
+        self.streams = table("streams")
+        for name, info in self.streams.items():
+            where = f"streams.{name}"
+            if not isinstance(info, dict):
+                fail(where, info, "must be an object {shape, dtype, count}")
+            shape = info.get("shape")
+            if not isinstance(shape, list) or not shape or any(
+                    isinstance(n, bool) or not isinstance(n, int) or n <= 0 for n in shape):
+                fail(f"{where}.shape", shape, "must be a list of whole numbers > 0")
+            if not isinstance(info.get("dtype"), str):
+                fail(f"{where}.dtype", info.get("dtype"), "must be a numpy dtype string")
+            try:
+                np.dtype(info["dtype"])
+            except TypeError:
+                fail(f"{where}.dtype", info["dtype"], "not a numpy dtype")
+            count(f"{where}.count", info.get("count"))
+        if FRAMES not in self.streams:
+            fail("streams", sorted(self.streams), f"lacks {FRAMES}")
+        if self.streams[FRAMES]["shape"] != [len(FRAME_COLUMNS)]:
+            fail(f"streams.{FRAMES}.shape", self.streams[FRAMES]["shape"], f"must be [{len(FRAME_COLUMNS)}]")
+        cameras = table("cameras")
+        for name, shape in cameras.items():
+            key = f"camera_{name}.u8"
+            if key not in self.streams or self.streams[key]["shape"] != shape:
+                fail(f"cameras.{name}", shape, f"needs a stream {key} of the same shape")
+        self.cameras = {k: tuple(v) for k, v in cameras.items()}
+        columns = meta.get("frame_columns")
+        if not isinstance(columns, list) or tuple(columns) != FRAME_COLUMNS:
+            fail("frame_columns", columns, "unknown frame columns")
+        if not isinstance(meta.get("odometry", True), bool):
+            fail("odometry", meta.get("odometry"), "must be true or false")
 
     def _check_counts(self, counts: dict[str, int], meta_path: Path) -> None:
         """Every stream holds ``frame_count`` frames; name the odd one out (or meta.json's count)."""
@@ -363,7 +410,16 @@ class LogReader:
     def _iter_table(self, name: str, ncols: int, header: str | None) -> Iterator[list[float]]:
         p = self.path / name
         sep = "," if header is not None else None
-        with open(p) as f:
+        try:
+            yield from self._table_rows(p, ncols, header, sep)
+        except OSError as exc:
+            raise LogFormatError(f"cannot read ({exc.strerror or exc})", file=p) from None
+        except UnicodeDecodeError as exc:
+            raise LogFormatError(f"not text (byte {exc.start}: {exc.reason})", file=p) from None
+
+    @staticmethod
+    def _table_rows(p: Path, ncols: int, header: str | None, sep: str | None) -> Iterator[list[float]]:
+        with open(p, encoding="utf-8") as f:
             if header is not None:
                 first = f.readline().strip()
                 if first != header:

@@ -310,6 +310,11 @@ def parse_scenario(data: Any, *, name: str, file: str | None = None, where: str 
     return scenario
 
 
+def _member(value: Any, choices) -> bool:
+    """``value in choices`` for a name from a user's file (a list or an object there is no name)."""
+    return isinstance(value, str) and value in choices
+
+
 class _Validator:
     """Field checks that raise :class:`ScenarioError` naming file, field and value."""
 
@@ -350,7 +355,7 @@ class _Validator:
         if not isinstance(value, list) or not value:
             self.fail("tags", value, f"must be a non-empty list of {', '.join(TAGS)}")
         for i, tag in enumerate(value):
-            if tag not in TAGS:
+            if not _member(tag, TAGS):
                 self.fail(f"tags[{i}]", tag, f"unknown tag; choose from {', '.join(TAGS)}")
         return tuple(value)
 
@@ -378,7 +383,7 @@ class _Validator:
             if unknown:
                 self.fail(f"{where}.{sorted(unknown)[0]}", spec[sorted(unknown)[0]], "unknown field; allowed: better, unit, timing, description")
             better = spec.get("better", "none")
-            if better not in DIRECTIONS:
+            if not _member(better, DIRECTIONS):
                 self.fail(f"{where}.better", better, f"choose from {', '.join(DIRECTIONS)}")
             timing = spec.get("timing", False)
             if not isinstance(timing, bool):
@@ -405,10 +410,10 @@ class _Validator:
                 key = sorted(unknown)[0]
                 self.fail(f"{where}.{key}", item[key], "unknown field; allowed: metric, op, value, ref, factor, over")
             metric = item.get("metric")
-            if metric not in names:
+            if not _member(metric, names):
                 self.fail(f"{where}.metric", metric, f"not one of the scenario's metrics ({', '.join(sorted(names))})")
             op = item.get("op")
-            if op not in OPERATORS:
+            if not _member(op, OPERATORS):
                 self.fail(f"{where}.op", op, f"choose from {' '.join(OPERATORS)}")
             has_value, has_ref = "value" in item, "ref" in item
             if has_value == has_ref:
@@ -421,11 +426,11 @@ class _Validator:
                     self.fail(f"{where}.factor", item["factor"], "factor goes with ref, not value")
             else:
                 ref = item["ref"]
-                if ref not in names:
+                if not _member(ref, names):
                     self.fail(f"{where}.ref", ref, f"not one of the scenario's metrics ({', '.join(sorted(names))})")
                 factor = self.number(f"{where}.factor", item.get("factor", 1.0))
             over = item.get("over", "every")
-            if over not in REDUCTIONS:
+            if not _member(over, REDUCTIONS):
                 self.fail(f"{where}.over", over, f"choose from {', '.join(REDUCTIONS)}")
             threshold = Threshold(metric, op, value_, ref, factor, over)
             for j, other in enumerate(out):
@@ -471,7 +476,7 @@ class _Validator:
             if isinstance(paper, bool) or not isinstance(paper, (int, float, str)):
                 self.fail(f"{where}.paper", paper, "must be a number or a string")
             metric = item.get("metric")
-            if metric is not None and metric not in names:
+            if metric is not None and not _member(metric, names):
                 self.fail(f"{where}.metric", metric, f"not one of the scenario's metrics ({', '.join(sorted(names))})")
             note = item.get("note", "")
             if not isinstance(note, str):
