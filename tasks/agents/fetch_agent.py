@@ -81,7 +81,7 @@ class FetchLog:
 
     declarations: list = field(default_factory=list)   # (object, room, "here" | "absent", (x, y) robot frame, how)
     relocalisations: int = 0
-    fixes_rejected: int = 0
+    fixes_rejected: dict = field(default_factory=lambda: {"no_fit": 0, "inliers": 0, "jump": 0, "turn": 0})
     blocked: int = 0
     steps: int = 0
 
@@ -276,21 +276,29 @@ class FetchAgent:
         self._last_ref = est.copy()
 
     def relocalise(self, world: EnvWorld) -> bool:
-        """Register the scan now to the tour's scans near the estimate; take the fix when good and near."""
+        """Register the scan now to the tour's scans near the estimate (ICP from the estimate
+        and from it turned by +-``fix_turn_rad`` / 2: turns in place drift the heading most);
+        take the best fix when it explains enough of the scan and lies near."""
         c = self.config
         if not c.relocalise or self._tracker is None:
             return False
         self.last_fix_t = self.clock
         poses = np.array(self._ref_poses)
         est = self.searcher.estimate
-        got = self._tracker.locate(world.laser(), poses, est, np.ones(len(poses), bool))
-        if got is None:
+        best = None
+        for dth in (0.0, -c.fix_turn_rad / 2, c.fix_turn_rad / 2):
+            got = self._tracker.locate(world.laser(), poses, est + (0.0, 0.0, dth), np.ones(len(poses), bool))
+            if got is not None and (best is None or got[1] > best[1] + 0.02):
+                best = got
+        if best is None:
+            self.log.fixes_rejected["no_fit"] += 1
             return False
-        pose, frac, _ = got
+        pose, frac, _ = best
         jump = math.hypot(pose[0] - est[0], pose[1] - est[1])
         turn = abs(math.remainder(pose[2] - est[2], 2 * math.pi))
-        if frac < c.fix_inliers or jump > c.fix_jump_m or turn > c.fix_turn_rad:
-            self.log.fixes_rejected += 1
+        reason = "inliers" if frac < c.fix_inliers else "jump" if jump > c.fix_jump_m else "turn" if turn > c.fix_turn_rad else ""
+        if reason:
+            self.log.fixes_rejected[reason] += 1
             return False
         self.searcher.estimate = np.array([pose[0], pose[1], math.remainder(pose[2], 2 * math.pi)])
         self.log.relocalisations += 1

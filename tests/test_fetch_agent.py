@@ -1,0 +1,103 @@
+"""The fetch agent's parts: closed-loop motions over Fetch-v0 against the simulator's ground
+truth, the SIFT match scale against a closed-form rescaling, rooms from the guide's names
+on a graph whose door was missed, and the tour behind the oracle wrapper."""
+
+import math
+from types import SimpleNamespace
+
+import cv2
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from ratslam.navgraph import NavigationGraph
+from tasks.agents.fetch_agent import EnvWorld, FetchAgent, match_scale
+from tasks.fetch import AGENT_INFO_KEYS
+from tasks.registration import register_envs
+from tasks.wrappers import AgentInfo
+
+register_envs()
+
+TINY = {"ptz": {"width": 32, "height": 24}, "laser": {"beams": 181}}
+
+
+def _make(**kw):
+    kw.setdefault("sensors", TINY)
+    return AgentInfo(gym.make("ratsim/Fetch-v0", floor="office_small", **kw), AGENT_INFO_KEYS)
+
+
+def test_turn_and_forward_reach_their_targets_by_odometry():
+    env = _make(odometry_noise="none")
+    try:
+        obs, _ = env.reset(seed=0, options={"start": "room_2_centre"})
+        agent = FetchAgent({})
+        world = EnvWorld(env, obs, agent)
+        x0, y0, th0 = env.truth["pose"]
+        out = world.turn(math.pi / 2)
+        x1, y1, th1 = env.truth["pose"]
+        assert abs(math.remainder(th1 - th0 - math.pi / 2, 2 * math.pi)) < math.radians(2)
+        assert sum(o.turn_rad for o in out.odometry) == pytest.approx(math.pi / 2, abs=math.radians(2))
+        free = float(np.asarray(world.laser())[len(world.laser()) // 2])
+        d = min(1.0, free - 0.6)
+        assert d > 0.3, free
+        out = world.forward(d)
+        x2, y2, _ = env.truth["pose"]
+        assert not out.blocked and math.hypot(x2 - x1, y2 - y1) == pytest.approx(d, abs=0.04)
+        assert len(out.odometry) == len(out.scans)
+        # straight at the wall: the laser stops it short of it, no collision
+        out = world.forward(30.0)
+        assert out.blocked and env.truth["collisions"] == 0
+        assert world._ahead_m() < agent.config.stop_m + 0.15
+    finally:
+        env.close()
+
+
+def test_match_scale_recovers_a_known_rescaling():
+    from ratslam.objects.verify import extract_sift, verify
+
+    rng = np.random.default_rng(0)
+    base = cv2.resize(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), (320, 240), interpolation=cv2.INTER_NEAREST)
+    base = cv2.GaussianBlur(base, (0, 0), 1.5)
+    kp, desc = extract_sift(base)
+    model = SimpleNamespace(name="pattern", sift_keypoints=kp, sift_descriptors=desc, n_training_features=len(kp), surface="plane")
+    for s in (0.5, 0.8):
+        small = cv2.resize(base, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+        scene = np.full((480, 640, 3), 128, np.uint8)
+        scene[100:100 + small.shape[0], 150:150 + small.shape[1]] = small
+        r = verify(model, scene)
+        assert r.recognised
+        assert match_scale(model, scene, r.scene_points) == pytest.approx(s, rel=0.05)
+
+
+def test_rooms_split_by_the_guides_names_where_a_door_was_missed():
+    agent = FetchAgent({})
+    g = agent.searcher.graph = NavigationGraph()
+    for x in np.arange(0.0, 10.01, 0.25):  # one straight drive, no laser: no door found
+        g.update(np.array([x, 0.0, 0.0]))
+        if abs(x - 1.0) < 1e-9:
+            g.name_room("west")
+        if abs(x - 9.0) < 1e-9:
+            g.name_room("east")
+    assert len(set(g.rooms())) == 1  # the graph has one room ...
+    west, east = agent._room_nodes("west"), agent._room_nodes("east")
+    # ... which the names split at the midpoint between where they were given
+    assert west and east and not set(west) & set(east)
+    assert g.positions[west, 0].max() <= 5.0 + 1e-9 and g.positions[east, 0].min() >= 5.0 - 1e-9
+    assert set(west) | set(east) == set(int(k) for k in g.search_nodes())
+    assert agent._room_nodes("attic") == [int(k) for k in g.search_nodes()]  # never named: search everywhere
+
+
+def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
+    env = _make(rooms=("room_2", "room_4"))
+    try:
+        obs, info = env.reset(seed=1, options={"tour": True, "start": "charger"})
+        agent = FetchAgent({})
+        agent.tour(env, obs, info)  # reads only the guide's words: any other key would raise OracleError
+        assert env.truth["outcome"] == "tour_done"
+        named = set(agent.searcher.graph.names.values())
+        assert {"room_2", "room_4"} <= named
+        assert agent._tracker is not None and agent._tracker.n_refs >= 10
+        for room in ("room_2", "room_4"):
+            assert agent._room_nodes(room)
+    finally:
+        env.close()
