@@ -100,6 +100,7 @@ def _scores(rows: list[dict], tour: dict, agent, teach_s: float, taught: int, ru
         vals = [r[key] for r in rows if sel is None or sel(r)]
         return float(np.mean(vals)) if vals else float("nan")
 
+    # rates over no episodes and errors of no declaration are NaN: undeclared extras the harness drops
     errors = [r["declared_error_m"] for r in rows if math.isfinite(r["declared_error_m"])]
     m: dict[str, float] = {
         "success_rate": mean("success"),
@@ -110,13 +111,17 @@ def _scores(rows: list[dict], tour: dict, agent, teach_s: float, taught: int, ru
         "false_declarations": float(sum(r["false_declarations"] for r in rows)),
         "timed_out": float(sum(r["timed_out"] for r in rows)),
         "absent_episodes": float(sum(r["absent_episode"] for r in rows)),
+        "absent_correct": float(sum(r["success"] for r in rows if r["absent_episode"] == 1)),
         "absent_success_rate": mean("success", lambda r: r["absent_episode"] == 1),
         "moved_episodes": float(sum(r["moved"] for r in rows)),
+        "moved_correct": float(sum(r["success"] for r in rows if r["moved"] == 1)),
         "moved_success_rate": mean("success", lambda r: r["moved"] == 1),
+        "declared_here": float(len(errors)),
         "declared_error_m": float(np.median(errors)) if errors else float("nan"),
         "declared_error_m_max": float(np.max(errors)) if errors else float("nan"),
         "tour_min": float(tour.get("elapsed_s", 0.0)) / 60,
         "relocalisations": float(agent.log.relocalisations),
+        **{f"fixes_rejected_{k}": float(v) for k, v in agent.log.fixes_rejected.items()},
         "blocked_drives": float(agent.log.blocked),
         "objects_taught": float(taught),
         "teach_runtime_s": teach_s,
