@@ -282,6 +282,7 @@ class DeliveryTask(Task):
         self.grid = augment_grid(build_occupancy(plan, OccupancyConfig(
             resolution=cfg.geodesic_resolution_m, robot_radius=cfg.geodesic_robot_radius_m)), plan)
         self._guide_grids: dict[tuple[str, ...], Any] = {}
+        self._guide_paths: dict[tuple, np.ndarray] = {}  # guide_path's, by ends and shut doors
         self.episode_config = cfg
         if cfg.extra_people > 0 and cfg.people:
             self.plan = plan = plan.with_changes(people=plan.people + walkers(plan, self.guide_grid(), cfg.extra_people,
@@ -584,16 +585,19 @@ class DeliveryTask(Task):
 
     def guide_path(self, a, b, closed: tuple[str, ...] = ()) -> np.ndarray:
         """The guide's path between two points: with extra clearance when possible, round the
-        doors in ``closed``."""
+        doors in ``closed`` (cached: the tour orders ask for the same legs many times)."""
         from sim.errors import FloorPlanError
 
-        g = self.guide_grid(closed)
-        try:
-            pts = g.shortest_path(_free_point(g, a), _free_point(g, b))[0]
-            return np.vstack([np.asarray(a, float)[None, :2], pts, np.asarray(b, float)[None, :2]])
-        except FloorPlanError:
-            pts, _ = self.shortest_path(a, b)
-            return pts
+        key = (tuple(np.asarray(a, float)[:2]), tuple(np.asarray(b, float)[:2]), tuple(sorted(closed)))
+        if key not in self._guide_paths:
+            g = self.guide_grid(closed)
+            try:
+                pts = g.shortest_path(_free_point(g, a), _free_point(g, b))[0]
+                pts = np.vstack([np.asarray(a, float)[None, :2], pts, np.asarray(b, float)[None, :2]])
+            except FloorPlanError:
+                pts, _ = self.shortest_path(a, b)
+            self._guide_paths[key] = pts
+        return self._guide_paths[key].copy()
 
     def _init_tour(self, frame, goal: str | None) -> None:
         here = self._nearest_place(frame.x, frame.y)
@@ -784,8 +788,7 @@ def _cover_legs(task: DeliveryTask, start: str, stops: tuple) -> tuple:
     if stops[-1] != start:
         stops.append(start)
     xy = {n: _place_xy(task, n) for n in task.place_names}
-    pts = [w for s in stops for w in _waypoints(s, task)]
-    driven = [densify(task.guide_path(a, b), TOUR_COVER_STEP_M) for a, b in zip(pts, pts[1:])]
+    driven = [densify(leg, TOUR_COVER_STEP_M) for leg in tour_legs(task, tuple(stops))]
     rest = [n for n in task.place_names if n != start]
     ways = [densify(task.shortest_path(xy[start], xy[n])[0], TOUR_COVER_STEP_M) for n in rest]
     legs = {n: [densify(task.guide_path(xy[start], xy[n]), TOUR_COVER_STEP_M),
@@ -881,78 +884,61 @@ def _waypoints(stop, task: DeliveryTask) -> list[tuple[float, float]]:
     return [_place_xy(task, stop)]
 
 
+def tour_legs(task: DeliveryTask, stops: tuple) -> list[np.ndarray]:
+    """The guide's paths between consecutive stops with every door open, as :class:`TourPlan`
+    plans them: to a door pass's entry and on from its exit round the pass's door."""
+    out = []
+    for prev, stop in zip(stops, stops[1:]):
+        a = _waypoints(prev, task)[-1]
+        if isinstance(stop, DoorPass):
+            out += [task.guide_path(a, stop.entry, (stop.door,)), task.guide_path(stop.entry, stop.exit)]
+        else:
+            out.append(task.guide_path(a, _place_xy(task, stop), (prev.door,) if isinstance(prev, DoorPass) else ()))
+    return out
+
+
 def tour_door_passes(task: DeliveryTask, stops: tuple, both_ways: bool = True) -> tuple:
-    """``stops`` with door passes inserted so the guide's legs drive through every door of
+    """``stops`` with door loops added so the guide drives through every door of
     :func:`tour_doors`, each way when ``both_ways`` (a forward camera sees it both ways), else once.
 
-    Greedy and deterministic: while a crossing is missing, each missing (door, direction) is
-    tried between every two consecutive stops, costed by the guide's geodesic distances
-    (to the pass's entry, through it, from its exit to the next stop, less the leg it
-    replaces); the cheapest whose legs to and from it do not cross that door (no spur: the
-    next stop is reached through the room, so the map links the door to it) is inserted.
-    The crossings are then measured again from the guide's legs (one pass can drive another
-    door); an insertion never loses a crossing its leg drove, so each adds one. A crossing no
-    insertion can drive is left out."""
+    A door loop leaves a place of the tour, drives through the door (a :class:`DoorPass`)
+    and comes back to the place another way, never through that door (``p, pass, p``: the
+    guide names the place again, closing the loop on the teacher's word). The tour's own
+    legs stay as they were (a pass inserted into a leg took the lab_1 bench's way east
+    away). Per door, in order, the place with the shortest loop (the guide's geodesic
+    distances with the door shut, out to the pass's entry and back from its exit; ties: the
+    earliest stop) gets it at its first visit, and with ``both_ways`` the loop reversed at
+    its last visit (the same visit when there is one). A door the legs already drive (both
+    ways, with ``both_ways``) gets none; one with no way round gets none."""
     plan = task.plan
-    doors = {d.id: d for d in plan.doors}
-    wanted = tour_doors(task)
-    grid = task.guide_grid()
     stops = list(stops)
-    paths: dict[tuple, np.ndarray] = {}
-    fields: dict[tuple, GeodesicField] = {}
-
-    def path(a, b) -> np.ndarray:
-        key = (tuple(a), tuple(b))
-        if key not in paths:
-            paths[key] = task.guide_path(a, b)
-        return paths[key]
-
-    def field(p) -> GeodesicField:
-        key = tuple(p)
-        if key not in fields:
-            fields[key] = GeodesicField(grid, _free_point(grid, p))
-        return fields[key]
-
-    def side(door, sign: float) -> tuple[float, float]:
+    for d in tour_doors(task):
+        door = plan.door(d)
+        ways = {int(k) for leg in tour_legs(task, tuple(stops)) for k in door_crossings(leg, door)}
+        if ways >= {1, -1} or (ways and not both_ways):
+            continue
+        grid = task.guide_grid((d,))
         centre, _, normal = _door_frame(door)
-        return _free_point(grid, centre + sign * TOUR_DOOR_SIDE_M * normal)
-
-    def crossed(*legs) -> set[tuple[str, int]]:
-        return {(d, int(k)) for a, b in legs for d in wanted for k in door_crossings(path(a, b), doors[d])}
-
-    def crossings() -> set[tuple[str, int]]:
-        pts = [w for s in stops for w in _waypoints(s, task)]
-        return crossed(*zip(pts, pts[1:]))
-
-    dropped: set[tuple[str, int]] = set()
-    while True:
-        have = crossings()
-        missing = [(d, k) for d in wanted for k in (1, -1)
-                   if (d, k) not in have and (d, k) not in dropped and (both_ways or (d, -k) not in have)]
-        if not missing:
-            return tuple(stops)
-        options = []
-        for d, k in missing:
-            dp = DoorPass(d, side(doors[d], -k), side(doors[d], k))
-            for i in range(len(stops) - 1):
-                a, b = _waypoints(stops[i], task)[-1], _waypoints(stops[i + 1], task)[0]
-                cost = field(dp.entry)(*a) + field(dp.exit)(*dp.entry) + field(dp.exit)(*b) - field(b)(*a)
-                options.append((cost, wanted.index(d), -k, i, k, dp, a, b))
-        options.sort(key=lambda o: o[:4])
-        for _, _, _, i, k, dp, a, b in options:
-            door = doors[dp.door]
-            through = crossed((dp.entry, dp.exit)) == {(dp.door, k)}
-            spur = len(door_crossings(path(a, dp.entry), door)) or len(door_crossings(path(dp.exit, b), door))
-            if through and not spur and crossed((a, b)) <= crossed((a, dp.entry), (dp.entry, dp.exit), (dp.exit, b)):
-                stops.insert(i + 1, dp)
-                break
-        else:
-            dropped.update(missing)
+        a, b = (_free_point(task.guide_grid(), centre + s * TOUR_DOOR_SIDE_M * normal) for s in (-1.0, 1.0))
+        visits = [i for i, s in enumerate(stops) if isinstance(s, str)]
+        rows, cols = grid.world_to_cell(*np.array([_free_point(grid, _place_xy(task, stops[i])) for i in visits]).T)
+        cost = sum(grid.geodesic_distance(_free_point(grid, p))[rows, cols] for p in (a, b))
+        best = int(np.argmin(cost))
+        if not np.isfinite(cost[best]):
+            continue
+        place = stops[visits[best]]
+        last = max(i for i in visits if stops[i] == place)
+        loop = DoorPass(d, a, b)
+        if both_ways:
+            stops[last + 1:last + 1] = [loop.reversed(), place]
+        stops[visits[best] + 1:visits[best] + 1] = [loop, place]
+    return tuple(stops)
 
 
 class TourPlan:
     """The guide of a tour: drives to each place in turn (through the door passes before it,
-    without stopping), pauses there and names the place. A door pass is never named."""
+    without stopping, and on from a pass not back through its door), pauses there and names
+    the place. A door pass is never named."""
 
     PAUSE_S = 1.0
     PASS_MARGIN_M = 0.5  # a pass is driven once the robot crosses its door's line this near the opening, or its exit
@@ -974,6 +960,7 @@ class TourPlan:
         """Head for the next place, through the door passes before it."""
         self.index += 1
         self._passes: list[DoorPass] = []
+        self._after: DoorPass | None = None  # the last pass driven on this leg: the way on avoids its door
         while isinstance(self.stops[self.index], DoorPass):
             self._passes.append(self.stops[self.index])
             self.index += 1
@@ -988,10 +975,11 @@ class TourPlan:
         self._passes = [d for d in self._passes if d.door not in self._closed]
         if self._passes:
             d = self._passes[0]
-            path = np.vstack([self.task.guide_path((frame.x, frame.y), d.entry, self._closed), [d.exit]])
+            path = np.vstack([self.task.guide_path((frame.x, frame.y), d.entry, self._closed + (d.door,)), [d.exit]])
         else:
             p = self.task.plan.place(self.stops[self.index])
-            path = self.task.guide_path((frame.x, frame.y), (p.x, p.y), self._closed)
+            avoid = (self._after.door,) if self._after is not None else ()
+            path = self.task.guide_path((frame.x, frame.y), (p.x, p.y), self._closed + avoid)
             path[-1] = (p.x, p.y)
         self.driver.set_path(path)
 
@@ -1025,7 +1013,8 @@ class TourPlan:
             want = door_crossings(np.array([d.entry, d.exit]), door)
             crossed = np.array_equal(door_crossings(step, door, self.PASS_MARGIN_M), want)
             if crossed or math.hypot(frame.x - d.exit[0], frame.y - d.exit[1]) < self.PASS_MARGIN_M:
-                self.passed.append(self._passes.pop(0))
+                self._after = self._passes.pop(0)
+                self.passed.append(self._after)
                 self._set_leg(frame)
         if self._pause >= self.PAUSE_S and self._path_shut(frame):
             self._set_leg(frame)
