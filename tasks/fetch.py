@@ -25,7 +25,8 @@ robot may have searched for it), the seed moves it elsewhere in its room with pr
 ``move_probability`` or removes it with ``remove_probability`` (``options["change"]``:
 ``"move"``, ``"remove"`` or ``"none"`` forces it). A ``tour`` episode is the guide's
 (``info["guide_action"]``, with ``tour_place`` and ``tour_room``: the teacher names the
-place and the room at each stop); the agent's declaration when the guide says the tour is
+place and the room at each stop), room by room through each fetch room's place and
+``tour_views_per_room`` spots spread over it; the agent's declaration when the guide says the tour is
 over ends it, unjudged.
 
 Ground truth (object positions, the robot's pose, verdicts) is only in ``info``; an agent
@@ -88,6 +89,8 @@ class FetchConfig:
     time_cost_per_s: float = 0.01
     min_spacing_m: float = 0.3       # a moved object keeps this far from the others
     max_top_m: float = 1.2           # objects stand on tops at most this high (the 1 m camera sees onto them)
+    tour_views_per_room: int = 3     # the guide also stops at this many spots spread over each fetch room
+    tour_view_spacing_m: float = 2.0 # ... at least this far from each other and the room's place
 
     def __post_init__(self) -> None:
         check_config_fields(self, "fetch", positive=("success_radius_m", "position_limit_m", "max_top_m"),
@@ -167,6 +170,65 @@ class FetchTask(DeliveryTask):
         self._asked: set[str] = set()
         self._last_room: dict[str, str] = {}
         self._placed = False
+        self._view_names = self._add_room_views()
+
+    # -- the guide's tour ---------------------------------------------------------------
+    def _add_room_views(self) -> tuple[str, ...]:
+        """Spots spread over each fetch room (farthest-point choice over the guide's free cells
+        inside it, from the room's place) added to the plan as tour places, so the tour shows
+        the robot round the room, not only its place; the guide names the room at each."""
+        from matplotlib.path import Path as PolyPath
+
+        from sim.floorplan import Place
+
+        fc = self.fetch_config
+        if fc.tour_views_per_room == 0:
+            return ()
+        g = self.guide_grid()
+        rows, cols = np.nonzero(g.free)
+        xs, ys = g.cell_to_world(rows, cols)
+        pts = np.column_stack([xs, ys])[:: max(1, int(round(0.2 / g.resolution)))]
+        extra = []
+        for room in self.room_names:
+            inside = pts[PolyPath(self.plan.room(room).vertices).contains_points(pts)]
+            chosen = [np.array([self.plan.place(n).x, self.plan.place(n).y]) for n in self.place_names
+                      if self.plan.room_at(self.plan.place(n).x, self.plan.place(n).y) == room]
+            if not len(inside) or not chosen:
+                continue
+            gap = np.min([np.hypot(*(inside - c).T) for c in chosen], axis=0)
+            k = 0
+            while k < fc.tour_views_per_room:
+                i = int(np.argmax(gap))
+                if gap[i] < fc.tour_view_spacing_m:
+                    break
+                if self.plan.room_at(*inside[i]) != room:  # where rooms overlap, the plan's room there
+                    gap[i] = 0.0
+                    continue
+                k += 1
+                extra.append(Place(f"{room}_view_{k - 1}", float(inside[i, 0]), float(inside[i, 1]), 0.0, "other"))
+                gap = np.minimum(gap, np.hypot(*(inside - inside[i]).T))
+        self.plan = self.plan.with_changes(places=self.plan.places + tuple(extra))
+        return tuple(p.name for p in extra)
+
+    def _init_tour(self, frame, goal) -> None:
+        """The guide's stops: room by room (nearest room next), in each its place and spots
+        nearest first, then back to the start."""
+        from tasks.delivery import TourPlan
+
+        here = self._nearest_place(frame.x, frame.y)
+        xy = {n: np.array([self.plan.place(n).x, self.plan.place(n).y]) for n in self.place_names + self._view_names}
+        by_room: dict[str, list[str]] = {}
+        for n in xy:
+            if n != here:
+                by_room.setdefault(self.plan.room_at(*xy[n]) or "", []).append(n)
+        stops = [here]
+        while by_room:
+            room = min(by_room, key=lambda r: min(float(np.hypot(*(xy[n] - xy[stops[-1]]))) for n in by_room[r]))
+            left = by_room.pop(room)
+            while left:
+                k = int(np.argmin([float(np.hypot(*(xy[n] - xy[stops[-1]]))) for n in left]))
+                stops.append(left.pop(k))
+        self.tour_plan = TourPlan(self, tuple(stops + [here]), frame)
 
     # -- spaces ------------------------------------------------------------------------
     def _spaces(self) -> None:

@@ -52,6 +52,22 @@ def test_turn_and_forward_reach_their_targets_by_odometry():
         env.close()
 
 
+def test_wait_stopped_returns_with_the_head_at_its_new_targets():
+    """New targets go out with the next step: the head's report is read only after it."""
+    env = _make(odometry_noise="none")
+    try:
+        obs, _ = env.reset(seed=0, options={"start": "room_2_centre"})
+        world = EnvWorld(env, obs, FetchAgent({}))
+        for target in ((60.0, -8.0, 1.0), (-30.0, 5.0, 4.0)):
+            world.ptz(*target)
+            world.wait_stopped()
+            pan, tilt, zoom, moving = world.ptz_reading()
+            assert not moving and (pan, tilt) == pytest.approx(target[:2], abs=1e-3)
+            assert zoom == pytest.approx(target[2], rel=1e-4)
+    finally:
+        env.close()
+
+
 def test_match_scale_recovers_a_known_rescaling():
     from ratslam.objects.verify import extract_sift, verify
 

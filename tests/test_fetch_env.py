@@ -246,13 +246,14 @@ def test_bad_construction_names_the_value():
 def test_agent_info_hides_ground_truth_and_the_tour_names_rooms_truly():
     """On the guide's tour the teacher names each stop's room; it is the room the robot is
     really in. An agent behind AgentInfo reads only the teacher's words."""
-    e = AgentInfo(_make(sensors={"ptz": {"width": 32, "height": 24}, "laser": {"beams": 61}}), AGENT_INFO_KEYS)
+    e = AgentInfo(_make(sensors={"ptz": {"width": 32, "height": 24}, "laser": {"beams": 61}}, rooms=("room_2", "room_4")),
+                  AGENT_INFO_KEYS)
     try:
         obs, info = e.reset(seed=0, options={"tour": True})
         with pytest.raises(OracleError):
             info["object_xy"]
         named = []
-        for _ in range(6000):
+        for _ in range(20000):
             act = info["guide_action"]
             obs, _, terminated, truncated, info = e.step(act)
             if info["tour_room"]:
@@ -263,5 +264,8 @@ def test_agent_info_hides_ground_truth_and_the_tour_names_rooms_truly():
         assert terminated and e.truth["outcome"] == "tour_done"
         task = e.unwrapped.task
         assert set(task.room_names) <= set(named)
+        # the guide stopped at spots spread over each room, not only at its place
+        views = [s for s in task.tour_plan.stops if "_view_" in s]
+        assert views and {task.plan.room_at(task.plan.place(s).x, task.plan.place(s).y) for s in views} == set(task.room_names)
     finally:
         e.close()

@@ -102,6 +102,7 @@ class EnvWorld:
         space = env.action_space["ptz"]
         self._ptz_low, self._ptz_high = np.asarray(space.low, float), np.asarray(space.high, float)
         self.target = np.asarray(obs["ptz_state"][:3], float).copy()
+        self._sent = self.target.copy()
         self.frames = agent.frames  # frame id -> (head reading, pose estimate) when grabbed, over all episodes
         self.ended = False
         self.info: dict = {}
@@ -114,6 +115,7 @@ class EnvWorld:
     def step(self, v: float = 0.0, w: float = 0.0, declare: int = 0, position=(0.0, 0.0)):
         if self.ended:
             raise EpisodeOver()
+        self._sent = self.target.copy()
         act = {"motion": np.array([v, w], np.float32), "ptz": self.target.astype(np.float32), "declare": int(declare),
                "position": np.asarray(position, np.float32)}
         obs, _, terminated, truncated, info = self.env.step(act)
@@ -205,6 +207,10 @@ class EnvWorld:
     charge = wait  # processing time: the robot stands still while it computes
 
     def wait_stopped(self, step_s: float = 0.05) -> None:
+        """Stand still until the head reports it has stopped (new targets go out with the next
+        step, so the head's report is read only after one step with them)."""
+        if not np.allclose(self.target, self._sent):
+            self.step(0.0, 0.0)
         for _ in range(400):
             if not self.obs["ptz_state"][3]:
                 return
