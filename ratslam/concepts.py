@@ -50,6 +50,15 @@ Further choices of ours (presets ``trajectory`` and ``robot``; the paper's prese
   unrecognised revisit lies a few centimetres from the first pass (office-rooms: 0.06-0.10
   m); the straight-line zone around it also holds the far side of a door 1 m away, whose
   votes the nearest taught place's own zone does not hold.
+- ``untaught_zone="nearest_links"``: the same, but the taught place is chosen among those
+  at most ``untaught_tie_m`` (0.25 m, an experience's length) further than the nearest in
+  the map as the one nearest along the map's links, where that is nearer along them by more
+  than ``untaught_fold_m`` (5 m; at a door the two sides are a few links apart, and the
+  straight line decides). Where drift laid a section-2 room within half a metre of a section-1 corridor
+  (office-rooms seed 6: room_4 at 0.48 m from corridor_1 in the map, 4 m apart on the
+  floor, across a wall), the straight-line nearest is a coin toss between them; along the
+  links the unrecognised revisit's own chain reaches the room it is in after 6-20 m and the
+  corridor only after 45-60 m.
 - ``zone_centre="robot"``: a step's zone is centred on the robot's map position, the active
   experience plus the odometry since the robot entered it (``offsets``, map frame), not on the
   experience itself: ``1 - |p - x_j| / radius``; with link distances only experiences within
@@ -92,7 +101,7 @@ from ratslam.errors import ConfigError, InputError, StateFileError
 
 STATE_VERSION = 1
 ZONE_DISTANCES = ("map", "links")
-UNTAUGHT_ZONES = ("map", "nearest")
+UNTAUGHT_ZONES = ("map", "nearest", "nearest_links")
 ZONE_CENTRES = ("experience", "robot")
 BOUNDARY_ANSWERS = ("abstain", "winner", "trajectory")
 
@@ -115,12 +124,15 @@ class ConceptConfig:
     zone_distance: str = "map"        # "map": straight line in the map (paper); "links": along its links
     zone_from_nearest_trained: bool = False  # recall zones measured from the nearest trained experience
     zone_centre: str = "experience"   # "experience": the active one (paper); "robot": its map point (+ odometry)
-    untaught_zone: str = "map"        # "map": straight-line zone (links) / usual zone; "nearest": nearest taught's zone
+    untaught_zone: str = "map"        # "map": straight-line zone (links) / usual zone; "nearest": nearest taught's zone;
+    #                                   "nearest_links": of the taught within untaught_tie_m of the nearest, the nearest along the links
+    untaught_tie_m: float = 0.25      # "nearest_links": taught places this much further than the nearest tie with it
+    untaught_fold_m: float = 5.0      # "nearest_links": ... and win only if nearer along the links by this much
     boundary_answer: str = "abstain"  # 2/3-uncertain steps: "abstain" (paper), "winner", "trajectory" (along the path)
     trajectory_decay: float = 0.3     # weight of the previous step's accumulated outputs (boundary_answer)
 
     def __post_init__(self) -> None:
-        positive = ("zone_radius_m", "learning_rate", "lr_increase", "lr_decrease",
+        positive = ("zone_radius_m", "untaught_tie_m", "untaught_fold_m", "learning_rate", "lr_increase", "lr_decrease",
                     "max_error_increase", "init_range", "uncertainty_ratio")
         for name in positive:
             value = getattr(self, name)
@@ -173,10 +185,11 @@ CONCEPT_PRESETS: dict[str, dict] = {
     "trajectory": {"zone_distance": "links", "zone_from_nearest_trained": True, "epochs": 8000,
                    "untaught_zone": "nearest", "boundary_answer": "trajectory", "trajectory_decay": 0.3},
     # ours: each step's zone centred on the robot's map position (along the links), an
-    # unrecognised revisit on its nearest taught place, a 2/3-uncertain step answered with the
-    # most active output (with zones centred on the robot the accumulation no longer helps)
+    # unrecognised revisit on its nearest taught place (unless the links show that place is a
+    # fold: nearest_links), a 2/3-uncertain step answered with the most active output (with
+    # zones centred on the robot the accumulation no longer helps)
     "robot": {"zone_distance": "links", "zone_from_nearest_trained": True, "epochs": 8000,
-              "zone_centre": "robot", "untaught_zone": "nearest", "boundary_answer": "winner"},
+              "zone_centre": "robot", "untaught_zone": "nearest_links", "boundary_answer": "winner"},
 }
 
 
@@ -712,8 +725,8 @@ class ConceptLearner:
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
         off = _check_offsets(offsets, ids.size)
-        if cfg.untaught_zone == "nearest":     # centred on the taught place itself, as trained
-            snapped = self.nearest_taught(pos, ids)
+        if cfg.untaught_zone in ("nearest", "nearest_links"):   # centred on the taught place, as trained
+            snapped = self.nearest_taught(pos, ids, links=links if cfg.untaught_zone == "nearest_links" else None)
             off = np.where((snapped != ids)[:, None], 0.0, off)
             ids = snapped
         D = self.n_inputs
@@ -757,8 +770,12 @@ class ConceptLearner:
         """Network outputs (steps x concepts)."""
         return np.asarray(self.inputs(positions, active_ids, links=links, offsets=offsets) @ self.weights.T) + self.bias
 
-    def nearest_taught(self, positions: np.ndarray, active_ids) -> np.ndarray:
-        """Each id, or where no training step had it active, the taught experience nearest in the map."""
+    def nearest_taught(self, positions: np.ndarray, active_ids, *, links=None) -> np.ndarray:
+        """Each id, or where no training step had it active, the taught experience nearest in the
+        map. With ``links``, a fold test: of the taught ones at most ``untaught_tie_m`` further
+        than that nearest, the one nearest along the links replaces it where it is nearer along
+        them by more than ``untaught_fold_m`` (the map joins the straight-line nearest to the
+        robot's chain only by a long way round: drift laid it there)."""
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
         taught = np.flatnonzero(self.taught_inputs[:len(pos)])
@@ -766,11 +783,22 @@ class ConceptLearner:
         if taught.size == 0 or new.size == 0:
             return ids
         out = ids.copy()
-        if taught.size * new.size <= 4096:
-            d2 = ((pos[taught][None, :, :] - pos[ids[new]][:, None, :]) ** 2).sum(axis=2)
-            out[new] = taught[d2.argmin(axis=1)]
-        else:
-            out[new] = taught[cKDTree(pos[taught]).query(pos[ids[new]])[1]]
+        tree = cKDTree(pos[taught])
+        d_min, nearest = tree.query(pos[ids[new]])
+        out[new] = taught[nearest]
+        if links is None:
+            return out
+        graph = link_graph(pos, links)
+        unique, inverse = np.unique(ids[new], return_inverse=True)
+        along = dijkstra(graph, directed=False, indices=unique)        # (unique untaught, experiences)
+        tie = self.config.untaught_tie_m
+        for u, e in enumerate(unique):
+            k = np.flatnonzero(inverse == u)[0]
+            near = taught[tree.query_ball_point(pos[e], r=float(d_min[k]) + tie)]
+            reach = along[u, near]
+            best = int(np.argmin(reach))
+            if np.isfinite(reach[best]) and reach[best] + self.config.untaught_fold_m < along[u, out[new[k]]]:
+                out[new[inverse == u]] = near[best]
         return out
 
     def recall(self, positions: np.ndarray, active_ids, *, links=None, offsets=None, carry=None) -> Recall:

@@ -170,6 +170,7 @@ def test_quick_office_rooms_passes_its_thresholds_on_every_seed(tmp_path, capsys
     assert len(quick.seeds) >= 2
     assert {t.metric for t in scenario.thresholds} <= {t.metric for t in quick.thresholds}
     assert all(t.over == "every" for t in quick.thresholds)
+    assert any(t.metric == "false_loop_closures" and t.op == "==" and t.value == 0 for t in quick.thresholds)
     # ours at least as accurate as the nearest-labelled-experience baseline, on every seed
     assert {(t.metric, t.ref) for t in quick.thresholds if t.ref} == {
         (f"{kind}_accuracy_{section}", f"baseline_{kind}_accuracy_{section}")
@@ -208,3 +209,24 @@ def test_generated_floors_hold_the_same_thresholds_on_every_seed():
         thresholds = generated.variant(quick).thresholds
         assert all(t.over == "every" for t in thresholds)
         assert {t.key for t in thresholds} == {t.key for t in fixed.thresholds}
+
+
+def test_false_map_links_counts_links_joining_places_more_than_2_m_apart():
+    """Closed form: a straight 4 m drive of experiences 0.5 m apart, then a return onto the start
+    (a true closure, 0.1 m) and a link from the end onto experience 1 (3.5 m on the floor: false)."""
+    from types import SimpleNamespace
+
+    from benchmarks.kinds.room_labeling import false_map_links
+
+    xs = np.arange(0.0, 4.01, 0.25)                          # a step every 0.25 m
+    experiences = [int(x // 0.5) for x in xs]                 # each experience spans two steps
+    links = [(k, k + 1) for k in range(max(experiences))]     # odometric links, 0.5 m
+    links += [(max(experiences), 1)]                          # the end (x 4) onto x 0.5: 3.5 m
+    links += [(max(experiences) + 1, 0)]                      # a later experience back at x 0.1
+    experiences.append(max(experiences) + 1)
+    xs = np.r_[xs, 0.1]
+    agent = SimpleNamespace(experiences=experiences, links=lambda: np.asarray(links))
+    record = {"agent": agent, "infos": [{"pose": (x, 2.0, 0.0)} for x in xs]}
+    assert false_map_links(record) == 1
+    assert false_map_links(record, max_distance=4.0) == 0
+    assert false_map_links(record, max_distance=0.4) == len(links) - 1   # all but the 0.1 m return

@@ -45,10 +45,12 @@ THRESHOLDS = {"learning_accuracy_1": 0.98, "recognition_accuracy_1": 0.90,
               "learning_accuracy_2": 0.98, "recognition_accuracy_2": 0.90}
 PHASE_NAMES = ("learning_1", "recognition_1", "learning_2", "recognition_2")
 CONCEPT_PRESET = "robot"          # the agent's concept learner (ours); "paper" is reported beside it
-#: RatSLAM for this scenario: the indoor preset's view injection (0.05) seldom pulls the pose
-#: cells back onto a taught place after a section's drift (0.5-2.4 m, 2-10 cells: the zone is
-#: 2), so revisits made new experiences; 0.15 is the pose cells' own default.
-SLAM_OVERRIDES: dict[str, Any] = {"pose_cells": {"inject_energy": 0.15}}
+#: RatSLAM overrides for this scenario: none, the indoor preset as the delivery robot runs it.
+#: (It was view injection 0.15, for the `links` concept preset, whose answers needed revisits
+#: re-entered; at full seeds 0, 4, 7 and 9 it let a room's repeating furniture pull the pose
+#: cells onto places 2.4-10 m away, and the false closures folded the map: docs/room-labelling.md.)
+SLAM_OVERRIDES: dict[str, Any] = {}
+FALSE_LINK_M = 2.0   # a map link joining places further apart than this on the floor is false
 
 
 def scenario_agent_config(concept_preset: str = CONCEPT_PRESET):
@@ -134,6 +136,29 @@ def paper_protocol(record: dict[str, Any], concept_config=None) -> dict[str, Any
     return out
 
 
+def false_map_links(record: dict[str, Any], max_distance: float = FALSE_LINK_M) -> int:
+    """Links of the agent's finished map joining two experiences whose places on the floor (the
+    robot's true position at the first step each was active) are more than ``max_distance`` apart.
+
+    Odometric links join places a step apart, so these are false loop closures: each folds the
+    map, laying one room's experiences onto another's.
+    """
+    from ratslam.evaluation import false_loop_closures
+
+    agent = record["agent"]
+    ids = np.asarray(agent.experiences, dtype=np.int64)
+    links = np.asarray(agent.links(), dtype=np.int64).reshape(-1, 2)
+    if ids.size == 0 or links.size == 0:
+        return 0
+    poses = np.asarray([i["pose"][:2] for i in record["infos"][:ids.size]], float)
+    first = np.full(int(max(ids.max(), links.max())) + 1, -1, dtype=np.int64)
+    unique, step = np.unique(ids, return_index=True)   # each experience's earliest step
+    first[unique] = step
+    seen = (first[links[:, 0]] >= 0) & (first[links[:, 1]] >= 0)
+    a, b = poses[first[links[seen, 0]]], poses[first[links[seen, 1]]]
+    return false_loop_closures(a, b, max_distance)
+
+
 def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
     """Metrics of one played episode and the confusion matrices (per phase, agent and baseline)."""
     from tasks.room_scoring import confusion_matrix, outcome_rates
@@ -185,6 +210,7 @@ def score_episode(record: dict[str, Any]) -> tuple[dict[str, float], dict[str, A
         metrics[f"online_baseline_{kind}_accuracy_{section}"] = live_base["accuracy"]
         confusions[f"online_{name}"] = confusion_matrix(gt, online, concepts).tolist()
     counters = agent.slam.counters()
+    metrics["false_loop_closures"] = float(false_map_links(record))
     metrics.update({
         "experiences": float(counters["experiences"]),
         "templates": float(counters["templates"]),
