@@ -130,15 +130,22 @@ class ExperienceMapConfig:
     reentry_min_margin: float = 0.1
     reentry_min_age_s: float = 60.0
     reentry_tolerance_m: float = 1.0
+    #: on entering an experience, take the robot's heading in its frame from the view's
+    #: rotation since the experience was made (view_angle minus the one it was made with: a
+    #: panorama measures it to a fraction of a degree) instead of the packet's theta' offset
+    #: (10-degree cells); needs zone_view_rotation
+    view_heading: bool = False
 
     def __post_init__(self) -> None:
+        _check(not (self.view_heading is True and self.zone_view_rotation is not True), "view_heading", self.view_heading,
+               "needs zone_view_rotation (the view angle each experience was made with)")
         _check(isinstance(self.reentry_frames, int) and not isinstance(self.reentry_frames, bool)
                and self.reentry_frames >= 0, "reentry_frames", self.reentry_frames, "must be an integer >= 0")
         for name in ("reentry_min_activation", "reentry_min_margin", "reentry_min_age_s", "reentry_tolerance_m"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0,
                    name, v, "must be a finite number >= 0")
-        for name in ("solve_on_closure", "zone_offset_correction", "zone_view_rotation", "relax_local"):
+        for name in ("solve_on_closure", "zone_offset_correction", "zone_view_rotation", "relax_local", "view_heading"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
         for name in ("zone_radius_cells", "zone_theta_cells", "relax_tolerance_m", "solve_min_error_m"):
             v = getattr(self, name)

@@ -411,6 +411,8 @@ class ExperienceMap:
             self._move_to(new)
         elif match != self.current:
             offset = self._zone_offset(cell, match)
+            if self.config.view_heading:
+                offset[2] = wrap_angle(view_angle - self._exp["view_angle"][match])
             if self._anchors(match):
                 # the packet has path-integrated alone for a long way: its offset from the
                 # target is mostly drift. The view says the robot is where the target was seen.

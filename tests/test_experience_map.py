@@ -196,6 +196,23 @@ def test_zone_view_rotation_recognises_a_place_passed_facing_the_other_way():
             assert e[0] == 0.0
 
 
+def test_view_heading_takes_the_entered_experiences_heading_from_the_views_rotation():
+    """Back at a place with the packet's theta' 2 cells (20 deg) off the heading the view
+    measures (a rotation of 0.3 rad since the experience was made at view angle 0.1): the robot's
+    heading in the experience is 0.2 rad with view_heading, the packet's 20 deg without."""
+    th = 2 * math.pi / 36
+    for view_heading, want in ((False, 2 * th), (True, 0.2)):
+        em = ExperienceMap(ExperienceMapConfig(zone_view_rotation=True, view_heading=view_heading), (30, 30, 36))
+        em.update((5.0, 5.0, 0.0), 3, 0.0, view_angle=0.1)
+        _drive(em, 1.0, 0.0, 0.1, 10)
+        em.update((9.0, 5.0, 0.0), 4, 1.0)
+        _drive(em, -1.0, 0.0, 0.1, 10)          # back to the first place
+        assert em.update((5.0, 5.0, 2.0), 3, 2.0, view_angle=0.3) == 0
+        assert em.rel[2] == pytest.approx(want, abs=1e-12)
+    with pytest.raises(Exception, match="view_heading"):
+        ExperienceMapConfig(view_heading=True)
+
+
 def test_close_loop_from_another_sensor_links_with_the_measured_transition():
     """Out 2 m and back with odometry reading 0.3 m short on the way back: a laser match says
     the robot stands 0.1 m ahead of experience 0, so the closing link carries that offset and
