@@ -610,6 +610,7 @@ class ExperienceMap:
             alias["alias_exp"] = survivor[old_exp]
         self._alias.load("alias_", alias)
         self._rebuild_indexes()
+        self._reentry = [(int(survivor[e]), o) for e, o in self._reentry]   # re-entry candidates, renumbered
         if self.current >= 0:
             self.current = int(survivor[self.current])
             self.rel = self._in_frame(self.current, robot)
