@@ -90,7 +90,8 @@ class FetchConfig:
     min_spacing_m: float = 0.3       # a moved object keeps this far from the others
     max_top_m: float = 1.2           # objects stand on tops at most this high (the 1 m camera sees onto them)
     tour_views_per_room: int = 3     # the guide also stops at this many spots spread over each fetch room
-    tour_view_spacing_m: float = 2.0 # ... at least this far from each other and the room's place
+    tour_view_spacing_m: float = 2.0 # ... at least this far from each other and the room's place ...
+    tour_view_clearance_m: float = 0.4  # ... and this much further from obstacles than the guide's own clearance
 
     def __post_init__(self) -> None:
         check_config_fields(self, "fetch", positive=("success_radius_m", "position_limit_m", "max_top_m"),
@@ -184,8 +185,17 @@ class FetchTask(DeliveryTask):
         fc = self.fetch_config
         if fc.tour_views_per_room == 0:
             return ()
+        from scipy import ndimage
+
         g = self.guide_grid()
-        rows, cols = np.nonzero(g.free)
+        # spots with room to stand and turn: this far inside the guide's free space (its
+        # clearance is already counted), in the part of it the charger's side reaches
+        open_ = ndimage.distance_transform_edt(g.free) * g.resolution >= fc.tour_view_clearance_m
+        labels, _ = ndimage.label(g.free)
+        p0 = self.plan.place(self.place_names[0])
+        r0, c0 = g.world_to_cell(p0.x, p0.y)
+        open_ &= labels == labels[int(r0), int(c0)]
+        rows, cols = np.nonzero(open_)
         xs, ys = g.cell_to_world(rows, cols)
         pts = np.column_stack([xs, ys])[:: max(1, int(round(0.2 / g.resolution)))]
         extra = []

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ratslam.navgraph import NavigationGraph
-from tasks.agents.fetch_agent import EnvWorld, FetchAgent, match_scale
+from tasks.agents.fetch_agent import EnvWorld, FetchAgent, homography_scale, match_scale
 from tasks.fetch import AGENT_INFO_KEYS
 from tasks.registration import register_envs
 from tasks.wrappers import AgentInfo
@@ -83,6 +83,18 @@ def test_match_scale_recovers_a_known_rescaling():
         r = verify(model, scene)
         assert r.recognised
         assert match_scale(model, scene, r.scene_points) == pytest.approx(s, rel=0.05)
+
+
+def test_homography_scale_is_the_vertical_scale_in_closed_form():
+    """A face turned about the vertical shrinks across, not up: the vertical scale is the range's."""
+    for s, across in ((2.0, 1.0), (0.5, 0.4)):
+        h = np.array([[s * across, 0.0, 30.0], [0.0, s, 12.0], [0.0, 0.0, 1.0]])
+        assert homography_scale(h, (50.0, 80.0)) == pytest.approx(s, rel=1e-9)
+    # a projective one: the Jacobian at the point, against finite differences
+    h = np.array([[1.2, 0.1, 5.0], [0.05, 0.9, -3.0], [1e-4, 2e-4, 1.0]])
+    f = lambda u, v: (h @ (u, v, 1.0))[:2] / (h @ (u, v, 1.0))[2]
+    dv = (f(40.0, 60.0 + 1e-4) - f(40.0, 60.0 - 1e-4)) / 2e-4
+    assert homography_scale(h, (40.0, 60.0)) == pytest.approx(float(np.hypot(*dv)), rel=1e-6)
 
 
 def test_rooms_split_by_the_guides_names_where_a_door_was_missed():

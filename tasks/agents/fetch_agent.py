@@ -60,7 +60,8 @@ class FetchAgentConfig:
     fix_jump_m: float = 1.0          # ... and to lie this near the estimate ...
     fix_turn_rad: float = 0.3        # ... and turn it at most this much
     fallback_range_m: float = 2.0    # range along the ray when the matches give no scale and the laser none
-    table_depth_m: float = 0.3       # the laser sees the furniture's front: the object stands about this behind it
+    table_depth_m: float = 0.3       # the laser sees the furniture's front: the object stands about this behind it ...
+    max_behind_front_m: float = 0.9  # ... and at most this far (a range from the match scale beyond is not taken)
     max_steps_per_motion: int = 600
     searcher: SearcherConfig = field(default_factory=SearcherConfig)
     graph: NavGraphConfig = field(default_factory=NavGraphConfig)
@@ -220,6 +221,15 @@ class EnvWorld:
         k = len(self.frames)
         self.frames[k] = (self.ptz_reading().copy(), self.agent.searcher.estimate.copy())
         return np.asarray(self.obs["ptz"]).copy(), k
+
+
+def homography_scale(h: np.ndarray, centre) -> float:
+    """Scale (scene px per close-up px) of a homography at a close-up point, along the close-up's
+    vertical: objects stand at any yaw, which foreshortens their faces across, not up."""
+    u, v = (float(c) for c in centre)
+    p = h @ np.array([u, v, 1.0])
+    jac = (h[:2, :2] * p[2] - np.outer(p[:2], h[2, :2])) / p[2] ** 2
+    return float(np.hypot(*jac[:, 1]))
 
 
 def match_scale(model, image: np.ndarray, points: np.ndarray) -> float | None:
@@ -413,15 +423,28 @@ class FetchAgent:
         xr, yu = (u - w / 2) / f, -(v - h / 2) / f
         rel = pan + math.atan2(-xr, math.cos(tilt) - yu * math.sin(tilt))
         elev = tilt + math.atan2(yu, math.hypot(1.0, xr))
-        scale = match_scale(model, image, r.scene_points)
-        how = "scale"
+        if r.homography is not None:  # a plane's homography at the close-up's centre
+            ch, cw = model.sift_image.shape[:2]
+            scale, how = homography_scale(r.homography, (cw / 2, ch / 2)), "homography"
+        else:  # a cylinder's label: the matches' own spread
+            scale, how = match_scale(model, image, r.scene_points), "scale"
+        laser = world.laser()
+        k = int(np.argmin(np.abs(world.laser_angles - rel)))
+        front = float(laser[k]) + self.config.laser_forward_m - self.config.camera_forward_m \
+            if abs(rel) < math.pi / 2 and laser[k] < self.config.laser_max_m - 0.05 else math.inf
+        rng = math.nan
         if scale and math.isfinite(model.sift_reference_range_m) and scale > 0:
             rng = float(reading[2]) * model.sift_reference_range_m / scale * math.cos(elev)
-        else:
-            laser = world.laser()
-            k = int(np.argmin(np.abs(world.laser_angles - rel)))
-            rng, how = (float(laser[k]) + self.config.table_depth_m, "laser") if abs(rel) < math.pi / 2 \
-                else (self.config.fallback_range_m, "fallback")
+        # the laser sees the furniture's front: the object stands on it, not before it and not
+        # much behind it; the match scale's range is clipped to that (a face seen partly or at
+        # a slant says too far), and without a scale the object is taken just behind the front
+        if math.isfinite(front):
+            if not math.isfinite(rng):
+                rng, how = front + self.config.table_depth_m, "laser"
+            elif not front - 0.15 <= rng <= front + self.config.max_behind_front_m:
+                rng, how = float(np.clip(rng, front - 0.15, front + self.config.max_behind_front_m)), how + "+laser"
+        elif not math.isfinite(rng):
+            rng, how = self.config.fallback_range_m, "fallback"
         c = self.config.camera_forward_m
         return np.array([c + rng * math.cos(rel), rng * math.sin(rel)]), how
 
