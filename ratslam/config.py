@@ -189,8 +189,15 @@ class SystemConfig:
     odometry: str = "wheel"              # "wheel" (on_odometry) or "visual" (from images)
     camera: str = "forward"              # camera name read from a log
     max_odometry_dt: float = 1.0         # seconds: a larger gap in odometry is an input error
+    #: on a prune (RatSLAM.prune_map), retire the local view's templates that no surviving
+    #: experience or further view refers to: they keep their ids but are never matched again
+    #: (a view of such a place learns a new template). Without a prune nothing is retired, so
+    #: maps made without pruning are the same either way; False keeps every template matched
+    retire_templates: bool = True
 
     def __post_init__(self) -> None:
+        _check(isinstance(self.retire_templates, bool), "retire_templates", self.retire_templates,
+               "must be true or false")
         _check(self.odometry in ("wheel", "visual"), "odometry", self.odometry, "must be 'wheel' or 'visual'")
         _check(isinstance(self.camera, str) and self.camera != "", "camera", self.camera, "must be a name")
         _check(isinstance(self.max_odometry_dt, (int, float)) and self.max_odometry_dt > 0,

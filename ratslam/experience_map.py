@@ -625,6 +625,11 @@ class ExperienceMap:
         return PruneResult(survivor=survivor, kept=survivors, removed=int(removed), links_before=int(links["src"].size),
                            links_after=int(m), retired_templates=retired)
 
+    def referenced_templates(self) -> np.ndarray:
+        """The view templates the map refers to (ascending): every experience's own view and
+        every further view (alias) of one."""
+        return np.unique(np.r_[self._exp["template"], self._alias["template"]]).astype(np.int64)
+
     def _rebuild_indexes(self) -> None:
         """The template, link and adjacency indexes from the arrays (after a load or a prune)."""
         self._by_template = {}

@@ -21,6 +21,11 @@ Three matchers, chosen by :attr:`LocalViewConfig.matcher`:
 
 A new template (and cell) is learnt whenever nothing matches within the threshold.
 
+Templates can be *retired* (:meth:`LocalViewCells.retire`; :meth:`ratslam.system.RatSLAM.prune_map`
+retires those no experience refers to after a prune): a retired template keeps its id and its
+pixels (the saved state carries it and a mask), but its rows leave the matcher's arrays, so it is
+never matched again and the cost per frame follows the live templates only.
+
 Angle convention: image column ``x`` grows to the right and, for panoramas, column 0 is
 the most counter-clockwise azimuth. If the robot has turned counter-clockwise by ``a``
 since the template was stored, the scene appears shifted right, and
@@ -36,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ratslam import image_ops
-from ratslam.errors import ConfigError, StateFileError
+from ratslam.errors import ConfigError, InputError, StateFileError
 
 MATCHERS = ("sad", "fft", "scanline")
 STATE_VERSION = 1
@@ -217,6 +222,7 @@ class _GrowingStore:
     def __init__(self, item_shape: tuple[int, ...], capacity: int, dtype: type = np.float32,
                  axis: int = 0) -> None:
         self.axis = axis
+        self.min_capacity = capacity
         shape = list(item_shape)
         shape.insert(axis, capacity)
         self.buffer = np.zeros(shape, dtype=dtype)
@@ -236,6 +242,22 @@ class _GrowingStore:
         index = [slice(None)] * self.buffer.ndim
         index[self.axis] = slice(0, self.size)
         return self.buffer[tuple(index)]
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Keep only items ``rows`` (ascending), in order, in a buffer sized to them (the rest
+        of the memory is released)."""
+        self.fill(np.take(self.view(), rows, axis=self.axis))
+
+    def fill(self, items: np.ndarray) -> None:
+        """Hold exactly ``items`` (stacked along the store's axis), in a buffer sized to them."""
+        kept = np.asarray(items, dtype=self.buffer.dtype)
+        shape = list(self.buffer.shape)
+        shape[self.axis] = max(self.min_capacity, kept.shape[self.axis])
+        self.buffer = np.zeros(shape, dtype=self.buffer.dtype)
+        index = [slice(None)] * self.buffer.ndim
+        index[self.axis] = slice(0, kept.shape[self.axis])
+        self.buffer[tuple(index)] = kept
+        self.size = kept.shape[self.axis]
 
 
 #: Products are computed in blocks of templates that stay in cache and are small enough for
@@ -303,6 +325,11 @@ class _ShiftSADEngine:
         pooled = self._pool(region[None, :])[0]
         self.pooled.append(pooled)
         self.norms.append(float(np.dot(pooled.astype(np.float64), pooled)))
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Keep only the matcher rows ``rows`` (the other templates are retired)."""
+        for store in (self.regions, self.pooled, self.norms):
+            store.keep(rows)
 
     def _pool(self, flat: np.ndarray) -> np.ndarray:
         """Block means of (k, region_size) regions: (k, pooled_size) float32."""
@@ -436,6 +463,10 @@ class _FFTEngine:
     def add(self, template: np.ndarray) -> None:
         self.spectra.append(np.conj(self._spectrum(template)).astype(np.complex64))
 
+    def keep(self, rows: np.ndarray) -> None:
+        """Keep only the matcher rows ``rows`` (the other templates are retired)."""
+        self.spectra.keep(rows)
+
     def match(self, view: np.ndarray) -> "_EngineResult":
         """The best template, its sub-pixel shift and match quality m, and every template's m."""
         spectrum = self._spectrum(view).astype(np.complex64)[:, :, None]  # (K, rows, 1)
@@ -499,11 +530,70 @@ class LocalViewCells:
         config = self.config
         self._templates = _GrowingStore(config.template_shape, config.initial_capacity)
         self._engine = _FFTEngine(config) if config.matcher == "fft" else _ShiftSADEngine(config)
+        self._retired = _GrowingStore((), config.initial_capacity, dtype=bool)
+        # the template id of each matcher row; None while no template was ever retired (then
+        # row = id, and matching takes exactly the path it took before retirement existed)
+        self._live_ids: _GrowingStore | None = None
 
     @property
     def n_templates(self) -> int:
-        """Number of stored templates (and local view cells)."""
+        """Number of stored templates (and local view cells), retired ones included: ids run
+        0 .. n_templates - 1 and are never reused."""
         return self._templates.size
+
+    @property
+    def n_live_templates(self) -> int:
+        """Templates still matched (not retired)."""
+        return self._templates.size if self._live_ids is None else self._live_ids.size
+
+    @property
+    def n_retired_templates(self) -> int:
+        return self.n_templates - self.n_live_templates
+
+    @property
+    def retired(self) -> np.ndarray:
+        """(n_templates,) bool: which templates are retired (a copy)."""
+        return self._retired.view().copy()
+
+    @property
+    def live_ids(self) -> np.ndarray:
+        """Ids of the templates still matched, ascending (a copy)."""
+        if self._live_ids is None:
+            return np.arange(self.n_templates, dtype=np.int64)
+        return self._live_ids.view().copy()
+
+    def retire(self, template_ids) -> np.ndarray:
+        """Retire templates: they keep their ids (and pixels) but are never matched again, and
+        their matcher rows are released. Returns the ids newly retired (ascending; ids retired
+        already are ignored). An id outside ``0 .. n_templates - 1`` raises :class:`InputError`."""
+        ids = np.asarray(template_ids)
+        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.ndim > 1):
+            raise InputError("must be a 1-D sequence of integer template ids", field="template_ids",
+                             value=ids.tolist() if ids.size < 10 else f"{ids.dtype} array {ids.shape}")
+        ids = np.unique(ids.astype(np.int64).reshape(-1))
+        bad = ids[(ids < 0) | (ids >= self.n_templates)]
+        if bad.size:
+            raise InputError(f"not a template id (0 .. {self.n_templates - 1})", field="template_ids",
+                             value=int(bad[0]))
+        mask = self._retired.view()
+        new = ids[~mask[ids]]
+        if new.size == 0:
+            return new
+        live = self.live_ids
+        rows = np.flatnonzero(~np.isin(live, new))
+        self._engine.keep(rows)
+        mask[new] = True
+        if self._live_ids is None:
+            self._live_ids = _GrowingStore((), self.config.initial_capacity, dtype=np.int64)
+        self._live_ids.fill(live[rows])
+        return new
+
+    def retire_unreferenced(self, referenced) -> np.ndarray:
+        """Retire every live template whose id is not in ``referenced`` (the templates the
+        experience map's experiences and further views refer to); returns the ids retired."""
+        referenced = np.asarray(referenced, dtype=np.int64).reshape(-1)
+        live = self.live_ids
+        return self.retire(live[~np.isin(live, referenced)])
 
     @property
     def templates(self) -> np.ndarray:
@@ -543,11 +633,15 @@ class LocalViewCells:
         matches nothing gives ``template_id == -1`` and activation 0.
         """
         view = self.preprocess(image)
-        if self.n_templates == 0:
+        if self.n_live_templates == 0:
             if not learn:
                 return _no_match(math.inf, math.nan, 0)
             return self._learn(view, error=math.inf, score=math.nan, n_compared=0)
         result = self._engine.match(view)
+        if self._live_ids is not None:   # matcher rows -> template ids (ascending, so ties keep their order)
+            ids = self._live_ids.view()
+            result = _EngineResult(int(ids[result.index]), result.shift, result.score, ids[result.compared_ids],
+                                   result.compared_scores)
         cfg = self.config
         score = result.score
         n_compared = int(result.compared_ids.size)
@@ -591,7 +685,10 @@ class LocalViewCells:
     def _learn(self, view: np.ndarray, error: float, score: float, n_compared: int) -> ViewMatch:
         self._templates.append(view)
         self._engine.add(view)
+        self._retired.append(False)
         new_id = self.n_templates - 1
+        if self._live_ids is not None:
+            self._live_ids.append(new_id)
         return ViewMatch(template_id=new_id, is_new=True, relative_angle=0.0,
                          error=float(error), activation=1.0, shift=0.0, score=float(score),
                          n_compared=n_compared, active_ids=(new_id,), active_levels=(1.0,))
@@ -599,12 +696,15 @@ class LocalViewCells:
     def state_dict(self) -> dict:
         """Everything needed to resume: numpy arrays and scalars only."""
         rows, width = self.config.template_shape
-        return {
+        d = {
             "version": np.int64(STATE_VERSION),
             "matcher": np.array(self.config.matcher),
             "template_shape": np.array([rows, width], dtype=np.int64),
             "templates": self._templates.view().copy(),
         }
+        if self._live_ids is not None:   # only a local view that retired templates carries the mask
+            d["retired"] = self.retired
+        return d
 
     def load_state_dict(self, d: dict) -> None:
         """Restore a :meth:`state_dict`; derived arrays (regions, spectra) are rebuilt exactly."""
@@ -627,10 +727,22 @@ class LocalViewCells:
         if not np.issubdtype(templates.dtype, np.floating) or not np.isfinite(templates).all():
             raise StateFileError("templates must be finite floats", field="local_view.templates",
                                  value=str(templates.dtype))
+        retired = np.zeros(templates.shape[0], dtype=bool)
+        if "retired" in d:
+            saved = np.asarray(d["retired"])
+            if saved.dtype != np.bool_ or saved.shape != (templates.shape[0],):
+                raise StateFileError(f"must be {templates.shape[0]} booleans, one per template",
+                                     field="local_view.retired", value=f"{saved.dtype} {tuple(saved.shape)}")
+            retired = saved
         self._reset()
-        for template in templates.astype(np.float32):
+        for template, gone in zip(templates.astype(np.float32), retired.tolist()):
             self._templates.append(template)
-            self._engine.add(template)
+            self._retired.append(gone)
+            if not gone:
+                self._engine.add(template)
+        if "retired" in d:
+            self._live_ids = _GrowingStore((), self.config.initial_capacity, dtype=np.int64)
+            self._live_ids.fill(np.flatnonzero(~retired))
 
 
 def _no_match(error: float, score: float, n_compared: int) -> ViewMatch:

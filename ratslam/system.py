@@ -9,6 +9,7 @@ the pose-cell packet, templates, experiences, links, counters and per-stage timi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time as _time
 from array import array
@@ -219,6 +220,11 @@ class RatSLAM:
         return self.local_view.n_templates if self._local_view is not None else self.pose_cells.n_templates
 
     @property
+    def n_live_templates(self) -> int:
+        """Templates still matched (retired ones, see :meth:`prune_map`, excluded)."""
+        return self.local_view.n_live_templates if self._local_view is not None else self.pose_cells.n_templates
+
+    @property
     def n_experiences(self) -> int:
         return self.experience_map.n_experiences
 
@@ -232,6 +238,7 @@ class RatSLAM:
 
     def counters(self) -> dict[str, int]:
         return {"frames": self.frames, "odometry_events": self.odometry_events, "templates": self.n_templates,
+                "templates_live": self.n_live_templates, "templates_retired": self.n_templates - self.n_live_templates,
                 "experiences": self.n_experiences, "links": self.n_links, "loop_closures": self.n_loop_closures}
 
     def stage_ms(self) -> dict[str, np.ndarray]:
@@ -253,9 +260,13 @@ class RatSLAM:
     def prune_map(self, radius_m: float | None = None):
         """Merge the experience map down to one experience per ``radius_m`` (default the
         config's ``prune_radius_m``; see :meth:`ExperienceMap.prune`), and renumber the
-        per-frame records so that :meth:`frame_map_poses` still gives the same poses. Returns the
+        per-frame records so that :meth:`frame_map_poses` still gives the same poses. With
+        ``system.retire_templates`` (the default) the local view then retires every template that
+        no surviving experience or further view refers to (:meth:`LocalViewCells.retire`: ids
+        stay, the template is never matched again). Returns the
         :class:`~ratslam.map_maintenance.PruneResult` (its ``survivor`` remaps experience ids held
-        elsewhere; its ``retired_templates`` no experience refers to any more)."""
+        elsewhere; its ``retired_templates``: the templates this prune retired, or without
+        retirement those only pruned experiences referred to)."""
         em = self.experience_map
         old_poses = em.poses.copy()
         result = em.prune(radius_m)
@@ -273,6 +284,9 @@ class RatSLAM:
             off[ok] = np.column_stack([c * dx + s_ * dy, -s_ * dx + c * dy, a[:, 2] + off[ok, 2] - b[:, 2]])
             self.frame_experiences = array("q", new.tolist())
             self._frame_offsets = array("d", off.ravel().tolist())
+        if self.config.system.retire_templates and self._local_view is not None:
+            retired = self._local_view.retire_unreferenced(em.referenced_templates())
+            result = dataclasses.replace(result, retired_templates=retired)
         return result
 
     # ------------------------------------------------------------------ persistence
