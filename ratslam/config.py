@@ -192,8 +192,11 @@ class SystemConfig:
     #: on a prune (RatSLAM.prune_map), retire the local view's templates that no surviving
     #: experience or further view refers to: they keep their ids but are never matched again
     #: (a view of such a place learns a new template). Without a prune nothing is retired, so
-    #: maps made without pruning are the same either way; False keeps every template matched
-    retire_templates: bool = True
+    #: maps made without pruning are the same either way. Off by default: in map_growth's loop
+    #: with a prune every 0.03 h the retired views (of places the survivors still cover) were
+    #: learnt again, indoor 300 -> 2,203 template ids in 0.3 h and 1.9 -> 3.3 ms a step
+    #: (docs/lifelong.md)
+    retire_templates: bool = False
 
     def __post_init__(self) -> None:
         _check(isinstance(self.retire_templates, bool), "retire_templates", self.retire_templates,

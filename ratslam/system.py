@@ -261,7 +261,7 @@ class RatSLAM:
         """Merge the experience map down to one experience per ``radius_m`` (default the
         config's ``prune_radius_m``; see :meth:`ExperienceMap.prune`), and renumber the
         per-frame records so that :meth:`frame_map_poses` still gives the same poses. With
-        ``system.retire_templates`` (the default) the local view then retires every template that
+        ``system.retire_templates`` (off by default) the local view then retires every template that
         no surviving experience or further view refers to (:meth:`LocalViewCells.retire`: ids
         stay, the template is never matched again). Returns the
         :class:`~ratslam.map_maintenance.PruneResult` (its ``survivor`` remaps experience ids held

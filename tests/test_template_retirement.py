@@ -180,6 +180,7 @@ def test_bad_template_ids_and_flag_values_are_errors_naming_the_field():
         with pytest.raises(InputError) as err:
             lv.retire(bad)
         assert err.value.field == "template_ids"
+    assert SystemConfig().retire_templates is False                    # today's behaviour by default
     with pytest.raises(ConfigError) as err:
         SystemConfig(retire_templates="yes")
     assert err.value.field == "retire_templates"

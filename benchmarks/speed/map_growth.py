@@ -1,7 +1,7 @@
 """Lifelong figures (prints them): map size, cost per step and memory against simulated hours.
 
     python -m benchmarks.speed.map_growth [--hours 1.0] [--presets indoor,lifelong] [--seed 0]
-        [--json FILE] [--prune-every-h H [--prune-radius M] [--no-retire]]
+        [--json FILE] [--prune-every-h H [--prune-radius M] [--retire | --no-retire]]
 
 The whole RatSLAM stack (local view, pose cells, experience map) runs on one synthetic robot
 driving one 24 m loop through a textured world again and again at 0.4 m/s, 10 frames a
@@ -12,8 +12,8 @@ preset runs in a fresh process (its memory figures are its own); every tenth of 
 links, the median CPU ms per step over that tenth (thread CPU time, so other processes on a
 shared machine do not count) and the process's resident memory (RSS), and
 at the end the cost ratio of the last tenth to the first (goal: at most 1.2). With
---prune-every-h the map is pruned (RatSLAM.prune_map) that often, which retires the templates
-no experience refers to any more unless --no-retire; live templates are printed beside all. Runs on one core
+--prune-every-h the map is pruned (RatSLAM.prune_map) that often, and with --retire the templates
+no experience refers to any more are retired (system.retire_templates; --no-retire: kept); live templates are printed beside all. Runs on one core
 (BLAS threads = 1). It is a benchmark, not a test: the figures depend on the machine and its
 load; the ratio within one run is the comparable figure.
 """
@@ -54,11 +54,13 @@ def lap_views(seed: int) -> np.ndarray:
 
 
 def run(preset: str, hours: float, seed: int, views: np.ndarray, rows: int = 10, prune_every_h: float = 0.0,
-        prune_radius: float | None = None, retire: bool = True) -> dict:
+        prune_radius: float | None = None, retire: bool | None = None) -> dict:
     """Drive the loop for ``hours`` of simulated time with ``preset``; figures every tenth. With
     ``prune_every_h`` the map is pruned to ``prune_radius`` (the preset's prune_radius_m when None)
-    after every that many simulated hours (``retire``: system.retire_templates)."""
-    system = RatSLAM(load_config(preset, overrides={"system": {"retire_templates": retire}}))
+    after every that many simulated hours (``retire``: system.retire_templates; None: the preset's)."""
+    overrides = {} if retire is None else {"system": {"retire_templates": retire}}
+    system = RatSLAM(load_config(preset, overrides=overrides))
+    retire = system.config.system.retire_templates
     rng = np.random.default_rng(seed + 1)
     frames = max(rows, int(round(hours * 3600 / FRAME_DT)))
     prune_frames = int(round(prune_every_h * 3600 / FRAME_DT)) if prune_every_h > 0 else 0
@@ -102,8 +104,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="prune the map (RatSLAM.prune_map) after every this many simulated hours (default 0: never)")
     p.add_argument("--prune-radius", type=float, default=None,
                    help="radius of those prunes in m (default: the preset's prune_radius_m)")
-    p.add_argument("--no-retire", action="store_true",
-                   help="keep every template matched after a prune (system.retire_templates false)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--retire", dest="retire", action="store_true", default=None,
+                       help="retire templates no experience refers to after each prune (system.retire_templates)")
+    group.add_argument("--no-retire", dest="retire", action="store_false",
+                       help="keep every template matched after a prune (default: the preset's setting)")
     p.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)   # a child run: JSON only
     args = p.parse_args(argv)
     if not (math.isfinite(args.hours) and args.hours > 0):
@@ -112,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--prune-every-h must be >= 0 (got {args.prune_every_h})")
     if args.prune_radius is not None and not (math.isfinite(args.prune_radius) and args.prune_radius > 0):
         p.error(f"--prune-radius must be > 0 (got {args.prune_radius})")
-    prune = {"prune_every_h": args.prune_every_h, "prune_radius": args.prune_radius, "retire": not args.no_retire}
+    prune = {"prune_every_h": args.prune_every_h, "prune_radius": args.prune_radius, "retire": args.retire}
     presets = [name.strip() for name in args.presets.split(",") if name.strip()]
     if len(presets) == 1:
         results = [run(presets[0], args.hours, args.seed, lap_views(args.seed), **prune)]
@@ -129,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
                                 "--presets", name, "--seed", str(args.seed), "--json", str(out), "--quiet",
                                 "--prune-every-h", str(args.prune_every_h)]
                                + ([] if args.prune_radius is None else ["--prune-radius", str(args.prune_radius)])
-                               + (["--no-retire"] if args.no_retire else []),
+                               + ({True: ["--retire"], False: ["--no-retire"]}.get(args.retire, [])),
                                check=True)
                 results.extend(json.loads(out.read_text())["results"])
     if args.quiet:
