@@ -50,11 +50,12 @@ Further choices of ours (presets ``trajectory`` and ``robot``; the paper's prese
   unrecognised revisit lies a few centimetres from the first pass (office-rooms: 0.06-0.10
   m); the straight-line zone around it also holds the far side of a door 1 m away, whose
   votes the nearest taught place's own zone does not hold.
-- ``untaught_zone="nearest_links"``: the same, but the taught place is chosen among those
-  at most ``untaught_tie_m`` (0.25 m, an experience's length) further than the nearest in
-  the map as the one nearest along the map's links, where that is nearer along them by more
-  than ``untaught_fold_m`` (5 m; at a door the two sides are a few links apart, and the
-  straight line decides). Where drift laid a section-2 room within half a metre of a section-1 corridor
+- ``untaught_zone="nearest_links"``: the same, but where the nearest taught place is more
+  than ``untaught_tie_m`` (0.25 m, an experience's length) away, the taught place is chosen
+  among those at most ``untaught_tie_m`` further than the nearest as the one nearest along
+  the map's links, where that is nearer along them by more than ``untaught_fold_m`` (5 m; at
+  a door the two sides are a few links apart, and the straight line decides; within an
+  experience's length of a taught place the robot is at it, however far the links go round). Where drift laid a section-2 room within half a metre of a section-1 corridor
   (office-rooms seed 6: room_4 at 0.48 m from corridor_1 in the map, 4 m apart on the
   floor, across a wall), the straight-line nearest is a coin toss between them; along the
   links the unrecognised revisit's own chain reaches the room it is in after 6-20 m and the
@@ -772,10 +773,11 @@ class ConceptLearner:
 
     def nearest_taught(self, positions: np.ndarray, active_ids, *, links=None) -> np.ndarray:
         """Each id, or where no training step had it active, the taught experience nearest in the
-        map. With ``links``, a fold test: of the taught ones at most ``untaught_tie_m`` further
-        than that nearest, the one nearest along the links replaces it where it is nearer along
-        them by more than ``untaught_fold_m`` (the map joins the straight-line nearest to the
-        robot's chain only by a long way round: drift laid it there)."""
+        map. With ``links``, a fold test where that nearest is more than ``untaught_tie_m`` away:
+        of the taught ones at most ``untaught_tie_m`` further than it, the one nearest along the
+        links replaces it where it is nearer along them by more than ``untaught_fold_m`` (the
+        map joins the straight-line nearest to the robot's chain only by a long way round:
+        drift laid it there)."""
         pos = _check_positions(positions)
         ids = _check_ids(active_ids, len(pos))
         taught = np.flatnonzero(self.taught_inputs[:len(pos)])
@@ -794,6 +796,8 @@ class ConceptLearner:
         tie = self.config.untaught_tie_m
         for u, e in enumerate(unique):
             k = np.flatnonzero(inverse == u)[0]
+            if d_min[k] <= tie:        # within an experience's length of a taught place: at it
+                continue
             near = taught[tree.query_ball_point(pos[e], r=float(d_min[k]) + tie)]
             reach = along[u, near]
             best = int(np.argmin(reach))

@@ -168,17 +168,19 @@ def test_bad_boundary_settings_raise_project_errors():
 
 
 def test_a_fold_is_told_apart_along_the_links_and_a_door_by_the_straight_line():
-    """Closed form. Taught: a corridor along y = 0.45 (ids 0-20) and a room along y = 0 (ids
+    """Closed form. Taught: a corridor along y = 0.6 (ids 0-20) and a room along y = 0 (ids
     21-41), joined only at their far ends by a 6 m detour (ids 42-65): drift laid the room
-    within half a metre of the corridor. An unrecognised revisit of the room (untaught ids
-    66-72, 5 cm beside the room, linked to the room's start) is nearer the corridor in a
-    straight line for some steps: the links give it the room. Beside a door (both sides a link
-    apart) the straight line decides."""
-    corridor = np.c_[np.linspace(0.0, 5.0, 21), np.full(21, 0.45)]
+    within 0.6 m of the corridor. An unrecognised revisit of the room (untaught ids 66-72, 5 cm
+    beside the room, linked to the room's start) is nearer the corridor in a straight line at
+    one step (0.29 against 0.31 m): the links give it the room. A step within an experience's
+    length (0.25 m) of the corridor stays with it. Beside a door (both sides a link apart) the
+    straight line decides."""
+    corridor = np.c_[np.linspace(0.0, 5.0, 21), np.full(21, 0.6)]
     room = np.c_[np.linspace(0.0, 5.0, 21), np.zeros(21)]
     detour = np.c_[np.full(24, 5.5), np.linspace(-3.0, 3.0, 24)]           # the long way round
     revisit = np.c_[np.linspace(1.0, 2.5, 7), np.full(7, 0.05)]
-    revisit[3, 1] = 0.235                                                  # a step nearer the corridor
+    revisit[3, 1] = 0.31                                                   # a step nearer the corridor
+    revisit[5, 1] = 0.40                                                   # 0.2 m from the corridor
     positions = np.vstack([corridor, room, detour, revisit])
     chain = lambda ids: np.c_[ids[:-1], ids[1:]]  # noqa: E731
     links = np.vstack([chain(np.arange(21)), chain(np.arange(21, 42)), chain(np.r_[20, np.arange(42, 66), 41]),
@@ -193,7 +195,8 @@ def test_a_fold_is_told_apart_along_the_links_and_a_door_by_the_straight_line():
         snapped = learner.nearest_taught(positions, np.arange(66, 73), links=links if zone == "nearest_links" else None)
         in_room = snapped[3] >= 21
         assert in_room == expect_room, (zone, snapped)
-        assert np.all(snapped[[0, 1, 2, 4, 5, 6]] >= 21)                   # plainly nearer the room
+        assert np.all(snapped[[0, 1, 2, 4, 6]] >= 21)                      # plainly nearer the room
+        assert snapped[5] < 21                                             # at the corridor, whatever the links
     # a door: the two sides one link apart; a point 0.1 m nearer side A stays with A
     learner = ConceptLearner(replace(base, untaught_zone="nearest_links"), seed=0)
     door = np.array([[0.0, 0.0], [0.2, 0.0], [0.4, 0.0], [0.5, 0.12]])
