@@ -790,18 +790,18 @@ class ConceptLearner:
         out[new] = taught[nearest]
         if links is None:
             return out
-        graph = link_graph(pos, links)
-        unique, inverse = np.unique(ids[new], return_inverse=True)
-        along = dijkstra(graph, directed=False, indices=unique)        # (unique untaught, experiences)
         tie = self.config.untaught_tie_m
-        for u, e in enumerate(unique):
-            k = np.flatnonzero(inverse == u)[0]
-            if d_min[k] <= tie:        # within an experience's length of a taught place: at it
-                continue
-            near = taught[tree.query_ball_point(pos[e], r=float(d_min[k]) + tie)]
-            reach = along[u, near]
+        unique, first, inverse = np.unique(ids[new], return_index=True, return_inverse=True)
+        doubtful = np.flatnonzero(d_min[first] > tie)  # within an experience's length of a taught place: at it
+        if doubtful.size == 0:
+            return out
+        along = dijkstra(link_graph(pos, links), directed=False, indices=unique[doubtful])
+        for row, u in enumerate(doubtful):
+            k = first[u]
+            near = taught[tree.query_ball_point(pos[unique[u]], r=float(d_min[k]) + tie)]
+            reach = along[row, near]
             best = int(np.argmin(reach))
-            if np.isfinite(reach[best]) and reach[best] + self.config.untaught_fold_m < along[u, out[new[k]]]:
+            if np.isfinite(reach[best]) and reach[best] + self.config.untaught_fold_m < along[row, out[new[k]]]:
                 out[new[inverse == u]] = near[best]
         return out
 
