@@ -552,6 +552,7 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
         false_log: list[dict] = []
         sift = {"tp": 0, "pos": 0, "fp": 0, "neg": 0}
         hyp_stats = {"recall": [], "false": []}
+        recall_by_distance: dict[float, list[float]] = {}
         zoom_stats = {"greedy": [], "exact": []}
         sightings: dict[str, list[Sighting]] = {n: [] for n in models}
         record: dict = {}
@@ -586,6 +587,7 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
                             sift["neg"] += 1
                             sift["fp"] += int(fired)
                     hyp_stats["recall"].append(float(log.true_hypotheses.get(n, 0) > 0))
+                    recall_by_distance.setdefault(d, []).append(hyp_stats["recall"][-1])
                     hyp_stats["false"].append(sum(log.hypotheses.get(m, 0) - log.true_hypotheses.get(m, 0) for m in models))
                     zoom_stats["greedy"].append(log.greedy_views)
                     zoom_stats["exact"].append(log.exact_views)
@@ -615,6 +617,7 @@ def run_object_recognition(world_name, seed: int, out_dir: str | os.PathLike | N
                 tag = f"{d:g}m"
                 metrics[f"recognition_rate_{tag}_zoom"] = float(np.mean([r["zoom"] for r in rows]))
                 metrics[f"recognition_rate_{tag}_nozoom"] = float(np.mean([r["nozoom"] for r in rows]))
+                metrics[f"hypothesis_recall_{tag}"] = float(np.mean(recall_by_distance[d]))  # an RFCH hypothesis on the object at 1x
         metrics["recognition_rate_3m_zoom"] = metrics.get("recognition_rate_3m_zoom", float("nan"))
         for n in models:
             rows = per.get((n, 3.0), [])
