@@ -45,14 +45,10 @@ DELIVERY_PARAMS: dict[str, Any] = {
     "time_limit_s": 300.0,         # the paper's robot timed out after 5 minutes
     "success_radius_m": 1.0,
     "tour_both_ways": True,        # the tour drives every leg both ways (a forward camera sees each stretch both ways)
-    "tour_order": "nearest",       # "cover" (the order whose legs drive most of the shortest ways between places, the main
-                                   # corridor included) measured worse: seed 1 lost its track in the main corridor from delivery 9
-                                   # (the tour's 41 m corridor leg bent the map 2 m against the rooms), seed 2 too (not bent: veered
-                                   # into office_2's doorway); seed 0 49 / 49, seed 3 59 / 60, SPL no better (README).
-                                   # "nearest_cover" (nearest-first, then the main corridor out and back; with
-                                   # navigator.keep_route): seed 0 79 of 86, seeds 1-3 see README, so nearest stays.
-                                   # "doors": nearest-first through every door of cubicles_1 and lab_1 both ways, then
-                                   # nearest_cover's corridor legs (tasks.delivery.tour_doors_order; docs/delivery-history.md)
+    "tour_order": "doors",         # nearest-first through every door of cubicles_1 and lab_1 both ways, then nearest_cover's
+                                   # corridor legs (tasks.delivery.tour_doors_order): every failure of the full runs with
+                                   # "nearest" was a door shut on the one way its tree-shaped map knew; "cover" and
+                                   # "nearest_cover" measured worse (docs/delivery-history.md has the runs)
     "navigator": {},               # NavigatorConfig overrides (driver, local_map: their configs' overrides)
     "ratslam": {},                 # RatSLAM config overrides for the navigator's preset
 }
