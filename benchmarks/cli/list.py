@@ -34,7 +34,9 @@ RUN_TIMES: dict[str, dict[str, float]] = {
     # 2 min alone (the CI test's figure), a 200-delivery seed about 30 min alone (60 min each
     # with four runs sharing the 2 cores); the generated floors' tours are shorter
     "office-rooms": {"full": 80.0, "quick": 35.0},
-    "office-delivery": {"full": 1800.0, "quick": 150.0},
+    # (2026-12-24: the door tour, about a third longer than the nearest-first one: quick seeds
+    # 451 s and 413 s with three other jobs on the 2 cores, so about 200 s alone)
+    "office-delivery": {"full": 1800.0, "quick": 200.0},
     "office-delivery-paper": {"full": 1800.0, "quick": 150.0},
     "office-delivery-random": {"full": 900.0, "quick": 120.0},
     # office-loop-random's quick variant now drives 1000 s (one tour): about 100 s alone
@@ -42,6 +44,7 @@ RUN_TIMES: dict[str, dict[str, float]] = {
     # suburb-loop: 90 s full, 42 s quick per seed; suburb-random quick about 67 s (shared machine)
     "suburb-loop": {"full": 90.0, "quick": 42.0},
     "suburb-random": {"quick": 67.0},
+    "suburb-full": {"full": 1400.0},                  # 2026-12-23: 1,361 s with four other jobs on the 2 cores (59 km)
     # office-delivery-days quick: 511 s for seed 0 at load 14 (two days on office_small), about 150 s alone
     "office-delivery-days": {"quick": 150.0},
     # office-object-search: about 31 min per full seed (six configurations) and 4-9 min quick at load ~20
