@@ -22,7 +22,10 @@ ground truth:
 - ``experiences_per_km`` and ``links_per_km`` (the paper: 12,881 and 14,485 over 66 km).
 
 Plots (``suburb_map.png``): the experience map over the road network and the VO-only path
-beside it, both aligned to ground truth.
+beside it, both aligned to ground truth. Beside the slam job's outputs the episode keeps the
+car's true path (``groundtruth.tum``, frame times) and ``loop_closures.json`` (each closure's
+time, experiences and true gap in metres), so that a false closure can be traced after the
+recording is gone.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.harness.fileio import save_figure_atomic, write_json_atomic
+from ratslam.tum import write_tum
 
 LOOP_AWAY_M = 200.0    # a return counts as a loop after at least this much driving away
 CLOSURE_M = 10.0       # a closure joining places further apart than this is false
@@ -215,8 +219,22 @@ def suburb_episode(ctx) -> dict[str, float]:
     metrics["frames"] = frames
     write_outputs(rec, metrics, gt, ctx.out_dir, f"{town.name}: suburb")
     write_json_atomic(ctx.out_dir / "suburb.json", _suburb_dict(town))
+    n = min(len(rec.frame_t), len(gt_pose))
+    write_tum(ctx.out_dir / "groundtruth.tum", rec.frame_t[:n], gt_pose[:n])
+    write_json_atomic(ctx.out_dir / "loop_closures.json", closure_gaps(rec, gt_pose[:, :2]))
     plot_suburb_map(town, rec, gt_pose, ctx.out_dir / "suburb_map.png", f"{scenario.name} seed {ctx.seed}")
     return metrics
+
+
+def closure_gaps(rec, gt_xy: np.ndarray) -> list[dict[str, float]]:
+    """Each loop closure: time (s), source and target experiences, and the true distance (m)
+    between where the car was and where the target experience was made."""
+    out = []
+    for c, frame in zip(rec.system.experience_map.loop_closures, rec.closure_frame):
+        made = rec.experience_frame[c.target]
+        gap = float(np.hypot(*(gt_xy[frame] - gt_xy[made])))
+        out.append({"time": float(rec.frame_t[frame]), "source": int(c.source), "target": int(c.target), "gap_m": gap})
+    return out
 
 
 def _heading(gt_rows: np.ndarray) -> np.ndarray:
