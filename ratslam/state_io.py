@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import tokenize
 import zipfile
 import zlib
 from pathlib import Path
@@ -81,12 +82,19 @@ def read_header(path: str | os.PathLike) -> dict:
         return _header(data, Path(path))
 
 
+#: what numpy and zipfile raise on a damaged .npz (a flipped byte in a member's header can
+#: claim a zip version or compression zipfile does not implement: NotImplementedError; in an
+#: array's .npy header, numpy's parse of it: SyntaxError or tokenize.TokenError)
+_DAMAGED = (OSError, ValueError, zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, SyntaxError,
+            tokenize.TokenError)
+
+
 def _open(path: Path):
     try:
         return np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise StateFileError("no such file", file=str(path)) from None
-    except (OSError, ValueError, zipfile.BadZipFile, zlib.error, EOFError) as exc:
+    except _DAMAGED as exc:
         raise StateFileError(f"not a RatSLAM state file ({exc})", file=str(path)) from None
 
 
@@ -95,7 +103,7 @@ def _header(data, path: Path) -> dict:
         raise StateFileError("not a RatSLAM state file (no header)", file=str(path), field=_HEADER)
     try:
         header = json.loads(str(data[_HEADER]))
-    except (ValueError, zipfile.BadZipFile, zlib.error, OSError, EOFError) as exc:
+    except _DAMAGED as exc:
         raise StateFileError(f"unreadable header ({exc})", file=str(path), field=_HEADER) from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise StateFileError(f"not a RatSLAM state file (format is not {FORMAT!r})", file=str(path),
@@ -124,7 +132,7 @@ def load_state(path: str | os.PathLike) -> RatSLAM:
             raise
         except KeyError as exc:
             raise StateFileError("entry missing from the state file", file=str(path), field=str(exc)) from None
-        except (ValueError, zipfile.BadZipFile, zlib.error, OSError, EOFError) as exc:
+        except _DAMAGED as exc:
             raise StateFileError(f"corrupt state file ({exc})", file=str(path)) from None
     system = RatSLAM(config)
     try:

@@ -59,6 +59,18 @@ def test_a_damaged_state_file_loads_or_raises_state_file_error_naming_it(saved, 
         system.on_odometry(0.1, 0.0, 0.1)
 
 
+def test_a_member_claiming_a_zip_version_zipfile_lacks_is_a_state_file_error(saved, tmp_path):
+    """The example hypothesis found: one flipped byte in the central directory's "version needed
+    to extract" field; zipfile raises NotImplementedError for it, which used to escape."""
+    raw = bytearray(saved.read_bytes())
+    at = raw.index(b"PK\x01\x02")  # the first central-directory entry; its bytes 6-7: version needed
+    raw[at + 6:at + 8] = (109).to_bytes(2, "little")
+    path = tmp_path / "version.npz"
+    path.write_bytes(bytes(raw))
+    with pytest.raises(StateFileError, match="not a RatSLAM state file"):
+        load_state(path)
+
+
 @FUZZ
 @given(value=st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
                        st.text(max_size=8), st.lists(st.integers(), max_size=3)),

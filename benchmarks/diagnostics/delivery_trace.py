@@ -65,7 +65,7 @@ def load_arrays(path: Path, required, kind: str, part: str, absent: str, dtype=N
             out = {k: np.asarray(data[k], dtype) for k in data.files}
     except FileNotFoundError:
         raise UsageError(absent, file=path) from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, NotImplementedError) as exc:
         raise UsageError(f"not a {kind} file: {exc}", file=path) from None
     missing = [c for c in required if c not in out]
     if missing:
