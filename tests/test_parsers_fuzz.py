@@ -22,7 +22,7 @@ from ratslam.errors import RatsimError  # noqa: E402
 from sim.errors import FloorPlanError, LogFormatError  # noqa: E402
 from sim.floorplan import load_floorplan, resolve_floorplan_path  # noqa: E402
 
-FUZZ = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+FUZZ = settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 #: any JSON value a user might put in the wrong place
 VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**9, 10**9),

@@ -20,7 +20,7 @@ from ratslam.errors import ConfigError, StateFileError  # noqa: E402
 from ratslam.state_io import load_state, save_state  # noqa: E402
 from ratslam.system import RatSLAM  # noqa: E402
 
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+FUZZ = settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 @pytest.fixture(scope="module")
