@@ -127,8 +127,8 @@ def suburb_metrics(rec, gt_pose: np.ndarray, leg: np.ndarray, route: tuple[str, 
     m: dict[str, float] = {"distance_km": float(along[-1] / 1000.0), "gt_loops": len(events),
                            "gt_loops_closed": int(closed.sum()),
                            "experiences_per_km": s.n_experiences / km, "links_per_km": s.n_links / km}
-    then = rec.experience_frame[then_exp] if lc else np.zeros(0, np.int64)
-    gap = np.hypot(*(gt_xy[now] - gt_xy[then]).T) if lc else np.zeros(0)
+    then = rec.experience_frame[then_exp]
+    gap = closure_gap_m(rec, gt_xy)
     m["loop_closures"] = len(lc)
     m["false_loop_closures"] = int(np.count_nonzero(gap > CLOSURE_M))
     vo_samples = np.asarray(s.visual_odometry_samples, float).reshape(-1, 3)
@@ -226,15 +226,19 @@ def suburb_episode(ctx) -> dict[str, float]:
     return metrics
 
 
+def closure_gap_m(rec, gt_xy: np.ndarray) -> np.ndarray:
+    """Each loop closure's true gap (m): where the car was against where its target experience was made."""
+    lc = rec.system.experience_map.loop_closures
+    target = np.array([c.target for c in lc], dtype=np.int64)
+    then = rec.experience_frame[target]
+    return np.hypot(*(gt_xy[rec.closure_frame[: len(lc)]] - gt_xy[then]).T).reshape(-1)
+
+
 def closure_gaps(rec, gt_xy: np.ndarray) -> list[dict[str, float]]:
-    """Each loop closure: time (s), source and target experiences, and the true distance (m)
-    between where the car was and where the target experience was made."""
-    out = []
-    for c, frame in zip(rec.system.experience_map.loop_closures, rec.closure_frame):
-        made = rec.experience_frame[c.target]
-        gap = float(np.hypot(*(gt_xy[frame] - gt_xy[made])))
-        out.append({"time": float(rec.frame_t[frame]), "source": int(c.source), "target": int(c.target), "gap_m": gap})
-    return out
+    """Each loop closure: time (s), source and target experiences, and its true gap (m)."""
+    lc = rec.system.experience_map.loop_closures
+    return [{"time": float(rec.frame_t[frame]), "source": int(c.source), "target": int(c.target), "gap_m": float(g)}
+            for c, frame, g in zip(lc, rec.closure_frame, closure_gap_m(rec, gt_xy))]
 
 
 def _heading(gt_rows: np.ndarray) -> np.ndarray:
