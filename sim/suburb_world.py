@@ -89,15 +89,16 @@ def _yaw_quat(yaw: float) -> list[float]:
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
 
-def _frontage(spec, rng, st, side: float, palette: dict) -> None:
-    """The buildings, trees, fences and parked cars along one side of one street."""
+def _frontage(spec, rng, st, side: float, palette: dict, avenue_rng) -> None:
+    """The buildings, trees, fences and parked cars along one side of one street
+    (``avenue_rng``: the boulevard's own stream, so that the other streets stay as they were)."""
     import mujoco
 
     box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
     p = np.asarray(st.points, float)
     half_road = st.width_m / 2
     kind = st.kind
-    spacing = {"houses": 16.0, "shops": 9.0, "main": 26.0, "boulevard": 30.0, "lane": 9.0, "back": 14.0}[kind]
+    spacing = {"houses": 16.0, "shops": 9.0, "main": 26.0, "lane": 9.0, "back": 14.0}.get(kind)   # boulevard: _avenue
     for a, b in zip(p[:-1], p[1:]):
         d = b - a
         length = float(np.hypot(*d))
@@ -106,6 +107,9 @@ def _frontage(spec, rng, st, side: float, palette: dict) -> None:
         u = d / length
         n = side * np.array([-u[1], u[0]])
         yaw = math.atan2(u[1], u[0])
+        if kind == "boulevard":
+            _avenue(spec, avenue_rng, a, u, n, yaw, length, half_road, palette)
+            continue
         s = 14.0  # keep the junctions clear
         while s < length - 14.0:
             c = a + s * u
@@ -132,16 +136,6 @@ def _frontage(spec, rng, st, side: float, palette: dict) -> None:
                 pos = c + n * (half_road + 4.0 + 8.0)
                 spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[11.0, 8.0, h / 2], quat=_yaw_quat(yaw),
                                         rgba=palette["block"][int(rng.integers(3))], group=CITY_GROUP, contype=0, conaffinity=0)
-            elif kind == "boulevard":
-                for k in (-0.25, 0.25):   # an avenue of trees, the campus set back behind it
-                    tree = c + u * (k * spacing) + n * (half_road + 2.0)
-                    spec.worldbody.add_geom(type=cyl, pos=[*tree, 2.0], size=[0.25, 2.0, 0], rgba=palette["trunk"],
-                                            group=CITY_GROUP, contype=0, conaffinity=0)
-                    spec.worldbody.add_geom(type=sph, pos=[*tree, 5.0], size=[3.0, 0, 0], rgba=palette["leaf"],
-                                            group=CITY_GROUP, contype=0, conaffinity=0)
-                pos = c + n * (half_road + 25.0)
-                spec.worldbody.add_geom(type=box, pos=[*pos, 6.0], size=[12.0, 10.0, 6.0], quat=_yaw_quat(yaw),
-                                        rgba=palette["campus"], group=CITY_GROUP, contype=0, conaffinity=0)
             elif kind == "lane":
                 tree = c + n * (half_road + float(rng.uniform(1.5, 5.0)))
                 spec.worldbody.add_geom(type=sph, pos=[*tree, float(rng.uniform(3.0, 5.0))], size=[float(rng.uniform(2.0, 3.5)), 0, 0],
@@ -155,6 +149,39 @@ def _frontage(spec, rng, st, side: float, palette: dict) -> None:
                 spec.worldbody.add_geom(type=box, pos=[*car, 0.75], size=[2.2, 0.9, 0.75], quat=_yaw_quat(yaw),
                                         rgba=palette["car"][int(rng.integers(3))], group=CITY_GROUP, contype=0, conaffinity=0)
             s += lot if kind == "houses" else spacing
+
+
+def _avenue(spec, rng, a, u, n, yaw: float, length: float, half_road: float, palette: dict) -> None:
+    """One side of one stretch of the campus boulevard: an avenue of trees, the campus set back
+    behind it. Trees stand at uneven gaps and differ in size and shade, the buildings differ
+    in length, height, depth, setback and tone with lawns between them: an avenue of clones at
+    a fixed pitch looks the same every 15 m, and a camera cannot tell one stretch from the next
+    (the first 10 km of the built-in suburb's drive made 84 of its 87 false loop closures on it)."""
+    import mujoco
+
+    box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
+    s = 14.0 + float(rng.uniform(0.0, 8.0))
+    while s < length - 14.0:   # trees: 8-22 m apart, now and then a gap
+        if rng.random() < 0.85:
+            tree = a + s * u + n * (half_road + float(rng.uniform(1.5, 3.0)))
+            r = float(rng.uniform(2.0, 3.8))
+            trunk = float(rng.uniform(1.8, 3.5))
+            spec.worldbody.add_geom(type=cyl, pos=[*tree, trunk / 2], size=[float(rng.uniform(0.15, 0.35)), trunk / 2, 0],
+                                    rgba=palette["trunk"], group=CITY_GROUP, contype=0, conaffinity=0)
+            spec.worldbody.add_geom(type=sph, pos=[*tree, trunk + 0.8 * r], size=[r, 0, 0],
+                                    rgba=palette["avenue_leaf"][int(rng.integers(len(palette["avenue_leaf"])))],
+                                    group=CITY_GROUP, contype=0, conaffinity=0)
+        s += float(rng.uniform(8.0, 22.0))
+    s = 14.0 + float(rng.uniform(0.0, 15.0))
+    while s < length - 14.0:   # buildings 12-40 m long, 4-20 m high, lawns of 4-30 m between
+        along = min(float(rng.uniform(12.0, 40.0)), length - 14.0 - s)
+        if along > 6.0:
+            h, depth = float(rng.uniform(4.0, 20.0)), float(rng.uniform(10.0, 22.0))
+            pos = a + (s + along / 2) * u + n * (half_road + float(rng.uniform(12.0, 32.0)) + depth / 2)
+            spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[along / 2, depth / 2, h / 2], quat=_yaw_quat(yaw),
+                                    rgba=palette["campus"][int(rng.integers(len(palette["campus"])))],
+                                    group=CITY_GROUP, contype=0, conaffinity=0)
+        s += along + float(rng.uniform(4.0, 30.0))
 
 
 def _road_materials(spec, road: RoadConfig, rng) -> dict[str, str | None]:
@@ -293,18 +320,21 @@ def build_suburb_spec(suburb: Suburb, camera: RoofCameraConfig | None = None, se
     palette = {
         "house": [tone(float(rng.uniform(0.75, 0.85))), tone(float(rng.uniform(0.55, 0.65)))],
         "shop": [[0.9, 0.3, 0.25, 1], [0.95, 0.85, 0.3, 1], [0.3, 0.5, 0.9, 1], [0.95, 0.95, 0.95, 1], [0.2, 0.2, 0.25, 1]],
-        "block": [tone(0.5), tone(0.68), tone(0.35)], "campus": [0.78, 0.7, 0.6, 1], "leaf": [0.2, 0.42, 0.18, 1],
+        "block": [tone(0.5), tone(0.68), tone(0.35)], "leaf": [0.2, 0.42, 0.18, 1],
+        "campus": [[0.78, 0.7, 0.6, 1], [0.62, 0.5, 0.42, 1], [0.88, 0.86, 0.8, 1], [0.5, 0.52, 0.55, 1]],
+        "avenue_leaf": [[0.2, 0.42, 0.18, 1], [0.3, 0.5, 0.22, 1], [0.14, 0.32, 0.15, 1]],
         "trunk": [0.35, 0.25, 0.15, 1], "fence": [0.55, 0.45, 0.35, 1],
         "car": [[0.8, 0.1, 0.1, 1], [0.1, 0.1, 0.12, 1], [0.85, 0.85, 0.88, 1]],
     }
     road = roads or RoadConfig()
     road_rng = np.random.default_rng([int(seed), 28])   # its own stream: the frontage stays as it was
     materials = _road_materials(spec, road, road_rng)
+    avenue_rng = np.random.default_rng([int(seed), 29])
     degree = suburb.degree()
     for k, st in enumerate(suburb.streets):
         _road(spec, road, st, k, materials[st.kind], road_rng, (degree[st.a] >= 3, degree[st.b] >= 3))
         for side in (1.0, -1.0):
-            _frontage(spec, rng, st, side, palette)
+            _frontage(spec, rng, st, side, palette, avenue_rng)
     car = spec.worldbody.add_body(name="car", mocap=True, pos=[float(xy[0, 0]), float(xy[0, 1]), 0.0])
     pitch = math.radians(cam.pitch_deg)
     # a MuJoCo camera looks along its -z with +y up: this one looks along the car's +x, pitched
