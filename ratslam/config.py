@@ -268,6 +268,9 @@ def _build_section(cls: type, base: Any, values: Mapping[str, Any], section: str
     kwargs = {}
     for key, value in values.items():
         current = getattr(base, key)
+        if value is None and "None" in str(known[key].type):   # an optional field (``int | None``) left unset
+            kwargs[key] = None
+            continue
         if isinstance(current, bool) and not isinstance(value, bool):
             raise ConfigError("must be true or false", file=file, field=f"{section}.{key}", value=value)
         if isinstance(current, int) and not isinstance(current, bool):

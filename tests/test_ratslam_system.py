@@ -125,6 +125,11 @@ def test_presets_load_and_bad_config_names_file_field_value(tmp_path):
     assert load_config("indoor").pose_cells.exc_size == PoseCellConfig().exc_size
     cfg = load_config("indoor")
     assert config_from_dict(cfg.to_dict()) == cfg
+    # an optional field (``int | None``) takes null from a file; a field that is not optional does not
+    assert config_from_dict({"visual_odometry": {"profile_width": None}}).visual_odometry.profile_width is None
+    with pytest.raises(ConfigError) as info:
+        config_from_dict({"visual_odometry": {"max_shift": None}})
+    assert info.value.field == "visual_odometry.max_shift"
     cases = [
         ({"pose_cells": {"dim_xy": 30}}, "pose_cells.dim_xy", 30),
         ({"pose_cells": {"dim_x": 2}}, "pose_cells.dim_x", 2),
