@@ -98,6 +98,10 @@ class LocalViewConfig:
     #: fft: report ViewMatch.margin, the best m minus the best m among templates learnt more
     #: than this many templates away from the best (another stretch of the route); 0 = off
     margin_window: int = 0
+    #: scanline: a view whose profile varies less than this (standard deviation over mean) is
+    #: featureless (open grass and sky, a blank wall filling the view): it is neither matched
+    #: nor learnt (template_id -1), since every such view matches every other; 0 = off
+    min_contrast: float = 0.0
 
     def __post_init__(self) -> None:
         if self.matcher not in MATCHERS:
@@ -115,6 +119,10 @@ class LocalViewConfig:
         _check_float(self, "scanline_threshold", 0.0, math.inf, low_open=True)
         _check_float(self, "fft_threshold", -1.0, 1.0)
         _check_float(self, "activation_scale", 0.0, math.inf, low_open=True)
+        _check_float(self, "min_contrast", 0.0, math.inf)
+        if self.min_contrast > 0.0 and self.matcher != "scanline":
+            raise ConfigError("only the scanline matcher measures a view's contrast (its profile)",
+                              field="min_contrast", value=self.min_contrast)
         if not isinstance(self.panoramic, bool):
             raise ConfigError("must be true or false", field="panoramic", value=self.panoramic)
         if not isinstance(self.subpixel, bool):
@@ -630,9 +638,12 @@ class LocalViewCells:
         """Match one camera image (uint8/uint16/float, gray or RGB) and learn it if novel.
 
         With ``learn=False`` (localising in a saved map) nothing is stored: a view that
-        matches nothing gives ``template_id == -1`` and activation 0.
+        matches nothing gives ``template_id == -1`` and activation 0. A featureless view
+        (``min_contrast``) gives the same, learning or not.
         """
         view = self.preprocess(image)
+        if self.config.min_contrast > 0.0 and self.featureless(view):
+            return _no_match(math.nan, math.nan, 0)
         if self.n_live_templates == 0:
             if not learn:
                 return _no_match(math.inf, math.nan, 0)
@@ -661,6 +672,12 @@ class LocalViewCells:
                          active_ids=tuple(int(i) for i in result.compared_ids[order]),
                          active_levels=tuple(float(a) for a in levels[order]),
                          margin=self._margin(result))
+
+    def featureless(self, view: np.ndarray) -> bool:
+        """Whether a preprocessed view varies too little to tell one place from another
+        (``min_contrast``: its profile's standard deviation over its mean)."""
+        mean = float(view.mean())
+        return not mean > 0.0 or float(view.std()) < self.config.min_contrast * mean
 
     def _margin(self, result: _EngineResult) -> float:
         """The best score over the best among templates of another stretch (see ViewMatch)."""

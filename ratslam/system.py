@@ -145,6 +145,11 @@ class RatSLAM:
                 self.visual_odometry.on_image(image, 1.0)   # first frame: sets the reference
                 self._pending_ms["visual_odometry"] += (_time.perf_counter() - t2) * 1e3
         self.last_image_time = t
+        if match.template_id < 0:
+            # a featureless view: nothing to inject or learn; the map has stepped on the
+            # odometry with the last view, and the frame counts
+            self._end_frame(t)
+            return match
         self.on_view(match.template_id, match.relative_angle, match.activation, t, match.margin)
         return match
 

@@ -89,9 +89,10 @@ def _yaw_quat(yaw: float) -> list[float]:
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
 
-def _frontage(spec, rng, st, side: float, palette: dict, avenue_rng) -> None:
+def _frontage(spec, rng, st, side: float, palette: dict, avenue_rng, detail_rng) -> None:
     """The buildings, trees, fences and parked cars along one side of one street
-    (``avenue_rng``: the boulevard's own stream, so that the other streets stay as they were)."""
+    (``avenue_rng``, ``detail_rng``: the boulevard's and the details' own streams, so that
+    where everything stands is drawn as before)."""
     import mujoco
 
     box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
@@ -120,8 +121,7 @@ def _frontage(spec, rng, st, side: float, palette: dict, avenue_rng) -> None:
                 shade = palette["house"][int(rng.integers(2))]
                 w, depth, h = min(float(rng.uniform(8.5, 12.0)), lot - 2.0), 8.0, float(rng.uniform(5.0, 6.5))
                 pos = c + n * (half_road + 7.0 + float(rng.uniform(-1.5, 1.5)) + depth / 2)
-                spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[w / 2, depth / 2, h / 2], quat=_yaw_quat(yaw),
-                                        rgba=shade, group=CITY_GROUP, contype=0, conaffinity=0)
+                _house(spec, detail_rng, pos, u, n, yaw, (w, depth, h), shade, palette)
                 tree = c + n * (half_road + 3.0) + u * float(rng.uniform(-lot / 3, lot / 3))
                 r = float(rng.uniform(1.8, 2.6))
                 spec.worldbody.add_geom(type=sph, pos=[*tree, 1.3 + r], size=[r, 0, 0], rgba=palette["leaf"],
@@ -138,17 +138,87 @@ def _frontage(spec, rng, st, side: float, palette: dict, avenue_rng) -> None:
                                         rgba=palette["block"][int(rng.integers(3))], group=CITY_GROUP, contype=0, conaffinity=0)
             elif kind == "lane":
                 tree = c + n * (half_road + float(rng.uniform(1.5, 5.0)))
-                spec.worldbody.add_geom(type=sph, pos=[*tree, float(rng.uniform(3.0, 5.0))], size=[float(rng.uniform(2.0, 3.5)), 0, 0],
-                                        rgba=palette["leaf"], group=CITY_GROUP, contype=0, conaffinity=0)
+                z, r = float(rng.uniform(3.0, 5.0)), float(rng.uniform(2.0, 3.5))
+                # trees of three shades on trunks, now and then a bush: one shade of crowns
+                # floating at one pitch looks the same all along the lane
+                spec.worldbody.add_geom(type=sph, pos=[*tree, z], size=[r, 0, 0],
+                                        rgba=palette["avenue_leaf"][int(detail_rng.integers(len(palette["avenue_leaf"])))],
+                                        group=CITY_GROUP, contype=0, conaffinity=0)
+                trunk = max(z - 0.7 * r, 0.3)
+                spec.worldbody.add_geom(type=cyl, pos=[*tree, trunk / 2], size=[float(detail_rng.uniform(0.15, 0.3)), trunk / 2, 0],
+                                        rgba=palette["trunk"], group=CITY_GROUP, contype=0, conaffinity=0)
+                if detail_rng.random() < 0.3:
+                    bush = c + u * float(detail_rng.uniform(-4.0, 4.0)) + n * (half_road + float(detail_rng.uniform(1.0, 3.0)))
+                    br = float(detail_rng.uniform(0.6, 1.4))
+                    spec.worldbody.add_geom(type=sph, pos=[*bush, 0.6 * br], size=[br, 0, 0],
+                                            rgba=palette["avenue_leaf"][int(detail_rng.integers(len(palette["avenue_leaf"])))],
+                                            group=CITY_GROUP, contype=0, conaffinity=0)
             else:  # back streets: fences and sheds
-                pos = c + n * (half_road + 1.5)
-                spec.worldbody.add_geom(type=box, pos=[*pos, 0.9], size=[spacing / 2 - 0.5, 0.05, 0.9], quat=_yaw_quat(yaw),
-                                        rgba=palette["fence"], group=CITY_GROUP, contype=0, conaffinity=0)
+                _back_lot(spec, detail_rng, c, u, n, yaw, spacing, half_road, palette)
             if kind in ("houses", "shops", "back") and rng.random() < 0.25:   # a parked car
                 car = c + u * 5.0 + n * (half_road - 1.2)
                 spec.worldbody.add_geom(type=box, pos=[*car, 0.75], size=[2.2, 0.9, 0.75], quat=_yaw_quat(yaw),
                                         rgba=palette["car"][int(rng.integers(3))], group=CITY_GROUP, contype=0, conaffinity=0)
             s += lot if kind == "houses" else spacing
+
+
+def _house(spec, rng, pos, u, n, yaw: float, size, shade, palette: dict) -> None:
+    """A house: walls of the street's shade give or take a little, a roof of its own tone, a
+    front door and one or two windows on the side facing the street (plain boxes of two
+    colours made a row of houses one blank wall, the same from any of them)."""
+    import mujoco
+
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    w, depth, h = size
+    v = float(np.clip(shade[0] + rng.uniform(-0.07, 0.07), 0.3, 0.95))
+    spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[w / 2, depth / 2, h / 2], quat=_yaw_quat(yaw),
+                            rgba=[v, v, v, 1.0], group=CITY_GROUP, contype=0, conaffinity=0)
+    roof = float(rng.uniform(0.8, 1.8))
+    spec.worldbody.add_geom(type=box, pos=[*pos, h + roof / 2], size=[w / 2 + 0.4, depth / 2 + 0.4, roof / 2],
+                            quat=_yaw_quat(yaw), rgba=palette["roof"][int(rng.integers(len(palette["roof"])))],
+                            group=CITY_GROUP, contype=0, conaffinity=0)
+    front = pos - n * (depth / 2 + 0.03)
+    door = float(rng.uniform(-0.35, 0.35)) * w
+    spec.worldbody.add_geom(type=box, pos=[*(front + u * door), 1.05], size=[0.5, 0.03, 1.05], quat=_yaw_quat(yaw),
+                            rgba=palette["door"][int(rng.integers(len(palette["door"])))],
+                            group=CITY_GROUP, contype=0, conaffinity=0)
+    for _ in range(int(rng.integers(1, 3))):
+        at = float(rng.uniform(-0.4, 0.4)) * w
+        if abs(at - door) < 1.4:
+            continue
+        ww = float(rng.uniform(0.6, 1.1))
+        spec.worldbody.add_geom(type=box, pos=[*(front + u * at), 1.6], size=[ww, 0.03, 0.6], quat=_yaw_quat(yaw),
+                                rgba=palette["window"], group=CITY_GROUP, contype=0, conaffinity=0)
+
+
+def _back_lot(spec, rng, c, u, n, yaw: float, lot: float, half_road: float, palette: dict) -> None:
+    """One lot along a back street: a fence of its own height and tone (or a driveway's gap),
+    now and then a shed or garage and a tree behind it. One fence of one colour all the way
+    along looks the same everywhere (the built-in suburb's back streets made 36 of the 62 false
+    loop closures of its full drive with it)."""
+    import mujoco
+
+    box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
+    if rng.random() < 0.85:
+        h = float(rng.uniform(0.9, 2.0))
+        pos = c + n * (half_road + 1.5)
+        spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[lot / 2 - float(rng.uniform(0.3, 2.5)), 0.05, h / 2],
+                                quat=_yaw_quat(yaw), rgba=palette["fence"][int(rng.integers(len(palette["fence"])))],
+                                group=CITY_GROUP, contype=0, conaffinity=0)
+    if rng.random() < 0.45:
+        w, h, depth = float(rng.uniform(2.5, 6.0)), float(rng.uniform(2.0, 3.5)), float(rng.uniform(2.5, 5.0))
+        pos = c + u * float(rng.uniform(-lot / 4, lot / 4)) + n * (half_road + float(rng.uniform(3.0, 7.0)) + depth / 2)
+        spec.worldbody.add_geom(type=box, pos=[*pos, h / 2], size=[w / 2, depth / 2, h / 2], quat=_yaw_quat(yaw),
+                                rgba=palette["shed"][int(rng.integers(len(palette["shed"])))],
+                                group=CITY_GROUP, contype=0, conaffinity=0)
+    if rng.random() < 0.35:
+        tree = c + u * float(rng.uniform(-lot / 2, lot / 2)) + n * (half_road + float(rng.uniform(4.0, 9.0)))
+        r, trunk = float(rng.uniform(1.5, 3.2)), float(rng.uniform(1.5, 3.0))
+        spec.worldbody.add_geom(type=cyl, pos=[*tree, trunk / 2], size=[0.2, trunk / 2, 0], rgba=palette["trunk"],
+                                group=CITY_GROUP, contype=0, conaffinity=0)
+        spec.worldbody.add_geom(type=sph, pos=[*tree, trunk + 0.8 * r], size=[r, 0, 0],
+                                rgba=palette["avenue_leaf"][int(rng.integers(len(palette["avenue_leaf"])))],
+                                group=CITY_GROUP, contype=0, conaffinity=0)
 
 
 def _avenue(spec, rng, a, u, n, yaw: float, length: float, half_road: float, palette: dict) -> None:
@@ -323,18 +393,23 @@ def build_suburb_spec(suburb: Suburb, camera: RoofCameraConfig | None = None, se
         "block": [tone(0.5), tone(0.68), tone(0.35)], "leaf": [0.2, 0.42, 0.18, 1],
         "campus": [[0.78, 0.7, 0.6, 1], [0.62, 0.5, 0.42, 1], [0.88, 0.86, 0.8, 1], [0.5, 0.52, 0.55, 1]],
         "avenue_leaf": [[0.2, 0.42, 0.18, 1], [0.3, 0.5, 0.22, 1], [0.14, 0.32, 0.15, 1]],
-        "trunk": [0.35, 0.25, 0.15, 1], "fence": [0.55, 0.45, 0.35, 1],
+        "trunk": [0.35, 0.25, 0.15, 1],
+        "fence": [[0.55, 0.45, 0.35, 1], [0.3, 0.26, 0.22, 1], [0.75, 0.74, 0.7, 1], [0.6, 0.3, 0.22, 1]],
+        "roof": [[0.45, 0.2, 0.15, 1], [0.3, 0.3, 0.33, 1], [0.6, 0.58, 0.55, 1]],
+        "door": [[0.3, 0.2, 0.12, 1], [0.15, 0.15, 0.18, 1], [0.7, 0.7, 0.65, 1]], "window": [0.12, 0.14, 0.18, 1],
+        "shed": [[0.8, 0.8, 0.78, 1], [0.45, 0.48, 0.5, 1], [0.62, 0.55, 0.42, 1], [0.3, 0.36, 0.3, 1]],
         "car": [[0.8, 0.1, 0.1, 1], [0.1, 0.1, 0.12, 1], [0.85, 0.85, 0.88, 1]],
     }
     road = roads or RoadConfig()
     road_rng = np.random.default_rng([int(seed), 28])   # its own stream: the frontage stays as it was
     materials = _road_materials(spec, road, road_rng)
     avenue_rng = np.random.default_rng([int(seed), 29])
+    detail_rng = np.random.default_rng([int(seed), 30])   # houses' facades, the lanes' trees, the back streets' lots
     degree = suburb.degree()
     for k, st in enumerate(suburb.streets):
         _road(spec, road, st, k, materials[st.kind], road_rng, (degree[st.a] >= 3, degree[st.b] >= 3))
         for side in (1.0, -1.0):
-            _frontage(spec, rng, st, side, palette, avenue_rng)
+            _frontage(spec, rng, st, side, palette, avenue_rng, detail_rng)
     car = spec.worldbody.add_body(name="car", mocap=True, pos=[float(xy[0, 0]), float(xy[0, 1]), 0.0])
     pitch = math.radians(cam.pitch_deg)
     # a MuJoCo camera looks along its -z with +y up: this one looks along the car's +x, pitched

@@ -279,6 +279,33 @@ def test_scanline_matches_profiles_with_shift():
     assert lv.on_image(textured(rng, (40, 144), blur=(3.0, 1.5))).is_new
 
 
+def test_a_featureless_view_is_neither_matched_nor_learnt():
+    """Open grass under the sky (each column the same) matches every other such view: with
+    ``min_contrast`` it gives no template at all, and a view with structure is learnt as before;
+    a RatSLAM fed it counts the frame and injects nothing."""
+    from ratslam.config import load_config
+    from ratslam.system import RatSLAM
+
+    rng = np.random.default_rng(9)
+    flat = np.vstack([np.full((20, 144), 0.8), np.full((20, 144), 0.35)]) + rng.normal(0, 0.001, (40, 144))
+    cfg = LocalViewConfig(matcher="scanline", template_width=48, shift_max=6, min_contrast=0.02)
+    lv = LocalViewCells(cfg)
+    assert lv.featureless(lv.preprocess(flat))
+    for _ in range(3):
+        m = lv.on_image(flat)
+        assert m.template_id == -1 and m.activation == 0.0 and not m.is_new
+    assert lv.n_templates == 0
+    world = textured(rng, (40, 144), blur=(3.0, 1.5))
+    assert not lv.featureless(lv.preprocess(world)) and lv.on_image(world).is_new and lv.n_templates == 1
+    # off (the default): the flat view is a template like any other
+    assert LocalViewCells(LocalViewConfig(matcher="scanline", template_width=48, shift_max=6)).on_image(flat).is_new
+    system = RatSLAM(load_config("suburb"))
+    for k in range(3):
+        system.on_image(np.clip(np.vstack([np.full((24, 64), 200.0), np.full((24, 64), 90.0)]), 0, 255).astype(np.uint8),
+                        0.1 * k)
+    assert system.frames == 3 and system.n_templates == 0
+
+
 # ---------------------------------------------------------------- state and errors
 
 @pytest.mark.parametrize("matcher", ["sad", "fft", "scanline"])
@@ -350,6 +377,8 @@ def test_bad_images_raise_input_error(image, field):
     ({"panoramic": "yes"}, "panoramic"),
     ({"prefilter_pool": 17}, "prefilter_pool"),
     ({"fft_prefilter_frequencies": -1}, "fft_prefilter_frequencies"),  # 24 - 2 * 4 = 16 compared columns
+    ({"min_contrast": -0.1, "matcher": "scanline"}, "min_contrast"),
+    ({"min_contrast": 0.02}, "min_contrast"),     # the sad matcher's patch-normalised view has no such contrast
 ])
 def test_bad_config_raises_config_error(kwargs, field):
     with pytest.raises(ConfigError) as err:

@@ -325,3 +325,29 @@ def test_ground_truth_loops_and_their_scoring_in_closed_form():
     half[:, :2] *= 0.5
     gap = float(np.hypot(*(gt[49, :2] - gt[0, :2])))
     assert loop_vo_error(49, 0, half, gt) == pytest.approx(0.5 * gap, rel=1e-6)
+
+
+def test_stretches_of_a_street_15_m_apart_look_different_to_the_suburb_local_view():
+    """Along the boulevard, a houses street and a lane of a generated town, the roof camera's
+    view every 15 m is a new template for the suburb preset's local view: no stretch of the
+    street looks like another (an avenue of cloned trees every 15 m did, and made most of the
+    built-in suburb's false loop closures)."""
+    from ratslam.config import load_config
+    from ratslam.local_view import LocalViewCells
+    from sim.suburb_world import SuburbCamera
+
+    town = generate_suburb(2, SuburbGenConfig(cols=3, rows=4))
+    with SuburbCamera(town, seed=2) as cam:
+        for kind in ("boulevard", "houses", "lane"):
+            st = max((s for s in town.streets if s.kind == kind), key=lambda s: s.length_m)
+            p = np.asarray(st.points, float)
+            seg = np.diff(p, axis=0)
+            length = np.hypot(*seg.T)
+            k = int(np.argmax(length))
+            u = seg[k] / length[k]
+            lv = LocalViewCells(load_config("suburb").local_view)
+            stations = np.arange(20.0, length[k] - 40.0, 15.0)
+            assert len(stations) >= 4, (kind, length[k])
+            for s in stations:
+                q = p[k] + s * u + 2.0 * np.array([u[1], -u[0]])   # in the left lane
+                assert lv.on_image(cam.image((q[0], q[1], math.atan2(u[1], u[0])))).is_new, (kind, s)
