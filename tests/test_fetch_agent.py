@@ -119,9 +119,15 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
     env = _make(rooms=("room_2", "room_4"))
     try:
         obs, info = env.reset(seed=1, options={"tour": True, "start": "charger"})
+        start = np.asarray(env.truth["pose"], float)
         agent = FetchAgent({})
         agent.tour(env, obs, info)  # reads only the guide's words: any other key would raise OracleError
         assert env.truth["outcome"] == "tour_done"
+        # laser odometry on the tour: the heading turned by the estimate (from 0 at the start)
+        # is the true turn within 7 degrees at the end (3.9; the wheels alone: 10.9 here, 50 on
+        # seed 0's tour of room_2 alone)
+        turned = math.remainder(np.asarray(env.truth["pose"], float)[2] - start[2] - agent.searcher.estimate[2], 2 * math.pi)
+        assert abs(math.degrees(turned)) < 7.0 and agent.log.tour_fixes > 100
         named = set(agent.searcher.graph.names.values())
         assert {"room_2", "room_4"} <= named
         assert agent._tracker is not None and agent._tracker.n_refs >= 10

@@ -59,6 +59,11 @@ class FetchAgentConfig:
     fix_inliers: float = 0.6         # a fix needs this fraction of the scan explained ...
     fix_jump_m: float = 1.0          # ... and to lie this near the estimate ...
     fix_turn_rad: float = 0.3        # ... and turn it at most this much
+    track_every_s: float = 0.5       # during the tour, register the live scan to the scans kept so far this often ...
+    track_jump_m: float = 0.3        # ... and take a fix this near the estimate ...
+    track_turn_rad: float = 0.1      # ... turning it at most this much (laser odometry: the wheels' heading drifts
+                                     # 3 degrees a minute and more on turns; untracked, seed 0's tour on office_small
+                                     # ended 50 degrees off and put the corridor into room_2)
     fallback_range_m: float = 2.0    # range along the ray when the matches give no scale and the laser none
     table_depth_m: float = 0.3       # the laser sees the furniture's front: the object stands about this behind it ...
     max_behind_front_m: float = 0.9  # ... and at most this far (a range from the match scale beyond is not taken)
@@ -82,6 +87,7 @@ class FetchLog:
 
     declarations: list = field(default_factory=list)   # (object, room, "here" | "absent", (x, y) robot frame, how)
     relocalisations: int = 0
+    tour_fixes: int = 0                                # laser-odometry corrections taken on the tour
     fixes_rejected: dict = field(default_factory=lambda: {"no_fit": 0, "inliers": 0, "jump": 0, "turn": 0})
     blocked: int = 0
     steps: int = 0
@@ -264,6 +270,7 @@ class FetchAgent:
                                        replace(c.graph, laser_forward_m=c.laser_forward_m))
         self.clock = 0.0
         self.last_fix_t = -math.inf
+        self._last_track_t = -math.inf
         self.frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.log = FetchLog()
         self._ref_poses: list[np.ndarray] = []
@@ -336,12 +343,32 @@ class FetchAgent:
             out = MotionResult()
             world._slice(out)
             self._observe(out, world)
+            if self.clock - self._last_track_t >= self.config.track_every_s:
+                self._track(world)
             self._keep_reference(world.laser())
             room = info.get("tour_room")
             if room:
                 self.searcher.graph.name_room(room)
             if world.ended:
                 return
+
+    def _track(self, world: EnvWorld) -> None:
+        """Laser odometry on the tour: the live scan registered to the tour's scans near the
+        estimate; a fit that explains enough of it and lies near corrects the estimate."""
+        c = self.config
+        self._last_track_t = self.clock
+        if self._tracker is None or not self._ref_poses:
+            return
+        est = self.searcher.estimate
+        poses = np.array(self._ref_poses)
+        got = self._tracker.track_step(world.laser(), poses, est)
+        if got is None:
+            return
+        pose, frac = got
+        if frac >= c.fix_inliers and math.hypot(pose[0] - est[0], pose[1] - est[1]) <= c.track_jump_m \
+                and abs(math.remainder(pose[2] - est[2], 2 * math.pi)) <= c.track_turn_rad:
+            self.searcher.estimate = np.array([pose[0], pose[1], math.remainder(pose[2], 2 * math.pi)])
+            self.log.tour_fixes += 1
 
     # -- driving ----------------------------------------------------------------------
     def _go_to(self, world: EnvWorld, xy) -> bool:

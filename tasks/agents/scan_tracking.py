@@ -361,6 +361,27 @@ class ScanTracker:
         anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k], tree)
         return out[k], float(frac[k]), anchor
 
+    def track_step(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """Scan-to-map odometry, no tracking state: the scan registered from ``estimate`` alone
+        to the local map of the references near it, the fix's translation kept only along the
+        directions the walls in view pin (:func:`pinned_correction`; a corridor says nothing of
+        the position along it). Returns (pose, fraction explained); None with too little to match."""
+        c = self.cfg
+        points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
+        n = min(len(poses), self.n_refs)
+        if len(points) < c.min_points or n == 0:
+            return None
+        est = np.asarray(estimate, np.float64)
+        d = np.hypot(poses[:n, 0] - est[0], poses[:n, 1] - est[1])
+        built = self._submap(poses[:n], d < c.submap_radius_m)
+        if built is None:
+            return None
+        cloud, tree = built
+        out, frac = self._icp(points, cloud, tree, est[None])
+        fix = pinned_correction(est, out[0], normal_information(points, out[0], tree, cloud_normals(cloud, tree),
+                                                                c.inlier_m), max(c.local_pinned, 1e-9))
+        return fix, float(frac[0])
+
     def relocalise(self, ranges: np.ndarray, poses: np.ndarray, prior: np.ndarray | None = None,
                    headings: int = 4) -> bool:
         """Global recovery (after a failed delivery, the track may be lost): register the scan to
