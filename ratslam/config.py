@@ -96,6 +96,13 @@ class ExperienceMapConfig:
     #: packet's offset, which by then carries the path-integration drift of the whole stretch,
     #: and the packet is moved by that drift to agree (0 = off: always the packet's offset)
     closure_anchor_distance_m: float = 0.0
+    #: a loop closure (a link between experiences not yet linked) that would move the map by
+    #: more than this fraction of the shortest way between the two over the map's links, plus
+    #: closure_drift_floor_m, is refused and a new experience made instead: odometry cannot
+    #: have drifted that far along that way, so the view that matched is a look-alike
+    #: (0 = off: every closure the pose cells and the view agree on is taken)
+    closure_drift_fraction: float = 0.0
+    closure_drift_floor_m: float = 20.0
     solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
     solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
     #: also solve eq. 8's fixed point after every this many new links (0 = off): the sweeps
@@ -155,6 +162,10 @@ class ExperienceMapConfig:
         _check(isinstance(self.closure_anchor_distance_m, (int, float)) and math.isfinite(self.closure_anchor_distance_m)
                and self.closure_anchor_distance_m >= 0, "closure_anchor_distance_m", self.closure_anchor_distance_m,
                "must be a finite number >= 0")
+        for name in ("closure_drift_fraction", "closure_drift_floor_m"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0,
+                   name, v, "must be a finite number >= 0")
         for name in ("correction", "link_success_gain", "link_failure_factor", "link_min_confidence",
                      "time_average"):
             v = getattr(self, name)

@@ -135,6 +135,7 @@ class ExperienceMap:
         self._packet_correction: tuple[float, ...] | None = None
         self.odometer_m = 0.0                # odometry driven in all (m)
         self.reentries = 0                   # view-anchored re-entries (reentry_frames)
+        self.refused_closures = 0            # loop closures refused as beyond odometry's drift (closure_drift_fraction)
         self._reentry: list[tuple[int, float]] = []   # the last frames' (candidate, odometer)
         self._pending_reentry: tuple[int, float] | None = None
 
@@ -378,6 +379,9 @@ class ExperienceMap:
         best = int(np.flatnonzero(inzone)[np.argmax(e[inzone])]) if inzone.any() else -1
         match = int(ids[best]) if best >= 0 else -1
         alias = int(rows[best]) if rows is not None and best >= 0 else -1
+        if match >= 0 and match != self.current and self._implausible(match):
+            match = alias = -1       # refused: the place is new, as far as the map can tell
+            self.refused_closures += 1
         near = self._near(self.robot_pose()) if match < 0 and self.current >= 0 else -1
         if near == self.current >= 0:
             # within the density radius of the active experience: it stays active, and this
@@ -424,6 +428,29 @@ class ExperienceMap:
             self._recognised(match, offset, time, behaviour)
         self._relax_if_needed()
         return self.current
+
+    def _implausible(self, target: int) -> bool:
+        """Whether closing a loop to ``target`` now would move the map further than odometry
+        can have drifted (``closure_drift_fraction`` of the shortest way over the links between
+        the active experience and it, plus ``closure_drift_floor_m``). False for a link that
+        exists, with the check off, or when no way joins the two."""
+        c = self.config
+        if c.closure_drift_fraction <= 0.0 or self.current < 0 or self.find_link(self.current, target) >= 0:
+            return False
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        gap = float(np.hypot(*(self._exp["pose"][target, :2] - self.robot_pose()[:2])))
+        if gap <= c.closure_drift_floor_m:
+            return False
+        act = self._link["active"]
+        n = self.n_experiences
+        # the way is searched no further than the gap it would have to explain
+        limit = (gap - c.closure_drift_floor_m) / c.closure_drift_fraction
+        graph = coo_matrix((np.maximum(self._link["d"][act], 1e-6), (self._link["src"][act], self._link["dst"][act])),
+                           shape=(n, n)).tocsr()
+        way = float(dijkstra(graph, directed=False, indices=self.current, limit=limit)[target])
+        return math.isfinite(way) and gap > c.closure_drift_fraction * way + c.closure_drift_floor_m
 
     def _near(self, pose: np.ndarray) -> int:
         """The experience nearest the map position ``pose`` within ``prune_radius_m`` among the
@@ -890,6 +917,7 @@ class ExperienceMap:
         d["pruned"] = np.array(self.pruned)
         d["odometer_m"] = np.array(self.odometer_m)
         d["reentries"] = np.array(self.reentries)
+        d["refused_closures"] = np.array(self.refused_closures)
         d["reentry_history"] = np.array(self._reentry, dtype=float).reshape(-1, 2)
         lc = np.array([[x.time, x.source, x.target] for x in self.loop_closures], dtype=float).reshape(-1, 3)
         d["loop_closures"] = lc
@@ -922,6 +950,7 @@ class ExperienceMap:
         self.pruned = int(d.get("pruned", 0))
         self.odometer_m = float(d.get("odometer_m", 0.0))
         self.reentries = int(d.get("reentries", 0))
+        self.refused_closures = int(d.get("refused_closures", 0))
         self._reentry = [(int(e), float(o)) for e, o in np.asarray(d.get("reentry_history", np.zeros((0, 2)))).reshape(-1, 2)]
         self._pending_reentry = None
         self._packet_correction = None

@@ -437,3 +437,31 @@ def test_view_anchored_reentry_after_consecutive_unambiguous_old_matches():
         ExperienceMapConfig(reentry_frames=-1)
     with pytest.raises(Exception, match="reentry_min_margin"):
         ExperienceMapConfig(reentry_min_margin=math.nan)
+
+
+def test_a_closure_beyond_odometrys_drift_is_refused_and_one_within_it_taken():
+    """closure_drift_fraction 0.3, floor 20 m. A straight 210 m drive, one experience every 10 m,
+    then the view and the pose cells point back at the first experience while the map has the
+    robot 210 m from it and the only way there is those 210 m of links: 0.3 x 210 + 20 = 83 m
+    of drift at most, so the closure is refused and a new experience made. Driven back to 5 m
+    from it (within the floor) the same match is taken."""
+    cfg = ExperienceMapConfig(closure_drift_fraction=0.3, closure_drift_floor_m=20.0)
+    em = ExperienceMap(cfg, (40, 40, 36), cell_size_m=2.5)
+    for k in range(21):
+        em.update((float(k % 40), 5.0, 0.0), k, float(k))
+        _drive(em, 10.0, 0.0, 0.1, 10)
+    far = em.n_experiences
+    assert em.update((0.0, 5.0, 0.0), 0, 30.0) == far      # refused: a new experience, no closure
+    assert em.refused_closures == 1 and not em.loop_closures and em.n_experiences == far + 1
+    _drive(em, -10.0, 0.0, 0.1, 205)                          # back to 5 m from the first experience
+    em.update((1.0, 5.0, 0.0), 999, 60.0)
+    assert em.update((0.0, 5.0, 0.0), 0, 61.0) == 0          # within the floor: the loop closes
+    assert len(em.loop_closures) == 1 and em.loop_closures[0].target == 0
+    # off (the default) the first match would have closed at once
+    em2 = ExperienceMap(ExperienceMapConfig(), (40, 40, 36), cell_size_m=2.5)
+    for k in range(21):
+        em2.update((float(k % 40), 5.0, 0.0), k, float(k))
+        _drive(em2, 10.0, 0.0, 0.1, 10)
+    assert em2.update((0.0, 5.0, 0.0), 0, 30.0) == 0 and len(em2.loop_closures) == 1
+    with pytest.raises(Exception, match="closure_drift_fraction"):
+        ExperienceMapConfig(closure_drift_fraction=-0.1)
