@@ -95,7 +95,7 @@ def _frontage(spec, rng, st, side: float, palette: dict, avenue_rng, detail_rng)
     where everything stands is drawn as before)."""
     import mujoco
 
-    box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
+    box, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_SPHERE
     p = np.asarray(st.points, float)
     half_road = st.width_m / 2
     kind = st.kind
@@ -141,12 +141,8 @@ def _frontage(spec, rng, st, side: float, palette: dict, avenue_rng, detail_rng)
                 z, r = float(rng.uniform(3.0, 5.0)), float(rng.uniform(2.0, 3.5))
                 # trees of three shades on trunks, now and then a bush: one shade of crowns
                 # floating at one pitch looks the same all along the lane
-                spec.worldbody.add_geom(type=sph, pos=[*tree, z], size=[r, 0, 0],
-                                        rgba=palette["avenue_leaf"][int(detail_rng.integers(len(palette["avenue_leaf"])))],
-                                        group=CITY_GROUP, contype=0, conaffinity=0)
-                trunk = max(z - 0.7 * r, 0.3)
-                spec.worldbody.add_geom(type=cyl, pos=[*tree, trunk / 2], size=[float(detail_rng.uniform(0.15, 0.3)), trunk / 2, 0],
-                                        rgba=palette["trunk"], group=CITY_GROUP, contype=0, conaffinity=0)
+                leaf = palette["avenue_leaf"][int(detail_rng.integers(len(palette["avenue_leaf"])))]
+                _tree(spec, tree, max(z - 0.7 * r, 0.3), float(detail_rng.uniform(0.15, 0.3)), z, r, leaf, palette)
                 if detail_rng.random() < 0.3:
                     bush = c + u * float(detail_rng.uniform(-4.0, 4.0)) + n * (half_road + float(detail_rng.uniform(1.0, 3.0)))
                     br = float(detail_rng.uniform(0.6, 1.4))
@@ -191,6 +187,16 @@ def _house(spec, rng, pos, u, n, yaw: float, size, shade, palette: dict) -> None
                                 rgba=palette["window"], group=CITY_GROUP, contype=0, conaffinity=0)
 
 
+def _tree(spec, xy, trunk_m: float, trunk_radius_m: float, crown_z: float, crown_r: float, leaf, palette: dict) -> None:
+    """A tree: a trunk ``trunk_m`` high and a round crown of radius ``crown_r`` centred ``crown_z`` up."""
+    import mujoco
+
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[*xy, trunk_m / 2], size=[trunk_radius_m, trunk_m / 2, 0],
+                            rgba=palette["trunk"], group=CITY_GROUP, contype=0, conaffinity=0)
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[*xy, crown_z], size=[crown_r, 0, 0], rgba=leaf,
+                            group=CITY_GROUP, contype=0, conaffinity=0)
+
+
 def _back_lot(spec, rng, c, u, n, yaw: float, lot: float, half_road: float, palette: dict) -> None:
     """One lot along a back street: a fence of its own height and tone (or a driveway's gap),
     now and then a shed or garage and a tree behind it. One fence of one colour all the way
@@ -198,7 +204,7 @@ def _back_lot(spec, rng, c, u, n, yaw: float, lot: float, half_road: float, pale
     loop closures of its full drive with it)."""
     import mujoco
 
-    box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
+    box = mujoco.mjtGeom.mjGEOM_BOX
     if rng.random() < 0.85:
         h = float(rng.uniform(0.9, 2.0))
         pos = c + n * (half_road + 1.5)
@@ -214,11 +220,8 @@ def _back_lot(spec, rng, c, u, n, yaw: float, lot: float, half_road: float, pale
     if rng.random() < 0.35:
         tree = c + u * float(rng.uniform(-lot / 2, lot / 2)) + n * (half_road + float(rng.uniform(4.0, 9.0)))
         r, trunk = float(rng.uniform(1.5, 3.2)), float(rng.uniform(1.5, 3.0))
-        spec.worldbody.add_geom(type=cyl, pos=[*tree, trunk / 2], size=[0.2, trunk / 2, 0], rgba=palette["trunk"],
-                                group=CITY_GROUP, contype=0, conaffinity=0)
-        spec.worldbody.add_geom(type=sph, pos=[*tree, trunk + 0.8 * r], size=[r, 0, 0],
-                                rgba=palette["avenue_leaf"][int(rng.integers(len(palette["avenue_leaf"])))],
-                                group=CITY_GROUP, contype=0, conaffinity=0)
+        _tree(spec, tree, trunk, 0.2, trunk + 0.8 * r, r,
+              palette["avenue_leaf"][int(rng.integers(len(palette["avenue_leaf"])))], palette)
 
 
 def _avenue(spec, rng, a, u, n, yaw: float, length: float, half_road: float, palette: dict) -> None:
@@ -229,18 +232,16 @@ def _avenue(spec, rng, a, u, n, yaw: float, length: float, half_road: float, pal
     (the first 10 km of the built-in suburb's drive made 84 of its 87 false loop closures on it)."""
     import mujoco
 
-    box, cyl, sph = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE
+    box = mujoco.mjtGeom.mjGEOM_BOX
     s = 14.0 + float(rng.uniform(0.0, 8.0))
     while s < length - 14.0:   # trees: 8-22 m apart, now and then a gap
         if rng.random() < 0.85:
             tree = a + s * u + n * (half_road + float(rng.uniform(1.5, 3.0)))
             r = float(rng.uniform(2.0, 3.8))
             trunk = float(rng.uniform(1.8, 3.5))
-            spec.worldbody.add_geom(type=cyl, pos=[*tree, trunk / 2], size=[float(rng.uniform(0.15, 0.35)), trunk / 2, 0],
-                                    rgba=palette["trunk"], group=CITY_GROUP, contype=0, conaffinity=0)
-            spec.worldbody.add_geom(type=sph, pos=[*tree, trunk + 0.8 * r], size=[r, 0, 0],
-                                    rgba=palette["avenue_leaf"][int(rng.integers(len(palette["avenue_leaf"])))],
-                                    group=CITY_GROUP, contype=0, conaffinity=0)
+            radius = float(rng.uniform(0.15, 0.35))
+            _tree(spec, tree, trunk, radius, trunk + 0.8 * r, r,
+                  palette["avenue_leaf"][int(rng.integers(len(palette["avenue_leaf"])))], palette)
         s += float(rng.uniform(8.0, 22.0))
     s = 14.0 + float(rng.uniform(0.0, 15.0))
     while s < length - 14.0:   # buildings 12-40 m long, 4-20 m high, lawns of 4-30 m between
