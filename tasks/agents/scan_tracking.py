@@ -324,15 +324,10 @@ class ScanTracker:
         c = self.cfg
         return icp(points, tree, cloud, starts, c.iterations, c.corr_start_m, c.corr_end_m, c.inlier_m)
 
-    def locate(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray,
-               usable: np.ndarray, runner_up_within: float | None = None) -> tuple[np.ndarray, float, int] | None:
-        """One registration, no tracking state: the scan against the local map of the ``usable``
-        experiences (a mask over ``poses``) near ``estimate``, from the estimate and from starts
-        at those experiences. Returns (map pose, fraction explained, the experience in sight
-        nearest the pose) for the start that explains most, preferring the one nearest the
-        estimate among near-ties; None when there is too little to match. ``last_runner_up`` is
-        the best fit over 0.75 m from it (within ``runner_up_within`` of the estimate, if
-        given)."""
+    def _local_map(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray, usable: np.ndarray):
+        """(live points, estimate, usable mask over the references, their distances from the
+        estimate, local cloud, its index) for a registration of ``ranges`` near ``estimate``
+        against the ``usable`` references within ``submap_radius_m``; None with too little to match."""
         c = self.cfg
         points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
         n = min(len(poses), self.n_refs)
@@ -344,7 +339,23 @@ class ScanTracker:
         built = self._submap(poses[:n], usable & (d < c.submap_radius_m))
         if built is None:
             return None
-        cloud, tree = built
+        return (points, est, usable, d) + built
+
+    def locate(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray,
+               usable: np.ndarray, runner_up_within: float | None = None) -> tuple[np.ndarray, float, int] | None:
+        """One registration, no tracking state: the scan against the local map of the ``usable``
+        experiences (a mask over ``poses``) near ``estimate``, from the estimate and from starts
+        at those experiences. Returns (map pose, fraction explained, the experience in sight
+        nearest the pose) for the start that explains most, preferring the one nearest the
+        estimate among near-ties; None when there is too little to match. ``last_runner_up`` is
+        the best fit over 0.75 m from it (within ``runner_up_within`` of the estimate, if
+        given)."""
+        c = self.cfg
+        local = self._local_map(ranges, poses, estimate, usable)
+        if local is None:
+            return None
+        points, est, usable, d, cloud, tree = local
+        n = len(usable)
         cand = np.flatnonzero(usable & (d < c.search_radius_m))
         cand = cand[np.argsort(d[cand])][: c.max_starts]
         starts = np.vstack([est[None], np.column_stack([poses[cand, :2], np.full(len(cand), est[2])])])
@@ -367,16 +378,10 @@ class ScanTracker:
         directions the walls in view pin (:func:`pinned_correction`; a corridor says nothing of
         the position along it). Returns (pose, fraction explained); None with too little to match."""
         c = self.cfg
-        points = scan_points(ranges, self.angles, c.forward_m, c.max_range)
-        n = min(len(poses), self.n_refs)
-        if len(points) < c.min_points or n == 0:
+        local = self._local_map(ranges, poses, estimate, np.ones(len(poses), bool))
+        if local is None:
             return None
-        est = np.asarray(estimate, np.float64)
-        d = np.hypot(poses[:n, 0] - est[0], poses[:n, 1] - est[1])
-        built = self._submap(poses[:n], d < c.submap_radius_m)
-        if built is None:
-            return None
-        cloud, tree = built
+        points, est, _, _, cloud, tree = local
         out, frac = self._icp(points, cloud, tree, est[None])
         fix = pinned_correction(est, out[0], normal_information(points, out[0], tree, cloud_normals(cloud, tree),
                                                                 c.inlier_m), max(c.local_pinned, 1e-9))
