@@ -121,13 +121,11 @@ def suburb_metrics(rec, gt_pose: np.ndarray, leg: np.ndarray, route: tuple[str, 
     km = max(along[-1] / 1000.0, 1e-9)
     events = gt_loops(leg, route, along)
     lc = s.experience_map.loop_closures
-    now = rec.closure_frame[: len(lc)]
-    then_exp = np.array([c.target for c in lc], dtype=np.int64)
+    now, then_exp, then = closure_frames(rec)
     closed = loops_closed(events, rec.frame_experience, rec.experience_frame, gt_xy, along, (now, then_exp))
     m: dict[str, float] = {"distance_km": float(along[-1] / 1000.0), "gt_loops": len(events),
                            "gt_loops_closed": int(closed.sum()),
                            "experiences_per_km": s.n_experiences / km, "links_per_km": s.n_links / km}
-    then = rec.experience_frame[then_exp]
     gap = closure_gap_m(rec, gt_xy)
     m["loop_closures"] = len(lc)
     m["false_loop_closures"] = int(np.count_nonzero(gap > CLOSURE_M))
@@ -226,12 +224,18 @@ def suburb_episode(ctx) -> dict[str, float]:
     return metrics
 
 
-def closure_gap_m(rec, gt_xy: np.ndarray) -> np.ndarray:
-    """Each loop closure's true gap (m): where the car was against where its target experience was made."""
+def closure_frames(rec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per loop closure: the frame it was made at, its target experience, and the frame that
+    experience was made at."""
     lc = rec.system.experience_map.loop_closures
     target = np.array([c.target for c in lc], dtype=np.int64)
-    then = rec.experience_frame[target]
-    return np.hypot(*(gt_xy[rec.closure_frame[: len(lc)]] - gt_xy[then]).T).reshape(-1)
+    return rec.closure_frame[: len(lc)], target, rec.experience_frame[target]
+
+
+def closure_gap_m(rec, gt_xy: np.ndarray) -> np.ndarray:
+    """Each loop closure's true gap (m): where the car was against where its target experience was made."""
+    now, _, then = closure_frames(rec)
+    return np.hypot(*(gt_xy[now] - gt_xy[then]).T).reshape(-1)
 
 
 def closure_gaps(rec, gt_xy: np.ndarray) -> list[dict[str, float]]:
