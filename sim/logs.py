@@ -99,21 +99,27 @@ class LogWriter:
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
         self.tmp.mkdir(parents=True)
-        self.meta = dict(meta)
-        if not odometry:
-            self.meta["odometry"] = False  # no odometry.csv (nothing is faked); logs with odometry omit the key
-        self.streams: dict[str, _Stream] = {FRAMES: _Stream(self.tmp / FRAMES, "<f8", (len(FRAME_COLUMNS),))}
-        self.cameras = dict(image_shapes)
-        for name, shape in self.cameras.items():
-            self.streams[f"camera_{name}.u8"] = _Stream(self.tmp / f"camera_{name}.u8", "|u1", shape)
-        if laser_beams:
-            self.streams["laser.f32"] = _Stream(self.tmp / "laser.f32", "<f4", (laser_beams,))
-        if sonar_count:
-            self.streams["sonar.f32"] = _Stream(self.tmp / "sonar.f32", "<f4", (sonar_count,))
-        self._text = {GROUNDTRUTH: open(self.tmp / GROUNDTRUTH, "w", newline="\n")}
-        if odometry:
-            self._text[ODOMETRY] = open(self.tmp / ODOMETRY, "w", newline="\n")
-            self._text[ODOMETRY].write("t,v,omega\n")
+        self.streams: dict[str, _Stream] = {}
+        self._text: dict[str, Any] = {}
+        try:
+            self.meta = dict(meta)
+            if not odometry:
+                self.meta["odometry"] = False  # no odometry.csv (nothing is faked); logs with odometry omit the key
+            self.streams[FRAMES] = _Stream(self.tmp / FRAMES, "<f8", (len(FRAME_COLUMNS),))
+            self.cameras = dict(image_shapes)
+            for name, shape in self.cameras.items():
+                self.streams[f"camera_{name}.u8"] = _Stream(self.tmp / f"camera_{name}.u8", "|u1", shape)
+            if laser_beams:
+                self.streams["laser.f32"] = _Stream(self.tmp / "laser.f32", "<f4", (laser_beams,))
+            if sonar_count:
+                self.streams["sonar.f32"] = _Stream(self.tmp / "sonar.f32", "<f4", (sonar_count,))
+            self._text[GROUNDTRUTH] = open(self.tmp / GROUNDTRUTH, "w", newline="\n")
+            if odometry:
+                self._text[ODOMETRY] = open(self.tmp / ODOMETRY, "w", newline="\n")
+                self._text[ODOMETRY].write("t,v,omega\n")
+        except BaseException:  # an error or an interrupt while opening: leave no partial folder behind
+            self.abort()
+            raise
         self.frames = 0
         self.odometry_samples = 0
         self.closed = False

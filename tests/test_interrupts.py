@@ -8,6 +8,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -15,7 +16,9 @@ from benchmarks.harness import registry
 from benchmarks.harness.errors import UsageError
 from benchmarks.harness.executors import sweep_scratch
 from benchmarks.harness.runner import run_scenario
-from sim.logs import sweep_partials
+from benchmarks.cli import _dispatch, _SigtermHandler
+from sim.errors import RenderError
+from sim.logs import LogWriter, sweep_partials
 from tests.test_runner import drive_scenario
 
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
@@ -42,7 +45,7 @@ def test_sigterm_ends_record_with_a_message_and_no_partial_log(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "benchmarks", "record", "office_small", "--out", str(out),
                              "--duration", "600", "--no-progress"], env=ENV, stderr=subprocess.PIPE, text=True)
     code, err = _terminate_when(proc, lambda: out.is_dir() and any(".partial-" in p.name for p in out.iterdir()))
-    assert code == 143
+    assert code == 143, err
     assert err.strip().splitlines()[-1].startswith("ratsim record: terminated (SIGTERM)")
     assert list(out.iterdir()) == []
 
@@ -54,9 +57,43 @@ def test_sigterm_ends_run_and_removes_its_scratch_folder(tmp_path):
                             env=ENV, stderr=subprocess.PIPE, text=True)
     work = out / ".work"
     code, err = _terminate_when(proc, lambda: work.is_dir() and any(work.iterdir()))
-    assert code == 143 and "ratsim run: terminated (SIGTERM)" in err
+    assert code == 143 and "ratsim run: terminated (SIGTERM)" in err, err
     assert not work.exists()
     assert not list(Path(tempfile.gettempdir()).glob(f"ratsim-{proc.pid}-*"))
+
+
+def test_an_error_that_a_sigterm_caused_still_ends_as_terminated(capsys):
+    """A library can turn the interruption into an error of its own (a GL call cut short): the
+    command was still ended by SIGTERM, so it says so and exits 143, not 1."""
+    def interrupted_render(_args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler raises here
+        except KeyboardInterrupt as exc:
+            raise RenderError("no OpenGL for offscreen rendering (EGL_BAD_ALLOC)") from exc
+        return 0
+
+    def plain_error(_args):
+        raise RenderError("no OpenGL for offscreen rendering (EGL_BAD_ALLOC)")
+
+    handler = _SigtermHandler()
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        code = _dispatch(SimpleNamespace(command="record", run=interrupted_render), handler)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    err = capsys.readouterr().err
+    assert code == 143 and handler.received
+    assert err.startswith("ratsim record: terminated (SIGTERM)") and "RenderError" in err
+    # without a SIGTERM the same error is an ordinary known error
+    assert _dispatch(SimpleNamespace(command="record", run=plain_error), _SigtermHandler()) == 1
+    assert capsys.readouterr().err.startswith("ratsim record: error: no OpenGL")
+
+
+def test_a_log_writer_that_fails_while_opening_leaves_no_partial_folder(tmp_path):
+    with pytest.raises(TypeError):
+        LogWriter(tmp_path / "log", None, {"forward": (4, 4, 3)})  # meta must be a mapping
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_stale_scratch_and_partial_logs_of_dead_processes_are_swept(tmp_path):

@@ -27,6 +27,24 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM arrived: unwinds like Ctrl-C, so ``with`` blocks and ``finally`` clean up."""
 
 
+class _SigtermHandler:
+    """Raises :class:`Terminated` on the first SIGTERM and remembers that one came.
+
+    The memory matters because the signal can land inside a library call (GL context
+    creation, a file write) whose own error handling turns the interruption into an error of
+    its own, or a clean-up step can fail on the half-finished state; either would replace
+    ``Terminated`` on its way up. The command was still ended by SIGTERM, and says so.
+    """
+
+    def __init__(self) -> None:
+        self.received = False
+
+    def __call__(self, signum, frame) -> None:
+        self.received = True
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: let the clean-up finish
+        raise Terminated()
+
+
 def _version() -> str:
     """The installed ratsim distribution's version."""
     import importlib.metadata
@@ -67,25 +85,21 @@ def _single_threaded_blas() -> None:
         os.environ.setdefault(var, "1")
 
 
-def _on_sigterm(signum, frame) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: let the clean-up finish
-    raise Terminated()
-
-
 def main(argv: list[str] | None = None) -> int:
     _single_threaded_blas()
     parser = build_parser()
     args = parser.parse_args(argv)
     in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
+    sigterm = _SigtermHandler()
+    previous = signal.signal(signal.SIGTERM, sigterm) if in_main_thread else None
     try:
-        return _dispatch(args)
+        return _dispatch(args, sigterm)
     finally:
         if in_main_thread:
             signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
-def _dispatch(args: argparse.Namespace) -> int:
+def _dispatch(args: argparse.Namespace, sigterm: _SigtermHandler | None = None) -> int:
     """Run the subcommand; known errors and interruptions become one line and an exit code."""
     try:
         code = int(args.run(args) or 0)
@@ -96,15 +110,22 @@ def _dispatch(args: argparse.Namespace) -> int:
         # Point stdout at devnull so the interpreter's final flush cannot raise again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, what a shell tool killed by the pipe returns
-    except RatsimError as exc:
-        print(f"ratsim {args.command}: error: {exc}", file=sys.stderr)
-        return 1
     except Terminated:
         print(f"ratsim {args.command}: terminated (SIGTERM); unfinished work was removed", file=sys.stderr)
         return 143  # 128 + SIGTERM
     except KeyboardInterrupt:
         print(f"ratsim {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if sigterm is not None and sigterm.received:
+            # SIGTERM came first; what surfaced is its consequence (see _SigtermHandler)
+            print(f"ratsim {args.command}: terminated (SIGTERM); unfinished work was removed "
+                  f"(the interrupted step ended with {type(exc).__name__}: {exc})", file=sys.stderr)
+            return 143
+        if isinstance(exc, RatsimError):
+            print(f"ratsim {args.command}: error: {exc}", file=sys.stderr)
+            return 1
+        raise
 
 
 if __name__ == "__main__":  # pragma: no cover
