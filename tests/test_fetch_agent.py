@@ -135,3 +135,33 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
             assert agent._room_nodes(room)
     finally:
         env.close()
+
+
+def test_aiming_at_a_point_of_the_estimate_points_the_true_camera_at_it():
+    """The approach's aim (body turned to face the point, head straight, tilted over it) and the
+    robot-frame declaration of a remembered point, against the simulator's true pose and head."""
+    env = _make(odometry_noise="none")
+    try:
+        obs, _ = env.reset(seed=0, options={"start": "room_2_centre"})
+        agent = FetchAgent({})
+        world = EnvWorld(env, obs, agent)
+        x0, y0, th0 = env.truth["pose"]
+        ex, ey, eth = agent.searcher.estimate
+        ahead, left, dz = 3.0, 1.5, -0.3  # a point 3 m ahead, 1.5 m to the left, 0.3 m under the camera
+        point = (ex + ahead * math.cos(eth) - left * math.sin(eth), ey + ahead * math.sin(eth) + left * math.cos(eth))
+        true_point = (x0 + ahead * math.cos(th0) - left * math.sin(th0), y0 + ahead * math.sin(th0) + left * math.cos(th0))
+        agent._aim_at(world, point, dz, 2.0)
+        world.wait_stopped()
+        x, y, th = env.truth["pose"]
+        pan, tilt, zoom, _ = world.ptz_reading()
+        cam = (x + agent.config.camera_forward_m * math.cos(th), y + agent.config.camera_forward_m * math.sin(th))
+        bearing = math.atan2(true_point[1] - cam[1], true_point[0] - cam[0])
+        d = math.hypot(true_point[0] - cam[0], true_point[1] - cam[1])
+        assert abs(math.degrees(math.remainder(th + math.radians(pan) - bearing, 2 * math.pi))) < 1.0
+        assert tilt == pytest.approx(math.degrees(math.atan2(dz, d)), abs=0.3) and zoom == pytest.approx(2.0, rel=1e-3)
+        # the point in the robot's own frame, as the env would judge a declaration of it
+        xr, yr = agent._in_robot_frame(point)
+        dx, dy = true_point[0] - x, true_point[1] - y
+        assert (xr, yr) == pytest.approx((dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th)), abs=0.03)
+    finally:
+        env.close()

@@ -123,6 +123,8 @@ def _scores(rows: list[dict], tour: dict, agent, teach_s: float, taught: int, ru
         "relocalisations": float(agent.log.relocalisations),
         **{f"fixes_rejected_{k}": float(v) for k, v in agent.log.fixes_rejected.items()},
         "blocked_drives": float(agent.log.blocked),
+        "approaches": float(len(agent.log.approaches)),
+        "approaches_verified": float(sum(a[3] for a in agent.log.approaches)),
         "objects_taught": float(taught),
         "teach_runtime_s": teach_s,
         "runtime_s": runtime_s,

@@ -66,14 +66,24 @@ class FetchAgentConfig:
                                      # ended 50 degrees off and put the corridor into room_2)
     fallback_range_m: float = 2.0    # range along the ray when the matches give no scale and the laser none
     table_depth_m: float = 0.3       # the laser sees the furniture's front: the object stands about this behind it ...
-    max_behind_front_m: float = 0.9  # ... and at most this far (a range from the match scale beyond is not taken)
+    max_behind_front_m: float = 0.9  # ... and a range from the matches' spread (no homography) at most this far
+    approach_beyond_m: float = 3.0   # a sighting estimated farther than this is approached: the robot drives to the
+                                     # room's search node farthest along the line of sight (within approach_offset_m
+                                     # of it, at least approach_gain_m along it and approach_min_m short of the object)
+                                     # and looks again from there; ranges from far views are poor (seed 1 of the quick
+                                     # run: 1.7 m short from 8 m, a nearer desk's laser front clipping the match
+                                     # scale's range). 0: off
+    approach_min_m: float = 1.2
+    approach_gain_m: float = 1.0
+    approach_offset_m: float = 0.8
     max_steps_per_motion: int = 600
     searcher: SearcherConfig = field(default_factory=SearcherConfig)
     graph: NavGraphConfig = field(default_factory=NavGraphConfig)
 
     def __post_init__(self) -> None:
         check_config_fields(self, "fetch_agent", positive=("frame_dt", "cruise_mps", "turn_radps", "gain",
-                                                           "reference_every_m", "fallback_range_m", "laser_max_m"),
+                                                           "reference_every_m", "fallback_range_m", "laser_max_m",
+                                                           "approach_min_m", "approach_gain_m", "approach_offset_m"),
                             at_least_one=("max_steps_per_motion",))
 
 
@@ -91,6 +101,7 @@ class FetchLog:
     fixes_rejected: dict = field(default_factory=lambda: {"no_fit": 0, "inliers": 0, "jump": 0, "turn": 0})
     blocked: int = 0
     steps: int = 0
+    approaches: list = field(default_factory=list)     # (object, range seen from, range looked again from, verified)
 
 
 class EnvWorld:
@@ -419,28 +430,16 @@ class FetchAgent:
 
     def _look_again(self, world: EnvWorld, name: str, frame_id: int):
         """Aim the head as it was for ``frame_id``, grab and verify ``name``; (verification, view, image, reading)."""
-        from ratslam.objects.verify import extract_sift, verify
-
         reading, est = world.frames[frame_id]
         if abs(math.remainder(est[2] - self.searcher.estimate[2], 2 * math.pi)) > math.radians(2):
             self._turn_to(world, est[2])
         world.ptz(*reading[:3])
-        world.wait_stopped()
         s = self.config.searcher
-        world.wait(max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * float(reading[2])))
-        image, _ = world.grab()
-        reading = world.ptz_reading()
-        features = extract_sift(image)
-        world.charge(s.sift_pass_s)
-        best = None
-        for m in self.models[name]:
-            r = verify(m, image, scene_features=features)
-            if r.recognised and (best is None or r.n_matches > best[0].n_matches):
-                best = (r, m)
-        return (best[0], best[1], image, reading) if best else None
+        return self._verify_view(world, name, max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * float(reading[2])))
 
-    def _position(self, world: EnvWorld, name: str, seen) -> tuple[np.ndarray, str]:
-        """The object's (x, y) in the robot frame from a verification in the current view."""
+    def _sighting(self, world: EnvWorld, seen) -> tuple[float, float, float, str, float]:
+        """(bearing, elevation, range, how, laser front) of a verification in the current view, from
+        the camera (the front: the laser's first hit on the bearing, inf where it sees none)."""
         r, model, image, reading = seen
         h, w = image.shape[:2]
         u, v = (float(t) for t in r.centre_px())
@@ -462,21 +461,126 @@ class FetchAgent:
         rng = math.nan
         if scale and math.isfinite(model.sift_reference_range_m) and scale > 0:
             rng = float(reading[2]) * model.sift_reference_range_m / scale * math.cos(elev)
-        # the laser sees the furniture's front: the object stands on it, not before it and not
-        # much behind it; the match scale's range is clipped to that (a face seen partly or at
-        # a slant says too far), and without a scale the object is taken just behind the front
+        # the laser sees the first furniture front on the bearing: the object stands on it or
+        # behind it, never before it. Behind it by any amount where the camera sees over a
+        # nearer desk (quick run seed 1: the homography's 5.3 m against a 2.3 m front, the
+        # object at 4.9 m), so only the matches' spread, which says too far for a face seen
+        # partly or at a slant, is also held to just behind it. No scale: just behind the front
         if math.isfinite(front):
+            high = front + self.config.max_behind_front_m if how == "scale" else math.inf
             if not math.isfinite(rng):
                 rng, how = front + self.config.table_depth_m, "laser"
-            elif not front - 0.15 <= rng <= front + self.config.max_behind_front_m:
-                rng, how = float(np.clip(rng, front - 0.15, front + self.config.max_behind_front_m)), how + "+laser"
+            elif not front - 0.15 <= rng <= high:
+                how = f"{how} {rng:.2f} m+laser {front:.2f} m"
+                rng = float(np.clip(rng, front - 0.15, high))
         elif not math.isfinite(rng):
             rng, how = self.config.fallback_range_m, "fallback"
+        return rel, elev, rng, how, front
+
+    def _camera(self) -> np.ndarray:
+        """The PTZ mount's (x, y) by the estimate."""
+        x, y, th = self.searcher.estimate
+        c = self.config.camera_forward_m
+        return np.array([x + c * math.cos(th), y + c * math.sin(th)])
+
+    def _in_robot_frame(self, point) -> np.ndarray:
+        """An estimate-frame point in the robot's own frame (x ahead, y left)."""
+        x, y, th = self.searcher.estimate
+        dx, dy = point[0] - x, point[1] - y
+        return np.array([dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th)])
+
+    def _position(self, world: EnvWorld, name: str, seen) -> tuple[np.ndarray, str]:
+        """The object's (x, y) in the robot frame from a verification in the current view."""
+        rel, _, rng, how, _ = self._sighting(world, seen)
         c = self.config.camera_forward_m
         return np.array([c + rng * math.cos(rel), rng * math.sin(rel)]), how
 
+    def _verify_view(self, world: EnvWorld, name: str, wait_s: float):
+        """Wait ``wait_s`` for the head to settle, grab and verify ``name``; (verification, view, image, reading)."""
+        from ratslam.objects.verify import extract_sift, verify
+
+        world.wait_stopped()
+        world.wait(wait_s)
+        image, _ = world.grab()
+        reading = world.ptz_reading()
+        features = extract_sift(image)
+        world.charge(self.config.searcher.sift_pass_s)
+        best = None
+        for m in self.models[name]:
+            r = verify(m, image, scene_features=features)
+            if r.recognised and (best is None or r.n_matches > best[0].n_matches):
+                best = (r, m)
+        return (best[0], best[1], image, reading) if best else None
+
+    def _aim_at(self, world: EnvWorld, point, dz: float, zoom: float) -> float:
+        """Face an estimate-frame point with the head straight ahead, tilted ``dz`` up over it,
+        at ``zoom``; returns the settle wait the data sheet asks for."""
+        cam = self._camera()
+        self._turn_to(world, math.atan2(point[1] - cam[1], point[0] - cam[0]))
+        cam = self._camera()
+        d = max(float(np.hypot(*(np.asarray(point) - cam))), 0.3)
+        bearing = math.remainder(math.atan2(point[1] - cam[1], point[0] - cam[0]) - self.searcher.estimate[2], 2 * math.pi)
+        zoom = float(np.clip(zoom, 1.0, 16.0))
+        world.ptz(math.degrees(bearing), math.degrees(math.atan2(dz, d)), zoom)
+        s = self.config.searcher
+        return max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * zoom)
+
+    def _conclude(self, world: EnvWorld, name: str, room: str, seen) -> tuple[np.ndarray, str]:
+        """Where to declare the object (robot frame) from a verification ``seen`` in the current
+        view. A far sighting (ranges from far views are poor) is approached first: the robot
+        drives to the room's search node farthest along the line of sight that keeps near it
+        (so the head aims true whatever the range error) and verifies again from there with the
+        head on the ray; not verified there, it goes back and aims again; not verified either,
+        it declares where the far view put the object."""
+        c = self.config
+        rel, elev, rng, how, front = self._sighting(world, seen)
+        th = self.searcher.estimate[2]
+        cam = self._camera()
+        ray = np.array([math.cos(th + rel), math.sin(th + rel)])
+        position = np.array([c.camera_forward_m + rng * math.cos(rel), rng * math.sin(rel)])
+        g = self.searcher.graph
+        nodes = np.array(self._room_nodes(room), int)
+        if not (c.approach_beyond_m > 0 and rng > c.approach_beyond_m) or not nodes.size or g.current < 0:
+            return position, how
+        rel_xy = g.positions[nodes] - cam
+        along = rel_xy @ ray
+        off = np.abs(rel_xy @ np.array([-ray[1], ray[0]]))
+        ok = (along >= c.approach_gain_m) & (rng - along >= c.approach_min_m) & (off <= c.approach_offset_m)
+        if not ok.any():
+            return position, how
+        point = cam + rng * ray
+        dz = rng * math.tan(elev)
+        back, node, heading, reading = g.current, int(nodes[ok][np.argmax(along[ok])]), th, seen[3]
+        model = seen[1]
+        self.drive_to(world, node)
+        d = float(np.hypot(*(point - self._camera())))
+        # far views' ranges err both ways (seed 1: 16 m for 8): zoom for where the range puts
+        # it and, failing that, for the nearest it can be (just behind the laser's front)
+        nearest = max(front - 0.15 - (rng - d), 0.8) if math.isfinite(front) else d
+        nearer = None
+        for dist in ([d, nearest] if nearest < 0.8 * d else [d]):
+            nearer = self._verify_view(world, name, self._aim_at(world, point, dz, dist / model.sift_reference_range_m))
+            if nearer is not None:
+                break
+        self.log.approaches.append((name, round(rng, 2), round(d, 2), nearer is not None))
+        if nearer is not None:
+            xy, how2 = self._position(world, name, nearer)
+            return xy, f"{how2}, approached from {rng:.1f} m"
+        # not verified from nearer: back, the head as when it was seen
+        self.drive_to(world, back)
+        self._turn_to(world, heading)
+        world.ptz(*reading[:3])
+        s = self.config.searcher
+        again = self._verify_view(world, name, max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * float(reading[2])))
+        if again is not None:
+            return self._position(world, name, again)
+        cam_point = self._aim_at(world, point, dz, float(reading[2]))
+        world.wait_stopped()
+        world.wait(cam_point)
+        return self._in_robot_frame(point), f"{how}, remembered"
+
     def _declare_here(self, world: EnvWorld, name: str, room: str, seen) -> None:
-        xy, how = self._position(world, name, seen)
+        xy, how = self._conclude(world, name, room, seen)
         self.log.declarations.append((name, room, "here", tuple(float(v) for v in xy), how))
         world.step(0.0, 0.0, declare=1, position=xy)
 
