@@ -431,11 +431,20 @@ class FetchAgent:
     def _look_again(self, world: EnvWorld, name: str, frame_id: int):
         """Aim the head as it was for ``frame_id``, grab and verify ``name``; (verification, view, image, reading)."""
         reading, est = world.frames[frame_id]
-        if abs(math.remainder(est[2] - self.searcher.estimate[2], 2 * math.pi)) > math.radians(2):
-            self._turn_to(world, est[2])
+        return self._look_as(world, name, est[2], reading)
+
+    def _look_as(self, world: EnvWorld, name: str, heading: float, reading):
+        """Turn to ``heading`` (unless within 2 degrees), set the head to ``reading``'s pan, tilt
+        and zoom, and verify ``name``."""
+        if abs(math.remainder(heading - self.searcher.estimate[2], 2 * math.pi)) > math.radians(2):
+            self._turn_to(world, heading)
         world.ptz(*reading[:3])
+        return self._verify_view(world, name, self._settle_s(float(reading[2])))
+
+    def _settle_s(self, zoom: float) -> float:
+        """The data sheet's wait after a move to ``zoom``: focus after a zoom, settle at least."""
         s = self.config.searcher
-        return self._verify_view(world, name, max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * float(reading[2])))
+        return max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * zoom)
 
     def _sighting(self, world: EnvWorld, seen) -> tuple[float, float, float, str, float]:
         """(bearing, elevation, range, how, laser front) of a verification in the current view, from
@@ -522,8 +531,7 @@ class FetchAgent:
         bearing = math.remainder(math.atan2(point[1] - cam[1], point[0] - cam[0]) - self.searcher.estimate[2], 2 * math.pi)
         zoom = float(np.clip(zoom, 1.0, 16.0))
         world.ptz(math.degrees(bearing), math.degrees(math.atan2(dz, d)), zoom)
-        s = self.config.searcher
-        return max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * zoom)
+        return self._settle_s(zoom)
 
     def _conclude(self, world: EnvWorld, name: str, room: str, seen) -> tuple[np.ndarray, str]:
         """Where to declare the object (robot frame) from a verification ``seen`` in the current
@@ -568,15 +576,12 @@ class FetchAgent:
             return xy, f"{how2}, approached from {rng:.1f} m"
         # not verified from nearer: back, the head as when it was seen
         self.drive_to(world, back)
-        self._turn_to(world, heading)
-        world.ptz(*reading[:3])
-        s = self.config.searcher
-        again = self._verify_view(world, name, max(s.settle_wait_s, s.focus_wait_base_s + s.focus_wait_per_zoom_s * float(reading[2])))
+        again = self._look_as(world, name, heading, reading)
         if again is not None:
             return self._position(world, name, again)
-        cam_point = self._aim_at(world, point, dz, float(reading[2]))
+        wait = self._aim_at(world, point, dz, float(reading[2]))  # the head on it for the env's judgement
         world.wait_stopped()
-        world.wait(cam_point)
+        world.wait(wait)
         return self._in_robot_frame(point), f"{how}, remembered"
 
     def _declare_here(self, world: EnvWorld, name: str, room: str, seen) -> None:
