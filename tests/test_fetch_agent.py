@@ -165,3 +165,21 @@ def test_aiming_at_a_point_of_the_estimate_points_the_true_camera_at_it():
         assert (xr, yr) == pytest.approx((dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th)), abs=0.03)
     finally:
         env.close()
+
+
+def test_teaching_skips_a_face_too_thin_to_learn_instead_of_failing():
+    """Seed 2 turns the book so that one taught view shows its 3.5 cm spine: fewer pixels in
+    the small RFCH view than the colour codebook has clusters. That view is left out (the run
+    used to end with an InputError); the other faces are taught."""
+    from benchmarks.kinds.object_search import OBJECT_SEARCH_PARAMS, teach_models
+    from ratslam.objects.rfch import RFCHConfig
+
+    env = gym.make("ratsim/Fetch-v0", floor="office_small", objects=("book", "rice"), rooms=("room_2",))
+    try:
+        task = env.unwrapped.task
+        params = dict(OBJECT_SEARCH_PARAMS, objects=list(task.object_names), teaching="views", teaching_views=4)
+        models = teach_models(task.plan, params, 2)
+    finally:
+        env.close()
+    assert {n: len(v) for n, v in models.items()} == {"book": 3, "rice": 4}
+    assert all(int(m.rfch_mask.sum()) >= RFCHConfig().n_clusters for views in models.values() for m in views)

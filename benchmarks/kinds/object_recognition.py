@@ -294,6 +294,7 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
     label on a cylinder has no face: 25 deg off the normal in teaching plus 45 deg in the
     test put the cup and the soda can 60-70 deg from what SIFT had learnt).
     """
+    from ratslam.objects.rfch import RFCHConfig
     from ratslam.objects.teaching import build_model, segment_object
 
     rng = np.random.default_rng(seed)
@@ -334,6 +335,8 @@ def teach(world: PTZWorld, name: str, params: dict, seed: int):
         seg = segment_object(empty, with_obj)
         views[key] = (with_obj, seg.mask)
         views["empty_rfch" if small else "empty_sift"] = empty
+    if int(views["teach_rfch"][1].sum()) < RFCHConfig().n_clusters:
+        return None, None  # the object shows too few pixels in the small view (a book's spine) to learn its colours
     size_class = world.catalogue[name]["rfch_class"]
     model = build_model(name, size_class, views["teach_rfch"][0], views["teach_rfch"][1],
                         views["teach_sift"][0], views["teach_sift"][1], seed=seed,
