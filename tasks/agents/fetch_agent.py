@@ -383,18 +383,16 @@ class FetchAgent:
 
     # -- driving ----------------------------------------------------------------------
     def _go_to(self, world: EnvWorld, xy) -> bool:
-        x, y, th = self.searcher.estimate
-        dx, dy = xy[0] - x, xy[1] - y
-        d = math.hypot(dx, dy)
-        if d < 0.05:
+        """The searcher's drive to ``xy`` (turn, straight, the odometry into the estimate and the
+        graph), then a fix against the tour's scans; a drive the laser stopped is counted."""
+        x, y, _ = self.searcher.estimate
+        if math.hypot(xy[0] - x, xy[1] - y) < 0.05:
             return True
-        self._observe(world.turn(math.remainder(math.atan2(dy, dx) - th, 2 * math.pi)), world)
-        motion = world.forward(d)
-        self._observe(motion, world)
+        reached = self.searcher.go_to(world, xy)
         self.relocalise(world)
-        if motion.blocked:
+        if not reached:
             self.log.blocked += 1
-        return not motion.blocked
+        return reached
 
     def drive_to(self, world: EnvWorld, node: int) -> None:
         g = self.searcher.graph
@@ -403,8 +401,6 @@ class FetchAgent:
             if not self._go_to(world, g.positions[int(k)]):
                 return
 
-    def _turn_to(self, world: EnvWorld, heading: float) -> None:
-        self._observe(world.turn(math.remainder(heading - self.searcher.estimate[2], 2 * math.pi)), world)
 
     # -- fetching ----------------------------------------------------------------------
     def _room_nodes(self, room: str) -> list[int]:
@@ -437,7 +433,7 @@ class FetchAgent:
         """Turn to ``heading`` (unless within 2 degrees), set the head to ``reading``'s pan, tilt
         and zoom, and verify ``name``."""
         if abs(math.remainder(heading - self.searcher.estimate[2], 2 * math.pi)) > math.radians(2):
-            self._turn_to(world, heading)
+            self.searcher.turn_to(world, heading)
         world.ptz(*reading[:3])
         return self._verify_view(world, name, self._settle_s(float(reading[2])))
 
@@ -525,7 +521,7 @@ class FetchAgent:
         """Face an estimate-frame point with the head straight ahead, tilted ``dz`` up over it,
         at ``zoom``; returns the settle wait the data sheet asks for."""
         cam = self._camera()
-        self._turn_to(world, math.atan2(point[1] - cam[1], point[0] - cam[0]))
+        self.searcher.turn_to(world, math.atan2(point[1] - cam[1], point[0] - cam[0]))
         cam = self._camera()
         d = max(float(np.hypot(*(np.asarray(point) - cam))), 0.3)
         bearing = math.remainder(math.atan2(point[1] - cam[1], point[0] - cam[0]) - self.searcher.estimate[2], 2 * math.pi)

@@ -118,7 +118,7 @@ class ObjectSearcher:
         if room_name:
             self.graph.name_room(room_name)
 
-    def _go_to(self, world, xy) -> bool:
+    def go_to(self, world, xy) -> bool:
         """Turn toward ``xy`` (map frame) and drive there; False when the bumper stopped it."""
         x, y, th = self.estimate
         dx, dy = xy[0] - x, xy[1] - y
@@ -130,7 +130,8 @@ class ObjectSearcher:
         self._integrate(motion, world)
         return not motion.blocked
 
-    def _turn_to(self, world, heading: float) -> None:
+    def turn_to(self, world, heading: float) -> None:
+        """Turn on the spot to ``heading`` (map frame), integrating the turn."""
         self._integrate(world.turn(math.remainder(heading - self.estimate[2], 2 * math.pi)), world)
 
     def search_nodes(self) -> list[int]:
@@ -176,7 +177,7 @@ class ObjectSearcher:
             path = self.graph.plan(current, node) if current >= 0 else np.array([node])
             blocked = False
             for k in path[1:] if len(path) > 1 else path:
-                if not self._go_to(world, self.graph.positions[int(k)]):
+                if not self.go_to(world, self.graph.positions[int(k)]):
                     blocked = True
                     break
             if blocked:  # stopped short: search from where it stands, counted in the log
@@ -185,7 +186,7 @@ class ObjectSearcher:
             self.log.nodes_searched.append(node)
             found_here: set[str] = set()
             for h in range(c.headings):
-                self._turn_to(world, 2 * math.pi * h / c.headings)
+                self.turn_to(world, 2 * math.pi * h / c.headings)
                 laser = world.laser()
                 for pan in c.pan_angles_deg:
                     left = [n for n in names if n not in found_here]
