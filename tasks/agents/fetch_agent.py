@@ -33,7 +33,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ratslam.navgraph import NavGraphConfig
-from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig
+from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig, best_verification
 from tasks.errors import TaskError, check_config_fields
 from tasks.object_search import MotionResult, Odometry
 
@@ -401,7 +401,6 @@ class FetchAgent:
             if not self._go_to(world, g.positions[int(k)]):
                 return
 
-
     # -- fetching ----------------------------------------------------------------------
     def _room_nodes(self, room: str) -> list[int]:
         """The search nodes of the room the guide named ``room``. Where a missed door left two
@@ -497,12 +496,15 @@ class FetchAgent:
     def _position(self, world: EnvWorld, name: str, seen) -> tuple[np.ndarray, str]:
         """The object's (x, y) in the robot frame from a verification in the current view."""
         rel, _, rng, how, _ = self._sighting(world, seen)
-        c = self.config.camera_forward_m
-        return np.array([c + rng * math.cos(rel), rng * math.sin(rel)]), how
+        return self._from_camera(rel, rng), how
+
+    def _from_camera(self, bearing: float, rng: float) -> np.ndarray:
+        """The robot-frame (x, y) of a point ``rng`` from the PTZ mount at ``bearing``."""
+        return np.array([self.config.camera_forward_m + rng * math.cos(bearing), rng * math.sin(bearing)])
 
     def _verify_view(self, world: EnvWorld, name: str, wait_s: float):
         """Wait ``wait_s`` for the head to settle, grab and verify ``name``; (verification, view, image, reading)."""
-        from ratslam.objects.verify import extract_sift, verify
+        from ratslam.objects.verify import extract_sift
 
         world.wait_stopped()
         world.wait(wait_s)
@@ -510,11 +512,7 @@ class FetchAgent:
         reading = world.ptz_reading()
         features = extract_sift(image)
         world.charge(self.config.searcher.sift_pass_s)
-        best = None
-        for m in self.models[name]:
-            r = verify(m, image, scene_features=features)
-            if r.recognised and (best is None or r.n_matches > best[0].n_matches):
-                best = (r, m)
+        best, _ = best_verification(self.models[name], image, features)
         return (best[0], best[1], image, reading) if best else None
 
     def _aim_at(self, world: EnvWorld, point, dz: float, zoom: float) -> float:
@@ -541,7 +539,7 @@ class FetchAgent:
         th = self.searcher.estimate[2]
         cam = self._camera()
         ray = np.array([math.cos(th + rel), math.sin(th + rel)])
-        position = np.array([c.camera_forward_m + rng * math.cos(rel), rng * math.sin(rel)])
+        position = self._from_camera(rel, rng)
         g = self.searcher.graph
         nodes = np.array(self._room_nodes(room), int)
         if not (c.approach_beyond_m > 0 and rng > c.approach_beyond_m) or not nodes.size or g.current < 0:

@@ -80,6 +80,21 @@ class SearchLog:
     hypotheses: list = field(default_factory=list)     # (frame id, depth, {object: hypotheses})
 
 
+def best_verification(views, image: np.ndarray, features) -> tuple[tuple | None, tuple[int, float]]:
+    """SIFT verification of one object's taught ``views`` in ``image`` (its ``features``
+    extracted once): the recognised (result, view) with the most matches, or None; and the
+    most matches any view got with its threshold (for the log)."""
+    from ratslam.objects.verify import verify
+
+    best, most = None, (0, 0.0)
+    for m in views:
+        r = verify(m, image, scene_features=features)
+        most = max(most, (r.n_matches, round(r.threshold, 1)))
+        if r.recognised and (best is None or r.n_matches > best[0].n_matches):
+            best = (r, m)
+    return best, most
+
+
 def _small(image: np.ndarray) -> np.ndarray:
     import cv2
 
@@ -252,19 +267,13 @@ class ObjectSearcher:
     def _verify(self, world, image, names, node, reading, frame_id) -> set[str]:
         import cv2
 
-        from ratslam.objects.verify import extract_sift, verify
+        from ratslam.objects.verify import extract_sift
 
         t0 = time.perf_counter()
         features = extract_sift(image)
         results = {}
         for n in names:
-            best, most = None, (0, 0.0)
-            for m in self.models[n]:
-                r = verify(m, image, scene_features=features)
-                most = max(most, (r.n_matches, round(r.threshold, 1)))
-                if r.recognised and (best is None or r.n_matches > best[0].n_matches):
-                    best = (r, m)
-            results[n] = best
+            results[n], most = best_verification(self.models[n], image, features)
             self.log.verifications.append((frame_id, n, *most))
         self.log.sift_wall_s += time.perf_counter() - t0
         self.log.sift_passes += 1
