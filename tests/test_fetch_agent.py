@@ -26,46 +26,47 @@ def _make(**kw):
     return AgentInfo(gym.make("ratsim/Fetch-v0", floor="office_small", **kw), AGENT_INFO_KEYS)
 
 
-def test_turn_and_forward_reach_their_targets_by_odometry():
+@pytest.fixture
+def in_room_2():
+    """(env, agent, world): a fresh agent standing at room_2's centre, odometry without noise."""
     env = _make(odometry_noise="none")
     try:
         obs, _ = env.reset(seed=0, options={"start": "room_2_centre"})
         agent = FetchAgent({})
-        world = EnvWorld(env, obs, agent)
-        x0, y0, th0 = env.truth["pose"]
-        out = world.turn(math.pi / 2)
-        x1, y1, th1 = env.truth["pose"]
-        assert abs(math.remainder(th1 - th0 - math.pi / 2, 2 * math.pi)) < math.radians(2)
-        assert sum(o.turn_rad for o in out.odometry) == pytest.approx(math.pi / 2, abs=math.radians(2))
-        free = float(np.asarray(world.laser())[len(world.laser()) // 2])
-        d = min(1.0, free - 0.6)
-        assert d > 0.3, free
-        out = world.forward(d)
-        x2, y2, _ = env.truth["pose"]
-        assert not out.blocked and math.hypot(x2 - x1, y2 - y1) == pytest.approx(d, abs=0.04)
-        assert len(out.odometry) == len(out.scans)
-        # straight at the wall: the laser stops it short of it, no collision
-        out = world.forward(30.0)
-        assert out.blocked and env.truth["collisions"] == 0
-        assert world._ahead_m() < agent.config.stop_m + 0.15
+        yield env, agent, EnvWorld(env, obs, agent)
     finally:
         env.close()
 
 
-def test_wait_stopped_returns_with_the_head_at_its_new_targets():
+def test_turn_and_forward_reach_their_targets_by_odometry(in_room_2):
+    env, agent, world = in_room_2
+    x0, y0, th0 = env.truth["pose"]
+    out = world.turn(math.pi / 2)
+    x1, y1, th1 = env.truth["pose"]
+    assert abs(math.remainder(th1 - th0 - math.pi / 2, 2 * math.pi)) < math.radians(2)
+    assert sum(o.turn_rad for o in out.odometry) == pytest.approx(math.pi / 2, abs=math.radians(2))
+    free = float(np.asarray(world.laser())[len(world.laser()) // 2])
+    d = min(1.0, free - 0.6)
+    assert d > 0.3, free
+    out = world.forward(d)
+    x2, y2, _ = env.truth["pose"]
+    assert not out.blocked and math.hypot(x2 - x1, y2 - y1) == pytest.approx(d, abs=0.04)
+    assert len(out.odometry) == len(out.scans)
+    # straight at the wall: the laser stops it short of it, no collision
+    out = world.forward(30.0)
+    assert out.blocked and env.truth["collisions"] == 0
+    assert world._ahead_m() < agent.config.stop_m + 0.15
+
+
+def test_wait_stopped_returns_with_the_head_at_its_new_targets(in_room_2):
     """New targets go out with the next step: the head's report is read only after it."""
-    env = _make(odometry_noise="none")
-    try:
-        obs, _ = env.reset(seed=0, options={"start": "room_2_centre"})
-        world = EnvWorld(env, obs, FetchAgent({}))
-        for target in ((60.0, -8.0, 1.0), (-30.0, 5.0, 4.0)):
-            world.ptz(*target)
-            world.wait_stopped()
-            pan, tilt, zoom, moving = world.ptz_reading()
-            assert not moving and (pan, tilt) == pytest.approx(target[:2], abs=1e-3)
-            assert zoom == pytest.approx(target[2], rel=1e-4)
-    finally:
-        env.close()
+    _, _, world = in_room_2
+    for target in ((60.0, -8.0, 1.0), (-30.0, 5.0, 4.0)):
+        world.ptz(*target)
+        world.wait_stopped()
+        pan, tilt, zoom, moving = world.ptz_reading()
+        assert not moving and (pan, tilt) == pytest.approx(target[:2], abs=1e-3)
+        assert zoom == pytest.approx(target[2], rel=1e-4)
 
 
 def test_match_scale_recovers_a_known_rescaling():
@@ -137,34 +138,28 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
         env.close()
 
 
-def test_aiming_at_a_point_of_the_estimate_points_the_true_camera_at_it():
+def test_aiming_at_a_point_of_the_estimate_points_the_true_camera_at_it(in_room_2):
     """The approach's aim (body turned to face the point, head straight, tilted over it) and the
     robot-frame declaration of a remembered point, against the simulator's true pose and head."""
-    env = _make(odometry_noise="none")
-    try:
-        obs, _ = env.reset(seed=0, options={"start": "room_2_centre"})
-        agent = FetchAgent({})
-        world = EnvWorld(env, obs, agent)
-        x0, y0, th0 = env.truth["pose"]
-        ex, ey, eth = agent.searcher.estimate
-        ahead, left, dz = 3.0, 1.5, -0.3  # a point 3 m ahead, 1.5 m to the left, 0.3 m under the camera
-        point = (ex + ahead * math.cos(eth) - left * math.sin(eth), ey + ahead * math.sin(eth) + left * math.cos(eth))
-        true_point = (x0 + ahead * math.cos(th0) - left * math.sin(th0), y0 + ahead * math.sin(th0) + left * math.cos(th0))
-        agent._aim_at(world, point, dz, 2.0)
-        world.wait_stopped()
-        x, y, th = env.truth["pose"]
-        pan, tilt, zoom, _ = world.ptz_reading()
-        cam = (x + agent.config.camera_forward_m * math.cos(th), y + agent.config.camera_forward_m * math.sin(th))
-        bearing = math.atan2(true_point[1] - cam[1], true_point[0] - cam[0])
-        d = math.hypot(true_point[0] - cam[0], true_point[1] - cam[1])
-        assert abs(math.degrees(math.remainder(th + math.radians(pan) - bearing, 2 * math.pi))) < 1.0
-        assert tilt == pytest.approx(math.degrees(math.atan2(dz, d)), abs=0.3) and zoom == pytest.approx(2.0, rel=1e-3)
-        # the point in the robot's own frame, as the env would judge a declaration of it
-        xr, yr = agent._in_robot_frame(point)
-        dx, dy = true_point[0] - x, true_point[1] - y
-        assert (xr, yr) == pytest.approx((dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th)), abs=0.03)
-    finally:
-        env.close()
+    env, agent, world = in_room_2
+    x0, y0, th0 = env.truth["pose"]
+    ex, ey, eth = agent.searcher.estimate
+    ahead, left, dz = 3.0, 1.5, -0.3  # a point 3 m ahead, 1.5 m to the left, 0.3 m under the camera
+    point = (ex + ahead * math.cos(eth) - left * math.sin(eth), ey + ahead * math.sin(eth) + left * math.cos(eth))
+    true_point = (x0 + ahead * math.cos(th0) - left * math.sin(th0), y0 + ahead * math.sin(th0) + left * math.cos(th0))
+    agent._aim_at(world, point, dz, 2.0)
+    world.wait_stopped()
+    x, y, th = env.truth["pose"]
+    pan, tilt, zoom, _ = world.ptz_reading()
+    cam = (x + agent.config.camera_forward_m * math.cos(th), y + agent.config.camera_forward_m * math.sin(th))
+    bearing = math.atan2(true_point[1] - cam[1], true_point[0] - cam[0])
+    d = math.hypot(true_point[0] - cam[0], true_point[1] - cam[1])
+    assert abs(math.degrees(math.remainder(th + math.radians(pan) - bearing, 2 * math.pi))) < 1.0
+    assert tilt == pytest.approx(math.degrees(math.atan2(dz, d)), abs=0.3) and zoom == pytest.approx(2.0, rel=1e-3)
+    # the point in the robot's own frame, as the env would judge a declaration of it
+    xr, yr = agent._in_robot_frame(point)
+    dx, dy = true_point[0] - x, true_point[1] - y
+    assert (xr, yr) == pytest.approx((dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th)), abs=0.03)
 
 
 def test_teaching_skips_a_face_too_thin_to_learn_instead_of_failing():
