@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from scipy import ndimage
 
-from tasks.driving import DriverConfig, PathDriver
+from sim.driving import DriverConfig, PathDriver
 from tasks.errors import TaskError, check_config_fields
 from tasks.metrics import EpisodeOutcome, episode_metrics
 from tasks.task import Task

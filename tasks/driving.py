@@ -1,195 +1,26 @@
-"""Local driving: pure pursuit along waypoints with laser obstacle avoidance and corridor centring.
+"""The navigator's local planner: a rolling laser grid, a path on it, and the one driver along it.
 
-Used by the Delivery task's guide (who knows the true pose) and by the RatSLAM navigator
-(who only knows its map pose): both give a pose in the frame the waypoints are in and the
-current laser scan, and get (v, omega). Avoidance works in the robot frame on the laser
-alone, so it is the same whatever frame the path is in. Everything per scan is vectorised.
+The RatSLAM navigator (who only knows its odometry and map pose) plans a few metres ahead on
+what its laser has seen and follows that path with :class:`sim.driving.PathDriver`, the driver
+the recorder and the Delivery task's guide drive by too. Everything per scan is vectorised.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class DriverConfig:
-    """Pure-pursuit, avoidance and centring gains of :class:`PathDriver`."""
-
-    speed: float = 0.45              # m/s cruise (the paper's robot drove 0.3-0.5 m/s)
-    lookahead: float = 0.8           # m, carrot distance along the path
-    max_omega: float = 1.2           # rad/s
-    turn_in_place_deg: float = 70.0  # heading error above which the robot turns on the spot
-    body_front: float = 0.07         # m from the laser to the front of the body
-    half_width: float = 0.2          # m, half the body width
-    stop_clearance: float = 0.15     # m free ahead below which it does not drive forward
-    slow_clearance: float = 0.8      # m free ahead below which it slows down
-    avoid_distance: float = 0.55     # m, obstacles nearer than this (sideways) push it away
-    avoid_gain: float = 1.2
-    centre_gain: float = 0.6         # corridor centring: steer toward the middle of the free width
-    centre_span: float = 1.6         # m, side ranges beyond this do not count as a corridor wall
-    goal_tolerance: float = 0.15     # m: within this of the last waypoint the driver stops
-    backoff_s: float = 0.8           # after a collision, reverse this long
-
-    def __post_init__(self) -> None:
-        from tasks.errors import check_config_fields
-
-        check_config_fields(self, "driver", positive=("speed", "lookahead", "max_omega", "half_width"))
+from sim.driving import DriverConfig, PathDriver
 
 
-class PathDriver:
-    """Drives along an (N, 2) path; ``command(pose, laser)`` -> (v, omega)."""
-
-    def __init__(self, laser_angles: np.ndarray | None, config: DriverConfig | None = None) -> None:
-        self.cfg = config or DriverConfig()
-        self.angles = None if laser_angles is None else np.asarray(laser_angles, float)
-        if self.angles is not None:
-            self._cos, self._sin = np.cos(self.angles), np.sin(self.angles)
-        self.path = np.zeros((0, 2))
-        self._seg = 0
-        self._backoff = 0.0
-
-    def set_path(self, path: np.ndarray, keep_progress: bool = False) -> None:
-        """A new path to follow (replanning); progress restarts at the segment nearest the robot."""
-        self.path = np.asarray(path, float).reshape(-1, 2)
-        self._seg = 0
-
-    def remaining(self, x: float, y: float) -> float:
-        """Path length left from the robot's projection to the end."""
-        if len(self.path) == 0:
-            return 0.0
-        if len(self.path) == 1:
-            return math.hypot(self.path[0, 0] - x, self.path[0, 1] - y)
-        proj, seg = self._project(x, y)
-        rest = np.linalg.norm(np.diff(self.path[seg + 1:], axis=0), axis=1).sum() if seg + 1 < len(self.path) else 0.0
-        return float(np.hypot(*(self.path[seg + 1] - proj)) + rest)
-
-    def _project(self, x: float, y: float) -> tuple[np.ndarray, int]:
-        """Nearest point on the path at or after the current segment (monotone progress)."""
-        p = self.path
-        a, b = p[self._seg:-1], p[self._seg + 1:]
-        ab = b - a
-        L2 = np.maximum((ab ** 2).sum(axis=1), 1e-12)
-        s = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1]) / L2, 0.0, 1.0)
-        q = a + s[:, None] * ab
-        d = np.hypot(q[:, 0] - x, q[:, 1] - y)
-        k = int(np.argmin(d))
-        self._seg += k
-        return q[k], self._seg
-
-    def carrot(self, x: float, y: float, lookahead: float | None = None) -> np.ndarray:
-        """The point ``lookahead`` metres along the path past the robot's projection."""
-        p = self.path
-        if len(p) == 1:
-            return p[0]
-        proj, seg = self._project(x, y)
-        remaining = self.cfg.lookahead if lookahead is None else lookahead
-        point = proj
-        i = seg + 1
-        while i < len(p):
-            d = float(np.hypot(*(p[i] - point)))
-            if d >= remaining:
-                return point + (p[i] - point) * (remaining / max(d, 1e-9))
-            remaining -= d
-            point = p[i]
-            i += 1
-        return p[-1]
-
-    def ahead(self, x: float, y: float, start: float, reach: float, step: float = 0.1) -> np.ndarray:
-        """Points every ``step`` m along the path from ``start`` to ``reach`` metres past the
-        robot's projection (fewer where the path ends first); (k, 2)."""
-        if len(self.path) < 2:
-            return self.path[:, :2].copy()
-        proj, seg = self._project(x, y)
-        pts = np.vstack([proj, self.path[seg + 1:]])
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        s = np.arange(start, min(reach, along[-1]) + 1e-9, step)
-        return np.column_stack([np.interp(s, along, pts[:, 0]), np.interp(s, along, pts[:, 1])])
-
-    def at_end(self, x: float, y: float) -> bool:
-        return len(self.path) > 0 and math.hypot(self.path[-1, 0] - x, self.path[-1, 1] - y) < self.cfg.goal_tolerance
-
-    def command(self, pose, laser: np.ndarray | None, collision: bool = False, dt: float = 0.1) -> tuple[float, float]:
-        """(v, omega) toward the carrot, away from obstacles, centred in corridors."""
-        c = self.cfg
-        x, y, th = (float(v) for v in pose)
-        if len(self.path) == 0 or self.at_end(x, y):
-            return 0.0, 0.0
-        goal = self.path[-1]
-        carrot = self._visible_carrot(x, y, th, laser)
-        err = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
-        dist_goal = math.hypot(goal[0] - x, goal[1] - y)
-        if collision and self._backoff <= 0:
-            self._backoff = c.backoff_s
-        if self._backoff > 0:
-            self._backoff -= dt
-            return -0.12, float(np.clip(-1.0 * err, -c.max_omega, c.max_omega))
-        speed = min(c.speed, 0.25 + 0.8 * dist_goal)  # ease into the goal
-        omega = 2.2 * speed * math.sin(err) / max(math.hypot(carrot[0] - x, carrot[1] - y), 0.3)
-        v = speed * max(0.0, math.cos(err)) ** 2
-        if abs(err) > math.radians(c.turn_in_place_deg):
-            v = 0.0
-            omega = math.copysign(min(c.max_omega, 0.4 + abs(err)), err)
-        if laser is not None and self.angles is not None:
-            v, omega = self._avoid(np.asarray(laser, float), v, omega, err, dist_goal)
-        return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))
-
-    def _visible_carrot(self, x: float, y: float, th: float, laser: np.ndarray | None) -> np.ndarray:
-        """The carrot, pulled in along the path while the laser shows something in front of it
-        (so the robot does not cut a corner into the end of a partition)."""
-        look = self.cfg.lookahead
-        carrot = self.carrot(x, y, look)
-        if laser is None or self.angles is None:
-            return carrot
-        r = np.asarray(laser, float)
-        for _ in range(4):
-            bearing = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
-            dist = math.hypot(carrot[0] - x, carrot[1] - y)
-            if abs(bearing) > self.angles.max() or dist < 0.25:
-                return carrot
-            near = np.abs(self.angles - bearing) < 0.12
-            if not near.any() or float(r[near].min()) > dist + 0.1:
-                return carrot
-            look *= 0.5
-            carrot = self.carrot(x, y, look)
-        return carrot
-
-    def _avoid(self, r: np.ndarray, v: float, omega: float, err: float, dist_goal: float) -> tuple[float, float]:
-        c = self.cfg
-        if v <= 0.0:  # turning on the spot: a near-round body can always do that
-            return v, omega
-        px, py = r * self._cos, r * self._sin  # hits in the robot frame (x forward, y left)
-        ahead = (px > 0) & (np.abs(py) < c.half_width + 0.05)
-        front = float(px[ahead].min()) - c.body_front if ahead.any() else np.inf
-        # lateral repulsion from near points beside and ahead of the body
-        side = (px > -0.1) & (px < 1.0) & (np.abs(py) < c.avoid_distance + c.half_width)
-        if side.any():
-            gap = np.clip(np.abs(py[side]) - c.half_width, 0.02, None)
-            push = np.clip((c.avoid_distance - gap) / c.avoid_distance, 0.0, 1.0) ** 2
-            omega -= c.avoid_gain * float(np.sum(push * np.sign(py[side]) * (1.0 - np.clip(px[side], 0, 1) * 0.5))) \
-                / max(1.0, side.sum() / 8.0)
-        # corridor centring: side walls within the span on both sides, a little ahead
-        band = (px > 0.0) & (px < 1.2)
-        left = band & (py > 0) & (py < c.centre_span)
-        right = band & (py < 0) & (py > -c.centre_span)
-        if left.any() and right.any() and abs(err) < 0.5:
-            offset = 0.5 * (float(py[left].min()) + float(py[right].max()))  # >0: the middle is to the left
-            omega += c.centre_gain * offset
-        if front < dist_goal:  # something nearer than the goal straight ahead
-            if front < c.stop_clearance:
-                v = 0.0
-                if abs(omega) < 0.3:
-                    lf = float(np.mean(r[self.angles > 0.2])) if (self.angles > 0.2).any() else 0.0
-                    rt = float(np.mean(r[self.angles < -0.2])) if (self.angles < -0.2).any() else 0.0
-                    omega = 0.6 if lf >= rt else -0.6
-            elif front < c.slow_clearance:
-                v *= 0.3 + 0.7 * (front - c.stop_clearance) / (c.slow_clearance - c.stop_clearance)
-        return v, omega
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+def _local_follow() -> DriverConfig:
+    """The driver's gains along the planner's path: the grid's cost already keeps the path clear of
+    obstacles and centred, so no lateral repulsion or centring of its own; a heading term for the
+    dense, short path; it stops for what the laser shows in front (and the planner replans)."""
+    return DriverConfig(speed=0.45, lookahead=0.6, turn_in_place_deg=60.0, stop_clearance=0.12, slow_clearance=0.5,
+                        avoid_gain=0.0, centre_gain=0.0, heading_gain=0.8, goal_tolerance=0.05)
 
 
 @dataclass(frozen=True)
@@ -217,18 +48,13 @@ class LocalMapConfig:
                                      # the straight miss). Full runs without the doors' safety hold, 2.0 against 0: seed 0
                                      # 199/200 vs 197, seed 2 197 vs 196; with the hold, seeds 0-3: see the README
     plan_every_s: float = 0.6
-    lookahead_m: float = 0.6         # pure pursuit on the local path
-    speed: float = 0.45
-    max_omega: float = 1.2
-    turn_in_place_deg: float = 60.0
-    stop_clearance: float = 0.12     # m free ahead of the body below which it does not drive forward
-    body_front: float = 0.07
-    half_width: float = 0.2
+    follow: DriverConfig = field(default_factory=_local_follow)  # the driver along the local path
+
 
     def __post_init__(self) -> None:
         from tasks.errors import TaskError, check_config_fields
 
-        zero_ok = {"clearance_cost", "detour_m", "stop_clearance", "body_front", "laser_forward_m"}
+        zero_ok = {"clearance_cost", "detour_m", "laser_forward_m"}
         check_config_fields(self, "local_map", positive=tuple(sorted(set(self.__dataclass_fields__) - zero_ok)))
         if self.forget_per_s > 1:
             raise TaskError("must be in (0, 1]", field="local_map.forget_per_s", value=self.forget_per_s)
@@ -252,6 +78,7 @@ class LocalPlanner:
         self.origin = None  # odometry-frame position of cell (0, 0)'s corner
         self._samples = np.arange(0.0, c.max_range, c.resolution)
         self.path = np.zeros((0, 2))
+        self.driver = PathDriver(self.angles, c.follow)  # follows ``path``
         self._next_plan = -math.inf
         self._goal = None
         self.stuck = False
@@ -421,11 +248,12 @@ class LocalPlanner:
         """(v, omega) along the local path to ``target`` (odometry frame), replanning periodically
         (``target_weight``: see :meth:`plan`)."""
         c = self.cfg
-        x, y, th = (float(v) for v in pose)
+        x, y = float(pose[0]), float(pose[1])
         if t >= self._next_plan or len(self.path) < 2:
             self._next_plan = t + c.plan_every_s
             if not self.plan(pose, target, target_weight):
                 self.path = np.zeros((0, 2))
+            self.driver.set_path(self.path)
         self.stuck = len(self.path) < 2
         if self.stuck:
             # no cell nearer the local goal is reachable (the goal is inside an obstacle, or it is
@@ -433,27 +261,7 @@ class LocalPlanner:
             self._forget_near(x, y, 0.8)
             self._next_plan = t
             return 0.0, 0.6
-        d = np.hypot(self.path[:, 0] - x, self.path[:, 1] - y)
-        i = int(np.argmin(d))
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.path[i:], axis=0).T))])
-        j = i + int(np.searchsorted(along, c.lookahead_m))
-        carrot = self.path[min(j, len(self.path) - 1)]
-        dist = math.hypot(carrot[0] - x, carrot[1] - y)
-        if dist < 0.05:
-            return 0.0, 0.0
-        err = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
-        if abs(err) > math.radians(c.turn_in_place_deg):
-            return 0.0, float(math.copysign(min(c.max_omega, 0.4 + abs(err)), err))
-        end_dist = math.hypot(self.path[-1, 0] - x, self.path[-1, 1] - y)
-        v = min(c.speed, 0.15 + 0.8 * end_dist) * math.cos(err) ** 2
-        omega = 2.0 * v * math.sin(err) / max(dist, 0.3) + 0.8 * err
-        r = np.asarray(laser, float)
-        px, py = r * self._cos, r * self._sin
-        ahead = (px > 0) & (np.abs(py) < c.half_width + 0.03)
-        front = float(px[ahead].min()) - c.body_front - (c.laser_forward_m - 0.16) if ahead.any() else np.inf
-        if front < c.stop_clearance:
-            v = 0.0
+        v, omega = self.driver.command(pose, laser, collision)
+        if self.driver.front < self.driver.cfg.stop_clearance:
             self._next_plan = t  # the path runs into something new: replan now
-        elif front < 0.5:
-            v *= 0.4 + 0.6 * (front - c.stop_clearance) / (0.5 - c.stop_clearance)
-        return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))
+        return v, omega

@@ -4,8 +4,10 @@ import math
 
 import pytest
 
+from ratslam.errors import ConfigError
+from sim.driving import DriverConfig
 from tasks.agents.ratslam_navigator import NavigatorConfig
-from tasks.driving import DriverConfig, LocalMapConfig
+from tasks.driving import LocalMapConfig
 from tasks.errors import TaskError
 
 
@@ -27,7 +29,8 @@ from tasks.errors import TaskError
     (LocalMapConfig, "local_map", "forget_per_s", 1.5),
 ])
 def test_a_bad_setting_is_refused_by_name(cls, section, field, value):
-    with pytest.raises(TaskError) as e:
+    # the driver is the simulator layer's (the recorder drives by it too): a ConfigError
+    with pytest.raises(ConfigError if cls is DriverConfig else TaskError) as e:
         cls(**{field: value})
     assert f"{section}.{field}" in str(e.value) and repr(value).strip("'") in str(e.value)
 

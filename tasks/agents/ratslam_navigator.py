@@ -38,7 +38,8 @@ from tasks.agents.navigator_config import DeliveryReport, NavigatorConfig
 from tasks.agents.route_following import RouteFollowing
 from tasks.agents.scan_tracking import ScanTracker
 from tasks.agents.tour_teaching import TourTeaching
-from tasks.driving import LocalPlanner, PathDriver
+from sim.driving import PathDriver
+from tasks.driving import LocalPlanner
 from tasks.errors import TaskError
 from tasks.wrappers import scorer_info
 
