@@ -175,6 +175,24 @@ def test_a_fix_that_turns_the_heading_is_a_jump_to_confirm():
     assert math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08
 
 
+def test_only_a_search_confirms_a_jump():
+    """A jump proposed at a search waits for the next search: the tracking steps between (ICP
+    from the estimate alone, which falls into the same fit again) neither take nor confirm it.
+    Searches every 3 s, tracking every 0.5 s; the estimate is 0.2 rad off in heading."""
+    tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.5, search_every_s=3.0, local_turn_rad=0.05))
+    true = np.array([6.1, 3.4, 0.05])
+    wrong = true + np.array([0.0, 0.0, 0.2])
+    k = int(np.argmin(np.hypot(poses[:, 0] - true[0], poses[:, 1] - true[1])))
+    tr.seed(k, relative(poses[k], wrong))
+    assert not tr.update(0.0, cast(true), poses)  # the search proposes the jump
+    for t in (0.5, 1.0, 1.5, 2.0, 2.5):  # tracking steps: the same fit, not taken
+        tr.update(t, cast(true), poses)
+        assert abs(tr.pose(poses)[2] - wrong[2]) < 1e-9 and tr.jumps == 0
+    assert tr.update(3.0, cast(true), poses)  # the next search finds it again: taken
+    est = tr.pose(poses)
+    assert abs(est[2] - true[2]) < math.radians(2.0) and tr.jumps == 1
+
+
 def test_locate_rivals_can_be_limited_to_the_callers_prior():
     tr, poses = _tracker_with_tour()
     true = np.array([5.2, 3.3, 0.05])
