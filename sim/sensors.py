@@ -18,7 +18,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from sim.config import CameraConfig, LightingConfig, PanoramaConfig, PTZConfig, SensorsConfig
+from sim.config import LightingConfig, PanoramaConfig, PTZConfig, SensorsConfig
 from sim.errors import ConfigError
 from sim.rendering import MultiViewRenderer, View, apply_render_settings
 from sim.robot import ROBOT_GROUP

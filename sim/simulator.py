@@ -157,7 +157,6 @@ class Simulator:
         dt = cfg.timestep
         samples: list[tuple[float, float, float]] = []
         collision = False
-        t0 = self.t
         for k in range(cfg.substeps):
             wl, wr = self.drive.advance(dt)
             d.ctrl[ids.left_act] = wl

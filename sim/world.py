@@ -22,7 +22,7 @@ import numpy as np
 import assets
 from sim.config import SimConfig
 from sim.floorplan import FORMAT, FloorPlan, Furniture, Material, parse_floorplan
-from sim.robot import ROBOT_GROUP, add_robot, yaw_quat
+from sim.robot import add_robot, yaw_quat
 from sim.sensors import add_sensor_mounts
 
 VISUAL_GROUP = 0  # rendered, never collides

@@ -1,7 +1,6 @@
 """Logs: deterministic bytes, streaming read-back, atomic writes, clear errors on damage."""
 
 import json
-import os
 import shutil
 from dataclasses import replace
 from pathlib import Path

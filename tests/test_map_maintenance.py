@@ -131,7 +131,6 @@ def test_pruning_loses_no_link_between_two_survivors_and_keeps_the_robot_where_i
     poses = em.poses.copy()
     old = em.links()
     res = em.prune(0.8)
-    new = em.links()
     surv, both = res.survivor, res.kept
     assert np.array_equal(surv[both], np.arange(both.size))
     for k in np.flatnonzero(np.isin(old["src"], both) & np.isin(old["dst"], both)):

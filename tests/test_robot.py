@@ -1,7 +1,6 @@
 """The differential-drive base: limits, clipping, bad commands, odometry vs ground truth."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest

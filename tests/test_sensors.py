@@ -1,7 +1,6 @@
 """Cameras, laser, sonar and lighting checked against the geometry of a known room."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -3,12 +3,11 @@
 import math
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
 
 import assets
-from sim.config import LaserConfig, OdometryNoise, SensorsConfig, SimConfig, sensors_from_names
+from sim.config import LaserConfig, SensorsConfig, SimConfig, sensors_from_names
 from sim.dynamics import PERSON_PASS_GAP_M, PERSON_SIDESTEP_SPEED, PERSON_YIELD_GAP_M
 from sim.errors import ConfigError
 from sim.floorplan import builtin_floorplans, load_floorplan

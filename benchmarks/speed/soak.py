@@ -22,7 +22,6 @@ delivery are printed (file, line, MB). A benchmark, not a test: it prints its fi
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import tracemalloc

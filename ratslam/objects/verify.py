@@ -175,7 +175,7 @@ def _curved_inliers(src: np.ndarray, dst: np.ndarray, extent: np.ndarray, config
     keep = inl[0]
     if keep.sum() < 5:
         return best
-    uk, vk = u[keep], v[keep]
+    uk = u[keep]
     # orientation kept over the inliers' span: dx'/dx > 0 and dy'/dy > 0 (no mirror / fold)
     if (cx[1] + 2 * cx[3] * uk).min() <= 0 or (cy[2] + cy[3] * uk).min() <= 0:
         return best
