@@ -31,9 +31,8 @@ class DriverConfig:
     stop_clearance: float = 0.15     # m free ahead below which it does not drive forward
     slow_clearance: float = 0.8      # m free ahead below which it slows down
     avoid_distance: float = 0.55     # m, obstacles nearer than this (sideways) push it away
-    avoid_gain: float = 1.2          # 0: no lateral repulsion (a planner that keeps clear itself)
+    avoid_gain: float = 1.2
     centre_gain: float = 0.6         # corridor centring: steer toward the middle of the free width
-    heading_gain: float = 0.0        # rad/s per rad of heading error, added to pure pursuit's turn
     centre_span: float = 1.6         # m, side ranges beyond this do not count as a corridor wall
     goal_tolerance: float = 0.15     # m: within this of the last waypoint the driver stops
     backoff_s: float = 0.8           # after a collision, reverse this long
@@ -59,16 +58,6 @@ class PathDriver:
         self.path = np.zeros((0, 2))
         self._seg = 0
         self._backoff = 0.0
-        self.front = math.inf  # free distance ahead of the body at the last command (inf: not measured)
-
-    @property
-    def backing_off(self) -> bool:
-        """Reversing after a collision."""
-        return self._backoff > 0
-
-    def segment(self, x: float, y: float) -> int:
-        """Index of the path segment the robot's projection is on (progress is monotone)."""
-        return self._project(x, y)[1] if len(self.path) > 1 else 0
 
     def set_path(self, path: np.ndarray, keep_progress: bool = False) -> None:
         """A new path to follow (replanning); progress restarts at the segment nearest the robot."""
@@ -134,7 +123,6 @@ class PathDriver:
         """(v, omega) toward the carrot, away from obstacles, centred in corridors."""
         c = self.cfg
         x, y, th = (float(v) for v in pose)
-        self.front = math.inf
         if len(self.path) == 0 or self.at_end(x, y):
             return 0.0, 0.0
         goal = self.path[-1]
@@ -147,7 +135,7 @@ class PathDriver:
             self._backoff -= dt
             return -0.12, float(np.clip(-1.0 * err, -c.max_omega, c.max_omega))
         speed = min(c.speed, 0.25 + 0.8 * dist_goal)  # ease into the goal
-        omega = 2.2 * speed * math.sin(err) / max(math.hypot(carrot[0] - x, carrot[1] - y), 0.3) + c.heading_gain * err
+        omega = 2.2 * speed * math.sin(err) / max(math.hypot(carrot[0] - x, carrot[1] - y), 0.3)
         v = speed * max(0.0, math.cos(err)) ** 2
         if abs(err) > math.radians(c.turn_in_place_deg):
             v = 0.0
@@ -183,7 +171,6 @@ class PathDriver:
         px, py = r * self._cos, r * self._sin  # hits in the robot frame (x forward, y left)
         ahead = (px > 0) & (np.abs(py) < c.half_width + 0.05)
         front = float(px[ahead].min()) - c.body_front if ahead.any() else np.inf
-        self.front = front
         # lateral repulsion from near points beside and ahead of the body
         side = (px > -0.1) & (px < 1.0) & (np.abs(py) < c.avoid_distance + c.half_width)
         if side.any():

@@ -1,26 +1,19 @@
-"""The navigator's local planner: a rolling laser grid, a path on it, and the one driver along it.
+"""The navigator's local planner: a rolling laser grid and a path on it, followed by pure pursuit.
 
 The RatSLAM navigator (who only knows its odometry and map pose) plans a few metres ahead on
-what its laser has seen and follows that path with :class:`sim.driving.PathDriver`, the driver
-the recorder and the Delivery task's guide drive by too. Everything per scan is vectorised.
+what its laser has seen. The guide's and the navigator's route driver, :class:`sim.driving.PathDriver`,
+lives in the simulator layer. Everything per scan is vectorised.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from sim.driving import DriverConfig, PathDriver
-
-
-def _local_follow() -> DriverConfig:
-    """The driver's gains along the planner's path: the grid's cost already keeps the path clear of
-    obstacles and centred, so no lateral repulsion or centring of its own; a heading term for the
-    dense, short path; it stops for what the laser shows in front (and the planner replans)."""
-    return DriverConfig(speed=0.45, lookahead=0.6, turn_in_place_deg=60.0, stop_clearance=0.12, slow_clearance=0.5,
-                        avoid_gain=0.0, centre_gain=0.0, heading_gain=0.8, goal_tolerance=0.05)
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -48,13 +41,18 @@ class LocalMapConfig:
                                      # the straight miss). Full runs without the doors' safety hold, 2.0 against 0: seed 0
                                      # 199/200 vs 197, seed 2 197 vs 196; with the hold, seeds 0-3: see the README
     plan_every_s: float = 0.6
-    follow: DriverConfig = field(default_factory=_local_follow)  # the driver along the local path
-
+    lookahead_m: float = 0.6         # pure pursuit on the local path
+    speed: float = 0.45
+    max_omega: float = 1.2
+    turn_in_place_deg: float = 60.0
+    stop_clearance: float = 0.12     # m free ahead of the body below which it does not drive forward
+    body_front: float = 0.07
+    half_width: float = 0.2
 
     def __post_init__(self) -> None:
         from tasks.errors import TaskError, check_config_fields
 
-        zero_ok = {"clearance_cost", "detour_m", "laser_forward_m"}
+        zero_ok = {"clearance_cost", "detour_m", "stop_clearance", "body_front", "laser_forward_m"}
         check_config_fields(self, "local_map", positive=tuple(sorted(set(self.__dataclass_fields__) - zero_ok)))
         if self.forget_per_s > 1:
             raise TaskError("must be in (0, 1]", field="local_map.forget_per_s", value=self.forget_per_s)
@@ -78,7 +76,6 @@ class LocalPlanner:
         self.origin = None  # odometry-frame position of cell (0, 0)'s corner
         self._samples = np.arange(0.0, c.max_range, c.resolution)
         self.path = np.zeros((0, 2))
-        self.driver = PathDriver(self.angles, c.follow)  # follows ``path``
         self._next_plan = -math.inf
         self._goal = None
         self.stuck = False
@@ -248,12 +245,11 @@ class LocalPlanner:
         """(v, omega) along the local path to ``target`` (odometry frame), replanning periodically
         (``target_weight``: see :meth:`plan`)."""
         c = self.cfg
-        x, y = float(pose[0]), float(pose[1])
+        x, y, th = (float(v) for v in pose)
         if t >= self._next_plan or len(self.path) < 2:
             self._next_plan = t + c.plan_every_s
             if not self.plan(pose, target, target_weight):
                 self.path = np.zeros((0, 2))
-            self.driver.set_path(self.path)
         self.stuck = len(self.path) < 2
         if self.stuck:
             # no cell nearer the local goal is reachable (the goal is inside an obstacle, or it is
@@ -261,7 +257,27 @@ class LocalPlanner:
             self._forget_near(x, y, 0.8)
             self._next_plan = t
             return 0.0, 0.6
-        v, omega = self.driver.command(pose, laser, collision)
-        if self.driver.front < self.driver.cfg.stop_clearance:
+        d = np.hypot(self.path[:, 0] - x, self.path[:, 1] - y)
+        i = int(np.argmin(d))
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.path[i:], axis=0).T))])
+        j = i + int(np.searchsorted(along, c.lookahead_m))
+        carrot = self.path[min(j, len(self.path) - 1)]
+        dist = math.hypot(carrot[0] - x, carrot[1] - y)
+        if dist < 0.05:
+            return 0.0, 0.0
+        err = _wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th)
+        if abs(err) > math.radians(c.turn_in_place_deg):
+            return 0.0, float(math.copysign(min(c.max_omega, 0.4 + abs(err)), err))
+        end_dist = math.hypot(self.path[-1, 0] - x, self.path[-1, 1] - y)
+        v = min(c.speed, 0.15 + 0.8 * end_dist) * math.cos(err) ** 2
+        omega = 2.0 * v * math.sin(err) / max(dist, 0.3) + 0.8 * err
+        r = np.asarray(laser, float)
+        px, py = r * self._cos, r * self._sin
+        ahead = (px > 0) & (np.abs(py) < c.half_width + 0.03)
+        front = float(px[ahead].min()) - c.body_front - (c.laser_forward_m - 0.16) if ahead.any() else np.inf
+        if front < c.stop_clearance:
+            v = 0.0
             self._next_plan = t  # the path runs into something new: replan now
-        return v, omega
+        elif front < 0.5:
+            v *= 0.4 + 0.6 * (front - c.stop_clearance) / (0.5 - c.stop_clearance)
+        return float(v), float(np.clip(omega, -c.max_omega, c.max_omega))

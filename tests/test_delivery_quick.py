@@ -292,7 +292,7 @@ def test_local_map_settings_out_of_range_are_refused_by_name():
     from tasks.driving import LocalMapConfig
     from tasks.errors import TaskError
 
-    for bad in ({"detour_m": -1.0}, {"resolution": 0.0}, {"forget_per_s": 1.5}, {"plan_every_s": math.nan},
+    for bad in ({"detour_m": -1.0}, {"resolution": 0.0}, {"forget_per_s": 1.5}, {"speed": math.nan},
                 {"target_weight": "3"}):
         with pytest.raises(TaskError, match=next(iter(bad))):
             LocalMapConfig(**bad)
@@ -315,25 +315,3 @@ def test_local_planner_forgets_a_passer_by():
     assert (lp.ev > lp.cfg.occupied).sum() == 0
 
 
-
-
-def test_local_planner_drives_its_path_with_the_driver_and_stops_for_what_appears_in_front():
-    """The local planner follows its path with :class:`sim.driving.PathDriver`: on an empty grid
-    it drives straight at a target ahead; a thing 0.15 m in front of the laser that its grid has
-    not taken in yet stops it (the driver's stop clearance) and makes it replan at once."""
-    import numpy as np
-
-    from tasks.driving import LocalPlanner
-
-    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
-    lp = LocalPlanner(angles)
-    clear = np.full(181, 8.0)
-    lp.integrate((0.0, 0.0, 0.0), clear, 0.1)
-    v, w = lp.command((0.0, 0.0, 0.0), clear, np.array([4.0, 0.0]), t=0.0)
-    assert v > 0.3 and abs(w) < 0.3  # the path runs along cell centres, 0.05 m to the side
-    assert lp.driver.path.shape[0] >= 2 and np.allclose(lp.driver.path, lp.path)
-    blocked = clear.copy()
-    blocked[85:96] = 0.15
-    v, w = lp.command((0.0, 0.0, 0.0), blocked, np.array([4.0, 0.0]), t=0.1)
-    assert v == 0.0 and lp.driver.front < lp.driver.cfg.stop_clearance
-    assert lp._next_plan == 0.1  # replans at its next command

@@ -617,13 +617,9 @@ class ScanTracker:
         k = int(np.argmax(frac))
         if k_local >= 0 and frac[k] < frac[k_local] + c.jump_margin:
             k = k_local
-        if k != k_local and (frac[k] < c.jump_inliers or not search or not self._confirmed(poses[:n], out[k])):
+        if k != k_local and (frac[k] < c.jump_inliers or not self._confirmed(poses[:n], out[k])):
             # a jump is taken only when the next search finds the same place again (look-alike
-            # rooms, the other cubicle farm, can explain one scan as well as the right one). Only
-            # a search confirms: a tracking step's ICP starts from the estimate and falls into the
-            # same wrong fit again (seed 1 of office-delivery-days' quick run, woken docked with
-            # the furniture moved: a fit 25 degrees off proposed at the first search and
-            # "confirmed" by the tracking step 0.6 s later while the robot turned on the spot)
+            # rooms, the other cubicle farm, can explain one scan as well as the right one)
             k = k_local
         elif k != k_local and self.valid and c.history_m > 0 and history is not None:
             # ... and, for a track that holds, when what the robot saw all round it lately fits
