@@ -1,12 +1,13 @@
-"""The driver: pure pursuit along a path with laser obstacle avoidance and corridor centring.
+"""The route driver: pure pursuit along a path with laser obstacle avoidance and corridor centring.
 
-The Delivery task's guide (who knows the true pose) and the RatSLAM navigator's local planner
-(who follows the path it plans on its own laser grid) both drive by it: each gives a pose in
-the frame the path is in and the current laser scan, and gets (v, omega); they differ only in
-the :class:`DriverConfig` they pass. Avoidance works in the robot frame on the laser alone, so
-it is the same whatever frame the path is in. It lives in the simulator layer so that the
-recorder's route follower (:mod:`sim.follower`, still its own law: see docs/delivery-history.md,
-"One driver") can move onto it. Everything per scan is vectorised.
+The Delivery task's guide (who knows the true pose) drives by it, and the RatSLAM navigator
+holds its route in one (the carrot its local planner aims at; pure pursuit of the route when
+it has no laser). Each gives a pose in the frame the path is in and the current laser scan,
+and gets (v, omega). Avoidance works in the robot frame on the laser alone, so it is the same
+whatever frame the path is in. It lives in the simulator layer so that the recorder's route
+follower (:mod:`sim.follower`) and the local planner's own pursuit (:mod:`tasks.driving`) can
+move onto it: docs/delivery-history.md, "One driver", says what that did when tried. Everything
+per scan is vectorised.
 """
 
 from __future__ import annotations
