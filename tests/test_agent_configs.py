@@ -29,7 +29,7 @@ from tasks.errors import TaskError
     (LocalMapConfig, "local_map", "forget_per_s", 1.5),
 ])
 def test_a_bad_setting_is_refused_by_name(cls, section, field, value):
-    # the driver is the simulator layer's (the recorder drives by it too): a ConfigError
+    # the driver is the simulator layer's: its settings raise ConfigError
     with pytest.raises(ConfigError if cls is DriverConfig else TaskError) as e:
         cls(**{field: value})
     assert f"{section}.{field}" in str(e.value) and repr(value).strip("'") in str(e.value)

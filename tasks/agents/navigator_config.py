@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from tasks.agents.scan_tracking import ScanTrackerConfig
 from sim.driving import DriverConfig
+from tasks.agents.scan_tracking import ScanTrackerConfig
 from tasks.driving import LocalMapConfig
 from tasks.errors import TaskError
 

@@ -34,11 +34,11 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from sim.driving import PathDriver
 from tasks.agents.navigator_config import DeliveryReport, NavigatorConfig
 from tasks.agents.route_following import RouteFollowing
 from tasks.agents.scan_tracking import ScanTracker
 from tasks.agents.tour_teaching import TourTeaching
-from sim.driving import PathDriver
 from tasks.driving import LocalPlanner
 from tasks.errors import TaskError
 from tasks.wrappers import scorer_info
