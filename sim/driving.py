@@ -19,6 +19,7 @@ import numpy as np
 
 from sim.errors import ConfigError
 
+
 @dataclass(frozen=True)
 class DriverConfig:
     """Pure-pursuit, avoidance and centring gains of :class:`PathDriver`."""

@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+from sim.driving import _wrap  # the driver's angle wrap, one copy
 
 
 @dataclass(frozen=True)
