@@ -324,6 +324,7 @@ class _ShiftSADEngine:
         pooled_size = self.pooled_shape[0] * self.pooled_shape[1]
         self.pooled = _GrowingStore((pooled_size,), config.initial_capacity)
         self.norms = _GrowingStore((), config.initial_capacity, dtype=np.float64)
+        self._diff: np.ndarray | None = None   # the bounds' scratch (pooled pixel, shift, candidate)
 
     def add(self, template: np.ndarray) -> None:
         region = np.ascontiguousarray(template[:, self.region_cols], dtype=np.float32).reshape(-1)
@@ -346,6 +347,14 @@ class _ShiftSADEngine:
         rows = self.region_size // self.region_cols.size
         hp, wp = self.pooled_shape
         ph = self.pool if rows >= self.pool else 1
+        if self.pool == 2 and ph == 2:
+            # four strided slices, added in the order numpy's mean over the block axes adds
+            # them (the same float32 values; a fifth of the cost at template sizes)
+            im = flat.reshape(-1, rows, self.region_cols.size)
+            top, bottom = im[:, 0:2 * hp:2], im[:, 1:2 * hp:2]
+            total = (top[:, :, 0:2 * wp:2] + top[:, :, 1:2 * wp:2]) + (bottom[:, :, 0:2 * wp:2] + bottom[:, :, 1:2 * wp:2])
+            total *= np.float32(0.25)
+            return total.reshape(flat.shape[0], -1)
         blocks = flat.reshape(-1, rows, self.region_cols.size)[:, :hp * ph, :wp * self.pool]
         blocks = blocks.reshape(-1, hp, ph, wp, self.pool)
         return np.ascontiguousarray(blocks.mean(axis=(2, 4), dtype=np.float32)).reshape(flat.shape[0], -1)
@@ -359,15 +368,15 @@ class _ShiftSADEngine:
         regions = self.regions.view()
         n = regions.shape[0]
         k = self.config.prefilter_candidates
+        pooled_variants = self._pool(variants)
         if 0 < k < n:
-            pooled_variants = self._pool(variants)
             cross = _blocked_cross(self.pooled.view(), pooled_variants)  # (N, D)
             dist2 = self.norms.view()[:, None] - 2.0 * cross  # + |v|^2, constant per shift
             dist2 += (pooled_variants.astype(np.float64) ** 2).sum(axis=1)[None, :]
             candidates = np.sort(np.argpartition(dist2.min(axis=1), k - 1)[:k])
         else:
             candidates = np.arange(n)
-        errors = self._bounded_exact(regions, candidates, variants)  # (C, D)
+        errors = self._bounded_exact(regions, candidates, variants, pooled_variants)  # (C, D)
         best_per_template = errors.min(axis=1)
         row = int(np.argmin(best_per_template))  # first minimum: lowest template id
         curve = errors[row]
@@ -383,7 +392,8 @@ class _ShiftSADEngine:
             best_per_template[row] = error
         return _EngineResult(int(candidates[row]), shift, error, candidates, best_per_template)
 
-    def _bounded_exact(self, regions: np.ndarray, candidates: np.ndarray, variants: np.ndarray) -> np.ndarray:
+    def _bounded_exact(self, regions: np.ndarray, candidates: np.ndarray, variants: np.ndarray,
+                       pooled_variants: np.ndarray) -> np.ndarray:
         """Exact errors (C, D) of the candidates that can matter; a lower bound for the rest.
 
         The mean absolute difference of pool x pool block means never exceeds the pixels'
@@ -395,12 +405,21 @@ class _ShiftSADEngine:
         """
         if self.pool == 1 or candidates.size <= _EXACT_FIRST or candidates.size * variants.size < _BOUND_MIN_ELEMENTS:
             return self._exact(regions, candidates, variants)
-        pooled_variants = self._pool(variants)
         rows = self.region_size // self.region_cols.size
         block_pixels = self.pool * (self.pool if rows >= self.pool else 1)
-        diff = self.pooled.view()[candidates][:, None, :] - pooled_variants[None, :, :]
+        n_shifts, pooled_size = pooled_variants.shape
+        if self._diff is None or self._diff.shape[2] < candidates.size:
+            self._diff = np.empty((pooled_size, n_shifts, max(candidates.size, 256)), dtype=np.float32)
+        # laid out (pooled pixel, shift, candidate): the subtraction runs along candidates and
+        # the sum over pixels adds whole rows (a pairwise sum along 72 pixels costs twice that);
+        # other float32 roundings than a pairwise sum's, far inside the cut's allowance below,
+        # and a bound only decides which rows are computed exactly
+        diff = self._diff[:, :, :candidates.size]
+        gathered = np.ascontiguousarray(self.pooled.view()[candidates].T)
+        np.subtract(pooled_variants.T[:, :, None], gathered[:, None, :], out=diff)
         np.abs(diff, out=diff)
-        bound = diff.sum(axis=2).astype(np.float64) * (block_pixels / self.region_size)  # (C, D)
+        bound = diff.sum(axis=0).T
+        bound = bound.astype(np.float64) * (block_pixels / self.region_size)  # (C, D)
         lowest = bound.min(axis=1)
         first = np.argpartition(lowest, _EXACT_FIRST - 1)[:_EXACT_FIRST]
         first_errors = self._exact(regions, candidates[first], variants)

@@ -83,10 +83,19 @@ def _runs(idx: np.ndarray) -> tuple[tuple[int, int, int], ...]:
     """An index sequence as runs of consecutive indices: (first, end, position in the sequence)."""
     if idx.size == 0:
         return ()
-    breaks = np.flatnonzero(np.diff(idx) != 1) + 1
-    starts = np.r_[0, breaks].tolist()
-    ends = np.r_[breaks, idx.size].tolist()
-    return tuple((int(idx[a]), int(idx[b - 1]) + 1, a) for a, b in zip(starts, ends))
+    breaks = (np.flatnonzero(idx[1:] - idx[:-1] != 1) + 1).tolist()
+    values = idx.tolist()
+    return tuple((values[a], values[b - 1] + 1, a) for a, b in zip([0] + breaks, breaks + [idx.size]))
+
+
+def _ring_runs(first: int, length: int, n: int) -> tuple[tuple[int, int, int], ...]:
+    """:func:`_runs` of ``(first + arange(length)) % n`` for ``0 <= first < n`` (at most two runs
+    when ``length <= n``), without building the index array."""
+    if length > n:
+        return _runs((first + np.arange(length)) % n)
+    if first + length <= n:
+        return ((first, first + length, 0),)
+    return ((first, n, 0), (0, first + length - n, n - first))
 
 
 _MAX_PIECES = 8   # beyond this many runs' products, broadcast index arrays are quicker
@@ -386,7 +395,10 @@ class PoseCellNetwork:
         nx, ny, nt = self.shape
         offs, offt = self._decode_offsets
         gx, gy, gt = (cx + offs) % nx, (cy + offs) % ny, (ct + offt) % nt
-        nb = _Block(gx, gy, gt).get(self.activity)
+        r, rt = int(offs[-1]), int(offt[-1])
+        runs = (_ring_runs((cx - r) % nx, offs.size, nx), _ring_runs((cy - r) % ny, offs.size, ny),
+                _ring_runs((ct - rt) % nt, offt.size, nt))
+        nb = _Block(gx, gy, gt, runs).get(self.activity)
         x = circular_mean(nb.sum(axis=(1, 2)), cx + offs, nx)
         y = circular_mean(nb.sum(axis=(0, 2)), cy + offs, ny)
         th = circular_mean(nb.sum(axis=(0, 1)), ct + offt, nt)
