@@ -151,11 +151,19 @@ def _dilate(mask: np.ndarray, margin: int) -> np.ndarray:
     return np.flatnonzero(out)
 
 
-def circular_mean(weights: np.ndarray, positions: np.ndarray, period: int) -> float:
-    """Weighted circular mean of ``positions`` on a ring of ``period`` cells, in [0, period)."""
+def ring_trig(positions: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
+    """(sin, cos) of ``positions`` as angles on a ring of ``period`` cells."""
     ang = positions * (2.0 * math.pi / period)
-    s = float(np.dot(weights, np.sin(ang)))
-    c = float(np.dot(weights, np.cos(ang)))
+    return np.sin(ang), np.cos(ang)
+
+
+def circular_mean(weights: np.ndarray, positions: np.ndarray, period: int,
+                  trig: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+    """Weighted circular mean of ``positions`` on a ring of ``period`` cells, in [0, period)
+    (``trig``: their :func:`ring_trig`, when the caller keeps it)."""
+    sin, cos = ring_trig(positions, period) if trig is None else trig
+    s = float(np.dot(weights, sin))
+    c = float(np.dot(weights, cos))
     m = (math.atan2(s, c) * period / (2.0 * math.pi)) % period
     return 0.0 if m >= period - 1e-6 else m
 
@@ -174,6 +182,8 @@ class PoseCellNetwork:
         self._spectra: dict[tuple, np.ndarray] = {}
         self._support = [np.zeros(n, dtype=bool) for n in self.shape]
         self._dilate_cache: list[tuple | None] = [None, None, None]
+        self._block_cache: tuple | None = None   # (the three dilated sets, their _Block)
+        self._trig_cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
         # view associations: per template up to A (x', y', theta') poses with strengths
         a = c.max_associations
         self._set_templates(np.zeros((0, a, 3)), np.zeros((0, a)), np.zeros(0))
@@ -232,7 +242,9 @@ class PoseCellNetwork:
     def _refresh_support(self, block: np.ndarray, xs: np.ndarray, ys: np.ndarray, ts: np.ndarray) -> None:
         nz = block > 0.0
         xy = nz.any(axis=2)
-        for axis, idx, m in ((0, xs, xy.any(axis=1)), (1, ys, xy.any(axis=0)), (2, ts, nz.any(axis=(0, 1)))):
+        # theta's marginal as an OR of whole rows (an OR over the two leading axes reads strided)
+        th = nz.reshape(-1, nz.shape[2]).any(axis=0)
+        for axis, idx, m in ((0, xs, xy.any(axis=1)), (1, ys, xy.any(axis=0)), (2, ts, th)):
             self._support[axis][:] = False
             self._support[axis][idx[m]] = True
 
@@ -328,8 +340,14 @@ class PoseCellNetwork:
         spread = self._spread if attract else 0
         m_xy = spread + (int(math.ceil(abs(d))) + _RING_MARGIN if d != 0.0 else 0)
         m_th = spread + (int(math.ceil(abs(r))) + _RING_MARGIN if r != 0.0 else 0)
-        (xs, rx), (ys, ry), (ts, rt) = self._dilated(0, m_xy), self._dilated(1, m_xy), self._dilated(2, m_th)
-        where = _Block(xs, ys, ts, (rx, ry, rt))
+        dilated = (self._dilated(0, m_xy), self._dilated(1, m_xy), self._dilated(2, m_th))
+        (xs, rx), (ys, ry), (ts, rt) = dilated
+        hit = self._block_cache
+        if hit is not None and all(a is b for a, b in zip(hit[0], dilated)):
+            where = hit[1]     # the same three index sets as the last step: the same slices
+        else:
+            where = _Block(xs, ys, ts, (rx, ry, rt))
+            self._block_cache = (dilated, where)
         block = where.get(self.activity)
         nx, ny, nt = block.shape
         total_in = block.sum()
@@ -399,10 +417,19 @@ class PoseCellNetwork:
         runs = (_ring_runs((cx - r) % nx, offs.size, nx), _ring_runs((cy - r) % ny, offs.size, ny),
                 _ring_runs((ct - rt) % nt, offt.size, nt))
         nb = _Block(gx, gy, gt, runs).get(self.activity)
-        x = circular_mean(nb.sum(axis=(1, 2)), cx + offs, nx)
-        y = circular_mean(nb.sum(axis=(0, 2)), cy + offs, ny)
-        th = circular_mean(nb.sum(axis=(0, 1)), ct + offt, nt)
+        x = circular_mean(nb.sum(axis=(1, 2)), cx + offs, nx, self._trig(cx, offs, nx))
+        y = circular_mean(nb.sum(axis=(0, 2)), cy + offs, ny, self._trig(cy, offs, ny))
+        th = circular_mean(nb.sum(axis=(0, 1)), ct + offt, nt, self._trig(ct, offt, nt))
         return (x, y, th)
+
+    def _trig(self, centre: int, offsets: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`ring_trig` of a decoding neighbourhood, remembered per centre cell (the peak
+        stays in a cell for many steps, and there are few cells per axis)."""
+        key = (centre, offsets.size, period)
+        hit = self._trig_cache.get(key)
+        if hit is None:
+            hit = self._trig_cache[key] = ring_trig(centre + offsets, period)
+        return hit
 
     # ------------------------------------------------------------------ views (eqs. 2-3)
     def _grow_templates(self, n: int) -> None:
