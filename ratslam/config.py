@@ -121,6 +121,13 @@ class ExperienceMapConfig:
     #: view becomes a further view of it (it re-activates the experience later, as its own view
     #: would); ExperienceMap.prune() merges a grown map down to the same density
     prune_radius_m: float = 0.0
+    #: with prune_radius_m: at most this many views (its own and further ones) per experience
+    #: (0 = no limit). A view that matches no template, seen where the experience the robot
+    #: would stay in or move to within the radius has this many already, is not learnt
+    #: (RatSLAM.on_image asks before the local view learns): the frame counts as one with no
+    #: view, so the templates stay bounded by the experiences, however often light, people and
+    #: furniture change what the camera sees
+    max_views: int = 0
     #: relax only the experiences a change reached (new links' ends, then whoever their moves
     #: disturb) instead of sweeping every link: the cost per step follows the change, not the
     #: map's size (equal to the full sweeps within a few relax_tolerance_m; see relax())
@@ -146,6 +153,10 @@ class ExperienceMapConfig:
     def __post_init__(self) -> None:
         _check(not (self.view_heading is True and self.zone_view_rotation is not True), "view_heading", self.view_heading,
                "needs zone_view_rotation (the view angle each experience was made with)")
+        _check(isinstance(self.max_views, int) and not isinstance(self.max_views, bool) and self.max_views >= 0,
+               "max_views", self.max_views, "must be an integer >= 0")
+        _check(self.max_views == 0 or self.prune_radius_m > 0, "max_views", self.max_views,
+               "needs prune_radius_m > 0 (a view is refused where a near experience has enough)")
         _check(isinstance(self.reentry_frames, int) and not isinstance(self.reentry_frames, bool)
                and self.reentry_frames >= 0, "reentry_frames", self.reentry_frames, "must be an integer >= 0")
         for name in ("reentry_min_activation", "reentry_min_margin", "reentry_min_age_s", "reentry_tolerance_m"):

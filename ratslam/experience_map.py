@@ -114,6 +114,7 @@ class ExperienceMap:
             "rel": (np.float64, (3,)),
         })
         self._alias_by_template: dict[int, list[int]] = {}
+        self._alias_count: dict[int, int] = {}   # experience -> its further views
         self._link_index: dict[tuple[int, int], int] = {}
         self._adj: list[list[int]] = []      # per experience: the ids of its links (relax_local)
         self._dirty: set[int] = set()        # experiences whose links changed since relax_local converged
@@ -245,12 +246,29 @@ class ExperienceMap:
         t = int(template_id)
         if exp in self._by_template.get(t, ()):
             return
+        if 0 < self.config.max_views <= self.n_views(exp):
+            return                     # it has all the views it may have (a known view seen there again)
         rows = self._alias_by_template.setdefault(t, [])
         if any(int(self._alias["exp"][r]) == exp for r in rows):
             return
         rows.append(self._alias.append(template=t, exp=exp, cell=np.asarray(cell, dtype=float),
                                        view_angle=view_angle if self.config.zone_view_rotation else 0.0,
                                        rel=np.asarray(rel, dtype=float)))
+        self._alias_count[int(exp)] = self._alias_count.get(int(exp), 0) + 1
+
+    def n_views(self, exp: int) -> int:
+        """How many views experience ``exp`` has: its own and its further views."""
+        return 1 + self._alias_count.get(int(exp), 0)
+
+    def accepts_new_view(self) -> bool:
+        """Whether a view that matches no template should be learnt now (``max_views``): False
+        only where the experience the robot would stay in or move to (within ``prune_radius_m``,
+        as :meth:`update` finds it) already has ``max_views`` views."""
+        c = self.config
+        if c.max_views <= 0 or self.current < 0:
+            return True
+        near = self._near(self.robot_pose())
+        return near < 0 or self.n_views(near) < c.max_views
 
     # ------------------------------------------------------------------ growth
     def _add_experience(self, pose: np.ndarray, cell: tuple[float, float, float], template_id: int,
@@ -667,6 +685,9 @@ class ExperienceMap:
         self._alias_by_template = {}
         for r, t in enumerate(self._alias["template"].tolist()):
             self._alias_by_template.setdefault(int(t), []).append(r)
+        self._alias_count = {}
+        for e in self._alias["exp"].tolist():
+            self._alias_count[int(e)] = self._alias_count.get(int(e), 0) + 1
         self._adj = [[] for _ in range(self._exp.n)]
         for k, (s, t) in enumerate(zip(src, dst)):
             self._adj[s].append(k)

@@ -127,7 +127,7 @@ class RatSLAM:
             raise InputError("must be a 2-D or 3-D numpy array", field="image",
                              value=getattr(image, "shape", type(image).__name__))
         t0 = _time.perf_counter()
-        match = self.local_view.on_image(image)
+        match = self.local_view.on_image(image, learn=self.experience_map.accepts_new_view())
         t1 = _time.perf_counter()
         self._pending_ms["local_view"] += (t1 - t0) * 1e3
         if self.config.system.odometry == "visual":
@@ -146,8 +146,9 @@ class RatSLAM:
                 self._pending_ms["visual_odometry"] += (_time.perf_counter() - t2) * 1e3
         self.last_image_time = t
         if match.template_id < 0:
-            # a featureless view: nothing to inject or learn; the map has stepped on the
-            # odometry with the last view, and the frame counts
+            # a featureless view, or a new one the map had no room for (max_views): nothing to
+            # inject or learn; the map has stepped on the odometry with the last view, and the
+            # frame counts
             self._end_frame(t)
             return match
         self.on_view(match.template_id, match.relative_angle, match.activation, t, match.margin)

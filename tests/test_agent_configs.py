@@ -22,6 +22,8 @@ from tasks.errors import TaskError
     (NavigatorConfig, "navigator", "declare_still_steps", 0),
     (NavigatorConfig, "navigator", "still_turn_radps", -0.1),
     (NavigatorConfig, "navigator", "camera", ""),
+    (NavigatorConfig, "navigator", "slam_follows_track_m", -0.5),
+    (NavigatorConfig, "navigator", "slam_follows_track_m", math.inf),
     (DriverConfig, "driver", "speed", 0.0),
     (DriverConfig, "driver", "lookahead", -1.0),
     (DriverConfig, "driver", "avoid_gain", math.inf),
@@ -39,6 +41,7 @@ def test_a_bad_setting_is_refused_by_name(cls, section, field, value):
 def test_the_defaults_and_zero_offs_are_accepted(cls):
     cls()
     if cls is NavigatorConfig:
-        NavigatorConfig(block_s=0.0, insist_after_stalls=0, links_blamed=0, tour_closure_margin=0.0)
+        NavigatorConfig(block_s=0.0, insist_after_stalls=0, links_blamed=0, tour_closure_margin=0.0,
+                        slam_follows_track_m=0.0)
     elif cls is LocalMapConfig:
         LocalMapConfig(detour_m=0.0, clearance_cost=0.0)

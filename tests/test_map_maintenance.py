@@ -297,3 +297,43 @@ def test_skipping_the_sweep_of_a_settled_map_gives_exactly_the_all_links_relaxat
     assert np.array_equal(maps[0][0], maps[1][0])
     for k in maps[0][1]:
         assert np.array_equal(maps[0][1][k], maps[1][1][k])
+
+
+def _circle_with_novel_views(max_views: int, frames: int = 2400, p_novel: float = 0.3):
+    """RatSLAM (lifelong preset) driven round a 1-minute circle: 60 places, each with its own
+    image, but a frame shows a never-seen image with probability ``p_novel``."""
+    from ratslam.system import RatSLAM
+
+    system = RatSLAM(load_config("lifelong", overrides={"experience_map": {"max_views": max_views},
+                                                        "pose_cells": {"dim_x": 40, "dim_y": 40}}))
+    rng = np.random.default_rng(3)
+    places = (rng.random((60, 48, 64)) * 255).astype(np.uint8)
+    for k in range(frames):
+        system.on_odometry(0.5, 2 * math.pi / 60, 1.0 / 10)
+        image = (rng.random((48, 64)) * 255).astype(np.uint8) if rng.random() < p_novel else places[(k // 10) % 60]
+        system.on_image(image, k / 10)
+    return system
+
+
+def test_max_views_bounds_the_templates_by_the_experiences_and_the_loop_still_closes():
+    free, capped = _circle_with_novel_views(0), _circle_with_novel_views(2)
+    em = capped.experience_map
+    views = [em.n_views(e) for e in range(em.n_experiences)]
+    assert max(views) <= 2
+    assert capped.n_templates <= 2 * capped.n_experiences < free.n_templates / 3   # every novel view was learnt without the cap
+    assert capped.frames == free.frames == 2400                                    # a refused view's frame still counts
+    assert capped.n_loop_closures > 0 and abs(capped.n_experiences - free.n_experiences) <= 0.2 * free.n_experiences
+
+
+def test_max_views_is_checked_and_needs_a_density_radius():
+    assert ExperienceMapConfig().max_views == 0
+    with pytest.raises(ConfigError):
+        ExperienceMapConfig(max_views=-1)
+    with pytest.raises(ConfigError):
+        ExperienceMapConfig(max_views=3)                     # no prune_radius_m
+    em = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.5, max_views=1), SHAPE, CELL)
+    assert em.accepts_new_view()                             # no experience yet
+    em.update((40.0, 40.0, 0.0), 0, 0.0)
+    assert not em.accepts_new_view()                         # the robot stands in it, and it has its one view
+    em.integrate(0.5, 0.0, 2.0)                              # 1 m on: beyond the radius, a new place
+    assert em.accepts_new_view()

@@ -54,6 +54,8 @@ DAYS_PARAMS: dict[str, Any] = {
     "day_timeout_s": 0.0,           # wall seconds a day process may run before it is killed and resumed (0: no limit)
     "prune_radius_m": 0.0,          # > 0: each time the robot is switched on (a morning, a resume) the map is merged to
                                     # one experience per this radius (RatSLAMNavigator.maintain; the tour's map stands); 0: off
+    "prune_at_docking": False,      # with prune_radius_m: the map is merged after every docking of the day too (the robot
+                                    # charging), not only in the morning
     "kill_after": [],               # [day, deliveries]: that day's process SIGKILLs itself once, right after saving
                                     # that many deliveries (a test of the resume; off by default)
 }
@@ -151,6 +153,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
                       world_t=float(info["t"]))
         label += 1
         records.append(record)
+        if goal == charger and p["prune_at_docking"] and float(p["prune_radius_m"]) > 0:
+            record["pruned"] = nav.maintain(float(p["prune_radius_m"]))   # docked and charging: maintenance
         checkpoint()
         if list(p["kill_after"]) == [day, len(records)] and resumes == 0:
             os.kill(os.getpid(), signal.SIGKILL)  # the robot's power cut mid-day (a test of the resume)

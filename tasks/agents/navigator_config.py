@@ -55,6 +55,10 @@ class NavigatorConfig:
     freeze_tour_map: bool = True      # after the tour its experiences keep their (laser-closed) poses; later ones
                                       # relax against them (off, delivery-time view closures bent the meeting
                                       # room 0.8 m over 150 deliveries and it was refused from then on)
+    slam_follows_track_m: float = 0.0  # after the tour, when a laser fix puts the robot this far (m) from where
+                                      # RatSLAM's map has it, RatSLAM is moved to the fix (RatSLAM.relocalise onto the
+                                      # fix's tour experience): its map then re-enters the tour's experiences instead
+                                      # of growing a parallel, drifting copy of them (lifelong runs; 0: off)
     retaught_closures: bool = True    # on the tour, a place the guide names again closes the loop to its first lesson
     tour_laser_closures: bool = True  # on the tour, a laser match to an experience made long before closes a loop
     tour_closure_every_s: float = 1.0
@@ -85,6 +89,10 @@ class NavigatorConfig:
             fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
                        "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
             at_least_one=("join_window", "tour_closure_pair_tries", "declare_still_steps"))
+        if not (isinstance(self.slam_follows_track_m, (int, float)) and not isinstance(self.slam_follows_track_m, bool)
+                and 0.0 <= self.slam_follows_track_m < float("inf")):
+            raise TaskError("must be a finite number >= 0 (0: off)", field="navigator.slam_follows_track_m",
+                            value=self.slam_follows_track_m)
         if not self.camera:
             raise TaskError("must name a camera", field="navigator.camera", value=self.camera)
 

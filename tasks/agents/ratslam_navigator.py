@@ -145,9 +145,14 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
         if self.tracker.n_refs == 0:
             return
         self.tracker.integrate(v, w, self.frame_dt)
-        self.tracker.update(self.time, self._last_laser, self.slam.experience_map.poses[: self.tracker.n_refs],
-                            fallback=self.slam.robot_map_pose,
-                            history=self._seen_around)
+        poses = self.slam.experience_map.poses[: self.tracker.n_refs]
+        fixed = self.tracker.update(self.time, self._last_laser, poses, fallback=self.slam.robot_map_pose,
+                                    history=self._seen_around)
+        follow = self.config.slam_follows_track_m
+        if fixed and follow > 0:
+            est = self.tracker.pose(poses)
+            if est is not None and math.hypot(*(est[:2] - self.slam.robot_map_pose[:2])) > follow:
+                self.slam.relocalise(self.tracker.anchor, self.tracker.rel)
 
     def _seen_around(self, radius: float) -> np.ndarray:
         """The obstacles the local laser grid holds within ``radius`` of the robot, (M, 2) in
