@@ -85,7 +85,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     from tasks.registration import register_envs
     from tasks.wrappers import AgentInfo
 
-    seed, day, p = int(spec["seed"]), int(spec["day"]), dict(spec["params"])
+    seed, day = int(spec["seed"]), int(spec["day"])
+    p = {**DAYS_PARAMS, **spec["params"]}   # a spec written before a parameter existed takes its default
     run_dir = Path(spec["run_dir"])
     state_dir = run_dir / STATE_DIR
     day_dir = _day_dir(run_dir, day)
