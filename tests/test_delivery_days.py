@@ -63,3 +63,8 @@ def test_a_day_killed_part_way_resumes_from_the_last_saved_delivery(tmp_path):
     assert "exit code -9" in log and "process 2: exit code 0" in log
     days = json.loads((tmp_path / "out" / "days.json").read_text())["days"]
     assert [d["index"] for d in days[1]["deliveries"]] == [2, 3]
+    # a later invocation over the same work folder resumes the run: every day is read back, and
+    # its speed comes from the days' own process times, not from the seconds the reading took
+    again = run_days(3, True, tmp_path / "out2", tmp_path / "work", "office_small", params)
+    assert again["deliveries"] == 4 and again["success_rate"] == metrics["success_rate"]
+    assert metrics["x_real_time"] <= again["x_real_time"] <= 1.5 * metrics["x_real_time"]

@@ -77,6 +77,7 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     ``spec``: seed, day, params, world (a built-in floor's name), run_dir (the run's folder:
     ``state/`` and ``day-NN/`` live there), quick, and first_label (how many deliveries the
     days before made: the label of the state this day starts from)."""
+    started = time.perf_counter()
     import gymnasium as gym
 
     from sim.floorplan import load_floorplan
@@ -120,11 +121,16 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     label = int(done["state"]) if done else int(spec["first_label"])
     tour: dict[str, Any] | None = done.get("tour") if done else None
     resumes = int(done.get("resumes", 0)) + 1 if done else 0
+    earlier_wall = float(done.get("process_wall_s") or 0.0) if done else 0.0
+
+    def process_wall() -> float:
+        return earlier_wall + time.perf_counter() - started
 
     def checkpoint() -> None:
         """The robot's state saved as ``label``, then the records naming it, then older states gone."""
         save_navigator(nav, state_dir, label)
-        _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False)
+        _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False,
+                   process_wall_s=process_wall())
         keep_only(state_dir, label)
 
     wall0 = time.perf_counter()
@@ -164,7 +170,7 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     env.close()
     wall = time.perf_counter() - wall0
     out = _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes,
-                     complete=True, wall_s=wall)
+                     complete=True, wall_s=wall, process_wall_s=process_wall())
     if spec.get("final_map"):
         links = nav.slam.experience_map.links()
         np.savez_compressed(day_dir / "final_map.npz", poses=nav.slam.experience_map.poses, src=links["src"],
@@ -182,12 +188,14 @@ def _read_day(day_dir: Path) -> dict[str, Any] | None:
 
 
 def _write_day(day_dir: Path, spec: dict, records: list, label: int, tour, *, pose, resumes: int, complete: bool,
-               wall_s: float | None = None) -> dict[str, Any]:
+               process_wall_s: float, wall_s: float | None = None) -> dict[str, Any]:
     """The day's records, the state they pair with (``state``: its label) and where the robot
-    stands (ground truth, the harness's; the navigator is never given it), written atomically."""
+    stands (ground truth, the harness's; the navigator is never given it), written atomically.
+    ``process_wall_s``: wall seconds the day's processes have run so far, all of them (a resumed
+    day counts the killed process's time up to its last save); ``wall_s``: the last process's."""
     doc = {"format": "ratsim-delivery-day/1", "day": int(spec["day"]), "complete": bool(complete), "state": int(label),
            "pose": [float(v) for v in pose], "resumes": int(resumes), "tour": tour, "deliveries": records,
-           "wall_s": wall_s}
+           "wall_s": wall_s, "process_wall_s": float(process_wall_s)}
     write_json_atomic(day_dir / DAY_FILE, doc)
     return doc
 
@@ -269,6 +277,9 @@ def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int,
     first, last = float(np.median(ms[:tenth])) if len(ms) else math.nan, float(np.median(ms[-tenth:])) if len(ms) else math.nan
     sim_s = sum(r["time_s"] for r in records) + sum(float((d.get("tour") or {}).get("steps", 0)) * frame_dt
                                                     for d in day_records)
+    # a run resumed by a later invocation: this invocation's wall misses the days run before it,
+    # which the days' own process times hold (one invocation: its wall, start-ups included, is the larger)
+    wall_s = max(wall_s, sum(float(d.get("process_wall_s") or 0.0) for d in day_records))
     end = records[-1] if records else {}
     return {
         "deliveries": float(len(records)),
