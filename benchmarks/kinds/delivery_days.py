@@ -155,7 +155,10 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         start_xy = tuple(float(v) for v in task._frame.pose[:2])
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
         record = delivery_record(label, goal, charger, task, info, report, start_xy, time.perf_counter() - t_wall)
-        record.update(day=day, experiences=int(nav.slam.n_experiences), templates=int(nav.slam.n_templates),
+        # the map's templates are those still matched; retired ones (no experience refers to them
+        # after a prune) keep only their ids, counted apart
+        record.update(day=day, experiences=int(nav.slam.n_experiences), templates=int(nav.slam.n_live_templates),
+                      template_ids=int(nav.slam.n_templates),
                       rss_mb=rss_mb(), ms_per_step=1000.0 * record["wall_s"] / max(1, record["steps"]),
                       world_t=float(info["t"]))
         label += 1
@@ -292,6 +295,7 @@ def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int,
         "days": float(len(day_records)),
         "experiences": float(end.get("experiences", 0)),
         "templates": float(end.get("templates", 0)),
+        "template_ids": float(end.get("template_ids", end.get("templates", 0))),
         "ms_per_step_first": first,
         "ms_per_step_last": last,
         "step_time_growth": last / first if first > 0 else math.nan,
