@@ -68,3 +68,42 @@ def test_a_day_killed_part_way_resumes_from_the_last_saved_delivery(tmp_path):
     again = run_days(3, True, tmp_path / "out2", tmp_path / "work", "office_small", params)
     assert again["deliveries"] == 4 and again["success_rate"] == metrics["success_rate"]
     assert metrics["x_real_time"] <= again["x_real_time"] <= 1.5 * metrics["x_real_time"]
+
+
+def test_a_killed_run_started_again_resumes_its_days(tmp_path):
+    """The harness itself killed part-way through day 1 (power cut of the machine that runs the
+    benchmark, not only the robot's): started again on the same folder, the run resumes from the
+    last saved delivery instead of touring again, and its resume folder goes once it is done."""
+    import os
+    import signal
+    import time
+
+    from pathlib import Path
+
+    scenario = json.loads(Path(registry.load("office-delivery-days").file).read_text())
+    scenario["quick"]["params"]["quick_day_deliveries"] = 2
+    spec = tmp_path / "days.json"
+    spec.write_text(json.dumps(scenario))
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "benchmarks", "run", str(spec), "--quick", "--seed", "2", "--out", str(out),
+               "--no-progress"]
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + 900
+    saved = None
+    while proc.poll() is None and time.monotonic() < deadline:
+        days = list((out / ".work").glob("resume-*/days/day-01/day.json"))
+        if days:
+            saved = json.loads(days[0].read_text())
+            break
+        time.sleep(0.2)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)    # the harness and the day's process with it
+    proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+    assert saved is not None, "day 1 never saved a delivery before the run ended"
+    again = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stdout[-2000:] + again.stderr[-2000:]
+    days = json.loads((episode_dir(out, 2) / "days.json").read_text())["days"]
+    assert days[0]["tour"] is not None and days[1]["resumes"] >= 1      # day 0 kept, day 1 resumed: no second tour
+    assert [len(d["deliveries"]) for d in days] == [2, 2]
+    assert not list((out / ".work").glob("resume-*"))                    # nothing left to resume

@@ -62,18 +62,26 @@ def execute(task: EpisodeTask, progress: Callable[[int, int], None] | None = Non
     if task.scratch_root is not None:
         Path(task.scratch_root).mkdir(parents=True, exist_ok=True)
     prefix = f"{scratch_prefix()}{task.scenario.name}-{task.seed}-"
+    # named by what determines the episode's result, so a changed scenario never resumes a stale one
+    resume_dir = None if task.scratch_root is None else \
+        Path(task.scratch_root, f"resume-{task.scenario.name}-{task.seed}-{task.scenario.digest()}")
     with tempfile.TemporaryDirectory(prefix=prefix, dir=task.scratch_root) as scratch:
         out_dir, work_dir = Path(scratch, "out"), Path(scratch, "work")
         out_dir.mkdir()
         work_dir.mkdir()
+        if resume_dir is not None:
+            resume_dir.mkdir(exist_ok=True)
         ctx = EpisodeContext(
             scenario=task.scenario, seed=task.seed, out_dir=out_dir, work_dir=work_dir,
-            params=registry.params_of(task.scenario), progress=progress,
+            params=registry.params_of(task.scenario), progress=progress, resume_dir=resume_dir,
         )
         start = time.perf_counter()
         metrics = kind.run(ctx)
         wall_s = time.perf_counter() - start
-        return EpisodeOutcome(task.seed, _checked_metrics(task.scenario, metrics), wall_s, _collect(out_dir))
+        outcome = EpisodeOutcome(task.seed, _checked_metrics(task.scenario, metrics), wall_s, _collect(out_dir))
+    if resume_dir is not None:
+        shutil.rmtree(resume_dir, ignore_errors=True)   # the episode is done: nothing left to resume
+    return outcome
 
 
 def scratch_prefix(pid: int | None = None) -> str:

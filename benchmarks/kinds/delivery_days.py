@@ -368,8 +368,10 @@ def plot_final_map(world: str, map_file: Path, path: Path) -> Path:
 def delivery_days_episode(ctx) -> dict[str, float]:
     """Episode kind ``delivery_days``: the scenario's built-in floor."""
     world = ctx.scenario.world if isinstance(ctx.scenario.world, str) else "office_large"
-    return run_days(ctx.seed, bool(ctx.scenario.is_quick), ctx.out_dir, ctx.work_dir, world, dict(ctx.params),
-                    progress=ctx.report)
+    # the days' states and records live in the resume folder: a run killed part-way (the harness
+    # itself, not only a day's process) resumes from the last saved delivery when started again
+    return run_days(ctx.seed, bool(ctx.scenario.is_quick), ctx.out_dir, ctx.resume_dir or ctx.work_dir, world,
+                    dict(ctx.params), progress=ctx.report)
 
 
 def plot_delivery_days(records: list[dict[str, Any]], scenario, plot_dir: Path) -> list[Path]:
