@@ -634,7 +634,7 @@ class ExperienceMap:
         merged, _ = merge_links(self._exp["pose"], owner, links)
         robot = self.robot_pose()
         exp_pose_before = self._exp["pose"].copy()
-        old_templates = np.unique(self._exp["template"])
+        old_templates = self.referenced_templates()
         exp_state = {f"exp_{k}": self._exp[k][survivors] for k in self._exp._cols}
         self._exp.load("exp_", exp_state)
         m = merged["src"].size
@@ -653,6 +653,18 @@ class ExperienceMap:
                 dst_pose = np.asarray(exp_pose_before)[owner[old_exp[moved]]]
                 alias["alias_rel"][moved] = _compose(_between(dst_pose, src_pose), alias["alias_rel"][moved])
             alias["alias_exp"] = survivor[old_exp]
+            if self.config.max_views > 0:
+                # a survivor keeps its newest further views, as many as max_views allows (the others'
+                # templates then retire with the merged experiences' own)
+                keep = np.zeros(old_exp.size, dtype=bool)
+                room: dict[int, int] = {}
+                for row in range(old_exp.size - 1, -1, -1):
+                    e = int(alias["alias_exp"][row])
+                    left = room.get(e, self.config.max_views - 1)
+                    if left > 0:
+                        keep[row] = True
+                        room[e] = left - 1
+                alias = {k: v[keep] for k, v in alias.items()}
         self._alias.load("alias_", alias)
         self._rebuild_indexes()
         self._reentry = [(int(survivor[e]), o) for e, o in self._reentry]   # re-entry candidates, renumbered

@@ -337,3 +337,16 @@ def test_max_views_is_checked_and_needs_a_density_radius():
     assert not em.accepts_new_view()                         # the robot stands in it, and it has its one view
     em.integrate(0.5, 0.0, 2.0)                              # 1 m on: beyond the radius, a new place
     assert em.accepts_new_view()
+
+
+def test_a_prune_leaves_each_survivor_at_most_max_views_views():
+    """Merged experiences hand their further views to their survivor; with max_views it keeps the
+    newest it has room for, and the templates only the others referred to are retired."""
+    em = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.3, max_views=3), SHAPE, CELL)
+    drive_loop(em, 3, np.random.default_rng(5))
+    before = set(em.referenced_templates().tolist())
+    res = em.prune(1.0)
+    views = [em.n_views(e) for e in range(em.n_experiences)]
+    assert max(views) <= 3
+    after = set(em.referenced_templates().tolist())
+    assert after < before and set(res.retired_templates.tolist()) == before - after

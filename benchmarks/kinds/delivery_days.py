@@ -164,7 +164,9 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         label += 1
         records.append(record)
         if goal == charger and p["prune_at_docking"] and float(p["prune_radius_m"]) > 0:
-            record["pruned"] = nav.maintain(float(p["prune_radius_m"]))   # docked and charging: maintenance
+            # docked and charging: maintenance; the record keeps the map's size before and after it
+            record.update(pruned=nav.maintain(float(p["prune_radius_m"])), experiences_kept=int(nav.slam.n_experiences),
+                          templates_kept=int(nav.slam.n_live_templates))
         checkpoint()
         if list(p["kill_after"]) == [day, len(records)] and resumes == 0:
             os.kill(os.getpid(), signal.SIGKILL)  # the robot's power cut mid-day (a test of the resume)
@@ -293,8 +295,11 @@ def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int,
         "declared_elsewhere": float(sum(r["outcome"] == "declared_elsewhere" for r in records)),
         "timed_out": float(sum(r["outcome"] == "timed_out" for r in records)),
         "days": float(len(day_records)),
-        "experiences": float(end.get("experiences", 0)),
-        "templates": float(end.get("templates", 0)),
+        # the map at the end: as the robot saved it, after the last docking's maintenance where there was one
+        "experiences": float(end.get("experiences_kept", end.get("experiences", 0))),
+        "templates": float(end.get("templates_kept", end.get("templates", 0))),
+        "experiences_peak": float(max((r["experiences"] for r in records), default=0)),
+        "templates_peak": float(max((r["templates"] for r in records), default=0)),
         "template_ids": float(end.get("template_ids", end.get("templates", 0))),
         "ms_per_step_first": first,
         "ms_per_step_last": last,
