@@ -52,6 +52,12 @@ class ScanTrackerConfig:
     local_m: float = 0.3             # a fix this near the estimate is local (taken at once) ...
     local_per_m: float = 0.05        # ... plus this per metre driven since the last fix ...
     jump_m: float = 1.0              # ... up to this; farther fixes are jumps, taken when the next search confirms them
+    jump_needs_search: bool = False  # ... and only a search may confirm one: the tracking steps between (ICP from the
+                                     # estimate, which falls into the same wrong fit again) neither take nor confirm it.
+                                     # Off, a tracking step 0.6 s after a search's proposal confirmed a fit 25 degrees
+                                     # off on waking (docs/delivery-history.md, "One driver"). On: full delivery seeds
+                                     # 0-2 measured (docs/lifelong.md), seed 3 not yet, so the delivery figures are
+                                     # still the old rule's and only office-delivery-days turns it on
     local_turn_rad: float = 0.1      # a fix turning the heading more than this is a jump too: odometry's heading drifts
                                      # a few degrees a minute, and the 10-17 degree turns fits gave in doorways while the
                                      # robot turned were mostly wrong (0.3 took one at lab_2's door, the track was lost and
@@ -617,7 +623,8 @@ class ScanTracker:
         k = int(np.argmax(frac))
         if k_local >= 0 and frac[k] < frac[k_local] + c.jump_margin:
             k = k_local
-        if k != k_local and (frac[k] < c.jump_inliers or not self._confirmed(poses[:n], out[k])):
+        if k != k_local and (frac[k] < c.jump_inliers or (c.jump_needs_search and not search)
+                             or not self._confirmed(poses[:n], out[k])):
             # a jump is taken only when the next search finds the same place again (look-alike
             # rooms, the other cubicle farm, can explain one scan as well as the right one)
             k = k_local
