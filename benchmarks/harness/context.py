@@ -20,8 +20,9 @@ class EpisodeContext:
     params: dict[str, Any]
     progress: Callable[[int, int], None] | None = None  # (frames done, frames total)
     #: kept across invocations until the episode completes (then deleted): a kind that saves its
-    #: progress here resumes an episode whose run was killed when the run is started again;
-    #: None where there is no run folder to keep it in (ray workers)
+    #: progress here (creating the folder when it first writes, so other kinds leave nothing
+    #: behind) resumes an episode whose run was killed when the run is started again; None where
+    #: there is no run folder to keep it in (ray workers)
     resume_dir: Path | None = None
 
     def report(self, done: int, total: int) -> None:

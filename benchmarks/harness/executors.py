@@ -69,8 +69,6 @@ def execute(task: EpisodeTask, progress: Callable[[int, int], None] | None = Non
         out_dir, work_dir = Path(scratch, "out"), Path(scratch, "work")
         out_dir.mkdir()
         work_dir.mkdir()
-        if resume_dir is not None:
-            resume_dir.mkdir(exist_ok=True)
         ctx = EpisodeContext(
             scenario=task.scenario, seed=task.seed, out_dir=out_dir, work_dir=work_dir,
             params=registry.params_of(task.scenario), progress=progress, resume_dir=resume_dir,

@@ -55,9 +55,9 @@ class ScanTrackerConfig:
     jump_needs_search: bool = False  # ... and only a search may confirm one: the tracking steps between (ICP from the
                                      # estimate, which falls into the same wrong fit again) neither take nor confirm it.
                                      # Off, a tracking step 0.6 s after a search's proposal confirmed a fit 25 degrees
-                                     # off on waking (docs/delivery-history.md, "One driver"). On: full delivery seeds
-                                     # 0-2 measured (docs/lifelong.md), seed 3 not yet, so the delivery figures are
-                                     # still the old rule's and only office-delivery-days turns it on
+                                     # off on waking (docs/delivery-history.md, "One driver"). On: full delivery seed 1
+                                     # 200 / 200, seeds 0 and 2 130 / 130 when stopped (docs/lifelong.md), seed 3 not
+                                     # yet, so the delivery figures are the old rule's; office-delivery-days turns it on
     local_turn_rad: float = 0.1      # a fix turning the heading more than this is a jump too: odometry's heading drifts
                                      # a few degrees a minute, and the 10-17 degree turns fits gave in doorways while the
                                      # robot turned were mostly wrong (0.3 took one at lab_2's door, the track was lost and
