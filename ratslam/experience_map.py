@@ -12,6 +12,7 @@ links; a link that fails to be traversed loses confidence and is removed below a
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -697,9 +698,7 @@ class ExperienceMap:
         self._alias_by_template = {}
         for r, t in enumerate(self._alias["template"].tolist()):
             self._alias_by_template.setdefault(int(t), []).append(r)
-        self._alias_count = {}
-        for e in self._alias["exp"].tolist():
-            self._alias_count[int(e)] = self._alias_count.get(int(e), 0) + 1
+        self._alias_count = dict(Counter(self._alias["exp"].tolist()))
         self._adj = [[] for _ in range(self._exp.n)]
         for k, (s, t) in enumerate(zip(src, dst)):
             self._adj[s].append(k)

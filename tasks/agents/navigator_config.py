@@ -89,10 +89,6 @@ class NavigatorConfig:
             fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
                        "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
             at_least_one=("join_window", "tour_closure_pair_tries", "declare_still_steps"))
-        if not (isinstance(self.slam_follows_track_m, (int, float)) and not isinstance(self.slam_follows_track_m, bool)
-                and 0.0 <= self.slam_follows_track_m < float("inf")):
-            raise TaskError("must be a finite number >= 0 (0: off)", field="navigator.slam_follows_track_m",
-                            value=self.slam_follows_track_m)
         if not self.camera:
             raise TaskError("must name a camera", field="navigator.camera", value=self.camera)
 
