@@ -11,8 +11,10 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+from benchmarks.diagnostics.delivery_trace import load_run
 from benchmarks.harness import registry
 from benchmarks.harness.fileio import episode_dir
 from benchmarks.kinds.delivery_days import run_days
@@ -56,7 +58,8 @@ def test_the_map_is_carried_over_the_night(quick_run):
 
 
 def test_a_day_killed_part_way_resumes_from_the_last_saved_delivery(tmp_path):
-    params = {"places": QUICK_PLACES, "charger": "charger", "quick_day_deliveries": 2, "kill_after": [1, 1]}
+    params = {"places": QUICK_PLACES, "charger": "charger", "quick_day_deliveries": 2, "kill_after": [1, 1],
+              "trace": True}
     metrics = run_days(3, True, tmp_path / "out", tmp_path / "work", "office_small", params)
     assert metrics["resumed_days"] == 1
     assert metrics["days"] == 2 and metrics["deliveries"] == 4  # nothing lost: it was killed right after a save
@@ -64,6 +67,15 @@ def test_a_day_killed_part_way_resumes_from_the_last_saved_delivery(tmp_path):
     assert "exit code -9" in log and "process 2: exit code 0" in log
     days = json.loads((tmp_path / "out" / "days.json").read_text())["days"]
     assert [d["index"] for d in days[1]["deliveries"]] == [2, 3]
+    # the day's trace covers both its deliveries (the resumed process went on with it), one row a
+    # step, and `ratsim trace` explains a delivery of it
+    trace, record = load_run(tmp_path / "out" / "day-01")
+    steps = {d["index"]: d["steps"] for d in days[1]["deliveries"]}
+    assert {i: int(np.sum(trace["delivery"] == i)) for i in steps} == steps and len(trace["delivery"]) == sum(steps.values())
+    assert [d["index"] for d in record["deliveries"]] == [2, 3]
+    shown = subprocess.run([sys.executable, "-m", "benchmarks", "trace", str(tmp_path / "out" / "day-01"), "--delivery",
+                            "3"], capture_output=True, text=True, timeout=120)
+    assert shown.returncode == 0 and "delivery 3" in shown.stdout, shown.stdout + shown.stderr
     # a later invocation over the same work folder resumes the run: every day is read back, and
     # its speed comes from the days' own process times, not from the seconds the reading took
     again = run_days(3, True, tmp_path / "out2", tmp_path / "work", "office_small", params)

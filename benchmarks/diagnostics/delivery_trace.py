@@ -74,10 +74,13 @@ def load_arrays(path: Path, required, kind: str, part: str, absent: str, dtype=N
 
 
 def load_run(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """The trace's columns and the ``deliveries.json`` record of a run folder; UsageError naming
-    the file when either is missing, corrupt or lacks a column."""
+    """The trace's columns and the ``deliveries.json`` record of a run folder (or the ``day.json``
+    of one day's folder of office-delivery-days run with ``trace``); UsageError naming the file
+    when either is missing, corrupt or lacks a column."""
     run_dir = Path(run_dir)
     trace_path, record_path = run_dir / "trace.npz", run_dir / "deliveries.json"
+    if not record_path.exists() and (run_dir / "day.json").exists():
+        record_path = run_dir / "day.json"   # a day of office-delivery-days (its deliveries numbered across days)
     try:
         record = json.loads(record_path.read_text(encoding="utf-8"))
         record["deliveries"]

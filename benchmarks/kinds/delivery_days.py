@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.harness.fileio import save_figure_atomic, write_json_atomic
+from benchmarks.harness.fileio import save_figure_atomic, write_bytes_atomic, write_json_atomic
 from benchmarks.harness.memory import rss_mb
 from benchmarks.kinds.delivery import (DELIVERY_PARAMS, delivery_record, delivery_sequence, door_schedules,
                                        env_options, navigator_config)
@@ -58,9 +58,12 @@ DAYS_PARAMS: dict[str, Any] = {
                                     # charging), not only in the morning
     "kill_after": [],               # [day, deliveries]: that day's process SIGKILLs itself once, right after saving
                                     # that many deliveries (a test of the resume; off by default)
+    "trace": False,                 # each day also writes day-NN/trace.npz (every step's truth beside the navigator's
+                                    # state, for `ratsim trace DAY_DIR --delivery N`; a resumed day's covers its rest)
 }
 
 DAY_FILE = "day.json"
+TRACE_FILE = "trace.npz"
 STATE_DIR = "state"
 
 
@@ -122,6 +125,16 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     tour: dict[str, Any] | None = done.get("tour") if done else None
     resumes = int(done.get("resumes", 0)) + 1 if done else 0
     earlier_wall = float(done.get("process_wall_s") or 0.0) if done else 0.0
+    tracer = None
+    if p["trace"]:
+        from benchmarks.diagnostics.delivery_trace import DeliveryTrace
+
+        tracer = DeliveryTrace(task, nav)
+        if (day_dir / TRACE_FILE).is_file():
+            # resumed: the day's trace goes on from its last saved delivery (the one in progress is run again)
+            with np.load(day_dir / TRACE_FILE) as kept:
+                rows = kept["delivery"] < label
+                tracer.columns = {k: kept[k][rows].tolist() for k in kept.files}
 
     def process_wall() -> float:
         return earlier_wall + time.perf_counter() - started
@@ -129,6 +142,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     def checkpoint() -> None:
         """The robot's state saved as ``label``, then the records naming it, then older states gone."""
         save_navigator(nav, state_dir, label)
+        if tracer is not None:
+            tracer.save(day_dir / TRACE_FILE)
         _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False,
                    process_wall_s=process_wall())
         keep_only(state_dir, label)
@@ -153,7 +168,10 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
             goal, last = charger, True  # the day's hours are over: dock for the night
         t_wall = time.perf_counter()
         start_xy = tuple(float(v) for v in task._frame.pose[:2])
-        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]))
+        if tracer is not None:
+            tracer.delivery = label
+        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]),
+                                    on_step=None if tracer is None else tracer.record)
         record = delivery_record(label, goal, charger, task, info, report, start_xy, time.perf_counter() - t_wall)
         # the map's templates are those still matched; retired ones (no experience refers to them
         # after a prune) keep only their ids, counted apart
@@ -240,6 +258,13 @@ def run_days(seed: int, quick: bool, out_dir: str | Path, work_dir: str | Path, 
     if final.is_file():
         (out_dir / "final_map.npz").write_bytes(final.read_bytes())
         plot_final_map(world, final, out_dir / "days_final_map.png")
+    for day in range(days if p["trace"] else 0):
+        # each day's trace beside its record, where `ratsim trace OUT_DAY_DIR --delivery N` reads them
+        day_dir, keep = _day_dir(run_dir, day), out_dir / f"day-{day:02d}"
+        keep.mkdir(exist_ok=True)
+        for name in (DAY_FILE, TRACE_FILE):
+            if (day_dir / name).is_file():
+                write_bytes_atomic(keep / name, (day_dir / name).read_bytes())
     return days_metrics(day_records, wall, resumed, float(p["frame_dt"]))
 
 
