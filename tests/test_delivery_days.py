@@ -74,8 +74,9 @@ def test_a_day_killed_part_way_resumes_from_the_last_saved_delivery(tmp_path):
     assert {i: int(np.sum(trace["delivery"] == i)) for i in steps} == steps and len(trace["delivery"]) == sum(steps.values())
     assert [d["index"] for d in record["deliveries"]] == [2, 3]
     shown = subprocess.run([sys.executable, "-m", "benchmarks", "trace", str(tmp_path / "out" / "day-01"), "--delivery",
-                            "3"], capture_output=True, text=True, timeout=120)
+                            "3", "--plot", str(tmp_path / "d3.png")], capture_output=True, text=True, timeout=120)
     assert shown.returncode == 0 and "delivery 3" in shown.stdout, shown.stdout + shown.stderr
+    assert (tmp_path / "d3.png").stat().st_size > 10_000  # drawn over the day's floor, which day.json names
     # a later invocation over the same work folder resumes the run: every day is read back, and
     # its speed comes from the days' own process times, not from the seconds the reading took
     again = run_days(3, True, tmp_path / "out2", tmp_path / "work", "office_small", params)

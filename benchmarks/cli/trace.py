@@ -1,7 +1,8 @@
 """``ratsim trace RUN_DIR --delivery N``: what happened in one delivery of a traced delivery run.
 
 The run folder is one written by ``python -m benchmarks.kinds.delivery --trace`` (``trace.npz``
-beside ``deliveries.json``). Prints a table, one row every ``--every`` seconds: where the
+beside ``deliveries.json``), or one day's folder of ``office-delivery-days`` run with the
+parameter ``trace`` (``OUT/episodes/.../day-NN``: ``trace.npz`` beside ``day.json``). Prints a table, one row every ``--every`` seconds: where the
 robot truly was, how far its map pose was from there (a lost laser track shows as a
 growing error), the nearest walker, and the navigator's stalls, link
 failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
@@ -21,7 +22,8 @@ from benchmarks.harness.errors import UsageError
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     parser = subparsers.add_parser("trace", help="explain one delivery of a traced delivery run", description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_dir", metavar="RUN_DIR", help="folder of a run made with python -m benchmarks.kinds.delivery --trace")
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="folder of a run made with python -m benchmarks.kinds.delivery --trace, "
+                        "or a day's folder of office-delivery-days run with trace")
     parser.add_argument("--delivery", type=int, default=None, metavar="N", help="the delivery's index (0-based)")
     parser.add_argument("--every", type=float, default=5.0, metavar="S", help="seconds per table row (default 5)")
     parser.add_argument("--plot", default=None, metavar="FILE", help="also draw the delivery into this PNG")

@@ -216,7 +216,8 @@ def _write_day(day_dir: Path, spec: dict, records: list, label: int, tour, *, po
     stands (ground truth, the harness's; the navigator is never given it), written atomically.
     ``process_wall_s``: wall seconds the day's processes have run so far, all of them (a resumed
     day counts the killed process's time up to its last save); ``wall_s``: the last process's."""
-    doc = {"format": "ratsim-delivery-day/1", "day": int(spec["day"]), "complete": bool(complete), "state": int(label),
+    doc = {"format": "ratsim-delivery-day/1", "day": int(spec["day"]), "floor": str(spec["world"]),
+           "complete": bool(complete), "state": int(label),
            "pose": [float(v) for v in pose], "resumes": int(resumes), "tour": tour, "deliveries": records,
            "wall_s": wall_s, "process_wall_s": float(process_wall_s)}
     write_json_atomic(day_dir / DAY_FILE, doc)
