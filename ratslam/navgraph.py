@@ -6,8 +6,9 @@ nodes stand for free space and the edges for ways the robot has driven. Door nod
 from the laser: the free width across the robot (the nearest hits to either side, at the
 laser) narrowing below ``door_max_width_m`` for a short stretch (at most
 ``door_max_depth_m`` of the path, the depth of a door frame) between wider space on both
-sides is a door passed through; a node is put at its narrowest point and marked as a
-door. Rooms are the parts of the graph the door nodes separate. A guide names the room the
+sides, beside a wall's end (a face at most ``jamb_max_m`` long along the path on one side at
+least: not a chair or a desk beside an aisle), is a door passed through; a node is put at the
+middle of the stretch and marked as a door. Rooms are the parts of the graph the door nodes separate. A guide names the room the
 robot stands in ("this is the kitchen"), and a path is planned over the graph.
 
 Everything is in the frame of the poses it is given (the robot's own map: its experience
@@ -151,33 +152,32 @@ class NavigationGraph:
     def _width(self, r: np.ndarray, a: np.ndarray) -> tuple[float, float, float]:
         """Free width (m) across the robot at the laser (nearest hit to the left plus to the right,
         among hits within ``side_window_m`` of the laser along the heading; inf where a side has
-        none) and, on each side, the length along the path of the thing that nearest hit is on."""
+        none) and, on each side, the length along the path of the thing that nearest hit is on
+        (updates ``_sides``: a thing seen at the last scan keeps the longest length seen of it)."""
         c = self.config
         hit = np.isfinite(r) & (r < c.max_range_m * 0.999) & (r > 0)
         px, py = r * np.cos(a), r * np.sin(a)
         near = hit & (np.abs(px) <= c.side_window_m)
         along = hit & (np.abs(px) <= c.door_max_depth_m)
-        width = 0.0
         for i, side in enumerate((py, -py)):
             lateral = side[near & (side > 0)]
             if not lateral.size:
                 self._sides[i] = (math.inf, math.inf)
-                return math.inf, math.inf, math.inf
+                continue
             nearest = float(lateral.min())
-            width += nearest
             face = px[along & (side > 0) & (np.abs(side - nearest) <= c.jamb_band_m)]
             length = float(face.max() - face.min())
             last, known = self._sides[i]
-            # the same thing as at the last scan (its face seen from farther back counts), or a new one
             self._sides[i] = (nearest, max(known, length) if abs(nearest - last) <= c.jamb_band_m else length)
-        return width, self._sides[0][1], self._sides[1][1]
+        (left, face_left), (right, face_right) = self._sides
+        return left + right, face_left, face_right
 
     def _doorway(self, here: np.ndarray, th: float, width_faces: tuple[float, float, float]) -> None:
         """The state machine over the width along the path: wide, a short narrow stretch beside a
         wall's end (on one side at least, the face beside the robot is at most ``jamb_max_m`` long
-        along the path, as seen since it came into view), wide again. A width between ``door_max_width_m`` and ``wide_m`` is neither: it
-        changes nothing for up to ``approach_m`` of path, so where a doorway's edge falls between two
-        scans does not decide whether it is one."""
+        along the path, as seen since it came into view), wide again. A width between
+        ``door_max_width_m`` and ``wide_m`` is neither: it changes nothing for up to ``approach_m``
+        of path, so where a doorway's edge falls between two scans does not decide whether it is one."""
         c = self.config
         width, face_left, face_right = width_faces
         at = here + c.laser_forward_m * np.array([math.cos(th), math.sin(th)])
