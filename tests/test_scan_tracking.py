@@ -175,18 +175,13 @@ def test_a_fix_that_turns_the_heading_is_a_jump_to_confirm():
     assert math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08
 
 
-@pytest.mark.parametrize("needs_search", [
-    pytest.param(False, marks=pytest.mark.xfail(
-        strict=True, reason="by default the tracker lets a tracking step confirm a jump (docs/delivery-history.md, "
-                            "'One driver'); jump_needs_search fixes it, not yet measured on full delivery seed 3")),
-    True])
-def test_only_a_search_confirms_a_jump(needs_search):
-    """What the tracker's rule says: a jump proposed at a search waits for the next search; the
-    tracking steps between (ICP from the estimate alone, which falls into the same fit again)
-    neither take nor confirm it. Searches every 3 s, tracking every 0.5 s; the estimate is 0.2 rad
-    off in heading. By default a tracking step 0.5 s after the proposal takes it."""
-    tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.5, search_every_s=3.0, local_turn_rad=0.05,
-                                                     jump_needs_search=needs_search))
+def test_only_a_search_confirms_a_jump():
+    """What the tracker's rule says (by default): a jump proposed at a search waits for the next
+    search; the tracking steps between (ICP from the estimate alone, which falls into the same fit
+    again) neither take nor confirm it. Searches every 3 s, tracking every 0.5 s; the estimate is
+    0.2 rad off in heading. With ``jump_needs_search`` off a tracking step 0.5 s after the
+    proposal took it (a wrong fit taken so on waking: docs/delivery-history.md, "One driver")."""
+    tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.5, search_every_s=3.0, local_turn_rad=0.05))
     true = np.array([6.1, 3.4, 0.05])
     wrong = true + np.array([0.0, 0.0, 0.2])
     k = int(np.argmin(np.hypot(poses[:, 0] - true[0], poses[:, 1] - true[1])))

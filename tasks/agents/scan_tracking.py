@@ -52,12 +52,11 @@ class ScanTrackerConfig:
     local_m: float = 0.3             # a fix this near the estimate is local (taken at once) ...
     local_per_m: float = 0.05        # ... plus this per metre driven since the last fix ...
     jump_m: float = 1.0              # ... up to this; farther fixes are jumps, taken when the next search confirms them
-    jump_needs_search: bool = False  # ... and only a search may confirm one: the tracking steps between (ICP from the
+    jump_needs_search: bool = True   # ... and only a search may confirm one: the tracking steps between (ICP from the
                                      # estimate, which falls into the same wrong fit again) neither take nor confirm it.
                                      # Off, a tracking step 0.6 s after a search's proposal confirmed a fit 25 degrees
-                                     # off on waking (docs/delivery-history.md, "One driver"). On: full delivery seed 1
-                                     # 200 / 200, seeds 0 and 2 130 / 130 when stopped (docs/lifelong.md), seed 3 not
-                                     # yet, so the delivery figures are the old rule's; office-delivery-days turns it on
+                                     # off on waking (docs/delivery-history.md, "One driver"). On, full delivery: seeds
+                                     # 1 and 3 200 / 200 (SPL 0.93 both), seeds 0 and 2 130 / 130 when stopped
     local_turn_rad: float = 0.1      # a fix turning the heading more than this is a jump too: odometry's heading drifts
                                      # a few degrees a minute, and the 10-17 degree turns fits gave in doorways while the
                                      # robot turned were mostly wrong (0.3 took one at lab_2's door, the track was lost and
