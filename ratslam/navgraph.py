@@ -6,9 +6,8 @@ nodes stand for free space and the edges for ways the robot has driven. Door nod
 from the laser: the free width across the robot (the nearest hits to either side, at the
 laser) narrowing below ``door_max_width_m`` for a short stretch (at most
 ``door_max_depth_m`` of the path, the depth of a door frame) between wider space on both
-sides, beside a wall's end (a face at most ``jamb_max_m`` long along the path on one side at
-least: not a chair or a desk beside an aisle), is a door passed through; a node is put at the
-middle of the stretch and marked as a door. Rooms are the parts of the graph the door nodes separate. A guide names the room the
+sides is a door passed through; a node is put at its narrowest point and marked as a
+door. Rooms are the parts of the graph the door nodes separate. A guide names the room the
 robot stands in ("this is the kitchen"), and a path is planned over the graph.
 
 Everything is in the frame of the poses it is given (the robot's own map: its experience
@@ -38,17 +37,13 @@ class NavGraphConfig:
     approach_m: float = 0.2            # ... over at least this much path before and after it
     door_max_depth_m: float = 0.8      # the narrow stretch is at most this long (the wall and the window: not a corridor)
     door_merge_m: float = 0.8          # a door found this near a door node is that door again
-    jamb_max_m: float = 0.35           # at the narrowest point, the face beside the robot on at least one side runs at
-                                       # most this far along the path: a wall's end (0.15 m), not a chair beside an
-                                       # aisle (0.5 m) or a corridor's side
-    jamb_band_m: float = 0.05          # ... that face: the hits this near (sideways) to that side's nearest one
     side_window_m: float = 0.15        # hits within this of the laser along the heading measure the width
     laser_forward_m: float = 0.16      # the laser ahead of the robot's origin
     max_range_m: float = 8.0           # ranges at or beyond this are no hit
 
     def __post_init__(self) -> None:
         for name in ("node_spacing_m", "revisit_m", "door_max_width_m", "wide_m", "door_max_depth_m",
-                     "door_merge_m", "jamb_max_m", "jamb_band_m", "side_window_m", "max_range_m"):
+                     "door_merge_m", "side_window_m", "max_range_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ConfigError("must be a finite number > 0", field=f"navgraph.{name}", value=v)
@@ -75,17 +70,11 @@ class NavigationGraph:
         self.names: dict[int, str] = {}       # node -> the room name the guide gave there
         self._s = 0.0                          # path length driven (m)
         self._last_xy: np.ndarray | None = None
-        # the doorway being passed: (s at entry, s of its last narrow scan, narrowest width, where the
-        # laser was at both, the longest face seen on its left and on its right), then (where its
-        # middle is, s at its exit); the wide stretch before it (its first and last s)
-        self._narrow: tuple[float, float, float, np.ndarray, np.ndarray, float, float] | None = None
+        # the doorway being passed: (s at entry, narrowest width, where) and the wide stretch before it
+        self._narrow: tuple[float, float, np.ndarray] | None = None
         self._wide_since: float | None = None
-        self._wide_last = 0.0
-        self._door_exit: tuple[np.ndarray, float] | None = None
+        self._door_exit: tuple[float, float, np.ndarray, float] | None = None
         self._passage_nodes: list[int] = []
-        # on the left and the right: the nearest hit's distance at the last scan and the length along
-        # the path of the face it is on, as far as the scans since it came into view have seen
-        self._sides = [(math.inf, math.inf), (math.inf, math.inf)]
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -149,95 +138,64 @@ class NavigationGraph:
             self.edges.add((min(self.current, k), max(self.current, k)))
         self.current = k
 
-    def _width(self, r: np.ndarray, a: np.ndarray) -> tuple[float, float, float]:
-        """Free width (m) across the robot at the laser (nearest hit to the left plus to the right,
-        among hits within ``side_window_m`` of the laser along the heading; inf where a side has
-        none) and, on each side, the length along the path of the thing that nearest hit is on
-        (updates ``_sides``: a thing seen at the last scan keeps the longest length seen of it)."""
+    def _width(self, r: np.ndarray, a: np.ndarray) -> float:
+        """Free width (m) across the robot at the laser: nearest hit to the left plus to the right,
+        among hits within ``side_window_m`` of the laser along the heading (inf where a side has none)."""
         c = self.config
         hit = np.isfinite(r) & (r < c.max_range_m * 0.999) & (r > 0)
         px, py = r * np.cos(a), r * np.sin(a)
         near = hit & (np.abs(px) <= c.side_window_m)
-        along = hit & (np.abs(px) <= c.door_max_depth_m)
-        for i, side in enumerate((py, -py)):
-            lateral = side[near & (side > 0)]
-            if not lateral.size:
-                self._sides[i] = (math.inf, math.inf)
-                continue
-            nearest = float(lateral.min())
-            face = px[along & (side > 0) & (np.abs(side - nearest) <= c.jamb_band_m)]
-            length = float(face.max() - face.min())
-            last, known = self._sides[i]
-            self._sides[i] = (nearest, max(known, length) if abs(nearest - last) <= c.jamb_band_m else length)
-        (left, face_left), (right, face_right) = self._sides
-        return left + right, face_left, face_right
+        left = py[near & (py > 0)]
+        right = -py[near & (py < 0)]
+        if not left.size or not right.size:
+            return math.inf
+        return float(left.min() + right.min())
 
-    def _doorway(self, here: np.ndarray, th: float, width_faces: tuple[float, float, float]) -> None:
-        """The state machine over the width along the path: wide, a short narrow stretch beside a
-        wall's end (on one side at least, the face beside the robot is at most ``jamb_max_m`` long
-        along the path, as seen since it came into view), wide again. A width between
-        ``door_max_width_m`` and ``wide_m`` is neither: it changes nothing for up to ``approach_m``
-        of path, so where a doorway's edge falls between two scans does not decide whether it is one."""
+    def _doorway(self, here: np.ndarray, th: float, width: float) -> None:
+        """The state machine over the width along the path: wide, a short narrow stretch, wide again."""
         c = self.config
-        width, face_left, face_right = width_faces
         at = here + c.laser_forward_m * np.array([math.cos(th), math.sin(th)])
         s = self._s
-        wide, narrow = width >= c.wide_m, width < c.door_max_width_m
-        if self._door_exit is not None:            # through a doorway: is the far side wide?
-            where, exit_s = self._door_exit
-            if wide:
-                self._wide_last = s
+        if self._door_exit is not None:
+            entry_s, w_min, where, exit_s = self._door_exit
+            if width >= c.wide_m:
                 if s - exit_s >= c.approach_m:
                     self._door_exit = None
                     self._add_door(where)
                     self._wide_since = exit_s
-            elif narrow or s - self._wide_last > c.approach_m:
-                self._door_exit = None             # narrowed again before the far side opened out: no door
-                self._passage_nodes.clear()
-                self._wide_since = None
-            return
-        if self._narrow is not None:               # in a narrow stretch
-            entry_s, last_s, w_min, entry_at, last_at, jamb_left, jamb_right = self._narrow
-            if narrow:
+                return
+            self._door_exit = None          # narrowed again before the far side opened out: no door
+            self._passage_nodes.clear()
+        if self._narrow is not None:
+            entry_s, w_min, where = self._narrow
+            if width < c.door_max_width_m:
                 if width < w_min and width >= c.door_min_width_m:
-                    w_min = width
-                jamb_left, jamb_right = max(jamb_left, face_left), max(jamb_right, face_right)
+                    self._narrow = (entry_s, width, at)
                 if s - entry_s > c.door_max_depth_m:
-                    self._narrow = None            # a narrow corridor, not a doorway
+                    self._narrow = None      # a narrow corridor, not a doorway
                     self._passage_nodes.clear()
                     self._wide_since = None
-                    return
-                self._narrow = (entry_s, s, w_min, entry_at, at, jamb_left, jamb_right)
                 return
-            if wide:
-                self._narrow = None
-                self._wide_since = self._wide_last = s
-                if math.isfinite(w_min) and last_s - entry_s <= c.door_max_depth_m \
-                        and min(jamb_left, jamb_right) <= c.jamb_max_m:
-                    where = 0.5 * (entry_at + last_at)  # the middle of the narrow stretch
-                    self._door_exit = (where, s)
-                    if c.approach_m <= 0:
-                        self._door_exit = None
-                        self._add_door(where)
-                    return
-                self._passage_nodes.clear()
-            elif s - last_s > c.approach_m:
-                self._narrow = None                # neither narrow nor wide for long: no doorway
-                self._passage_nodes.clear()
-                self._wide_since = None
+            self._narrow = None
+            if width >= c.wide_m and w_min >= c.door_min_width_m and s - entry_s <= c.door_max_depth_m:
+                self._door_exit = (entry_s, w_min, where, s)
+                if c.approach_m <= 0:
+                    self._door_exit = None
+                    self._add_door(where)
+                    self._wide_since = s
+                return
+            self._passage_nodes.clear()
+            self._wide_since = s if width >= c.wide_m else None
             return
-        if wide:
+        if width >= c.wide_m:
             if self._wide_since is None:
                 self._wide_since = s
-            self._wide_last = s
-        elif narrow:
-            if self._wide_since is not None and s - self._wide_since >= c.approach_m \
-                    and s - self._wide_last <= c.approach_m:
-                self._narrow = (s, s, width if width >= c.door_min_width_m else math.inf, at, at, face_left,
-                                face_right)
+        elif width < c.door_max_width_m:
+            if self._wide_since is not None and s - self._wide_since >= c.approach_m:
+                self._narrow = (s, width if width >= c.door_min_width_m else math.inf, at)
                 self._passage_nodes.clear()
             self._wide_since = None
-        elif self._wide_since is not None and s - self._wide_last > c.approach_m:
+        else:
             self._wide_since = None
 
     def _add_door(self, where: np.ndarray) -> None:
