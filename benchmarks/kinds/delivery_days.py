@@ -160,7 +160,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         if float(p["prune_radius_m"]) > 0:
             nav.maintain(float(p["prune_radius_m"]))  # switched on, docked: maintenance before it drives
     obs = None
-    world_t0 = float(task._frame.t)
+    # the day's hours count from its first delivery: a resumed day has spent its records' time already
+    world_t0 = float(task._frame.t) - sum(float(r["time_s"]) for r in records)
     for i in range(len(records), len(goals)):
         goal = goals[i]
         last = quick and i == len(goals) - 1
