@@ -2,8 +2,8 @@
 
 The run folder is one written by ``python -m benchmarks.kinds.delivery --trace`` (``trace.npz``
 beside ``deliveries.json``), or one day's folder of ``office-delivery-days`` run with the
-parameter ``trace`` (``OUT/episodes/.../day-NN``: ``trace.npz`` beside ``day.json``). Prints a table, one row every ``--every`` seconds: where the
-robot truly was, how far its map pose was from there (a lost laser track shows as a
+parameter ``trace`` (``OUT/episodes/.../day-NN``: ``trace.npz`` beside ``day.json``). Prints a
+table, one row every ``--every`` seconds: where the robot truly was, how far its map pose was from there (a lost laser track shows as a
 growing error), the nearest walker, and the navigator's stalls, link
 failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
 ``--local FILE --at T1,T2,...`` draws the local planner's view T seconds into the delivery
