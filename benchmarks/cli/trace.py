@@ -3,9 +3,9 @@
 The run folder is one written by ``python -m benchmarks.kinds.delivery --trace`` (``trace.npz``
 beside ``deliveries.json``), or one day's folder of ``office-delivery-days`` run with the
 parameter ``trace`` (``OUT/episodes/.../day-NN``: ``trace.npz`` beside ``day.json``). Prints a
-table, one row every ``--every`` seconds: where the robot truly was, how far its map pose was from there (a lost laser track shows as a
-growing error), the nearest walker, and the navigator's stalls, link
-failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
+table, one row every ``--every`` seconds: where the robot truly was, how far its map pose was
+from there (a lost laser track shows as a growing error), the nearest walker, and the
+navigator's stalls, link failures and blocked zones. ``--plot FILE`` also draws the delivery over the floor plan.
 ``--local FILE --at T1,T2,...`` draws the local planner's view T seconds into the delivery
 (its laser grid, local path, map route, blocked zones), from the ``inspect_N.npz`` that
 ``python -m benchmarks.kinds.delivery --inspect N`` wrote. Without ``--delivery``, lists the run's
