@@ -192,7 +192,12 @@ class PlanningConfig:
     """Temporal-map planning over the experience map."""
 
     min_confidence: float = 0.1          # links below this confidence are not planned over
-    confidence_weighting: bool = True    # travel cost = time / confidence
+    confidence_weighting: bool = True    # travel cost = time / confidence (+ failure_cost_s's term)
+    #: what a failed try of a link costs beyond its own time (the stall that finds it shut, s):
+    #: a link's cost is then the expected time to get across when a try succeeds with probability
+    #: its confidence c, time / c + failure_cost_s * (1 - c) / c. 0 (time / c alone) makes a short
+    #: link that failed cheap however often it failed (a false link through a wall: docs/lifelong.md)
+    failure_cost_s: float = 0.0
     blocked_cost_s: float = 600.0        # added to a link that passes through a blocked zone (Planner.route(blocked=...))
 
     def __post_init__(self) -> None:
@@ -200,6 +205,8 @@ class PlanningConfig:
                "min_confidence", self.min_confidence, "must be in [0, 1]")
         _check(isinstance(self.blocked_cost_s, (int, float)) and math.isfinite(self.blocked_cost_s)
                and self.blocked_cost_s >= 0, "blocked_cost_s", self.blocked_cost_s, "must be a finite number >= 0")
+        _check(isinstance(self.failure_cost_s, (int, float)) and math.isfinite(self.failure_cost_s)
+               and self.failure_cost_s >= 0, "failure_cost_s", self.failure_cost_s, "must be a finite number >= 0")
         _check(isinstance(self.confidence_weighting, bool), "confidence_weighting",
                self.confidence_weighting, "must be true or false")
 

@@ -4,7 +4,8 @@ The temporal map holds the travel time from the robot's experience to every othe
 the link times (Dijkstra, ``scipy.sparse.csgraph``); the route to a goal follows the steepest
 descent of that map from the goal back to the start and is returned as map-coordinate
 waypoints. Links are traversable both ways; a link's cost is its time divided by its
-confidence, so links that failed to be traversed are avoided before they are removed.
+confidence, plus (``failure_cost_s``) what the expected failed tries cost, so links that failed
+to be traversed are avoided before they are removed.
 """
 
 from __future__ import annotations
@@ -124,7 +125,10 @@ class Planner:
             src, dst = links["src"][ok], links["dst"][ok]
             cost = links["dt"][ok]
             if self.config.confidence_weighting:
-                cost = cost / np.maximum(links["confidence"][ok], 1e-9)
+                conf = np.maximum(links["confidence"][ok], 1e-9)
+                cost = cost / conf
+                if self.config.failure_cost_s > 0:
+                    cost = cost + self.config.failure_cost_s * (1.0 - conf) / conf
             if len(blocked) and len(src):
                 poses = self.map.poses
                 cost = cost + self.config.blocked_cost_s * segments_through(poses[src, :2], poses[dst, :2], blocked)

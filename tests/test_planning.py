@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ratslam.config import ExperienceMapConfig, PlanningConfig
-from ratslam.errors import InputError
+from ratslam.errors import ConfigError, InputError
 from ratslam.experience_map import ExperienceMap
 from ratslam.planning import Planner
 
@@ -91,6 +91,34 @@ def test_low_confidence_links_cost_more():
     assert list(planner.route(2, 0).experiences) == [0, 1, 2]
     em.report_traversal(0, 1, False)                  # confidence 0.5: 2 s now costs 4 s
     assert list(planner.route(2, 0).experiences) == [0, 3, 2]
+
+
+def test_a_short_link_that_failed_costs_its_failed_tries():
+    """A 1 s link tried and failed three times (confidence 0.125) against a 40 s way round:
+    time / confidence alone (8 s) keeps the short link; with failure_cost_s its expected cost,
+    time / c + failure_cost_s * (1 - c) / c, is 218 s and the way round wins."""
+    cfg = ExperienceMapConfig(relax_iterations=0, link_failure_factor=0.5, link_min_confidence=0.1)
+    em = ExperienceMap(cfg, (500, 500, 36))
+    em.update((0.0, 0.0, 0.0), 0, 0.0)
+    em.integrate(1.0, 0.0, 1.0); em.update((50.0, 0.0, 0.0), 1, 1.0)         # 0 -> 1: 1 s
+    em.integrate(1.0, 0.0, 20.0); em.update((100.0, 100.0, 0.0), 2, 21.0)    # 1 -> 2: 20 s
+    em.integrate(1.0, 0.0, 20.0); em.update((0.0, 0.0, 0.0), 0, 41.0)        # 2 -> 0: 20 s (closure)
+    assert em.n_experiences == 3
+    for _ in range(3):
+        em.report_traversal(0, 1, False)
+    conf = em.links()["confidence"][em.find_link(0, 1)]
+    assert conf == pytest.approx(0.125)
+    plain = Planner(em, PlanningConfig())
+    assert plain.temporal_map(0)[1] == pytest.approx(1.0 / 0.125)
+    assert list(plain.route(1, 0).experiences) == [0, 1]
+    costed = Planner(em, PlanningConfig(failure_cost_s=30.0))
+    assert costed.path_cost([0, 1]) == pytest.approx(1.0 / 0.125 + 30.0 * 0.875 / 0.125)
+    assert costed.temporal_map(0)[1] == pytest.approx(40.0)
+    assert list(costed.route(1, 0).experiences) == [0, 2, 1]
+    # an untried link (confidence 1) costs its time, with or without the failure cost
+    assert costed.path_cost([1, 2]) == pytest.approx(20.0)
+    with pytest.raises(ConfigError, match="failure_cost_s"):
+        PlanningConfig(failure_cost_s=-1.0)
 
 
 def test_made_until_plans_only_over_the_core_map():
