@@ -61,7 +61,7 @@ class PathDriver:
         self._seg = 0
         self._backoff = 0.0
 
-    def set_path(self, path: np.ndarray, keep_progress: bool = False) -> None:
+    def set_path(self, path: np.ndarray) -> None:
         """A new path to follow (replanning); progress restarts at the segment nearest the robot."""
         self.path = np.asarray(path, float).reshape(-1, 2)
         self._seg = 0
