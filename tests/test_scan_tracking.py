@@ -69,7 +69,18 @@ def _tracker_with_tour(config=None):
     return tr, poses
 
 
+def _drive(tr, pose, metres, step=0.05):
+    """The robot drives ``metres`` straight ahead (the tracker told by exact odometry); its new true pose."""
+    pose = np.array(pose, float)
+    for _ in range(int(round(metres / step))):
+        tr.integrate(step / 0.1, 0.0, 0.1)
+        pose[:2] += step * np.array([math.cos(pose[2]), math.sin(pose[2])])
+    return pose
+
+
 def test_tracker_search_corrects_a_metre_and_a_half_error_once_confirmed():
+    """A search proposes the jump; a search from the same spot does not confirm it (the same
+    scan again is no evidence), one from 0.6 m on does."""
     tr, poses = _tracker_with_tour()
     true = np.array([7.3, 3.9, 0.1])
     wrong = true + np.array([-1.5, 0.4, 0.08])
@@ -77,7 +88,10 @@ def test_tracker_search_corrects_a_metre_and_a_half_error_once_confirmed():
     tr.seed(k, relative(poses[k], wrong))
     tr.update(0.0, cast(true), poses)
     assert tr.jumps == 0  # one search proposes the jump ...
-    assert tr.update(0.2, cast(true), poses)  # ... the next confirms it
+    for t in (0.2, 0.4, 0.6):
+        assert not tr.update(t, cast(true), poses)  # ... searches from where it stands do not confirm it ...
+    true = _drive(tr, true, 0.6)
+    assert tr.update(0.8, cast(true), poses)  # ... the next search after driving on does
     est = tr.pose(poses)
     assert math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08
     assert abs(est[2] - true[2]) < math.radians(2.0)
@@ -169,6 +183,7 @@ def test_a_fix_that_turns_the_heading_is_a_jump_to_confirm():
     tr.seed(k, relative(poses[k], wrong))
     assert not tr.update(0.0, cast(true), poses)
     assert abs(tr.pose(poses)[2] - wrong[2]) < 1e-9  # proposed, not taken
+    true = _drive(tr, true, 0.6)
     assert tr.update(0.2, cast(true), poses)
     est = tr.pose(poses)
     assert abs(est[2] - true[2]) < math.radians(2.0) and tr.jumps == 1
@@ -176,9 +191,10 @@ def test_a_fix_that_turns_the_heading_is_a_jump_to_confirm():
 
 
 def test_only_a_search_confirms_a_jump():
-    """What the tracker's rule says (by default): a jump proposed at a search waits for the next
-    search; the tracking steps between (ICP from the estimate alone, which falls into the same fit
-    again) neither take nor confirm it. Searches every 3 s, tracking every 0.5 s; the estimate is
+    """What the tracker's rule says (by default): a jump proposed at a search waits for a later
+    search from another viewpoint (``confirm_moved_m``: a robot standing still sees the same scan
+    and ICP falls into the same fit); the tracking steps between (ICP from the estimate alone)
+    neither take nor confirm it. Searches every 3 s, tracking every 0.5 s; the estimate is
     0.2 rad off in heading. With ``jump_needs_search`` off a tracking step 0.5 s after the
     proposal took it (a wrong fit taken so on waking: docs/delivery-history.md, "One driver")."""
     tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.5, search_every_s=3.0, local_turn_rad=0.05))
@@ -187,10 +203,14 @@ def test_only_a_search_confirms_a_jump():
     k = int(np.argmin(np.hypot(poses[:, 0] - true[0], poses[:, 1] - true[1])))
     tr.seed(k, relative(poses[k], wrong))
     assert not tr.update(0.0, cast(true), poses)  # the search proposes the jump
-    for t in (0.5, 1.0, 1.5, 2.0, 2.5):  # tracking steps: the same fit, not taken
+    for t in np.arange(0.5, 6.01, 0.5):  # standing still: tracking steps and a search, the same fit, not taken
         tr.update(t, cast(true), poses)
         assert abs(tr.pose(poses)[2] - wrong[2]) < 1e-9 and tr.jumps == 0
-    assert tr.update(3.0, cast(true), poses)  # the next search finds it again: taken
+    for t in (6.5, 7.0, 7.5, 8.0, 8.5):  # driving on: tracking steps, the same fit, not taken
+        true = _drive(tr, true, 0.15)
+        tr.update(t, cast(true), poses)
+        assert tr.jumps == 0
+    assert tr.update(9.0, cast(true), poses)  # the next search, 0.75 m on, finds it again: taken
     est = tr.pose(poses)
     assert abs(est[2] - true[2]) < math.radians(2.0) and tr.jumps == 1
 
@@ -357,7 +377,8 @@ def test_a_jump_must_fit_what_the_robot_saw_all_round_it():
     the track stays; without ``history_m`` the history is not asked for."""
     true = np.array([7.3, 3.9, 0.1])
     wrong = true + np.array([-1.5, 0.4, 0.08])
-    cfg = ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1, history_m=4.0)
+    # the robot stands still here: confirmation from another viewpoint is off, the history is what is tested
+    cfg = ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1, history_m=4.0, confirm_moved_m=0.0)
     for seen_at, moves in ((true, True), (wrong, False)):
         tr, poses = _tracker_with_tour(cfg)
         k = int(np.argmin(np.hypot(poses[:, 0] - wrong[0], poses[:, 1] - wrong[1])))
@@ -372,7 +393,7 @@ def test_a_jump_must_fit_what_the_robot_saw_all_round_it():
             assert tr.jumps == 1 and math.hypot(est[0] - true[0], est[1] - true[1]) < 0.08 and there > here
         else:
             assert tr.jumps == 0 and math.hypot(est[0] - true[0], est[1] - true[1]) > 1.0 and there < here
-    tr, poses = _tracker_with_tour()
+    tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1, confirm_moved_m=0.0))
     k = int(np.argmin(np.hypot(poses[:, 0] - wrong[0], poses[:, 1] - wrong[1])))
     tr.seed(k, relative(poses[k], wrong))
     for t in (0.0, 0.2):

@@ -57,6 +57,12 @@ class ScanTrackerConfig:
                                      # Off, a tracking step 0.6 s after a search's proposal confirmed a fit 25 degrees
                                      # off on waking (docs/delivery-history.md, "One driver"). On, full delivery: seeds
                                      # 1 and 3 200 / 200 (SPL 0.93 both), seeds 0 and 2 130 / 130 when stopped
+    confirm_moved_m: float = 0.5     # ... and from another viewpoint: the robot moved this far (net) since the proposal
+    confirm_turned_rad: float = 1.57  # ... or turned this far (the laser sees 180 degrees: half its view new). A robot
+                                     # standing still sees the same scan at every search and ICP falls into the same
+                                     # fit, so a second search is no evidence: stalled against lab_1's east wall
+                                     # (office_large days, day 0, delivery 150) two searches 3 s apart confirmed a fit
+                                     # 3 m off, and RatSLAM, following the track, linked across the wall. Either 0: off
     local_turn_rad: float = 0.1      # a fix turning the heading more than this is a jump too: odometry's heading drifts
                                      # a few degrees a minute, and the 10-17 degree turns fits gave in doorways while the
                                      # robot turned were mostly wrong (0.3 took one at lab_2's door, the track was lost and
@@ -92,7 +98,8 @@ class ScanTrackerConfig:
         check_config_fields(
             self, "scan_tracker", signed=("forward_m",), fractions=fractions,
             positive=tuple(n for n, f in self.__dataclass_fields__.items()
-                           if f.type == "float" and n not in fractions + ("forward_m", "history_m")),
+                           if f.type == "float" and n not in fractions + ("forward_m", "history_m", "confirm_moved_m",
+                                                                             "confirm_turned_rad")),
             at_least_one=("max_starts", "iterations", "min_points", "anchor_candidates"))
 
 
@@ -271,7 +278,9 @@ class ScanTracker:
         self._tree: cKDTree | None = None
         self._normals = np.zeros((0, 2))
         self._cloud_at = np.zeros(2)
-        self._pending: tuple[int, np.ndarray] | None = None  # a proposed jump awaiting confirmation
+        # a proposed jump awaiting confirmation: the experience it is kept relative to, the
+        # robot's pose there (carried by odometry since) and that pose at the proposal
+        self._pending: tuple[int, np.ndarray, np.ndarray] | None = None
 
     # -- references ------------------------------------------------------------------------
 
@@ -477,15 +486,21 @@ class ScanTracker:
         return float(np.isfinite(dist).mean())
 
     def _confirmed(self, poses: np.ndarray, fix: np.ndarray) -> bool:
-        """True when ``fix`` agrees (within 0.5 m and 0.3 rad) with the jump proposed at the last search,
-        carried by odometry since; otherwise ``fix`` becomes the proposal."""
+        """True when ``fix`` agrees (within 0.5 m and 0.3 rad) with the jump proposed at an earlier
+        search, carried by odometry since, and the robot has moved ``confirm_moved_m`` or turned
+        ``confirm_turned_rad`` since that proposal (the same view again is no new evidence: the
+        proposal is kept until the robot has); otherwise ``fix`` becomes the proposal."""
+        c = self.cfg
         if self._pending is not None:
-            a, rel = self._pending
+            a, rel, rel0 = self._pending
             p = compose(poses[a], rel)
             if math.hypot(p[0] - fix[0], p[1] - fix[1]) < 0.5 and abs(wrap_angle(p[2] - fix[2])) < 0.3:
-                return True
+                moved = math.hypot(rel[0] - rel0[0], rel[1] - rel0[1])
+                turned = abs(wrap_angle(rel[2] - rel0[2]))
+                return moved >= c.confirm_moved_m or turned >= c.confirm_turned_rad
         a = int(np.argmin(np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])))
-        self._pending = (a, relative(poses[a], fix))
+        rel = relative(poses[a], fix)
+        self._pending = (a, rel, rel.copy())
         return False
 
     def in_sight(self, origin: np.ndarray, targets: np.ndarray, tree: cKDTree | None = None) -> np.ndarray:
