@@ -68,6 +68,21 @@ def test_a_route_flipping_between_two_ways_shows_as_route_jumps(tmp_path):
     assert rows[0]["route_s"] == 60.0
 
 
+def test_the_laser_tracks_jumps_and_proposals_show_per_stretch(tmp_path):
+    """Traces that hold the track's counts: jumps taken at 33 s and 37 s of the run, a jump
+    proposed from 31 s until the first is taken and another from 39 s; each 5 s stretch of the
+    second delivery (from 20 s) counts its own jumps and says whether a proposal waits at its
+    end. Older traces summarise without them."""
+    trace, record = load_run(_run(tmp_path))
+    assert "track_jumps" not in summarise(trace, record, 1)[0]
+    t = trace["t"]
+    trace = dict(trace, track_jumps=(t >= 33.0).astype(float) + (t >= 37.0),
+                 track_proposal=(((t >= 31.0) & (t < 33.0)) | (t >= 39.0)).astype(float))
+    rows = summarise(trace, record, 1, every_s=5.0)
+    assert [r["track_jumps"] for r in rows] == [0, 0, 1, 1]
+    assert [r["proposal"] for r in rows] == [0, 0, 0, 1]
+
+
 def test_ratsim_trace_lists_failures_and_prints_a_delivery(tmp_path, capsys):
     run = _run(tmp_path, lost_from=30.0)
     assert main(["trace", str(run)]) == 0

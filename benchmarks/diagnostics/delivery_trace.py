@@ -135,7 +135,9 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
     and the navigator's counts at the stretch's end (stalls, excused stalls, link failures,
     blocked zones, collisions since the delivery began); from traces that hold the route
     (``route_ahead_x``), also how often in the stretch the route's point 3 m ahead jumped
-    over ``ROUTE_JUMP_M`` (a new way chosen) and the route's travel time at its end."""
+    over ``ROUTE_JUMP_M`` (a new way chosen) and the route's travel time at its end; from traces
+    that hold the track's counts (``track_jumps``), the jumps the laser track took in the stretch
+    and whether a proposed jump awaited confirmation at its end."""
     if not every_s > 0:
         raise UsageError("must be a positive number of seconds", field="every_s", value=every_s)
     rot, trans = map_to_world(trace, record)
@@ -165,6 +167,11 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
         if jumps is not None:
             out[-1]["route_jumps"] = int(jumps[bins == b].sum())
             out[-1]["route_s"] = round(float(trace["route_s"][last]), 1)
+        if "track_jumps" in trace:
+            # the laser track's jumps taken in the stretch, and whether one waits for confirmation at its end
+            before = trace["track_jumps"][sel[0] - 1] if sel[0] > rows[0] else trace["track_jumps"][rows[0]]
+            out[-1]["track_jumps"] = int(trace["track_jumps"][last] - before)
+            out[-1]["proposal"] = int(trace["track_proposal"][last])
     return out
 
 

@@ -258,16 +258,19 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
 
     def diagnostics(self) -> dict[str, float]:
         """The navigator's state now, as numbers (a trace's columns): its map pose, the laser
-        track, this delivery's stalls, link failures and replans, the blocked zones in force,
-        whether it has declared arrival, the nearest laser range, and the route:
-        its travel time and its point 3 m ahead (a route flipping between two ways shows as
-        that point jumping back and forth)."""
+        track (valid, its anchor, fixes and jumps so far, a jump proposed and not yet
+        confirmed), this delivery's stalls, link failures and replans, the blocked zones in
+        force, whether it has declared arrival, the nearest laser range, and the route: its
+        travel time and its point 3 m ahead (a route flipping between two ways shows as that
+        point jumping back and forth)."""
         x, y, th = (float(v) for v in self.pose)
         tr = self.tracker
         laser = self._last_laser
         ahead = self.driver.carrot(x, y, 3.0) if len(self.driver.path) else (math.nan, math.nan)
         return {"map_x": x, "map_y": y, "map_th": th,
                 "track_valid": float(tr is not None and tr.valid), "track_anchor": float(tr.anchor if tr else -1),
+                "track_fixes": float(tr.fixes if tr else 0), "track_jumps": float(tr.jumps if tr else 0),
+                "track_proposal": float(tr is not None and tr.proposal_pending),
                 "stalls": float(self._stalls), "declared": float(self.declared),
                 "link_failures": float(getattr(self, "link_failures", 0)), "replans": float(getattr(self, "replans", 0)),
                 "blocked_zones": float(sum(1 for z in self._blocked if z[3] > self.time)),

@@ -485,6 +485,11 @@ class ScanTracker:
         dist, _ = tree.query(p, distance_upper_bound=self.cfg.history_inlier_m)
         return float(np.isfinite(dist).mean())
 
+    @property
+    def proposal_pending(self) -> bool:
+        """Whether a search has proposed a jump that no later search has yet confirmed."""
+        return self._pending is not None
+
     def _confirmed(self, poses: np.ndarray, fix: np.ndarray) -> bool:
         """True when ``fix`` agrees (within 0.5 m and 0.3 rad) with the jump proposed at an earlier
         search, carried by odometry since, and the robot has moved ``confirm_moved_m`` or turned
