@@ -56,13 +56,15 @@ class ScanTrackerConfig:
                                      # estimate, which falls into the same wrong fit again) neither take nor confirm it.
                                      # Off, a tracking step 0.6 s after a search's proposal confirmed a fit 25 degrees
                                      # off on waking (docs/delivery-history.md, "One driver"). On, full delivery: seeds
-                                     # 1 and 3 200 / 200 (SPL 0.93 both), seeds 0 and 2 130 / 130 when stopped
+                                     # 0, 1 and 3 200 / 200 (SPL 0.94, 0.93, 0.93), seed 2 130 / 130 when stopped
     confirm_moved_m: float = 0.5     # ... and from another viewpoint: the robot moved this far (net) since the proposal
     confirm_turned_rad: float = 1.57  # ... or turned this far (the laser sees 180 degrees: half its view new). A robot
                                      # standing still sees the same scan at every search and ICP falls into the same
                                      # fit, so a second search is no evidence: stalled against lab_1's east wall
                                      # (office_large days, day 0, delivery 150) two searches 3 s apart confirmed a fit
-                                     # 3 m off, and RatSLAM, following the track, linked across the wall. Either 0: off
+                                     # 3 m off, and RatSLAM, following the track, linked across the wall (two 4 h days:
+                                     # 327 / 332 with it, docs/lifelong.md; full delivery with it: seeds 0-3 200 / 200,
+                                     # seed 0's run identical to the one without). Either 0: off
     local_turn_rad: float = 0.1      # a fix turning the heading more than this is a jump too: odometry's heading drifts
                                      # a few degrees a minute, and the 10-17 degree turns fits gave in doorways while the
                                      # robot turned were mostly wrong (0.3 took one at lab_2's door, the track was lost and
