@@ -125,10 +125,9 @@ class Planner:
             src, dst = links["src"][ok], links["dst"][ok]
             cost = links["dt"][ok]
             if self.config.confidence_weighting:
+                # time / c + failure_cost_s * (1 - c) / c: the expected time across (time / c when 0)
                 conf = np.maximum(links["confidence"][ok], 1e-9)
-                cost = cost / conf
-                if self.config.failure_cost_s > 0:
-                    cost = cost + self.config.failure_cost_s * (1.0 - conf) / conf
+                cost = (cost + self.config.failure_cost_s * (1.0 - conf)) / conf
             if len(blocked) and len(src):
                 poses = self.map.poses
                 cost = cost + self.config.blocked_cost_s * segments_through(poses[src, :2], poses[dst, :2], blocked)

@@ -151,6 +151,7 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
     if "route_ahead_x" in trace:
         ahead = np.column_stack([trace["route_ahead_x"][rows], trace["route_ahead_y"][rows]])
         jumps = np.r_[False, np.hypot(*np.diff(ahead, axis=0).T) > ROUTE_JUMP_M]
+    track_jumps = np.r_[0.0, np.diff(trace["track_jumps"][rows])] if "track_jumps" in trace else None
     for b in np.unique(bins):
         sel = rows[bins == b]
         last = sel[-1]
@@ -167,10 +168,9 @@ def summarise(trace: dict[str, np.ndarray], record: dict[str, Any], index: int, 
         if jumps is not None:
             out[-1]["route_jumps"] = int(jumps[bins == b].sum())
             out[-1]["route_s"] = round(float(trace["route_s"][last]), 1)
-        if "track_jumps" in trace:
+        if track_jumps is not None:
             # the laser track's jumps taken in the stretch, and whether one waits for confirmation at its end
-            before = trace["track_jumps"][sel[0] - 1] if sel[0] > rows[0] else trace["track_jumps"][rows[0]]
-            out[-1]["track_jumps"] = int(trace["track_jumps"][last] - before)
+            out[-1]["track_jumps"] = int(track_jumps[bins == b].sum())
             out[-1]["proposal"] = int(trace["track_proposal"][last])
     return out
 
