@@ -3,6 +3,7 @@ truth, the SIFT match scale against a closed-form rescaling, rooms from the guid
 on a graph whose door was missed, and the tour behind the oracle wrapper."""
 
 import math
+from dataclasses import replace
 from types import SimpleNamespace
 
 import cv2
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from ratslam.navgraph import NavigationGraph
-from tasks.agents.fetch_agent import EnvWorld, FetchAgent, homography_scale, match_scale
+from tasks.agents.fetch_agent import EnvWorld, FetchAgent, FetchAgentConfig, homography_scale, match_scale
 from tasks.fetch import AGENT_INFO_KEYS
 from tasks.registration import register_envs
 from tasks.wrappers import AgentInfo
@@ -56,6 +57,28 @@ def test_turn_and_forward_reach_their_targets_by_odometry(in_room_2):
     out = world.forward(30.0)
     assert out.blocked and env.truth["collisions"] == 0
     assert world._ahead_m() < agent.config.stop_m + 0.15
+
+
+def test_a_planned_drive_finds_the_door_a_straight_leg_would_miss():
+    """From the corridor beside room_2's west door to a point in the room whose straight line
+    runs into the wall: the laser planner takes the door (ground truth: arrived, no collision)."""
+    env = _make(odometry_noise="none")
+    try:
+        obs, _ = env.reset(seed=0, options={"start": (24.6, 7.3, math.pi / 2)})
+        agent = FetchAgent({}, FetchAgentConfig(local_planner=True))
+        world = EnvWorld(env, obs, agent)
+        goal = np.array([24.6, 9.6])
+        assert math.hypot(*(goal - np.asarray(env.truth["pose"][:2]))) > 2.0
+        out = world.drive(2.3, 0.0)  # straight ahead (north), through the wall west of the door
+        x, y, _ = env.truth["pose"]
+        assert not out.blocked and math.hypot(x - goal[0], y - goal[1]) < 0.25, (x, y)
+        assert env.truth["collisions"] == 0
+        assert sum(o.forward_m for o in out.odometry) > 2.3 + 0.5  # it went round, by the door
+        straight = FetchAgent({})  # the default: turn, then straight
+        obs, _ = env.reset(seed=0, options={"start": (24.6, 7.3, math.pi / 2)})
+        assert EnvWorld(env, obs, straight).forward(2.3).blocked  # the old way stops at the wall
+    finally:
+        env.close()
 
 
 def test_wait_stopped_returns_with_the_head_at_its_new_targets(in_room_2):
@@ -178,3 +201,40 @@ def test_teaching_skips_a_face_too_thin_to_learn_instead_of_failing():
         env.close()
     assert {n: len(v) for n, v in models.items()} == {"book": 3, "rice": 4}
     assert all(int(m.rfch_mask.sum()) >= RFCHConfig().n_clusters for views in models.values() for m in views)
+
+
+def test_a_far_fix_is_taken_only_when_a_second_view_confirms_it(in_room_2):
+    """Scans kept round a spot of room_2 (no odometry noise: the estimate is the truth in the
+    start's frame); the estimate then put 1.5 m off. A fix that far is refused at once and again
+    from the same spot, and taken when a second one from another viewpoint agrees: the estimate
+    is back within 0.15 m of the truth. Without the rule no fix that far is taken."""
+    env, agent, world = in_room_2
+    agent.config = replace(agent.config, confirm_jumps=True)
+
+    def keep() -> None:
+        agent._last_ref = None  # keep a scan here whatever the spacing
+        agent._keep_reference(world.laser())
+
+    keep()
+    for _ in range(3):
+        agent.searcher.observe(world.turn(math.pi / 2), world)
+        keep()
+    agent.searcher.observe(world.turn(math.pi / 2), world)
+    agent.searcher.observe(world.forward(0.6), world)
+    keep()
+    offset = np.array([1.5, 0.0, 0.0])
+    agent.searcher.estimate = agent.searcher.estimate + offset
+    assert not agent.relocalise(world) and agent.log.fixes_rejected["jump"] == 1  # proposed, not taken
+    assert not agent.relocalise(world) and agent.log.jumps == 0  # the same view again is no evidence
+    agent.searcher.observe(world.turn(math.pi), world)
+    agent.searcher.observe(world.forward(0.6), world)
+    truth = agent.searcher.estimate - offset
+    assert agent.relocalise(world) and agent.log.jumps == 1
+    est = agent.searcher.estimate
+    assert math.hypot(est[0] - truth[0], est[1] - truth[1]) < 0.15
+    agent.config = replace(agent.config, confirm_jumps=False)
+    agent.searcher.estimate = est + offset  # the same two views without the rule: nothing that far is taken
+    agent.relocalise(world)
+    agent.searcher.observe(world.turn(math.pi), world)
+    agent.relocalise(world)
+    assert agent.log.jumps == 1

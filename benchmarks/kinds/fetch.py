@@ -38,8 +38,13 @@ FETCH_PARAMS: dict[str, Any] = {
 }
 
 
-def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_seed: int | None = None) -> dict[str, float]:
-    """Teach, tour, then ``instructions`` fetch episodes; the scored metrics."""
+def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_seed: int | None = None,
+              frames: list | None = None, episodes: list | None = None, steps: list | None = None) -> dict[str, float]:
+    """Teach, tour, then ``instructions`` fetch episodes; the scored metrics. Diagnostics: a list
+    given as ``frames`` gets a row per grabbed frame, the truth beside the searcher's log
+    (:mod:`benchmarks.diagnostics.fetch_frames`; instruction -1 is the tour); ``episodes``, each
+    instruction's verdict and the agent's declaration; ``steps``, at every step the true pose
+    beside the agent's estimate (:func:`benchmarks.diagnostics.fetch_frames.step_truth`)."""
     import gymnasium as gym
 
     from benchmarks.harness.errors import ScenarioError
@@ -79,19 +84,39 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
         from dataclasses import replace
 
         agent = FetchAgent(models, replace(cfg, searcher=searcher))
+        current = [-1]
+        if frames is not None:
+            from benchmarks.diagnostics.fetch_frames import frame_truth
+
+            agent.on_grab = lambda k: frames.append(frame_truth(task, agent, k, current[0]))
+        if steps is not None:
+            from benchmarks.diagnostics.fetch_frames import step_truth
+
+            agent.on_step = lambda: steps.append(step_truth(task, agent, current[0]))
         obs, info = env.reset(seed=int(seed), options={"tour": True, "start": p["start"]})
         agent.tour(env, obs, info)
         tour = env.truth
         rows = []
-        for _ in range(int(p["instructions"])):
+        for i in range(int(p["instructions"])):
+            current[0] = i
             obs, _ = env.reset(options={"continue": True})
+            declared = len(agent.log.declarations)
             agent.fetch(env, obs)
             truth = env.truth
             m = dict(truth.get("metrics") or task.get_metrics())
             m.update({"outcome": truth["outcome"], "object": truth["object"], "changed": truth["changed"]})
             rows.append(m)
+            if episodes is not None:
+                episodes.append({"instruction": i, "object": truth["object"], "room": task.instruction[1],
+                                 "outcome": truth["outcome"], "changed": truth["changed"],
+                                 "declared_error_m": m.get("declared_error_m"), "time_s": m.get("time_s"),
+                                 "declaration": agent.log.declarations[declared:]})
     finally:
         env.close()
+    if frames is not None:
+        from benchmarks.diagnostics.fetch_frames import join_search_log
+
+        frames[:] = join_search_log(frames, agent.searcher.log)
     return _scores(rows, tour, agent, teach_s, len(models), time.perf_counter() - t0)
 
 
@@ -121,8 +146,10 @@ def _scores(rows: list[dict], tour: dict, agent, teach_s: float, taught: int, ru
         "declared_error_m_max": float(np.max(errors)) if errors else float("nan"),
         "tour_min": float(tour.get("elapsed_s", 0.0)) / 60,
         "relocalisations": float(agent.log.relocalisations),
+        "relocalisation_jumps": float(agent.log.jumps),
         **{f"fixes_rejected_{k}": float(v) for k, v in agent.log.fixes_rejected.items()},
         "blocked_drives": float(agent.log.blocked),
+        "searches_skipped": float(agent.log.searches_skipped),
         "approaches": float(len(agent.log.approaches)),
         "approaches_verified": float(sum(a[3] for a in agent.log.approaches)),
         "objects_taught": float(taught),

@@ -19,9 +19,12 @@ reads ``reward``, ``terminated`` or any verdict to choose what to do.
   close-up's ``sift_reference_range_m``). A room searched through without a recognition
   is declared "absent".
 
-Driving: between graph nodes, turn then straight, closed loop on odometry, stopping when
-the laser sees something within ``stop_m`` ahead; after every leg the estimate is
-registered to the tour's scans (ICP) and corrected when the fit is good and near.
+Driving: between graph nodes along a path the delivery navigator's local planner
+(:class:`tasks.driving.LocalPlanner`) plans on the laser's rolling grid, so a doorway is
+passed where the laser shows it whatever the estimate's error (``local_planner=False``: turn
+then straight, stopping when the laser sees something within ``stop_m`` ahead); after every
+leg the estimate is registered to the tour's scans (ICP) and corrected when the fit is good
+and near, or, farther, when a second fit from another viewpoint agrees with it.
 Processing time (RFCH, SIFT passes) is spent standing still, so the env's clock counts it.
 """
 
@@ -59,6 +62,11 @@ class FetchAgentConfig:
     fix_inliers: float = 0.6         # a fix needs this fraction of the scan explained ...
     fix_jump_m: float = 1.0          # ... and to lie this near the estimate ...
     fix_turn_rad: float = 0.3        # ... and turn it at most this much
+    confirm_jumps: bool = False      # a farther fix is taken when a second from another viewpoint agrees with it ...
+    jump_inliers: float = 0.8        # ... both explaining this much of the scan ...
+    jump_margin: float = 0.1         # ... with no fit elsewhere (over 0.75 m away) within this of it ...
+    confirm_moved_m: float = 0.5     # ... the robot having moved this far ...
+    confirm_turned_rad: float = 1.57  # ... or turned this far between them
     track_every_s: float = 0.5       # during the tour, register the live scan to the scans kept so far this often ...
     track_jump_m: float = 0.3        # ... and take a fix this near the estimate ...
     track_turn_rad: float = 0.1      # ... turning it at most this much (laser odometry: the wheels' heading drifts
@@ -76,14 +84,31 @@ class FetchAgentConfig:
     approach_min_m: float = 1.2
     approach_gain_m: float = 1.0
     approach_offset_m: float = 0.8
+    approach_stand_m: float = 1.5    # with the local planner and no node on the line of sight: drive toward the
+                                     # sighting to this short of it (quick seed 0: the rice seen from 8.4 m, no node
+                                     # on the ray, declared from there 1.2 m off)
     max_steps_per_motion: int = 600
+    local_planner: bool = False      # drives between nodes follow a path planned on the laser's rolling grid
+                                     # (tasks.driving.LocalPlanner, the delivery navigator's), not turn-then-straight:
+                                     # a door node the estimate puts 1 m off is passed through the opening the laser
+                                     # sees (quick seed 0: the book's whole 20 min spent at the wall beside room_2's
+                                     # door, every straight leg stopped by it). Off: with the estimate metres off its
+                                     # map the planner finds a way to the wrong place (seed 0: into room_1, which the
+                                     # tour never saw); see docs/object-search.md
+    arrive_m: float = 0.15           # a planned drive ends this near its target (by odometry) ...
+    stall_s: float = 12.0            # ... or when it has not come stall_m nearer in this long (counted as blocked)
+    stall_m: float = 0.2
+    search_again_m: float = 0.0      # > 0: a node's search is skipped when the drive there ended this near a spot this
+                                     # instruction has searched from already (0.5 on quick seed 0: the book declared
+                                     # absent, wrongly, after 4 min instead of timing out; off)
     searcher: SearcherConfig = field(default_factory=SearcherConfig)
     graph: NavGraphConfig = field(default_factory=NavGraphConfig)
 
     def __post_init__(self) -> None:
         check_config_fields(self, "fetch_agent", positive=("frame_dt", "cruise_mps", "turn_radps", "gain",
                                                            "reference_every_m", "fallback_range_m", "laser_max_m",
-                                                           "approach_min_m", "approach_gain_m", "approach_offset_m"),
+                                                           "approach_min_m", "approach_gain_m", "approach_offset_m",
+                                                           "approach_stand_m", "arrive_m", "stall_s", "stall_m"),
                             at_least_one=("max_steps_per_motion",))
 
 
@@ -97,11 +122,13 @@ class FetchLog:
 
     declarations: list = field(default_factory=list)   # (object, room, "here" | "absent", (x, y) robot frame, how)
     relocalisations: int = 0
+    jumps: int = 0                                     # of those, far fixes taken when a second view confirmed them
     tour_fixes: int = 0                                # laser-odometry corrections taken on the tour
     fixes_rejected: dict = field(default_factory=lambda: {"no_fit": 0, "inliers": 0, "jump": 0, "turn": 0})
     blocked: int = 0
     steps: int = 0
     approaches: list = field(default_factory=list)     # (object, range seen from, range looked again from, verified)
+    searches_skipped: int = 0                          # nodes not searched: the drive ended where a search had been
 
 
 class EnvWorld:
@@ -124,6 +151,15 @@ class EnvWorld:
         self.frames = agent.frames  # frame id -> (head reading, pose estimate) when grabbed, over all episodes
         self.ended = False
         self.info: dict = {}
+        # dead reckoning in this world's own frame, and the laser's rolling grid in it (for drive)
+        self.odom = np.zeros(3)
+        self.local = None
+        if c.local_planner:
+            from tasks.driving import LocalMapConfig, LocalPlanner
+
+            self.local = LocalPlanner(self.laser_angles, LocalMapConfig(laser_forward_m=c.laser_forward_m,
+                                                                        max_range=c.laser_max_m))
+            self.local.integrate(self.odom, self.laser(), 0.0)
 
     @property
     def clock(self) -> float:
@@ -138,8 +174,16 @@ class EnvWorld:
                "position": np.asarray(position, np.float32)}
         obs, _, terminated, truncated, info = self.env.step(act)
         self.obs, self.info = obs, info
-        self.agent.clock += self.agent.config.frame_dt
+        dt = self.agent.config.frame_dt
+        v, w = (float(x) * dt for x in obs["odometry"])
+        x, y, th = self.odom
+        self.odom = np.array([x + v * math.cos(th + w / 2), y + v * math.sin(th + w / 2), math.remainder(th + w, 2 * math.pi)])
+        if self.local is not None:
+            self.local.integrate(self.odom, np.asarray(obs["laser"], float), dt)
+        self.agent.clock += dt
         self.agent.log.steps += 1
+        if self.agent.on_step is not None:
+            self.agent.on_step()  # a harness's hook, as on_grab
         # the episode is over (declared, or the env's time limit): stop acting, decide nothing from it
         self.ended = bool(terminated or truncated)
         return obs
@@ -197,6 +241,36 @@ class EnvWorld:
         self._settle_base(out)
         return out
 
+    def drive(self, dx: float, dy: float) -> MotionResult:
+        """Drive to the point (``dx``, ``dy``) of the robot's frame now (x ahead, y left) along
+        the local planner's path round what the laser sees (a doorway is found where the laser
+        shows it, not where the estimate puts it); ends within ``arrive_m`` of it by odometry,
+        or blocked when it has not come ``stall_m`` nearer for ``stall_s``."""
+        c = self.agent.config
+        out = MotionResult()
+        x, y, th = self.odom
+        target = np.array([x + dx * math.cos(th) - dy * math.sin(th), y + dx * math.sin(th) + dy * math.cos(th)])
+        self.local.path = np.zeros((0, 2))  # a path to the last target is no path to this one: plan anew
+        best, best_t, t = math.inf, 0.0, 0.0
+        limit = int(math.ceil((3.0 * math.hypot(dx, dy) / c.cruise_mps + 30.0) / c.frame_dt))
+        for _ in range(limit):
+            left = float(np.hypot(*(target - self.odom[:2])))
+            if left < c.arrive_m:
+                break
+            if left < best - c.stall_m:
+                best, best_t = left, t
+            elif t - best_t > c.stall_s:
+                out.blocked = True
+                break
+            v, w = self.local.command(self.odom, self.laser(), target, self.agent.clock)
+            self.step(v, w)
+            self._slice(out)
+            t += c.frame_dt
+        else:
+            out.blocked = True
+        self._settle_base(out)
+        return out
+
     def laser(self) -> np.ndarray:
         return np.asarray(self.obs["laser"], float)
 
@@ -237,6 +311,8 @@ class EnvWorld:
     def grab(self) -> tuple[np.ndarray, int]:
         k = len(self.frames)
         self.frames[k] = (self.ptz_reading().copy(), self.agent.searcher.estimate.copy())
+        if self.agent.on_grab is not None:
+            self.agent.on_grab(k)  # a harness's hook (it may read the truth; the agent gets nothing back)
         return np.asarray(self.obs["ptz"]).copy(), k
 
 
@@ -287,6 +363,9 @@ class FetchAgent:
         self._ref_poses: list[np.ndarray] = []
         self._tracker = None
         self._last_ref: np.ndarray | None = None
+        self._pending_jump: tuple[np.ndarray, np.ndarray] | None = None  # (fix, estimate then): a far fix to confirm
+        self.on_grab = None  # optional callable(frame id), called as each frame is grabbed (diagnostics)
+        self.on_step = None  # optional callable(), called after every env step (diagnostics)
 
     # -- the map -----------------------------------------------------------------------
     def _observe(self, motion: MotionResult, world: EnvWorld) -> None:
@@ -319,11 +398,11 @@ class FetchAgent:
         self.last_fix_t = self.clock
         poses = np.array(self._ref_poses)
         est = self.searcher.estimate
-        best = None
+        best, runner_up = None, 0.0
         for dth in (0.0, -c.fix_turn_rad / 2, c.fix_turn_rad / 2):
             got = self._tracker.locate(world.laser(), poses, est + (0.0, 0.0, dth), np.ones(len(poses), bool))
             if got is not None and (best is None or got[1] > best[1] + 0.02):
-                best = got
+                best, runner_up = got, self._tracker.last_runner_up
         if best is None:
             self.log.fixes_rejected["no_fit"] += 1
             return False
@@ -331,12 +410,41 @@ class FetchAgent:
         jump = math.hypot(pose[0] - est[0], pose[1] - est[1])
         turn = abs(math.remainder(pose[2] - est[2], 2 * math.pi))
         reason = "inliers" if frac < c.fix_inliers else "jump" if jump > c.fix_jump_m else "turn" if turn > c.fix_turn_rad else ""
+        if reason == "jump" and self._confirm_jump(pose, est, frac, runner_up):
+            self.log.jumps += 1
+            reason = ""
         if reason:
             self.log.fixes_rejected[reason] += 1
             return False
         self.searcher.estimate = np.array([pose[0], pose[1], math.remainder(pose[2], 2 * math.pi)])
         self.log.relocalisations += 1
         return True
+
+    def _confirm_jump(self, fix: np.ndarray, est: np.ndarray, frac: float, runner_up: float) -> bool:
+        """A fix farther than ``fix_jump_m`` is taken only when a second one from another viewpoint
+        (the robot moved ``confirm_moved_m`` or turned ``confirm_turned_rad`` since) puts the robot
+        where the first did, carried by odometry since, both explaining ``jump_inliers`` of the scan
+        with no rival fit elsewhere within ``jump_margin`` of it: the delivery tracker's rule
+        (:class:`tasks.agents.scan_tracking.ScanTrackerConfig`). Without it a robot 1.5 m off its
+        map stayed off for good (quick seeds 0 and 2: 75 and 155 such fixes refused)."""
+        from tasks.agents.scan_tracking import compose, relative
+
+        c = self.config
+        if not c.confirm_jumps or frac < c.jump_inliers or runner_up > frac - c.jump_margin:
+            return False
+        if self._pending_jump is not None:
+            fix0, est0 = self._pending_jump
+            carried = compose(fix0, relative(est0, est))
+            moved = math.hypot(est[0] - est0[0], est[1] - est0[1])
+            turned = abs(math.remainder(est[2] - est0[2], 2 * math.pi))
+            if math.hypot(carried[0] - fix[0], carried[1] - fix[1]) < 0.5 and \
+                    abs(math.remainder(carried[2] - fix[2], 2 * math.pi)) < 0.3:
+                if moved >= c.confirm_moved_m or turned >= c.confirm_turned_rad:
+                    self._pending_jump = None
+                    return True
+                return False  # the same view again: no new evidence, the proposal stands
+        self._pending_jump = (np.array(fix, float), np.array(est, float))
+        return False
 
     # -- the tour --------------------------------------------------------------------
     def tour(self, env, obs, info) -> None:
@@ -548,13 +656,18 @@ class FetchAgent:
         along = rel_xy @ ray
         off = np.abs(rel_xy @ np.array([-ray[1], ray[0]]))
         ok = (along >= c.approach_gain_m) & (rng - along >= c.approach_min_m) & (off <= c.approach_offset_m)
-        if not ok.any():
+        if not ok.any() and world.local is None:
             return position, how
         point = cam + rng * ray
         dz = rng * math.tan(elev)
-        back, node, heading, reading = g.current, int(nodes[ok][np.argmax(along[ok])]), th, seen[3]
+        back, heading, reading = g.current, th, seen[3]
         model = seen[1]
-        self.drive_to(world, node)
+        if ok.any():
+            self.drive_to(world, int(nodes[ok][np.argmax(along[ok])]))
+        else:
+            # no node of the room on the line of sight: the laser planner drives toward the
+            # sighting itself, round what stands between, to approach_stand_m short of it
+            self._go_to(world, cam + max(rng - c.approach_stand_m, c.approach_gain_m) * ray)
         d = float(np.hypot(*(point - self._camera())))
         # far views' ranges err both ways (seed 1: 16 m for 8): zoom for where the range puts
         # it and, failing that, for the nearest it can be (just behind the laser's front)
@@ -564,6 +677,16 @@ class FetchAgent:
             nearer = self._verify_view(world, name, self._aim_at(world, point, dz, dist / model.sift_reference_range_m))
             if nearer is not None:
                 break
+        if nearer is None and world.local is not None:
+            # (with the local planner) the far view's range put the point off (the aim misses it at that zoom): search the
+            # view round it from here as a node's view is searched (RFCH, zoom cover, SIFT)
+            first = len(self.searcher.map.recognitions)
+            cam = self._camera()
+            self.searcher.turn_to(world, math.atan2(point[1] - cam[1], point[0] - cam[0]))
+            self.searcher.search_view(world, g.current, 0.0, world.laser(), [name])
+            new = [r for r in self.searcher.map.recognitions[first:] if r.name == name]
+            if new:
+                nearer = self._look_again(world, name, new[-1].frame_id)
         self.log.approaches.append((name, round(rng, 2), round(d, 2), nearer is not None))
         if nearer is not None:
             xy, how2 = self._position(world, name, nearer)
@@ -616,11 +739,20 @@ class FetchAgent:
                 return
         todo = list(nodes)
         current = g.current
+        searched_from: list[np.ndarray] = []
         while todo:
             lengths = [g.path_length(g.plan(current, k)) if current >= 0 else 0.0 for k in todo]
             node = todo.pop(int(np.argmin(lengths)))
             self.drive_to(world, node)
             current = node
+            here = self.searcher.estimate[:2].copy()
+            if self.config.search_again_m > 0 and \
+                    any(math.hypot(*(here - p)) < self.config.search_again_m for p in searched_from):
+                # stopped short where it has looked round already: the same views again would
+                # see nothing new (quick seed 0 searched eleven nodes from one spot by a wall)
+                self.log.searches_skipped += 1
+                continue
+            searched_from.append(here)
             first = len(self.searcher.map.recognitions)
             self.searcher.search(world, [name], nodes=[node], until_found=True, park=False)
             new = [r for r in self.searcher.map.recognitions[first:] if r.name == name]

@@ -134,12 +134,18 @@ class ObjectSearcher:
             self.graph.name_room(room_name)
 
     def go_to(self, world, xy) -> bool:
-        """Turn toward ``xy`` (map frame) and drive there; False when the bumper stopped it."""
+        """Drive to ``xy`` (map frame): along a planned path where the world drives that way
+        (``world.drive``, the Fetch env's laser planner), else turn toward it and go straight;
+        False when it was stopped short."""
         x, y, th = self.estimate
         dx, dy = xy[0] - x, xy[1] - y
         d = math.hypot(dx, dy)
         if d < 0.05:
             return True
+        if getattr(world, "local", None) is not None:
+            motion = world.drive(dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th))
+            self._integrate(motion, world)
+            return not motion.blocked
         self._integrate(world.turn(math.remainder(math.atan2(dy, dx) - th, 2 * math.pi)), world)
         motion = world.forward(d)
         self._integrate(motion, world)
@@ -207,7 +213,7 @@ class ObjectSearcher:
                     left = [n for n in names if n not in found_here]
                     if not left:
                         break
-                    found_here |= self._search_view(world, node, pan, laser, left)
+                    found_here |= self.search_view(world, node, pan, laser, left)
                 if until_found and set(names) <= found_here:
                     break
         if park:
@@ -297,7 +303,7 @@ class ObjectSearcher:
             found.add(n)
         return found
 
-    def _search_view(self, world, node: int, pan0: float, laser: np.ndarray, names: list[str]) -> set[str]:
+    def search_view(self, world, node: int, pan0: float, laser: np.ndarray, names: list[str]) -> set[str]:
         """The paper's search from one pan angle: RFCH at 1x, zoom cover by level, SIFT."""
         from ratslam.objects.zoom import ZoomConfig, cell_to_angles, plan_zoom_views, round_robin_views
 
