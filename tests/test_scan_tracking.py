@@ -98,6 +98,23 @@ def test_tracker_search_corrects_a_metre_and_a_half_error_once_confirmed():
     assert tr.jumps <= 1
 
 
+def test_a_proposal_older_than_confirm_within_m_is_dropped_unconfirmed():
+    """The same error as above: with confirm_within_m 2 the proposal survives 1.2 m of driving
+    (and the search there confirms it), but not 2.5 m (the search there proposes afresh)."""
+    for metres, confirmed in ((1.2, True), (2.5, False)):
+        tr, poses = _tracker_with_tour(ScanTrackerConfig(track_every_s=0.1, search_every_s=0.1, confirm_within_m=2.0))
+        true = np.array([5.3, 3.9, 0.1])
+        wrong = true + np.array([-1.5, 0.4, 0.08])
+        k = int(np.argmin(np.hypot(poses[:, 0] - wrong[0], poses[:, 1] - wrong[1])))
+        tr.seed(k, relative(poses[k], wrong))
+        tr.update(0.0, cast(true), poses)
+        assert tr.proposal_pending
+        true = _drive(tr, true, metres)
+        assert tr.proposal_pending == confirmed
+        assert tr.update(1.0, cast(true), poses) == confirmed and tr.jumps == int(confirmed)
+        assert tr.proposal_pending != confirmed
+
+
 def test_tracker_follows_odometry_and_keeps_locked():
     tr, poses = _tracker_with_tour()
     pose = np.array([2.0, 3.5, 0.0])

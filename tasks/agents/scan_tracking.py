@@ -65,6 +65,11 @@ class ScanTrackerConfig:
                                      # 3 m off, and RatSLAM, following the track, linked across the wall (two 4 h days:
                                      # 327 / 332 with it, docs/lifelong.md; full delivery with it: seeds 0-3 200 / 200,
                                      # seed 0's run identical to the one without). Either 0: off
+    confirm_within_m: float = 0.0    # > 0: a proposal not confirmed within this much driving is dropped (0: kept until
+                                     # another replaces it). Kept, a proposal 327 s and some 100 m old confirmed a fit
+                                     # 2.7 m off among cubicles_1's look-alike desks (8-day run, day 2, delivery 466:
+                                     # declared 2.5 m off); a proposal was pending on 69 % of that day's steps. Not yet
+                                     # measured in a run, so off
     local_turn_rad: float = 0.1      # a fix turning the heading more than this is a jump too: odometry's heading drifts
                                      # a few degrees a minute, and the 10-17 degree turns fits gave in doorways while the
                                      # robot turned were mostly wrong (0.3 took one at lab_2's door, the track was lost and
@@ -101,7 +106,7 @@ class ScanTrackerConfig:
             self, "scan_tracker", signed=("forward_m",), fractions=fractions,
             positive=tuple(n for n, f in self.__dataclass_fields__.items()
                            if f.type == "float" and n not in fractions + ("forward_m", "history_m", "confirm_moved_m",
-                                                                             "confirm_turned_rad")),
+                                                                             "confirm_turned_rad", "confirm_within_m")),
             at_least_one=("max_starts", "iterations", "min_points", "anchor_candidates"))
 
 
@@ -283,6 +288,7 @@ class ScanTracker:
         # a proposed jump awaiting confirmation: the experience it is kept relative to, the
         # robot's pose there (carried by odometry since) and that pose at the proposal
         self._pending: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._pending_driven = 0.0       # metres driven since the proposal (confirm_within_m)
 
     # -- references ------------------------------------------------------------------------
 
@@ -508,6 +514,7 @@ class ScanTracker:
         a = int(np.argmin(np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])))
         rel = relative(poses[a], fix)
         self._pending = (a, rel, rel.copy())
+        self._pending_driven = 0.0
         return False
 
     def in_sight(self, origin: np.ndarray, targets: np.ndarray, tree: cKDTree | None = None) -> np.ndarray:
@@ -575,6 +582,9 @@ class ScanTracker:
         self.since_fix_m += abs(v) * dt
         if self._pending is not None:
             _advance(self._pending[1], v, omega, dt)
+            self._pending_driven += abs(v) * dt
+            if 0 < self.cfg.confirm_within_m < self._pending_driven:
+                self._pending = None  # too old to be evidence: the same look-alike fits again far on
         if self.since_fix_m > self.cfg.lost_after_m:
             self.valid = False
 
