@@ -448,6 +448,18 @@ class FetchTask(DeliveryTask):
         else:
             self.fetch_outcome = "success"
 
+    def camera_offset(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Ground truth: the object's centre from the PTZ camera now, in the world's axes and in
+        the camera's (x right, y up, looking along -z)."""
+        from sim.sensors import PTZ
+
+        m, d = self.sim.model, self.sim.data
+        self.sim.sensors.prepare(d)
+        cam = m.camera(PTZ).id
+        x, y, z, _ = self._poses[name]
+        rel = np.array([x, y, z + self._heights.get(name, 0.1) / 2]) - d.cam_xpos[cam]
+        return rel, d.cam_xmat[cam].reshape(3, 3).T @ rel
+
     def in_view(self, name: str) -> bool:
         """Ground truth: the object's centre is inside the PTZ frame now and no geometry hides it."""
         import mujoco
@@ -457,12 +469,8 @@ class FetchTask(DeliveryTask):
         if not self.present(name):
             return False
         m, d = self.sim.model, self.sim.data
-        self.sim.sensors.prepare(d)
         cam = m.camera(PTZ).id
-        x, y, z, _ = self._poses[name]
-        point = np.array([x, y, z + self._heights.get(name, 0.1) / 2])
-        rel = point - d.cam_xpos[cam]
-        local = d.cam_xmat[cam].reshape(3, 3).T @ rel  # camera frame: x right, y up, looking along -z
+        rel, local = self.camera_offset(name)
         if local[2] >= 0:
             return False
         ptz = self.sim_config.sensors.ptz

@@ -22,7 +22,6 @@ import numpy as np
 def frame_truth(task, agent, frame_id: int, instruction: int) -> dict[str, Any]:
     """Ground truth at the grab of ``frame_id``: the robot's true pose, the agent's estimate, the
     head's reading, and for the instructed object: present, in view, camera distance, pixels tall."""
-    m, d = task.sim.model, task.sim.data
     from sim.sensors import PTZ
 
     name = task.instruction[0]
@@ -35,15 +34,14 @@ def frame_truth(task, agent, frame_id: int, instruction: int) -> dict[str, Any]:
                            "present": bool(task.present(name)), "in_view": bool(task.in_view(name)),
                            "distance_m": math.nan, "pixels_tall": 0.0}
     if row["present"]:
-        task.sim.sensors.prepare(d)
-        cam = m.camera(PTZ).id
-        ox, oy, oz, _ = task._poses[name]
+        rel, local = task.camera_offset(name)
+        m = task.sim.model
         h = float(task._heights.get(name, 0.1))
-        rel = np.array([ox, oy, oz + h / 2]) - d.cam_xpos[cam]
-        depth = -float((d.cam_xmat[cam].reshape(3, 3).T @ rel)[2])
+        depth = -float(local[2])
         row["distance_m"] = float(np.linalg.norm(rel))
         if depth > 0:
-            f = (task.sim_config.sensors.ptz.height / 2) / math.tan(math.radians(m.cam_fovy[cam]) / 2)
+            fovy = m.cam_fovy[m.camera(PTZ).id]
+            f = (task.sim_config.sensors.ptz.height / 2) / math.tan(math.radians(fovy) / 2)
             row["pixels_tall"] = h * f / depth
     return row
 

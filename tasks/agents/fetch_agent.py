@@ -151,7 +151,7 @@ class EnvWorld:
         self.frames = agent.frames  # frame id -> (head reading, pose estimate) when grabbed, over all episodes
         self.ended = False
         self.info: dict = {}
-        # dead reckoning in this world's own frame, and the laser's rolling grid in it (for drive)
+        # with the local planner: dead reckoning in this world's own frame, and the laser's rolling grid in it (for drive)
         self.odom = np.zeros(3)
         self.local = None
         if c.local_planner:
@@ -175,10 +175,10 @@ class EnvWorld:
         obs, _, terminated, truncated, info = self.env.step(act)
         self.obs, self.info = obs, info
         dt = self.agent.config.frame_dt
-        v, w = (float(x) * dt for x in obs["odometry"])
-        x, y, th = self.odom
-        self.odom = np.array([x + v * math.cos(th + w / 2), y + v * math.sin(th + w / 2), math.remainder(th + w, 2 * math.pi)])
-        if self.local is not None:
+        if self.local is not None:  # only the planner's drives use the dead-reckoned frame
+            from tasks.agents.scan_tracking import advance
+
+            advance(self.odom, *(float(x) for x in obs["odometry"]), dt)
             self.local.integrate(self.odom, np.asarray(obs["laser"], float), dt)
         self.agent.clock += dt
         self.agent.log.steps += 1
@@ -427,18 +427,16 @@ class FetchAgent:
         with no rival fit elsewhere within ``jump_margin`` of it: the delivery tracker's rule
         (:class:`tasks.agents.scan_tracking.ScanTrackerConfig`). Without it a robot 1.5 m off its
         map stayed off for good (quick seeds 0 and 2: 75 and 155 such fixes refused)."""
-        from tasks.agents.scan_tracking import compose, relative
+        from tasks.agents.scan_tracking import agrees, compose, relative
 
         c = self.config
         if not c.confirm_jumps or frac < c.jump_inliers or runner_up > frac - c.jump_margin:
             return False
         if self._pending_jump is not None:
             fix0, est0 = self._pending_jump
-            carried = compose(fix0, relative(est0, est))
-            moved = math.hypot(est[0] - est0[0], est[1] - est0[1])
-            turned = abs(math.remainder(est[2] - est0[2], 2 * math.pi))
-            if math.hypot(carried[0] - fix[0], carried[1] - fix[1]) < 0.5 and \
-                    abs(math.remainder(carried[2] - fix[2], 2 * math.pi)) < 0.3:
+            if agrees(compose(fix0, relative(est0, est)), fix):
+                moved = math.hypot(est[0] - est0[0], est[1] - est0[1])
+                turned = abs(math.remainder(est[2] - est0[2], 2 * math.pi))
                 if moved >= c.confirm_moved_m or turned >= c.confirm_turned_rad:
                     self._pending_jump = None
                     return True

@@ -236,12 +236,18 @@ def pinned_correction(estimate: np.ndarray, fix: np.ndarray, information: np.nda
     return out
 
 
-def _advance(rel: np.ndarray, v: float, omega: float, dt: float) -> None:
+def advance(rel: np.ndarray, v: float, omega: float, dt: float) -> None:
     """Carry a pose (in place) by one odometry step (midpoint heading)."""
     mid = rel[2] + 0.5 * omega * dt
     rel[0] += v * dt * math.cos(mid)
     rel[1] += v * dt * math.sin(mid)
     rel[2] += omega * dt
+
+
+def agrees(a: np.ndarray, b: np.ndarray, metres: float = 0.5, radians: float = 0.3) -> bool:
+    """Two planar poses the same place within ``metres`` and ``radians``: a jump proposal and the
+    fix that would confirm it."""
+    return math.hypot(a[0] - b[0], a[1] - b[1]) < metres and abs(wrap_angle(a[2] - b[2])) < radians
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -506,8 +512,7 @@ class ScanTracker:
         c = self.cfg
         if self._pending is not None:
             a, rel, rel0 = self._pending
-            p = compose(poses[a], rel)
-            if math.hypot(p[0] - fix[0], p[1] - fix[1]) < 0.5 and abs(wrap_angle(p[2] - fix[2])) < 0.3:
+            if agrees(compose(poses[a], rel), fix):
                 moved = math.hypot(rel[0] - rel0[0], rel[1] - rel0[1])
                 turned = abs(wrap_angle(rel[2] - rel0[2]))
                 return moved >= c.confirm_moved_m or turned >= c.confirm_turned_rad
@@ -578,10 +583,10 @@ class ScanTracker:
         """Carry the estimate by odometry between fixes."""
         if self.anchor < 0:
             return
-        _advance(self.rel, v, omega, dt)
+        advance(self.rel, v, omega, dt)
         self.since_fix_m += abs(v) * dt
         if self._pending is not None:
-            _advance(self._pending[1], v, omega, dt)
+            advance(self._pending[1], v, omega, dt)
             self._pending_driven += abs(v) * dt
             if 0 < self.cfg.confirm_within_m < self._pending_driven:
                 self._pending = None  # too old to be evidence: the same look-alike fits again far on
