@@ -103,6 +103,13 @@ class ExperienceMapConfig:
     #: (0 = off: every closure the pose cells and the view agree on is taken)
     closure_drift_fraction: float = 0.0
     closure_drift_floor_m: float = 20.0
+    #: a link records a drive: one longer than the odometry driven since the active experience
+    #: (plus the offsets within the two experiences a view placed the robot at) plus this many
+    #: metres was not driven, and is not made; the map moves on to its far end without it
+    #: (0 = off). Only a placement by another sensor (relocate: a laser fix anchored on an
+    #: experience across a wall) can make one: a link made next from there spanned the wall, and
+    #: the planner took it for a way through
+    undriven_link_m: float = 0.0
     solve_on_closure: bool = True        # on a loop closure, solve eq. 8's fixed point directly
     solve_min_error_m: float = 0.5       # ... when the new link's error exceeds this
     #: also solve eq. 8's fixed point after every this many new links (0 = off): the sweeps
@@ -173,7 +180,7 @@ class ExperienceMapConfig:
         _check(isinstance(self.closure_anchor_distance_m, (int, float)) and math.isfinite(self.closure_anchor_distance_m)
                and self.closure_anchor_distance_m >= 0, "closure_anchor_distance_m", self.closure_anchor_distance_m,
                "must be a finite number >= 0")
-        for name in ("closure_drift_fraction", "closure_drift_floor_m"):
+        for name in ("closure_drift_fraction", "closure_drift_floor_m", "undriven_link_m"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0,
                    name, v, "must be a finite number >= 0")

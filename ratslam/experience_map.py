@@ -123,6 +123,7 @@ class ExperienceMap:
         self.current = -1
         self.rel = np.zeros(3)               # odometry since the current experience, in its frame
         self.rel_time = 0.0
+        self.rel_reach = 0.0                 # how far a link from the current experience may reach (undriven_link_m)
         self.loop_closures: list[LoopClosure] = []
         self.version = 0                     # bumps when experiences or links change
         self._converged_version = -1         # the version at which relaxation last converged
@@ -138,6 +139,7 @@ class ExperienceMap:
         self.odometer_m = 0.0                # odometry driven in all (m)
         self.reentries = 0                   # view-anchored re-entries (reentry_frames)
         self.refused_closures = 0            # loop closures refused as beyond odometry's drift (closure_drift_fraction)
+        self.undriven_links = 0              # links not made as longer than the drive (undriven_link_m)
         self._reentry: list[tuple[int, float]] = []   # the last frames' (candidate, odometer)
         self._pending_reentry: tuple[int, float] | None = None
 
@@ -195,6 +197,7 @@ class ExperienceMap:
         self.rel[1] += v * dt * math.sin(mid)
         self.rel[2] += omega * dt
         self.rel_time += dt
+        self.rel_reach += abs(v * dt)
         self.unrecognised_m += abs(v * dt)
         self.odometer_m += abs(v * dt)
 
@@ -429,7 +432,7 @@ class ExperienceMap:
         elif match < 0:
             pose = self.robot_pose() if self.current >= 0 else np.zeros(3)
             new = self._add_experience(pose, cell, template_id, time, view_angle)
-            if self.current >= 0:
+            if self.current >= 0 and self._driven(self.rel):
                 self._add_link(self.current, new, time, behaviour)
             self._move_to(new)
         elif match != self.current:
@@ -519,13 +522,30 @@ class ExperienceMap:
             if k >= 0:
                 self._traversed(k, self.rel_time)
             else:
-                k = self._add_link(self.current, target, time, behaviour, self._compose_inverse(self.rel, offset))
-                self.loop_closures.append(LoopClosure(float(time), self.current, target))
-                if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
-                    self.solve()
+                transition = self._compose_inverse(self.rel, offset)
+                if self._driven(transition, offset):
+                    k = self._add_link(self.current, target, time, behaviour, transition)
+                    self.loop_closures.append(LoopClosure(float(time), self.current, target))
+                    if self.config.solve_on_closure and self._link_error(k) > self.config.solve_min_error_m:
+                        self.solve()
         self._move_to(target)
         self.rel[:] = offset
+        self.rel_reach = float(math.hypot(offset[0], offset[1]))  # a view placed it there: a link may reach back
         self.unrecognised_m = 0.0
+
+    def _driven(self, transition: np.ndarray, offset: np.ndarray | None = None) -> bool:
+        """Whether a link from the active experience spanning ``transition`` can have been
+        driven: no longer than ``rel_reach`` (the odometry since the experience, plus where a
+        view placed the robot in it) plus the robot's ``offset`` in the far experience plus
+        ``undriven_link_m``. Counts the links refused (``undriven_links``)."""
+        slack = self.config.undriven_link_m
+        if slack <= 0.0:
+            return True
+        reach = self.rel_reach + (0.0 if offset is None else float(math.hypot(offset[0], offset[1]))) + slack
+        if float(math.hypot(transition[0], transition[1])) <= reach:
+            return True
+        self.undriven_links += 1
+        return False
 
     def close_loop(self, target: int, offset, time: float, behaviour: int = 0) -> int:
         """Another sensor (a laser scan match, say) recognised experience ``target`` with the
@@ -583,6 +603,7 @@ class ExperienceMap:
         self.current = i
         self.rel[:] = 0.0
         self.rel_time = 0.0
+        self.rel_reach = 0.0
 
     def _traversed(self, k: int, dt: float) -> None:
         c = self.config
@@ -937,6 +958,8 @@ class ExperienceMap:
         d["current"] = np.array(self.current)
         d["rel"] = self.rel.copy()
         d["rel_time"] = np.array(self.rel_time)
+        d["rel_reach"] = np.array(self.rel_reach)
+        d["undriven_links"] = np.array(self.undriven_links)
         d["cell_size_m"] = np.array(self.cell_size_m)
         d["version"] = np.array(self.version)
         d["converged_version"] = np.array(self._converged_version)
@@ -970,6 +993,9 @@ class ExperienceMap:
         self.current = int(d["current"])
         self.rel = np.asarray(d["rel"], dtype=float).copy()
         self.rel_time = float(d["rel_time"])
+        # saved before the rule existed: whatever was driven since is allowed (the rule is off there)
+        self.rel_reach = float(d.get("rel_reach", math.hypot(self.rel[0], self.rel[1])))
+        self.undriven_links = int(d.get("undriven_links", 0))
         self.cell_size_m = float(d["cell_size_m"])
         self.version = int(d["version"])
         self._converged_version = int(d["converged_version"])

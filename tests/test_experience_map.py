@@ -315,6 +315,48 @@ def test_relocate_continues_from_the_named_experience_without_a_link_and_drop_li
         em.relocate(0, (0.0, math.nan, 0.0))
 
 
+def _relocated_far(**config) -> ExperienceMap:
+    """Three places 1 m apart (experience 2 active), then another sensor places the robot 4 m
+    out from experience 0 (relocate), it drives 0.3 m and sees a view no experience has."""
+    em = ExperienceMap(ExperienceMapConfig(**config), (30, 30, 36))
+    for k in range(3):
+        em.update((5.0 + 4 * k, 5.0, 0.0), k, float(k))
+        _drive(em, 1.0, 0.0, 0.1, 10 if k < 2 else 0)
+    em.relocate(0, (4.0, 0.0, 0.0))
+    _drive(em, 1.0, 0.0, 0.1, 3)
+    em.update((25.0, 5.0, 0.0), 3, 5.0)
+    return em
+
+
+def test_a_link_longer_than_the_drive_is_not_made():
+    """undriven_link_m 0.5: after the relocation the new experience lies 4.3 m from experience 0
+    but only 0.3 m was driven from the placement: no link (off, the default, a 4.3 m one is
+    made, the way a laser fix anchored across a wall linked two rooms). Links of drives, and a
+    loop closure after driving, are made as before; a closure straight from a far placement is
+    not, and the robot continues from the recognised experience."""
+    off = _relocated_far()
+    assert off.n_links == 3 and off.links()["d"][-1] == pytest.approx(4.3)
+    em = _relocated_far(undriven_link_m=0.5)
+    assert em.n_links == 2 and em.undriven_links == 1 and em.current == 3
+    np.testing.assert_allclose(em.poses[3], [4.3, 0.0, 0.0], atol=1e-9)
+    _drive(em, 1.0, 0.0, 0.1, 10)
+    em.update((29.0, 5.0, 0.0), 4, 6.0)                    # an ordinary drive: 1 m, linked
+    assert em.find_link(3, 4) >= 0 and em.links()["d"][-1] == pytest.approx(1.0)
+    em.relocate(0, (1.9, 0.0, 0.0))                        # placed 0.1 m short of experience 2
+    _drive(em, 1.0, 0.0, 0.1, 1)
+    assert em.update((13.0, 5.0, 0.0), 2, 7.0) == 2        # its view: recognised, no 0-2 link
+    assert em.find_link(0, 2) < 0 and em.undriven_links == 2 and not em.loop_closures
+    np.testing.assert_allclose(em.robot_pose()[:2], [2.0, 0.0], atol=1e-9)
+    loop = ExperienceMap(ExperienceMapConfig(undriven_link_m=0.5), (30, 30, 36))
+    for k in range(3):
+        loop.update((5.0 + 4 * k, 5.0, 0.0), k, float(k))
+        _drive(loop, 1.0, 0.0, 0.1, 10)
+    loop.update((5.0, 5.0, 0.0), 0, 4.0)                   # back at place 0 after driving 1 m
+    assert loop.find_link(2, 0) >= 0 and loop.undriven_links == 0 and len(loop.loop_closures) == 1
+    with pytest.raises(Exception, match="undriven_link_m"):
+        ExperienceMapConfig(undriven_link_m=-1.0)
+
+
 def test_cell_near_inverts_the_zone_offset():
     """The pose cell of a robot at an offset in an experience's frame, read back through the
     zone offset, gives that offset (theta cells turned by the experience's own heading)."""
