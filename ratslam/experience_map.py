@@ -14,11 +14,15 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ratslam.config import ExperienceMapConfig
 from ratslam.errors import InputError
+
+if TYPE_CHECKING:  # imported by prune() when called (it pulls in scipy)
+    from ratslam.map_maintenance import PruneResult
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:

@@ -239,6 +239,11 @@ class LocalPlanner:
         cy = self.origin[1] + (yy + 0.5) * c.resolution
         self.ev[np.hypot(cx - x, cy - y) < radius] = 0.0
 
+    def forget_path(self) -> None:
+        """Drop the local path: the next :meth:`command` plans anew (a path to the last target is
+        no path to a new one)."""
+        self.path = np.zeros((0, 2))
+
     def command(self, pose, laser: np.ndarray, target: np.ndarray, t: float, collision: bool = False,
                 target_weight: float | None = None) -> tuple[float, float]:
         """(v, omega) along the local path to ``target`` (odometry frame), replanning periodically

@@ -250,7 +250,7 @@ class EnvWorld:
         out = MotionResult()
         x, y, th = self.odom
         target = np.array([x + dx * math.cos(th) - dy * math.sin(th), y + dx * math.sin(th) + dy * math.cos(th)])
-        self.local.path = np.zeros((0, 2))  # a path to the last target is no path to this one: plan anew
+        self.local.forget_path()
         best, best_t, t = math.inf, 0.0, 0.0
         limit = int(math.ceil((3.0 * math.hypot(dx, dy) / c.cruise_mps + 30.0) / c.frame_dt))
         for _ in range(limit):

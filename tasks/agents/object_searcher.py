@@ -29,6 +29,7 @@ import numpy as np
 
 from ratslam.navgraph import NavGraphConfig, NavigationGraph
 from ratslam.objects.object_map import ObjectMap, Recognition
+from tasks.agents.scan_tracking import advance
 from tasks.errors import check_config_fields
 
 
@@ -121,10 +122,10 @@ class ObjectSearcher:
     # -- pose and map ----------------------------------------------------------------
     def _integrate(self, motion, world) -> None:
         for odo, scan in zip(motion.odometry, motion.scans):
-            x, y, th = self.estimate
-            mid = th + odo.turn_rad / 2
-            self.estimate = np.array([x + odo.forward_m * math.cos(mid), y + odo.forward_m * math.sin(mid),
-                                      math.remainder(th + odo.turn_rad, 2 * math.pi)])
+            est = np.array(self.estimate, np.float64)
+            advance(est, odo.forward_m, odo.turn_rad, 1.0)  # one reading: its distance and turn (midpoint heading)
+            est[2] = math.remainder(est[2], 2 * math.pi)
+            self.estimate = est
             self.graph.update(self.estimate, scan, world.laser_angles)
 
     def follow_tour(self, world, waypoints, room_name: str | None = None) -> None:
