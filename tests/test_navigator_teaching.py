@@ -77,3 +77,32 @@ def test_a_tour_laser_closure_that_turns_the_heading_too_far_is_refused():
     assert taken.tour_laser_closures == 1 and abs(taken.slam.robot_map_pose[2]) < 0.2 - 0.05
     refused = _closure_at_a_turned_heading(0.05)
     assert refused.tour_laser_closures == 0 and abs(refused.slam.robot_map_pose[2] - 0.2) < 1e-9
+
+
+def test_a_tour_laser_closure_links_only_an_experience_in_sight():
+    """Two rooms and a wall with a door between them. The robot stands in the north room 1 m
+    from the wall; the one old experience near it was made 1.8 m south, behind the wall, and its
+    scan of the same wall (seen from the other side) and through the door fits the live scan.
+    The planner drives a closure's link straight, through that wall: the pairwise closure takes
+    only experiences the local map shows in sight of the fix, so here there is none. With the
+    sight check out of the way (no local map), the same fit would have closed onto it."""
+    from tests.test_scan_tracking import ANGLES as SCAN_ANGLES, cast
+
+    rooms = np.array([(0, 0, 8, 0), (8, 0, 8, 8), (8, 8, 0, 8), (0, 8, 0, 0),
+                      (0, 4, 3.5, 4), (4.5, 4, 8, 4),                        # the wall, a door at x 3.5-4.5
+                      (1, 6, 1.8, 6), (1.8, 6, 1.8, 6.6), (6, 1, 7, 1), (7, 1, 7, 1.5)], float)
+    cfg = NavigatorConfig(tour_closure_pair_inliers=0.3, tour_closure_pair_pinned=0.0)
+    nav = RatSLAMNavigator(("start",), SCAN_ANGLES, 0.2, cfg)
+    em = nav.slam.experience_map
+    behind = np.array([3.0, 3.2, math.pi / 2])
+    e = em._add_experience(behind, (0.0, 0.0, 0.0), 0, 0.0)
+    nav.tracker.add_reference(e, cast(tuple(behind), segments=rooms))
+    robot = np.array([3.0, 5.0, -math.pi / 2])
+    nav._last_laser = cast(tuple(robot), segments=rooms)
+    usable = np.ones(1, bool)
+    assert nav.tracker.locate(nav._last_laser, em.poses[:1], robot, usable) is not None
+    assert not nav.tracker.in_sight(robot[:2], behind[None, :2], nav.tracker.last_local)[0]
+    assert nav._pair_closure(usable, robot) is None
+    nav.tracker.last_local = None                              # no local map: every experience "in sight"
+    paired = nav._pair_closure(usable, robot)
+    assert paired is not None and paired[0] == e

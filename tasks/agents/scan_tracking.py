@@ -285,6 +285,7 @@ class ScanTracker:
         self.jumps = 0
         self.last_inliers = 0.0
         self.last_runner_up = 0.0        # locate: the best fit found over 0.75 m from the returned one
+        self.last_local: cKDTree | None = None  # locate: the index of the local map it registered to
         self.relocalisations = 0
         self.last_history = (math.nan, math.nan)  # the last jump's history fit: (there, where it was)
         self._cloud = np.zeros((0, 2))
@@ -397,6 +398,7 @@ class ScanTracker:
         if runner_up_within is not None:
             apart &= jump <= runner_up_within  # only rivals the caller's prior also allows
         self.last_runner_up = float(frac[apart].max()) if apart.any() else 0.0
+        self.last_local = tree
         anchor = self._visible_anchor(np.where(usable[:, None], poses[:n], np.inf), out[k], tree)
         return out[k], float(frac[k]), anchor
 
