@@ -238,3 +238,43 @@ def test_a_far_fix_is_taken_only_when_a_second_view_confirms_it(in_room_2):
     agent.searcher.observe(world.turn(math.pi), world)
     agent.relocalise(world)
     assert agent.log.jumps == 1
+
+
+def test_the_fetch_track_pulls_an_estimate_off_its_map_back_onto_the_tours_scans(in_room_2):
+    """``track_fetch``: scans kept round a spot of room_2 as on a tour (no odometry noise: the
+    estimate is the truth in the start's frame), then the estimate put 0.2 m and 3 degrees off
+    before the track starts. The track registers the live scan to those scans as the robot turns
+    and drives: at the end the estimate is back within 0.08 m and 1 degree of the truth, where
+    the same motions by odometry alone carry the error along."""
+    env, agent, world = in_room_2
+    agent.config = replace(agent.config, track_fetch=True)
+
+    def keep() -> None:
+        agent._last_ref = None
+        agent._keep_reference(world.laser())
+
+    keep()
+    for _ in range(3):
+        agent.searcher.observe(world.turn(math.pi / 2), world)
+        keep()
+    agent.searcher.observe(world.turn(math.pi / 2), world)
+    truth = agent.searcher.estimate.copy()
+    offset = np.array([0.2, -0.05, math.radians(3)])
+    agent.searcher.estimate = truth + offset
+    agent.start_tracking()
+    plain = agent.searcher.estimate.copy()
+
+    def carry(p, o):
+        mid = p[2] + o.turn_rad / 2
+        return p + (o.forward_m * math.cos(mid), o.forward_m * math.sin(mid), o.turn_rad)
+
+    for turn, ahead in ((math.pi / 2, 0.5), (-math.pi, 0.5), (math.pi / 2, 0.3)):
+        for motion in (world.turn(turn), world.forward(ahead)):
+            agent.searcher.observe(motion, world)
+            for o in motion.odometry:  # odometry without noise: the truth, and the offset carried along
+                truth, plain = carry(truth, o), carry(plain, o)
+    est = agent.searcher.estimate
+    assert agent.log.relocalisations > 0 and np.allclose(agent.tracked_pose(), est)
+    assert math.hypot(est[0] - truth[0], est[1] - truth[1]) < 0.08
+    assert abs(math.remainder(est[2] - truth[2], 2 * math.pi)) < math.radians(1)
+    assert math.hypot(plain[0] - truth[0], plain[1] - truth[1]) > 0.15

@@ -101,6 +101,11 @@ class FetchAgentConfig:
     search_again_m: float = 0.0      # > 0: a node's search is skipped when the drive there ended this near a spot this
                                      # instruction has searched from already (0.5 on quick seed 0: the book declared
                                      # absent, wrongly, after 4 min instead of timing out; off)
+    track_fetch: bool = False        # after the tour the estimate follows a laser track against the tour's scans, fixed
+                                     # every step it is due (the delivery navigator's ScanTracker.update: small fixes all
+                                     # the time, a jump only when a later search from another viewpoint finds the same
+                                     # place) instead of a fix after each leg, which left the estimate 1-5 m off the tour
+                                     # map on the quick seeds (docs/object-search.md)
     searcher: SearcherConfig = field(default_factory=SearcherConfig)
     graph: NavGraphConfig = field(default_factory=NavGraphConfig)
 
@@ -181,6 +186,7 @@ class EnvWorld:
             advance(self.odom, *(float(x) for x in obs["odometry"]), dt)
             self.local.integrate(self.odom, np.asarray(obs["laser"], float), dt)
         self.agent.clock += dt
+        self.agent.track_step(obs, dt)
         self.agent.log.steps += 1
         if self.agent.on_step is not None:
             self.agent.on_step()  # a harness's hook, as on_grab
@@ -274,6 +280,11 @@ class EnvWorld:
     def laser(self) -> np.ndarray:
         return np.asarray(self.obs["laser"], float)
 
+    def tracked_pose(self) -> np.ndarray | None:
+        """The laser track's pose in the tour map (``track_fetch``), None while it is not running:
+        the searcher takes it as its estimate after each motion."""
+        return self.agent.tracked_pose()
+
     def ptz(self, pan_deg=None, tilt_deg=None, zoom=None) -> bool:
         want = self.target.copy()
         for k, v in enumerate((pan_deg, tilt_deg, zoom)):
@@ -364,6 +375,7 @@ class FetchAgent:
         self._tracker = None
         self._last_ref: np.ndarray | None = None
         self._pending_jump: tuple[np.ndarray, np.ndarray] | None = None  # (fix, estimate then): a far fix to confirm
+        self._ref_array: np.ndarray | None = None  # the tour's reference poses, once tracking has started
         self.on_grab = None  # optional callable(frame id), called as each frame is grabbed (diagnostics)
         self.on_step = None  # optional callable(), called after every env step (diagnostics)
 
@@ -388,11 +400,45 @@ class FetchAgent:
         self._ref_poses.append(est.copy())
         self._last_ref = est.copy()
 
+    def start_tracking(self) -> None:
+        """``track_fetch``: seed the laser track at the estimate, kept relative to the nearest of the
+        tour's scans (the tour's map is frozen from here on)."""
+        from tasks.agents.scan_tracking import relative
+
+        if not self.config.track_fetch or self._tracker is None or self._ref_array is not None:
+            return
+        self._ref_array = np.array(self._ref_poses)
+        est = self.searcher.estimate
+        anchor = int(np.argmin(np.hypot(self._ref_array[:, 0] - est[0], self._ref_array[:, 1] - est[1])))
+        self._tracker.seed(anchor, relative(self._ref_array[anchor], est))
+
+    def track_step(self, obs, dt: float) -> None:
+        """One env step of the laser track (``track_fetch``, after the tour): odometry, then a fix when due."""
+        if self._ref_array is None:
+            return
+        v, w = (float(x) for x in obs["odometry"])
+        self._tracker.integrate(v, w, dt)
+        if self._tracker.update(self.clock, np.asarray(obs["laser"], float), self._ref_array):
+            self.log.relocalisations += 1
+
+    def tracked_pose(self) -> np.ndarray | None:
+        """The laser track's pose (``track_fetch``), heading wrapped; None before it starts."""
+        if self._ref_array is None:
+            return None
+        p = self._tracker.pose(self._ref_array)
+        return None if p is None else np.array([p[0], p[1], math.remainder(p[2], 2 * math.pi)])
+
     def relocalise(self, world: EnvWorld) -> bool:
         """Register the scan now to the tour's scans near the estimate (ICP from the estimate
         and from it turned by +-``fix_turn_rad`` / 2: turns in place drift the heading most);
-        take the best fix when it explains enough of the scan and lies near."""
+        take the best fix when it explains enough of the scan and lies near. With ``track_fetch``
+        the estimate is the laser track's pose instead."""
         c = self.config
+        tracked = self.tracked_pose()
+        if tracked is not None:
+            self.searcher.estimate = tracked
+            self.last_fix_t = self.clock
+            return True
         if not c.relocalise or self._tracker is None:
             return False
         self.last_fix_t = self.clock
@@ -720,6 +766,9 @@ class FetchAgent:
             pass
 
     def _fetch(self, world: EnvWorld, name: str, room: str) -> None:
+        if self.config.track_fetch and self._ref_array is None:
+            self.relocalise(world)  # the last fix against the tour's scans, then the track from there
+            self.start_tracking()
         self.relocalise(world)
         nodes = self._room_nodes(room)
         if name not in self.models:

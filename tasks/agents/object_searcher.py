@@ -127,6 +127,10 @@ class ObjectSearcher:
             est[2] = math.remainder(est[2], 2 * math.pi)
             self.estimate = est
             self.graph.update(self.estimate, scan, world.laser_angles)
+        tracked = getattr(world, "tracked_pose", None)
+        tracked = tracked() if tracked is not None else None
+        if tracked is not None:  # a world that tracks the pose by laser (the fetch agent's track_fetch): take it
+            self.estimate = np.asarray(tracked, np.float64)
 
     def follow_tour(self, world, waypoints, room_name: str | None = None) -> None:
         """Follow the guide along the tour, building the graph; the guide names the room."""
