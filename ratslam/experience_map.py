@@ -777,31 +777,14 @@ class ExperienceMap:
         of (loop length)^2 sweeps). Headings first (Gauss-Newton on wrapped residuals), then
         positions for those headings; a tiny pull to the current poses fixes the free gauge.
         Frozen experiences (:meth:`freeze`) are held where they are."""
-        from scipy.sparse import coo_matrix, identity
-        from scipy.sparse.linalg import splu
+        from ratslam.pose_graph import solve_links
 
         self._links_since_solve = 0
         act = self._link["active"]
-        a, b = self._link["src"][act], self._link["dst"][act]
-        n, m, f = self._exp.n, a.size, self.frozen
-        if m == 0 or f >= n:
+        if not act.any() or self.frozen >= self._exp.n:
             return
-        rows = np.r_[np.arange(m), np.arange(m)]
-        inc = coo_matrix((np.r_[-np.ones(m), np.ones(m)], (rows, np.r_[a, b])), shape=(m, n)).tocsc()
-        free, fixed = inc[:, f:], inc[:, :f]
-        normal = (free.T @ free + 1e-6 * identity(n - f)).tocsc()
-        lu = splu(normal)
-        pose = self._exp["pose"]
-        facing = self._link["facing"][act]
-        for _ in range(heading_iterations):
-            r = wrap_angle(pose[b, 2] - pose[a, 2] - facing)
-            pose[f:, 2] = wrap_angle(pose[f:, 2] + lu.solve(-(free.T @ r)))
-        ang = pose[a, 2] + self._link["heading"][act]
-        d = self._link["d"][act]
-        # the frozen poses are constants: their share of each link moves to the right-hand side
-        target = np.column_stack([d * np.cos(ang), d * np.sin(ang)]) - fixed @ pose[:f, :2]
-        rhs = free.T @ target + 1e-6 * pose[f:, :2]
-        pose[f:, :2] = lu.solve(rhs)
+        solve_links(self._exp["pose"], self._link["src"][act], self._link["dst"][act], self._link["d"][act],
+                    self._link["heading"][act], self._link["facing"][act], self.frozen, heading_iterations)
         self.solves += 1
         self._dirty_all = True
 

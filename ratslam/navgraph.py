@@ -95,6 +95,17 @@ class NavigationGraph:
         """(D, 2) positions of the door nodes."""
         return self._xy[self._door]
 
+    def move_nodes(self, xy: np.ndarray) -> None:
+        """The map moved under the graph (a loop closed): the nodes to ``xy`` (N, 2); edges, doors
+        and names stay. The next pose fed starts the path length afresh (the robot's estimate
+        moved with the map, not by driving)."""
+        xy = np.asarray(xy, np.float64)
+        if xy.shape != self._xy.shape or not np.all(np.isfinite(xy)):
+            raise ConfigError(f"must be ({len(self._xy)}, 2) finite positions", field="navgraph.positions",
+                              value=getattr(xy, "shape", xy))
+        self._xy = xy.copy()
+        self._last_xy = None
+
     # -- feeding -------------------------------------------------------------------
     def update(self, pose, ranges: np.ndarray | None = None, angles: np.ndarray | None = None) -> int:
         """The robot is at ``pose`` (x, y, theta, map frame) with this laser scan (ranges, m,

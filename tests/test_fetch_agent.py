@@ -278,3 +278,55 @@ def test_the_fetch_track_pulls_an_estimate_off_its_map_back_onto_the_tours_scans
     assert math.hypot(est[0] - truth[0], est[1] - truth[1]) < 0.08
     assert abs(math.remainder(est[2] - truth[2], 2 * math.pi)) < math.radians(1)
     assert math.hypot(plain[0] - truth[0], plain[1] - truth[1]) > 0.15
+
+
+def test_a_tour_loop_closure_pulls_the_drifted_scans_and_the_estimate_back(in_room_2):
+    """``tour_closures``: scans kept round a spot of room_2 (no odometry noise: the estimate is
+    the truth in the start's frame), then a drive of 1.2 m over which the estimate drifts 0.4 m
+    sideways, a scan kept every 0.3 m (a node of the graph placed on the way), and a turn back.
+    The live scan fits the spot's scans: the loop closes, the estimate comes back within 0.08 m
+    of the truth, the drifted scans move most of the way back (the pose graph spreads the error
+    over the drive's links), the first stays put and the graph's nodes move with their scans."""
+    env, agent, world = in_room_2
+    agent.config = replace(agent.config, tour_closures=True)
+
+    def keep() -> None:
+        agent._last_ref = None
+        agent._keep_reference(world.laser())
+        agent._anchor_nodes()
+
+    def carry(p, o):
+        mid = p[2] + o.turn_rad / 2
+        return p + (o.forward_m * math.cos(mid), o.forward_m * math.sin(mid), o.turn_rad)
+
+    keep()
+    for _ in range(4):
+        agent.searcher.observe(world.turn(math.pi / 2), world)
+        keep()
+    first = agent._ref_poses[0].copy()
+    truth = agent.searcher.estimate.copy()
+    drift = np.array([0.0, 0.1, 0.0])  # sideways, 0.1 m a leg
+    for _ in range(4):
+        motion = world.forward(0.3)
+        agent.searcher.observe(motion, world)
+        for o in motion.odometry:
+            truth = carry(truth, o)
+        agent.searcher.estimate = agent.searcher.estimate + drift
+        keep()
+    motion = world.turn(math.pi)  # back toward the spot: the view its scans had (facing the wall 0.6 m
+    agent.searcher.observe(motion, world)  # ahead, a fit 1.7 m off explains more of the scan than the right one)
+    for o in motion.odometry:
+        truth = carry(truth, o)
+    nodes_before = agent.searcher.graph.positions
+    off = math.hypot(*(agent._ref_poses[-1][:2] - truth[:2]))
+    assert off > 0.35
+    # only the spot's scans are old enough to close onto (the drive's are the robot's fresh trail)
+    agent.config = replace(agent.config, tour_closure_age_s=agent.clock - agent._ref_times[4] - 1e-6)
+    agent._close_tour_loop(world)
+    est = agent.searcher.estimate
+    assert agent.tour_closures == 1
+    assert math.hypot(est[0] - truth[0], est[1] - truth[1]) < 0.08
+    assert math.hypot(*(agent._ref_poses[-1][:2] - truth[:2])) < 0.5 * off
+    np.testing.assert_allclose(agent._ref_poses[0], first)
+    moved = np.hypot(*(agent.searcher.graph.positions - nodes_before).T)
+    assert len(moved) >= 2 and moved.max() > 0.1 and moved[0] < 1e-5

@@ -101,6 +101,17 @@ class FetchAgentConfig:
     search_again_m: float = 0.0      # > 0: a node's search is skipped when the drive there ended this near a spot this
                                      # instruction has searched from already (0.5 on quick seed 0: the book declared
                                      # absent, wrongly, after 4 min instead of timing out; off)
+    tour_closures: bool = False      # on the tour, where the live scan fits scans kept long before (a place driven
+                                     # again), close the loop: the kept scans' poses are solved as a pose graph
+                                     # (ratslam.pose_graph) over their odometry and these closures, and the estimate and
+                                     # the graph's nodes move with them (laser odometry alone left office_small's tour
+                                     # 3.6 m open at its start on seed 0). Its gates are the delivery navigator's:
+    tour_closure_every_s: float = 1.0   # ... tried this often
+    tour_closure_age_s: float = 60.0    # ... against scans at least this old
+    tour_closure_inliers: float = 0.85  # ... explaining this fraction of the scan
+    tour_closure_margin: float = 0.02   # ... this much more than the best fit elsewhere
+    tour_closure_m: float = 2.0         # ... within this of the estimate
+    tour_closure_turn_rad: float = 0.5  # ... turning it at most this much; the scan closed to is one in sight of the fix
     track_fetch: bool = False        # after the tour the estimate follows a laser track against the tour's scans, fixed
                                      # every step it is due (the delivery navigator's ScanTracker.update: small fixes all
                                      # the time, a jump only when a later search from another viewpoint finds the same
@@ -113,7 +124,9 @@ class FetchAgentConfig:
         check_config_fields(self, "fetch_agent", positive=("frame_dt", "cruise_mps", "turn_radps", "gain",
                                                            "reference_every_m", "fallback_range_m", "laser_max_m",
                                                            "approach_min_m", "approach_gain_m", "approach_offset_m",
-                                                           "approach_stand_m", "arrive_m", "stall_s", "stall_m"),
+                                                           "approach_stand_m", "arrive_m", "stall_s", "stall_m",
+                                                           "tour_closure_every_s", "tour_closure_m", "tour_closure_turn_rad"),
+                            fractions=("tour_closure_inliers", "tour_closure_margin"),
                             at_least_one=("max_steps_per_motion",))
 
 
@@ -376,6 +389,11 @@ class FetchAgent:
         self._last_ref: np.ndarray | None = None
         self._pending_jump: tuple[np.ndarray, np.ndarray] | None = None  # (fix, estimate then): a far fix to confirm
         self._ref_array: np.ndarray | None = None  # the tour's reference poses, once tracking has started
+        self._ref_times: list[float] = []
+        self._links: list[tuple[int, int, np.ndarray]] = []  # (i, j, scan j's pose in scan i's frame): the tour's pose graph
+        self._node_refs: list[tuple[int, np.ndarray]] = []   # per graph node: (scan, its offset in that scan's frame)
+        self._last_closure_t = -math.inf
+        self.tour_closures = 0
         self.on_grab = None  # optional callable(frame id), called as each frame is grabbed (diagnostics)
         self.on_step = None  # optional callable(), called after every env step (diagnostics)
 
@@ -396,9 +414,72 @@ class FetchAgent:
 
             self._tracker = ScanTracker(laser_angles(len(scan), c.laser_fov_deg),
                                         ScanTrackerConfig(forward_m=c.laser_forward_m, max_range=c.laser_max_m))
+        from tasks.agents.scan_tracking import relative
+
         self._tracker.add_reference(len(self._ref_poses), scan)
+        if self._ref_poses:
+            self._links.append((len(self._ref_poses) - 1, len(self._ref_poses), relative(self._ref_poses[-1], est)))
         self._ref_poses.append(est.copy())
+        self._ref_times.append(self.clock)
         self._last_ref = est.copy()
+
+    def _anchor_nodes(self) -> None:
+        """Tie each new node of the graph to the newest kept scan (its offset in that scan's frame),
+        so that a closed loop moves it with the scans."""
+        g = self.searcher.graph
+        if not self._ref_poses or len(self._node_refs) >= g.n_nodes:
+            return
+        i = len(self._ref_poses) - 1
+        x, y, th = self._ref_poses[i]
+        c, s = math.cos(th), math.sin(th)
+        for xy in g.positions[len(self._node_refs):]:
+            dx, dy = xy[0] - x, xy[1] - y
+            self._node_refs.append((i, np.array([c * dx + s * dy, -s * dx + c * dy])))
+
+    def _close_tour_loop(self, world: EnvWorld) -> None:
+        """``tour_closures``: fit the live scan to the scans kept ``tour_closure_age_s`` ago or more near
+        the estimate; a good, unique, near fix with a scan in sight of it becomes a link of the pose
+        graph from the newest scan, and the graph is solved: the scans, the estimate and the nodes move."""
+        from ratslam.pose_graph import solve_links
+        from tasks.agents.scan_tracking import compose, relative
+
+        c = self.config
+        self._last_closure_t = self.clock
+        if self._tracker is None or len(self._ref_poses) < 2:
+            return
+        poses = np.array(self._ref_poses)
+        usable = np.array(self._ref_times) <= self.clock - c.tour_closure_age_s
+        if not usable.any():
+            return
+        est = self.searcher.estimate
+        got = self._tracker.locate(world.laser(), poses, est, usable, runner_up_within=c.tour_closure_m)
+        if got is None:
+            return
+        fix, frac, j = got
+        if frac < c.tour_closure_inliers or frac - self._tracker.last_runner_up < c.tour_closure_margin \
+                or math.hypot(fix[0] - est[0], fix[1] - est[1]) > c.tour_closure_m \
+                or abs(math.remainder(fix[2] - est[2], 2 * math.pi)) > c.tour_closure_turn_rad \
+                or not usable[j] or not self._tracker.in_sight(fix[:2], poses[j:j + 1, :2], self._tracker.last_local)[0]:
+            return
+        i = len(poses) - 1
+        rel_i = relative(poses[i], est)                    # the robot in the newest scan's frame, by odometry
+        rel_j = relative(poses[j], fix)                    # ... and in scan j's, by the fit
+        self._links.append((i, j, compose(rel_i, relative(rel_j, np.zeros(3)))))
+        a, b, t = (np.array(v) for v in zip(*self._links))
+        solve_links(poses, a, b, np.hypot(t[:, 0], t[:, 1]), np.arctan2(t[:, 1], t[:, 0]), t[:, 2], fixed=1)
+        self._ref_poses = [p.copy() for p in poses]
+        new = compose(poses[j], rel_j)                     # the robot where the fit puts it, on the solved map
+        self.searcher.estimate = np.array([new[0], new[1], math.remainder(new[2], 2 * math.pi)])
+        self._last_ref = None if self._last_ref is None else poses[i].copy()
+        if self._node_refs:
+            k = np.array([r for r, _ in self._node_refs])
+            off = np.array([o for _, o in self._node_refs])
+            p = poses[k]
+            cs, sn = np.cos(p[:, 2]), np.sin(p[:, 2])
+            moved = np.column_stack([p[:, 0] + cs * off[:, 0] - sn * off[:, 1], p[:, 1] + sn * off[:, 0] + cs * off[:, 1]])
+            g = self.searcher.graph
+            g.move_nodes(np.vstack([moved, g.positions[len(moved):]]))
+        self.tour_closures += 1
 
     def start_tracking(self) -> None:
         """``track_fetch``: seed the laser track at the estimate, kept relative to the nearest of the
@@ -509,6 +590,10 @@ class FetchAgent:
             if self.clock - self._last_track_t >= self.config.track_every_s:
                 self._track(world)
             self._keep_reference(world.laser())
+            if self.config.tour_closures:
+                self._anchor_nodes()
+                if self.clock - self._last_closure_t >= self.config.tour_closure_every_s:
+                    self._close_tour_loop(world)
             room = info.get("tour_room")
             if room:
                 self.searcher.graph.name_room(room)
