@@ -123,3 +123,50 @@ def test_a_killed_run_started_again_resumes_its_days(tmp_path):
     assert days[0]["tour"] is not None and days[1]["resumes"] >= 1      # day 0 kept, day 1 resumed: no second tour
     assert [len(d["deliveries"]) for d in days] == [2, 2]
     assert not list((out / ".work").glob("resume-*"))                    # nothing left to resume
+
+
+def _day_processes(session: int) -> list[int]:
+    """Pids of the day processes in the harness's session ``session`` (from /proc)."""
+    from pathlib import Path
+
+    pids = []
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            args = (proc / "cmdline").read_bytes().split(b"\0")
+            sid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[3])
+        except (OSError, ValueError, IndexError):
+            continue
+        if sid == session and b"benchmarks.kinds.delivery_days" in args and b"day" in args:
+            pids.append(int(proc.name))
+    return pids
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_stopped_harness_takes_its_day_process_with_it(tmp_path):
+    """SIGTERM to the harness alone (what a scheduler or ``kill`` sends; not to the process
+    group) while a day runs in its own process: the day process ends with it. Left running, it
+    went on writing the resume folder and raced the run started again there."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "benchmarks", "run", "office-delivery-days", "--quick", "--seed", "0",
+               "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while proc.poll() is None and time.monotonic() < deadline and not _day_processes(proc.pid):
+            time.sleep(0.2)
+        assert _day_processes(proc.pid), "no day process started"
+        os.kill(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=120)
+        deadline = time.monotonic() + 5  # killed, not left to finish its day (tens of seconds)
+        while _day_processes(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not _day_processes(proc.pid)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        for pid in _day_processes(proc.pid):
+            os.kill(pid, signal.SIGKILL)

@@ -288,6 +288,12 @@ def _day_process(spec: dict[str, Any], run_dir: Path, timeout_s: float, log: Pat
         except subprocess.TimeoutExpired:
             proc.kill()
             _, err = proc.communicate()
+        except BaseException:
+            # the harness is stopping (Ctrl-C, or SIGTERM, which the CLI turns into one): the day
+            # goes with it, else it runs on alone and races a restarted run in the same resume folder
+            proc.kill()
+            proc.wait()
+            raise
         with open(log, "ab") as fh:
             fh.write(f"-- day {spec['day']}, process {attempt + 1}: exit code {proc.returncode}\n".encode() + (err or b""))
         record = _read_day(day_dir)
