@@ -84,14 +84,15 @@ def test_a_tour_laser_closure_links_only_an_experience_in_sight():
     from the wall; the one old experience near it was made 1.8 m south, behind the wall, and its
     scan of the same wall (seen from the other side) and through the door fits the live scan.
     The planner drives a closure's link straight, through that wall: the pairwise closure takes
-    only experiences the local map shows in sight of the fix, so here there is none. With the
-    sight check out of the way (no local map), the same fit would have closed onto it."""
+    only experiences the local map shows in sight of the fix (``tour_closure_in_sight``), so
+    here there is none. With the sight check out of the way (no local map), the same fit would
+    have closed onto it."""
     from tests.test_scan_tracking import ANGLES as SCAN_ANGLES, cast
 
     rooms = np.array([(0, 0, 8, 0), (8, 0, 8, 8), (8, 8, 0, 8), (0, 8, 0, 0),
                       (0, 4, 3.5, 4), (4.5, 4, 8, 4),                        # the wall, a door at x 3.5-4.5
                       (1, 6, 1.8, 6), (1.8, 6, 1.8, 6.6), (6, 1, 7, 1), (7, 1, 7, 1.5)], float)
-    cfg = NavigatorConfig(tour_closure_pair_inliers=0.3, tour_closure_pair_pinned=0.0)
+    cfg = NavigatorConfig(tour_closure_pair_inliers=0.3, tour_closure_pair_pinned=0.0, tour_closure_in_sight=True)
     nav = RatSLAMNavigator(("start",), SCAN_ANGLES, 0.2, cfg)
     em = nav.slam.experience_map
     behind = np.array([3.0, 3.2, math.pi / 2])

@@ -73,10 +73,12 @@ class NavigatorConfig:
                                       # must explain this fraction; the loop closes to the best of them with that
                                       # pairwise offset (0: off, close to the nearest in sight with the local map's fit)
     tour_closure_pair_radius_m: float = 2.0  # ... experiences this near the fit are tried ...
-    tour_closure_pair_tries: int = 16  # ... at most this many, nearest first, among those in sight of the fix
-                                      # (the straight line passes no wall of the local map: a closure is a link the
-                                      # planner drives; one from cubicles_1 to the corridor 1.8 m away through the wall
-                                      # beside door_cub1_west made delivery 49 of the days run push at that wall)
+    tour_closure_pair_tries: int = 16  # ... at most this many, nearest first
+    tour_closure_in_sight: bool = False  # ... only among those in sight of the fix (the straight line passes no wall of
+                                      # the local map: a closure is a link the planner drives; one from cubicles_1 to the
+                                      # corridor 1.8 m away through the wall beside door_cub1_west made delivery 49 of the
+                                      # door tour's days run push at that wall). Off: full delivery with it, seed 0 200 /
+                                      # 200, but seed 1 lost its place at deliveries 80-85 (docs/lifelong.md)
     tour_closure_pair_m: float = 0.3  # ... and the pairwise fit must lie this near the local map's
     tour_closure_pair_pinned: float = 0.01  # ... and pin the translation at least this well in its weakest direction
                                       # (scan_tracking.translation_constraint: two scans of a corridor slide along it)

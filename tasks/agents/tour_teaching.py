@@ -78,8 +78,9 @@ class TourTeaching:
         self.tour_laser_closures += 1
 
     def _pair_closure(self, usable: np.ndarray, fix: np.ndarray) -> tuple[int, np.ndarray] | None:
-        """The old experience near ``fix`` and in sight of it (in the local map the fit was made
-        in) whose own scan the live one matches best, and the pairwise fit; None when none explains ``tour_closure_pair_inliers`` of the scan, the
+        """The old experience near ``fix`` (with ``tour_closure_in_sight``, in sight of it in the
+        local map the fit was made in) whose own scan the live one matches best, and the pairwise
+        fit; None when none explains ``tour_closure_pair_inliers`` of the scan, the
         fit leaves the translation unpinned (a corridor) or it strays from ``fix``. Where the
         map is bent, the local map holds two copies of a wall, and its fit can be a metre off
         as seen from every single experience: on the full tours of seeds 0-4, most closures
@@ -89,8 +90,8 @@ class TourTeaching:
         poses = self.slam.experience_map.poses[: self.tracker.n_refs]
         d = np.hypot(poses[:, 0] - fix[0], poses[:, 1] - fix[1])
         cand = np.flatnonzero(usable & (d < cfg.tour_closure_pair_radius_m))
-        # only experiences in sight: the closure is a link, and the planner drives links straight
-        cand = cand[self.tracker.in_sight(fix[:2], poses[cand, :2], self.tracker.last_local)]
+        if cfg.tour_closure_in_sight:  # the closure is a link, and the planner drives links straight
+            cand = cand[self.tracker.in_sight(fix[:2], poses[cand, :2], self.tracker.last_local)]
         if len(cand) == 0:
             return None
         cand = cand[np.argsort(d[cand])][: cfg.tour_closure_pair_tries]
