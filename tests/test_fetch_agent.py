@@ -203,6 +203,28 @@ def test_teaching_skips_a_face_too_thin_to_learn_instead_of_failing():
     assert all(int(m.rfch_mask.sum()) >= RFCHConfig().n_clusters for views in models.values() for m in views)
 
 
+def _keep_scan(agent, world) -> None:
+    """Keep a scan here whatever the spacing (as the tour keeps one every 0.5 m)."""
+    agent._last_ref = None
+    agent._keep_reference(world.laser())
+    agent._anchor_nodes()
+
+
+def _scans_all_round(agent, world) -> None:
+    """A scan here and after each of three quarter turns, then the fourth turn back to the start heading."""
+    _keep_scan(agent, world)
+    for _ in range(3):
+        agent.searcher.observe(world.turn(math.pi / 2), world)
+        _keep_scan(agent, world)
+    agent.searcher.observe(world.turn(math.pi / 2), world)
+
+
+def _carry(pose, odo):
+    """``pose`` carried by one odometry reading (midpoint heading)."""
+    mid = pose[2] + odo.turn_rad / 2
+    return pose + (odo.forward_m * math.cos(mid), odo.forward_m * math.sin(mid), odo.turn_rad)
+
+
 def test_a_far_fix_is_taken_only_when_a_second_view_confirms_it(in_room_2):
     """Scans kept round a spot of room_2 (no odometry noise: the estimate is the truth in the
     start's frame); the estimate then put 1.5 m off. A fix that far is refused at once and again
@@ -210,18 +232,9 @@ def test_a_far_fix_is_taken_only_when_a_second_view_confirms_it(in_room_2):
     is back within 0.15 m of the truth. Without the rule no fix that far is taken."""
     env, agent, world = in_room_2
     agent.config = replace(agent.config, confirm_jumps=True)
-
-    def keep() -> None:
-        agent._last_ref = None  # keep a scan here whatever the spacing
-        agent._keep_reference(world.laser())
-
-    keep()
-    for _ in range(3):
-        agent.searcher.observe(world.turn(math.pi / 2), world)
-        keep()
-    agent.searcher.observe(world.turn(math.pi / 2), world)
+    _scans_all_round(agent, world)
     agent.searcher.observe(world.forward(0.6), world)
-    keep()
+    _keep_scan(agent, world)
     offset = np.array([1.5, 0.0, 0.0])
     agent.searcher.estimate = agent.searcher.estimate + offset
     assert not agent.relocalise(world) and agent.log.fixes_rejected["jump"] == 1  # proposed, not taken
@@ -248,31 +261,17 @@ def test_the_fetch_track_pulls_an_estimate_off_its_map_back_onto_the_tours_scans
     the same motions by odometry alone carry the error along."""
     env, agent, world = in_room_2
     agent.config = replace(agent.config, track_fetch=True)
-
-    def keep() -> None:
-        agent._last_ref = None
-        agent._keep_reference(world.laser())
-
-    keep()
-    for _ in range(3):
-        agent.searcher.observe(world.turn(math.pi / 2), world)
-        keep()
-    agent.searcher.observe(world.turn(math.pi / 2), world)
+    _scans_all_round(agent, world)
     truth = agent.searcher.estimate.copy()
     offset = np.array([0.2, -0.05, math.radians(3)])
     agent.searcher.estimate = truth + offset
     agent.start_tracking()
     plain = agent.searcher.estimate.copy()
-
-    def carry(p, o):
-        mid = p[2] + o.turn_rad / 2
-        return p + (o.forward_m * math.cos(mid), o.forward_m * math.sin(mid), o.turn_rad)
-
     for turn, ahead in ((math.pi / 2, 0.5), (-math.pi, 0.5), (math.pi / 2, 0.3)):
         for motion in (world.turn(turn), world.forward(ahead)):
             agent.searcher.observe(motion, world)
             for o in motion.odometry:  # odometry without noise: the truth, and the offset carried along
-                truth, plain = carry(truth, o), carry(plain, o)
+                truth, plain = _carry(truth, o), _carry(plain, o)
     est = agent.searcher.estimate
     assert agent.log.relocalisations > 0 and np.allclose(agent.tracked_pose(), est)
     assert math.hypot(est[0] - truth[0], est[1] - truth[1]) < 0.08
@@ -289,20 +288,8 @@ def test_a_tour_loop_closure_pulls_the_drifted_scans_and_the_estimate_back(in_ro
     over the drive's links), the first stays put and the graph's nodes move with their scans."""
     env, agent, world = in_room_2
     agent.config = replace(agent.config, tour_closures=True)
-
-    def keep() -> None:
-        agent._last_ref = None
-        agent._keep_reference(world.laser())
-        agent._anchor_nodes()
-
-    def carry(p, o):
-        mid = p[2] + o.turn_rad / 2
-        return p + (o.forward_m * math.cos(mid), o.forward_m * math.sin(mid), o.turn_rad)
-
-    keep()
-    for _ in range(4):
-        agent.searcher.observe(world.turn(math.pi / 2), world)
-        keep()
+    _scans_all_round(agent, world)
+    spot = len(agent._ref_poses) - 1
     first = agent._ref_poses[0].copy()
     truth = agent.searcher.estimate.copy()
     drift = np.array([0.0, 0.1, 0.0])  # sideways, 0.1 m a leg
@@ -310,18 +297,18 @@ def test_a_tour_loop_closure_pulls_the_drifted_scans_and_the_estimate_back(in_ro
         motion = world.forward(0.3)
         agent.searcher.observe(motion, world)
         for o in motion.odometry:
-            truth = carry(truth, o)
+            truth = _carry(truth, o)
         agent.searcher.estimate = agent.searcher.estimate + drift
-        keep()
+        _keep_scan(agent, world)
     motion = world.turn(math.pi)  # back toward the spot: the view its scans had (facing the wall 0.6 m
     agent.searcher.observe(motion, world)  # ahead, a fit 1.7 m off explains more of the scan than the right one)
     for o in motion.odometry:
-        truth = carry(truth, o)
+        truth = _carry(truth, o)
     nodes_before = agent.searcher.graph.positions
     off = math.hypot(*(agent._ref_poses[-1][:2] - truth[:2]))
     assert off > 0.35
     # only the spot's scans are old enough to close onto (the drive's are the robot's fresh trail)
-    agent.config = replace(agent.config, tour_closure_age_s=agent.clock - agent._ref_times[4] - 1e-6)
+    agent.config = replace(agent.config, tour_closure_age_s=agent.clock - agent._ref_times[spot] - 1e-6)
     agent._close_tour_loop(world)
     est = agent.searcher.estimate
     assert agent.tour_closures == 1
