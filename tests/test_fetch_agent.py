@@ -13,6 +13,7 @@ import pytest
 
 from ratslam.navgraph import NavigationGraph
 from tasks.agents.fetch_agent import EnvWorld, FetchAgent, FetchAgentConfig, homography_scale, match_scale
+from tasks.agents.scan_tracking import advance
 from tasks.fetch import AGENT_INFO_KEYS
 from tasks.registration import register_envs
 from tasks.wrappers import AgentInfo
@@ -220,9 +221,10 @@ def _scans_all_round(agent, world) -> None:
 
 
 def _carry(pose, odo):
-    """``pose`` carried by one odometry reading (midpoint heading)."""
-    mid = pose[2] + odo.turn_rad / 2
-    return pose + (odo.forward_m * math.cos(mid), odo.forward_m * math.sin(mid), odo.turn_rad)
+    """``pose`` carried by one odometry reading (midpoint heading), as a new array."""
+    out = np.array(pose, np.float64)
+    advance(out, odo.forward_m, odo.turn_rad, 1.0)
+    return out
 
 
 def test_a_far_fix_is_taken_only_when_a_second_view_confirms_it(in_room_2):

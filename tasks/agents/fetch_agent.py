@@ -426,15 +426,14 @@ class FetchAgent:
     def _anchor_nodes(self) -> None:
         """Tie each new node of the graph to the newest kept scan (its offset in that scan's frame),
         so that a closed loop moves it with the scans."""
+        from tasks.agents.scan_tracking import relative
+
         g = self.searcher.graph
         if not self._ref_poses or len(self._node_refs) >= g.n_nodes:
             return
         i = len(self._ref_poses) - 1
-        x, y, th = self._ref_poses[i]
-        c, s = math.cos(th), math.sin(th)
         for xy in g.positions[len(self._node_refs):]:
-            dx, dy = xy[0] - x, xy[1] - y
-            self._node_refs.append((i, np.array([c * dx + s * dy, -s * dx + c * dy])))
+            self._node_refs.append((i, relative(self._ref_poses[i], (xy[0], xy[1], 0.0))[:2]))
 
     def _close_tour_loop(self, world: EnvWorld) -> None:
         """``tour_closures``: fit the live scan to the scans kept ``tour_closure_age_s`` ago or more near
