@@ -942,6 +942,10 @@ class TourPlan:
 
     PAUSE_S = 1.0
     PASS_MARGIN_M = 0.5  # a pass is driven once the robot crosses its door's line this near the opening, or its exit
+    STUCK_S = 15.0       # the guide, driving, has not moved the robot STUCK_M in this long: it backs off and
+    STUCK_M = 0.3        # plans the leg again (office_small, day 0: the driver's turn-in-place and its avoidance
+    BACKOFF_S = 2.0      # of a door frame took turns for 1,100 s; the map bent 2-3.5 m meanwhile)
+    BACKOFF_MPS = 0.15
 
     def __init__(self, task: DeliveryTask, stops: tuple, frame) -> None:
         self.task = task
@@ -954,6 +958,9 @@ class TourPlan:
         self.passed: list[DoorPass] = []   # the door passes driven through, in order
         self.skipped: list[DoorPass] = []  # those left out: their door was shut when the guide came to it
         self._xy = (frame.x, frame.y)
+        self._since = (frame.t, frame.x, frame.y)  # when and where the robot last moved STUCK_M
+        self._backoff_until = -math.inf
+        self.unstuck = 0                           # how often the guide backed off a stall
         self._next_place(frame)
 
     def _next_place(self, frame) -> None:
@@ -1018,6 +1025,7 @@ class TourPlan:
                 self._set_leg(frame)
         if self._pause >= self.PAUSE_S and self._path_shut(frame):
             self._set_leg(frame)
+        self._watch_progress(frame)
         p = self.task.plan.place(self.stops[self.index])
         if not self._passes and math.hypot(frame.x - p.x, frame.y - p.y) < max(0.3, self.driver.cfg.goal_tolerance * 2):
             self._pause -= frame.dt
@@ -1029,7 +1037,23 @@ class TourPlan:
                 else:
                     self._next_place(frame)
 
+    def _watch_progress(self, frame) -> None:
+        """A stall while driving (no STUCK_M of progress in STUCK_S): back off, then plan the leg
+        again from where the robot stands (the driver's own rules can take turns for ever)."""
+        t0, x0, y0 = self._since
+        if self._pause < self.PAUSE_S or frame.t < self._backoff_until or math.hypot(frame.x - x0, frame.y - y0) >= self.STUCK_M:
+            self._since = (frame.t, frame.x, frame.y)
+            return
+        if frame.t - t0 >= self.STUCK_S:
+            self._backoff_until = frame.t + self.BACKOFF_S
+            self._since = (frame.t + self.BACKOFF_S, frame.x, frame.y)
+            self.unstuck += 1
+
     def command(self, frame) -> tuple[float, float]:
         if self.done or self._pause < self.PAUSE_S:
             return (0.0, 0.0)
+        if frame.t < self._backoff_until:
+            if frame.t + frame.dt >= self._backoff_until:
+                self._set_leg(frame)  # backed off: the leg again from here
+            return (-self.BACKOFF_MPS, 0.0)
         return self.driver.command(frame.pose, frame.laser, frame.collision, frame.dt)

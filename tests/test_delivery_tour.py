@@ -101,14 +101,20 @@ class Frame:
         return (self.x, self.y, self.th)
 
 
-def drive(task, stops, limit_s=3000.0):
-    """The guide's commands integrated as a unicycle; the places it names, in order."""
+def drive(task, stops, limit_s=3000.0, held=(math.inf, math.inf), commands=None):
+    """The guide's commands integrated as a unicycle; the places it names, in order. Over the
+    world times ``held`` (start, end) the robot does not move, whatever it is told (wedged);
+    ``commands`` collects (t, v, w)."""
     p = task.plan.place(stops[0])
     f = Frame(p.x, p.y, p.theta, 0.0)
     guide = TourPlan(task, stops, f)
     named = []
     while not guide.done and f.t < limit_s:
         v, w = guide.command(f)
+        if commands is not None:
+            commands.append((f.t, v, w))
+        if held[0] <= f.t < held[1]:
+            v = w = 0.0
         mid = f.th + 0.5 * w * f.dt
         f = Frame(f.x + v * f.dt * math.cos(mid), f.y + v * f.dt * math.sin(mid), f.th + w * f.dt, f.t + f.dt)
         guide.advance(f)
@@ -122,6 +128,21 @@ def test_the_guide_names_only_places_and_drives_every_pass(task, doors_tour):
     assert guide.done
     assert named == [s for s in doors_tour[1:] if isinstance(s, str)]
     assert guide.passed == [s for s in doors_tour if isinstance(s, DoorPass)] and guide.skipped == []
+    assert guide.unstuck == 0
+
+
+def test_a_guide_whose_robot_is_wedged_backs_off_and_plans_the_leg_again(task):
+    """Wedged from 20 s to 80 s (it moves not at all): the guide keeps driving for STUCK_S,
+    then reverses for BACKOFF_S, and again while the robot stays wedged; free again, it
+    finishes the tour and names every place. Never reversed before STUCK_S of no progress."""
+    stops = ("charger", "cubicles_1_desk", "lab_1_bench", "charger")
+    commands = []
+    guide, named = drive(task, stops, held=(20.0, 80.0), commands=commands)
+    assert guide.done and named == list(stops[1:])
+    back = [t for t, v, w in commands if v < 0]
+    assert back and min(back) >= 20.0 + TourPlan.STUCK_S - 0.3
+    assert 2 <= guide.unstuck <= math.ceil(60.0 / (TourPlan.STUCK_S + TourPlan.BACKOFF_S))
+    assert all(abs(v + TourPlan.BACKOFF_MPS) < 1e-9 and w == 0.0 for t, v, w in commands if v < 0)
 
 
 def test_the_guide_leaves_out_a_pass_whose_door_is_shut():

@@ -107,3 +107,44 @@ def test_a_tour_laser_closure_links_only_an_experience_in_sight():
     nav.tracker.last_local = None                              # no local map: every experience "in sight"
     paired = nav._pair_closure(usable, robot)
     assert paired is not None and paired[0] == e
+
+
+def _closure_after_a_fix(driven_m: float) -> RatSLAMNavigator:
+    """The L-room closure of :func:`_closure_at_a_turned_heading` (heading right), but the last
+    closure's fix, carried by odometry since, puts the robot 1 m west of where the scan fits,
+    after ``driven_m`` of driving."""
+    from tests.test_scan_tracking import ANGLES as SCAN_ANGLES, cast
+
+    cfg = NavigatorConfig(tour_closure_drift=0.1, tour_closure_drift_floor_m=0.3)
+    nav = RatSLAMNavigator(("start",), SCAN_ANGLES, 0.2, cfg)
+    em = nav.slam.experience_map
+    for x in (4.0, 4.3):
+        e = em._add_experience(np.array([x, 4.0, 0.0]), (0.0, 0.0, 0.0), 0, 0.0)
+        nav.tracker.add_reference(e, cast((x, 4.0, 0.0)))
+    nav.slam.time = 100.0
+    now = em._add_experience(np.array([4.15, 4.0, 0.0]), (0.0, 0.0, 0.0), 1, 100.0)
+    nav.tracker.add_reference(now, cast((4.15, 4.0, 0.0)))
+    em.current = now
+    em.rel[:] = 0.0
+    nav._last_laser = cast((4.15, 4.0, 0.0))
+    nav._fixed_at(0, np.array([-0.85, 0.0, 0.0]))            # (3.15, 4.0): 1 m from the scan's fit
+    for _ in range(5):                                       # odometry carries it: 0.5 m east, then back
+        nav._carry_last_fix(0.5, 0.0)
+    for _ in range(5):
+        nav._carry_last_fix(-0.5, 0.0)
+    nav._driven_since_fix = driven_m
+    nav._tour_closure()
+    return nav
+
+
+def test_a_tour_laser_closure_farther_than_odometry_drifts_since_the_last_is_refused():
+    """``tour_closure_drift`` 0.1 with a 0.3 m floor: a fit 1 m from where odometry carried the
+    last closure's fix is refused after 1 m of driving (0.4 m allowed: a look-alike one desk
+    along a row) and taken after 10 m (1.3 m allowed), which then becomes the fix carried on."""
+    near = _closure_after_a_fix(1.0)
+    assert near.tour_laser_closures == 0 and near.tour_closures_drifted == 1
+    far = _closure_after_a_fix(10.0)
+    assert far.tour_laser_closures == 1 and far.tour_closures_drifted == 0
+    assert far._driven_since_fix == 0.0 and far._last_fix[0] in (0, 1)
+    carried = far.slam.experience_map.poses[far._last_fix[0]][:2] + far._last_fix[1][:2]
+    assert math.hypot(carried[0] - 4.15, carried[1] - 4.0) < 0.1

@@ -210,6 +210,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     tour_wall = time.perf_counter() - started
     guide = task.tour_plan  # the guide's account of its door passes (scoring only)
     tour["door_passes"] = {"driven": [d.door for d in guide.passed], "skipped": [d.door for d in guide.skipped]}
+    tour["guide_unstuck"] = guide.unstuck  # the guide backed off a stall this often (TourPlan.STUCK_S)
     made = np.asarray(made_at).reshape(-1, 2)
     tour["map_error_m"] = tour_map_error(task, nav, made)
     tour["map_ate_m"] = tour_map_ate(nav, made)

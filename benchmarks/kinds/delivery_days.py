@@ -151,6 +151,7 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     wall0 = time.perf_counter()
     if day == 0 and tour is None:
         tour = nav.run_tour(env, start=charger, seed=world_seed, time_limit_s=3600.0)
+        tour["guide_unstuck"] = task.tour_plan.unstuck  # the guide backed off a stall this often (scoring only)
         checkpoint()
     else:
         load_navigator(nav, state_folder(state_dir, label))

@@ -82,6 +82,13 @@ class NavigatorConfig:
     tour_closure_pair_m: float = 0.3  # ... and the pairwise fit must lie this near the local map's
     tour_closure_pair_pinned: float = 0.01  # ... and pin the translation at least this well in its weakest direction
                                       # (scan_tracking.translation_constraint: two scans of a corridor slide along it)
+    tour_closure_drift: float = 0.0   # ... and lie at most tour_closure_drift_floor_m plus this fraction of the way
+                                      # driven since the last closure from where odometry carried that closure's fix
+                                      # (odometry drifts with the way driven: the seed's 2 % scale and 3 degrees a
+                                      # minute). Office_small's door tour, turning round in room_1, took a fit one
+                                      # desk along the row, 1.65 m wrong, 3 s after a closure 3 cm off; the map bent
+                                      # 2-3.5 m (docs/lifelong.md). 0: off
+    tour_closure_drift_floor_m: float = 0.3  # ... (what a scan fit may move a pose that odometry just carried)
 
     def __post_init__(self) -> None:
         from tasks.errors import check_config_fields
@@ -90,9 +97,10 @@ class NavigatorConfig:
             self, "navigator",
             positive=("replan_s", "arrive_m", "arrive_stuck_m", "stall_s", "failure_reach_m", "timeout_s",
                       "still_speed_mps", "still_turn_radps", "block_radius_m", "join_radius_m", "tour_closure_every_s",
-                      "tour_closure_m", "tour_closure_turn_rad", "tour_closure_pair_radius_m", "tour_closure_pair_m"),
+                      "tour_closure_m", "tour_closure_turn_rad", "tour_closure_pair_radius_m", "tour_closure_pair_m",
+                      "tour_closure_drift_floor_m"),
             fractions=("inject_energy", "tour_inject_energy", "tour_closure_inliers", "tour_closure_margin",
-                       "tour_closure_pair_inliers", "tour_closure_pair_pinned"),
+                       "tour_closure_pair_inliers", "tour_closure_pair_pinned", "tour_closure_drift"),
             at_least_one=("join_window", "tour_closure_pair_tries", "declare_still_steps"))
         if not self.camera:
             raise TaskError("must name a camera", field="navigator.camera", value=self.camera)

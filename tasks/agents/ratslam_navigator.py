@@ -86,6 +86,9 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
         self._touring = False
         self._next_closure = 0.0
         self.tour_laser_closures = 0
+        self.tour_closures_drifted = 0   # tour laser fits refused by tour_closure_drift
+        self._last_fix: tuple[int, np.ndarray] | None = None  # (experience, robot in its frame): the last closure,
+        self._driven_since_fix = 0.0                          # carried by odometry since, and the way driven
         self.retaught = 0                # teacher's-word loop closures on the tour
         self._blocked: list[tuple[int, float, float, float, float]] = []  # (experience, x, y in its frame, until
                                                                          # when, radius) where a stall found the way shut
@@ -136,6 +139,7 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
         if self.tracker is None or self._last_laser is None:
             return
         if self._touring:
+            self._carry_last_fix(v, w)
             while self.tracker.n_refs < self.slam.n_experiences:
                 self.tracker.add_reference(self.tracker.n_refs, self._last_laser)
             if self.config.tour_laser_closures and self.time >= self._next_closure:

@@ -17,7 +17,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ratslam.experience_map import wrap_angle
-from tasks.agents.scan_tracking import relative
+from tasks.agents.scan_tracking import advance, compose, relative
 from tasks.wrappers import scorer_info
 
 
@@ -45,6 +45,7 @@ class TourTeaching:
                 dth = wrap_angle(float(self.pose[2]) - float(em.poses[exp, 2]))
                 if em.close_loop(exp, np.array([off[0], off[1], dth]), self.slam.time) == exp:
                     self.retaught += 1
+                    self._fixed_at(exp, np.array([off[0], off[1], dth]))
             return
         self.places[name] = (int(em.current), em.rel[:2].copy())
 
@@ -74,8 +75,35 @@ class TourTeaching:
             target, fix = paired
         if abs(float(wrap_angle(fix[2] - est[2]))) > self.config.tour_closure_turn_rad:
             return
-        em.close_loop(target, relative(em.poses[target], fix), self.slam.time)
+        if self._drifted_too_far(fix):
+            self.tour_closures_drifted += 1
+            return
+        offset = relative(em.poses[target], fix)
+        em.close_loop(target, offset, self.slam.time)
         self.tour_laser_closures += 1
+        self._fixed_at(target, offset)
+
+    def _fixed_at(self, experience: int, offset: np.ndarray) -> None:
+        """A closure put the robot at ``offset`` in ``experience``'s frame: odometry carries it from here."""
+        self._last_fix = (int(experience), np.array(offset, float))
+        self._driven_since_fix = 0.0
+
+    def _carry_last_fix(self, v: float, w: float) -> None:
+        """One odometry step of the last closure's fix (its experience's frame moves with the map)."""
+        if self._last_fix is not None:
+            advance(self._last_fix[1], v, w, self.frame_dt)
+            self._driven_since_fix += abs(v) * self.frame_dt
+
+    def _drifted_too_far(self, fix: np.ndarray) -> bool:
+        """``fix`` lies farther from where odometry carried the last closure's fix than odometry
+        can drift over the way driven since (``tour_closure_drift``): a look-alike, not a loop."""
+        cfg = self.config
+        if cfg.tour_closure_drift <= 0 or self._last_fix is None:
+            return False
+        exp, rel = self._last_fix
+        carried = compose(self.slam.experience_map.poses[exp], rel)
+        allowed = cfg.tour_closure_drift_floor_m + cfg.tour_closure_drift * self._driven_since_fix
+        return math.hypot(fix[0] - carried[0], fix[1] - carried[1]) > allowed
 
     def _pair_closure(self, usable: np.ndarray, fix: np.ndarray) -> tuple[int, np.ndarray] | None:
         """The old experience near ``fix`` (with ``tour_closure_in_sight``, in sight of it in the
