@@ -45,7 +45,8 @@ from benchmarks.kinds.delivery import (DELIVERY_PARAMS, delivery_record, deliver
 
 DAYS_PARAMS: dict[str, Any] = {
     **{k: v for k, v in DELIVERY_PARAMS.items() if k not in ("n_deliveries", "quick_deliveries")},
-    "tour_order": "nearest",        # the days were measured on this tour (office_small's quick days too); the door tour not yet
+    "tour_order": "nearest",        # the kind's default; office-delivery-days drives the door tour (its quick days
+                                    # failed on office_small until the guide backed off stalls: docs/lifelong.md)
     "days": 8,                      # working days (the paper's robot: 8 days, 32 active hours, 1,089 deliveries)
     "day_hours": 4.0,               # world hours of deliveries a day (then it docks for the night)
     "quick_days": 2,
