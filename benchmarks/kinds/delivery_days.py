@@ -41,7 +41,7 @@ import numpy as np
 from benchmarks.harness.fileio import save_figure_atomic, write_bytes_atomic, write_json_atomic
 from benchmarks.harness.memory import rss_mb
 from benchmarks.kinds.delivery import (DELIVERY_PARAMS, delivery_record, delivery_sequence, door_schedules,
-                                       env_options, navigator_config)
+                                       env_options, navigator_config, tour_map_ate, tour_map_error)
 
 DAYS_PARAMS: dict[str, Any] = {
     **{k: v for k, v in DELIVERY_PARAMS.items() if k not in ("n_deliveries", "quick_deliveries")},
@@ -151,7 +151,16 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
 
     wall0 = time.perf_counter()
     if day == 0 and tour is None:
-        tour = nav.run_tour(env, start=charger, seed=world_seed, time_limit_s=3600.0)
+        made_at: list[np.ndarray] = []  # ground truth where each tour experience was made (scoring only)
+
+        def record_truth(info: dict) -> None:
+            while len(made_at) < nav.slam.n_experiences:
+                made_at.append(np.asarray(info["pose"][:2], float))
+
+        tour = nav.run_tour(env, start=charger, seed=world_seed, time_limit_s=3600.0, on_step=record_truth)
+        made = np.asarray(made_at).reshape(-1, 2)
+        tour["map_error_m"] = tour_map_error(task, nav, made)
+        tour["map_ate_m"] = tour_map_ate(nav, made)
         tour["guide_unstuck"] = task.tour_plan.unstuck  # the guide backed off a stall this often (scoring only)
         checkpoint()
     else:
@@ -321,6 +330,7 @@ def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int,
     # which the days' own process times hold (one invocation: its wall, start-ups included, is the larger)
     wall_s = max(wall_s, sum(float(d.get("process_wall_s") or 0.0) for d in day_records))
     end = records[-1] if records else {}
+    tour = (day_records[0].get("tour") or {}) if day_records else {}  # day 0's tour: the map every day builds on
     return {
         "deliveries": float(len(records)),
         "success_rate": float(np.mean(ok)) if ok else 0.0,
@@ -341,6 +351,9 @@ def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int,
         "step_time_growth": last / first if first > 0 else math.nan,
         "x_real_time": sim_s / wall_s if wall_s > 0 else 0.0,
         "resumed_days": float(resumed),
+        "tour_map_error_m": max((v for v in (tour.get("map_error_m") or {}).values() if v is not None),
+                                default=math.nan),
+        "tour_map_ate_m": float(tour.get("map_ate_m", math.nan)),
     }
 
 
