@@ -49,10 +49,16 @@ class DeliveryTrace:
         for k, v in row.items():
             self.columns.setdefault(k, []).append(float(v))
 
+    DOUBLE = ("t", "x", "y", "yaw", "geodesic_m")  # the ground truth the records are checked against
+
     def save(self, path: Path) -> Path:
-        """Write the columns so far as one array each (``np.load``), atomically."""
+        """Write the columns so far as one array each (``np.load``), atomically: compressed, the
+        ground truth (DOUBLE) in double precision and the rest in single (a day of office_large,
+        73,000 steps, took 15.7 MB all double and uncompressed; eight days' traces must fit an
+        episode's 64 MB of artifacts)."""
         buffer = io.BytesIO()
-        np.savez(buffer, **{k: np.asarray(v) for k, v in self.columns.items()})
+        np.savez_compressed(buffer, **{k: np.asarray(v, np.float64 if k in self.DOUBLE else np.float32)
+                                       for k, v in self.columns.items()})
         return write_bytes_atomic(path, buffer.getvalue())
 
 
