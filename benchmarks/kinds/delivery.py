@@ -17,6 +17,7 @@ harness's episode kind.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -200,20 +201,9 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
     nav = RatSLAMNavigator(env.unwrapped.place_names, task.laser_angles, float(p["frame_dt"]),
                            config=nav_config, overrides=p["ratslam"] or None)
     started = time.perf_counter()
-    made_at: list[np.ndarray] = []  # ground truth where each experience was made (for scoring only)
-
-    def record_truth(info: dict) -> None:
-        while len(made_at) < nav.slam.n_experiences:
-            made_at.append(np.asarray(info["pose"][:2], float))
-
-    tour = nav.run_tour(env, start=charger, seed=int(seed), time_limit_s=3600.0, on_step=record_truth)
+    made_at = TruthStamps(nav)  # ground truth where each experience was made (for scoring only)
+    tour = scored_tour(env, task, nav, charger, int(seed), made_at)
     tour_wall = time.perf_counter() - started
-    guide = task.tour_plan  # the guide's account of its door passes (scoring only)
-    tour["door_passes"] = {"driven": [d.door for d in guide.passed], "skipped": [d.door for d in guide.skipped]}
-    tour["guide_unstuck"] = guide.unstuck  # the guide backed off a stall this often (TourPlan.STUCK_S)
-    made = np.asarray(made_at).reshape(-1, 2)
-    tour["map_error_m"] = tour_map_error(task, nav, made)
-    tour["map_ate_m"] = tour_map_ate(nav, made)
     goals = delivery_sequence(delivery, charger, n, int(p["dock_every"]), rng, charger)
     records, routes = [], []
     world = {"floor": floor if floor_seed is None else None, "floor_seed": floor_seed}
@@ -234,7 +224,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
             from benchmarks.diagnostics.delivery_inspect import DeliveryInspector
 
             inspector = DeliveryInspector(nav, i)
-        hooks = [record_truth] + [h.record for h in (tracer, inspector) if h is not None]
+        hooks = [made_at] + [h.record for h in (tracer, inspector) if h is not None]
         obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]),
                                     on_step=lambda step: [h(step) for h in hooks])
         record = delivery_record(i, goal, charger, task, info, report, start_xy, time.perf_counter() - t_wall)
@@ -249,11 +239,11 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         if progress is not None:
             progress(i + 1, n)
         if inspector is not None:
-            inspector.save(out_dir / f"inspect_{i}.npz", made_at=np.asarray(made_at).reshape(-1, 2))
+            inspector.save(out_dir / f"inspect_{i}.npz", made_at=made_at.array())
             break
     wall = time.perf_counter() - started
     env.close()
-    links = map_links(task, nav, np.asarray(made_at).reshape(-1, 2))
+    links = map_links(task, nav, made_at.array())
     tour["map_links"] = links
     ok = [r for r in records if r["success"]]
     failures = [{"index": r["index"], "goal": r["goal"], "outcome": r["outcome"], "reason": r["reason"],
@@ -281,7 +271,7 @@ def run_office_delivery_episode(seed: int, quick: bool, out_dir: str | Path, n_d
         "experiences": float(nav.slam.n_experiences),
         "templates": float(nav.slam.n_templates),
         "tour_places_taught": float(len(tour["taught"])),
-        "tour_map_error_m": max((v for v in tour["map_error_m"].values() if v is not None), default=float("nan")),
+        "tour_map_error_m": worst_place_error(tour),
         "tour_map_ate_m": tour["map_ate_m"],
         "false_links": float(links["false"]),
         "ms_per_step": 1000.0 * wall / max(1, steps + tour["steps"]),
@@ -307,6 +297,41 @@ def delivery_record(index: int, goal: str, charger: str, task, info: dict, repor
         "sim_time_s": float(info["t"]), "wall_s": float(wall_s),
         "doors_shut": list(task.closed_doors(float(info["t"]))),   # at the end (a failure's door, say)
     }
+
+
+class TruthStamps:
+    """An ``on_step`` hook (scoring only): where the robot truly stood when each experience was
+    made, from the step's ``info``; ``array()`` gives them (E, 2)."""
+
+    def __init__(self, nav) -> None:
+        self.nav = nav
+        self.made: list[np.ndarray] = []
+
+    def __call__(self, info: dict) -> None:
+        while len(self.made) < self.nav.slam.n_experiences:
+            self.made.append(np.asarray(info["pose"][:2], float))
+
+    def array(self) -> np.ndarray:
+        return np.asarray(self.made).reshape(-1, 2)
+
+
+def scored_tour(env, task, nav, start: str, seed: int, stamps: TruthStamps) -> dict[str, Any]:
+    """The navigator's guided tour from ``start`` with ``stamps`` recording the truth, and its
+    record: what the navigator says of it, the guide's door passes and stall back-offs, and the
+    tour map's error against the stamps (scoring only)."""
+    tour = nav.run_tour(env, start=start, seed=seed, time_limit_s=3600.0, on_step=stamps)
+    guide = task.tour_plan
+    tour["door_passes"] = {"driven": [d.door for d in guide.passed], "skipped": [d.door for d in guide.skipped]}
+    tour["guide_unstuck"] = guide.unstuck  # the guide backed off a stall this often (TourPlan.STUCK_S)
+    made = stamps.array()
+    tour["map_error_m"] = tour_map_error(task, nav, made)
+    tour["map_ate_m"] = tour_map_ate(nav, made)
+    return tour
+
+
+def worst_place_error(tour: dict[str, Any]) -> float:
+    """A tour record's worst place error (:func:`tour_map_error`); NaN where none is known."""
+    return max((v for v in (tour.get("map_error_m") or {}).values() if v is not None), default=math.nan)
 
 
 def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:

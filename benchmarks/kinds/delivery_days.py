@@ -40,8 +40,8 @@ import numpy as np
 
 from benchmarks.harness.fileio import save_figure_atomic, write_bytes_atomic, write_json_atomic
 from benchmarks.harness.memory import rss_mb
-from benchmarks.kinds.delivery import (DELIVERY_PARAMS, delivery_record, delivery_sequence, door_schedules,
-                                       env_options, navigator_config, tour_map_ate, tour_map_error)
+from benchmarks.kinds.delivery import (DELIVERY_PARAMS, TruthStamps, delivery_record, delivery_sequence,
+                                       door_schedules, env_options, navigator_config, scored_tour, worst_place_error)
 
 DAYS_PARAMS: dict[str, Any] = {
     **{k: v for k, v in DELIVERY_PARAMS.items() if k not in ("n_deliveries", "quick_deliveries")},
@@ -151,17 +151,7 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
 
     wall0 = time.perf_counter()
     if day == 0 and tour is None:
-        made_at: list[np.ndarray] = []  # ground truth where each tour experience was made (scoring only)
-
-        def record_truth(info: dict) -> None:
-            while len(made_at) < nav.slam.n_experiences:
-                made_at.append(np.asarray(info["pose"][:2], float))
-
-        tour = nav.run_tour(env, start=charger, seed=world_seed, time_limit_s=3600.0, on_step=record_truth)
-        made = np.asarray(made_at).reshape(-1, 2)
-        tour["map_error_m"] = tour_map_error(task, nav, made)
-        tour["map_ate_m"] = tour_map_ate(nav, made)
-        tour["guide_unstuck"] = task.tour_plan.unstuck  # the guide backed off a stall this often (scoring only)
+        tour = scored_tour(env, task, nav, charger, world_seed, TruthStamps(nav))
         checkpoint()
     else:
         load_navigator(nav, state_folder(state_dir, label))
@@ -351,8 +341,7 @@ def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int,
         "step_time_growth": last / first if first > 0 else math.nan,
         "x_real_time": sim_s / wall_s if wall_s > 0 else 0.0,
         "resumed_days": float(resumed),
-        "tour_map_error_m": max((v for v in (tour.get("map_error_m") or {}).values() if v is not None),
-                                default=math.nan),
+        "tour_map_error_m": worst_place_error(tour),
         "tour_map_ate_m": float(tour.get("map_ate_m", math.nan)),
     }
 
