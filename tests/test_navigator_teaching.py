@@ -5,7 +5,7 @@ import math
 import numpy as np
 
 from tasks.agents.ratslam_navigator import NavigatorConfig, RatSLAMNavigator
-from tasks.agents.scan_tracking import ScanTrackerConfig
+from tasks.agents.scan_tracking import ScanTrackerConfig, compose
 
 ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 61))
 
@@ -146,5 +146,5 @@ def test_a_tour_laser_closure_farther_than_odometry_drifts_since_the_last_is_ref
     far = _closure_after_a_fix(10.0)
     assert far.tour_laser_closures == 1 and far.tour_closures_drifted == 0
     assert far._driven_since_fix == 0.0 and far._last_fix[0] in (0, 1)
-    carried = far.slam.experience_map.poses[far._last_fix[0]][:2] + far._last_fix[1][:2]
+    carried = compose(far.slam.experience_map.poses[far._last_fix[0]], far._last_fix[1])
     assert math.hypot(carried[0] - 4.15, carried[1] - 4.0) < 0.1
