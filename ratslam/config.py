@@ -135,6 +135,11 @@ class ExperienceMapConfig:
     #: view, so the templates stay bounded by the experiences, however often light, people and
     #: furniture change what the camera sees
     max_views: int = 0
+    #: with prune_radius_m: after a prune (ExperienceMap.prune) the map refers to at most this many
+    #: view templates (0 = no limit): further views go, those seen longest ago first, until it
+    #: does (an experience's own view always stays). A memory budget like the paper's robot's
+    #: ~1,000 templates: the views of a place kept are the ones it has looked like lately
+    max_templates: int = 0
     #: relax only the experiences a change reached (new links' ends, then whoever their moves
     #: disturb) instead of sweeping every link: the cost per step follows the change, not the
     #: map's size (equal to the full sweeps within a few relax_tolerance_m; see relax())
@@ -164,6 +169,10 @@ class ExperienceMapConfig:
                "max_views", self.max_views, "must be an integer >= 0")
         _check(self.max_views == 0 or self.prune_radius_m > 0, "max_views", self.max_views,
                "needs prune_radius_m > 0 (a view is refused where a near experience has enough)")
+        _check(isinstance(self.max_templates, int) and not isinstance(self.max_templates, bool)
+               and self.max_templates >= 0, "max_templates", self.max_templates, "must be an integer >= 0")
+        _check(self.max_templates == 0 or self.prune_radius_m > 0, "max_templates", self.max_templates,
+               "needs prune_radius_m > 0 (the budget holds after a prune)")
         _check(isinstance(self.reentry_frames, int) and not isinstance(self.reentry_frames, bool)
                and self.reentry_frames >= 0, "reentry_frames", self.reentry_frames, "must be an integer >= 0")
         for name in ("reentry_min_activation", "reentry_min_margin", "reentry_min_age_s", "reentry_tolerance_m"):

@@ -79,6 +79,31 @@ class _Growable:
         self.n = n
 
 
+def _latest_first(seen: np.ndarray) -> np.ndarray:
+    """Rows by when they were last seen, latest first (of equal times, the later row first)."""
+    n = seen.size
+    return np.lexsort((-np.arange(n), -seen))
+
+
+def _within_budget(own: np.ndarray, alias_template: np.ndarray, alias_seen: np.ndarray, budget: int) -> np.ndarray:
+    """Which further views to keep so that the map refers to at most ``budget`` templates: the
+    views seen longest ago go first (own views always stay; a template that several views
+    share retires only with the last of them). Returns a bool mask over the further views."""
+    keep = np.ones(alias_template.size, dtype=bool)
+    refs = Counter(own.tolist())
+    refs.update(alias_template.tolist())
+    excess = len(refs) - int(budget)
+    for row in _latest_first(alias_seen)[::-1]:      # oldest first
+        if excess <= 0:
+            break
+        t = int(alias_template[row])
+        keep[row] = False
+        refs[t] -= 1
+        if refs[t] == 0:
+            excess -= 1
+    return keep
+
+
 class ExperienceMap:
     """Experiences and links, updated every frame from the pose-cell peak and the current view."""
 
@@ -117,6 +142,7 @@ class ExperienceMap:
             "cell": (np.float64, (3,)),
             "view_angle": (np.float64, ()),
             "rel": (np.float64, (3,)),
+            "seen": (np.float64, ()),        # map time the view was last the frame's match (made: then)
         })
         self._alias_by_template: dict[int, list[int]] = {}
         self._alias_count: dict[int, int] = {}   # experience -> its further views
@@ -248,9 +274,11 @@ class ExperienceMap:
         e = np.where((rr <= 1.0) & (tr <= 1.0), 2.0 - rr - tr, 0.0)
         return ids, e, rows
 
-    def _add_alias(self, template_id: int, exp: int, cell, view_angle: float, rel: np.ndarray) -> None:
+    def _add_alias(self, template_id: int, exp: int, cell, view_angle: float, rel: np.ndarray,
+                   time: float) -> None:
         """Remember view ``template_id`` (seen at pose cell ``cell``, the robot at ``rel`` in the
-        experience's frame) as a further view of experience ``exp``, once per view and experience."""
+        experience's frame, at map time ``time``) as a further view of experience ``exp``, once per
+        view and experience."""
         t = int(template_id)
         if exp in self._by_template.get(t, ()):
             return
@@ -261,7 +289,7 @@ class ExperienceMap:
             return
         rows.append(self._alias.append(template=t, exp=exp, cell=np.asarray(cell, dtype=float),
                                        view_angle=view_angle if self.config.zone_view_rotation else 0.0,
-                                       rel=np.asarray(rel, dtype=float)))
+                                       rel=np.asarray(rel, dtype=float), seen=time))
         self._alias_count[int(exp)] = self._alias_count.get(int(exp), 0) + 1
 
     def n_views(self, exp: int) -> int:
@@ -343,9 +371,14 @@ class ExperienceMap:
 
     def note_view(self, template_id: int, time: float, activation: float, margin: float,
                   view_angle: float = 0.0) -> None:
-        """One frame's view for the view-anchored re-entry (``reentry_frames``; once a frame,
-        before :meth:`update`): remember the experience it points at when the match is strong,
-        unambiguous and old; after enough consistent frames the next update re-enters it."""
+        """One frame's view (once a frame, before :meth:`update`): the further views of template
+        ``template_id`` were seen now (a prune keeps the views seen last; ``max_templates``). For
+        the view-anchored re-entry (``reentry_frames``): remember the experience it points at when
+        the match is strong, unambiguous and old; after enough consistent frames the next update
+        re-enters it."""
+        rows = self._alias_by_template.get(int(template_id))
+        if rows:
+            self._alias["seen"][rows] = time
         c = self.config
         if c.reentry_frames <= 0:
             return
@@ -412,7 +445,7 @@ class ExperienceMap:
         if near == self.current >= 0:
             # within the density radius of the active experience: it stays active, and this
             # view becomes one of its views
-            self._add_alias(template_id, self.current, cell, view_angle, self.rel)
+            self._add_alias(template_id, self.current, cell, view_angle, self.rel, time)
         elif near >= 0:
             # the robot is back within the radius of an experience it made before: continue
             # from it (where the map says the robot is in its frame) rather than make another
@@ -420,7 +453,7 @@ class ExperienceMap:
                 self.proximity_links += 1
             offset = self._in_frame(near, self.robot_pose())
             self._recognised(near, offset, time, behaviour)
-            self._add_alias(template_id, near, cell, view_angle, offset)
+            self._add_alias(template_id, near, cell, view_angle, offset, time)
         elif alias >= 0 and match != self.current:
             # a further view of ``match``: the robot is where that view was seen, shifted by the
             # pose-cell peak's offset from where the cells were then
@@ -680,16 +713,20 @@ class ExperienceMap:
                 alias["alias_rel"][moved] = _compose(_between(dst_pose, src_pose), alias["alias_rel"][moved])
             alias["alias_exp"] = survivor[old_exp]
             if self.config.max_views > 0:
-                # a survivor keeps its newest further views, as many as max_views allows (the others'
-                # templates then retire with the merged experiences' own)
+                # a survivor keeps the further views seen last, as many as max_views allows (the
+                # others' templates then retire with the merged experiences' own)
                 keep = np.zeros(old_exp.size, dtype=bool)
                 room: dict[int, int] = {}
-                for row in range(old_exp.size - 1, -1, -1):
+                for row in _latest_first(alias["alias_seen"]):
                     e = int(alias["alias_exp"][row])
                     left = room.get(e, self.config.max_views - 1)
                     if left > 0:
                         keep[row] = True
                         room[e] = left - 1
+                alias = {k: v[keep] for k, v in alias.items()}
+            if self.config.max_templates > 0:
+                keep = _within_budget(self._exp["template"], alias["alias_template"], alias["alias_seen"],
+                                      self.config.max_templates)
                 alias = {k: v[keep] for k, v in alias.items()}
         self._alias.load("alias_", alias)
         self._rebuild_indexes()
@@ -970,6 +1007,8 @@ class ExperienceMap:
             d = dict(d, exp_view_angle=np.zeros(len(np.asarray(d["exp_time"]))))
         self._exp.load("exp_", d)
         self._link.load("link_", d)
+        if "alias_exp" in d and "alias_seen" not in d:   # saved before views kept when they were seen
+            d = dict(d, alias_seen=np.asarray(d["exp_time"], dtype=float)[np.asarray(d["alias_exp"], dtype=np.int64)])
         if "alias_exp" in d:
             self._alias.load("alias_", d)
         else:

@@ -8,7 +8,7 @@ import pytest
 
 from ratslam.config import ExperienceMapConfig, load_config
 from ratslam.errors import ConfigError, InputError
-from ratslam.experience_map import ExperienceMap
+from ratslam.experience_map import ExperienceMap, _within_budget
 from ratslam.map_maintenance import density_survivors
 from ratslam.planning import Planner
 
@@ -341,7 +341,7 @@ def test_max_views_is_checked_and_needs_a_density_radius():
 
 def test_a_prune_leaves_each_survivor_at_most_max_views_views():
     """Merged experiences hand their further views to their survivor; with max_views it keeps the
-    newest it has room for, and the templates only the others referred to are retired."""
+    ones seen last it has room for, and the templates only the others referred to are retired."""
     em = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.3, max_views=3), SHAPE, CELL)
     drive_loop(em, 3, np.random.default_rng(5))
     before = set(em.referenced_templates().tolist())
@@ -350,3 +350,91 @@ def test_a_prune_leaves_each_survivor_at_most_max_views_views():
     assert max(views) <= 3
     after = set(em.referenced_templates().tolist())
     assert after < before and set(res.retired_templates.tolist()) == before - after
+
+
+def test_a_prune_keeps_the_further_views_seen_last_not_the_first_made():
+    """Of one place's further views, the one the robot still sees outlives a newer one it saw once
+    (the place looks like that view again; the other was a passing person or a moved chair)."""
+    def two_places(seen_again: bool) -> ExperienceMap:
+        em = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.3, max_views=2), SHAPE, CELL)
+        em.update((40.0, 40.0, 0.0), 0, 0.0)              # experience 0, own view 0
+        em._add_alias(1, 0, (40.0, 40.0, 0.0), 0.0, em.rel, 1.0)
+        em.integrate(0.4, 0.0, 1.0)                        # 0.4 m on: beyond the radius, a new place
+        em.update((41.6, 40.0, 0.0), 5, 1.0)               # experience 1, own view 5
+        em._add_alias(2, 1, (41.6, 40.0, 0.0), 0.0, em.rel, 2.0)
+        if seen_again:
+            em.note_view(1, 9.0, 1.0, 1.0)                 # view 1 is the frame's match again at t = 9
+        return em
+
+    em = two_places(True)
+    assert em._alias["seen"].tolist() == [9.0, 2.0]
+    em.prune(1.0)                                          # 1 merges into 0, which has room for one further view
+    assert em.n_experiences == 1 and em._alias["template"].tolist() == [1]
+    em = two_places(False)
+    em.prune(1.0)
+    assert em._alias["template"].tolist() == [2]           # none seen since: the newest stays, as before
+
+
+def test_the_template_budget_drops_the_views_seen_longest_ago_and_keeps_every_own_view():
+    # closed form: own views {0, 1}; further views of templates 2, 3, 3, 4 seen at 5, 1, 9, 3.
+    # Five templates, budget four: the oldest (template 3 at t 1) goes but 3 is still referred to,
+    # then template 4 (t 3) goes and the map refers to four
+    keep = _within_budget(np.array([0, 1]), np.array([2, 3, 3, 4]), np.array([5.0, 1.0, 9.0, 3.0]), 4)
+    assert keep.tolist() == [True, False, True, False]
+    assert _within_budget(np.array([0, 1]), np.array([2, 3]), np.array([1.0, 2.0]), 1).tolist() == [False, False]
+    assert _within_budget(np.array([0]), np.array([2]), np.array([1.0]), 5).tolist() == [True]
+
+    em = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.3, max_templates=120), SHAPE, CELL)
+    drive_loop(em, 3, np.random.default_rng(5))
+    seen = dict(zip(em._alias["template"].tolist(), em._alias["seen"].tolist()))
+    before = set(em.referenced_templates().tolist())
+    assert len(before) > 120
+    res = em.prune(0.3)
+    after = set(em.referenced_templates().tolist())
+    assert len(after) <= 120 and set(em.templates.tolist()) <= after      # every survivor keeps its own view
+    assert set(res.retired_templates.tolist()) == before - after
+    kept = [seen[t] for t in em._alias["template"].tolist()]
+    gone = [seen[t] for t in (before - after) if t in seen and t not in em.templates.tolist()]
+    assert kept and gone and min(kept) >= max(gone) - 1e-9                  # the views dropped were the stalest
+    copy = ExperienceMap(ExperienceMapConfig(prune_radius_m=0.3, max_templates=120), SHAPE, CELL)
+    copy.load_state_dict(em.state_dict())
+    assert np.array_equal(copy._alias["seen"], em._alias["seen"])
+    old = {k: v for k, v in em.state_dict().items() if k != "alias_seen"}    # saved before the column
+    copy.load_state_dict(old)
+    assert np.array_equal(copy._alias["seen"], em.experience_times[em._alias["exp"]])
+
+
+def test_max_templates_is_checked_and_needs_a_density_radius():
+    assert ExperienceMapConfig().max_templates == 0
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ConfigError):
+            ExperienceMapConfig(prune_radius_m=0.5, max_templates=bad)
+    with pytest.raises(ConfigError):
+        ExperienceMapConfig(max_templates=100)                # no prune_radius_m
+
+
+def test_the_system_holds_its_template_budget_after_a_prune_and_still_closes_the_loop():
+    """A circle where a third of the frames are never-seen images: without a budget the map
+    refers to every view it kept; with max_templates the prune leaves it no more than the
+    budget, the local view retires the rest, and the next lap is still recognised."""
+    from ratslam.system import RatSLAM
+
+    system = RatSLAM(load_config("lifelong", overrides={
+        "experience_map": {"max_views": 3, "max_templates": 100},
+        "pose_cells": {"dim_x": 40, "dim_y": 40}, "system": {"retire_templates": True}}))
+    rng = np.random.default_rng(3)
+    places = (rng.random((60, 48, 64)) * 255).astype(np.uint8)
+
+    def lap(k0: int) -> None:
+        for k in range(k0, k0 + 600):
+            system.on_odometry(0.5, 2 * math.pi / 60, 1.0 / 10)
+            image = (rng.random((48, 64)) * 255).astype(np.uint8) if rng.random() < 0.3 else places[(k // 10) % 60]
+            system.on_image(image, k / 10)
+
+    lap(0), lap(600)
+    assert system.experience_map.referenced_templates().size > 100
+    system.prune_map()
+    assert system.experience_map.referenced_templates().size <= 100 and system.n_live_templates <= 100
+    closures = system.n_loop_closures
+    lap(1200)
+    assert system.n_loop_closures > closures       # the kept views (every place's own) still close the loop
