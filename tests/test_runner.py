@@ -277,3 +277,16 @@ def test_camera_video_has_every_frame_of_the_log(tmp_path):
         assert int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)) == 128
     finally:
         capture.release()
+
+
+def test_the_progress_bar_names_what_the_kind_counts(capsys):
+    from benchmarks.harness.runner import _Bars
+
+    assert registry.kinds()["sim_drive"].progress_unit == "frames"
+    assert registry.kinds()["delivery"].progress_unit == "deliveries"
+    assert registry.kinds()["delivery_days"].progress_unit == "days"
+    bars = _Bars(1, 0, "office-delivery-days", enabled=True, unit="days")
+    bars.frames(0, 2, 8)
+    bars.close()
+    err = capsys.readouterr().err
+    assert "seed 0 days" in err and "/8 " in err and "frames" not in err   # tqdm may redraw 2/8 later

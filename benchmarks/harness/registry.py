@@ -27,6 +27,7 @@ class EpisodeKind:
     ``run(ctx) -> dict`` gets an :class:`benchmarks.harness.context.EpisodeContext` and returns
     the episode's metrics, writing any artifacts into ``ctx.out_dir``.
     ``plot(records, scenario, plot_dir) -> list[Path]`` draws per-task plots (optional).
+    ``progress_unit``: what ``ctx.report(done, total)`` counts, as the progress bar names it.
     """
 
     name: str
@@ -35,6 +36,7 @@ class EpisodeKind:
     requires: tuple[str, ...] = ()
     params: dict[str, Any] = field(default_factory=dict)
     plot: Callable[..., list] | None = None
+    progress_unit: str = "frames"
 
 
 KIND_PACKAGES = ("benchmarks.kinds.builtin",)  # imported on first use; each registers its kinds with register()

@@ -95,7 +95,7 @@ def run_scenario(
     pending = [seed for seed in seeds if records[seed] is None]
     reused = [seed for seed in seeds if records[seed] is not None]
 
-    bars = _Bars(len(seeds), len(reused), scenario.name, enabled=progress)
+    bars = _Bars(len(seeds), len(reused), scenario.name, enabled=progress, unit=_progress_unit(scenario))
     try:
         tasks = [EpisodeTask(scenario, seed, None if scratch is None else str(scratch)) for seed in pending]
         for outcome in executor.run(tasks, bars.frames if progress else None):
@@ -270,11 +270,21 @@ def software_versions() -> dict[str, str]:
     return versions
 
 
-class _Bars:
-    """tqdm progress: one bar over episodes, one bar per running episode over its frames."""
+def _progress_unit(scenario: Scenario) -> str:
+    """What the scenario's kind counts in its progress (frames, deliveries, days)."""
+    from benchmarks.harness import registry
 
-    def __init__(self, total: int, initial: int, name: str, enabled: bool) -> None:
+    known = registry.kinds().get(scenario.kind)
+    return "frames" if known is None else known.progress_unit
+
+
+class _Bars:
+    """tqdm progress: one bar over episodes, one bar per running episode over what its kind
+    counts (``unit``: frames, deliveries, days)."""
+
+    def __init__(self, total: int, initial: int, name: str, enabled: bool, unit: str = "frames") -> None:
         self.enabled = enabled
+        self.unit = unit
         self.frame_bars: dict[int, Any] = {}
         self.episodes = None
         if enabled:
@@ -288,7 +298,7 @@ class _Bars:
             return
         bar = self.frame_bars.get(seed)
         if bar is None:
-            bar = self._tqdm(total=total, desc=f"  seed {seed} frames", unit="fr", position=1 + len(self.frame_bars), leave=False, file=sys.stderr, dynamic_ncols=True)
+            bar = self._tqdm(total=total, desc=f"  seed {seed} {self.unit}", unit=self.unit[:3], position=1 + len(self.frame_bars), leave=False, file=sys.stderr, dynamic_ncols=True)
             self.frame_bars[seed] = bar
         if total and bar.total != total:
             bar.total = total

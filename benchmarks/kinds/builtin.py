@@ -40,6 +40,7 @@ BUILTIN_KINDS = tuple(register(kind) for kind in (
         requires=("world",),
         params=dict(delivery.DELIVERY_PARAMS),
         plot=delivery.plot_delivery,
+        progress_unit="deliveries",
     ),
     EpisodeKind(
         name="delivery_days",
@@ -48,6 +49,7 @@ BUILTIN_KINDS = tuple(register(kind) for kind in (
         requires=("world",),
         params=dict(delivery_days.DAYS_PARAMS),
         plot=delivery_days.plot_delivery_days,
+        progress_unit="days",
     ),
     EpisodeKind(
         name="object_recognition",
