@@ -242,10 +242,15 @@ class SystemConfig:
     #: learnt again, indoor 300 -> 2,203 template ids in 0.3 h and 1.9 -> 3.3 ms a step
     #: (docs/lifelong.md)
     retire_templates: bool = False
+    #: keep per-frame records (time, active experience, offset, per-stage ms, visual odometry):
+    #: what scores a log's trajectory (RatSLAM.frame_map_poses) and times the stages. They grow
+    #: about 72 B a frame (2.6 MB an hour at 10 Hz), in memory and in every saved state, whatever
+    #: the map does; a robot that runs for days turns them off (the frame count still counts)
+    record_frames: bool = True
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.retire_templates, bool), "retire_templates", self.retire_templates,
-               "must be true or false")
+        for name in ("retire_templates", "record_frames"):
+            _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
         _check(self.odometry in ("wheel", "visual"), "odometry", self.odometry, "must be 'wheel' or 'visual'")
         _check(isinstance(self.camera, str) and self.camera != "", "camera", self.camera, "must be a name")
         _check(isinstance(self.max_odometry_dt, (int, float)) and self.max_odometry_dt > 0,

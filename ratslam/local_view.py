@@ -22,9 +22,10 @@ Three matchers, chosen by :attr:`LocalViewConfig.matcher`:
 A new template (and cell) is learnt whenever nothing matches within the threshold.
 
 Templates can be *retired* (:meth:`LocalViewCells.retire`; :meth:`ratslam.system.RatSLAM.prune_map`
-retires those no experience refers to after a prune): a retired template keeps its id and its
-pixels (the saved state carries it and a mask), but its rows leave the matcher's arrays, so it is
-never matched again and the cost per frame follows the live templates only.
+retires those no experience refers to after a prune): a retired template keeps its id (the saved
+state carries a mask over the ids), but its pixels and its rows in the matcher's arrays are
+released, so it is never matched again and the memory and the cost per frame follow the live
+templates only.
 
 Angle convention: image column ``x`` grows to the right and, for panoramas, column 0 is
 the most counter-clockwise azimuth. If the robot has turned counter-clockwise by ``a``
@@ -564,14 +565,14 @@ class LocalViewCells:
 
     @property
     def n_templates(self) -> int:
-        """Number of stored templates (and local view cells), retired ones included: ids run
-        0 .. n_templates - 1 and are never reused."""
-        return self._templates.size
+        """Number of templates ever learnt (and local view cells), retired ones included: ids
+        run 0 .. n_templates - 1 and are never reused."""
+        return self._retired.size
 
     @property
     def n_live_templates(self) -> int:
-        """Templates still matched (not retired)."""
-        return self._templates.size if self._live_ids is None else self._live_ids.size
+        """Templates still matched (not retired): the ones whose pixels are kept."""
+        return self._templates.size
 
     @property
     def n_retired_templates(self) -> int:
@@ -590,8 +591,8 @@ class LocalViewCells:
         return self._live_ids.view().copy()
 
     def retire(self, template_ids) -> np.ndarray:
-        """Retire templates: they keep their ids (and pixels) but are never matched again, and
-        their matcher rows are released. Returns the ids newly retired (ascending; ids retired
+        """Retire templates: they keep their ids but are never matched again, and their pixels
+        and matcher rows are released (a robot that runs for days learns thousands it retires). Returns the ids newly retired (ascending; ids retired
         already are ignored). An id outside ``0 .. n_templates - 1`` raises :class:`InputError`."""
         ids = np.asarray(template_ids)
         if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.ndim > 1):
@@ -609,6 +610,7 @@ class LocalViewCells:
         live = self.live_ids
         rows = np.flatnonzero(~np.isin(live, new))
         self._engine.keep(rows)
+        self._templates.keep(rows)
         mask[new] = True
         if self._live_ids is None:
             self._live_ids = _GrowingStore((), self.config.initial_capacity, dtype=np.int64)
@@ -624,7 +626,8 @@ class LocalViewCells:
 
     @property
     def templates(self) -> np.ndarray:
-        """Read-only (N, rows, columns) view of the stored templates."""
+        """Read-only (n_live_templates, rows, columns) view of the live templates, in
+        :attr:`live_ids` order (row k is template ``live_ids[k]``; row = id while none is retired)."""
         view = self._templates.view()
         view.flags.writeable = False
         return view
@@ -722,7 +725,7 @@ class LocalViewCells:
         self._templates.append(view)
         self._engine.add(view)
         self._retired.append(False)
-        new_id = self.n_templates - 1
+        new_id = self._retired.size - 1
         if self._live_ids is not None:
             self._live_ids.append(new_id)
         return ViewMatch(template_id=new_id, is_new=True, relative_angle=0.0,
@@ -736,7 +739,7 @@ class LocalViewCells:
             "version": np.int64(STATE_VERSION),
             "matcher": np.array(self.config.matcher),
             "template_shape": np.array([rows, width], dtype=np.int64),
-            "templates": self._templates.view().copy(),
+            "templates": self._templates.view().copy(),   # the live ones, in live_ids order
         }
         if self._live_ids is not None:   # only a local view that retired templates carries the mask
             d["retired"] = self.retired
@@ -766,16 +769,23 @@ class LocalViewCells:
         retired = np.zeros(templates.shape[0], dtype=bool)
         if "retired" in d:
             saved = np.asarray(d["retired"])
-            if saved.dtype != np.bool_ or saved.shape != (templates.shape[0],):
-                raise StateFileError(f"must be {templates.shape[0]} booleans, one per template",
-                                     field="local_view.retired", value=f"{saved.dtype} {tuple(saved.shape)}")
+            if saved.dtype != np.bool_ or saved.ndim != 1:
+                raise StateFileError("must be booleans, one per template id", field="local_view.retired",
+                                     value=f"{saved.dtype} {tuple(saved.shape)}")
+            live = int(np.count_nonzero(~saved))
+            if templates.shape[0] == saved.size:
+                templates = templates[~saved]      # saved with the retired templates' pixels (before they were dropped)
+            elif templates.shape[0] != live:
+                raise StateFileError(f"must be {templates.shape[0]} booleans, one per template, or hold "
+                                     f"{templates.shape[0]} live ones", field="local_view.retired",
+                                     value=f"{saved.dtype} {tuple(saved.shape)}, {live} live")
             retired = saved
         self._reset()
-        for template, gone in zip(templates.astype(np.float32), retired.tolist()):
+        for template in templates.astype(np.float32):
             self._templates.append(template)
+            self._engine.add(template)
+        for gone in retired.tolist():
             self._retired.append(gone)
-            if not gone:
-                self._engine.add(template)
         if "retired" in d:
             self._live_ids = _GrowingStore((), self.config.initial_capacity, dtype=np.int64)
             self._live_ids.fill(np.flatnonzero(~retired))

@@ -138,7 +138,8 @@ class RatSLAM:
                 t2 = _time.perf_counter()
                 v, omega = self.visual_odometry.on_image(image, dt)
                 self._pending_ms["visual_odometry"] += (_time.perf_counter() - t2) * 1e3
-                self.visual_odometry_samples.append((t, float(v), float(omega)))
+                if self.config.system.record_frames:
+                    self.visual_odometry_samples.append((t, float(v), float(omega)))
                 self.on_odometry(v, omega, min(dt, self.config.system.max_odometry_dt))
             else:
                 t2 = _time.perf_counter()
@@ -173,6 +174,9 @@ class RatSLAM:
 
     def _end_frame(self, t: float) -> None:
         self.frames += 1
+        if not self.config.system.record_frames:
+            self._pending_ms = dict.fromkeys(STAGES, 0.0)
+            return
         self.frame_times.append(t)
         self.frame_experiences.append(self.experience_map.current)
         self._frame_offsets.extend(self.experience_map.rel.tolist())
@@ -347,7 +351,13 @@ class RatSLAM:
         self._frame_offsets = array("d", offsets.ravel().tolist())
         self.visual_odometry_samples = [tuple(float(v) for v in row)
                                         for row in np.asarray(d["system/visual_odometry_samples"])]
+        if not self.config.system.record_frames:
+            # a robot that keeps no frame records drops any the state carried
+            self.frame_times, self.frame_experiences, self._frame_offsets = array("d"), array("q"), array("d")
+            self.visual_odometry_samples = []
+            self._stage_ms = {s: array("d") for s in STAGES}
+            return
         if len(self.frame_times) != self.frames or len(self.frame_experiences) != self.frames \
                 or len(self._frame_offsets) != 3 * self.frames:
-            raise ValueError("frame records do not match the frame count")
+            raise ValueError("frame records do not match the frame count (saved with system.record_frames off?)")
         self._stage_ms = {s: array("d", bytes(8 * self.frames)) for s in STAGES}

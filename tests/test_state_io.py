@@ -115,3 +115,50 @@ def test_corrupt_and_incompatible_files_are_state_file_errors(tmp_path):
     with pytest.raises(StateFileError, match="missing_entry.npz"):
         load_state(missing)
     assert zipfile.is_zipfile(good)
+
+
+def test_without_frame_records_the_map_is_the_same_and_the_state_carries_none(tmp_path):
+    """system.record_frames off (a robot that runs for days): the same map bit for bit, frames
+    still counted, no per-frame record kept or saved; a saved state resumes exactly."""
+    import math
+
+    total = int(1.3 * 2 * math.pi * RADIUS / SPEED / DT)
+    off = dataclasses.replace(_config(), system=dataclasses.replace(_config().system, record_frames=False))
+    runs = []
+    for config in (_config(), off):
+        system = RatSLAM(config)
+        circle_run(system, 1.3, np.random.default_rng(7), images=True)
+        runs.append(system)
+    kept, bare = runs
+    assert np.array_equal(kept.experience_map.poses, bare.experience_map.poses)
+    assert np.array_equal(kept.pose_cells.activity, bare.pose_cells.activity)
+    assert kept.counters() == bare.counters() and bare.frames == total > 0
+    assert len(kept.frame_times) == total and len(bare.frame_times) == 0 and bare.frame_map_poses().shape == (0, 3)
+    assert bare.frame_ms().size == 0
+    state = bare.state_dict()
+    assert all(np.asarray(state[k]).size == 0 for k in ("system/frame_times", "system/frame_experiences",
+                                                         "system/frame_offsets"))
+    # resumed without records: exactly the run that went on
+    first = RatSLAM(off)
+    rng = np.random.default_rng(7)
+    circle_run(first, 1.3, rng, images=True, frames=total // 2)
+    resumed = load_state(save_state(first, tmp_path / "bare.npz"))
+    circle_run(resumed, 1.3, rng, images=True, start=total // 2, frames=total - total // 2)
+    assert np.array_equal(resumed.experience_map.poses, bare.experience_map.poses)
+    assert resumed.counters() == bare.counters() and len(resumed.frame_times) == 0
+    # a state with records loaded by a robot that keeps none drops them; the other way is an error
+    dropped = RatSLAM(off)
+    dropped.load_state_dict(kept.state_dict())
+    assert len(dropped.frame_times) == 0 and dropped.frames == kept.frames
+    with pytest.raises(ValueError, match="record_frames"):
+        RatSLAM(_config()).load_state_dict(bare.state_dict())
+
+
+def test_record_frames_is_checked():
+    from ratslam.config import SystemConfig
+    from ratslam.errors import ConfigError
+
+    assert SystemConfig().record_frames is True
+    with pytest.raises(ConfigError) as err:
+        SystemConfig(record_frames="no")
+    assert err.value.field == "record_frames"

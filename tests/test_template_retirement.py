@@ -2,7 +2,8 @@
 
 After ``RatSLAM.prune_map`` the local view retires exactly the templates that no surviving
 experience or further view refers to: they keep their ids, are never matched again, leave the
-matcher's arrays and are carried by the saved state; without a prune nothing changes."""
+matcher's arrays and the memory (only the live ones' pixels are kept and saved, with a mask over
+the ids); without a prune nothing changes."""
 
 import dataclasses
 import math
@@ -141,7 +142,7 @@ def test_the_saved_state_carries_the_retired_mask_and_resumes_exactly(tmp_path):
     loaded = load_state(path)
     assert np.array_equal(loaded.local_view.retired, system.local_view.retired)
     assert np.array_equal(loaded.local_view.live_ids, system.local_view.live_ids)
-    assert np.array_equal(loaded.local_view.templates, system.local_view.templates)  # retired pixels kept
+    assert np.array_equal(loaded.local_view.templates, system.local_view.templates)  # the live ones' pixels
     assert loaded.counters() == system.counters()
     a = circle_run(system, int(1.5 * LAP), 200, np.random.default_rng(5))
     b = circle_run(loaded, int(1.5 * LAP), 200, np.random.default_rng(5))
@@ -188,3 +189,26 @@ def test_bad_template_ids_and_flag_values_are_errors_naming_the_field():
     assert np.array_equal(lv.retire([0]), [0]) and lv.n_live_templates == 0
     m = lv.on_image(TEXTURES[0])                                       # every template retired: learn
     assert m.is_new and m.template_id == 1
+
+
+def test_a_retired_templates_pixels_are_released_and_the_live_ones_keep_their_ids():
+    system = RatSLAM(_config())
+    circle_run(system, 0, int(1.5 * LAP), np.random.default_rng(1))
+    lv = system.local_view
+    pixels = lv.templates.copy()                      # row = id: none retired yet
+    system.prune_map(0.6)
+    live = lv.live_ids
+    assert 0 < lv.n_live_templates == live.size == lv.templates.shape[0] < lv.n_templates == pixels.shape[0]
+    assert np.array_equal(lv.templates, pixels[live])  # each live template's pixels, in id order
+    assert lv.state_dict()["templates"].shape[0] == live.size
+    # a state saved before the pixels were dropped (every template's, and the mask) loads the same
+    old = dict(lv.state_dict(), templates=pixels)
+    again = LocalViewCells(lv.config)
+    again.load_state_dict(old)
+    assert np.array_equal(again.templates, lv.templates) and np.array_equal(again.live_ids, live)
+    assert again.n_templates == lv.n_templates
+    view = TEXTURES[3]
+    assert again.on_image(view, learn=False) == lv.on_image(view, learn=False)
+    with pytest.raises(StateFileError) as err:      # neither every template's pixels nor the live ones'
+        LocalViewCells(lv.config).load_state_dict(dict(old, templates=pixels[: live.size + 1]))
+    assert err.value.field == "local_view.retired"
