@@ -73,6 +73,19 @@ def test_a_day_killed_part_way_resumes_from_the_last_saved_delivery(tmp_path):
     steps = {d["index"]: d["steps"] for d in days[1]["deliveries"]}
     assert {i: int(np.sum(trace["delivery"] == i)) for i in steps} == steps and len(trace["delivery"]) == sum(steps.values())
     assert [d["index"] for d in record["deliveries"]] == [2, 3]
+    # the truth of the map (scoring only) went with it: where every experience of the last saved
+    # state was made, over the night, the kill and the prunes; every delivery's map checked against it
+    truth = sorted((tmp_path / "work" / "days").glob("truth-*.npz"))
+    assert [t.name for t in truth] == ["truth-000004.npz"]     # the last state's only
+    with np.load(truth[0]) as saved:
+        made = saved["made"]
+    from ratslam.state_io import read_header
+
+    slam = tmp_path / "work" / "days" / "state" / "state-000004" / "slam.npz"
+    assert len(made) == read_header(slam)["counters"]["experiences"] and np.isfinite(made).all()
+    for d in days[0]["deliveries"] + days[1]["deliveries"]:
+        assert isinstance(d["false_links"], int) and d["false_links"] >= 0
+    assert isinstance(days[1]["false_links_at_night"], list) and metrics["false_links"] == days[1]["deliveries"][-1]["false_links"]
     shown = subprocess.run([sys.executable, "-m", "benchmarks", "trace", str(tmp_path / "out" / "day-01"), "--delivery",
                             "3", "--plot", str(tmp_path / "d3.png")], capture_output=True, text=True, timeout=120)
     assert shown.returncode == 0 and "delivery 3" in shown.stdout, shown.stdout + shown.stderr

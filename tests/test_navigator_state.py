@@ -124,7 +124,7 @@ def test_maintenance_bounds_what_delivering_added_and_keeps_the_taught_places(tm
         nav.observe(_observation(rng, k, scene=1 + k // 160))
     grown = nav.slam.n_experiences
     assert grown > frozen
-    removed = nav.maintain(0.5)
+    removed = nav.maintain(0.5).removed
     assert removed > 0 and nav.slam.n_experiences == grown - removed
     assert nav.slam.experience_map.frozen == frozen
     for name, xy in where.items():

@@ -301,18 +301,29 @@ def delivery_record(index: int, goal: str, charger: str, task, info: dict, repor
 
 class TruthStamps:
     """An ``on_step`` hook (scoring only): where the robot truly stood when each experience was
-    made, from the step's ``info``; ``array()`` gives them (E, 2)."""
+    made, from the step's ``info``; ``array()`` gives them (E, 2), NaN where not known (an
+    experience made before the stamps were kept)."""
 
-    def __init__(self, nav) -> None:
+    def __init__(self, nav, made: np.ndarray | None = None) -> None:
         self.nav = nav
-        self.made: list[np.ndarray] = []
+        self.made: list[np.ndarray] = [] if made is None else list(np.asarray(made, float).reshape(-1, 2))
 
     def __call__(self, info: dict) -> None:
         while len(self.made) < self.nav.slam.n_experiences:
             self.made.append(np.asarray(info["pose"][:2], float))
 
     def array(self) -> np.ndarray:
-        return np.asarray(self.made).reshape(-1, 2)
+        return np.asarray(self.made, float).reshape(-1, 2)
+
+    def keep(self, kept: np.ndarray) -> None:
+        """After a prune: the survivors' stamps in their new order (``PruneResult.kept``: the
+        survivors' old ids), so that stamp i stays experience i's."""
+        made = self.array()
+        kept = np.asarray(kept, np.int64)
+        out = np.full((kept.size, 2), np.nan)
+        known = kept < len(made)
+        out[known] = made[kept[known]]
+        self.made = list(out)
 
 
 def scored_tour(env, task, nav, start: str, seed: int, stamps: TruthStamps) -> dict[str, Any]:
@@ -349,17 +360,32 @@ def tour_map_error(task, nav, made_at: np.ndarray) -> dict[str, float | None]:
     return {n: (round(float(e), 4) if np.isfinite(e) else None) for n, e in zip(names, err)}
 
 
+def link_grid(plan):
+    """The floor's walls and furniture with every door open, 5 cm cells: what a link's straight
+    way is checked against (:mod:`benchmarks.diagnostics.link_truth`)."""
+    from sim.occupancy import OccupancyConfig, build_occupancy
+
+    return build_occupancy(plan, OccupancyConfig(resolution=0.05, robot_radius=0.0, doors="all"))
+
+
+def checked_links(grid, nav, made_at: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The map's links and, per link, :func:`benchmarks.diagnostics.link_truth.link_truth`'s verdict
+    against where their experiences were truly made."""
+    from benchmarks.diagnostics.link_truth import link_truth
+
+    links = nav.slam.experience_map.links()
+    truth = link_truth(grid.obstacles, grid.origin, grid.resolution, made_at, links["src"], links["dst"],
+                       links["d"])
+    return links, truth
+
+
 def map_links(task, nav, made_at: np.ndarray) -> dict[str, int]:
     """The map's links checked against where their experiences were truly made
     (:mod:`benchmarks.diagnostics.link_truth`): how many are false, and how many of those were made
     after the tour (while delivering)."""
-    from benchmarks.diagnostics.link_truth import link_summary, link_truth
-    from sim.occupancy import OccupancyConfig, build_occupancy
+    from benchmarks.diagnostics.link_truth import link_summary
 
-    grid = build_occupancy(task.plan, OccupancyConfig(resolution=0.05, robot_radius=0.0, doors="all"))
-    links = nav.slam.experience_map.links()
-    truth = link_truth(grid.obstacles, grid.origin, grid.resolution, made_at, links["src"], links["dst"],
-                       links["d"])
+    links, truth = checked_links(link_grid(task.plan), nav, made_at)
     return link_summary(truth, links["time"], nav.tour_end_time)
 
 

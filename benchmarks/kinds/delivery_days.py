@@ -40,8 +40,9 @@ import numpy as np
 
 from benchmarks.harness.fileio import save_figure_atomic, write_bytes_atomic, write_json_atomic
 from benchmarks.harness.memory import rss_mb
-from benchmarks.kinds.delivery import (DELIVERY_PARAMS, TruthStamps, delivery_record, delivery_sequence,
-                                       door_schedules, env_options, navigator_config, scored_tour, worst_place_error)
+from benchmarks.kinds.delivery import (DELIVERY_PARAMS, TruthStamps, checked_links, delivery_record,
+                                       delivery_sequence, door_schedules, env_options, link_grid, navigator_config,
+                                       scored_tour, worst_place_error)
 
 DAYS_PARAMS: dict[str, Any] = {
     **{k: v for k, v in DELIVERY_PARAMS.items() if k not in ("n_deliveries", "quick_deliveries")},
@@ -66,6 +67,59 @@ DAYS_PARAMS: dict[str, Any] = {
 DAY_FILE = "day.json"
 TRACE_FILE = "trace.npz"
 STATE_DIR = "state"
+TRUTH_PREFIX = "truth-"     # run_dir/truth-<label>.npz: where each experience of state <label> was truly made
+FALSE_LINKS_LISTED = 20     # a day's record lists this many of the map's false links at night (the longest through walls)
+
+
+def save_truth(run_dir: Path, label: int, stamps: TruthStamps) -> None:
+    """The harness's ground truth beside the robot's state ``label`` (scoring only: the navigator
+    never reads it): where each experience was made. Older labels' files go once the day's
+    records name this one (:func:`keep_truth`)."""
+    import io
+
+    buffer = io.BytesIO()
+    np.savez(buffer, made=stamps.array(), label=np.array(int(label)))
+    write_bytes_atomic(Path(run_dir) / f"{TRUTH_PREFIX}{int(label):06d}.npz", buffer.getvalue())
+
+
+def load_truth(run_dir: Path, label: int, nav) -> TruthStamps:
+    """The stamps saved with state ``label``; where there are none, or they do not fit the map
+    (a run begun before they were kept), every experience's place is unknown (NaN)."""
+    path = Path(run_dir) / f"{TRUTH_PREFIX}{int(label):06d}.npz"
+    n = int(nav.slam.n_experiences)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            made = np.asarray(data["made"], float).reshape(-1, 2)
+    except (OSError, KeyError, ValueError):
+        made = None
+    if made is None or len(made) != n:
+        made = np.full((n, 2), np.nan)
+    return TruthStamps(nav, made)
+
+
+def keep_truth(run_dir: Path, label: int) -> None:
+    """Remove the truth files of every state but ``label``."""
+    keep = f"{TRUTH_PREFIX}{int(label):06d}.npz"
+    for old in Path(run_dir).glob(f"{TRUTH_PREFIX}*.npz"):
+        if old.name != keep:
+            old.unlink(missing_ok=True)
+
+
+def false_links(grid, nav, stamps: TruthStamps) -> tuple[int, list[dict[str, Any]]]:
+    """How many of the map's links join places the robot never drove between (through walls or
+    furniture, or far from the length they claim: :mod:`benchmarks.diagnostics.link_truth`), and
+    the worst of them (their ends' true places, how far through obstacles, confidence)."""
+    links, truth = checked_links(grid, nav, stamps.array())
+    bad = np.flatnonzero(truth["false"])
+    made = stamps.array()
+    worst = bad[np.argsort(-np.nan_to_num(truth["through_m"][bad]), kind="stable")][:FALSE_LINKS_LISTED]
+    listed = [{"src": int(links["src"][k]), "dst": int(links["dst"][k]),
+               "a": [round(float(v), 2) for v in made[links["src"][k]]],
+               "b": [round(float(v), 2) for v in made[links["dst"][k]]],
+               "through_m": round(float(truth["through_m"][k]), 2), "claimed_m": round(float(links["d"][k]), 2),
+               "confidence": round(float(links["confidence"][k]), 3), "made_t": round(float(links["time"][k]), 1)}
+              for k in worst]
+    return int(bad.size), listed
 
 
 def _day_dir(run_dir: Path, day: int) -> Path:
@@ -141,25 +195,41 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         return earlier_wall + time.perf_counter() - started
 
     def checkpoint() -> None:
-        """The robot's state saved as ``label``, then the records naming it, then older states gone."""
+        """The robot's state saved as ``label`` (and the truth of its map beside it), then the
+        records naming it, then older states gone."""
         save_navigator(nav, state_dir, label)
+        save_truth(run_dir, label, stamps)
         if tracer is not None:
             tracer.save(day_dir / TRACE_FILE)
         _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes, complete=False,
                    process_wall_s=process_wall())
         keep_only(state_dir, label)
+        keep_truth(run_dir, label)
 
+    def maintain() -> int:
+        result = nav.maintain(float(p["prune_radius_m"]))
+        stamps.keep(result.kept)
+        return int(result.removed)
+
+    grid = link_grid(plan)
     wall0 = time.perf_counter()
     if day == 0 and tour is None:
-        tour = scored_tour(env, task, nav, charger, world_seed, TruthStamps(nav))
+        stamps = TruthStamps(nav)  # ground truth where each experience was made (scoring only)
+        tour = scored_tour(env, task, nav, charger, world_seed, stamps)
         checkpoint()
     else:
         load_navigator(nav, state_folder(state_dir, label))
+        stamps = load_truth(run_dir, label, nav)
         pose = (done or {}).get("pose") or spec.get("pose")
         obs, _ = env.reset(seed=world_seed, options={"start": tuple(pose) if pose else charger})
         nav.wake(obs)
         if float(p["prune_radius_m"]) > 0:
-            nav.maintain(float(p["prune_radius_m"]))  # switched on, docked: maintenance before it drives
+            maintain()  # switched on, docked: maintenance before it drives
+    hooks = [stamps] + ([tracer.record] if tracer is not None else [])
+
+    def on_step(info: dict) -> None:
+        for hook in hooks:
+            hook(info)
     obs = None
     # the day's hours count from its first delivery: a resumed day has spent its records' time already
     world_t0 = float(task._frame.t) - sum(float(r["time_s"]) for r in records)
@@ -172,8 +242,7 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         start_xy = tuple(float(v) for v in task._frame.pose[:2])
         if tracer is not None:
             tracer.delivery = label
-        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]),
-                                    on_step=None if tracer is None else tracer.record)
+        obs, info, report = deliver(env, nav, goal, obs, time_limit_s=float(p["time_limit_s"]), on_step=on_step)
         record = delivery_record(label, goal, charger, task, info, report, start_xy, time.perf_counter() - t_wall)
         # the map's templates are those still matched; retired ones (no experience refers to them
         # after a prune) keep only their ids, counted apart
@@ -185,8 +254,10 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         records.append(record)
         if goal == charger and p["prune_at_docking"] and float(p["prune_radius_m"]) > 0:
             # docked and charging: maintenance; the record keeps the map's size before and after it
-            record.update(pruned=nav.maintain(float(p["prune_radius_m"])), experiences_kept=int(nav.slam.n_experiences),
+            record.update(pruned=maintain(), experiences_kept=int(nav.slam.n_experiences),
                           templates_kept=int(nav.slam.n_live_templates))
+        # the map as saved, checked against the truth (scoring only): links that join places never driven between
+        record["false_links"] = false_links(grid, nav, stamps)[0]
         checkpoint()
         if list(p["kill_after"]) == [day, len(records)] and resumes == 0:
             os.kill(os.getpid(), signal.SIGKILL)  # the robot's power cut mid-day (a test of the resume)
@@ -195,7 +266,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
     env.close()
     wall = time.perf_counter() - wall0
     out = _write_day(day_dir, spec, records, label, tour, pose=list(task._frame.pose), resumes=resumes,
-                     complete=True, wall_s=wall, process_wall_s=process_wall())
+                     complete=True, wall_s=wall, process_wall_s=process_wall(),
+                     false_links_at_night=false_links(grid, nav, stamps)[1])
     if spec.get("final_map"):
         links = nav.slam.experience_map.links()
         np.savez_compressed(day_dir / "final_map.npz", poses=nav.slam.experience_map.poses, src=links["src"],
@@ -213,15 +285,19 @@ def _read_day(day_dir: Path) -> dict[str, Any] | None:
 
 
 def _write_day(day_dir: Path, spec: dict, records: list, label: int, tour, *, pose, resumes: int, complete: bool,
-               process_wall_s: float, wall_s: float | None = None) -> dict[str, Any]:
+               process_wall_s: float, wall_s: float | None = None,
+               false_links_at_night: list | None = None) -> dict[str, Any]:
     """The day's records, the state they pair with (``state``: its label) and where the robot
     stands (ground truth, the harness's; the navigator is never given it), written atomically.
     ``process_wall_s``: wall seconds the day's processes have run so far, all of them (a resumed
-    day counts the killed process's time up to its last save); ``wall_s``: the last process's."""
+    day counts the killed process's time up to its last save); ``wall_s``: the last process's;
+    ``false_links_at_night``: the worst false links of the map the day ends with (scoring only)."""
     doc = {"format": "ratsim-delivery-day/1", "day": int(spec["day"]), "floor": str(spec["world"]),
            "complete": bool(complete), "state": int(label),
            "pose": [float(v) for v in pose], "resumes": int(resumes), "tour": tour, "deliveries": records,
            "wall_s": wall_s, "process_wall_s": float(process_wall_s)}
+    if false_links_at_night is not None:
+        doc["false_links_at_night"] = false_links_at_night
     write_json_atomic(day_dir / DAY_FILE, doc)
     return doc
 
@@ -343,6 +419,9 @@ def days_metrics(day_records: list[dict[str, Any]], wall_s: float, resumed: int,
         "resumed_days": float(resumed),
         "tour_map_error_m": worst_place_error(tour),
         "tour_map_ate_m": float(tour.get("map_ate_m", math.nan)),
+        # the map as saved after the last delivery, and at its worst (scoring only; NaN: not checked)
+        "false_links": float(end.get("false_links", math.nan)),
+        "false_links_peak": float(max((r["false_links"] for r in records if "false_links" in r), default=math.nan)),
     }
 
 

@@ -118,12 +118,14 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
             self.local.integrate(self.odom, obs["laser"], 0.0)
         self._last_odometry = tuple(float(x) for x in obs["odometry"])
 
-    def maintain(self, radius_m: float) -> int:
+    def maintain(self, radius_m: float):
         """Map maintenance while docked: merge the experience map to one experience per
         ``radius_m`` (:meth:`ratslam.system.RatSLAM.prune_map`, the persistent-navigation
         paper's density pruning). The tour's frozen experiences all survive with their ids, so
         the taught places and the laser references (all made on the tour) stand; what goes is
-        what delivering added where the map was dense already. Returns how many experiences went."""
+        what delivering added where the map was dense already. Returns the prune's
+        :class:`~ratslam.map_maintenance.PruneResult` (``removed``: how many experiences went;
+        ``kept``: the survivors' old ids, for whoever holds experience ids)."""
         em = self.slam.experience_map
         held = [e for e, _ in self.places.values()]
         if (held and max(held) >= em.frozen) or (self.tracker is not None and self.tracker.n_refs > em.frozen):
@@ -131,7 +133,7 @@ class RatSLAMNavigator(TourTeaching, RouteFollowing):
                             field="navigator.freeze_tour_map", value=self.config.freeze_tour_map)
         result = self.slam.prune_map(radius_m)  # the laser track's anchor is a tour experience: its id stands
         self._blocked = []
-        return int(result.removed)
+        return result
 
     def _track(self, v: float, w: float) -> None:
         """Tour: new experiences keep the scan taken where they were made. After it: carry the
