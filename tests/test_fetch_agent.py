@@ -140,6 +140,22 @@ def test_rooms_split_by_the_guides_names_where_a_door_was_missed():
     assert agent._room_nodes("attic") == [int(k) for k in g.search_nodes()]  # never named: search everywhere
 
 
+def test_search_rings_grow_outward_from_where_the_guide_named_the_room():
+    agent = FetchAgent({}, FetchAgentConfig(search_ring_m=3.0))
+    g = agent.searcher.graph = NavigationGraph()
+    for x in np.arange(0.0, 12.01, 0.25):  # a corridor (x < 6) and a room (x > 6) with no door found between
+        g.update(np.array([x, 0.0, 0.0]))
+        if abs(x - 10.0) < 1e-9:
+            g.name_room("room")           # the guide names only the room, at x = 10
+    rings = agent._rings("room")
+    xy = g.positions
+    (named,) = g.names                    # the node the name was given at
+    # the ring is the distance along the graph (the straight drive) from it, in steps of 3 m
+    np.testing.assert_array_equal(rings, np.floor(np.abs(xy[:, 0] - xy[named, 0]) / 3.0))
+    assert rings[np.argmin(xy[:, 0])] == 3 and rings[np.argmax(xy[:, 0])] == 0
+    assert np.all(agent._rings("attic") == 0)                      # never named: one ring, nearest first as before
+
+
 def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
     env = _make(rooms=("room_2", "room_4"))
     try:

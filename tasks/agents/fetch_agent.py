@@ -98,6 +98,12 @@ class FetchAgentConfig:
     arrive_m: float = 0.15           # a planned drive ends this near its target (by odometry) ...
     stall_s: float = 12.0            # ... or when it has not come stall_m nearer in this long (counted as blocked)
     stall_m: float = 0.2
+    search_ring_m: float = 0.0       # > 0: the room's nodes are searched outward from where the guide named the room, in
+                                     # rings this wide of distance along the graph from the nearest node it was named at
+                                     # (nearest the robot first within a ring); 0: nearest the robot first. A door missed
+                                     # on the tour joins the room to the corridor in one part of the graph (every quick
+                                     # seed's graph counted 35-36 corridor nodes in room_2), and nearest-first from the
+                                     # charger searched the corridor first (docs/object-search.md)
     search_again_m: float = 0.0      # > 0: a node's search is skipped when the drive there ended this near a spot this
                                      # instruction has searched from already (0.5 on quick seed 0: the book declared
                                      # absent, wrongly, after 4 min instead of timing out; off)
@@ -659,6 +665,18 @@ class FetchAgent:
         search = set(int(k) for k in g.search_nodes())
         return [k for k in inside if k in search] or inside
 
+    def _rings(self, room: str) -> np.ndarray:
+        """(N,) per node of the graph: which ring of ``search_ring_m`` it lies in, by distance along
+        the graph from the nearest node the guide named ``room`` at (inf where none reaches it)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        g = self.searcher.graph
+        named = [int(k) for k, n in g.names.items() if n == room and k < g.n_nodes]
+        if not named:
+            return np.zeros(g.n_nodes)
+        d = dijkstra(g._adjacency(), directed=False, indices=named, min_only=True)
+        return np.floor(d / self.config.search_ring_m)
+
     def _look_again(self, world: EnvWorld, name: str, frame_id: int):
         """Aim the head as it was for ``frame_id``, grab and verify ``name``; (verification, view, image, reading)."""
         reading, est = world.frames[frame_id]
@@ -871,8 +889,12 @@ class FetchAgent:
         todo = list(nodes)
         current = g.current
         searched_from: list[np.ndarray] = []
+        rings = self._rings(room) if self.config.search_ring_m > 0 else None
         while todo:
-            lengths = [g.path_length(g.plan(current, k)) if current >= 0 else 0.0 for k in todo]
+            lengths = np.array([g.path_length(g.plan(current, k)) if current >= 0 else 0.0 for k in todo])
+            if rings is not None:   # the innermost ring left first
+                ring = rings[np.array(todo)]
+                lengths = np.where(ring == ring.min(), lengths, np.inf)
             node = todo.pop(int(np.argmin(lengths)))
             self.drive_to(world, node)
             current = node
