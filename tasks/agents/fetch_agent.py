@@ -12,7 +12,8 @@ reads ``reward``, ``terminated`` or any verdict to choose what to do.
 * **Fetch** ("the rice from room_2"): where its object map has the object in that room, it
   drives to the node it saw it from, looks again with the head as it was, and declares if
   SIFT verifies it; else (moved, removed, never seen) it searches the room's search nodes,
-  nearest first, with the searcher's per-view search (RFCH, zoom cover, SIFT 1/20), until
+  outward from where the guide named the room (``search_ring_m``) and nearest first within
+  that, with the searcher's per-view search (RFCH, zoom cover, SIFT 1/20), until
   it recognises the object. Then it aims the head back at the frame it was recognised in,
   verifies again, and declares its position in the robot's frame: the bearing of the match
   centre and the range from the SIFT matches' scale against the taught close-up (the
@@ -98,12 +99,13 @@ class FetchAgentConfig:
     arrive_m: float = 0.15           # a planned drive ends this near its target (by odometry) ...
     stall_s: float = 12.0            # ... or when it has not come stall_m nearer in this long (counted as blocked)
     stall_m: float = 0.2
-    search_ring_m: float = 0.0       # > 0: the room's nodes are searched outward from where the guide named the room, in
+    search_ring_m: float = 3.0       # > 0: the room's nodes are searched outward from where the guide named the room, in
                                      # rings this wide of distance along the graph from the nearest node it was named at
                                      # (nearest the robot first within a ring); 0: nearest the robot first. A door missed
                                      # on the tour joins the room to the corridor in one part of the graph (every quick
                                      # seed's graph counted 35-36 corridor nodes in room_2), and nearest-first from the
-                                     # charger searched the corridor first (docs/object-search.md)
+                                     # charger searched the corridor first. Quick setting, seeds 0-3: 5 / 8 right against
+                                     # 3 / 8 nearest-first (docs/object-search.md)
     search_again_m: float = 0.0      # > 0: a node's search is skipped when the drive there ended this near a spot this
                                      # instruction has searched from already (0.5 on quick seed 0: the book declared
                                      # absent, wrongly, after 4 min instead of timing out; off)
