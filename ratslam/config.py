@@ -165,16 +165,13 @@ class ExperienceMapConfig:
     def __post_init__(self) -> None:
         _check(not (self.view_heading is True and self.zone_view_rotation is not True), "view_heading", self.view_heading,
                "needs zone_view_rotation (the view angle each experience was made with)")
-        _check(isinstance(self.max_views, int) and not isinstance(self.max_views, bool) and self.max_views >= 0,
-               "max_views", self.max_views, "must be an integer >= 0")
+        for name in ("max_views", "max_templates", "reentry_frames"):
+            v = getattr(self, name)
+            _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, name, v, "must be an integer >= 0")
         _check(self.max_views == 0 or self.prune_radius_m > 0, "max_views", self.max_views,
                "needs prune_radius_m > 0 (a view is refused where a near experience has enough)")
-        _check(isinstance(self.max_templates, int) and not isinstance(self.max_templates, bool)
-               and self.max_templates >= 0, "max_templates", self.max_templates, "must be an integer >= 0")
         _check(self.max_templates == 0 or self.prune_radius_m > 0, "max_templates", self.max_templates,
                "needs prune_radius_m > 0 (the budget holds after a prune)")
-        _check(isinstance(self.reentry_frames, int) and not isinstance(self.reentry_frames, bool)
-               and self.reentry_frames >= 0, "reentry_frames", self.reentry_frames, "must be an integer >= 0")
         for name in ("reentry_min_activation", "reentry_min_margin", "reentry_min_age_s", "reentry_tolerance_m"):
             v = getattr(self, name)
             _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0,

@@ -338,6 +338,16 @@ class NavigationGraph:
                 near_door[a] = True
         return np.flatnonzero(~self._door & ~near_door)
 
+    def distances_from(self, sources) -> np.ndarray:
+        """(N,) the distance (m) along the edges from the nearest of the nodes ``sources`` to every
+        node (inf where none reaches it; zeros when ``sources`` is empty)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        sources = [int(k) for k in sources]
+        if not sources:
+            return np.zeros(len(self._xy))
+        return dijkstra(self._adjacency(), directed=False, indices=sources, min_only=True)
+
     def plan(self, start: int, goal: int) -> np.ndarray:
         """The shortest node path from ``start`` to ``goal`` over the edges (Dijkstra, edge
         lengths in metres); empty when the goal cannot be reached."""

@@ -109,9 +109,9 @@ def false_links(grid, nav, stamps: TruthStamps) -> tuple[int, list[dict[str, Any
     """How many of the map's links join places the robot never drove between (through walls or
     furniture, or far from the length they claim: :mod:`benchmarks.diagnostics.link_truth`), and
     the worst of them (their ends' true places, how far through obstacles, confidence)."""
-    links, truth = checked_links(grid, nav, stamps.array())
-    bad = np.flatnonzero(truth["false"])
     made = stamps.array()
+    links, truth = checked_links(grid, nav, made)
+    bad = np.flatnonzero(truth["false"])
     worst = bad[np.argsort(-np.nan_to_num(truth["through_m"][bad]), kind="stable")][:FALSE_LINKS_LISTED]
     listed = [{"src": int(links["src"][k]), "dst": int(links["dst"][k]),
                "a": [round(float(v), 2) for v in made[links["src"][k]]],

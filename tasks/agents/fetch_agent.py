@@ -670,14 +670,9 @@ class FetchAgent:
     def _rings(self, room: str) -> np.ndarray:
         """(N,) per node of the graph: which ring of ``search_ring_m`` it lies in, by distance along
         the graph from the nearest node the guide named ``room`` at (inf where none reaches it)."""
-        from scipy.sparse.csgraph import dijkstra
-
         g = self.searcher.graph
-        named = [int(k) for k, n in g.names.items() if n == room and k < g.n_nodes]
-        if not named:
-            return np.zeros(g.n_nodes)
-        d = dijkstra(g._adjacency(), directed=False, indices=named, min_only=True)
-        return np.floor(d / self.config.search_ring_m)
+        named = [k for k, n in g.names.items() if n == room and k < g.n_nodes]
+        return np.floor(g.distances_from(named) / self.config.search_ring_m)
 
     def _look_again(self, world: EnvWorld, name: str, frame_id: int):
         """Aim the head as it was for ``frame_id``, grab and verify ``name``; (verification, view, image, reading)."""
