@@ -360,6 +360,7 @@ class FetchTask(DeliveryTask):
         self.start_pose = self._frame.pose
         self.fetch_outcome = ""
         self.declared_error_m: float | None = None
+        self.declared_xy: tuple[float, float] | None = None   # the declared position, world frame (scoring)
         self.fetch_shortest_m = self._shortest_to_goal()
 
     def _room_place(self, room: str) -> str:
@@ -438,6 +439,7 @@ class FetchTask(DeliveryTask):
         wx = x + math.cos(th) * position[0] - math.sin(th) * position[1]
         wy = y + math.sin(th) * position[0] + math.cos(th) * position[1]
         ox, oy = self._poses[obj][:2]
+        self.declared_xy = (float(wx), float(wy))
         self.declared_error_m = float(math.hypot(wx - ox, wy - oy))
         if self.plan.room_at(x, y) != room:
             self.fetch_outcome = "wrong_room"
@@ -515,6 +517,7 @@ class FetchTask(DeliveryTask):
             "shortest_path": self.fetch_shortest_m,
             "success": self.fetch_outcome == "success", "outcome": self.fetch_outcome,
             "declared_error_m": self.declared_error_m,
+            "declared_xy": None if self.declared_xy is None else np.array(self.declared_xy),
         })
         if self.tour_plan is not None:
             g = base["guide_action"]

@@ -67,7 +67,15 @@ BUILTIN_KINDS = tuple(register(kind) for kind in (
         params=dict(object_search.OBJECT_SEARCH_PARAMS),
         plot=object_search.plot_object_search,
     ),
-    EpisodeKind(name="fetch", run=fetch.fetch_episode, requires=("world",), params=dict(fetch.FETCH_PARAMS), description="ratsim/Fetch-v0: tour, then fetch instructions (object, room) declared by the baseline agent, judged from ground truth"),
+    EpisodeKind(
+        name="fetch",
+        run=fetch.fetch_episode,
+        description="ratsim/Fetch-v0: tour, then fetch instructions (object, room) declared by the baseline agent, judged from ground truth",
+        requires=("world",),
+        params=dict(fetch.FETCH_PARAMS),
+        plot=fetch.plot_fetch,
+        progress_unit="instructions",
+    ),
     EpisodeKind(
         name="suburb",
         run=suburb.suburb_episode,

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -39,8 +40,12 @@ FETCH_PARAMS: dict[str, Any] = {
 
 
 def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_seed: int | None = None,
-              frames: list | None = None, episodes: list | None = None, steps: list | None = None) -> dict[str, float]:
-    """Teach, tour, then ``instructions`` fetch episodes; the scored metrics. Diagnostics: a list
+              frames: list | None = None, episodes: list | None = None, steps: list | None = None,
+              out_dir: Path | None = None, progress: Callable[[int, int], None] | None = None) -> dict[str, float]:
+    """Teach, tour, then ``instructions`` fetch episodes; the scored metrics. With ``out_dir``,
+    ``instructions.json`` there holds every instruction's record (:func:`instruction_record`),
+    rewritten after each, and ``fetch_map.png`` the agent's graph and its declarations over the
+    floor; ``progress(done, total)`` is called after each instruction. Diagnostics: a list
     given as ``frames`` gets a row per grabbed frame, the truth beside the searcher's log
     (:mod:`benchmarks.diagnostics.fetch_frames`; instruction -1 is the tour); ``episodes``, each
     instruction's verdict and the agent's declaration; ``steps``, at every step the true pose
@@ -94,10 +99,13 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
 
             agent.on_step = lambda: steps.append(step_truth(task, agent, current[0]))
         obs, info = env.reset(seed=int(seed), options={"tour": True, "start": p["start"]})
+        origin = tuple(float(v) for v in task.start_pose)   # where the agent's frame has its origin (scoring)
         agent.tour(env, obs, info)
         tour = env.truth
-        rows = []
-        for i in range(int(p["instructions"])):
+        rows, records = [], []
+        world = {"floor": task.plan.name, "floor_seed": floor_seed, "seed": int(seed)}
+        n_instructions = int(p["instructions"])
+        for i in range(n_instructions):
             current[0] = i
             obs, _ = env.reset(options={"continue": True})
             declared = len(agent.log.declarations)
@@ -111,6 +119,15 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
                                  "outcome": truth["outcome"], "changed": truth["changed"],
                                  "declared_error_m": m.get("declared_error_m"), "time_s": m.get("time_s"),
                                  "declaration": agent.log.declarations[declared:]})
+            records.append(instruction_record(i, task, truth, m, agent.log.declarations[declared:]))
+            if out_dir is not None:
+                _write_instructions(out_dir, world, tour, agent, origin, records, i + 1 == n_instructions)
+            if progress is not None:
+                progress(i + 1, n_instructions)
+        if out_dir is not None:
+            if not records:
+                _write_instructions(out_dir, world, tour, agent, origin, records, True)
+            plot_fetch_map(task.plan, agent.searcher.graph, origin, records, Path(out_dir) / "fetch_map.png")
     finally:
         env.close()
     if frames is not None:
@@ -118,6 +135,99 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
 
         frames[:] = join_search_log(frames, agent.searcher.log)
     return _scores(rows, tour, agent, teach_s, len(models), time.perf_counter() - t0)
+
+
+def instruction_record(i: int, task, truth: dict, metrics: dict, declarations: list) -> dict[str, Any]:
+    """One instruction as ``instructions.json`` keeps it: what was asked, what the env did to the
+    object before it, the verdict, the declaration (world frame, judged by the env) beside the
+    object's true place, the robot's true place and room at the end, time and path."""
+    def xy(v):
+        return None if v is None else [round(float(c), 4) for c in np.asarray(v, float)[:2]]
+
+    last = declarations[-1] if declarations else None
+    return {
+        "instruction": int(i), "object": truth["object"], "room": task.instruction[1], "changed": truth["changed"],
+        "outcome": truth["outcome"], "success": bool(truth["success"]),
+        "declared": last[2] if last else "", "how": last[4] if last else "",
+        "declared_xy": xy(truth.get("declared_xy")), "object_xy": xy(truth["object_xy"]) if truth["object_present"] else None,
+        "object_room": truth["object_room"], "declared_error_m": _finite_or_none(metrics.get("declared_error_m")),
+        "robot_xy": xy(truth["pose"]), "robot_room": truth["robot_room"],
+        "time_s": round(float(metrics["time_s"]), 2), "path_length_m": round(float(metrics["path_length_m"]), 3),
+        "shortest_path_m": round(float(metrics["shortest_path_m"]), 3), "spl": round(float(metrics["spl"]), 4),
+        "collisions": int(metrics.get("collisions", 0)),
+    }
+
+
+def _finite_or_none(v) -> float | None:
+    return None if v is None or not math.isfinite(float(v)) else round(float(v), 4)
+
+
+def _write_instructions(out_dir, world: dict, tour: dict, agent, origin: tuple, records: list[dict], complete: bool) -> None:
+    """``instructions.json``, written whole each time (atomic): a killed run keeps the instructions done."""
+    from benchmarks.harness.fileio import write_json_atomic
+
+    g = agent.searcher.graph
+    names = g.room_names()
+    counts = {}
+    for r in g.rooms():
+        if r >= 0 and r in names:
+            counts[names[r]] = counts.get(names[r], 0) + 1
+    write_json_atomic(Path(out_dir) / "instructions.json", {
+        "complete": bool(complete), **world, "agent_origin": [round(v, 4) for v in origin],
+        "tour": {"elapsed_s": round(float(tour.get("elapsed_s", 0.0)), 1), "graph_nodes": int(g.n_nodes),
+                 "graph_doors": int(g.is_door.sum()), "graph_room_nodes": counts},
+        "instructions": records})
+
+
+def _to_world(origin: tuple, xy: np.ndarray) -> np.ndarray:
+    """Points of the agent's frame (its start pose at the origin) laid over the floor from that start pose."""
+    x0, y0, th = origin
+    c, s = math.cos(th), math.sin(th)
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    return np.c_[x0 + c * xy[:, 0] - s * xy[:, 1], y0 + s * xy[:, 0] + c * xy[:, 1]]
+
+
+def plot_fetch_map(plan, graph, origin: tuple, records: list[dict], path: Path) -> Path:
+    """The agent's navigation graph (its own frame laid over the floor from its true start pose:
+    drift shows as nodes off the floor) coloured by the room the guide's names give each node,
+    its doors, and per instruction the declared position (x, green right / red wrong) joined to
+    the object's true place (o)."""
+    from benchmarks.harness.fileio import save_figure_atomic
+    from benchmarks.harness.plotting import pyplot
+    from sim.floorplot import plot_floorplan
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(11, 7))
+    plot_floorplan(plan, ax, routes=False, show_places=False)
+    xy = _to_world(origin, graph.positions) if graph.n_nodes else np.zeros((0, 2))
+    rooms, names = graph.rooms(), graph.room_names()
+    for a, b in graph.edges:
+        ax.plot(xy[[a, b], 0], xy[[a, b], 1], "-", color="0.6", lw=0.7, zorder=2)
+    named = sorted(set(names.values()))
+    cmap = plt.get_cmap("tab10")
+    label = np.array([names.get(int(r), "") if r >= 0 else "" for r in rooms]) if len(rooms) else np.zeros(0, str)
+    unnamed = (label == "") & ~graph.is_door
+    ax.plot(xy[unnamed, 0], xy[unnamed, 1], ".", color="0.4", ms=6, zorder=3, label="nodes, room not named")
+    for k, name in enumerate(named):
+        sel = label == name
+        ax.plot(xy[sel, 0], xy[sel, 1], "o", color=cmap(k % 10), ms=5, zorder=3, label=f"nodes named {name}")
+    if graph.is_door.any():
+        ax.plot(xy[graph.is_door, 0], xy[graph.is_door, 1], "*", color="orange", mec="k", ms=14, zorder=4, label="doors found")
+    for r in records:
+        if r["object_xy"] is not None:
+            ax.plot(*r["object_xy"], "o", mfc="none", color="k", ms=9, zorder=5)
+        if r["declared_xy"] is not None:
+            colour = "tab:green" if r["success"] else "tab:red"
+            ax.plot(*r["declared_xy"], "x", color=colour, ms=9, mew=2, zorder=6)
+            if r["object_xy"] is not None:
+                ax.plot([r["declared_xy"][0], r["object_xy"][0]], [r["declared_xy"][1], r["object_xy"][1]], "-",
+                        color=colour, lw=1, zorder=5)
+            ax.annotate(f"{r['instruction']} {r['object']}", r["declared_xy"], fontsize=6, xytext=(3, 3), textcoords="offset points")
+    ok = sum(r["success"] for r in records)
+    ax.set_title(f"fetch: the agent's graph and its declarations (x) against the objects (o); {ok} / {len(records)} right")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7, loc="upper right")
+    return save_figure_atomic(fig, path)
 
 
 def _scores(rows: list[dict], tour: dict, agent, teach_s: float, taught: int, runtime_s: float) -> dict[str, float]:
@@ -164,6 +274,14 @@ def _scores(rows: list[dict], tour: dict, agent, teach_s: float, taught: int, ru
 def fetch_episode(ctx) -> dict[str, float]:
     """Episode-kind adapter: ``ctx.scenario.world`` (or a floor generated from ``ctx.seed``), ``ctx.seed``, ``ctx.params``."""
     scenario = ctx.scenario
+    out = dict(out_dir=ctx.out_dir, progress=ctx.report)
     if scenario.generated_world:
-        return run_fetch(None, ctx.seed, dict(ctx.params), floor_seed=int(ctx.seed))
-    return run_fetch(scenario.world, ctx.seed, dict(ctx.params))
+        return run_fetch(None, ctx.seed, dict(ctx.params), floor_seed=int(ctx.seed), **out)
+    return run_fetch(scenario.world, ctx.seed, dict(ctx.params), **out)
+
+
+def plot_fetch(records: list[dict[str, Any]], scenario, plot_dir: Path) -> list[Path]:
+    """The first seed's map of the graph and the declarations."""
+    from benchmarks.kinds.episodes import copy_episode_plots
+
+    return copy_episode_plots(records, plot_dir, ("fetch_map.png",))
