@@ -3,11 +3,12 @@
 As the robot drives, a node is placed each time it has moved ``node_spacing_m`` from every
 node it has, and two nodes are linked when the robot drives from one to the other, so the
 nodes stand for free space and the edges for ways the robot has driven. Door nodes come
-from the laser: the free width across the robot (the nearest hits to either side, at the
-laser) narrowing below ``door_max_width_m`` for a short stretch (at most
-``door_max_depth_m`` of the path, the depth of a door frame) between wider space on both
-sides is a door passed through; a node is put at its narrowest point and marked as a
-door. Rooms are the parts of the graph the door nodes separate. A guide names the room the
+from the laser: the free width at the laser (the shortest chord through it, roughly across
+the heading, between hits of the scans over the last metre of path, so that a doorway
+crossed at a slant is as wide as it is) narrowing below ``door_max_width_m`` for a short
+stretch (at most ``door_max_depth_m`` of the path, the depth of a door frame) between wider
+space on both sides is a door passed through; a node is put at the middle of the narrowest
+chord and marked as a door. Rooms are the parts of the graph the door nodes separate. A guide names the room the
 robot stands in ("this is the kitchen"), and a path is planned over the graph.
 
 Everything is in the frame of the poses it is given (the robot's own map: its experience
@@ -25,6 +26,10 @@ import numpy as np
 from ratslam.errors import ConfigError
 
 
+#: direction bins of the chord width (3 degrees each)
+_CHORD_BINS = 120
+
+
 @dataclass(frozen=True)
 class NavGraphConfig:
     """How nodes are placed and doors recognised."""
@@ -37,7 +42,9 @@ class NavGraphConfig:
     approach_m: float = 0.2            # ... over at least this much path before and after it
     door_max_depth_m: float = 0.8      # the narrow stretch is at most this long (the wall and the window: not a corridor)
     door_merge_m: float = 0.8          # a door found this near a door node is that door again
-    side_window_m: float = 0.15        # hits within this of the laser along the heading measure the width
+    side_window_m: float = 0.15        # hits within this of the laser along the heading measure the width (scan_memory_m 0)
+    scan_memory_m: float = 1.0         # hits of the scans over this much path (map frame) measure it: 0 = this scan's only
+    chord_spread_deg: float = 45.0     # ... as the narrowest chord through the laser within this of across the heading
     laser_forward_m: float = 0.16      # the laser ahead of the robot's origin
     max_range_m: float = 8.0           # ranges at or beyond this are no hit
 
@@ -47,10 +54,13 @@ class NavGraphConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ConfigError("must be a finite number > 0", field=f"navgraph.{name}", value=v)
-        for name in ("door_min_width_m", "approach_m", "laser_forward_m"):
+        for name in ("door_min_width_m", "approach_m", "laser_forward_m", "scan_memory_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ConfigError("must be a finite number >= 0", field=f"navgraph.{name}", value=v)
+        v = self.chord_spread_deg
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < 90:
+            raise ConfigError("must be a number in [0, 90)", field="navgraph.chord_spread_deg", value=v)
         if self.revisit_m > self.node_spacing_m:
             raise ConfigError("must not exceed node_spacing_m", field="navgraph.revisit_m", value=self.revisit_m)
         if not self.door_min_width_m < self.door_max_width_m < self.wide_m:
@@ -71,10 +81,12 @@ class NavigationGraph:
         self._s = 0.0                          # path length driven (m)
         self._last_xy: np.ndarray | None = None
         # the doorway being passed: (s at entry, narrowest width, where) and the wide stretch before it
-        self._narrow: tuple[float, float, np.ndarray] | None = None
-        self._wide_since: float | None = None
+        self._narrow: tuple[float, float, np.ndarray, float] | None = None   # (+ the narrow path so far)
+        self._wide_run: tuple[float, float] | None = None
+        self._prev_s: float | None = None
         self._door_exit: tuple[float, float, np.ndarray, float] | None = None
         self._passage_nodes: list[int] = []
+        self._memory: list[tuple[float, np.ndarray]] = []   # (s, hits (K, 2) map frame) of recent scans
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -105,6 +117,7 @@ class NavigationGraph:
                               value=getattr(xy, "shape", xy))
         self._xy = xy.copy()
         self._last_xy = None
+        self._memory.clear()      # the recent scans were placed in the frame before the move
 
     # -- feeding -------------------------------------------------------------------
     def update(self, pose, ranges: np.ndarray | None = None, angles: np.ndarray | None = None) -> int:
@@ -120,7 +133,12 @@ class NavigationGraph:
         self._last_xy = here
         self._place(here)
         if ranges is not None and angles is not None:
-            self._doorway(here, th, self._width(np.asarray(ranges, float), np.asarray(angles, float)))
+            r, a = np.asarray(ranges, float), np.asarray(angles, float)
+            if self.config.scan_memory_m > 0:
+                width, centre = self._chord_width(here, th, r, a)
+            else:
+                width, centre = self._width(r, a), None
+            self._doorway(here, th, width, centre)
         return self.current
 
     def _place(self, here: np.ndarray) -> None:
@@ -162,52 +180,96 @@ class NavigationGraph:
             return math.inf
         return float(left.min() + right.min())
 
-    def _doorway(self, here: np.ndarray, th: float, width: float) -> None:
-        """The state machine over the width along the path: wide, a short narrow stretch, wide again."""
+    def _chord_width(self, here: np.ndarray, th: float, r: np.ndarray, a: np.ndarray) -> tuple[float, np.ndarray | None]:
+        """Free width at the laser, whatever the heading: the shortest chord through it between
+        two hits of the scans over the last ``scan_memory_m`` of path (map frame), among
+        directions within ``chord_spread_deg`` of across the heading; and the chord's middle.
+
+        A doorway crossed at a slant is as wide as it is (the width across the robot is the
+        doorway's over the cosine of the slant), and the jamb behind the robot, outside a
+        forward laser's view, was seen while it was ahead. Directions are binned by 3 degrees:
+        the nearest hit per bin, a chord from a bin to the opposite one or either beside it."""
         c = self.config
         at = here + c.laser_forward_m * np.array([math.cos(th), math.sin(th)])
+        hit = np.isfinite(r) & (r < c.max_range_m * 0.999) & (r > 0)
+        keep = hit & (r <= c.wide_m + c.scan_memory_m)
+        pts = at + np.c_[r[keep] * np.cos(a[keep] + th), r[keep] * np.sin(a[keep] + th)]
         s = self._s
+        self._memory = [m for m in self._memory if s - m[0] <= c.scan_memory_m]
+        self._memory.append((s, pts))
+        v = np.concatenate([m[1] for m in self._memory]) - at
+        d = np.hypot(v[:, 0], v[:, 1])
+        near = (d < c.wide_m) & (d > 1e-6)
+        if not near.any():
+            return math.inf, None
+        bins = _CHORD_BINS
+        k = (np.floor((np.arctan2(v[near, 1], v[near, 0]) - th) / (2 * math.pi) * bins).astype(np.int64)) % bins
+        nearest = np.full(bins, np.inf)
+        np.minimum.at(nearest, k, d[near])
+        quarter, spread = bins // 4, int(round(c.chord_spread_deg / 360.0 * bins))
+        left = (quarter + np.arange(-spread, spread + 1)) % bins         # directions round +90 degrees
+        opposite = (left[:, None] + bins // 2 + np.arange(-1, 2)[None, :]) % bins
+        far = nearest[opposite]
+        j = np.argmin(far, axis=1)
+        chords = nearest[left] + far[np.arange(left.size), j]
+        best = int(np.argmin(chords))
+        width = float(chords[best])
+        if not math.isfinite(width):
+            return math.inf, None
+        ang_l = th + (left[best] + 0.5) * 2 * math.pi / bins
+        ang_r = th + (opposite[best, j[best]] + 0.5) * 2 * math.pi / bins
+        p_l = at + nearest[left[best]] * np.array([math.cos(ang_l), math.sin(ang_l)])
+        p_r = at + far[best, j[best]] * np.array([math.cos(ang_r), math.sin(ang_r)])
+        return width, 0.5 * (p_l + p_r)
+
+    def _doorway(self, here: np.ndarray, th: float, width: float, centre: np.ndarray | None = None) -> None:
+        """The state machine over the width along the path: wide (at least ``approach_m`` of
+        it), a short narrow stretch (at most ``door_max_depth_m`` below ``door_max_width_m``),
+        wide again for ``approach_m``. Widths between the two bounds, where a doorway's frame
+        comes into and out of view, neither break nor make a doorway, but the whole passage from
+        the last wide reading to the next is at most twice the depth. The door node goes to the
+        narrowest point's ``centre`` (the chord's middle) where given, else to the laser there."""
+        c = self.config
+        at = centre if centre is not None else here + c.laser_forward_m * np.array([math.cos(th), math.sin(th)])
+        s = self._s
+        wide, narrow = width >= c.wide_m, width < c.door_max_width_m
+        prev_s, self._prev_s = self._prev_s, s
         if self._door_exit is not None:
             entry_s, w_min, where, exit_s = self._door_exit
-            if width >= c.wide_m:
-                if s - exit_s >= c.approach_m:
-                    self._door_exit = None
-                    self._add_door(where)
-                    self._wide_since = exit_s
-                return
-            self._door_exit = None          # narrowed again before the far side opened out: no door
-            self._passage_nodes.clear()
-        if self._narrow is not None:
-            entry_s, w_min, where = self._narrow
-            if width < c.door_max_width_m:
-                if width < w_min and width >= c.door_min_width_m:
-                    self._narrow = (entry_s, width, at)
-                if s - entry_s > c.door_max_depth_m:
-                    self._narrow = None      # a narrow corridor, not a doorway
-                    self._passage_nodes.clear()
-                    self._wide_since = None
-                return
-            self._narrow = None
-            if width >= c.wide_m and w_min >= c.door_min_width_m and s - entry_s <= c.door_max_depth_m:
-                self._door_exit = (entry_s, w_min, where, s)
-                if c.approach_m <= 0:
-                    self._door_exit = None
-                    self._add_door(where)
-                    self._wide_since = s
-                return
-            self._passage_nodes.clear()
-            self._wide_since = s if width >= c.wide_m else None
-            return
-        if width >= c.wide_m:
-            if self._wide_since is None:
-                self._wide_since = s
-        elif width < c.door_max_width_m:
-            if self._wide_since is not None and s - self._wide_since >= c.approach_m:
-                self._narrow = (s, width if width >= c.door_min_width_m else math.inf, at)
+            if narrow:                          # narrowed again before the far side opened out: no door
+                self._door_exit = None
                 self._passage_nodes.clear()
-            self._wide_since = None
-        else:
-            self._wide_since = None
+            elif wide and s - exit_s >= c.approach_m:
+                self._door_exit = None
+                self._add_door(where)
+        elif self._narrow is not None:
+            entry_s, w_min, where, depth = self._narrow
+            if narrow:
+                depth += s - prev_s
+                if width < w_min and width >= c.door_min_width_m:
+                    w_min, where = width, at
+                self._narrow = (entry_s, w_min, where, depth)
+            if depth > c.door_max_depth_m or s - entry_s > 2 * c.door_max_depth_m:
+                self._narrow = None             # a narrow corridor, not a doorway
+                self._passage_nodes.clear()
+            elif wide:
+                self._narrow = None
+                if w_min >= c.door_min_width_m:
+                    self._door_exit = (entry_s, w_min, where, s)
+                    if c.approach_m <= 0:
+                        self._door_exit = None
+                        self._add_door(where)
+                else:
+                    self._passage_nodes.clear()
+        elif narrow and self._wide_run is not None:
+            run_from, run_to = self._wide_run
+            if run_to - run_from >= c.approach_m and s - run_to <= c.door_max_depth_m:
+                self._narrow = (run_to, width if width >= c.door_min_width_m else math.inf, at, 0.0)
+                self._passage_nodes.clear()
+        # the latest stretch of wide readings: (where it began, its last reading)
+        if wide:
+            self._wide_run = (self._wide_run[0] if self._wide_run is not None and self._wide_run[1] == prev_s
+                              else s, s)
 
     def _add_door(self, where: np.ndarray) -> None:
         """A doorway passed through at ``where``: its door node (an old one this near, a node placed

@@ -75,6 +75,23 @@ def test_a_doorway_driven_through_becomes_one_door_node_between_two_rooms():
     assert len(g.doors()) == 1 and set(g.rooms()[~g.is_door]) == {0, 1}
 
 
+def test_a_doorway_crossed_at_a_slant_is_found_at_its_centre():
+    """A 1.6 m doorway crossed at 30 degrees: the width across the robot is 1.6 / cos 30 = 1.85 m,
+    above the 1.7 m a doorway may have, so this scan's width alone misses it; the narrowest chord
+    through the laser over the last metre's scans is the doorway's own 1.6 m, and the door node
+    stands within 0.15 m of the doorway's centre (the chord's middle), not where the laser was."""
+    world = _two_rooms(door=(1.2, 2.8))
+    th = math.radians(30.0)
+    way = np.array([math.cos(th), math.sin(th)])
+    path = [np.array([4.0, 2.0]) - 3.0 * way, np.array([4.0, 2.0]) + 3.0 * way]
+    g = _drive(NavigationGraph(), world, path)
+    doors = g.doors()
+    assert len(doors) == 1 and np.hypot(*(doors[0] - (4.0, 2.0))) < 0.15
+    assert set(g.rooms()[g.positions[:, 0] < 3.5]) == {0} and set(g.rooms()[g.positions[:, 0] > 4.5]) == {1}
+    this_scan_only = _drive(NavigationGraph(NavGraphConfig(scan_memory_m=0.0)), world, path)
+    assert len(this_scan_only.doors()) == 0
+
+
 def test_a_wide_opening_or_a_long_narrow_corridor_is_no_door():
     """A 2 m gap in the wall is open plan (one room); a 3 m corridor 1 m wide between the rooms is
     a passage, not a doorway (too deep)."""
@@ -123,7 +140,8 @@ def test_rooms_named_by_the_guide_and_a_path_planned_through_the_door():
 
 def test_bad_settings_and_inputs_are_refused_by_name():
     for field, bad in (("node_spacing_m", 0.0), ("door_max_width_m", math.nan), ("revisit_m", 2.0),
-                       ("approach_m", -1.0), ("wide_m", 1.0)):
+                       ("approach_m", -1.0), ("wide_m", 1.0), ("scan_memory_m", -0.5), ("chord_spread_deg", 90.0),
+                       ("chord_spread_deg", math.nan)):
         with pytest.raises(ConfigError) as e:
             NavGraphConfig(**{field: bad})
         assert field in str(e.value) or "door_max_width_m" in str(e.value)
