@@ -26,6 +26,15 @@ import numpy as np
 from ratslam.errors import ConfigError
 
 
+def _crossing(p: np.ndarray, r: np.ndarray, q: np.ndarray, s: np.ndarray) -> tuple[float, float]:
+    """Where segments p + t r and q + u s meet: (t, u); (inf, inf) when parallel."""
+    denom = float(r[0] * s[1] - r[1] * s[0])
+    if abs(denom) < 1e-12:
+        return math.inf, math.inf
+    w = q - p
+    return float(w[0] * s[1] - w[1] * s[0]) / denom, float(w[0] * r[1] - w[1] * r[0]) / denom
+
+
 #: direction bins of the chord width (3 degrees each)
 _CHORD_BINS = 120
 
@@ -87,6 +96,7 @@ class NavigationGraph:
         self._door_exit: tuple[float, float, np.ndarray, float] | None = None
         self._passage_nodes: list[int] = []
         self._memory: list[tuple[float, np.ndarray]] = []   # (s, hits (K, 2) map frame) of recent scans
+        self._door_half: dict[int, np.ndarray] = {}          # door node -> half its jamb-to-jamb chord
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -163,9 +173,32 @@ class NavigationGraph:
         return k
 
     def _move_to(self, k: int) -> None:
-        if self.current >= 0 and self.current != k:
-            self.edges.add((min(self.current, k), max(self.current, k)))
+        """``k`` becomes the current node, linked to the one before; a link that crosses a known
+        doorway (between its jambs, as measured when it was found) goes through its door node,
+        so that a pass through the door the detector missed does not join the rooms either side."""
+        cur = self.current
+        if cur >= 0 and cur != k:
+            door = self._door_crossed(cur, k)
+            if door is None:
+                self.edges.add((min(cur, k), max(cur, k)))
+            else:
+                self.edges.add((min(cur, door), max(cur, door)))
+                self.edges.add((min(door, k), max(door, k)))
         self.current = k
+
+    def _door_crossed(self, a: int, b: int) -> int | None:
+        """The door node whose jamb-to-jamb chord the straight way from node ``a`` to ``b`` crosses
+        (the nearest to ``a`` if several); None if none."""
+        if not self._door_half or self._door[a] or self._door[b]:
+            return None
+        p, q = self._xy[a], self._xy[b]
+        best, best_t = None, math.inf
+        for d, half in self._door_half.items():
+            c = self._xy[d]
+            t, u = _crossing(p, q - p, c - half, 2.0 * half)
+            if 0.0 < t < 1.0 and 0.0 <= u <= 1.0 and t < best_t:
+                best, best_t = d, t
+        return best
 
     def _width(self, r: np.ndarray, a: np.ndarray) -> float:
         """Free width (m) across the robot at the laser: nearest hit to the left plus to the right,
@@ -188,7 +221,8 @@ class NavigationGraph:
         A doorway crossed at a slant is as wide as it is (the width across the robot is the
         doorway's over the cosine of the slant), and the jamb behind the robot, outside a
         forward laser's view, was seen while it was ahead. Directions are binned by 3 degrees:
-        the nearest hit per bin, a chord from a bin to the opposite one or either beside it."""
+        the nearest hit per bin, a chord from a bin to the opposite one or either beside it.
+        The middle comes as (x, y, hx, hy): the point and half the chord (to its left end)."""
         c = self.config
         at = here + c.laser_forward_m * np.array([math.cos(th), math.sin(th)])
         hit = np.isfinite(r) & (r < c.max_range_m * 0.999) & (r > 0)
@@ -220,7 +254,7 @@ class NavigationGraph:
         ang_r = th + (opposite[best, j[best]] + 0.5) * 2 * math.pi / bins
         p_l = at + nearest[left[best]] * np.array([math.cos(ang_l), math.sin(ang_l)])
         p_r = at + far[best, j[best]] * np.array([math.cos(ang_r), math.sin(ang_r)])
-        return width, 0.5 * (p_l + p_r)
+        return width, np.r_[0.5 * (p_l + p_r), 0.5 * (p_l - p_r)]
 
     def _doorway(self, here: np.ndarray, th: float, width: float, centre: np.ndarray | None = None) -> None:
         """The state machine over the width along the path: wide (at least ``approach_m`` of
@@ -230,7 +264,8 @@ class NavigationGraph:
         the last wide reading to the next is at most twice the depth. The door node goes to the
         narrowest point's ``centre`` (the chord's middle) where given, else to the laser there."""
         c = self.config
-        at = centre if centre is not None else here + c.laser_forward_m * np.array([math.cos(th), math.sin(th)])
+        at = centre if centre is not None else np.r_[here + c.laser_forward_m * np.array([math.cos(th), math.sin(th)]),
+                                                     math.nan, math.nan]
         s = self._s
         wide, narrow = width >= c.wide_m, width < c.door_max_width_m
         prev_s, self._prev_s = self._prev_s, s
@@ -271,10 +306,12 @@ class NavigationGraph:
             self._wide_run = (self._wide_run[0] if self._wide_run is not None and self._wide_run[1] == prev_s
                               else s, s)
 
-    def _add_door(self, where: np.ndarray) -> None:
-        """A doorway passed through at ``where``: its door node (an old one this near, a node placed
-        during the passage moved there, or a new one), which every edge of the passage goes through."""
+    def _add_door(self, found: np.ndarray) -> None:
+        """A doorway passed through at ``found`` (x, y, and half its narrowest chord, NaN where
+        not measured): its door node (an old one this near, a node placed during the passage
+        moved there, or a new one), which every edge of the passage goes through."""
         c = self.config
+        where, half = found[:2], found[2:]
         passage = [k for k in self._passage_nodes if k < len(self._xy)]
         self._passage_nodes = []
         doors = np.flatnonzero(self._door)
@@ -282,6 +319,8 @@ class NavigationGraph:
             d = np.hypot(*(self._xy[doors] - where).T)
             j = int(np.argmin(d))
             if d[j] <= c.door_merge_m:
+                if int(doors[j]) not in self._door_half and np.all(np.isfinite(half)):
+                    self._door_half[int(doors[j])] = half.copy()
                 self._route_through(int(doors[j]))
                 return
         near = [k for k in passage if float(np.hypot(*(self._xy[k] - where))) <= c.node_spacing_m]
@@ -289,11 +328,13 @@ class NavigationGraph:
             k = min(near, key=lambda n: float(np.hypot(*(self._xy[n] - where))))
             self._xy[k] = where
             self._door[k] = True
-            self._route_through(k)
-            return
-        self._xy = np.vstack([self._xy, where[None, :]])
-        self._door = np.r_[self._door, True]
-        self._route_through(len(self._xy) - 1)
+        else:
+            self._xy = np.vstack([self._xy, where[None, :]])
+            self._door = np.r_[self._door, True]
+            k = len(self._xy) - 1
+        if np.all(np.isfinite(half)):
+            self._door_half[k] = half.copy()
+        self._route_through(k)
 
     def _route_through(self, door: int) -> None:
         """The robot just came through ``door``: the edge that jumped over it (from the node before

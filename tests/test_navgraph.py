@@ -92,6 +92,32 @@ def test_a_doorway_crossed_at_a_slant_is_found_at_its_centre():
     assert len(this_scan_only.doors()) == 0
 
 
+def test_a_pass_through_a_known_doorway_that_the_laser_missed_does_not_join_the_rooms():
+    """Through the doorway once with the laser (the door found, its jambs measured), then from a
+    node west of it straight to a node east of it with no scans (a pass the detector cannot
+    see): the link goes through the door node, so the rooms stay two; a link between two nodes
+    on one side of the wall is not routed through it."""
+    world = _two_rooms(door=(1.2, 2.8))
+    g = _drive(NavigationGraph(), world, [(0.6, 2.0), (7.4, 2.0)])
+    assert len(g.doors()) == 1 and set(g.rooms()[~g.is_door]) == {0, 1}
+    door = int(np.flatnonzero(g.is_door)[0])
+    xy = g.positions
+    west = [k for k in range(g.n_nodes) if k != door and 2.5 < xy[k, 0] < 3.9]
+    east = [k for k in range(g.n_nodes) if k != door and 4.1 < xy[k, 0] < 5.5]
+    far_west = [k for k in range(g.n_nodes) if xy[k, 0] < 2.5]
+    assert west and east and far_west
+    before = set(g.edges)
+    for k in (far_west[-1], east[0], west[0]):   # revisits: the robot is at each node in turn
+        g.update((xy[k, 0], xy[k, 1] + 0.3, 0.0))
+    new = set(g.edges) - before
+    assert (min(far_west[-1], east[0]), max(far_west[-1], east[0])) not in new
+    assert set(g.rooms()[~g.is_door]) == {0, 1}
+    assert (min(door, east[0]), max(door, east[0])) in g.edges and (min(door, west[0]), max(door, west[0])) in g.edges
+    before = set(g.edges)
+    g.update((xy[far_west[0], 0], xy[far_west[0], 1] + 0.3, math.pi))   # west to farther west
+    assert set(g.edges) - before == {(min(west[0], far_west[0]), max(west[0], far_west[0]))}
+
+
 def test_a_wide_opening_or_a_long_narrow_corridor_is_no_door():
     """A 2 m gap in the wall is open plan (one room); a 3 m corridor 1 m wide between the rooms is
     a passage, not a doorway (too deep)."""
