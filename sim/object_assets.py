@@ -409,11 +409,12 @@ def placement_problem(plan, placement, size_m, others=(), config: PlacementConfi
 
 
 def place_objects(plan, names, rng: np.random.Generator, rooms=None, config: PlacementConfig = PlacementConfig(),
-                  catalogue: list[dict] | None = None) -> tuple:
+                  catalogue: list[dict] | None = None, room_of: dict[str, str] | None = None) -> tuple:
     """Objects left where a person would leave them: each on the top of a desk, table,
-    counter or shelf (``config.supports``) of ``rooms`` (default: anywhere), at a uniform
-    offset and any yaw, drawn from ``rng`` (deterministic from its seed); never in furniture
-    or walls, never on top of one another. Returns ``ObjectPlacement``s in ``names`` order."""
+    counter or shelf (``config.supports``) of ``rooms`` (default: anywhere; ``room_of`` names
+    one room for an object), at a uniform offset and any yaw, drawn from ``rng``
+    (deterministic from its seed); never in furniture or walls, never on top of one another.
+    Returns ``ObjectPlacement``s in ``names`` order."""
     from sim.floorplan import ObjectPlacement
 
     entries = {e["name"]: e for e in (catalogue if catalogue is not None else load_catalogue())}
@@ -426,8 +427,14 @@ def place_objects(plan, names, rng: np.random.Generator, rooms=None, config: Pla
         if name not in entries:
             raise SimError("unknown object", field="placement.objects", value=name)
         size = entries[name]["size_m"]
+        own = supports
+        if room_of and name in room_of:
+            own = [f for f in supports if plan.room_at(f.x, f.y) == room_of[name]]
+            if not own:
+                raise SimError(f"no furniture to put {name} on in that room", field="placement.room_of",
+                               value=room_of[name])
         for _ in range(config.tries):
-            f = supports[int(rng.integers(len(supports)))]
+            f = own[int(rng.integers(len(own)))]
             hx, hy = f.size[0] / 2, f.size[1] / 2
             p = ObjectPlacement(name, f.id, (float(rng.uniform(-hx, hx)), float(rng.uniform(-hy, hy))),
                                 float(rng.uniform(-math.pi, math.pi)))

@@ -8,7 +8,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from benchmarks.kinds.fetch import _to_world, instruction_record, plot_fetch_map
+from benchmarks.kinds.fetch import RigidFit, instruction_record, plot_fetch_map
 from ratslam.navgraph import NavigationGraph
 from tasks.registration import register_envs
 
@@ -47,10 +47,17 @@ def test_a_wrong_declaration_is_recorded_where_it_was_made_beside_the_objects_tr
     json.dumps(record)   # the record is plain JSON
 
 
-def test_the_agents_graph_is_laid_over_the_floor_from_its_start_pose(tmp_path):
-    origin = (3.0, 2.0, math.pi / 2)
-    # the agent's x axis is the world's +y from the start pose
-    assert np.allclose(_to_world(origin, [[1.0, 0.0], [0.0, 1.0]]), [[3.0, 3.0], [2.0, 2.0]])
+def test_the_agents_graph_is_laid_over_the_floor_by_the_fit_of_its_track_to_the_truth(tmp_path):
+    """The running rigid fit recovers a known rotation and shift exactly (closed form), and the
+    map of the graph and the declarations is drawn with it."""
+    rng = np.random.default_rng(3)
+    est = rng.uniform(-5, 5, (200, 2))
+    th, shift = 0.3, np.array([3.0, 2.0])
+    rot = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    fit = RigidFit()
+    for a, b in zip(est, est @ rot.T + shift):
+        fit.add(a, b)
+    assert np.allclose(fit.transform([[0.0, 0.0], [1.0, 0.0]]), [shift, shift + rot[:, 0]], atol=1e-9)
     from sim.floorplan import load_floorplan
 
     g = NavigationGraph()
@@ -59,5 +66,5 @@ def test_the_agents_graph_is_laid_over_the_floor_from_its_start_pose(tmp_path):
     g.name_room("room_2")
     records = [{"instruction": 0, "object": "book", "success": False, "declared_xy": [4.0, 3.0], "object_xy": [4.5, 3.2]},
                {"instruction": 1, "object": "rice", "success": True, "declared_xy": [5.0, 2.5], "object_xy": None}]
-    out = plot_fetch_map(load_floorplan("office_small"), g, origin, records, tmp_path / "fetch_map.png")
+    out = plot_fetch_map(load_floorplan("office_small"), g, fit, records, tmp_path / "fetch_map.png")
     assert out.is_file() and out.stat().st_size > 10_000

@@ -74,9 +74,38 @@ def test_placement_is_deterministic_from_the_seed_and_limited_to_the_rooms():
         assert plan.room_at(support.x, support.y) == "kitchen"
 
 
+def test_an_object_given_a_room_of_its_own_is_placed_there_and_the_others_anywhere_in_the_rooms():
+    """Experiment 2's placement: each named object on a top of its own room."""
+    plan = load_floorplan("office_small")
+    rooms = ["room_1", "room_2", "room_3", "room_4"]
+    for seed in range(6):
+        placed = place_objects(plan, ["soda_can", "rice", "book"], np.random.default_rng(seed), rooms=rooms,
+                               room_of={"soda_can": "room_3", "rice": "room_2"})
+        where = [plan.room_at(plan.furniture_item(p.furniture).x, plan.furniture_item(p.furniture).y) for p in placed]
+        assert where[:2] == ["room_3", "room_2"] and where[2] in rooms
+
+
 def test_bad_requests_are_refused_by_name():
     plan = load_floorplan("office_small")
     with pytest.raises(SimError, match="teapot"):
         place_objects(plan, ["teapot"], np.random.default_rng(0))
     with pytest.raises(SimError, match="corridor_1"):
         place_objects(plan, ["rice"], np.random.default_rng(0), rooms=["corridor_1"])
+    with pytest.raises(SimError, match="room_of"):
+        place_objects(plan, ["rice"], np.random.default_rng(0), rooms=["room_1"], room_of={"rice": "room_2"})
+
+
+def test_the_guide_of_experiment_two_leads_through_every_room_and_names_each():
+    """``floor_tour``: the floor's tour route from its first waypoint facing the second, back to
+    the start; the guide names every room of office_small at some waypoint (and the corridor it
+    stops in; corridor_2, only driven through, is never named)."""
+    from benchmarks.kinds.object_search import OBJECT_SEARCH_PARAMS, guide_tour
+    from sim.world import tour_route
+
+    plan = load_floorplan("office_small")
+    stops, start = guide_tour(plan, dict(OBJECT_SEARCH_PARAMS, floor_tour=True))
+    route = np.asarray(tour_route(plan).waypoints, float)
+    assert start[:2] == tuple(route[0]) and start[2] == pytest.approx(math.atan2(*(route[1] - route[0])[::-1]))
+    assert np.allclose(stops[-1][0][0], route[0])
+    assert {room for _, room in stops} == {"room_1", "room_2", "room_3", "room_4", "corridor_1"}
+    assert all(plan.room_at(*w[0]) == room for w, room in stops)

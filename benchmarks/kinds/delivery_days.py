@@ -34,7 +34,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -129,12 +129,13 @@ def _day_dir(run_dir: Path, day: int) -> Path:
 
 # -- one day, in its own process ------------------------------------------------------------
 
-def run_day(spec: dict[str, Any]) -> dict[str, Any]:
+def run_day(spec: dict[str, Any], after_delivery: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Run (or resume) day ``spec["day"]`` of a run; returns the day's record, also written to its folder.
 
     ``spec``: seed, day, params, world (a built-in floor's name), run_dir (the run's folder:
     ``state/`` and ``day-NN/`` live there), quick, and first_label (how many deliveries the
-    days before made: the label of the state this day starts from)."""
+    days before made: the label of the state this day starts from). ``after_delivery``, called
+    with each delivery's record once it is saved (a benchmark's probe: the soak's heap snapshot)."""
     started = time.perf_counter()
     import gymnasium as gym
 
@@ -259,6 +260,8 @@ def run_day(spec: dict[str, Any]) -> dict[str, Any]:
         # the map as saved, checked against the truth (scoring only): links that join places never driven between
         record["false_links"] = false_links(grid, nav, stamps)[0]
         checkpoint()
+        if after_delivery is not None:
+            after_delivery(record)
         if list(p["kill_after"]) == [day, len(records)] and resumes == 0:
             os.kill(os.getpid(), signal.SIGKILL)  # the robot's power cut mid-day (a test of the resume)
         if last or goal == charger and float(task._frame.t) - world_t0 >= day_s:

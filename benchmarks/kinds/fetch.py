@@ -94,10 +94,17 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
             from benchmarks.diagnostics.fetch_frames import frame_truth
 
             agent.on_grab = lambda k: frames.append(frame_truth(task, agent, k, current[0]))
-        if steps is not None:
-            from benchmarks.diagnostics.fetch_frames import step_truth
+        from benchmarks.diagnostics.fetch_frames import step_truth
 
-            agent.on_step = lambda: steps.append(step_truth(task, agent, current[0]))
+        fit = RigidFit()   # the agent's estimate against the true track, for the map's overlay (scoring)
+
+        def on_step() -> None:
+            x, y = task._frame.pose[:2]
+            fit.add(agent.searcher.estimate[:2], (x, y))
+            if steps is not None:
+                steps.append(step_truth(task, agent, current[0]))
+
+        agent.on_step = on_step
         obs, info = env.reset(seed=int(seed), options={"tour": True, "start": p["start"]})
         origin = tuple(float(v) for v in task.start_pose)   # where the agent's frame has its origin (scoring)
         agent.tour(env, obs, info)
@@ -127,7 +134,7 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
         if out_dir is not None:
             if not records:
                 _write_instructions(out_dir, world, tour, agent, origin, records, True)
-            plot_fetch_map(task.plan, agent.searcher.graph, origin, records, Path(out_dir) / "fetch_map.png")
+            plot_fetch_map(task.plan, agent.searcher.graph, fit, records, Path(out_dir) / "fetch_map.png")
     finally:
         env.close()
     if frames is not None:
@@ -179,19 +186,39 @@ def _write_instructions(out_dir, world: dict, tour: dict, agent, origin: tuple, 
         "instructions": records})
 
 
-def _to_world(origin: tuple, xy: np.ndarray) -> np.ndarray:
-    """Points of the agent's frame (its start pose at the origin) laid over the floor from that start pose."""
-    x0, y0, th = origin
-    c, s = math.cos(th), math.sin(th)
-    xy = np.asarray(xy, float).reshape(-1, 2)
-    return np.c_[x0 + c * xy[:, 0] - s * xy[:, 1], y0 + s * xy[:, 0] + c * xy[:, 1]]
+class RigidFit:
+    """The rotation and translation that best carry one 2-D track onto another (least squares,
+    Kabsch), from running sums: points added one pair at a time, nothing kept per point."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self._sa, self._sb, self._sab = np.zeros(2), np.zeros(2), np.zeros((2, 2))
+
+    def add(self, a, b) -> None:
+        a, b = np.asarray(a, float)[:2], np.asarray(b, float)[:2]
+        self.n += 1
+        self._sa += a
+        self._sb += b
+        self._sab += np.outer(a, b)
+
+    def transform(self, xy) -> np.ndarray:
+        """Points of the first track's frame carried onto the second's ((N, 2))."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        if self.n < 2:
+            return xy.copy()
+        ma, mb = self._sa / self.n, self._sb / self.n
+        u, _, vt = np.linalg.svd(self._sab - self.n * np.outer(ma, mb))
+        d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+        r = vt.T @ np.diag([1.0, d]) @ u.T
+        return xy @ r.T + (mb - r @ ma)
 
 
-def plot_fetch_map(plan, graph, origin: tuple, records: list[dict], path: Path) -> Path:
-    """The agent's navigation graph (its own frame laid over the floor from its true start pose:
-    drift shows as nodes off the floor) coloured by the room the guide's names give each node,
-    its doors, and per instruction the declared position (x, green right / red wrong) joined to
-    the object's true place (o)."""
+def plot_fetch_map(plan, graph, fit: RigidFit, records: list[dict], path: Path) -> Path:
+    """The agent's navigation graph laid over the floor by the rigid fit of its estimate to the
+    true track (so a node stands about where the robot truly was; what the fit cannot take out
+    is the map's bending) coloured by the room the guide's names give each node, its doors, and
+    per instruction the declared position (x, green right / red wrong: the env's judgement, in
+    the world frame) joined to the object's true place (o)."""
     from benchmarks.harness.fileio import save_figure_atomic
     from benchmarks.harness.plotting import pyplot
     from sim.floorplot import plot_floorplan
@@ -199,7 +226,7 @@ def plot_fetch_map(plan, graph, origin: tuple, records: list[dict], path: Path) 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(11, 7))
     plot_floorplan(plan, ax, routes=False, show_places=False)
-    xy = _to_world(origin, graph.positions) if graph.n_nodes else np.zeros((0, 2))
+    xy = fit.transform(graph.positions) if graph.n_nodes else np.zeros((0, 2))
     rooms, names = graph.rooms(), graph.room_names()
     for a, b in graph.edges:
         ax.plot(xy[[a, b], 0], xy[[a, b], 1], "-", color="0.6", lw=0.7, zorder=2)

@@ -37,12 +37,17 @@ OBJECT_SEARCH_PARAMS: dict[str, Any] = {
     "start_pose": [37.3, 21.0, -1.5708],
     # the guide's tour of the room (world frame)
     "tour": [[37.3, 19.2], [46.0, 19.2], [46.0, 22.6], [37.3, 22.6]],
+    # instead: the floor's tour route through every room, from its first waypoint facing the
+    # second, the guide naming the room or corridor at each waypoint (experiment 2)
+    "floor_tour": False,
+    "rooms": [],                  # several (experiment 2): each object in a room of its own, by the seed
     "node_spacing_m": 1.0,
     "max_nodes": 4,               # the paper's four nodes, spread over the graph
     "teaching": "paper",          # or "views": several close-ups (ours)
     "teachings": [],              # several, compared side by side (empty: just ``teaching``)
     "teaching_views": 4,
     "bearing_tolerance_deg": 4.0,
+    "position_tolerance_m": 0.3,  # a triangulated object this near its true place counts as placed
     "searcher": {},               # SearcherConfig overrides
     "timing": {},                 # sim.sensors.PTZTiming overrides
     "ptz_height_m": 1.0,
@@ -108,6 +113,24 @@ def _in_frame(truth, point: np.ndarray, width: int, height: int, fovy_wide_deg: 
     return bool(0 <= u < width and 0 <= v < height), rel, rng
 
 
+def guide_tour(plan, params: dict) -> tuple[list[tuple[list, str | None]], tuple[float, float, float]]:
+    """The guide's tour as stops (waypoints, the room named at the end) and the start pose:
+    ``params["tour"]`` through ``params["room"]`` from ``start_pose``, named at its end; or, with
+    ``floor_tour``, the floor's tour route from its start, the room or corridor named at every
+    waypoint (the teacher's words)."""
+    if not params["floor_tour"]:
+        return [([list(map(float, w)) for w in params["tour"]], params["room"])], \
+            tuple(float(v) for v in params["start_pose"])
+    from sim.world import tour_route
+
+    route = tour_route(plan)
+    points = [tuple(map(float, w)) for w in route.waypoints]
+    if route.loop:
+        points.append(points[0])
+    (x0, y0), (x1, y1) = points[0], points[1]
+    return [([w], plan.room_at(*w)) for w in points[1:]], (x0, y0, math.atan2(y1 - y0, x1 - x0))
+
+
 def run_configuration(plan, models: dict, params: dict, seed: int, configuration: int) -> dict[str, Any]:
     """One configuration: place, tour, search, score. Returns per-object results and the map."""
     from ratslam.navgraph import NavGraphConfig
@@ -120,17 +143,24 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
 
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 25, int(configuration)]))
     names = list(params["objects"])
-    placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=[params["room"]])
+    rooms = list(params.get("rooms") or [])
+    if rooms:   # experiment 2: each object in its own room (rooms taken in the seed's order)
+        order = rng.permutation(len(rooms))
+        room_of = {n: rooms[int(order[i % len(rooms)])] for i, n in enumerate(names)}
+        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=rooms, room_of=room_of)
+    else:
+        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=[params["room"]])
     plan_c = plan.with_changes(objects=placed)
     sizes = {e["name"]: e["size_m"] for e in load_catalogue()}
-    start = tuple(float(v) for v in params["start_pose"])
+    stops, start = guide_tour(plan, params)
     timing = from_dict(PTZTiming, params.get("timing") or {}, "params.timing")
     cfg = from_dict(SearcherConfig, {"max_nodes": int(params["max_nodes"]), **(params.get("searcher") or {})}, "params.searcher")
     world = SearchWorld(plan_c, start, seed=seed * 1000 + configuration, timing=timing)
     try:
         agent = ObjectSearcher(models, start, cfg, NavGraphConfig(node_spacing_m=float(params["node_spacing_m"]),
                                                                   laser_forward_m=world.laser_forward_m))
-        agent.follow_tour(world, params["tour"], params["room"])
+        for waypoints, room in stops:
+            agent.follow_tour(world, waypoints, room)
         agent.search(world, [n for n in names if n in models])
         centres = world.object_centres()
         tol = math.radians(float(params["bearing_tolerance_deg"]))
@@ -166,7 +196,7 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
         world.close()
 
 
-def _scores(results: list[dict], names: list[str]) -> dict[str, float]:
+def _scores(results: list[dict], names: list[str], tolerance_m: float = 0.3) -> dict[str, float]:
     """Per-object and overall figures of one teaching's configurations."""
     m: dict[str, float] = {}
     detections = 0
@@ -194,6 +224,7 @@ def _scores(results: list[dict], names: list[str]) -> dict[str, float]:
     m["position_error_m"] = float(np.median(errors)) if errors else float("nan")
     m["position_error_m_max"] = float(np.max(errors)) if errors else float("nan")
     m["triangulated"] = float(len(errors))
+    m["triangulated_within_tolerance"] = float(sum(e <= tolerance_m for e in errors))
     return m
 
 
@@ -221,7 +252,7 @@ def run_object_search(world_name, seed: int, out_dir=None, params: dict | None =
         models = teach_models(plan, q, seed)
         teach_s = time.perf_counter() - t_teach
         results = [run_configuration(plan, models, q, seed, k) for k in range(int(p["configurations"]))]
-        scores = _scores(results, names)
+        scores = _scores(results, names, float(p["position_tolerance_m"]))
         if i == 0:
             m.update(scores)
             m.update({"objects_taught": float(len(models)), "configurations": float(len(results)), "teach_runtime_s": teach_s})
@@ -255,14 +286,21 @@ def plot_search(plan, result: dict, params: dict, path: Path) -> Path:
 
     agent = result["agent"]
     g = agent.graph
-    fig, ax = plt.subplots(figsize=(8, 5))
-    room = plan.room(params["room"])
-    v = room.vertices
-    ax.fill(v[:, 0], v[:, 1], color="0.95")
-    for f in plan.furniture:
-        c = f.corners()
-        if (np.abs(c - v.mean(axis=0)) < np.ptp(v, axis=0)).all():
-            ax.fill(c[:, 0], c[:, 1], color="0.75")
+    several = bool(params.get("rooms"))
+    fig, ax = plt.subplots(figsize=(12, 5) if several else (8, 5))
+    if several:   # the whole floor
+        from sim.floorplot import plot_floorplan
+
+        plot_floorplan(plan, ax, routes=False, show_places=False)
+        b = plan.bounds
+        v = np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]], float)
+    else:
+        v = plan.room(params["room"]).vertices
+        ax.fill(v[:, 0], v[:, 1], color="0.95")
+        for f in plan.furniture:
+            c = f.corners()
+            if (np.abs(c - v.mean(axis=0)) < np.ptp(v, axis=0)).all():
+                ax.fill(c[:, 0], c[:, 1], color="0.75")
     xy = g.positions
     for a, b in g.edges:
         ax.plot(xy[[a, b], 0], xy[[a, b], 1], "-", color="0.5", lw=1)

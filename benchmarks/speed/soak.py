@@ -73,13 +73,16 @@ def run(args: argparse.Namespace) -> int:
         params.update(load_scenario_quick_places(scenario))
     spec = {"seed": int(args.seed), "day": 0, "params": params, "world": args.world, "run_dir": str(out),
             "quick": False, "first_label": 0}
+    heap: list = []   # the Python heap after the first delivery (the tour's map is made by then)
+
+    def snapshot_first(record: dict) -> None:
+        if not heap:
+            heap.append(tracemalloc.take_snapshot())
+
     if args.tracemalloc:
         tracemalloc.start(10)
     t0 = time.perf_counter()
-    heap0 = None
-    if args.tracemalloc:
-        heap0 = tracemalloc.take_snapshot()
-    day = run_day(spec)
+    day = run_day(spec, snapshot_first if args.tracemalloc else None)
     wall = time.perf_counter() - t0
     records = day["deliveries"]
     state_bytes = folder_bytes(out / STATE_DIR)
@@ -100,8 +103,8 @@ def run(args: argparse.Namespace) -> int:
                 "state_kb_per_experience"):
         if key in figures:
             print(f"{key:>26}: {figures[key]:.3f}")
-    if args.tracemalloc and heap0 is not None:
-        top = tracemalloc.take_snapshot().compare_to(heap0, "lineno")[:10]
+    if args.tracemalloc and heap:
+        top = tracemalloc.take_snapshot().compare_to(heap[0], "lineno")[:10]
         print("Python heap growth, first to last delivery (top 10 sites):")
         for stat in top:
             frame = stat.traceback[0]
