@@ -75,7 +75,7 @@ def test_a_planned_drive_finds_the_door_a_straight_leg_would_miss():
         assert not out.blocked and math.hypot(x - goal[0], y - goal[1]) < 0.25, (x, y)
         assert env.truth["collisions"] == 0
         assert sum(o.forward_m for o in out.odometry) > 2.3 + 0.5  # it went round, by the door
-        straight = FetchAgent({})  # the default: turn, then straight
+        straight = FetchAgent({}, FetchAgentConfig(local_planner=False))  # turn, then straight
         obs, _ = env.reset(seed=0, options={"start": (24.6, 7.3, math.pi / 2)})
         assert EnvWorld(env, obs, straight).forward(2.3).blocked  # the old way stops at the wall
     finally:

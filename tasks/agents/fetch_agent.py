@@ -81,7 +81,9 @@ class FetchAgentConfig:
                                      # of it, at least approach_gain_m along it and approach_min_m short of the object)
                                      # and looks again from there; ranges from far views are poor (seed 1 of the quick
                                      # run: 1.7 m short from 8 m, a nearer desk's laser front clipping the match
-                                     # scale's range). 0: off
+                                     # scale's range). With the local planner, toward the sighting itself when that
+                                     # node would still leave it farther than this (quick seed 2: the rice declared
+                                     # 0.85 m off from 4.7 m). 0: off
     approach_min_m: float = 1.2
     approach_gain_m: float = 1.0
     approach_offset_m: float = 0.8
@@ -89,13 +91,14 @@ class FetchAgentConfig:
                                      # sighting to this short of it (quick seed 0: the rice seen from 8.4 m, no node
                                      # on the ray, declared from there 1.2 m off)
     max_steps_per_motion: int = 600
-    local_planner: bool = False      # drives between nodes follow a path planned on the laser's rolling grid
+    local_planner: bool = True       # drives between nodes follow a path planned on the laser's rolling grid
                                      # (tasks.driving.LocalPlanner, the delivery navigator's), not turn-then-straight:
                                      # a door node the estimate puts 1 m off is passed through the opening the laser
                                      # sees (quick seed 0: the book's whole 20 min spent at the wall beside room_2's
-                                     # door, every straight leg stopped by it). Off: with the estimate metres off its
-                                     # map the planner finds a way to the wrong place (seed 0: into room_1, which the
-                                     # tour never saw); see docs/object-search.md
+                                     # door, every straight leg stopped by it). On by default with tour_closures and
+                                     # track_fetch since the graph's rooms came right (heading-free doors): quick seeds
+                                     # 0-3 7 / 8 with the three on, 5 / 8 off (alone, before that, the planner took an
+                                     # estimate metres off its map to the wrong place); see docs/object-search.md
     arrive_m: float = 0.15           # a planned drive ends this near its target (by odometry) ...
     stall_s: float = 12.0            # ... or when it has not come stall_m nearer in this long (counted as blocked)
     stall_m: float = 0.2
@@ -109,7 +112,7 @@ class FetchAgentConfig:
     search_again_m: float = 0.0      # > 0: a node's search is skipped when the drive there ended this near a spot this
                                      # instruction has searched from already (0.5 on quick seed 0: the book declared
                                      # absent, wrongly, after 4 min instead of timing out; off)
-    tour_closures: bool = False      # on the tour, where the live scan fits scans kept long before (a place driven
+    tour_closures: bool = True       # on the tour, where the live scan fits scans kept long before (a place driven
                                      # again), close the loop: the kept scans' poses are solved as a pose graph
                                      # (ratslam.pose_graph) over their odometry and these closures, and the estimate and
                                      # the graph's nodes move with them (laser odometry alone left office_small's tour
@@ -120,7 +123,7 @@ class FetchAgentConfig:
     tour_closure_margin: float = 0.02   # ... this much more than the best fit elsewhere
     tour_closure_m: float = 2.0         # ... within this of the estimate
     tour_closure_turn_rad: float = 0.5  # ... turning it at most this much; the scan closed to is one in sight of the fix
-    track_fetch: bool = False        # after the tour the estimate follows a laser track against the tour's scans, fixed
+    track_fetch: bool = True         # after the tour the estimate follows a laser track against the tour's scans, fixed
                                      # every step it is due (the delivery navigator's ScanTracker.update: small fixes all
                                      # the time, a jump only when a later search from another viewpoint finds the same
                                      # place) instead of a fix after each leg, which left the estimate 1-5 m off the tour
@@ -805,6 +808,8 @@ class FetchAgent:
         dz = rng * math.tan(elev)
         back, heading, reading = g.current, th, seen[3]
         model = seen[1]
+        if ok.any() and world.local is not None and rng - float(along[ok].max()) > c.approach_beyond_m:
+            ok[:] = False   # the nearest node on the ray still leaves a far view: the planner drives nearer
         if ok.any():
             self.drive_to(world, int(nodes[ok][np.argmax(along[ok])]))
         else:
