@@ -41,6 +41,7 @@ OBJECT_SEARCH_PARAMS: dict[str, Any] = {
     # second, the guide naming the room or corridor at each waypoint (experiment 2)
     "floor_tour": False,
     "rooms": [],                  # several (experiment 2): each object in a room of its own, by the seed
+    "max_top_m": 2.0,             # objects left on tops at most this high
     "node_spacing_m": 1.0,
     "max_nodes": 4,               # the paper's four nodes, spread over the graph
     "teaching": "paper",          # or "views": several close-ups (ours)
@@ -136,7 +137,7 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
     from ratslam.navgraph import NavGraphConfig
     from ratslam.objects.triangulate import Triangulation
     from sim.config import from_dict
-    from sim.object_assets import load_catalogue, place_objects
+    from sim.object_assets import PlacementConfig, load_catalogue, place_objects
     from sim.sensors import PTZTiming
     from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig
     from tasks.object_search import SearchWorld
@@ -144,12 +145,13 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 25, int(configuration)]))
     names = list(params["objects"])
     rooms = list(params.get("rooms") or [])
+    where = PlacementConfig(max_top_m=float(params["max_top_m"]))
     if rooms:   # experiment 2: each object in its own room (rooms taken in the seed's order)
         order = rng.permutation(len(rooms))
         room_of = {n: rooms[int(order[i % len(rooms)])] for i, n in enumerate(names)}
-        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=rooms, room_of=room_of)
+        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=rooms, room_of=room_of, config=where)
     else:
-        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=[params["room"]])
+        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=[params["room"]], config=where)
     plan_c = plan.with_changes(objects=placed)
     sizes = {e["name"]: e["size_m"] for e in load_catalogue()}
     stops, start = guide_tour(plan, params)
