@@ -40,6 +40,10 @@ class SearcherConfig:
     pan_angles_deg: tuple[float, ...] = (-67.5, -22.5, 22.5, 67.5)  # 4 x 52 deg of 1x view: 180 deg
     tilt_deg: float = -8.0           # onto table and counter tops from the 1 m camera
     headings: int = 2                # robot headings per node, 360 / headings apart
+    headings_across_path: bool = False  # the first heading across the graph's way through the node (its edges'
+                                     # mean axis + 90 degrees), so the seams between the headings' views look along
+                                     # the aisle the robot drove, not at the furniture beside it (False: east, in the
+                                     # map frame); the paper does not say
     settle_wait_s: float = 0.3       # after the head stops (pan / tilt only)
     focus_wait_base_s: float = 0.6   # after a zoom change: base + per_zoom * zoom
     focus_wait_per_zoom_s: float = 0.1
@@ -211,8 +215,9 @@ class ObjectSearcher:
             current = node
             self.log.nodes_searched.append(node)
             found_here: set[str] = set()
+            first = self._across_path(node) if c.headings_across_path else 0.0
             for h in range(c.headings):
-                self.turn_to(world, 2 * math.pi * h / c.headings)
+                self.turn_to(world, first + 2 * math.pi * h / c.headings)
                 laser = world.laser()
                 for pan in c.pan_angles_deg:
                     left = [n for n in names if n not in found_here]
@@ -225,6 +230,18 @@ class ObjectSearcher:
             world.ptz(0.0, 0.0, 1.0)
         self.log.search_end_t = world.clock
         return self.map
+
+    def _across_path(self, node: int) -> float:
+        """The heading across the graph's way through ``node`` (map frame): the mean axis of its
+        edges (directions taken modulo 180 degrees) plus 90 degrees; 0 for a node without edges."""
+        xy = self.graph.positions
+        others = [b if a == node else a for a, b in self.graph.edges if node in (a, b)]
+        if not others:
+            return 0.0
+        d = xy[others] - xy[node]
+        angle = np.arctan2(d[:, 1], d[:, 0])
+        axis = 0.5 * math.atan2(float(np.sin(2 * angle).sum()), float(np.cos(2 * angle).sum()))
+        return axis + math.pi / 2
 
     # -- one view -----------------------------------------------------------------------
     def _look(self, world, pan: float, tilt: float, zoom: float) -> tuple[np.ndarray, int, np.ndarray]:
