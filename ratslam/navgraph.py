@@ -8,8 +8,9 @@ the heading, between hits of the scans over the last metre of path, so that a do
 crossed at a slant is as wide as it is) narrowing below ``door_max_width_m`` for a short
 stretch (at most ``door_max_depth_m`` of the path, the depth of a door frame) between wider
 space on both sides is a door passed through; a node is put at the middle of the narrowest
-chord and marked as a door. Rooms are the parts of the graph the door nodes separate. A guide names the room the
-robot stands in ("this is the kitchen"), and a path is planned over the graph.
+chord and marked as a door, and a later link across that chord goes through it. Rooms are
+the parts of the graph the door nodes separate. A guide names the room the robot stands in
+("this is the kitchen"), and a path is planned over the graph.
 
 Everything is in the frame of the poses it is given (the robot's own map: its experience
 map or its laser track); it never sees ground truth. Pure numpy and scipy: fed like the
@@ -89,8 +90,9 @@ class NavigationGraph:
         self.names: dict[int, str] = {}       # node -> the room name the guide gave there
         self._s = 0.0                          # path length driven (m)
         self._last_xy: np.ndarray | None = None
-        # the doorway being passed: (s at entry, narrowest width, where) and the wide stretch before it
-        self._narrow: tuple[float, float, np.ndarray, float] | None = None   # (+ the narrow path so far)
+        # the doorway being passed: (s at entry, narrowest width, where, narrow path so far), the
+        # latest wide stretch (from, to), and the doorway left behind, waiting for wide space
+        self._narrow: tuple[float, float, np.ndarray, float] | None = None
         self._wide_run: tuple[float, float] | None = None
         self._prev_s: float | None = None
         self._door_exit: tuple[float, float, np.ndarray, float] | None = None
