@@ -48,7 +48,7 @@ def test_a_wrong_declaration_is_recorded_where_it_was_made_beside_the_objects_tr
 
 
 def test_the_agents_graph_is_laid_over_the_floor_by_the_fit_of_its_track_to_the_truth(tmp_path):
-    """The running rigid fit recovers a known rotation and shift exactly (closed form), and the
+    """The rigid fit (every tenth pair kept) recovers a known rotation and shift exactly, and the
     map of the graph and the declarations is drawn with it."""
     rng = np.random.default_rng(3)
     est = rng.uniform(-5, 5, (200, 2))

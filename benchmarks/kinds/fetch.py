@@ -110,7 +110,8 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
         agent.tour(env, obs, info)
         tour = env.truth
         rows, records = [], []
-        world = {"floor": task.plan.name, "floor_seed": floor_seed, "seed": int(seed)}
+        world = {"floor": task.plan.name, "floor_seed": floor_seed, "seed": int(seed),
+                 "agent_origin": [round(v, 4) for v in origin], "tour": tour_record(tour, agent.searcher.graph)}
         n_instructions = int(p["instructions"])
         for i in range(n_instructions):
             current[0] = i
@@ -121,19 +122,17 @@ def run_fetch(floor: str | None, seed: int, params: dict | None = None, floor_se
             m = dict(truth.get("metrics") or task.get_metrics())
             m.update({"outcome": truth["outcome"], "object": truth["object"], "changed": truth["changed"]})
             rows.append(m)
+            made = agent.log.declarations[declared:]
+            records.append(instruction_record(i, task, truth, m, made))
             if episodes is not None:
-                episodes.append({"instruction": i, "object": truth["object"], "room": task.instruction[1],
-                                 "outcome": truth["outcome"], "changed": truth["changed"],
-                                 "declared_error_m": m.get("declared_error_m"), "time_s": m.get("time_s"),
-                                 "declaration": agent.log.declarations[declared:]})
-            records.append(instruction_record(i, task, truth, m, agent.log.declarations[declared:]))
+                episodes.append({**records[-1], "declaration": made})
             if out_dir is not None:
-                _write_instructions(out_dir, world, tour, agent, origin, records, i + 1 == n_instructions)
+                _write_instructions(out_dir, world, records, i + 1 == n_instructions)
             if progress is not None:
                 progress(i + 1, n_instructions)
         if out_dir is not None:
             if not records:
-                _write_instructions(out_dir, world, tour, agent, origin, records, True)
+                _write_instructions(out_dir, world, records, True)
             plot_fetch_map(task.plan, agent.searcher.graph, fit, records, Path(out_dir) / "fetch_map.png")
     finally:
         env.close()
@@ -169,48 +168,50 @@ def _finite_or_none(v) -> float | None:
     return None if v is None or not math.isfinite(float(v)) else round(float(v), 4)
 
 
-def _write_instructions(out_dir, world: dict, tour: dict, agent, origin: tuple, records: list[dict], complete: bool) -> None:
+def tour_record(tour: dict, graph) -> dict[str, Any]:
+    """The tour as ``instructions.json`` keeps it: its time and the graph it left (nodes, doors,
+    nodes per room name)."""
+    from collections import Counter
+
+    names = graph.room_names()
+    counts = Counter(names[int(r)] for r in graph.rooms() if int(r) in names)
+    return {"elapsed_s": round(float(tour.get("elapsed_s", 0.0)), 1), "graph_nodes": int(graph.n_nodes),
+            "graph_doors": int(graph.is_door.sum()), "graph_room_nodes": dict(sorted(counts.items()))}
+
+
+def _write_instructions(out_dir, world: dict, records: list[dict], complete: bool) -> None:
     """``instructions.json``, written whole each time (atomic): a killed run keeps the instructions done."""
     from benchmarks.harness.fileio import write_json_atomic
 
-    g = agent.searcher.graph
-    names = g.room_names()
-    counts = {}
-    for r in g.rooms():
-        if r >= 0 and r in names:
-            counts[names[r]] = counts.get(names[r], 0) + 1
-    write_json_atomic(Path(out_dir) / "instructions.json", {
-        "complete": bool(complete), **world, "agent_origin": [round(v, 4) for v in origin],
-        "tour": {"elapsed_s": round(float(tour.get("elapsed_s", 0.0)), 1), "graph_nodes": int(g.n_nodes),
-                 "graph_doors": int(g.is_door.sum()), "graph_room_nodes": counts},
-        "instructions": records})
+    write_json_atomic(Path(out_dir) / "instructions.json", {"complete": bool(complete), **world, "instructions": records})
 
 
 class RigidFit:
-    """The rotation and translation that best carry one 2-D track onto another (least squares,
-    Kabsch), from running sums: points added one pair at a time, nothing kept per point."""
+    """The rigid transform that best carries one 2-D track onto another
+    (:func:`ratslam.evaluation.umeyama` without scale), from every ``every``-th pair of points
+    added (a fetch run has a step every 0.1 s for hours)."""
 
-    def __init__(self) -> None:
-        self.n = 0
-        self._sa, self._sb, self._sab = np.zeros(2), np.zeros(2), np.zeros((2, 2))
+    def __init__(self, every: int = 10) -> None:
+        self.every = int(every)
+        self._seen = 0
+        self._a: list[np.ndarray] = []
+        self._b: list[np.ndarray] = []
 
     def add(self, a, b) -> None:
-        a, b = np.asarray(a, float)[:2], np.asarray(b, float)[:2]
-        self.n += 1
-        self._sa += a
-        self._sb += b
-        self._sab += np.outer(a, b)
+        if self._seen % self.every == 0:
+            self._a.append(np.asarray(a, float)[:2].copy())
+            self._b.append(np.asarray(b, float)[:2].copy())
+        self._seen += 1
 
     def transform(self, xy) -> np.ndarray:
         """Points of the first track's frame carried onto the second's ((N, 2))."""
+        from ratslam.evaluation import umeyama
+
         xy = np.asarray(xy, float).reshape(-1, 2)
-        if self.n < 2:
+        if len(self._a) < 2:
             return xy.copy()
-        ma, mb = self._sa / self.n, self._sb / self.n
-        u, _, vt = np.linalg.svd(self._sab - self.n * np.outer(ma, mb))
-        d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-        r = vt.T @ np.diag([1.0, d]) @ u.T
-        return xy @ r.T + (mb - r @ ma)
+        _, rot, trans = umeyama(np.array(self._a), np.array(self._b), with_scale=False)
+        return xy @ rot.T + trans
 
 
 def plot_fetch_map(plan, graph, fit: RigidFit, records: list[dict], path: Path) -> Path:

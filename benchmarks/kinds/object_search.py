@@ -146,12 +146,12 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
     names = list(params["objects"])
     rooms = list(params.get("rooms") or [])
     where = PlacementConfig(max_top_m=float(params["max_top_m"]))
+    room_of = None
     if rooms:   # experiment 2: each object in its own room (rooms taken in the seed's order)
         order = rng.permutation(len(rooms))
         room_of = {n: rooms[int(order[i % len(rooms)])] for i, n in enumerate(names)}
-        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=rooms, room_of=room_of, config=where)
-    else:
-        placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=[params["room"]], config=where)
+    placed = place_objects(plan, names + list(params["distractors"]), rng, rooms=rooms or [params["room"]],
+                           room_of=room_of, config=where)
     plan_c = plan.with_changes(objects=placed)
     sizes = {e["name"]: e["size_m"] for e in load_catalogue()}
     stops, start = guide_tour(plan, params)
