@@ -262,6 +262,12 @@ def compile_world(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, 
     """Compile the world of ``plan`` and index its moving parts."""
     spec, tags = build_spec(plan, config, pose, furniture)
     model = spec.compile()
+    return model, index_world(model, tags)
+
+
+def index_world(model: mujoco.MjModel, tags) -> WorldIndex:
+    """The moving parts (doors, people, objects) of a model compiled from :func:`build_spec`'s
+    spec, from its ``tags``: what :class:`sim.dynamics.WorldDynamics` poses."""
     index = WorldIndex()
     for kind, info in tags:
         if kind == "door":
@@ -276,7 +282,7 @@ def compile_world(plan: FloorPlan, config: SimConfig, pose: tuple[float, float, 
             index.objects.append(ObjectBody(name, int(model.body_mocapid[model.body(f"object:{name}").id]), opose))
     index.static_colliders = np.flatnonzero((model.geom_group == COLLIDER_GROUP) & (model.geom_bodyid == 0))
     index.floor_geom = model.geom("floor").id
-    return model, index
+    return index
 
 
 def _add_collider(spec: mujoco.MjSpec, center, half, yaw: float) -> None:

@@ -155,6 +155,17 @@ class LocalPlanner:
         out[ok] = dist[iy[ok], ix[ok]]
         return out
 
+    def seen_free(self, points: np.ndarray) -> np.ndarray:
+        """Per odometry-frame point: whether the laser has seen through its cell (evidence at or
+        below one beam's miss), so it is known floor, not just unseen."""
+        pts = np.asarray(points, float).reshape(-1, 2)
+        out = np.zeros(len(pts), bool)
+        if self.origin is None or not pts.size:
+            return out
+        ix, iy, ok = self._cells(pts[:, 0], pts[:, 1])
+        out[ok] = self.ev[iy[ok], ix[ok]] <= -self.cfg.miss + 1e-6
+        return out
+
     # -- planning --------------------------------------------------------------------------
 
     def plan(self, pose, target: np.ndarray, target_weight: float | None = None) -> bool:
@@ -238,6 +249,19 @@ class LocalPlanner:
         cx = self.origin[0] + (xx + 0.5) * c.resolution
         cy = self.origin[1] + (yy + 0.5) * c.resolution
         self.ev[np.hypot(cx - x, cy - y) < radius] = 0.0
+
+    def remaining_m(self, pose, target) -> float:
+        """How far the drive to ``target`` (odometry frame) has left: the local path's length
+        from its point nearest the robot, plus its end's miss of the target; the straight
+        distance while there is no path (a detour round a desk shortens this, not the line)."""
+        x, y = float(pose[0]), float(pose[1])
+        straight = math.hypot(float(target[0]) - x, float(target[1]) - y)
+        if len(self.path) < 2:
+            return straight
+        i = int(np.argmin(np.hypot(self.path[:, 0] - x, self.path[:, 1] - y)))
+        rest = self.path[i:]
+        along = float(np.hypot(*np.diff(rest, axis=0).T).sum()) + math.hypot(rest[0, 0] - x, rest[0, 1] - y)
+        return along + math.hypot(float(target[0]) - rest[-1, 0], float(target[1]) - rest[-1, 1])
 
     def forget_path(self) -> None:
         """Drop the local path: the next :meth:`command` plans anew (a path to the last target is

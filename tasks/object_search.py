@@ -2,7 +2,8 @@
 pan-tilt-zoom camera in a floor plan whose objects were left by the seed.
 
 The search agent drives it through its public methods only: base motions (``turn``,
-``forward``; or following the guide's ``tour``), PTZ commands, ``wait`` and ``grab`` (the PTZ
+``forward``, one slice at a commanded ``velocity`` for a local planner; or following the
+guide's ``tour``), PTZ commands, ``wait`` and ``grab`` (the PTZ
 frame as the camera gives it now: blurred until the head has settled, see
 :class:`sim.sensors.PTZTiming`), and ``charge`` (processing time). It is given noisy
 odometry increments and laser scans, never the true pose. Time is simulated: every motion,
@@ -43,9 +44,13 @@ class SearchWorldConfig:
     odo_turn_sigma: float = 0.01     # relative turn error per slice (std)
     odo_drift_rad_per_m: float = 0.002  # heading error per metre driven (std)
     laser_noise_m: float = 0.01
+    guide_leg_m: float = 1.0         # on the guide's tour the robot is re-aimed at the next waypoint this often (it
+                                     # follows the person: its heading error does not build up over a long leg; one
+                                     # 37 m leg turned straight and driven blind hit a door jamb 0.35 m off its line)
 
     def __post_init__(self) -> None:
-        check_config_fields(self, "search_world", positive=("ptz_height_m", "speed_m_s", "turn_rad_s", "slice_s"),
+        check_config_fields(self, "search_world", positive=("ptz_height_m", "speed_m_s", "turn_rad_s", "slice_s",
+                                                                   "guide_leg_m"),
                             at_least_one=("ptz_width", "ptz_height"))
 
 
@@ -90,10 +95,10 @@ class SearchWorld:
 
         from sim.config import LaserConfig, PTZConfig, SensorsConfig, SimConfig
         from sim.dynamics import WorldDynamics
-        from sim.occupancy import build_occupancy
+        from sim.occupancy import OccupancyConfig, build_occupancy
         from sim.robot import RobotIds
         from sim.sensors import PTZ, SensorSuite, laser_angles
-        from sim.world import WorldIndex, build_spec
+        from sim.world import build_spec, index_world
 
         self.config = c = config or SearchWorldConfig()
         self._mj = mujoco
@@ -109,7 +114,9 @@ class SearchWorld:
         self.sensors = SensorSuite(self.model, self.sim_config.sensors)
         if timing is not None:
             self.sensors.ptz.timing = timing
-        WorldDynamics(plan, WorldIndex(), self.sim_config.lighting, False, False).apply(self.model, self.data, 0.0)
+        # the doors as the plan has them (open or shut), still: the laser and the cameras see them so
+        WorldDynamics(plan, index_world(self.model, tags), self.sim_config.lighting, False, False).apply(
+            self.model, self.data, 0.0)
         for kind, info in tags:
             if kind == "object":
                 name, (x, y, z, yaw) = info
@@ -117,7 +124,7 @@ class SearchWorld:
                 self.data.mocap_pos[mocap] = (x, y, z)
                 self.data.mocap_quat[mocap] = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
         self._cam = self.model.camera(PTZ).id
-        self.grid = build_occupancy(plan)
+        self.grid = build_occupancy(plan, OccupancyConfig(doors="open", t=0.0))  # the bumper: shut doors stop it
         las = self.sim_config.sensors.laser
         self.laser_angles = laser_angles(las.beams, las.fov_deg)
         self.laser_forward_m = las.forward_m
@@ -145,26 +152,47 @@ class SearchWorld:
         """The laser scan now (m, right to left over 180 degrees)."""
         return self.sensors.read(self.data, self._rng, render=False).laser
 
+    def _slice(self, df: float, dth: float, dt: float, out: MotionResult) -> bool:
+        """One slice: the wheels' ``df`` / ``dth`` with their error; False where the bumper stops it."""
+        c = self.config
+        true_f = df * (1.0 + c.odo_scale_sigma * self._rng.standard_normal())
+        true_th = dth * (1.0 + c.odo_turn_sigma * self._rng.standard_normal()) \
+            + c.odo_drift_rad_per_m * math.sqrt(abs(df)) * self._rng.standard_normal()
+        x, y, th = self._pose
+        mid = th + true_th / 2
+        nx, ny = x + true_f * math.cos(mid), y + true_f * math.sin(mid)
+        if abs(true_f) > 0 and not self.grid.is_free(np.array([nx]), np.array([ny]))[0]:
+            out.blocked = True
+            return False
+        self._set_pose(nx, ny, th + true_th)
+        self.path_m += abs(true_f)
+        self._advance(dt)
+        out.odometry.append(Odometry(df, dth))
+        out.scans.append(self.laser())
+        return True
+
     def _move(self, forward_m: float, turn_rad: float) -> MotionResult:
         c = self.config
         out = MotionResult()
         t_need = max(abs(forward_m) / c.speed_m_s, abs(turn_rad) / c.turn_rad_s)
         n = max(1, int(math.ceil(t_need / c.slice_s - 1e-9)))
-        for k in range(n):
-            df, dth = forward_m / n, turn_rad / n
-            true_f = df * (1.0 + c.odo_scale_sigma * self._rng.standard_normal())
-            true_th = dth * (1.0 + c.odo_turn_sigma * self._rng.standard_normal()) \
-                + c.odo_drift_rad_per_m * math.sqrt(abs(df)) * self._rng.standard_normal()
-            x, y, th = self._pose
-            mid = th + true_th / 2
-            nx, ny = x + true_f * math.cos(mid), y + true_f * math.sin(mid)
-            if abs(true_f) > 0 and not self.grid.is_free(np.array([nx]), np.array([ny]))[0]:
-                out.blocked = True
+        for _ in range(n):
+            if not self._slice(forward_m / n, turn_rad / n, t_need / n, out):
                 break
-            self._set_pose(nx, ny, th + true_th)
-            self.path_m += abs(true_f)
-            self._advance(t_need / n)
-            out.odometry.append(Odometry(df, dth))
+        return out
+
+    def velocity(self, v: float, omega: float) -> MotionResult:
+        """One slice (``slice_s``) at forward speed ``v`` (m/s) and turn rate ``omega`` (rad/s),
+        each clipped to the base's rates (a velocity-commanded base, for a local planner)."""
+        c = self.config
+        if not (math.isfinite(float(v)) and math.isfinite(float(omega))):
+            raise TaskError("velocity must be finite", field="search.velocity", value=(v, omega))
+        v = float(np.clip(v, -c.speed_m_s, c.speed_m_s))
+        omega = float(np.clip(omega, -c.turn_rad_s, c.turn_rad_s))
+        out = MotionResult()
+        if not self._slice(v * c.slice_s, omega * c.slice_s, c.slice_s, out):
+            self._advance(c.slice_s)  # pressed against it for the slice: time passes, the wheels say nothing moved
+            out.odometry.append(Odometry(0.0, 0.0))
             out.scans.append(self.laser())
         return out
 
@@ -184,18 +212,26 @@ class SearchWorld:
 
     def tour(self, waypoints) -> MotionResult:
         """The guide leads along ``waypoints`` (world frame, the guide's route): the robot turns
-        toward each and drives to it; the agent gets the odometry and laser of every slice."""
+        toward the next and drives at most ``guide_leg_m`` toward it, again and again (the guide
+        steers it from its true pose, as a person led would be); the agent gets the odometry and
+        laser of every slice."""
+        c = self.config
         out = MotionResult()
         for wx, wy in np.asarray(waypoints, float):
-            x, y, th = self._pose
-            d = math.hypot(wx - x, wy - y)
-            if d < 1e-6:
-                continue
-            for part in (self._move(0.0, math.remainder(math.atan2(wy - y, wx - x) - th, 2 * math.pi)),
-                         self._move(d, 0.0)):
-                out.odometry += part.odometry
-                out.scans += part.scans
-                out.blocked |= part.blocked
+            stopped = False
+            while not stopped:   # a leg the bumper stopped: on to the next waypoint (as a guide would go round)
+                x, y, th = self._pose
+                d = math.hypot(wx - x, wy - y)
+                if d < 0.02:
+                    break
+                turn = math.remainder(math.atan2(wy - y, wx - x) - th, 2 * math.pi)
+                parts = [self._move(0.0, turn)] if abs(turn) > 1e-3 else []
+                parts.append(self._move(min(d, c.guide_leg_m), 0.0))
+                for part in parts:
+                    out.odometry += part.odometry
+                    out.scans += part.scans
+                    stopped |= part.blocked
+            out.blocked |= stopped
         return out
 
     # -- the camera ------------------------------------------------------------------

@@ -335,3 +335,30 @@ def test_a_tour_loop_closure_pulls_the_drifted_scans_and_the_estimate_back(in_ro
     np.testing.assert_allclose(agent._ref_poses[0], first)
     moved = np.hypot(*(agent.searcher.graph.positions - nodes_before).T)
     assert len(moved) >= 2 and moved.max() > 0.1 and moved[0] < 1e-5
+
+
+def test_an_object_asked_for_again_is_looked_for_where_it_was_declared():
+    """``look_where_declared``: told where it declared the rice before (here: the true place, in
+    its own frame), the agent drives near, aims the head at the point and verifies the rice."""
+    from benchmarks.kinds.object_search import OBJECT_SEARCH_PARAMS, teach_models
+
+    env = AgentInfo(gym.make("ratsim/Fetch-v0", floor="office_small", objects=("rice",), rooms=("room_2",),
+                             odometry_noise="none", sensors={"ptz": {"width": 640, "height": 480}, "laser": {}}),
+                    AGENT_INFO_KEYS)
+    try:
+        env.reset(seed=0, options={"start": "room_2_centre"})
+        task = env.unwrapped.task
+        models = teach_models(task.plan, dict(OBJECT_SEARCH_PARAMS, objects=["rice"], teaching="views"), 0)
+        ox, oy, oz, _ = task._poses["rice"]
+        start = (ox + 3.0, oy + 1.2, 0.0)  # in the aisle 3 m east of it, facing away
+        obs, _ = env.reset(options={"continue": True, "start": start, "change": "none"})
+        agent = FetchAgent(models)
+        world = EnvWorld(env, obs, agent)
+        # the agent's frame starts at its pose now: the rice 3 m behind it and 1.2 m to its right
+        agent._declared[("rice", "room_2")] = (np.array([ox - start[0], oy - start[1]]), oz + 0.1 - 1.0)
+        seen = agent._look_where_declared(world, "rice", "room_2")
+        assert seen is not None
+        x, y, _ = env.truth["pose"]
+        assert math.hypot(x - ox, y - oy) < 2.5  # it went nearer (1.5 m from the point, or as near as the desks let it)
+    finally:
+        env.close()

@@ -62,3 +62,17 @@ def test_bad_actions_are_refused_by_name(world):
 
     with pytest.raises(CommandError, match="pan"):
         world.ptz(math.nan)
+
+
+def test_the_guide_keeps_the_robot_on_its_line_despite_heading_drift():
+    # ten times the default heading drift: driven blind, a 9 m leg would end about half a metre off its line
+    w = SearchWorld(load_floorplan("office_large"), (37.0, 19.0, 0.0),
+                    SearchWorldConfig(ptz_width=160, ptz_height=120, odo_drift_rad_per_m=0.03), seed=4)
+    try:
+        route = [(46.0, 19.0), (46.0, 22.75), (37.0, 22.75)]
+        m = w.tour(route)
+        assert not m.blocked
+        assert math.hypot(w.true_pose[0] - 37.0, w.true_pose[1] - 22.75) < 0.05
+        assert w.path_m == pytest.approx(9.0 + 3.75 + 9.0, rel=0.02)  # no detours: re-aimed, not wandering
+    finally:
+        w.close()

@@ -50,6 +50,9 @@ OBJECT_SEARCH_PARAMS: dict[str, Any] = {
     "bearing_tolerance_deg": 4.0,
     "position_tolerance_m": 0.3,  # a triangulated object this near its true place counts as placed
     "searcher": {},               # SearcherConfig overrides
+    "driving": "straight",        # between nodes: "straight" (turn toward the next, drive straight; the bumper stops
+                                  # it) or "planner" (the local planner's path round what the laser sees:
+                                  # tasks.agents.planned_drive)
     "timing": {},                 # sim.sensors.PTZTiming overrides
     "ptz_height_m": 1.0,
     "teach_sift": [1.0, 0.7],
@@ -140,6 +143,7 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
     from sim.object_assets import PlacementConfig, load_catalogue, place_objects
     from sim.sensors import PTZTiming
     from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig
+    from tasks.agents.planned_drive import PlannedDriving
     from tasks.object_search import SearchWorld
 
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 25, int(configuration)]))
@@ -161,9 +165,11 @@ def run_configuration(plan, models: dict, params: dict, seed: int, configuration
     try:
         agent = ObjectSearcher(models, start, cfg, NavGraphConfig(node_spacing_m=float(params["node_spacing_m"]),
                                                                   laser_forward_m=world.laser_forward_m))
+        # what the agent drives: the world itself, or the world with the local planner's drives (agent side)
+        robot = PlannedDriving(world) if params["driving"] == "planner" else world
         for waypoints, room in stops:
-            agent.follow_tour(world, waypoints, room)
-        agent.search(world, [n for n in names if n in models])
+            agent.follow_tour(robot, waypoints, room)
+        agent.search(robot, [n for n in names if n in models])
         centres = world.object_centres()
         tol = math.radians(float(params["bearing_tolerance_deg"]))
         first: dict[str, float] = {}
@@ -244,6 +250,8 @@ def run_object_search(world_name, seed: int, out_dir=None, params: dict | None =
     for t in teachings:
         if t not in ("paper", "views"):
             raise ScenarioError("must be 'paper' or 'views'", field="params.teachings", value=t)
+    if p["driving"] not in ("straight", "planner"):
+        raise ScenarioError("must be 'straight' or 'planner'", field="params.driving", value=p["driving"])
     plan = world_name if isinstance(world_name, FloorPlan) else load_floorplan(world_name)
     t0 = time.perf_counter()
     names = list(p["objects"])
