@@ -171,7 +171,7 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
         assert abs(math.degrees(turned)) < 7.0 and agent.log.tour_fixes > 100
         named = set(agent.searcher.graph.names.values())
         assert {"room_2", "room_4"} <= named
-        assert agent._tracker is not None and agent._tracker.n_refs >= 10
+        assert agent.scans.tracker is not None and agent.scans.tracker.n_refs >= 10
         for room in ("room_2", "room_4"):
             assert agent._room_nodes(room)
     finally:
@@ -222,7 +222,7 @@ def test_teaching_skips_a_face_too_thin_to_learn_instead_of_failing():
 
 def _keep_scan(agent, world) -> None:
     """Keep a scan here whatever the spacing (as the tour keeps one every 0.5 m)."""
-    agent._last_ref = None
+    agent.scans.last = None
     agent._keep_reference(world.laser())
     agent._anchor_nodes()
 
@@ -307,8 +307,8 @@ def test_a_tour_loop_closure_pulls_the_drifted_scans_and_the_estimate_back(in_ro
     env, agent, world = in_room_2
     agent.config = replace(agent.config, tour_closures=True)
     _scans_all_round(agent, world)
-    spot = len(agent._ref_poses) - 1
-    first = agent._ref_poses[0].copy()
+    spot = len(agent.scans.poses) - 1
+    first = agent.scans.poses[0].copy()
     truth = agent.searcher.estimate.copy()
     drift = np.array([0.0, 0.1, 0.0])  # sideways, 0.1 m a leg
     for _ in range(4):
@@ -323,16 +323,16 @@ def test_a_tour_loop_closure_pulls_the_drifted_scans_and_the_estimate_back(in_ro
     for o in motion.odometry:
         truth = _carry(truth, o)
     nodes_before = agent.searcher.graph.positions
-    off = math.hypot(*(agent._ref_poses[-1][:2] - truth[:2]))
+    off = math.hypot(*(agent.scans.poses[-1][:2] - truth[:2]))
     assert off > 0.35
     # only the spot's scans are old enough to close onto (the drive's are the robot's fresh trail)
-    agent.config = replace(agent.config, tour_closure_age_s=agent.clock - agent._ref_times[spot] - 1e-6)
+    agent.scans.config = replace(agent.scans.config, closure_age_s=agent.clock - agent.scans.times[spot] - 1e-6)
     agent._close_tour_loop(world)
     est = agent.searcher.estimate
     assert agent.tour_closures == 1
     assert math.hypot(est[0] - truth[0], est[1] - truth[1]) < 0.08
-    assert math.hypot(*(agent._ref_poses[-1][:2] - truth[:2])) < 0.5 * off
-    np.testing.assert_allclose(agent._ref_poses[0], first)
+    assert math.hypot(*(agent.scans.poses[-1][:2] - truth[:2])) < 0.5 * off
+    np.testing.assert_allclose(agent.scans.poses[0], first)
     moved = np.hypot(*(agent.searcher.graph.positions - nodes_before).T)
     assert len(moved) >= 2 and moved.max() > 0.1 and moved[0] < 1e-5
 

@@ -39,6 +39,7 @@ import numpy as np
 from ratslam.navgraph import NavGraphConfig
 from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig, best_verification
 from tasks.agents.planned_drive import PlannedDriveConfig, drive_planned
+from tasks.agents.tour_scans import TourScans, TourScansConfig
 from tasks.errors import TaskError, check_config_fields
 from tasks.object_search import MotionResult, Odometry
 
@@ -393,14 +394,14 @@ class FetchAgent:
         self._last_track_t = -math.inf
         self.frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.log = FetchLog()
-        self._ref_poses: list[np.ndarray] = []
-        self._tracker = None
-        self._last_ref: np.ndarray | None = None
+        # the tour's kept scans, its laser odometry and the track against them after it
+        self.scans = TourScans(TourScansConfig(reference_every_m=c.reference_every_m, fix_inliers=c.fix_inliers,
+                                               track_jump_m=c.track_jump_m, track_turn_rad=c.track_turn_rad,
+                                               closure_age_s=c.tour_closure_age_s, closure_inliers=c.tour_closure_inliers,
+                                               closure_margin=c.tour_closure_margin, closure_m=c.tour_closure_m,
+                                               closure_turn_rad=c.tour_closure_turn_rad, laser_fov_deg=c.laser_fov_deg,
+                                               laser_forward_m=c.laser_forward_m, laser_max_m=c.laser_max_m))
         self._pending_jump: tuple[np.ndarray, np.ndarray] | None = None  # (fix, estimate then): a far fix to confirm
-        self._ref_array: np.ndarray | None = None  # the tour's reference poses, once tracking has started
-        self._ref_times: list[float] = []
-        self._links: list[tuple[int, int, np.ndarray]] = []  # (i, j, scan j's pose in scan i's frame): the tour's pose graph
-        self._node_refs: list[tuple[int, np.ndarray]] = []   # per graph node: (scan, its offset in that scan's frame)
         self._last_closure_t = -math.inf
         self.tour_closures = 0
         self._declared: dict[tuple[str, str], tuple[np.ndarray, float]] = {}  # (object, room) -> (point, dz), map frame
@@ -412,80 +413,21 @@ class FetchAgent:
         self.searcher.observe(motion, world)
 
     def _keep_reference(self, scan: np.ndarray) -> None:
-        from tasks.agents.scan_tracking import ScanTracker, ScanTrackerConfig
-
-        c = self.config
-        est = self.searcher.estimate
-        if self._last_ref is not None and math.hypot(*(est[:2] - self._last_ref[:2])) < c.reference_every_m \
-                and abs(math.remainder(est[2] - self._last_ref[2], 2 * math.pi)) < 0.5:
-            return
-        if self._tracker is None:
-            from sim.sensors import laser_angles
-
-            self._tracker = ScanTracker(laser_angles(len(scan), c.laser_fov_deg),
-                                        ScanTrackerConfig(forward_m=c.laser_forward_m, max_range=c.laser_max_m))
-        from tasks.agents.scan_tracking import relative
-
-        self._tracker.add_reference(len(self._ref_poses), scan)
-        if self._ref_poses:
-            self._links.append((len(self._ref_poses) - 1, len(self._ref_poses), relative(self._ref_poses[-1], est)))
-        self._ref_poses.append(est.copy())
-        self._ref_times.append(self.clock)
-        self._last_ref = est.copy()
+        self.scans.keep(scan, self.searcher.estimate, self.clock)
 
     def _anchor_nodes(self) -> None:
-        """Tie each new node of the graph to the newest kept scan (its offset in that scan's frame),
-        so that a closed loop moves it with the scans."""
-        from tasks.agents.scan_tracking import relative
-
-        g = self.searcher.graph
-        if not self._ref_poses or len(self._node_refs) >= g.n_nodes:
-            return
-        i = len(self._ref_poses) - 1
-        for xy in g.positions[len(self._node_refs):]:
-            self._node_refs.append((i, relative(self._ref_poses[i], (xy[0], xy[1], 0.0))[:2]))
+        """Tie each new node of the graph to the newest kept scan, so that a closed loop moves it."""
+        self.scans.anchor_nodes(self.searcher.graph.positions)
 
     def _close_tour_loop(self, world: EnvWorld) -> None:
-        """``tour_closures``: fit the live scan to the scans kept ``tour_closure_age_s`` ago or more near
-        the estimate; a good, unique, near fix with a scan in sight of it becomes a link of the pose
-        graph from the newest scan, and the graph is solved: the scans, the estimate and the nodes move."""
-        from ratslam.pose_graph import solve_links
-        from tasks.agents.scan_tracking import compose, relative
-
-        c = self.config
+        """``tour_closures``: a loop closed against the tour's older scans
+        (:meth:`tasks.agents.tour_scans.TourScans.close_loop`) moves the estimate and the nodes."""
         self._last_closure_t = self.clock
-        if self._tracker is None or len(self._ref_poses) < 2:
-            return
-        poses = np.array(self._ref_poses)
-        usable = np.array(self._ref_times) <= self.clock - c.tour_closure_age_s
-        if not usable.any():
-            return
-        est = self.searcher.estimate
-        got = self._tracker.locate(world.laser(), poses, est, usable, runner_up_within=c.tour_closure_m)
+        got = self.scans.close_loop(world.laser(), self.searcher.estimate, self.clock)
         if got is None:
             return
-        fix, frac, j = got
-        if frac < c.tour_closure_inliers or frac - self._tracker.last_runner_up < c.tour_closure_margin \
-                or math.hypot(fix[0] - est[0], fix[1] - est[1]) > c.tour_closure_m \
-                or abs(math.remainder(fix[2] - est[2], 2 * math.pi)) > c.tour_closure_turn_rad \
-                or not usable[j] or not self._tracker.in_sight(fix[:2], poses[j:j + 1, :2], self._tracker.last_local)[0]:
-            return
-        i = len(poses) - 1
-        rel_i = relative(poses[i], est)                    # the robot in the newest scan's frame, by odometry
-        rel_j = relative(poses[j], fix)                    # ... and in scan j's, by the fit
-        self._links.append((i, j, compose(rel_i, relative(rel_j, np.zeros(3)))))
-        a, b, t = (np.array(v) for v in zip(*self._links))
-        solve_links(poses, a, b, np.hypot(t[:, 0], t[:, 1]), np.arctan2(t[:, 1], t[:, 0]), t[:, 2], fixed=1)
-        self._ref_poses = [p.copy() for p in poses]
-        new = compose(poses[j], rel_j)                     # the robot where the fit puts it, on the solved map
-        self.searcher.estimate = np.array([new[0], new[1], math.remainder(new[2], 2 * math.pi)])
-        self._last_ref = None if self._last_ref is None else poses[i].copy()
-        if self._node_refs:
-            k = np.array([r for r, _ in self._node_refs])
-            off = np.array([o for _, o in self._node_refs])
-            p = poses[k]
-            cs, sn = np.cos(p[:, 2]), np.sin(p[:, 2])
-            moved = np.column_stack([p[:, 0] + cs * off[:, 0] - sn * off[:, 1], p[:, 1] + sn * off[:, 0] + cs * off[:, 1]])
+        self.searcher.estimate, moved = got
+        if moved is not None:
             g = self.searcher.graph
             g.move_nodes(np.vstack([moved, g.positions[len(moved):]]))
         self.tour_closures += 1
@@ -493,30 +435,18 @@ class FetchAgent:
     def start_tracking(self) -> None:
         """``track_fetch``: seed the laser track at the estimate, kept relative to the nearest of the
         tour's scans (the tour's map is frozen from here on)."""
-        from tasks.agents.scan_tracking import relative
-
-        if not self.config.track_fetch or self._tracker is None or self._ref_array is not None:
-            return
-        self._ref_array = np.array(self._ref_poses)
-        est = self.searcher.estimate
-        anchor = int(np.argmin(np.hypot(self._ref_array[:, 0] - est[0], self._ref_array[:, 1] - est[1])))
-        self._tracker.seed(anchor, relative(self._ref_array[anchor], est))
+        if self.config.track_fetch:
+            self.scans.start_tracking(self.searcher.estimate)
 
     def track_step(self, obs, dt: float) -> None:
         """One env step of the laser track (``track_fetch``, after the tour): odometry, then a fix when due."""
-        if self._ref_array is None:
-            return
         v, w = (float(x) for x in obs["odometry"])
-        self._tracker.integrate(v, w, dt)
-        if self._tracker.update(self.clock, np.asarray(obs["laser"], float), self._ref_array):
+        if self.scans.track(v, w, dt, obs["laser"], self.clock):
             self.log.relocalisations += 1
 
     def tracked_pose(self) -> np.ndarray | None:
         """The laser track's pose (``track_fetch``), heading wrapped; None before it starts."""
-        if self._ref_array is None:
-            return None
-        p = self._tracker.pose(self._ref_array)
-        return None if p is None else np.array([p[0], p[1], math.remainder(p[2], 2 * math.pi)])
+        return self.scans.pose()
 
     def relocalise(self, world: EnvWorld) -> bool:
         """Register the scan now to the tour's scans near the estimate (ICP from the estimate
@@ -529,16 +459,16 @@ class FetchAgent:
             self.searcher.estimate = tracked
             self.last_fix_t = self.clock
             return True
-        if not c.relocalise or self._tracker is None:
+        if not c.relocalise or self.scans.tracker is None:
             return False
         self.last_fix_t = self.clock
-        poses = np.array(self._ref_poses)
+        poses = np.array(self.scans.poses)
         est = self.searcher.estimate
         best, runner_up = None, 0.0
         for dth in (0.0, -c.fix_turn_rad / 2, c.fix_turn_rad / 2):
-            got = self._tracker.locate(world.laser(), poses, est + (0.0, 0.0, dth), np.ones(len(poses), bool))
+            got = self.scans.tracker.locate(world.laser(), poses, est + (0.0, 0.0, dth), np.ones(len(poses), bool))
             if got is not None and (best is None or got[1] > best[1] + 0.02):
-                best, runner_up = got, self._tracker.last_runner_up
+                best, runner_up = got, self.scans.tracker.last_runner_up
         if best is None:
             self.log.fixes_rejected["no_fit"] += 1
             return False
@@ -612,19 +542,10 @@ class FetchAgent:
     def _track(self, world: EnvWorld) -> None:
         """Laser odometry on the tour: the live scan registered to the tour's scans near the
         estimate; a fit that explains enough of it and lies near corrects the estimate."""
-        c = self.config
         self._last_track_t = self.clock
-        if self._tracker is None or not self._ref_poses:
-            return
-        est = self.searcher.estimate
-        poses = np.array(self._ref_poses)
-        got = self._tracker.track_step(world.laser(), poses, est)
-        if got is None:
-            return
-        pose, frac = got
-        if frac >= c.fix_inliers and math.hypot(pose[0] - est[0], pose[1] - est[1]) <= c.track_jump_m \
-                and abs(math.remainder(pose[2] - est[2], 2 * math.pi)) <= c.track_turn_rad:
-            self.searcher.estimate = np.array([pose[0], pose[1], math.remainder(pose[2], 2 * math.pi)])
+        fix = self.scans.laser_odometry(world.laser(), self.searcher.estimate)
+        if fix is not None:
+            self.searcher.estimate = fix
             self.log.tour_fixes += 1
 
     # -- driving ----------------------------------------------------------------------
@@ -919,7 +840,7 @@ class FetchAgent:
             pass
 
     def _fetch(self, world: EnvWorld, name: str, room: str) -> None:
-        if self.config.track_fetch and self._ref_array is None:
+        if self.config.track_fetch and self.scans.frozen is None:
             self.relocalise(world)  # the last fix against the tour's scans, then the track from there
             self.start_tracking()
         self.relocalise(world)

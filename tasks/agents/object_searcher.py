@@ -30,6 +30,7 @@ import numpy as np
 from ratslam.navgraph import NavGraphConfig, NavigationGraph
 from ratslam.objects.object_map import ObjectMap, Recognition
 from tasks.agents.scan_tracking import advance
+from tasks.agents.tour_scans import TourScans, TourScansConfig
 from tasks.errors import check_config_fields
 
 
@@ -60,11 +61,21 @@ class SearcherConfig:
     max_views_per_search: int = 8    # frames per pan view, all levels
     camera_forward_m: float = 0.1    # the PTZ mount ahead of the axle
     max_nodes: int = 0               # search at most this many nodes (0: all search nodes)
+    laser_track: bool = False        # the estimate from the laser, not the wheels alone (tasks.agents.tour_scans): on
+                                     # the tour scans are kept and the live scan registered to them (laser odometry),
+                                     # during the search a laser track against them. For a world without its own
+                                     # (the search world); the fetch agent runs its own and hands the searcher its pose
+    laser_track_every: int = 5       # slices between the tour's laser-odometry fits
+    tour_closures: bool = False      # with laser_track: on the tour, close loops where the live scan fits scans kept a
+                                     # minute or more before, moving the kept scans, the estimate and the graph's nodes
+                                     # (TourScans.close_loop, the fetch agent's tour closures)
+    tour_closure_every: int = 10     # slices between tries
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
 
     def __post_init__(self) -> None:
         check_config_fields(self, "searcher", positive=("rfch_reference_m",), signed=("tilt_deg",),
-                            at_least_one=("headings", "max_views_per_level", "max_views_per_search"))
+                            at_least_one=("headings", "max_views_per_level", "max_views_per_search",
+                                          "laser_track_every", "tour_closure_every"))
 
 
 @dataclass
@@ -122,23 +133,66 @@ class ObjectSearcher:
         self.map = ObjectMap()
         self.log = SearchLog()
         self.debug_frames: dict | None = None  # frame id -> image, when a caller wants them
+        self.scans = None                      # laser_track: the tour's scans (made at the first motion)
+        self._touring = False
+        self._slices = 0
+        self._last_clock = 0.0
 
     # -- pose and map ----------------------------------------------------------------
     def _integrate(self, motion, world) -> None:
-        for odo, scan in zip(motion.odometry, motion.scans):
+        c = self.config
+        if c.laser_track and self.scans is None:
+            self.scans = TourScans(TourScansConfig(laser_forward_m=self.graph.config.laser_forward_m),
+                                   laser_angles=world.laser_angles)
+        n = len(motion.odometry)
+        now = float(world.clock)
+        for k, (odo, scan) in enumerate(zip(motion.odometry, motion.scans)):
             est = np.array(self.estimate, np.float64)
             advance(est, odo.forward_m, odo.turn_rad, 1.0)  # one reading: its distance and turn (midpoint heading)
             est[2] = math.remainder(est[2], 2 * math.pi)
             self.estimate = est
             self.graph.update(self.estimate, scan, world.laser_angles)
+            if self.scans is not None:
+                self._laser_slice(odo, scan, self._last_clock + (k + 1) * (now - self._last_clock) / max(n, 1))
+        self._last_clock = now
         tracked = getattr(world, "tracked_pose", None)
         tracked = tracked() if tracked is not None else None
         if tracked is not None:  # a world that tracks the pose by laser (the fetch agent's track_fetch): take it
             self.estimate = np.asarray(tracked, np.float64)
 
+    def _laser_slice(self, odo, scan: np.ndarray, t: float) -> None:
+        """``laser_track``: one slice's laser work (the slice's time ``t`` spread over its motion)."""
+        c = self.config
+        if self._touring:
+            self._slices += 1
+            if self._slices % c.laser_track_every == 0:
+                fix = self.scans.laser_odometry(scan, self.estimate)
+                if fix is not None:
+                    self.estimate = fix
+            self.scans.keep(scan, self.estimate, t)
+            if c.tour_closures:
+                self.scans.anchor_nodes(self.graph.positions)
+                if self._slices % c.tour_closure_every == 0:
+                    got = self.scans.close_loop(scan, self.estimate, t)
+                    if got is not None:
+                        self.estimate, moved = got
+                        if moved is not None:
+                            self.graph.move_nodes(np.vstack([moved, self.graph.positions[len(moved):]]))
+            return
+        if self.scans.frozen is None:
+            self.scans.start_tracking(self.estimate)
+        self.scans.track(odo.forward_m, odo.turn_rad, 1.0, scan, t)
+        pose = self.scans.pose()
+        if pose is not None:
+            self.estimate = pose
+
     def follow_tour(self, world, waypoints, room_name: str | None = None) -> None:
         """Follow the guide along the tour, building the graph; the guide names the room."""
-        self._integrate(world.tour(waypoints), world)
+        self._touring = True
+        try:
+            self._integrate(world.tour(waypoints), world)
+        finally:
+            self._touring = False
         if room_name:
             self.graph.name_room(room_name)
 
