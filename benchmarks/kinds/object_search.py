@@ -274,6 +274,8 @@ def run_object_search(world_name, seed: int, out_dir=None, params: dict | None =
             m["frames_per_search"] = float(np.mean([lg.frames for lg in logs]))
             m["nodes_searched_mean"] = float(np.mean([len(lg.nodes_searched) for lg in logs]))
             m["blocked_drives"] = float(sum(lg.blocked for lg in logs))
+            m["second_views"] = float(sum(len(lg.second_views) for lg in logs))
+            m["second_views_found"] = float(sum(found for lg in logs for _, _, found in lg.second_views))
             m["blurred_frames"] = float(sum(r["blurred"] for r in results))
             if out_dir is not None and p.get("plots") and results:
                 plot_search(plan, results[0], p, Path(out_dir) / "search_map.png")

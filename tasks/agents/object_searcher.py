@@ -70,6 +70,9 @@ class SearcherConfig:
                                      # minute or more before, moving the kept scans, the estimate and the graph's nodes
                                      # (TourScans.close_loop, the fetch agent's tour closures)
     tour_closure_every: int = 10     # slices between tries
+    second_view: bool = False        # after the search, an object recognised from one node only is looked for again from
+                                     # another node, across its ray (ours: the paper triangulates what it happened to see
+                                     # twice); see ObjectSearcher._second_view
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
 
     def __post_init__(self) -> None:
@@ -92,6 +95,7 @@ class SearchLog:
     search_end_t: float = 0.0
     nodes_searched: list[int] = field(default_factory=list)
     blocked: int = 0                 # drives to a node the bumper stopped
+    second_views: list = field(default_factory=list)  # (object, node looked from or -1 for none, recognised there)
     verifications: list = field(default_factory=list)  # (frame id, object, best matches, needed)
     hypotheses: list = field(default_factory=list)     # (frame id, depth, {object: hypotheses})
 
@@ -269,9 +273,9 @@ class ObjectSearcher:
             current = node
             self.log.nodes_searched.append(node)
             found_here: set[str] = set()
-            first = self._across_path(node) if c.headings_across_path else 0.0
+            heading0 = self._across_path(node) if c.headings_across_path else 0.0
             for h in range(c.headings):
-                self.turn_to(world, first + 2 * math.pi * h / c.headings)
+                self.turn_to(world, heading0 + 2 * math.pi * h / c.headings)
                 laser = world.laser()
                 for pan in c.pan_angles_deg:
                     left = [n for n in names if n not in found_here]
@@ -280,10 +284,52 @@ class ObjectSearcher:
                     found_here |= self.search_view(world, node, pan, laser, left)
                 if until_found and set(names) <= found_here:
                     break
+        if c.second_view:
+            for n in names:
+                mine = [r for r in self.map.recognitions[first:] if r.name == n]
+                if mine and len({r.node for r in mine}) == 1:
+                    self._second_view(world, mine[-1])
         if park:
             world.ptz(0.0, 0.0, 1.0)
         self.log.search_end_t = world.clock
         return self.map
+
+    def _second_view(self, world, seen: Recognition) -> bool:
+        """``second_view``: an object recognised from one node only is looked for again from
+        another, so that two rays cross: the object is guessed ``zoom`` x its close-up's range
+        along the ray (the zoom cover zooms until it looks as taught); of the graph's nodes
+        1-4 m from that point whose line of sight to it crosses the ray at 25 degrees or more,
+        the nearest along the graph is driven to, and the view facing the point is searched
+        (RFCH, zoom cover, SIFT). True when it was recognised there."""
+        g = self.graph
+        ref = self.models[seen.name][0].sift_reference_range_m
+        rng = float(np.clip(seen.zoom * ref if math.isfinite(ref) else 2.0, 0.5, 8.0))
+        ray = np.array([math.cos(seen.bearing), math.sin(seen.bearing)])
+        point = np.array([seen.camera_x, seen.camera_y]) + rng * ray
+        d = point - g.positions
+        dist = np.hypot(d[:, 0], d[:, 1])
+        crossing = np.abs(d[:, 0] * ray[1] - d[:, 1] * ray[0]) / np.maximum(dist, 1e-6)  # sin of the angle
+        ok = (dist >= 1.0) & (dist <= 4.0) & (crossing >= math.sin(math.radians(25.0)))
+        ok[seen.node] = False
+        if not ok.any() or g.current < 0:
+            self.log.second_views.append((seen.name, -1, False))
+            return False
+        along = g.distances_from([g.current])
+        candidates = np.flatnonzero(ok & np.isfinite(along))
+        if not candidates.size:
+            self.log.second_views.append((seen.name, -1, False))
+            return False
+        node = int(candidates[np.argmin(along[candidates])])
+        path = g.plan(g.current, node)
+        for k in path[1:]:
+            if not self.go_to(world, g.positions[int(k)]):
+                self.log.blocked += 1
+                break
+        x, y, _ = self.estimate
+        self.turn_to(world, math.atan2(point[1] - y, point[0] - x))
+        found = seen.name in self.search_view(world, node, 0.0, world.laser(), [seen.name])
+        self.log.second_views.append((seen.name, node, found))
+        return found
 
     def _across_path(self, node: int) -> float:
         """The heading across the graph's way through ``node`` (map frame): the mean axis of its
