@@ -294,13 +294,12 @@ class ObjectSearcher:
         self.log.search_end_t = world.clock
         return self.map
 
-    def _second_view(self, world, seen: Recognition) -> bool:
-        """``second_view``: an object recognised from one node only is looked for again from
-        another, so that two rays cross: the object is guessed ``zoom`` x its close-up's range
-        along the ray (the zoom cover zooms until it looks as taught); of the graph's nodes
-        1-4 m from that point whose line of sight to it crosses the ray at 25 degrees or more,
-        the nearest along the graph is driven to, and the view facing the point is searched
-        (RFCH, zoom cover, SIFT). True when it was recognised there."""
+    def second_view_node(self, seen: Recognition) -> tuple[int, np.ndarray] | None:
+        """Where to look again at an object recognised once (``seen``), and at what: the object
+        is guessed ``zoom`` x its close-up's range along the ray (the zoom cover zooms until it
+        looks as taught); of the graph's nodes 1-4 m from that point whose line of sight to it
+        crosses the ray at 25 degrees or more, the nearest along the graph from the current
+        node. (node, point), or None when there is none."""
         g = self.graph
         ref = self.models[seen.name][0].sift_reference_range_m
         rng = float(np.clip(seen.zoom * ref if math.isfinite(ref) else 2.0, 0.5, 8.0))
@@ -310,19 +309,26 @@ class ObjectSearcher:
         dist = np.hypot(d[:, 0], d[:, 1])
         crossing = np.abs(d[:, 0] * ray[1] - d[:, 1] * ray[0]) / np.maximum(dist, 1e-6)  # sin of the angle
         ok = (dist >= 1.0) & (dist <= 4.0) & (crossing >= math.sin(math.radians(25.0)))
-        ok[seen.node] = False
-        if not ok.any() or g.current < 0:
-            self.log.second_views.append((seen.name, -1, False))
-            return False
+        if 0 <= seen.node < len(ok):
+            ok[seen.node] = False
+        if g.current < 0:
+            return None
         along = g.distances_from([g.current])
         candidates = np.flatnonzero(ok & np.isfinite(along))
         if not candidates.size:
+            return None
+        return int(candidates[np.argmin(along[candidates])]), point
+
+    def _second_view(self, world, seen: Recognition) -> bool:
+        """``second_view``: drive to :meth:`second_view_node`'s node, face the point and search
+        that view (RFCH, zoom cover, SIFT); True when the object was recognised there."""
+        chosen = self.second_view_node(seen)
+        if chosen is None:
             self.log.second_views.append((seen.name, -1, False))
             return False
-        node = int(candidates[np.argmin(along[candidates])])
-        path = g.plan(g.current, node)
-        for k in path[1:]:
-            if not self.go_to(world, g.positions[int(k)]):
+        node, point = chosen
+        for k in self.graph.plan(self.graph.current, node)[1:]:
+            if not self.go_to(world, self.graph.positions[int(k)]):
                 self.log.blocked += 1
                 break
         x, y, _ = self.estimate
