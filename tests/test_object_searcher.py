@@ -8,7 +8,7 @@ from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig
 
 
 def _searcher_on(points):
-    s = ObjectSearcher({}, (0.0, 0.0, 0.0), SearcherConfig(headings_across_path=True))
+    s = ObjectSearcher({}, (0.0, 0.0, 0.0), SearcherConfig(headings_across_path=True, second_view_angle_deg=25.0))
     for x, y in points:
         s.graph.update((x, y, 0.0))
     return s

@@ -66,6 +66,8 @@ class SearcherConfig:
                                      # during the search a laser track against them. For a world without its own
                                      # (the search world); the fetch agent runs its own and hands the searcher its pose
     laser_track_every: int = 5       # slices between the tour's laser-odometry fits
+    tour_laser_odometry: bool = True  # on the tour, register the live scan to the scans kept so far (off: the scans are
+                                     # kept at the wheels' estimate and only loop closures move them)
     tour_closures: bool = False      # with laser_track: on the tour, close loops where the live scan fits scans kept a
                                      # minute or more before, moving the kept scans, the estimate and the graph's nodes
                                      # (TourScans.close_loop, the fetch agent's tour closures)
@@ -73,10 +75,12 @@ class SearcherConfig:
     second_view: bool = False        # after the search, an object recognised from one node only is looked for again from
                                      # another node, across its ray (ours: the paper triangulates what it happened to see
                                      # twice); see ObjectSearcher._second_view
+    second_view_angle_deg: float = 15.0  # ... from a node whose line of sight crosses the ray at this much or more
+    second_view_max_m: float = 4.0   # ... and this near the guessed place (1 m at least)
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
 
     def __post_init__(self) -> None:
-        check_config_fields(self, "searcher", positive=("rfch_reference_m",), signed=("tilt_deg",),
+        check_config_fields(self, "searcher", positive=("rfch_reference_m", "second_view_angle_deg", "second_view_max_m"), signed=("tilt_deg",),
                             at_least_one=("headings", "max_views_per_level", "max_views_per_search",
                                           "laser_track_every", "tour_closure_every"))
 
@@ -169,7 +173,7 @@ class ObjectSearcher:
         c = self.config
         if self._touring:
             self._slices += 1
-            if self._slices % c.laser_track_every == 0:
+            if c.tour_laser_odometry and self._slices % c.laser_track_every == 0:
                 fix = self.scans.laser_odometry(scan, self.estimate)
                 if fix is not None:
                     self.estimate = fix
@@ -297,9 +301,9 @@ class ObjectSearcher:
     def second_view_node(self, seen: Recognition) -> tuple[int, np.ndarray] | None:
         """Where to look again at an object recognised once (``seen``), and at what: the object
         is guessed ``zoom`` x its close-up's range along the ray (the zoom cover zooms until it
-        looks as taught); of the graph's nodes 1-4 m from that point whose line of sight to it
-        crosses the ray at 25 degrees or more, the nearest along the graph from the current
-        node. (node, point), or None when there is none."""
+        looks as taught); of the graph's nodes 1 m to ``second_view_max_m`` from that point
+        whose line of sight to it crosses the ray at ``second_view_angle_deg`` or more, the
+        nearest along the graph from the current node. (node, point), or None when there is none."""
         g = self.graph
         ref = self.models[seen.name][0].sift_reference_range_m
         rng = float(np.clip(seen.zoom * ref if math.isfinite(ref) else 2.0, 0.5, 8.0))
@@ -308,7 +312,8 @@ class ObjectSearcher:
         d = point - g.positions
         dist = np.hypot(d[:, 0], d[:, 1])
         crossing = np.abs(d[:, 0] * ray[1] - d[:, 1] * ray[0]) / np.maximum(dist, 1e-6)  # sin of the angle
-        ok = (dist >= 1.0) & (dist <= 4.0) & (crossing >= math.sin(math.radians(25.0)))
+        c = self.config
+        ok = (dist >= 1.0) & (dist <= c.second_view_max_m) & (crossing >= math.sin(math.radians(c.second_view_angle_deg)))
         if 0 <= seen.node < len(ok):
             ok[seen.node] = False
         if g.current < 0:
