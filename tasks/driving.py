@@ -155,17 +155,6 @@ class LocalPlanner:
         out[ok] = dist[iy[ok], ix[ok]]
         return out
 
-    def seen_free(self, points: np.ndarray) -> np.ndarray:
-        """Per odometry-frame point: whether the laser has seen through its cell (evidence at or
-        below one beam's miss), so it is known floor, not just unseen."""
-        pts = np.asarray(points, float).reshape(-1, 2)
-        out = np.zeros(len(pts), bool)
-        if self.origin is None or not pts.size:
-            return out
-        ix, iy, ok = self._cells(pts[:, 0], pts[:, 1])
-        out[ok] = self.ev[iy[ok], ix[ok]] <= -self.cfg.miss + 1e-6
-        return out
-
     # -- planning --------------------------------------------------------------------------
 
     def plan(self, pose, target: np.ndarray, target_weight: float | None = None) -> bool:

@@ -338,8 +338,9 @@ def test_a_tour_loop_closure_pulls_the_drifted_scans_and_the_estimate_back(in_ro
 
 
 def test_an_object_asked_for_again_is_looked_for_where_it_was_declared():
-    """``look_where_declared``: told where it declared the rice before (here: the true place, in
-    its own frame), the agent drives near, aims the head at the point and verifies the rice."""
+    """``look_where_declared``: told where it declared the rice before and where it stood then
+    (here: the true place and a spot in the aisle 1.2 m from it, in its own frame), the agent
+    drives back to that spot, aims the head at the point and verifies the rice."""
     from benchmarks.kinds.object_search import OBJECT_SEARCH_PARAMS, teach_models
 
     env = AgentInfo(gym.make("ratsim/Fetch-v0", floor="office_small", objects=("rice",), rooms=("room_2",),
@@ -355,10 +356,12 @@ def test_an_object_asked_for_again_is_looked_for_where_it_was_declared():
         agent = FetchAgent(models)
         world = EnvWorld(env, obs, agent)
         # the agent's frame starts at its pose now: the rice 3 m behind it and 1.2 m to its right
-        agent._declared[("rice", "room_2")] = (np.array([ox - start[0], oy - start[1]]), oz + 0.1 - 1.0)
+        stood = np.array([ox + 0.3 - start[0], oy + 1.2 - start[1]])  # where the camera stood: in the aisle by the rice
+        agent._declared[("rice", "room_2")] = (np.array([ox - start[0], oy - start[1]]), oz + 0.1 - 1.0, stood)
         seen = agent._look_where_declared(world, "rice", "room_2")
         assert seen is not None
-        x, y, _ = env.truth["pose"]
-        assert math.hypot(x - ox, y - oy) < 2.5  # it went nearer (1.5 m from the point, or as near as the desks let it)
+        x, y, th = env.truth["pose"]
+        cam = (x + agent.config.camera_forward_m * math.cos(th), y + agent.config.camera_forward_m * math.sin(th))
+        assert math.hypot(cam[0] - (ox + 0.3), cam[1] - (oy + 1.2)) < 0.35  # back where it stood (arrive_m and odometry)
     finally:
         env.close()

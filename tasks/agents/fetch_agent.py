@@ -92,13 +92,12 @@ class FetchAgentConfig:
     approach_stand_m: float = 1.5    # with the local planner and no node on the line of sight: drive toward the
                                      # sighting to this short of it (quick seed 0: the rice seen from 8.4 m, no node
                                      # on the ray, declared from there 1.2 m off)
-    look_where_declared: bool = True  # an object asked for again in the same room: first go near where the agent last
-                                     # declared it (its own estimate), aim the head at that point and verify (then a
-                                     # search of the view round it) before the head readings of the last sighting and
-                                     # the room's search (office-fetch seed 0: the cup, found once after 17 min, timed out
-                                     # on each of its next four instructions; the same head readings from a pose a few
-                                     # degrees off missed the small cup at zoom)
-    remembered_stand_m: float = 1.5  # ... from this far from the point (nearer is not driven)
+    look_where_declared: bool = True  # an object asked for again in the same room: first go back to where the agent
+                                     # stood when it last declared it (its own estimate), aim the head at the declared
+                                     # point, zoomed for the distance, and verify (then a search of the view round it),
+                                     # before the head readings of the last sighting and the room's search (office-fetch
+                                     # seed 0: the cup, found once after 17 min, timed out on each of its next four
+                                     # instructions; the same head readings from a pose a few degrees off missed it)
     max_steps_per_motion: int = 600
     local_planner: bool = True       # drives between nodes follow a path planned on the laser's rolling grid
                                      # (tasks.driving.LocalPlanner, the delivery navigator's), not turn-then-straight:
@@ -144,7 +143,7 @@ class FetchAgentConfig:
         check_config_fields(self, "fetch_agent", positive=("frame_dt", "cruise_mps", "turn_radps", "gain",
                                                            "reference_every_m", "fallback_range_m", "laser_max_m",
                                                            "approach_min_m", "approach_gain_m", "approach_offset_m",
-                                                           "approach_stand_m", "remembered_stand_m", "arrive_m", "stall_s", "stall_m",
+                                                           "approach_stand_m", "arrive_m", "stall_s", "stall_m",
                                                            "tour_closure_every_s", "tour_closure_m", "tour_closure_turn_rad"),
                             fractions=("tour_closure_inliers", "tour_closure_margin"),
                             at_least_one=("max_steps_per_motion",))
@@ -404,7 +403,8 @@ class FetchAgent:
         self._pending_jump: tuple[np.ndarray, np.ndarray] | None = None  # (fix, estimate then): a far fix to confirm
         self._last_closure_t = -math.inf
         self.tour_closures = 0
-        self._declared: dict[tuple[str, str], tuple[np.ndarray, float]] = {}  # (object, room) -> (point, dz), map frame
+        # (object, room) -> (declared point, its height over the camera, where the camera stood), map frame
+        self._declared: dict[tuple[str, str], tuple[np.ndarray, float, np.ndarray]] = {}
         self.on_grab = None  # optional callable(frame id), called as each frame is grabbed (diagnostics)
         self.on_step = None  # optional callable(), called after every env step (diagnostics)
 
@@ -770,18 +770,14 @@ class FetchAgent:
         return self._in_robot_frame(point), f"{how}, remembered"
 
     def _look_where_declared(self, world: EnvWorld, name: str, room: str):
-        """``look_where_declared``: drive to ``remembered_stand_m`` from where ``name`` was last
-        declared in ``room`` (by the estimate), aim the head at it, zoomed for the distance, and
-        verify; failing that, search the view round it (RFCH, zoom cover, SIFT). The verification
-        (as :meth:`_verify_view`'s) or None."""
-        c = self.config
-        point, dz = self._declared[(name, room)]
-        cam = self._camera()
-        if float(np.hypot(*(point - cam))) > c.remembered_stand_m + 0.5:
-            self.searcher.turn_to(world, math.atan2(point[1] - cam[1], point[0] - cam[0]))  # the laser sees round it
-            stand = self._stand_point(world, point)
-            if stand is not None:
-                self._go_to(world, stand)
+        """``look_where_declared``: drive back to where the camera stood when ``name`` was last
+        declared in ``room`` (by the estimate: it saw the object from there), aim the head at the
+        declared point, zoomed for the distance, and verify; failing that, search the view round
+        it (RFCH, zoom cover, SIFT). The verification (as :meth:`_verify_view`'s) or None."""
+        point, dz, stood = self._declared[(name, room)]
+        if float(np.hypot(*(stood - self._camera()))) > 0.3:
+            th = self.searcher.estimate[2]
+            self._go_to(world, stood - self.config.camera_forward_m * np.array([math.cos(th), math.sin(th)]))
         d = float(np.hypot(*(point - self._camera())))
         seen = self._verify_view(world, name, self._aim_at(world, point, dz, d / self.models[name][0].sift_reference_range_m))
         if seen is not None:
@@ -791,37 +787,13 @@ class FetchAgent:
         new = [r for r in self.searcher.map.recognitions[first:] if r.name == name]
         return self._look_again(world, name, new[-1].frame_id) if new else None
 
-    def _stand_point(self, world: EnvWorld, point) -> np.ndarray | None:
-        """Where to look at ``point`` (map frame) from: of 16 spots ``remembered_stand_m`` round
-        it, the nearest the robot that the laser grid has seen to be floor with room to stand
-        (clearance over the planner's robot radius + 0.15 m; a spot behind a desk row, unseen,
-        sent the planner round through the corridor); without the planner the spot on the
-        straight line from the camera; None when no spot is known clear (look from here)."""
-        c = self.config
-        cam = self._camera()
-        d = max(float(np.hypot(*(point - cam))), 1e-6)
-        straight = cam + (d - c.remembered_stand_m) * (point - cam) / d
-        if world.local is None:
-            return straight
-        a = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
-        spots = np.asarray(point, float) + c.remembered_stand_m * np.column_stack([np.cos(a), np.sin(a)])
-        est, odo = self.searcher.estimate, world.odom   # the map frame's spots in the planner's odometry frame
-        turn = odo[2] - est[2]
-        rel = spots - est[:2]
-        in_odom = odo[:2] + rel @ np.array([[math.cos(turn), math.sin(turn)], [-math.sin(turn), math.cos(turn)]])
-        clear = (world.local.clearance(in_odom) >= world.local.cfg.robot_radius + 0.15) & world.local.seen_free(in_odom)
-        if not clear.any():
-            return None
-        spots = spots[clear]
-        return spots[int(np.argmin(np.hypot(*(spots - est[:2]).T)))]
-
     def _declare_here(self, world: EnvWorld, name: str, room: str, seen) -> None:
         _, elev, rng, _, _ = self._sighting(world, seen)  # the height over the camera, for looking again
         xy, how = self._conclude(world, name, room, seen)
         self.log.declarations.append((name, room, "here", tuple(float(v) for v in xy), how))
         x, y, th = self.searcher.estimate
         point = np.array([x + xy[0] * math.cos(th) - xy[1] * math.sin(th), y + xy[0] * math.sin(th) + xy[1] * math.cos(th)])
-        self._declared[(name, room)] = (point, rng * math.tan(elev))
+        self._declared[(name, room)] = (point, rng * math.tan(elev), self._camera())
         world.step(0.0, 0.0, declare=1, position=xy)
 
     def _declare_absent(self, world: EnvWorld, name: str, room: str) -> None:
