@@ -21,7 +21,9 @@ from ratslam.objects.triangulate import BearingObservation, Triangulation, trian
 class Recognition:
     """One recognition: object, node, camera pose (x, y, heading of the camera) in the map
     frame, world bearing to the object (rad), time (s), SIFT matches, zoom, and the id of the
-    frame it came from (lets a scorer look up what the camera really saw)."""
+    frame it came from (lets a scorer look up what the camera really saw), and the laser's
+    range along the bearing then (the first thing it hit: the object stands on or behind it;
+    nan where the laser did not look that way)."""
 
     name: str
     node: int
@@ -33,6 +35,7 @@ class Recognition:
     matches: int = 0
     zoom: float = 1.0
     frame_id: int = -1
+    range_m: float = math.nan
 
 
 class ObjectMap:
