@@ -47,10 +47,9 @@ def test_a_second_view_is_taken_across_the_ray_from_the_nearest_node_that_crosse
     assert s.graph.positions[node][0] == pytest.approx(5.0, abs=0.05)
     far = Recognition("can", at, 2.0, 0.0, math.pi / 2, math.pi / 2, 0.0, 20, 8.0, 0)  # guessed 8 m away: no node within 4 m
     assert s.second_view_node(far) is None
-    # the laser's first hit on the ray, 1.7 m out, wins over the zoom's guess: the can just behind it, at (2, 2) again
-    hit = Recognition("can", at, 2.0, 0.0, math.pi / 2, math.pi / 2, 0.0, 20, 8.0, 0, 1.7)
-    assert s.second_view_node(hit)[1] == pytest.approx((2.0, 2.0))
-    assert s.second_view_node(Recognition("can", at, 2.0, 0.0, math.pi / 2, math.pi / 2, 0.0, 20, 8.0, 0, 8.0)) is None
+    # the match's range, 2 m, wins over the zoom's guess: the can at (2, 2) again
+    ranged = Recognition("can", at, 2.0, 0.0, math.pi / 2, math.pi / 2, 0.0, 20, 8.0, 0, 2.0)
+    assert s.second_view_node(ranged)[1] == pytest.approx((2.0, 2.0))
 
 
 def np_argmin_x(s, x):

@@ -21,9 +21,8 @@ from ratslam.objects.triangulate import BearingObservation, Triangulation, trian
 class Recognition:
     """One recognition: object, node, camera pose (x, y, heading of the camera) in the map
     frame, world bearing to the object (rad), time (s), SIFT matches, zoom, and the id of the
-    frame it came from (lets a scorer look up what the camera really saw), and the laser's
-    range along the bearing then (the first thing it hit: the object stands on or behind it;
-    nan where the laser did not look that way)."""
+    frame it came from (lets a scorer look up what the camera really saw), and the range the
+    match's scale gives (nan where it gives none)."""
 
     name: str
     node: int

@@ -38,6 +38,7 @@ import numpy as np
 
 from ratslam.navgraph import NavGraphConfig
 from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig, best_verification
+from tasks.agents.match_range import homography_scale, match_scale  # noqa: F401  (importable from here too)
 from tasks.agents.planned_drive import PlannedDriveConfig, drive_planned
 from tasks.agents.tour_scans import TourScans, TourScansConfig
 from tasks.errors import TaskError, check_config_fields
@@ -347,37 +348,6 @@ class EnvWorld:
         if self.agent.on_grab is not None:
             self.agent.on_grab(k)  # a harness's hook (it may read the truth; the agent gets nothing back)
         return np.asarray(self.obs["ptz"]).copy(), k
-
-
-def homography_scale(h: np.ndarray, centre) -> float:
-    """Scale (scene px per close-up px) of a homography at a close-up point, along the close-up's
-    vertical: objects stand at any yaw, which foreshortens their faces across, not up."""
-    u, v = (float(c) for c in centre)
-    p = h @ np.array([u, v, 1.0])
-    jac = (h[:2, :2] * p[2] - np.outer(p[:2], h[2, :2])) / p[2] ** 2
-    return float(np.hypot(*jac[:, 1]))
-
-
-def match_scale(model, image: np.ndarray, points: np.ndarray) -> float | None:
-    """Scale (scene px per close-up px) of a verified match: the median ratio of distances
-    between matched points (scene / close-up) among the verification's inliers ``points``."""
-    from ratslam.objects.verify import extract_sift, ratio_matches
-
-    scene_xy, scene_desc = extract_sift(image)
-    m = ratio_matches(model.sift_descriptors, scene_desc)
-    if m.size == 0 or len(points) < 4:
-        return None
-    src, dst = model.sift_keypoints[m[:, 0]].astype(float), scene_xy[m[:, 1]].astype(float)
-    near = np.min(np.hypot(*(dst[:, None, :] - np.asarray(points, float)[None]).transpose(2, 0, 1)), axis=1) < 2.0
-    src, dst = src[near], dst[near]
-    if len(src) < 4:
-        return None
-    i, j = np.triu_indices(len(src), 1)
-    dm = np.hypot(*(src[i] - src[j]).T)
-    ok = dm > 15.0
-    if ok.sum() < 3:
-        return None
-    return float(np.median(np.hypot(*(dst[i] - dst[j]).T)[ok] / dm[ok]))
 
 
 class FetchAgent:

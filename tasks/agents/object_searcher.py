@@ -77,8 +77,6 @@ class SearcherConfig:
                                      # twice); see ObjectSearcher._second_view
     second_view_angle_deg: float = 15.0  # ... from a node whose line of sight crosses the ray at this much or more
     second_view_max_m: float = 4.0   # ... and this near the guessed place (1 m at least)
-    table_depth_m: float = 0.3       # ... the place guessed this far behind the laser's first hit on the ray
-    laser_max_m: float = 8.0         # the laser's range (a reading this far is no hit)
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
 
     def __post_init__(self) -> None:
@@ -302,17 +300,17 @@ class ObjectSearcher:
 
     def second_view_node(self, seen: Recognition) -> tuple[int, np.ndarray] | None:
         """Where to look again at an object recognised once (``seen``), and at what: the object
-        is guessed on the ray just behind the laser's first hit along it (``table_depth_m``: it
-        stands on what the laser hit), or without one ``zoom`` x its close-up's range (the zoom
-        cover zooms until it looks as taught: a lower bound, the can seen at 4.9 m at zoom 8 was
-        guessed 2.5 m off); of the graph's nodes 1 m to ``second_view_max_m`` from that point
+        is guessed on the ray at the range its match's scale gives (``range_m``), or without one
+        ``zoom`` x its close-up's range (the zoom cover zooms until it looks as taught: the can
+        seen at 4.9 m at zoom 8 was guessed 2.5 m off; the laser's first hit on the ray, 2.1 m,
+        was a nearer desk the camera saw over); of the graph's nodes 1 m to ``second_view_max_m`` from that point
         whose line of sight to it crosses the ray at ``second_view_angle_deg`` or more, the
         nearest along the graph from the current node. (node, point), or None when there is none."""
         g = self.graph
         c = self.config
         ref = self.models[seen.name][0].sift_reference_range_m
-        if math.isfinite(seen.range_m) and seen.range_m < c.laser_max_m - 0.05:  # (the max: nothing hit)
-            rng = seen.range_m + c.table_depth_m
+        if math.isfinite(seen.range_m):
+            rng = seen.range_m
         else:
             rng = seen.zoom * ref if math.isfinite(ref) else 2.0
         rng = float(np.clip(rng, 0.5, 8.0))
@@ -411,7 +409,7 @@ class ObjectSearcher:
             votes = more if votes is None else rfch.merge_votes(votes, more)
         return (votes, *rfch.pooled_hypotheses(votes))
 
-    def _verify(self, world, image, names, node, reading, frame_id, laser=None) -> set[str]:
+    def _verify(self, world, image, names, node, reading, frame_id) -> set[str]:
         import cv2
 
         from ratslam.objects.verify import extract_sift
@@ -438,12 +436,26 @@ class ObjectSearcher:
                 h, w = m.sift_image.shape[:2]
                 centre = cv2.perspectiveTransform(np.array([[[w / 2, h / 2]]], np.float64), r.homography)[0, 0]
             rel = self._relative_bearing(float(centre[0]), float(centre[1]), image.shape, reading)
-            front = self._laser_range(world, laser, rel) if laser is not None else math.inf
             self.map.add(Recognition(n, node, cam_x, cam_y, math.remainder(th + math.radians(reading[0]), 2 * math.pi),
                                      math.remainder(th + rel, 2 * math.pi), world.clock, int(r.n_matches),
-                                     float(reading[2]), frame_id, front if math.isfinite(front) else math.nan))
+                                     float(reading[2]), frame_id, self._match_range(r, m, image, features, reading)))
             found.add(n)
         return found
+
+    def _match_range(self, result, model, image, features, reading) -> float:
+        """The verified object's range from its match's scale (tasks.agents.match_range: the
+        homography's at the close-up's centre, or the matches' spread); nan when there is none."""
+        from tasks.agents.match_range import homography_scale, match_scale
+
+        ref = model.sift_reference_range_m
+        if result.homography is not None:
+            ch, cw = model.sift_image.shape[:2]
+            scale = homography_scale(result.homography, (cw / 2, ch / 2))
+        else:
+            scale = match_scale(model, image, result.scene_points, features)
+        if not scale or scale <= 0 or not math.isfinite(ref):
+            return math.nan
+        return float(reading[2]) * ref / scale * math.cos(math.radians(float(reading[1])))
 
     def search_view(self, world, node: int, pan0: float, laser: np.ndarray, names: list[str]) -> set[str]:
         """The paper's search from one pan angle: RFCH at 1x, zoom cover by level, SIFT."""
@@ -464,7 +476,7 @@ class ObjectSearcher:
             if not names:
                 return []
             if depth >= 2:
-                got = self._verify(world, image, names, node, reading, frame_id, laser)
+                got = self._verify(world, image, names, node, reading, frame_id)
                 found.update(got)
                 missed = [n for n in names if n not in got]
                 ladder = [z for z in zoom_cfg.zoom_ladder if z > zoom * (1 + 1e-9)]
@@ -485,7 +497,7 @@ class ObjectSearcher:
             here = sorted({n for v in views if v.level == "none" for n in v.objects})
             if depth == 1 and c.verify_intermediate:  # large objects often verify here: no far zoom
                 here = sorted(set(objs))
-            got = self._verify(world, image, here, node, reading, frame_id, laser) if here else set()
+            got = self._verify(world, image, here, node, reading, frame_id) if here else set()
             found.update(got)
             vfov = 2 * math.atan(math.tan(math.radians(c.fovy_wide_deg) / 2) / reading[2])
             hfov = 2 * math.atan(math.tan(vfov / 2) * image.shape[1] / image.shape[0])
