@@ -740,12 +740,18 @@ class FetchAgent:
         return self._in_robot_frame(point), f"{how}, remembered"
 
     def _look_where_declared(self, world: EnvWorld, name: str, room: str):
-        """``look_where_declared``: drive back to where the camera stood when ``name`` was last
-        declared in ``room`` (by the estimate: it saw the object from there), aim the head at the
+        """``look_where_declared``: drive back (over the graph, then straight) to where the camera
+        stood when ``name`` was last declared in ``room`` (by the estimate: it saw the object
+        from there), aim the head at the
         declared point, zoomed for the distance, and verify; failing that, search the view round
         it (RFCH, zoom cover, SIFT). The verification (as :meth:`_verify_view`'s) or None."""
         point, dz, stood = self._declared[(name, room)]
         if float(np.hypot(*(stood - self._camera()))) > 0.3:
+            # along the graph to its node nearest that spot (the local planner sees a few metres, not
+            # the way through the rooms between), then the last leg to the spot itself
+            g = self.searcher.graph
+            if g.n_nodes:
+                self.drive_to(world, int(np.argmin(np.hypot(*(g.positions - stood).T))))
             th = self.searcher.estimate[2]
             self._go_to(world, stood - self.config.camera_forward_m * np.array([math.cos(th), math.sin(th)]))
         d = float(np.hypot(*(point - self._camera())))
