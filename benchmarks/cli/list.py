@@ -49,9 +49,10 @@ RUN_TIMES: dict[str, dict[str, float]] = {
     "office-delivery-days": {"quick": 150.0},
     # office-object-search: about 31 min per full seed (six configurations) and 4-9 min quick at load ~20
     "office-object-search": {"full": 1200.0, "quick": 240.0},
-    # 2026-12-25, three to five jobs on the 2 cores: office-multiroom-search 376-441 s a full seed
-    # (28-30 nodes), 147 s a quick one (12 nodes); office-fetch quick 84-284 s a seed at 353a6b7
-    "office-multiroom-search": {"full": 250.0, "quick": 90.0},
+    # 2026-12-25, three to six jobs on the 2 cores: office-multiroom-search 220-410 s a full seed
+    # (29-30 nodes, the planner's drives and the laser track, sixteenth session), 147 s a quick one
+    # (12 nodes, before them); office-fetch quick 84-284 s a seed at 353a6b7, 71-338 s at b05254b
+    "office-multiroom-search": {"full": 300.0, "quick": 90.0},
     "office-fetch": {"quick": 150.0},
 }
 
