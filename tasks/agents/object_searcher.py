@@ -16,6 +16,11 @@ zoom, focus time (``focus_wait_*``) before grabbing, and each RFCH scan and each
 charged at the documented constants ``rfch_pass_s`` and ``sift_pass_s`` (measured on this
 machine: see docs/object-search.md).
 
+Options for a world without its own navigation (the search world): drives along the local
+planner's path (``tasks.agents.planned_drive.PlannedDriving`` wrapped round the world),
+the estimate held to the tour's laser map (``laser_track``, ``tour_closures``:
+:mod:`tasks.agents.tour_scans`), and a second view of an object one node saw (``second_view``).
+
 It never reads ground truth: only ``SearchWorld``'s motions, laser, PTZ reading and frames.
 """
 
@@ -80,8 +85,8 @@ class SearcherConfig:
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
 
     def __post_init__(self) -> None:
-        check_config_fields(self, "searcher", positive=("rfch_reference_m", "second_view_angle_deg", "second_view_max_m"), signed=("tilt_deg",),
-                            at_least_one=("headings", "max_views_per_level", "max_views_per_search",
+        check_config_fields(self, "searcher", positive=("rfch_reference_m", "second_view_angle_deg", "second_view_max_m"),
+                            signed=("tilt_deg",), at_least_one=("headings", "max_views_per_level", "max_views_per_search",
                                           "laser_track_every", "tour_closure_every"))
 
 
@@ -303,9 +308,10 @@ class ObjectSearcher:
         is guessed on the ray at the range its match's scale gives (``range_m``), or without one
         ``zoom`` x its close-up's range (the zoom cover zooms until it looks as taught: the can
         seen at 4.9 m at zoom 8 was guessed 2.5 m off; the laser's first hit on the ray, 2.1 m,
-        was a nearer desk the camera saw over); of the graph's nodes 1 m to ``second_view_max_m`` from that point
-        whose line of sight to it crosses the ray at ``second_view_angle_deg`` or more, the
-        nearest along the graph from the current node. (node, point), or None when there is none."""
+        was a nearer desk the camera saw over); of the graph's nodes 1 m to
+        ``second_view_max_m`` from that point whose line of sight to it crosses the ray at
+        ``second_view_angle_deg`` or more, the nearest along the graph from the current node.
+        (node, point), or None when there is none."""
         g = self.graph
         c = self.config
         ref = self.models[seen.name][0].sift_reference_range_m
