@@ -50,6 +50,13 @@ def test_a_second_view_is_taken_across_the_ray_from_the_nearest_node_that_crosse
     # the match's range, 2 m, wins over the zoom's guess: the can at (2, 2) again
     ranged = Recognition("can", at, 2.0, 0.0, math.pi / 2, math.pi / 2, 0.0, 20, 8.0, 0, 2.0)
     assert s.second_view_node(ranged)[1] == pytest.approx((2.0, 2.0))
+    # 4.6 m out no node is within 4 m (x = 2 is where it was seen); 0.8 x nearer, at (2, 3.68), x = 1 and 3 are
+    # (3.8 m, 15.2 degrees across, with the default 15): x = 3, the nearer the robot
+    from dataclasses import replace
+
+    s.config = replace(s.config, second_view_angle_deg=15.0)
+    node, point = s.second_view_node(Recognition("can", at, 2.0, 0.0, math.pi / 2, math.pi / 2, 0.0, 20, 8.0, 0, 4.6))
+    assert point == pytest.approx((2.0, 3.68)) and s.graph.positions[node][0] == pytest.approx(3.0, abs=0.05)
 
 
 def np_argmin_x(s, x):

@@ -82,6 +82,8 @@ class SearcherConfig:
                                      # twice); see ObjectSearcher._second_view
     second_view_angle_deg: float = 15.0  # ... from a node whose line of sight crosses the ray at this much or more
     second_view_max_m: float = 4.0   # ... and this near the guessed place (1 m at least)
+    second_view_ranges: tuple[float, ...] = (1.0, 0.8, 1.25)  # the guessed range times these, in turn, until a node
+                                     # qualifies (the match's range errs: 5.5 m for seed 0's can at 4.9)
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
 
     def __post_init__(self) -> None:
@@ -310,7 +312,8 @@ class ObjectSearcher:
         seen at 4.9 m at zoom 8 was guessed 2.5 m off; the laser's first hit on the ray, 2.1 m,
         was a nearer desk the camera saw over); of the graph's nodes 1 m to
         ``second_view_max_m`` from that point whose line of sight to it crosses the ray at
-        ``second_view_angle_deg`` or more, the nearest along the graph from the current node.
+        ``second_view_angle_deg`` or more, the nearest along the graph from the current node;
+        none for the guess: the same for it times each of ``second_view_ranges`` in turn.
         (node, point), or None when there is none."""
         g = self.graph
         c = self.config
@@ -319,22 +322,23 @@ class ObjectSearcher:
             rng = seen.range_m
         else:
             rng = seen.zoom * ref if math.isfinite(ref) else 2.0
-        rng = float(np.clip(rng, 0.5, 8.0))
-        ray = np.array([math.cos(seen.bearing), math.sin(seen.bearing)])
-        point = np.array([seen.camera_x, seen.camera_y]) + rng * ray
-        d = point - g.positions
-        dist = np.hypot(d[:, 0], d[:, 1])
-        crossing = np.abs(d[:, 0] * ray[1] - d[:, 1] * ray[0]) / np.maximum(dist, 1e-6)  # sin of the angle
-        ok = (dist >= 1.0) & (dist <= c.second_view_max_m) & (crossing >= math.sin(math.radians(c.second_view_angle_deg)))
-        if 0 <= seen.node < len(ok):
-            ok[seen.node] = False
         if g.current < 0:
             return None
         along = g.distances_from([g.current])
-        candidates = np.flatnonzero(ok & np.isfinite(along))
-        if not candidates.size:
-            return None
-        return int(candidates[np.argmin(along[candidates])]), point
+        ray = np.array([math.cos(seen.bearing), math.sin(seen.bearing)])
+        for factor in c.second_view_ranges:   # the guess, then nearer and farther along the ray
+            point = np.array([seen.camera_x, seen.camera_y]) + float(np.clip(rng * factor, 0.5, 8.0)) * ray
+            d = point - g.positions
+            dist = np.hypot(d[:, 0], d[:, 1])
+            crossing = np.abs(d[:, 0] * ray[1] - d[:, 1] * ray[0]) / np.maximum(dist, 1e-6)  # sin of the angle
+            ok = (dist >= 1.0) & (dist <= c.second_view_max_m) & \
+                (crossing >= math.sin(math.radians(c.second_view_angle_deg))) & np.isfinite(along)
+            if 0 <= seen.node < len(ok):
+                ok[seen.node] = False
+            candidates = np.flatnonzero(ok)
+            if candidates.size:
+                return int(candidates[np.argmin(along[candidates])]), point
+        return None
 
     def _second_view(self, world, seen: Recognition) -> bool:
         """``second_view``: drive to :meth:`second_view_node`'s node, face the point and search
