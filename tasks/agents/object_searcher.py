@@ -305,7 +305,7 @@ class ObjectSearcher:
         self.log.search_end_t = world.clock
         return self.map
 
-    def second_view_node(self, seen: Recognition) -> tuple[int, np.ndarray] | None:
+    def second_view_node(self, seen: Recognition, rng: float | None = None) -> tuple[int, np.ndarray] | None:
         """Where to look again at an object recognised once (``seen``), and at what: the object
         is guessed on the ray at the range its match's scale gives (``range_m``), or without one
         ``zoom`` x its close-up's range (the zoom cover zooms until it looks as taught: the can
@@ -314,14 +314,11 @@ class ObjectSearcher:
         ``second_view_max_m`` from that point whose line of sight to it crosses the ray at
         ``second_view_angle_deg`` or more, the nearest along the graph from the current node;
         none for the guess: the same for it times each of ``second_view_ranges`` in turn.
-        (node, point), or None when there is none."""
+        ``rng`` overrides the guess. (node, point), or None when there is none."""
         g = self.graph
         c = self.config
-        ref = self.models[seen.name][0].sift_reference_range_m
-        if math.isfinite(seen.range_m):
-            rng = seen.range_m
-        else:
-            rng = seen.zoom * ref if math.isfinite(ref) else 2.0
+        if rng is None:
+            rng = seen.range_m if math.isfinite(seen.range_m) else self._zoom_range(seen)
         if g.current < 0:
             return None
         along = g.distances_from([g.current])
@@ -340,23 +337,35 @@ class ObjectSearcher:
                 return int(candidates[np.argmin(along[candidates])]), point
         return None
 
+    def _zoom_range(self, seen: Recognition) -> float:
+        """``zoom`` x the close-up's range: where the zoom cover put the object (2 m without one)."""
+        ref = self.models[seen.name][0].sift_reference_range_m
+        return seen.zoom * ref if math.isfinite(ref) else 2.0
+
     def _second_view(self, world, seen: Recognition) -> bool:
-        """``second_view``: drive to :meth:`second_view_node`'s node, face the point and search
-        that view (RFCH, zoom cover, SIFT); True when the object was recognised there."""
-        chosen = self.second_view_node(seen)
-        if chosen is None:
+        """``second_view``: for the zoom's guess of the range and then the match's (each
+        :meth:`second_view_node`), drive to the node, face the point and search that view
+        (RFCH, zoom cover, SIFT), until the object is recognised; True when it was."""
+        tried: list[int] = []
+        for rng in (self._zoom_range(seen), seen.range_m):
+            chosen = self.second_view_node(seen, rng) if math.isfinite(rng) else None
+            if chosen is None or chosen[0] in tried:
+                continue
+            node, point = chosen
+            tried.append(node)
+            for k in self.graph.plan(self.graph.current, node)[1:]:
+                if not self.go_to(world, self.graph.positions[int(k)]):
+                    self.log.blocked += 1
+                    break
+            x, y, _ = self.estimate
+            self.turn_to(world, math.atan2(point[1] - y, point[0] - x))
+            found = seen.name in self.search_view(world, node, 0.0, world.laser(), [seen.name])
+            self.log.second_views.append((seen.name, node, found))
+            if found:
+                return True
+        if not tried:
             self.log.second_views.append((seen.name, -1, False))
-            return False
-        node, point = chosen
-        for k in self.graph.plan(self.graph.current, node)[1:]:
-            if not self.go_to(world, self.graph.positions[int(k)]):
-                self.log.blocked += 1
-                break
-        x, y, _ = self.estimate
-        self.turn_to(world, math.atan2(point[1] - y, point[0] - x))
-        found = seen.name in self.search_view(world, node, 0.0, world.laser(), [seen.name])
-        self.log.second_views.append((seen.name, node, found))
-        return found
+        return False
 
     def _across_path(self, node: int) -> float:
         """The heading across the graph's way through ``node`` (map frame): the mean axis of its
