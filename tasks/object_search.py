@@ -70,6 +70,11 @@ class MotionResult:
     scans: list[np.ndarray] = field(default_factory=list)
     blocked: bool = False
 
+    def extend(self, part: "MotionResult") -> None:
+        """Append ``part``'s slices (its ``blocked`` is the caller's to judge)."""
+        self.odometry += part.odometry
+        self.scans += part.scans
+
 
 @dataclass(frozen=True)
 class FrameTruth:
@@ -228,8 +233,7 @@ class SearchWorld:
                 parts = [self._move(0.0, turn)] if abs(turn) > 1e-3 else []
                 parts.append(self._move(min(d, c.guide_leg_m), 0.0))
                 for part in parts:
-                    out.odometry += part.odometry
-                    out.scans += part.scans
+                    out.extend(part)
                     stopped |= part.blocked
             out.blocked |= stopped
         return out

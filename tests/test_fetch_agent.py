@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from ratslam.navgraph import NavigationGraph
-from tasks.agents.fetch_agent import EnvWorld, FetchAgent, FetchAgentConfig, homography_scale, match_scale
+from tasks.agents.fetch_agent import EnvWorld, FetchAgent, FetchAgentConfig
+from tasks.agents.match_range import homography_scale, match_scale
 from tasks.agents.scan_tracking import advance
 from tasks.fetch import AGENT_INFO_KEYS
 from tasks.registration import register_envs

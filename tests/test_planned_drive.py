@@ -23,7 +23,7 @@ def world():
 
 def test_a_velocity_slice_is_clipped_to_the_base_and_takes_one_slice(world):
     c = world.config
-    t0, (x0, y0, th0) = world.clock, world.true_pose
+    t0, (x0, y0, _) = world.clock, world.true_pose
     m = world.velocity(5.0, 0.0)  # far above the base's speed
     assert world.clock - t0 == pytest.approx(c.slice_s)
     assert m.odometry[0].forward_m == pytest.approx(c.speed_m_s * c.slice_s)

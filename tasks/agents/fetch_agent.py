@@ -38,8 +38,9 @@ import numpy as np
 
 from ratslam.navgraph import NavGraphConfig
 from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig, best_verification
-from tasks.agents.match_range import homography_scale, match_scale  # noqa: F401  (importable from here too)
+from tasks.agents.match_range import verified_scale
 from tasks.agents.planned_drive import PlannedDriveConfig, drive_planned
+from tasks.agents.scan_tracking import compose
 from tasks.agents.tour_scans import TourScans, TourScansConfig
 from tasks.errors import TaskError, check_config_fields
 from tasks.object_search import MotionResult, Odometry
@@ -597,11 +598,7 @@ class FetchAgent:
         xr, yu = (u - w / 2) / f, -(v - h / 2) / f
         rel = pan + math.atan2(-xr, math.cos(tilt) - yu * math.sin(tilt))
         elev = tilt + math.atan2(yu, math.hypot(1.0, xr))
-        if r.homography is not None:  # a plane's homography at the close-up's centre
-            ch, cw = model.sift_image.shape[:2]
-            scale, how = homography_scale(r.homography, (cw / 2, ch / 2)), "homography"
-        else:  # a cylinder's label: the matches' own spread
-            scale, how = match_scale(model, image, r.scene_points), "scale"
+        scale, how = verified_scale(r, model, image)  # a plane's homography, or a cylinder's label's spread
         laser = world.laser()
         k = int(np.argmin(np.abs(world.laser_angles - rel)))
         front = float(laser[k]) + self.config.laser_forward_m - self.config.camera_forward_m \
@@ -718,13 +715,9 @@ class FetchAgent:
         if nearer is None and world.local is not None:
             # (with the local planner) the far view's range put the point off (the aim misses it at that zoom): search the
             # view round it from here as a node's view is searched (RFCH, zoom cover, SIFT)
-            first = len(self.searcher.map.recognitions)
             cam = self._camera()
             self.searcher.turn_to(world, math.atan2(point[1] - cam[1], point[0] - cam[0]))
-            self.searcher.search_view(world, g.current, 0.0, world.laser(), [name])
-            new = [r for r in self.searcher.map.recognitions[first:] if r.name == name]
-            if new:
-                nearer = self._look_again(world, name, new[-1].frame_id)
+            nearer = self._search_view_ahead(world, name)
         self.log.approaches.append((name, round(rng, 2), round(d, 2), nearer is not None))
         if nearer is not None:
             xy, how2 = self._position(world, name, nearer)
@@ -758,8 +751,13 @@ class FetchAgent:
         seen = self._verify_view(world, name, self._aim_at(world, point, dz, d / self.models[name][0].sift_reference_range_m))
         if seen is not None:
             return seen
+        return self._search_view_ahead(world, name)  # facing it, from _aim_at
+
+    def _search_view_ahead(self, world: EnvWorld, name: str):
+        """Search the view straight ahead for ``name`` as a node's view is searched (RFCH, zoom
+        cover, SIFT) and look again at the newest recognition; its verification or None."""
         first = len(self.searcher.map.recognitions)
-        self.searcher.search_view(world, self.searcher.graph.current, 0.0, world.laser(), [name])  # facing it, from _aim_at
+        self.searcher.search_view(world, self.searcher.graph.current, 0.0, world.laser(), [name])
         new = [r for r in self.searcher.map.recognitions[first:] if r.name == name]
         return self._look_again(world, name, new[-1].frame_id) if new else None
 
@@ -767,8 +765,7 @@ class FetchAgent:
         _, elev, rng, _, _ = self._sighting(world, seen)  # the height over the camera, for looking again
         xy, how = self._conclude(world, name, room, seen)
         self.log.declarations.append((name, room, "here", tuple(float(v) for v in xy), how))
-        x, y, th = self.searcher.estimate
-        point = np.array([x + xy[0] * math.cos(th) - xy[1] * math.sin(th), y + xy[0] * math.sin(th) + xy[1] * math.cos(th)])
+        point = compose(self.searcher.estimate, (xy[0], xy[1], 0.0))[:2]   # the robot-frame point in the map frame
         self._declared[(name, room)] = (point, rng * math.tan(elev), self._camera())
         world.step(0.0, 0.0, declare=1, position=xy)
 

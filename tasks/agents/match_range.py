@@ -42,3 +42,14 @@ def match_scale(model, image: np.ndarray, points: np.ndarray, features=None) -> 
     if ok.sum() < 3:
         return None
     return float(np.median(np.hypot(*(dst[i] - dst[j]).T)[ok] / dm[ok]))
+
+
+def verified_scale(result, model, image: np.ndarray, features=None) -> tuple[float | None, str]:
+    """(scale, how) of a verification ``result`` against its taught ``model``: a plane's
+    homography at the close-up's centre ("homography"), else a cylinder's label by the
+    matches' own spread ("scale"; ``features`` as :func:`match_scale`'s). None when there is none."""
+    if result.homography is not None:
+        ch, cw = model.sift_image.shape[:2]
+        return homography_scale(result.homography, (cw / 2, ch / 2)), "homography"
+    return match_scale(model, image, result.scene_points, features), "scale"
+

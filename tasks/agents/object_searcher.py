@@ -464,14 +464,10 @@ class ObjectSearcher:
     def _match_range(self, result, model, image, features, reading) -> float:
         """The verified object's range from its match's scale (tasks.agents.match_range: the
         homography's at the close-up's centre, or the matches' spread); nan when there is none."""
-        from tasks.agents.match_range import homography_scale, match_scale
+        from tasks.agents.match_range import verified_scale
 
         ref = model.sift_reference_range_m
-        if result.homography is not None:
-            ch, cw = model.sift_image.shape[:2]
-            scale = homography_scale(result.homography, (cw / 2, ch / 2))
-        else:
-            scale = match_scale(model, image, result.scene_points, features)
+        scale, _ = verified_scale(result, model, image, features)
         if not scale or scale <= 0 or not math.isfinite(ref):
             return math.nan
         return float(reading[2]) * ref / scale * math.cos(math.radians(float(reading[1])))

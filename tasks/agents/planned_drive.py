@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from tasks.agents.scan_tracking import advance
+from tasks.agents.scan_tracking import advance, compose
 from tasks.errors import check_config_fields
 
 
@@ -48,8 +48,7 @@ def drive_planned(local, odom: np.ndarray, laser: Callable[[], np.ndarray], cloc
     (no ``stall_m`` nearer along the planner's path for ``stall_s``, or past its time limit),
     False on arrival (by odometry, ``arrive_m``)."""
     c = config
-    x, y, th = (float(v) for v in odom)
-    target = np.array([x + dx * math.cos(th) - dy * math.sin(th), y + dx * math.sin(th) + dy * math.cos(th)])
+    target = compose(odom, (dx, dy, 0.0))[:2]
     local.forget_path()
     best, best_t, t = math.inf, 0.0, 0.0
     limit_s = 3.0 * math.hypot(dx, dy) / c.cruise_mps + 30.0
@@ -119,9 +118,7 @@ class PlannedDriving:
             self.local.integrate(self.odom, self.world.laser(), 0.0)
 
         def step(v: float, w: float) -> float:
-            part = self.velocity(v, w)
-            out.odometry += part.odometry
-            out.scans += part.scans
+            out.extend(self.velocity(v, w))
             return self.world.config.slice_s
 
         out.blocked = drive_planned(self.local, self.odom, self.world.laser, lambda: self.world.clock, step,
