@@ -76,3 +76,26 @@ def test_the_guide_keeps_the_robot_on_its_line_despite_heading_drift():
         assert w.path_m == pytest.approx(9.0 + 3.75 + 9.0, rel=0.02)  # no detours: re-aimed, not wandering
     finally:
         w.close()
+
+
+def test_the_searchers_heading_held_to_the_walls_on_the_tour():
+    """Ten times the default heading drift on the same route of office_large: the wheels' heading
+    ends degrees off; held to the walls (``wall_heading``) it ends within 0.5 degree of the
+    truth, the corrections taken from the robot's own scans."""
+    from ratslam.navgraph import NavGraphConfig
+    from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig
+
+    errors = {}
+    for walls in (False, True):
+        w = SearchWorld(load_floorplan("office_large"), (37.0, 19.0, 0.0),
+                        SearchWorldConfig(ptz_width=160, ptz_height=120, odo_drift_rad_per_m=0.03), seed=4)
+        try:
+            s = ObjectSearcher({}, (37.0, 19.0, 0.0), SearcherConfig(wall_heading=walls),
+                               NavGraphConfig(laser_forward_m=w.laser_forward_m))
+            s.follow_tour(w, [(46.0, 19.0), (46.0, 22.75), (37.0, 22.75)])
+            errors[walls] = abs(math.degrees(math.remainder(s.estimate[2] - w.true_pose[2], 2 * math.pi)))
+            if walls:
+                assert s.walls.corrections > 50
+        finally:
+            w.close()
+    assert errors[False] > 1.5 and errors[True] < 0.5, errors

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tasks.agents.scan_tracking import (ScanTracker, ScanTrackerConfig, cloud_normals, icp, pinned_correction, relative,
-                                       scan_points, translation_constraint)
+from tasks.agents.scan_tracking import (ScanTracker, ScanTrackerConfig, cloud_normals, icp, pinned_correction, plane_icp,
+                                       relative, scan_points, translation_constraint)
 from tasks.errors import TaskError
 
 ANGLES = np.deg2rad(np.linspace(-90.0, 90.0, 181))
@@ -462,3 +462,49 @@ def test_relocalise_keeps_a_valid_track_whose_own_place_fits_as_well_as_any():
     est = tr.pose(exps)
     assert abs(est[0] - true[0]) < 0.3 and abs(est[1] - true[1]) < 0.05 and abs(est[2] - true[2]) < 0.02, est
     assert tr.relocalisations == 1 and tr.valid
+
+
+def test_plane_icp_recovers_an_offset_and_keeps_a_corridors_free_direction():
+    """From 0.1 m and 1 degree off, point-to-plane steps land on the true pose in the room; in
+    a corridor they correct the offset across it and leave the one along it where it was."""
+    true = np.array([4.0, 3.0, 0.3])
+    world, tree = _world_cloud(true)
+    live = scan_points(cast(true), ANGLES, FORWARD, 8.0)
+    out = plane_icp(live, tree, world, cloud_normals(world, tree), true + (0.08, -0.06, math.radians(1.0)), 10, 0.3)
+    assert math.hypot(*(out[:2] - true[:2])) < 0.01 and abs(out[2] - true[2]) < math.radians(0.05)
+    pose = np.array([20.0, 1.2, 0.0])
+    world, tree = _world_cloud(pose, CORRIDOR)
+    live = scan_points(cast(pose, segments=CORRIDOR), ANGLES, FORWARD, 8.0)
+    out = plane_icp(live, tree, world, cloud_normals(world, tree), pose + (0.3, 0.1, 0.0), 10, 0.3)
+    assert abs(out[1] - 1.2) < 0.01 and abs(out[0] - 20.3) < 0.01 and abs(out[2]) < math.radians(0.05)
+    assert np.allclose(plane_icp(np.zeros((0, 2)), tree, world, cloud_normals(world, tree), pose, 10, 0.3), pose)
+
+
+def _odometry_headings(plane_iterations: int) -> np.ndarray:
+    """Scan-to-map odometry (track_step) from the true pose every 0.2 m along the room, against
+    scans (1 cm range noise) kept every 0.5 m at their true poses: the fixes' headings (deg)."""
+    rng = np.random.default_rng(3)
+    tr = ScanTracker(ANGLES, ScanTrackerConfig(plane_iterations=plane_iterations))
+    poses, headings = [], []
+    for i, x in enumerate(np.arange(1.0, 11.0, 0.1)):
+        true = np.array([x, 3.6, 0.0])
+        scan = cast(true) + rng.normal(0.0, 0.01, len(ANGLES))
+        if poses and i % 2 == 0:
+            fix, frac = tr.track_step(scan, np.array(poses), true)
+            assert frac > 0.6
+            headings.append(math.degrees(fix[2]))
+        if i % 5 == 0:
+            tr.add_reference(len(poses), scan)
+            poses.append(true)
+    return np.array(headings)
+
+
+def test_scan_to_map_odometry_is_unbiased_with_point_to_plane_steps():
+    """Point-to-point pairs points with a wall's nearest hits: its fixes turn the heading 0.045
+    degrees a fit on average here (laser odometry adds them up: degrees over a tour); the
+    point-to-plane steps leave 0.005 and a third of the spread."""
+    plane, point = _odometry_headings(ScanTrackerConfig().plane_iterations), _odometry_headings(0)
+    assert abs(plane.mean()) < 0.015 and plane.std() < 0.08
+    assert abs(point.mean()) > 2 * abs(plane.mean()) and point.std() > 2 * plane.std()
+    with pytest.raises(TaskError, match="plane_iterations"):
+        ScanTrackerConfig(plane_iterations=-1)

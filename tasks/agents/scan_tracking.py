@@ -88,6 +88,13 @@ class ScanTrackerConfig:
                                      # main corridor at delivery 49 and did not get it back (likely, not checked: along a
                                      # corridor both places fit the history alike, and a tie keeps the track), so off)
     history_inlier_m: float = 0.2    # ... a grid cell this near the local map counts as fitting
+    plane_iterations: int = 8        # scan-to-map odometry (track_step): this many point-to-plane steps from the
+                                     # estimate (0: point-to-point ICP, as the tracker's other fits). Point-to-point pairs
+                                     # a live point with the nearest of a wall's thinned hits, not with the wall: from the
+                                     # true pose, against scans kept at true poses along office_small's aisles (317 fits,
+                                     # starts 3 cm and 0.5 degrees off), its heading erred by 0.42 degrees (sd), the
+                                     # point-to-plane steps' by 0.11; the multiroom search's tour laser odometry had
+                                     # drifted 5.7 degrees
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
     relocalise_turn_rad: float = 0.8  # a global relocalisation keeps to fits turned at most this from the prior's
                                       # heading where any ties for best (ScanTracker.relocalise)
@@ -108,6 +115,8 @@ class ScanTrackerConfig:
                            if f.type == "float" and n not in fractions + ("forward_m", "history_m", "confirm_moved_m",
                                                                              "confirm_turned_rad", "confirm_within_m")),
             at_least_one=("max_starts", "iterations", "min_points", "anchor_candidates"))
+        if not isinstance(self.plane_iterations, int) or self.plane_iterations < 0:
+            raise TaskError("must be an integer >= 0", field="scan_tracker.plane_iterations", value=self.plane_iterations)
 
 
 def scan_points(ranges: np.ndarray, angles: np.ndarray, forward_m: float, max_range: float) -> np.ndarray:
@@ -174,6 +183,39 @@ def icp(points: np.ndarray, tree: cKDTree, ref: np.ndarray, starts: np.ndarray, 
     dist, _ = tree.query(p.reshape(-1, 2), distance_upper_bound=inlier_m)
     frac = np.isfinite(dist).reshape(n_s, n_p).mean(axis=1) if n_p else np.zeros(n_s)
     return poses, frac
+
+
+def plane_icp(points: np.ndarray, tree: cKDTree, cloud: np.ndarray, normals: np.ndarray, start: np.ndarray,
+              iterations: int, gate_m: float, damping: float = 1e-3) -> np.ndarray:
+    """Refine a fit of ``points`` (robot frame) to ``cloud`` from ``start`` by point-to-plane
+    Gauss-Newton steps: each pairs every point with its nearest cloud point within ``gate_m``
+    whose normal is known and moves the pose to minimise the squared distances along those
+    normals (the pose's heading and position, linearised about the present fit). ``damping``
+    (per pair, Levenberg) keeps a direction no wall pins where it was. Returns the pose."""
+    pose = np.array(start, np.float64, copy=True).reshape(3)
+    m = len(cloud)
+    if m == 0 or len(points) == 0:
+        return pose
+    eye = np.eye(3)
+    for _ in range(max(int(iterations), 0)):
+        p = transform(pose[None], points)[0]
+        dist, idx = tree.query(p, distance_upper_bound=gate_m)
+        idx = np.minimum(idx, m - 1)
+        n = normals[idx]
+        ok = np.isfinite(dist) & np.isfinite(n[:, 0])
+        if ok.sum() < 3:
+            break
+        p, n = p[ok], n[ok]
+        r = np.einsum("ij,ij->i", n, p - cloud[idx[ok]])
+        d = p - pose[:2]
+        jac = np.column_stack([n[:, 1] * d[:, 0] - n[:, 0] * d[:, 1], n[:, 0], n[:, 1]])  # d r / d (theta, x, y)
+        step = -np.linalg.solve(jac.T @ jac + damping * len(r) * eye, jac.T @ r)
+        pose[2] += step[0]
+        pose[:2] += step[1:]
+        if abs(step[0]) < 1e-7 and math.hypot(step[1], step[2]) < 1e-6:
+            break
+    pose[2] = wrap_angle(pose[2])
+    return pose
 
 
 def cloud_normals(cloud: np.ndarray, tree: cKDTree, k: int = 8, radius: float = 0.25) -> np.ndarray:
@@ -404,7 +446,8 @@ class ScanTracker:
 
     def track_step(self, ranges: np.ndarray, poses: np.ndarray, estimate: np.ndarray) -> tuple[np.ndarray, float] | None:
         """Scan-to-map odometry, no tracking state: the scan registered from ``estimate`` alone
-        to the local map of the references near it, the fix's translation kept only along the
+        to the local map of the references near it (``plane_iterations`` point-to-plane steps; 0:
+        point-to-point ICP), the fix's translation kept only along the
         directions the walls in view pin (:func:`pinned_correction`; a corridor says nothing of
         the position along it). Returns (pose, fraction explained); None with too little to match."""
         c = self.cfg
@@ -412,9 +455,16 @@ class ScanTracker:
         if local is None:
             return None
         points, est, _, _, cloud, tree = local
-        out, frac = self._icp(points, cloud, tree, est[None])
-        fix = pinned_correction(est, out[0], normal_information(points, out[0], tree, cloud_normals(cloud, tree),
-                                                                c.inlier_m), max(c.local_pinned, 1e-9))
+        normals = cloud_normals(cloud, tree)
+        if c.plane_iterations:   # point-to-plane from the estimate (a point-to-point pass first slid and turned it)
+            fit = plane_icp(points, tree, cloud, normals, est, c.plane_iterations, c.corr_end_m)
+            dist, _ = tree.query(transform(fit[None], points)[0], distance_upper_bound=c.inlier_m)
+            frac = np.array([np.isfinite(dist).mean()])
+        else:
+            out, frac = self._icp(points, cloud, tree, est[None])
+            fit = out[0]
+        fix = pinned_correction(est, fit, normal_information(points, fit, tree, normals, c.inlier_m),
+                                max(c.local_pinned, 1e-9))
         return fix, float(frac[0])
 
     def relocalise(self, ranges: np.ndarray, poses: np.ndarray, prior: np.ndarray | None = None,
