@@ -37,7 +37,7 @@ from ratslam.objects.object_map import ObjectMap, Recognition
 from tasks.agents.scan_tracking import advance, scan_points
 from tasks.agents.tour_scans import TourScans, TourScansConfig
 from tasks.agents.wall_heading import WallHeading, WallHeadingConfig
-from tasks.errors import TaskError, check_config_fields
+from tasks.errors import check_config_fields
 
 
 @dataclass(frozen=True)
@@ -89,21 +89,12 @@ class SearcherConfig:
     second_view_max_m: float = 4.0   # ... and this near the guessed place (1 m at least)
     second_view_ranges: tuple[float, ...] = (1.0, 0.8, 1.25)  # the guessed range times these, in turn, until a node
                                      # qualifies (the match's range errs: 5.5 m for seed 0's can at 4.9)
-    cover_m: float = 0.0             # > 0: after the search nodes, search also from places of the rooms' open floor
-                                     # farther than this from every search node (ours; cover_places). The guide's way
-                                     # through a room is one line and its end next to a door has no search node:
-                                     # multiroom seed 0's can, 1.0 m from room_1's west wall, was 4.9 m from the nearest
-                                     # search node, seen there at zoom 8 on one run and missed on the next. Needs
-                                     # laser_track (the tour's scans say where the floor is open)
-    cover_clearance_m: float = 0.5   # ... a place this clear of the tour map's laser hits
     fovy_wide_deg: float = 36.0      # the camera's 1x vertical field of view (its data sheet)
 
     def __post_init__(self) -> None:
         check_config_fields(self, "searcher", positive=("rfch_reference_m", "second_view_angle_deg", "second_view_max_m"),
                             signed=("tilt_deg",), at_least_one=("headings", "max_views_per_level", "max_views_per_search",
                                           "laser_track_every", "tour_closure_every"))
-        if not (isinstance(self.cover_m, (int, float)) and math.isfinite(self.cover_m) and self.cover_m >= 0):
-            raise TaskError("must be a number >= 0", field="searcher.cover_m", value=self.cover_m)
 
 
 @dataclass
@@ -121,7 +112,6 @@ class SearchLog:
     nodes_searched: list[int] = field(default_factory=list)
     blocked: int = 0                 # drives to a node the bumper stopped
     second_views: list = field(default_factory=list)  # (object, node looked from or -1 for none, recognised there)
-    cover_places: list = field(default_factory=list)  # (x, y) of the places off the graph searched (cover_m)
     verifications: list = field(default_factory=list)  # (frame id, object, best matches, needed)
     hypotheses: list = field(default_factory=list)     # (frame id, depth, {object: hypotheses})
 
@@ -301,18 +291,19 @@ class ObjectSearcher:
             if blocked:  # stopped short: search from where it stands, counted in the log
                 self.log.blocked += 1
             current = node
-            self._look_around(world, node, names, until_found)
-        if nodes is None and c.cover_m > 0:   # then the rooms' open floor farther than cover_m from every node searched
-            for place in self.cover_places():
-                goal = self._nearest_node(place)
-                for k in self.graph.plan(self.graph.current, goal)[1:]:
-                    if not self.go_to(world, self.graph.positions[int(k)]):
-                        self.log.blocked += 1
+            self.log.nodes_searched.append(node)
+            found_here: set[str] = set()
+            heading0 = self._across_path(node) if c.headings_across_path else 0.0
+            for h in range(c.headings):
+                self.turn_to(world, heading0 + 2 * math.pi * h / c.headings)
+                laser = world.laser()
+                for pan in c.pan_angles_deg:
+                    left = [n for n in names if n not in found_here]
+                    if not left:
                         break
-                if not self.go_to(world, place):
-                    self.log.blocked += 1
-                self.log.cover_places.append(tuple(float(v) for v in place))
-                self._look_around(world, self.graph.current, names, until_found)
+                    found_here |= self.search_view(world, node, pan, laser, left)
+                if until_found and set(names) <= found_here:
+                    break
         if c.second_view:
             for n in names:
                 mine = [r for r in self.map.recognitions[first:] if r.name == n]
@@ -384,91 +375,6 @@ class ObjectSearcher:
         if not tried:
             self.log.second_views.append((seen.name, -1, False))
         return False
-
-    def _look_around(self, world, node: int, names: list[str], until_found: bool) -> set[str]:
-        """One node's search: ``headings`` robot headings, every pan angle at each, the objects
-        not yet recognised here; the names recognised."""
-        c = self.config
-        self.log.nodes_searched.append(node)
-        found_here: set[str] = set()
-        heading0 = self._across_path(node) if c.headings_across_path else 0.0
-        for h in range(c.headings):
-            self.turn_to(world, heading0 + 2 * math.pi * h / c.headings)
-            laser = world.laser()
-            for pan in c.pan_angles_deg:
-                left = [n for n in names if n not in found_here]
-                if not left:
-                    break
-                found_here |= self.search_view(world, node, pan, laser, left)
-            if until_found and set(names) <= found_here:
-                break
-        return found_here
-
-    def _tour_map(self):
-        """(kept poses (S, 3), their laser hits in the map frame (M, 2), the hits in their scans'
-        frames (M, 2), the scan each belongs to (M,)) of the tour, or None without one."""
-        from tasks.agents.scan_tracking import transform
-
-        if self.scans is None or not self.scans.poses or self.scans.tracker is None:
-            return None
-        poses = self.scans.frozen if self.scans.frozen is not None else np.array(self.scans.poses)
-        ref, owner = self.scans.tracker.reference_arrays()
-        cloud = np.concatenate([transform(poses[k:k + 1], ref[owner == k])[0] for k in np.unique(owner)]) \
-            if len(ref) else np.zeros((0, 2))
-        return poses, cloud, ref, owner
-
-    def _rooms_of(self, xy: np.ndarray) -> np.ndarray:
-        """(K,) the room (:meth:`NavigationGraph.rooms`) of the non-door node nearest each point."""
-        rooms = self.graph.rooms()
-        inside = np.flatnonzero(rooms >= 0)
-        if not len(inside):
-            return np.full(len(xy), -1, np.int64)
-        d = np.hypot(*(np.asarray(xy, float)[:, None, :2] - self.graph.positions[None, inside, :]).transpose(2, 0, 1))
-        return rooms[inside[np.argmin(d, axis=1)]]
-
-    def cover_places(self) -> list[np.ndarray]:
-        """``cover_m``: places of the rooms' open floor farther than ``cover_m`` from every search
-        node, greedily the farthest first until none is left (each counts as covered once chosen):
-        on a 0.5 m grid, clear of the tour map's hits by ``cover_clearance_m``, 1.5 m or more
-        from a door node and over a node spacing from every node, seen open by a tour scan taken
-        in the same room as the point's nearest node (:mod:`tasks.agents.viewpoints`)."""
-        from tasks.agents.viewpoints import bearing_ranges, clear_of, seen_free
-
-        c, g = self.config, self.graph
-        tour = self._tour_map()
-        search = self.search_nodes()
-        if tour is None or not len(search):
-            return []
-        poses, cloud, ref, owner = tour
-        lo, hi = poses[:, :2].min(axis=0) - 4.0, poses[:, :2].max(axis=0) + 4.0
-        gx, gy = np.meshgrid(np.arange(lo[0], hi[0], 0.5), np.arange(lo[1], hi[1], 0.5))
-        cand = np.column_stack([gx.ravel(), gy.ravel()])
-        nodes = g.positions
-        to_search = np.hypot(*(cand[:, None, :] - nodes[None, search, :]).transpose(2, 0, 1)).min(axis=1)
-        to_node = np.hypot(*(cand[:, None, :] - nodes[None, :, :]).transpose(2, 0, 1)).min(axis=1)
-        doors = np.flatnonzero(g.is_door)
-        to_door = np.hypot(*(cand[:, None, :] - nodes[None, doors, :]).transpose(2, 0, 1)).min(axis=1) \
-            if len(doors) else np.full(len(cand), np.inf)
-        ok = (to_search > c.cover_m) & (to_node >= g.config.node_spacing_m + 0.3) & (to_door >= 1.5)
-        ok[ok] = clear_of(cand[ok], cloud, c.cover_clearance_m)
-        room, pose_room = self._rooms_of(cand), self._rooms_of(poses)
-        ranges = bearing_ranges(ref, owner, len(poses), g.config.laser_forward_m)
-        for r in np.unique(room[ok]):
-            sel = np.flatnonzero(ok & (room == r))
-            ok[sel] = (r >= 0) & seen_free(cand[sel], poses, ranges, g.config.laser_forward_m, usable=pose_room == r)
-        cand, gap = cand[ok], to_search[ok]
-        chosen: list[np.ndarray] = []
-        while len(cand) and gap.max() > c.cover_m:
-            k = int(np.argmax(gap))
-            chosen.append(cand[k].copy())
-            gap = np.minimum(gap, np.hypot(*(cand - cand[k]).T))
-        return chosen
-
-    def _nearest_node(self, xy) -> int:
-        """The graph's node nearest ``xy`` (map frame), door nodes last."""
-        g = self.graph
-        d = np.hypot(*(g.positions - np.asarray(xy, float)).T) + 1e3 * g.is_door
-        return int(np.argmin(d))
 
     def _across_path(self, node: int) -> float:
         """The heading across the graph's way through ``node`` (map frame): the mean axis of its
