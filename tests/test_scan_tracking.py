@@ -500,10 +500,10 @@ def _odometry_headings(plane_iterations: int) -> np.ndarray:
 
 
 def test_scan_to_map_odometry_is_unbiased_with_point_to_plane_steps():
-    """Point-to-point pairs points with a wall's nearest hits: its fixes turn the heading 0.045
-    degrees a fit on average here (laser odometry adds them up: degrees over a tour); the
-    point-to-plane steps leave 0.005 and a third of the spread."""
-    plane, point = _odometry_headings(ScanTrackerConfig().plane_iterations), _odometry_headings(0)
+    """Point-to-point (the default) pairs points with a wall's nearest hits: its fixes turn the
+    heading 0.045 degrees a fit on average here (laser odometry adds them up: degrees over a
+    tour); eight point-to-plane steps leave 0.005 and a third of the spread."""
+    plane, point = _odometry_headings(8), _odometry_headings(ScanTrackerConfig().plane_iterations)
     assert abs(plane.mean()) < 0.015 and plane.std() < 0.08
     assert abs(point.mean()) > 2 * abs(plane.mean()) and point.std() > 2 * plane.std()
     with pytest.raises(TaskError, match="plane_iterations"):

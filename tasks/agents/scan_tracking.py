@@ -88,13 +88,14 @@ class ScanTrackerConfig:
                                      # main corridor at delivery 49 and did not get it back (likely, not checked: along a
                                      # corridor both places fit the history alike, and a tie keeps the track), so off)
     history_inlier_m: float = 0.2    # ... a grid cell this near the local map counts as fitting
-    plane_iterations: int = 8        # scan-to-map odometry (track_step): this many point-to-plane steps from the
-                                     # estimate (0: point-to-point ICP, as the tracker's other fits). Point-to-point pairs
-                                     # a live point with the nearest of a wall's thinned hits, not with the wall: from the
-                                     # true pose, against scans kept at true poses along office_small's aisles (317 fits,
-                                     # starts 3 cm and 0.5 degrees off), its heading erred by 0.42 degrees (sd), the
-                                     # point-to-plane steps' by 0.11; the multiroom search's tour laser odometry had
-                                     # drifted 5.7 degrees
+    plane_iterations: int = 0        # > 0: scan-to-map odometry (track_step) by this many point-to-plane steps from the
+                                     # estimate instead of point-to-point ICP. Point-to-point pairs a live point with the
+                                     # nearest of a wall's thinned hits, not with the wall: from the true pose, against
+                                     # scans kept at true poses along office_small's aisles (317 fits, starts 3 cm and
+                                     # 0.5 degrees off), its heading erred by 0.42 degrees (sd), 8 point-to-plane steps'
+                                     # by 0.11. Off: with 8, fetch quick seeds 0-3 gave 7 of 8 (seed 2's book declared
+                                     # 0.65 m off; 8 of 8 without), and the search world's tours mapped better on the
+                                     # wheels held to the walls (docs/object-search.md)
     lost_after_m: float = 20.0       # driven this far without a fix, the track is lost (use RatSLAM's pose)
     relocalise_turn_rad: float = 0.8  # a global relocalisation keeps to fits turned at most this from the prior's
                                       # heading where any ties for best (ScanTracker.relocalise)
