@@ -162,12 +162,12 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
     try:
         obs, info = env.reset(seed=1, options={"tour": True, "start": "charger"})
         start = np.asarray(env.truth["pose"], float)
-        agent = FetchAgent({})
+        agent = FetchAgent({}, FetchAgentConfig(wall_heading=False))
         agent.tour(env, obs, info)  # reads only the guide's words: any other key would raise OracleError
         assert env.truth["outcome"] == "tour_done"
-        # laser odometry on the tour: the heading turned by the estimate (from 0 at the start)
-        # is the true turn within 7 degrees at the end (3.9; the wheels alone: 10.9 here, 50 on
-        # seed 0's tour of room_2 alone)
+        # laser odometry on the tour (the walls not asked): the heading turned by the estimate (from
+        # 0 at the start) is the true turn within 7 degrees at the end (3.9; the wheels alone: 10.9
+        # here, 50 on seed 0's tour of room_2 alone)
         turned = math.remainder(np.asarray(env.truth["pose"], float)[2] - start[2] - agent.searcher.estimate[2], 2 * math.pi)
         assert abs(math.degrees(turned)) < 7.0 and agent.log.tour_fixes > 100
         named = set(agent.searcher.graph.names.values())
@@ -175,6 +175,22 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
         assert agent.scans.tracker is not None and agent.scans.tracker.n_refs >= 10
         for room in ("room_2", "room_4"):
             assert agent._room_nodes(room)
+    finally:
+        env.close()
+
+
+def test_the_tours_heading_held_to_the_walls():
+    """The same tour with ``wall_heading`` (the default): the heading turned by the estimate is
+    the true turn within 1 degree at the end (0.3; laser odometry without the walls: 3.9), the
+    axes learnt at the charger before the first turn (after it they were 5 degrees off)."""
+    env = _make(rooms=("room_2", "room_4"))
+    try:
+        obs, info = env.reset(seed=1, options={"tour": True, "start": "charger"})
+        start = np.asarray(env.truth["pose"], float)
+        agent = FetchAgent({})
+        agent.tour(env, obs, info)
+        turned = math.remainder(np.asarray(env.truth["pose"], float)[2] - start[2] - agent.searcher.estimate[2], 2 * math.pi)
+        assert abs(math.degrees(turned)) < 1.0 and agent.walls.corrections > 100
     finally:
         env.close()
 
@@ -364,5 +380,10 @@ def test_an_object_asked_for_again_is_looked_for_where_it_was_declared():
         x, y, th = env.truth["pose"]
         cam = (x + agent.config.camera_forward_m * math.cos(th), y + agent.config.camera_forward_m * math.sin(th))
         assert math.hypot(cam[0] - (ox + 0.3), cam[1] - (oy + 1.2)) < 0.35  # back where it stood (arrive_m and odometry)
+        # centre_before_declaring: the head on the verified matches, zoomed out; the env's judge sees the rice's centre
+        agent._centre_on(world, seen)
+        reading = world.ptz_reading()
+        assert reading[2] == pytest.approx(max(1.0, seen[3][2] / 2), abs=0.05) and not reading[3]
+        assert task.in_view("rice")
     finally:
         env.close()

@@ -63,6 +63,19 @@ def test_a_drifted_heading_is_pulled_back_to_the_axes_learnt_at_the_start():
     assert walls.correct(far, _points((4.0, 3.0, true), 0.01, rng)) == far
 
 
+def test_the_axes_are_learnt_only_before_the_first_turn():
+    """A scan taken after the heading has turned more than ``frame_turn_deg`` from the first one's
+    (a turn's wheel slip may already be in it) does not go into the axes: it is corrected."""
+    rng = np.random.default_rng(2)
+    walls = WallHeading(WallHeadingConfig(frame_scans=5))
+    assert walls.correct(0.2, _points((4.0, 3.0, 0.2), 0.01, rng)) == 0.2
+    axes = walls.axes
+    true, est = 0.2 + 0.5, 0.2 + 0.5 + math.radians(3.0)  # turned 29 degrees, 3 of them wrong
+    out = walls.correct(est, _points((4.0, 3.0, true), 0.01, rng))
+    assert walls.axes == axes and walls.corrections == 1
+    assert abs(out - true) < abs(est - true) - math.radians(0.4)
+
+
 def test_config_errors():
     with pytest.raises(TaskError, match="wall_heading.gain"):
         WallHeadingConfig(gain=1.5)
@@ -70,3 +83,5 @@ def test_config_errors():
         WallHeadingConfig(window_hits=2)
     with pytest.raises(TaskError, match="frame_scans"):
         WallHeadingConfig(frame_scans=0)
+    with pytest.raises(TaskError, match="frame_turn_deg"):
+        WallHeadingConfig(frame_turn_deg=-1.0)

@@ -40,8 +40,9 @@ from ratslam.navgraph import NavGraphConfig
 from tasks.agents.object_searcher import ObjectSearcher, SearcherConfig, best_verification
 from tasks.agents.match_range import verified_scale
 from tasks.agents.planned_drive import PlannedDriveConfig, drive_planned
-from tasks.agents.scan_tracking import compose
+from tasks.agents.scan_tracking import compose, scan_points
 from tasks.agents.tour_scans import TourScans, TourScansConfig
+from tasks.agents.wall_heading import WallHeading
 from tasks.errors import TaskError, check_config_fields
 from tasks.object_search import MotionResult, Odometry
 
@@ -138,6 +139,13 @@ class FetchAgentConfig:
                                      # the time, a jump only when a later search from another viewpoint finds the same
                                      # place) instead of a fix after each leg, which left the estimate 1-5 m off the tour
                                      # map on the quick seeds (docs/object-search.md)
+    wall_heading: bool = True        # on the tour, the heading held to the building's walls (tasks.agents.wall_heading,
+                                     # with the searcher's walls settings; ours): the fetch test tour's heading ended 0.3
+                                     # degrees off the true turn, 3.9 on laser odometry alone. Quick seeds 0-3: 8 / 8 with
+                                     # it and centre_before_declaring (7 / 8 with it alone: seed 1's book not in view)
+    centre_before_declaring: bool = True  # before declaring "here", the head centred on the verified matches, the zoom
+                                     # halved (FetchAgent._centre_on): the env judges the object's centre in the frame (quick
+                                     # seed 1's book, declared 0.07 m off from a close view of its corner: not in view)
     searcher: SearcherConfig = field(default_factory=SearcherConfig)
     graph: NavGraphConfig = field(default_factory=NavGraphConfig)
 
@@ -371,6 +379,8 @@ class FetchAgent:
                                                closure_margin=c.tour_closure_margin, closure_m=c.tour_closure_m,
                                                closure_turn_rad=c.tour_closure_turn_rad, laser_fov_deg=c.laser_fov_deg,
                                                laser_forward_m=c.laser_forward_m, laser_max_m=c.laser_max_m))
+        self.walls = WallHeading(c.searcher.walls) if c.wall_heading else None
+        self._final_view = None   # the verification the head is on as a declaration is concluded
         self._pending_jump: tuple[np.ndarray, np.ndarray] | None = None  # (fix, estimate then): a far fix to confirm
         self._last_closure_t = -math.inf
         self.tour_closures = 0
@@ -497,6 +507,11 @@ class FetchAgent:
             out = MotionResult()
             world._slice(out)
             self._observe(out, world)
+            if self.walls is not None:
+                est = self.searcher.estimate.copy()
+                est[2] = self.walls.correct(float(est[2]), scan_points(world.laser(), world.laser_angles,
+                                                                      self.config.laser_forward_m, self.config.laser_max_m))
+                self.searcher.estimate = est
             if self.clock - self._last_track_t >= self.config.track_every_s:
                 self._track(world)
             self._keep_reference(world.laser())
@@ -676,6 +691,7 @@ class FetchAgent:
         head on the ray; not verified there, it goes back and aims again; not verified either,
         it declares where the far view put the object."""
         c = self.config
+        self._final_view = seen   # the verification the head is on when the agent declares
         rel, elev, rng, how, front = self._sighting(world, seen)
         th = self.searcher.estimate[2]
         cam = self._camera()
@@ -720,13 +736,16 @@ class FetchAgent:
             nearer = self._search_view_ahead(world, name)
         self.log.approaches.append((name, round(rng, 2), round(d, 2), nearer is not None))
         if nearer is not None:
+            self._final_view = nearer
             xy, how2 = self._position(world, name, nearer)
             return xy, f"{how2}, approached from {rng:.1f} m"
         # not verified from nearer: back, the head as when it was seen
         self.drive_to(world, back)
         again = self._look_as(world, name, heading, reading)
         if again is not None:
+            self._final_view = again
             return self._position(world, name, again)
+        self._final_view = None
         wait = self._aim_at(world, point, dz, float(reading[2]))  # the head on it for the env's judgement
         world.wait_stopped()
         world.wait(wait)
@@ -764,10 +783,22 @@ class FetchAgent:
     def _declare_here(self, world: EnvWorld, name: str, room: str, seen) -> None:
         _, elev, rng, _, _ = self._sighting(world, seen)  # the height over the camera, for looking again
         xy, how = self._conclude(world, name, room, seen)
+        if self.config.centre_before_declaring and self._final_view is not None:
+            self._centre_on(world, self._final_view)
         self.log.declarations.append((name, room, "here", tuple(float(v) for v in xy), how))
         point = compose(self.searcher.estimate, (xy[0], xy[1], 0.0))[:2]   # the robot-frame point in the map frame
         self._declared[(name, room)] = (point, rng * math.tan(elev), self._camera())
         world.step(0.0, 0.0, declare=1, position=xy)
+
+    def _centre_on(self, world: EnvWorld, seen) -> None:
+        """``centre_before_declaring``: the head's pan and tilt on the verified matches' centre in
+        its view, the zoom halved (1x at least), stopped and settled: the object's centre inside
+        the frame the env judges, not at the edge of a close view."""
+        rel, elev, _, _, _ = self._sighting(world, seen)
+        zoom = max(1.0, float(seen[3][2]) / 2.0)
+        world.ptz(math.degrees(rel), math.degrees(elev), zoom)
+        world.wait_stopped()
+        world.wait(self._settle_s(zoom))
 
     def _declare_absent(self, world: EnvWorld, name: str, room: str) -> None:
         self.log.declarations.append((name, room, "absent", (0.0, 0.0), "searched"))

@@ -31,12 +31,16 @@ class WallHeadingConfig:
                                      # (the length-weighted mean of exp(4i angle), 1: every chord on the axes) ...
     min_wall_m: float = 2.0          # ... over this much wall in all
     frame_scans: int = 20            # the axes: the length-weighted mean of the first this many references' directions
-                                     # (the first scan's alone was 0.56 degrees off on multiroom seed 1)
+                                     # (the first scan's alone was 0.56 degrees off on multiroom seed 1) ...
+    frame_turn_deg: float = 5.0      # ... taken while the heading is within this of the first one's: a turn's wheel slip
+                                     # (the fetch env's tour turned 9 degrees wrong at the charger before its 20th
+                                     # reference) would go into the axes
     gain: float = 0.2                # after that each reference moves the heading this fraction of the way to the axes ...
     max_correction_deg: float = 4.0  # ... unless it disagrees more than this (clutter, a slanted wall)
 
     def __post_init__(self) -> None:
-        check_config_fields(self, "wall_heading", positive=("max_gap_m", "flat_m", "min_wall_m", "max_correction_deg"),
+        check_config_fields(self, "wall_heading", positive=("max_gap_m", "flat_m", "min_wall_m", "max_correction_deg",
+                                                            "frame_turn_deg"),
                             fractions=("min_strength", "gain"), at_least_one=("frame_scans",))
         if not isinstance(self.window_hits, int) or self.window_hits < 3:
             raise TaskError("must be an integer >= 3", field="wall_heading.window_hits", value=self.window_hits)
@@ -72,13 +76,16 @@ def wall_direction(points: np.ndarray, config: WallHeadingConfig | None = None) 
 
 
 class WallHeading:
-    """Learns the building's axes from the first reference scans, then pulls the heading to them."""
+    """Learns the building's axes from the first reference scans (while the heading is still
+    near the first one's), then pulls the heading to them."""
 
     def __init__(self, config: WallHeadingConfig | None = None) -> None:
         self.config = config or WallHeadingConfig()
         self.axes: float | None = None  # the axes' direction modulo 90 degrees in the map frame (rad)
         self._sum = 0j
         self._seen = 0
+        self._first: float | None = None  # the heading at the first reference
+        self._learning = True
         self.corrections = 0            # headings moved
 
     def correct(self, heading: float, points: np.ndarray) -> float:
@@ -88,11 +95,15 @@ class WallHeading:
         if strength < c.min_strength or metres < c.min_wall_m:
             return heading
         world = heading + direction
-        if self._seen < c.frame_scans:
+        if self._first is None:
+            self._first = heading
+        if self._learning and self._seen < c.frame_scans \
+                and abs(math.remainder(heading - self._first, 2 * math.pi)) <= math.radians(c.frame_turn_deg):
             self._sum += metres * np.exp(4j * world)
             self._seen += 1
             self.axes = float(np.angle(self._sum) / 4)
             return heading
+        self._learning = False  # the axes are fixed from here on
         error = math.remainder(self.axes - world, math.pi / 2)
         if abs(error) > math.radians(c.max_correction_deg):
             return heading
