@@ -28,10 +28,11 @@ class WallHeadingConfig:
     flat_m: float = 0.02             # ... lying this near the line (rms; the laser's noise is 0.01 m). Per scan in a
                                      # test room with that noise: 0.24 degrees (sd) against 0.42 from 6 hits
     min_strength: float = 0.5        # a scan is a reference when its lines agree this well modulo 90 degrees
-                                     # (the length-weighted mean of exp(4i angle), 1: every chord on the axes) ...
+                                     # (the weighted mean of exp(4i angle): 1 when every line lies on the axes) ...
     min_wall_m: float = 2.0          # ... over this much wall in all
     frame_scans: int = 20            # the axes: the length-weighted mean of the first this many references' directions
-                                     # (the first scan's alone was 0.56 degrees off on multiroom seed 1) ...
+                                     # (one scan errs 0.24 degrees (sd); an earlier form's first scan was 0.56 degrees off
+                                     # on multiroom seed 1) ...
     frame_turn_deg: float = 5.0      # ... taken while the heading is within this of the first one's: a turn's wheel slip
                                      # (the fetch env's tour turned 9 degrees wrong at the charger before its 20th
                                      # reference) would go into the axes
