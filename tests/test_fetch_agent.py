@@ -162,10 +162,10 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
     try:
         obs, info = env.reset(seed=1, options={"tour": True, "start": "charger"})
         start = np.asarray(env.truth["pose"], float)
-        agent = FetchAgent({}, FetchAgentConfig(wall_heading=False))
+        agent = FetchAgent({})
         agent.tour(env, obs, info)  # reads only the guide's words: any other key would raise OracleError
         assert env.truth["outcome"] == "tour_done"
-        # laser odometry on the tour (the walls not asked): the heading turned by the estimate (from
+        # laser odometry on the tour (the default: the walls not asked): the heading turned by the estimate (from
         # 0 at the start) is the true turn within 7 degrees at the end (3.9; the wheels alone: 10.9
         # here, 50 on seed 0's tour of room_2 alone)
         turned = math.remainder(np.asarray(env.truth["pose"], float)[2] - start[2] - agent.searcher.estimate[2], 2 * math.pi)
@@ -180,14 +180,14 @@ def test_the_tour_behind_the_oracle_wrapper_names_the_rooms_it_drove_through():
 
 
 def test_the_tours_heading_held_to_the_walls():
-    """The same tour with ``wall_heading`` (the default): the heading turned by the estimate is
-    the true turn within 1 degree at the end (0.3; laser odometry without the walls: 3.9), the
-    axes learnt at the charger before the first turn (after it they were 5 degrees off)."""
+    """The same tour with ``wall_heading``: the heading turned by the estimate is the true turn
+    within 1 degree at the end (0.3; laser odometry without the walls: 3.9), the axes learnt at
+    the charger before the first turn (after it they were 5 degrees off)."""
     env = _make(rooms=("room_2", "room_4"))
     try:
         obs, info = env.reset(seed=1, options={"tour": True, "start": "charger"})
         start = np.asarray(env.truth["pose"], float)
-        agent = FetchAgent({})
+        agent = FetchAgent({}, FetchAgentConfig(wall_heading=True))
         agent.tour(env, obs, info)
         turned = math.remainder(np.asarray(env.truth["pose"], float)[2] - start[2] - agent.searcher.estimate[2], 2 * math.pi)
         assert abs(math.degrees(turned)) < 1.0 and agent.walls.corrections > 100

@@ -139,10 +139,12 @@ class FetchAgentConfig:
                                      # the time, a jump only when a later search from another viewpoint finds the same
                                      # place) instead of a fix after each leg, which left the estimate 1-5 m off the tour
                                      # map on the quick seeds (docs/object-search.md)
-    wall_heading: bool = True        # on the tour, the heading held to the building's walls (tasks.agents.wall_heading,
+    wall_heading: bool = False       # on the tour, the heading held to the building's walls (tasks.agents.wall_heading,
                                      # with the searcher's walls settings; ours): the fetch test tour's heading ended 0.3
-                                     # degrees off the true turn, 3.9 on laser odometry alone. Quick seeds 0-3: 8 / 8 with
-                                     # it and centre_before_declaring (7 / 8 with it alone: seed 1's book not in view)
+                                     # degrees off the true turn, 3.9 on laser odometry alone, and quick seeds 0-3 gave
+                                     # 8 / 8 with it and centre_before_declaring; but the full office-fetch seed 0 with both
+                                     # gave 4 of its first 9 (the cup in cubicles_2 never found in 20 min, five times; 9 of 9
+                                     # at d7fa80d without them), so off until that is understood
     centre_before_declaring: bool = True  # before declaring "here", the head centred on the verified matches, the zoom
                                      # halved (FetchAgent._centre_on): the env judges the object's centre in the frame (quick
                                      # seed 1's book, declared 0.07 m off from a close view of its corner: not in view)
