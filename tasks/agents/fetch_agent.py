@@ -144,7 +144,9 @@ class FetchAgentConfig:
                                      # degrees off the true turn, 3.9 on laser odometry alone, and quick seeds 0-3 gave
                                      # 8 / 8 with it and centre_before_declaring; but the full office-fetch seed 0 with both
                                      # gave 4 of its first 9 (the cup in cubicles_2 never found in 20 min, five times; 9 of 9
-                                     # at d7fa80d without them), so off until that is understood
+                                     # at d7fa80d without them): office_large's first turn slipped 8 degrees, beyond the
+                                     # walls' max_correction_deg, after two reference scans, and the corrections the walls
+                                     # still made pulled parts of the map off its one rotation (docs/object-search.md)
     centre_before_declaring: bool = True  # before declaring "here", the head centred on the verified matches, the zoom
                                      # halved (FetchAgent._centre_on): the env judges the object's centre in the frame (quick
                                      # seed 1's book, declared 0.07 m off from a close view of its corner: not in view)
