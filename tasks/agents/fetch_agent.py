@@ -384,7 +384,6 @@ class FetchAgent:
                                                closure_turn_rad=c.tour_closure_turn_rad, laser_fov_deg=c.laser_fov_deg,
                                                laser_forward_m=c.laser_forward_m, laser_max_m=c.laser_max_m))
         self.walls = WallHeading(c.searcher.walls) if c.wall_heading else None
-        self._final_view = None   # the verification the head is on as a declaration is concluded
         self._pending_jump: tuple[np.ndarray, np.ndarray] | None = None  # (fix, estimate then): a far fix to confirm
         self._last_closure_t = -math.inf
         self.tour_closures = 0
@@ -687,15 +686,15 @@ class FetchAgent:
         world.ptz(math.degrees(bearing), math.degrees(math.atan2(dz, d)), zoom)
         return self._settle_s(zoom)
 
-    def _conclude(self, world: EnvWorld, name: str, room: str, seen) -> tuple[np.ndarray, str]:
+    def _conclude(self, world: EnvWorld, name: str, room: str, seen) -> tuple[np.ndarray, str, tuple | None]:
         """Where to declare the object (robot frame) from a verification ``seen`` in the current
         view. A far sighting (ranges from far views are poor) is approached first: the robot
         drives to the room's search node farthest along the line of sight that keeps near it
         (so the head aims true whatever the range error) and verifies again from there with the
         head on the ray; not verified there, it goes back and aims again; not verified either,
-        it declares where the far view put the object."""
+        it declares where the far view put the object. Returns (position, how, the verification
+        the head is on now, or None where it was aimed at the remembered point)."""
         c = self.config
-        self._final_view = seen   # the verification the head is on when the agent declares
         rel, elev, rng, how, front = self._sighting(world, seen)
         th = self.searcher.estimate[2]
         cam = self._camera()
@@ -704,13 +703,13 @@ class FetchAgent:
         g = self.searcher.graph
         nodes = np.array(self._room_nodes(room), int)
         if not (c.approach_beyond_m > 0 and rng > c.approach_beyond_m) or not nodes.size or g.current < 0:
-            return position, how
+            return position, how, seen
         rel_xy = g.positions[nodes] - cam
         along = rel_xy @ ray
         off = np.abs(rel_xy @ np.array([-ray[1], ray[0]]))
         ok = (along >= c.approach_gain_m) & (rng - along >= c.approach_min_m) & (off <= c.approach_offset_m)
         if not ok.any() and world.local is None:
-            return position, how
+            return position, how, seen
         point = cam + rng * ray
         dz = rng * math.tan(elev)
         back, heading, reading = g.current, th, seen[3]
@@ -740,20 +739,17 @@ class FetchAgent:
             nearer = self._search_view_ahead(world, name)
         self.log.approaches.append((name, round(rng, 2), round(d, 2), nearer is not None))
         if nearer is not None:
-            self._final_view = nearer
             xy, how2 = self._position(world, name, nearer)
-            return xy, f"{how2}, approached from {rng:.1f} m"
+            return xy, f"{how2}, approached from {rng:.1f} m", nearer
         # not verified from nearer: back, the head as when it was seen
         self.drive_to(world, back)
         again = self._look_as(world, name, heading, reading)
         if again is not None:
-            self._final_view = again
-            return self._position(world, name, again)
-        self._final_view = None
+            return (*self._position(world, name, again), again)
         wait = self._aim_at(world, point, dz, float(reading[2]))  # the head on it for the env's judgement
         world.wait_stopped()
         world.wait(wait)
-        return self._in_robot_frame(point), f"{how}, remembered"
+        return self._in_robot_frame(point), f"{how}, remembered", None
 
     def _look_where_declared(self, world: EnvWorld, name: str, room: str):
         """``look_where_declared``: drive back (over the graph, then straight) to where the camera
@@ -786,9 +782,9 @@ class FetchAgent:
 
     def _declare_here(self, world: EnvWorld, name: str, room: str, seen) -> None:
         _, elev, rng, _, _ = self._sighting(world, seen)  # the height over the camera, for looking again
-        xy, how = self._conclude(world, name, room, seen)
-        if self.config.centre_before_declaring and self._final_view is not None:
-            self._centre_on(world, self._final_view)
+        xy, how, final = self._conclude(world, name, room, seen)
+        if self.config.centre_before_declaring and final is not None:
+            self._centre_on(world, final)
         self.log.declarations.append((name, room, "here", tuple(float(v) for v in xy), how))
         point = compose(self.searcher.estimate, (xy[0], xy[1], 0.0))[:2]   # the robot-frame point in the map frame
         self._declared[(name, room)] = (point, rng * math.tan(elev), self._camera())
